@@ -1,0 +1,1 @@
+//! NURBS terrain model (§2.1). Filled in by the NURBS issue.

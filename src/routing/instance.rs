@@ -1,0 +1,146 @@
+//! A routing instance: depot, waypoints, the 3D Euclidean distance matrix and the fleet.
+//! Instances round-trip through JSON so that any solve can be saved and replayed.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Error, Result};
+
+/// The fleet: identical UAVs with a route bound D (metres) each.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Fleet {
+    /// Number of UAVs m.
+    pub uavs: usize,
+    /// Route bound D per UAV in metres (endurance × speed).
+    pub route_bound_m: f64,
+    /// Cruise speed, m/s; mission time = distance / speed.
+    pub speed_mps: f64,
+}
+
+/// A square matrix of distances between nodes; node 0 is the depot, nodes 1..=n the waypoints.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DistanceMatrix {
+    pub size: usize,
+    /// Row-major `size × size`.
+    pub data: Vec<f64>,
+}
+
+impl DistanceMatrix {
+    /// 3D Euclidean distances between `points`.
+    pub fn euclidean(points: &[[f64; 3]]) -> Self {
+        let size = points.len();
+        let mut data = vec![0.0; size * size];
+        for i in 0..size {
+            for j in 0..size {
+                let p = points[i];
+                let q = points[j];
+                data[i * size + j] = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+            }
+        }
+        DistanceMatrix { size, data }
+    }
+    /// Distance from node `i` to node `j`.
+    #[inline]
+    pub fn d(&self, i: usize, j: usize) -> f64 {
+        self.data[i * self.size + j]
+    }
+}
+
+/// A routing instance.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Instance {
+    pub name: String,
+    /// Node 0: the depot at mission altitude above the take-off point (ENU metres).
+    pub depot: [f64; 3],
+    /// Nodes 1..=n: the waypoints (ENU metres).
+    pub waypoints: Vec<[f64; 3]>,
+    /// The waypoint ids (as in waypoints.csv) of nodes 1..=n.
+    pub waypoint_ids: Vec<usize>,
+    pub fleet: Fleet,
+    /// Distances between nodes 0..=n.
+    pub dist: DistanceMatrix,
+}
+
+impl Instance {
+    /// An instance with 3D Euclidean distances.
+    pub fn new(name: impl Into<String>, depot: [f64; 3], waypoints: Vec<[f64; 3]>, waypoint_ids: Vec<usize>, fleet: Fleet) -> Result<Self> {
+        let mut pts = Vec::with_capacity(waypoints.len() + 1);
+        pts.push(depot);
+        pts.extend_from_slice(&waypoints);
+        let inst = Instance { name: name.into(), depot, dist: DistanceMatrix::euclidean(&pts), waypoints, waypoint_ids, fleet };
+        inst.validate()?;
+        Ok(inst)
+    }
+
+    /// Number of waypoints n.
+    pub fn n(&self) -> usize {
+        self.waypoints.len()
+    }
+
+    /// Distance between nodes `i` and `j` (0 = depot).
+    #[inline]
+    pub fn d(&self, i: usize, j: usize) -> f64 {
+        self.dist.d(i, j)
+    }
+
+    /// Checks shapes and values.
+    pub fn validate(&self) -> Result<()> {
+        let n = self.n();
+        let what = format!("instance {}", self.name);
+        if self.waypoint_ids.len() != n {
+            return Err(Error::input(what, format!("{} waypoint ids for {n} waypoints", self.waypoint_ids.len())));
+        }
+        if self.dist.size != n + 1 || self.dist.data.len() != (n + 1) * (n + 1) {
+            return Err(Error::input(what, format!("distance matrix is {0} × {0}, expected {1} × {1}", self.dist.size, n + 1)));
+        }
+        if let Some(v) = self.dist.data.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
+            return Err(Error::input(what, format!("distance {v} must be finite and ≥ 0")));
+        }
+        if self.fleet.uavs == 0 {
+            return Err(Error::input(what, "fleet.uavs must be ≥ 1"));
+        }
+        if !(self.fleet.route_bound_m > 0.0 && self.fleet.route_bound_m.is_finite()) {
+            return Err(Error::input(what, format!("fleet.route_bound_m = {} must be positive", self.fleet.route_bound_m)));
+        }
+        if !(self.fleet.speed_mps > 0.0 && self.fleet.speed_mps.is_finite()) {
+            return Err(Error::input(what, format!("fleet.speed_mps = {} must be positive", self.fleet.speed_mps)));
+        }
+        Ok(())
+    }
+
+    /// Saves as pretty JSON (written to a temporary file, then renamed).
+    pub fn save_json(&self, path: &Path) -> Result<()> {
+        let text = serde_json::to_string_pretty(self).map_err(|e| Error::parse(path, e.to_string()))?;
+        crate::export::write_atomic(path, text.as_bytes())
+    }
+
+    /// Loads and validates an instance saved by [`Instance::save_json`].
+    pub fn load_json(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let inst: Instance = serde_json::from_str(&text).map_err(|e| Error::parse(path, e.to_string()))?;
+        inst.validate().map_err(|e| Error::parse(path, e.to_string()))?;
+        Ok(inst)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn json_round_trip_and_distances() {
+        let fleet = Fleet { uavs: 2, route_bound_m: 1000.0, speed_mps: 8.0 };
+        let inst = Instance::new("t", [0.0, 0.0, 10.0], vec![[3.0, 4.0, 10.0], [0.0, 0.0, 22.0]], vec![0, 1], fleet).unwrap();
+        assert!((inst.d(0, 1) - 5.0).abs() < 1e-12 && (inst.d(0, 2) - 12.0).abs() < 1e-12);
+        assert!((inst.d(1, 2) - 13.0).abs() < 1e-12);
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("i.json");
+        inst.save_json(&p).unwrap();
+        let back = Instance::load_json(&p).unwrap();
+        assert_eq!(back.dist, inst.dist);
+        assert_eq!(back.fleet, inst.fleet);
+    }
+}
