@@ -75,10 +75,7 @@ impl CellGrid {
     }
     /// Centre of cell `(col, row)`.
     pub fn centre(&self, col: usize, row: usize) -> [f64; 2] {
-        [
-            self.origin[0] + (col as f64 + 0.5) * self.cell_m[0],
-            self.origin[1] + (row as f64 + 0.5) * self.cell_m[1],
-        ]
+        [self.origin[0] + (col as f64 + 0.5) * self.cell_m[0], self.origin[1] + (row as f64 + 0.5) * self.cell_m[1]]
     }
     /// The rectangle of cell `(col, row)`.
     pub fn cell_rect(&self, col: usize, row: usize) -> Rect {
@@ -118,7 +115,14 @@ pub fn scanning_waypoints(surface: &dyn Surface, cells: &CellGrid, h_m: f64, vie
             "aoi",
             format!(
                 "[{:.1}, {:.1}, {:.1}, {:.1}] is not inside the terrain's extent [{:.1}, {:.1}, {:.1}, {:.1}]",
-                cells.aoi.x_min, cells.aoi.y_min, cells.aoi.x_max, cells.aoi.y_max, ext.x_min, ext.y_min, ext.x_max, ext.y_max
+                cells.aoi.x_min,
+                cells.aoi.y_min,
+                cells.aoi.x_max,
+                cells.aoi.y_max,
+                ext.x_min,
+                ext.y_min,
+                ext.x_max,
+                ext.y_max
             ),
         ));
     }
@@ -133,9 +137,7 @@ pub fn scanning_waypoints(surface: &dyn Surface, cells: &CellGrid, h_m: f64, vie
                 View::Normal => {
                     let n = surface.normal(cx, cy);
                     let pos = [cx + h_m * n[0], cy + h_m * n[1], gz + h_m * n[2]];
-                    pointing([-n[0], -n[1], -n[2]])
-                        .map(|(p, hd)| (pos, p, hd))
-                        .unwrap_or((pos, -90.0, 0.0))
+                    pointing([-n[0], -n[1], -n[2]]).map(|(p, hd)| (pos, p, hd)).unwrap_or((pos, -90.0, 0.0))
                 }
             };
             out.push(Waypoint { id: row * cells.cols + col, col, row, ground, position, view, pitch_deg, heading_deg });
@@ -164,7 +166,10 @@ pub fn depot(surface: &dyn Surface, takeoff: [f64; 2], h_m: f64) -> Result<[f64;
     if !(x >= ext.x_min && x <= ext.x_max && y >= ext.y_min && y <= ext.y_max) {
         return Err(Error::input(
             "fleet.takeoff",
-            format!("[{x}, {y}] lies outside the terrain's extent [{}, {}, {}, {}]", ext.x_min, ext.y_min, ext.x_max, ext.y_max),
+            format!(
+                "[{x}, {y}] lies outside the terrain's extent [{}, {}, {}, {}]",
+                ext.x_min, ext.y_min, ext.x_max, ext.y_max
+            ),
         ));
     }
     Ok([x, y, surface.height(x, y) + h_m])

@@ -66,11 +66,24 @@ pub struct Instance {
 
 impl Instance {
     /// An instance with 3D Euclidean distances.
-    pub fn new(name: impl Into<String>, depot: [f64; 3], waypoints: Vec<[f64; 3]>, waypoint_ids: Vec<usize>, fleet: Fleet) -> Result<Self> {
+    pub fn new(
+        name: impl Into<String>,
+        depot: [f64; 3],
+        waypoints: Vec<[f64; 3]>,
+        waypoint_ids: Vec<usize>,
+        fleet: Fleet,
+    ) -> Result<Self> {
         let mut pts = Vec::with_capacity(waypoints.len() + 1);
         pts.push(depot);
         pts.extend_from_slice(&waypoints);
-        let inst = Instance { name: name.into(), depot, dist: DistanceMatrix::euclidean(&pts), waypoints, waypoint_ids, fleet };
+        let inst = Instance {
+            name: name.into(),
+            depot,
+            dist: DistanceMatrix::euclidean(&pts),
+            waypoints,
+            waypoint_ids,
+            fleet,
+        };
         inst.validate()?;
         Ok(inst)
     }
@@ -94,7 +107,10 @@ impl Instance {
             return Err(Error::input(what, format!("{} waypoint ids for {n} waypoints", self.waypoint_ids.len())));
         }
         if self.dist.size != n + 1 || self.dist.data.len() != (n + 1) * (n + 1) {
-            return Err(Error::input(what, format!("distance matrix is {0} × {0}, expected {1} × {1}", self.dist.size, n + 1)));
+            return Err(Error::input(
+                what,
+                format!("distance matrix is {0} × {0}, expected {1} × {1}", self.dist.size, n + 1),
+            ));
         }
         if let Some(v) = self.dist.data.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
             return Err(Error::input(what, format!("distance {v} must be finite and ≥ 0")));
@@ -103,7 +119,10 @@ impl Instance {
             return Err(Error::input(what, "fleet.uavs must be ≥ 1"));
         }
         if !(self.fleet.route_bound_m > 0.0 && self.fleet.route_bound_m.is_finite()) {
-            return Err(Error::input(what, format!("fleet.route_bound_m = {} must be positive", self.fleet.route_bound_m)));
+            return Err(Error::input(
+                what,
+                format!("fleet.route_bound_m = {} must be positive", self.fleet.route_bound_m),
+            ));
         }
         if !(self.fleet.speed_mps > 0.0 && self.fleet.speed_mps.is_finite()) {
             return Err(Error::input(what, format!("fleet.speed_mps = {} must be positive", self.fleet.speed_mps)));
@@ -133,7 +152,8 @@ mod tests {
     #[test]
     fn json_round_trip_and_distances() {
         let fleet = Fleet { uavs: 2, route_bound_m: 1000.0, speed_mps: 8.0 };
-        let inst = Instance::new("t", [0.0, 0.0, 10.0], vec![[3.0, 4.0, 10.0], [0.0, 0.0, 22.0]], vec![0, 1], fleet).unwrap();
+        let inst =
+            Instance::new("t", [0.0, 0.0, 10.0], vec![[3.0, 4.0, 10.0], [0.0, 0.0, 22.0]], vec![0, 1], fleet).unwrap();
         assert!((inst.d(0, 1) - 5.0).abs() < 1e-12 && (inst.d(0, 2) - 12.0).abs() < 1e-12);
         assert!((inst.d(1, 2) - 13.0).abs() < 1e-12);
         let dir = tempfile::tempdir().unwrap();

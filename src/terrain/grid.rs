@@ -16,15 +16,11 @@ pub struct Rect {
 impl Rect {
     /// A rectangle; errors unless `x_min < x_max` and `y_min < y_max` (all finite).
     pub fn new(x_min: f64, y_min: f64, x_max: f64, y_max: f64) -> Result<Self> {
-        let ok = [x_min, y_min, x_max, y_max].iter().all(|v| v.is_finite())
-            && x_min < x_max
-            && y_min < y_max;
+        let ok = [x_min, y_min, x_max, y_max].iter().all(|v| v.is_finite()) && x_min < x_max && y_min < y_max;
         if !ok {
             return Err(Error::input(
                 "rectangle",
-                format!(
-                    "[{x_min}, {y_min}, {x_max}, {y_max}] must be finite with x_min < x_max and y_min < y_max"
-                ),
+                format!("[{x_min}, {y_min}, {x_max}, {y_max}] must be finite with x_min < x_max and y_min < y_max"),
             ));
         }
         Ok(Rect { x_min, y_min, x_max, y_max })
@@ -95,10 +91,7 @@ impl GridCloud {
             return Err(Error::input("grid", "origin must be finite"));
         }
         if self.z.len() != self.nx * self.ny {
-            return Err(Error::input(
-                "grid",
-                format!("{} heights for {} × {} nodes", self.z.len(), self.nx, self.ny),
-            ));
+            return Err(Error::input("grid", format!("{} heights for {} × {} nodes", self.z.len(), self.nx, self.ny)));
         }
         if let Some(k) = self.z.iter().position(|v| !v.is_finite()) {
             return Err(Error::input(
@@ -141,12 +134,7 @@ impl GridCloud {
     }
     /// The extent covered by the nodes.
     pub fn extent(&self) -> Rect {
-        Rect {
-            x_min: self.x0,
-            y_min: self.y0,
-            x_max: self.x(self.nx - 1),
-            y_max: self.y(self.ny - 1),
-        }
+        Rect { x_min: self.x0, y_min: self.y0, x_max: self.x(self.nx - 1), y_max: self.y(self.ny - 1) }
     }
     /// Minimum and maximum height.
     pub fn z_range(&self) -> (f64, f64) {

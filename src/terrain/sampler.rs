@@ -50,18 +50,8 @@ impl GridSampler {
         let t2 = t * t;
         let t3 = t2 * t;
         (
-            [
-                -0.5 * t3 + t2 - 0.5 * t,
-                1.5 * t3 - 2.5 * t2 + 1.0,
-                -1.5 * t3 + 2.0 * t2 + 0.5 * t,
-                0.5 * t3 - 0.5 * t2,
-            ],
-            [
-                -1.5 * t2 + 2.0 * t - 0.5,
-                4.5 * t2 - 5.0 * t,
-                -4.5 * t2 + 4.0 * t + 0.5,
-                1.5 * t2 - t,
-            ],
+            [-0.5 * t3 + t2 - 0.5 * t, 1.5 * t3 - 2.5 * t2 + 1.0, -1.5 * t3 + 2.0 * t2 + 0.5 * t, 0.5 * t3 - 0.5 * t2],
+            [-1.5 * t2 + 2.0 * t - 0.5, 4.5 * t2 - 5.0 * t, -4.5 * t2 + 4.0 * t + 0.5, 1.5 * t2 - t],
         )
     }
 
@@ -107,9 +97,7 @@ mod tests {
 
     fn plane(nx: usize, ny: usize, a: f64, b: f64, c: f64) -> GridCloud {
         let (dx, dy) = (10.0, 12.5);
-        let z = (0..ny)
-            .flat_map(|j| (0..nx).map(move |i| a * i as f64 * dx + b * j as f64 * dy + c))
-            .collect();
+        let z = (0..ny).flat_map(|j| (0..nx).map(move |i| a * i as f64 * dx + b * j as f64 * dy + c)).collect();
         GridCloud::new(nx, ny, 0.0, 0.0, dx, dy, z).unwrap()
     }
 

@@ -176,10 +176,7 @@ impl SyntheticSpec {
             ));
         }
         if !(self.noise_sigma_m >= 0.0 && self.noise_sigma_m.is_finite()) {
-            return Err(Error::input(
-                "synthetic terrain",
-                format!("noise σ = {} m must be ≥ 0", self.noise_sigma_m),
-            ));
+            return Err(Error::input("synthetic terrain", format!("noise σ = {} m must be ≥ 0", self.noise_sigma_m)));
         }
         Ok(())
     }
