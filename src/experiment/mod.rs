@@ -1,1 +1,8 @@
-//! Experiment configs and runs.
+//! Experiments: typed configs and the pipeline run.
+
+pub mod config;
+pub mod results;
+pub mod run;
+
+pub use config::{Config, Variant};
+pub use run::{Summary, run};

@@ -1,0 +1,502 @@
+//! Typed experiment configs (TOML). Unknown keys and bad values are errors that name the file,
+//! the key, the value and what would be valid.
+//!
+//! Paths inside a config (a terrain file) are relative to the config file's folder; the output
+//! folder is relative to the working directory (by default `results/<name>`).
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::mission::Camera;
+use crate::terrain::{Rect, SyntheticKind, SyntheticSpec};
+use crate::{Error, Result};
+
+/// A whole experiment.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// Scenario name; names the default output folder `results/<name>`.
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub terrain: TerrainConfig,
+    /// Area of interest in local metres; the whole terrain extent when absent.
+    #[serde(default)]
+    pub aoi: Option<AoiConfig>,
+    #[serde(default)]
+    pub camera: CameraConfig,
+    pub mission: MissionConfig,
+    pub fleet: FleetConfig,
+    #[serde(default)]
+    pub solver: SolverConfig,
+    /// Which of the four variants to run.
+    #[serde(default = "Variant::all")]
+    pub variants: Vec<Variant>,
+    /// Output folder (relative to the working directory); `results/<name>` when absent.
+    #[serde(default)]
+    pub output: Option<PathBuf>,
+    /// The folder of the config file, for resolving relative paths (not read from TOML).
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+/// Where the terrain comes from.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(tag = "source", rename_all = "snake_case", deny_unknown_fields)]
+pub enum TerrainConfig {
+    /// A deterministic synthetic terrain.
+    Synthetic {
+        kind: SyntheticKind,
+        width_m: f64,
+        height_m: f64,
+        points_per_side: usize,
+        #[serde(default)]
+        noise_sigma_m: f64,
+        #[serde(default)]
+        seed: u64,
+    },
+    /// A terrain file (path relative to the config file).
+    File { path: PathBuf },
+}
+
+/// A rectangle in local metres.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AoiConfig {
+    pub x_min: f64,
+    pub y_min: f64,
+    pub x_max: f64,
+    pub y_max: f64,
+}
+
+/// Named cameras.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CameraPreset {
+    ZenmuseX5s,
+}
+
+/// A camera: a preset, explicit values, or a preset with some values overridden.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    pub preset: Option<CameraPreset>,
+    pub sensor_width_mm: Option<f64>,
+    pub sensor_height_mm: Option<f64>,
+    pub image_width_px: Option<u32>,
+    pub image_height_px: Option<u32>,
+    pub focal_mm: Option<f64>,
+}
+
+/// Image quality and overlap.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MissionConfig {
+    /// Required ground sampling distance, metres; gives the altitude. Exclusive with `altitude_m`.
+    pub gsd_m: Option<f64>,
+    /// Flight altitude above ground (stand-off distance H), metres.
+    pub altitude_m: Option<f64>,
+    /// Overlap ratio for square cells, (1 − overlap) · min(footprint) as the paper does.
+    #[serde(default = "default_overlap")]
+    pub overlap: f64,
+    /// Separate front (north-south) overlap; with `side_overlap`, gives rectangular cells.
+    pub front_overlap: Option<f64>,
+    /// Separate side (east-west) overlap.
+    pub side_overlap: Option<f64>,
+}
+
+fn default_overlap() -> f64 {
+    0.4
+}
+
+/// UAV count: a number or `"auto"` (the fewest that can do the mission).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum UavCount {
+    Fixed(usize),
+    Auto,
+}
+
+impl Serialize for UavCount {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        match self {
+            UavCount::Fixed(n) => s.serialize_u64(*n as u64),
+            UavCount::Auto => s.serialize_str("auto"),
+        }
+    }
+}
+
+impl<'de> Deserialize<'de> for UavCount {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Raw {
+            N(i64),
+            S(String),
+        }
+        match Raw::deserialize(d)? {
+            Raw::N(n) if n >= 1 => Ok(UavCount::Fixed(n as usize)),
+            Raw::N(n) => Err(serde::de::Error::custom(format!("uavs = {n}: must be ≥ 1 or \"auto\""))),
+            Raw::S(s) if s == "auto" => Ok(UavCount::Auto),
+            Raw::S(s) => Err(serde::de::Error::custom(format!("uavs = \"{s}\": must be a number ≥ 1 or \"auto\""))),
+        }
+    }
+}
+
+/// The fleet.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FleetConfig {
+    pub uavs: UavCount,
+    /// Cruise speed, m/s.
+    pub speed_mps: f64,
+    /// Endurance of the imaging segment, seconds (take-off and landing excluded, as in the paper).
+    pub endurance_s: f64,
+    /// Take-off point in local metres; the depot node sits at mission altitude above it.
+    /// The AOI's centre when absent.
+    pub takeoff: Option<[f64; 2]>,
+    /// Whether a UAV may stay at the depot (an empty route): then `uavs` is a maximum.
+    #[serde(default)]
+    pub allow_empty_routes: bool,
+}
+
+/// Solver settings for the routing MILPs.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SolverConfig {
+    pub time_limit_s: f64,
+    pub mip_rel_gap: f64,
+    pub threads: usize,
+    pub seed: u64,
+    pub formulation: String,
+    pub warm_start: String,
+}
+
+impl Default for SolverConfig {
+    fn default() -> Self {
+        SolverConfig {
+            time_limit_s: 60.0,
+            mip_rel_gap: 1e-4,
+            threads: 1,
+            seed: 0,
+            formulation: "two-index".into(),
+            warm_start: "heuristic".into(),
+        }
+    }
+}
+
+/// One of the paper's four variants.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum Variant {
+    #[serde(rename = "minsum-vertical")]
+    MinSumVertical,
+    #[serde(rename = "minsum-normal")]
+    MinSumNormal,
+    #[serde(rename = "minmax-vertical")]
+    MinMaxVertical,
+    #[serde(rename = "minmax-normal")]
+    MinMaxNormal,
+}
+
+impl Variant {
+    pub fn all() -> Vec<Variant> {
+        vec![Variant::MinSumVertical, Variant::MinSumNormal, Variant::MinMaxVertical, Variant::MinMaxNormal]
+    }
+    pub fn view(&self) -> crate::mission::View {
+        use crate::mission::View;
+        match self {
+            Variant::MinSumVertical | Variant::MinMaxVertical => View::Vertical,
+            _ => View::Normal,
+        }
+    }
+    pub fn is_minmax(&self) -> bool {
+        matches!(self, Variant::MinMaxVertical | Variant::MinMaxNormal)
+    }
+    pub fn as_str(&self) -> &'static str {
+        match self {
+            Variant::MinSumVertical => "minsum-vertical",
+            Variant::MinSumNormal => "minsum-normal",
+            Variant::MinMaxVertical => "minmax-vertical",
+            Variant::MinMaxNormal => "minmax-normal",
+        }
+    }
+}
+
+/// Everything the pipeline needs, resolved and validated.
+#[derive(Debug, Clone, Serialize)]
+pub struct Resolved {
+    pub camera: Camera,
+    /// Stand-off distance H, metres.
+    pub altitude_m: f64,
+    /// Cell size east-west and north-south, metres.
+    pub cell_m: [f64; 2],
+    /// Route bound D = endurance · speed, metres.
+    pub route_bound_m: f64,
+}
+
+fn bad(file: &str, key: &str, value: impl std::fmt::Display, valid: &str) -> Error {
+    Error::Config { file: file.to_string(), message: format!("{key} = {value}: {valid}") }
+}
+
+impl Config {
+    /// Reads, parses and validates a config file.
+    pub fn load(path: &Path) -> Result<Config> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let mut cfg = Config::parse(&text, &path.display().to_string())?;
+        cfg.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        cfg.validate(&path.display().to_string())?;
+        Ok(cfg)
+    }
+
+    /// Parses TOML text (without validation); `file` names the source in errors.
+    pub fn parse(text: &str, file: &str) -> Result<Config> {
+        toml::from_str(text).map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })
+    }
+
+    /// The output folder: `output` if given, else `results/<name>`.
+    pub fn output_dir(&self) -> PathBuf {
+        self.output.clone().unwrap_or_else(|| PathBuf::from("results").join(&self.name))
+    }
+
+    /// A terrain file's path resolved against the config's folder.
+    pub fn resolve_path(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() { p.to_path_buf() } else { self.base_dir.join(p) }
+    }
+
+    /// The synthetic spec, when the terrain is synthetic.
+    pub fn synthetic_spec(&self) -> Option<SyntheticSpec> {
+        match &self.terrain {
+            TerrainConfig::Synthetic { kind, width_m, height_m, points_per_side, noise_sigma_m, seed } => {
+                Some(SyntheticSpec {
+                    kind: *kind,
+                    width_m: *width_m,
+                    height_m: *height_m,
+                    nx: *points_per_side,
+                    ny: *points_per_side,
+                    noise_sigma_m: *noise_sigma_m,
+                    seed: *seed,
+                })
+            }
+            TerrainConfig::File { .. } => None,
+        }
+    }
+
+    /// The AOI rectangle, if given.
+    pub fn aoi_rect(&self) -> Option<Rect> {
+        self.aoi.map(|a| Rect { x_min: a.x_min, y_min: a.y_min, x_max: a.x_max, y_max: a.y_max })
+    }
+
+    /// Checks every value, naming the key and what would be valid.
+    pub fn validate(&self, file: &str) -> Result<()> {
+        if self.name.trim().is_empty() || self.name.contains(['/', '\\']) {
+            return Err(bad(file, "name", format!("{:?}", self.name), "must be a non-empty name without slashes"));
+        }
+        match &self.terrain {
+            TerrainConfig::Synthetic { width_m, height_m, points_per_side, noise_sigma_m, .. } => {
+                for (k, v) in [("terrain.width_m", *width_m), ("terrain.height_m", *height_m)] {
+                    if !(v > 0.0 && v.is_finite()) {
+                        return Err(bad(file, k, v, "must be a positive number of metres"));
+                    }
+                }
+                if *points_per_side < 4 || *points_per_side > 20_000 {
+                    return Err(bad(file, "terrain.points_per_side", points_per_side, "must be in 4..=20000"));
+                }
+                if !(*noise_sigma_m >= 0.0 && noise_sigma_m.is_finite()) {
+                    return Err(bad(file, "terrain.noise_sigma_m", noise_sigma_m, "must be ≥ 0 metres"));
+                }
+            }
+            TerrainConfig::File { path } => {
+                let p = self.resolve_path(path);
+                if !p.is_file() {
+                    return Err(bad(
+                        file,
+                        "terrain.path",
+                        format!("{:?}", path.display().to_string()),
+                        &format!("file not found (looked for {}; paths are relative to the config file)", p.display()),
+                    ));
+                }
+            }
+        }
+        if let Some(a) = &self.aoi {
+            if Rect::new(a.x_min, a.y_min, a.x_max, a.y_max).is_err() {
+                return Err(bad(
+                    file,
+                    "aoi",
+                    format!("[{}, {}, {}, {}]", a.x_min, a.y_min, a.x_max, a.y_max),
+                    "needs finite x_min < x_max and y_min < y_max",
+                ));
+            }
+        }
+        self.camera(file)?;
+        let m = &self.mission;
+        match (m.gsd_m, m.altitude_m) {
+            (Some(_), Some(_)) => {
+                return Err(bad(file, "mission", "gsd_m and altitude_m", "give one of gsd_m or altitude_m, not both"));
+            }
+            (None, None) => return Err(bad(file, "mission", "{}", "give gsd_m or altitude_m")),
+            (Some(g), None) if !(g > 0.0 && g.is_finite()) => {
+                return Err(bad(file, "mission.gsd_m", g, "must be a positive number of metres per pixel"));
+            }
+            (None, Some(h)) if !(h > 0.0 && h.is_finite()) => {
+                return Err(bad(file, "mission.altitude_m", h, "must be a positive number of metres"));
+            }
+            _ => {}
+        }
+        for (k, v) in [("mission.overlap", Some(m.overlap)), ("mission.front_overlap", m.front_overlap), ("mission.side_overlap", m.side_overlap)] {
+            if let Some(v) = v {
+                if !(0.0..1.0).contains(&v) {
+                    return Err(bad(file, k, v, "must be in [0, 1)"));
+                }
+            }
+        }
+        if m.front_overlap.is_some() != m.side_overlap.is_some() {
+            return Err(bad(file, "mission.front_overlap/side_overlap", "only one given", "give both or neither"));
+        }
+        let f = &self.fleet;
+        if !(f.speed_mps > 0.0 && f.speed_mps.is_finite()) {
+            return Err(bad(file, "fleet.speed_mps", f.speed_mps, "must be a positive speed in m/s"));
+        }
+        if !(f.endurance_s > 0.0 && f.endurance_s.is_finite()) {
+            return Err(bad(file, "fleet.endurance_s", f.endurance_s, "must be a positive number of seconds"));
+        }
+        let s = &self.solver;
+        if !(s.time_limit_s > 0.0) {
+            return Err(bad(file, "solver.time_limit_s", s.time_limit_s, "must be > 0 seconds"));
+        }
+        if !(0.0..1.0).contains(&s.mip_rel_gap) {
+            return Err(bad(file, "solver.mip_rel_gap", s.mip_rel_gap, "must be in [0, 1)"));
+        }
+        if s.threads == 0 {
+            return Err(bad(file, "solver.threads", 0, "must be ≥ 1"));
+        }
+        if self.variants.is_empty() {
+            return Err(bad(file, "variants", "[]", "list at least one of minsum-vertical, minsum-normal, minmax-vertical, minmax-normal"));
+        }
+        Ok(())
+    }
+
+    /// The camera: a preset with overrides, or all five values given.
+    pub fn camera(&self, file: &str) -> Result<Camera> {
+        let c = &self.camera;
+        let base = match c.preset {
+            Some(CameraPreset::ZenmuseX5s) => Some(Camera::ZENMUSE_X5S),
+            None if c.sensor_width_mm.is_none()
+                && c.sensor_height_mm.is_none()
+                && c.image_width_px.is_none()
+                && c.image_height_px.is_none()
+                && c.focal_mm.is_none() =>
+            {
+                Some(Camera::ZENMUSE_X5S) // no [camera] table: the paper's camera
+            }
+            None => None,
+        };
+        let need = |v: Option<f64>, k: &str, b: Option<f64>| {
+            v.or(b).ok_or_else(|| bad(file, k, "missing", "give it, or set camera.preset = \"zenmuse_x5s\""))
+        };
+        let needu = |v: Option<u32>, k: &str, b: Option<u32>| {
+            v.or(b).ok_or_else(|| bad(file, k, "missing", "give it, or set camera.preset = \"zenmuse_x5s\""))
+        };
+        let cam = Camera {
+            sensor_width_mm: need(c.sensor_width_mm, "camera.sensor_width_mm", base.map(|b| b.sensor_width_mm))?,
+            sensor_height_mm: need(c.sensor_height_mm, "camera.sensor_height_mm", base.map(|b| b.sensor_height_mm))?,
+            image_width_px: needu(c.image_width_px, "camera.image_width_px", base.map(|b| b.image_width_px))?,
+            image_height_px: needu(c.image_height_px, "camera.image_height_px", base.map(|b| b.image_height_px))?,
+            focal_mm: need(c.focal_mm, "camera.focal_mm", base.map(|b| b.focal_mm))?,
+        };
+        cam.validate().map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
+        Ok(cam)
+    }
+
+    /// Altitude, cell size and route bound from the camera, mission and fleet sections.
+    pub fn resolve(&self) -> Result<Resolved> {
+        let camera = self.camera("config")?;
+        let m = &self.mission;
+        let altitude_m = match (m.gsd_m, m.altitude_m) {
+            (Some(g), _) => camera.altitude_for_gsd(g),
+            (None, Some(h)) => h,
+            (None, None) => unreachable!("validated"),
+        };
+        let cell_m = match (m.front_overlap, m.side_overlap) {
+            (Some(fo), Some(so)) => camera.cell_size_xy(altitude_m, fo, so),
+            _ => {
+                let c = camera.cell_size(altitude_m, m.overlap);
+                [c, c]
+            }
+        };
+        Ok(Resolved { camera, altitude_m, cell_m, route_bound_m: self.fleet.endurance_s * self.fleet.speed_mps })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+name = "t"
+[terrain]
+source = "synthetic"
+kind = "coastal"
+width_m = 1000.0
+height_m = 1000.0
+points_per_side = 64
+noise_sigma_m = 0.1
+seed = 3
+[camera]
+preset = "zenmuse_x5s"
+[mission]
+altitude_m = 150.0
+overlap = 0.4
+[fleet]
+uavs = 3
+speed_mps = 8.0
+endurance_s = 600.0
+"#;
+
+    fn load(text: &str) -> Result<Config> {
+        let c = Config::parse(text, "t.toml")?;
+        c.validate("t.toml")?;
+        Ok(c)
+    }
+
+    #[test]
+    fn good_config_resolves() {
+        let c = load(GOOD).unwrap();
+        let r = c.resolve().unwrap();
+        assert!((r.cell_m[0] - 130.0).abs() < 0.05 && (r.route_bound_m - 4800.0).abs() < 1e-9);
+        assert_eq!(c.variants.len(), 4);
+        assert_eq!(c.output_dir(), PathBuf::from("results/t"));
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let e = load(&GOOD.replace("overlap = 0.4", "overlapp = 0.4")).unwrap_err().to_string();
+        assert!(e.contains("t.toml") && e.contains("overlapp") && e.contains("overlap"), "{e}");
+    }
+
+    #[test]
+    fn negative_overlap_is_named_with_valid_range() {
+        let e = load(&GOOD.replace("overlap = 0.4", "overlap = -0.1")).unwrap_err().to_string();
+        assert!(e.contains("mission.overlap = -0.1") && e.contains("[0, 1)"), "{e}");
+    }
+
+    #[test]
+    fn missing_terrain_file_is_named() {
+        let text = GOOD.replace(
+            "source = \"synthetic\"\nkind = \"coastal\"\nwidth_m = 1000.0\nheight_m = 1000.0\npoints_per_side = 64\nnoise_sigma_m = 0.1\nseed = 3",
+            "source = \"file\"\npath = \"no/such/tile.hgt\"",
+        );
+        let e = load(&text).unwrap_err().to_string();
+        assert!(e.contains("terrain.path") && e.contains("no/such/tile.hgt") && e.contains("not found"), "{e}");
+    }
+
+    #[test]
+    fn bad_uav_count_and_gsd_altitude_conflict() {
+        let e = load(&GOOD.replace("uavs = 3", "uavs = \"many\"")).unwrap_err().to_string();
+        assert!(e.contains("many") && e.contains("auto"), "{e}");
+        assert_eq!(load(&GOOD.replace("uavs = 3", "uavs = \"auto\"")).unwrap().fleet.uavs, UavCount::Auto);
+        let e = load(&GOOD.replace("altitude_m = 150.0", "altitude_m = 150.0\ngsd_m = 0.05")).unwrap_err().to_string();
+        assert!(e.contains("not both"), "{e}");
+        let e = load(&GOOD.replace("kind = \"coastal\"", "kind = \"alpine\"")).unwrap_err().to_string();
+        assert!(e.contains("alpine") && e.contains("coastal") && e.contains("desert"), "{e}");
+    }
+}

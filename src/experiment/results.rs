@@ -1,0 +1,181 @@
+//! The saved results of a run: what `summary.json` and its sibling files hold. Tables, plots,
+//! reports and regression checks read these files back; they never use in-memory state.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Error, Result};
+
+/// Provenance recorded beside every result.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Provenance {
+    pub terraplan_version: String,
+    pub highs: String,
+    pub config_file: String,
+    pub started_unix_s: u64,
+    pub host_threads: usize,
+    /// `git describe --always --dirty` of the working tree, when available.
+    #[serde(default)]
+    pub git: Option<String>,
+}
+
+/// One UAV's route in a variant.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RouteSummary {
+    /// 1-based UAV number.
+    pub uav: usize,
+    /// Waypoint ids (as in `waypoints_<view>.csv`) in flying order; the depot is implied at both ends.
+    pub waypoint_ids: Vec<usize>,
+    pub length_m: f64,
+    /// Scanning time = length / speed.
+    pub time_s: f64,
+}
+
+/// One solved variant (objective × view).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct VariantResult {
+    /// e.g. `minsum-vertical`.
+    pub variant: String,
+    /// `minsum` or `minmax`.
+    pub objective: String,
+    /// `vertical` or `normal`.
+    pub view: String,
+    pub formulation: String,
+    /// The solver's status, never collapsed (e.g. `Optimal`, `TimeLimitWithIncumbent`).
+    pub status: String,
+    pub objective_value: Option<f64>,
+    pub bound: Option<f64>,
+    pub gap: Option<f64>,
+    /// Whether the independent checker accepted the routes.
+    pub checked: bool,
+    pub seconds: f64,
+    pub routes: Vec<RouteSummary>,
+}
+
+/// The fit, in brief (the full report is `fit_report.json`).
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct FitSummary {
+    pub control_points: [usize; 2],
+    pub degrees: [usize; 2],
+    pub tolerance_m: f64,
+    pub mse_inversion_m2: f64,
+    pub rmse_vertical_m: f64,
+    pub rmse_truth_m: Option<f64>,
+    pub max_error_m: f64,
+    pub seconds: f64,
+}
+
+/// What `summary.json` holds.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Summary {
+    pub scenario: String,
+    pub terrain_source: String,
+    pub terrain_points: usize,
+    pub terrain_filled_voids: usize,
+    /// Which surface placed the waypoints: `nurbs` or `bicubic`.
+    pub surface: String,
+    pub fit: Option<FitSummary>,
+    pub altitude_m: f64,
+    pub gsd_m: f64,
+    pub footprint_m: [f64; 2],
+    pub cell_size_m: [f64; 2],
+    pub cells: [usize; 2],
+    pub waypoints: usize,
+    pub route_bound_m: f64,
+    pub speed_mps: f64,
+    pub endurance_s: f64,
+    pub depot: [f64; 3],
+    pub uavs: usize,
+    pub variants: Vec<VariantResult>,
+    pub timings_s: BTreeMap<String, f64>,
+    pub provenance: Provenance,
+}
+
+impl Summary {
+    /// Reads `DIR/summary.json`.
+    pub fn load(dir: &Path) -> Result<Summary> {
+        let p = dir.join("summary.json");
+        let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+        serde_json::from_str(&text).map_err(|e| Error::parse(&p, e.to_string()))
+    }
+}
+
+/// A down-sampled copy of the terrain (and, after a fit, of its error), saved as
+/// `terrain_preview.json` for plots.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct TerrainPreview {
+    pub nx: usize,
+    pub ny: usize,
+    pub x0: f64,
+    pub y0: f64,
+    pub dx: f64,
+    pub dy: f64,
+    /// Heights, row-major with x fastest (row 0 = south).
+    pub z: Vec<f64>,
+    /// Signed vertical fit error (surface − data) at the same nodes, when a fit ran.
+    pub fit_error: Option<Vec<f64>>,
+    /// Every signed vertical fit error at full resolution, binned: `(bin_lo_m, bin_hi_m, count)`.
+    pub fit_error_histogram: Option<Vec<(f64, f64, usize)>>,
+    /// Knot positions (distinct, in metres) of the fitted surface along x and y.
+    pub knots_x: Option<Vec<f64>>,
+    pub knots_y: Option<Vec<f64>>,
+    /// AOI rectangle `[x_min, y_min, x_max, y_max]` and cell rectangles.
+    pub aoi: [f64; 4],
+    pub cells: Vec<[f64; 4]>,
+}
+
+impl TerrainPreview {
+    pub fn load(dir: &Path) -> Result<TerrainPreview> {
+        let p = dir.join("terrain_preview.json");
+        let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+        serde_json::from_str(&text).map_err(|e| Error::parse(&p, e.to_string()))
+    }
+}
+
+/// One row of `waypoints_<view>.csv`.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct WaypointRow {
+    pub id: usize,
+    pub x: f64,
+    pub y: f64,
+    pub z: f64,
+    pub view: String,
+    pub pitch_deg: f64,
+    pub heading_deg: f64,
+    pub col: usize,
+    pub row: usize,
+    pub ground_z: f64,
+}
+
+/// Reads `DIR/waypoints_<view>.csv`.
+pub fn load_waypoints(dir: &Path, view: &str) -> Result<Vec<WaypointRow>> {
+    let p = dir.join(format!("waypoints_{view}.csv"));
+    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+    let mut out = Vec::new();
+    for (k, line) in text.lines().enumerate().skip(1) {
+        let f: Vec<&str> = line.split(',').collect();
+        let num = |i: usize| -> Result<f64> {
+            f.get(i)
+                .and_then(|s| s.parse::<f64>().ok())
+                .ok_or_else(|| Error::parse(&p, format!("line {}: field {} is not a number", k + 1, i + 1)))
+        };
+        if f.len() < 10 {
+            return Err(Error::parse(&p, format!("line {}: {} fields, expected 10", k + 1, f.len())));
+        }
+        out.push(WaypointRow {
+            id: num(0)? as usize,
+            x: num(1)?,
+            y: num(2)?,
+            z: num(3)?,
+            view: f[4].to_string(),
+            pitch_deg: num(5)?,
+            heading_deg: num(6)?,
+            col: num(7)? as usize,
+            row: num(8)? as usize,
+            ground_z: num(9)?,
+        });
+    }
+    Ok(out)
+}
