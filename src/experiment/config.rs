@@ -342,7 +342,11 @@ impl Config {
             }
             _ => {}
         }
-        for (k, v) in [("mission.overlap", Some(m.overlap)), ("mission.front_overlap", m.front_overlap), ("mission.side_overlap", m.side_overlap)] {
+        for (k, v) in [
+            ("mission.overlap", Some(m.overlap)),
+            ("mission.front_overlap", m.front_overlap),
+            ("mission.side_overlap", m.side_overlap),
+        ] {
             if let Some(v) = v {
                 if !(0.0..1.0).contains(&v) {
                     return Err(bad(file, k, v, "must be in [0, 1)"));
@@ -370,7 +374,12 @@ impl Config {
             return Err(bad(file, "solver.threads", 0, "must be ≥ 1"));
         }
         if self.variants.is_empty() {
-            return Err(bad(file, "variants", "[]", "list at least one of minsum-vertical, minsum-normal, minmax-vertical, minmax-normal"));
+            return Err(bad(
+                file,
+                "variants",
+                "[]",
+                "list at least one of minsum-vertical, minsum-normal, minmax-vertical, minmax-normal",
+            ));
         }
         Ok(())
     }

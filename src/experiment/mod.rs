@@ -1,8 +1,10 @@
 //! Experiments: typed configs and the pipeline run.
 
+pub mod check;
 pub mod config;
 pub mod results;
 pub mod run;
 
 pub use config::{Config, Variant};
-pub use run::{Summary, run};
+pub use results::Summary;
+pub use run::run;

@@ -5,54 +5,13 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use serde::Serialize;
-
 use super::config::{Config, TerrainConfig, UavCount};
+use super::results::{Provenance, Summary, TerrainPreview};
 use crate::export::write_atomic;
 use crate::mission::{CellGrid, View, Waypoint, depot, scanning_waypoints};
 use crate::routing::{Fleet, Instance};
 use crate::terrain::{GridCloud, GridSampler, Surface};
 use crate::{Error, Result};
-
-/// Provenance recorded beside every result.
-#[derive(Debug, Clone, Serialize)]
-pub struct Provenance {
-    pub terraplan_version: &'static str,
-    pub highs_crate: &'static str,
-    pub config_file: String,
-    pub started_unix_s: u64,
-    pub host_threads: usize,
-}
-
-/// What `summary.json` holds.
-#[derive(Debug, Clone, Serialize)]
-pub struct Summary {
-    pub scenario: String,
-    pub terrain_source: String,
-    pub terrain_points: usize,
-    pub terrain_filled_voids: usize,
-    pub altitude_m: f64,
-    pub gsd_m: f64,
-    pub footprint_m: [f64; 2],
-    pub cell_size_m: [f64; 2],
-    pub cells: [usize; 2],
-    pub waypoints: usize,
-    pub route_bound_m: f64,
-    pub depot: [f64; 3],
-    pub uavs: Option<usize>,
-    pub timings_s: BTreeMap<String, f64>,
-    pub provenance: Provenance,
-}
-
-/// Everything the pipeline produced before routing, kept in memory for the later stages.
-pub struct Prepared {
-    pub grid: GridCloud,
-    pub surface: Box<dyn Surface>,
-    pub cells: CellGrid,
-    pub depot: [f64; 3],
-    pub waypoints: BTreeMap<View, Vec<Waypoint>>,
-    pub instances: BTreeMap<View, Instance>,
-}
 
 /// Stage timer.
 struct Timer(BTreeMap<String, f64>);
@@ -105,7 +64,8 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     let instances = timer.time("distances", || {
         let mut m = BTreeMap::new();
         for (view, wps) in &waypoints {
-            let fleet = Fleet { uavs: uavs.unwrap_or(1), route_bound_m: res.route_bound_m, speed_mps: cfg.fleet.speed_mps };
+            let fleet =
+                Fleet { uavs: uavs.unwrap_or(1), route_bound_m: res.route_bound_m, speed_mps: cfg.fleet.speed_mps };
             let inst = Instance::new(
                 format!("{}-{}", cfg.name, view),
                 depot_node,
@@ -139,22 +99,83 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
         cells: [cells.cols, cells.rows],
         waypoints: cells.len(),
         route_bound_m: res.route_bound_m,
+        speed_mps: cfg.fleet.speed_mps,
+        endurance_s: cfg.fleet.endurance_s,
         depot: depot_node,
-        uavs,
+        uavs: uavs.unwrap_or(0),
+        surface: "bicubic".into(),
+        fit: None,
+        variants: Vec::new(),
         timings_s: timer.0.clone(),
-        provenance: Provenance {
-            terraplan_version: env!("CARGO_PKG_VERSION"),
-            highs_crate: "highs 2.4 (HiGHS 1.16 built from source)",
-            config_file: config_file.display().to_string(),
-            started_unix_s: started,
-            host_threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
-        },
+        provenance: provenance(config_file, started),
     };
+    let preview = terrain_preview(&grid, &cells, None);
+    let text = serde_json::to_string(&preview).map_err(|e| Error::input("preview", e.to_string()))?;
+    write_atomic(&dir.join("terrain_preview.json"), text.as_bytes())?;
     let text = serde_json::to_string_pretty(&summary).map_err(|e| Error::input("summary", e.to_string()))?;
     write_atomic(&dir.join("summary.json"), text.as_bytes())?;
     staging.commit()?;
-    let _ = Prepared { grid, surface, cells, depot: depot_node, waypoints, instances };
     Ok(summary)
+}
+
+/// Provenance of this process.
+pub fn provenance(config_file: &Path, started_unix_s: u64) -> Provenance {
+    let git = std::process::Command::new("git")
+        .args(["describe", "--always", "--dirty"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string());
+    Provenance {
+        terraplan_version: env!("CARGO_PKG_VERSION").to_string(),
+        highs: "HiGHS 1.16 (crate highs 2.4, built from source)".to_string(),
+        config_file: config_file.display().to_string(),
+        started_unix_s,
+        host_threads: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        git,
+    }
+}
+
+/// A copy of the grid down-sampled to at most 160 nodes per side, with the AOI and cells, and
+/// the signed fit error (surface − data) per full-resolution node when given.
+pub fn terrain_preview(grid: &GridCloud, cells: &CellGrid, fit_error: Option<&[f64]>) -> TerrainPreview {
+    let step = grid.nx.max(grid.ny).div_ceil(160).max(1);
+    let xs: Vec<usize> = (0..grid.nx).step_by(step).collect();
+    let ys: Vec<usize> = (0..grid.ny).step_by(step).collect();
+    let pick =
+        |v: &[f64]| -> Vec<f64> { ys.iter().flat_map(|&j| xs.iter().map(move |&i| v[j * grid.nx + i])).collect() };
+    let histogram = fit_error.map(|e| {
+        let lim = e.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-9);
+        let bins = 40;
+        let w = 2.0 * lim / bins as f64;
+        let mut h = vec![0usize; bins];
+        for v in e {
+            h[(((v + lim) / w) as usize).min(bins - 1)] += 1;
+        }
+        h.into_iter().enumerate().map(|(k, c)| (-lim + k as f64 * w, -lim + (k + 1) as f64 * w, c)).collect()
+    });
+    let a = cells.aoi;
+    TerrainPreview {
+        nx: xs.len(),
+        ny: ys.len(),
+        x0: grid.x0,
+        y0: grid.y0,
+        dx: grid.dx * step as f64,
+        dy: grid.dy * step as f64,
+        z: pick(&grid.z),
+        fit_error: fit_error.map(pick),
+        fit_error_histogram: histogram,
+        knots_x: None,
+        knots_y: None,
+        aoi: [a.x_min, a.y_min, a.x_max, a.y_max],
+        cells: (0..cells.rows)
+            .flat_map(|r| (0..cells.cols).map(move |c| (c, r)))
+            .map(|(c, r)| {
+                let q = cells.cell_rect(c, r);
+                [q.x_min, q.y_min, q.x_max, q.y_max]
+            })
+            .collect(),
+    }
 }
 
 /// `id,x,y,z,view,pitch_deg,heading_deg` plus the cell and ground height.
@@ -163,7 +184,16 @@ pub fn waypoints_csv(wps: &[Waypoint]) -> String {
     for w in wps {
         s.push_str(&format!(
             "{},{:.3},{:.3},{:.3},{},{:.3},{:.3},{},{},{:.3}\n",
-            w.id, w.position[0], w.position[1], w.position[2], w.view, w.pitch_deg, w.heading_deg, w.col, w.row, w.ground[2]
+            w.id,
+            w.position[0],
+            w.position[1],
+            w.position[2],
+            w.view,
+            w.pitch_deg,
+            w.heading_deg,
+            w.col,
+            w.row,
+            w.ground[2]
         ));
     }
     s

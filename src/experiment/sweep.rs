@@ -1,0 +1,360 @@
+//! Resumable parameter sweeps over one or two config keys.
+//!
+//! A sweep file names a base config and one or two parameters (dotted config keys with lists of
+//! values). Each point is the base config with those keys set, run as its own `terraplan run`
+//! process (so HiGHS's per-process thread pool and any crash stay within the point) into
+//! `<out>/points/<point-id>/`. A point whose folder holds a `summary.json` is done: runs stage
+//! their output and rename it into place, so a killed sweep leaves no half-finished point, and a
+//! restarted sweep runs only the points that are missing — nothing lost, nothing run twice.
+//! Every finished run appends one line to `<out>/runs.jsonl`, which the tests read to prove it.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::Mutex;
+
+use serde::{Deserialize, Serialize};
+
+use super::config::Config;
+use super::results::Summary;
+use crate::export::write_atomic;
+use crate::{Error, Result};
+
+/// A sweep file.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSpec {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    /// The base experiment config, relative to the sweep file.
+    pub base: PathBuf,
+    /// One or two parameters; the points are their Cartesian product.
+    pub parameter: Vec<Parameter>,
+    /// How many points run at once (each point's solver uses the base config's threads).
+    #[serde(default = "one")]
+    pub parallel: usize,
+    /// Output folder (relative to the working directory); `results/sweeps/<name>` by default.
+    #[serde(default)]
+    pub output: Option<PathBuf>,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// A swept config key.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Parameter {
+    /// Dotted key of the experiment config, e.g. `fleet.endurance_s`, `mission.overlap`.
+    pub key: String,
+    pub values: Vec<toml::Value>,
+}
+
+/// One point of a sweep.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Point {
+    pub id: String,
+    pub values: Vec<(String, toml::Value)>,
+}
+
+/// The keys a sweep may vary (what the issue names, spelled as config keys).
+pub const SWEEPABLE: &[&str] = &[
+    "fleet.endurance_s",
+    "fleet.speed_mps",
+    "fleet.uavs",
+    "mission.overlap",
+    "mission.gsd_m",
+    "mission.altitude_m",
+    "fit.tolerance_m",
+    "solver.time_limit_s",
+    "solver.formulation",
+    "solver.mip_rel_gap",
+];
+
+fn value_label(v: &toml::Value) -> String {
+    match v {
+        toml::Value::String(s) => s.clone(),
+        other => other.to_string(),
+    }
+}
+
+fn set_dotted(doc: &mut toml::Table, key: &str, v: toml::Value) -> Result<()> {
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut t = doc;
+    for p in &parts[..parts.len() - 1] {
+        t = t
+            .entry(p.to_string())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+            .as_table_mut()
+            .ok_or_else(|| Error::input("sweep parameter", format!("{key}: {p} is not a table")))?;
+    }
+    t.insert(parts[parts.len() - 1].to_string(), v);
+    Ok(())
+}
+
+impl SweepSpec {
+    pub fn load(path: &Path) -> Result<(SweepSpec, PathBuf)> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let file = path.display().to_string();
+        let spec: SweepSpec =
+            toml::from_str(&text).map_err(|e| Error::Config { file: file.clone(), message: e.to_string() })?;
+        let base = path.parent().unwrap_or(Path::new(".")).join(&spec.base);
+        let bad = |m: String| Error::Config { file: file.clone(), message: m };
+        if spec.parameter.is_empty() || spec.parameter.len() > 2 {
+            return Err(bad(format!("{} [[parameter]] tables: give one or two", spec.parameter.len())));
+        }
+        for p in &spec.parameter {
+            if !SWEEPABLE.contains(&p.key.as_str()) {
+                return Err(bad(format!(
+                    "parameter.key = {:?}: not sweepable; valid keys are {}",
+                    p.key,
+                    SWEEPABLE.join(", ")
+                )));
+            }
+            if p.values.is_empty() {
+                return Err(bad(format!("parameter {:?} has no values", p.key)));
+            }
+        }
+        if spec.parallel == 0 {
+            return Err(bad("parallel = 0: must be ≥ 1".into()));
+        }
+        if !base.is_file() {
+            return Err(bad(format!(
+                "base = {:?}: file not found (looked for {})",
+                spec.base.display(),
+                base.display()
+            )));
+        }
+        Ok((spec, base))
+    }
+
+    pub fn output_dir(&self) -> PathBuf {
+        self.output.clone().unwrap_or_else(|| PathBuf::from("results/sweeps").join(&self.name))
+    }
+
+    /// The Cartesian product of the parameters' values.
+    pub fn points(&self) -> Vec<Point> {
+        let mut pts: Vec<Vec<(String, toml::Value)>> = vec![vec![]];
+        for p in &self.parameter {
+            pts = pts
+                .into_iter()
+                .flat_map(|acc| {
+                    p.values.iter().map(move |v| {
+                        let mut a = acc.clone();
+                        a.push((p.key.clone(), v.clone()));
+                        a
+                    })
+                })
+                .collect();
+        }
+        pts.into_iter()
+            .map(|values| {
+                let id = values
+                    .iter()
+                    .map(|(k, v)| format!("{}={}", k, value_label(v)))
+                    .collect::<Vec<_>>()
+                    .join(",")
+                    .replace(['/', ' '], "_");
+                Point { id, values }
+            })
+            .collect()
+    }
+}
+
+/// Writes the point's config (base with the swept keys set), validating it.
+fn point_config(base: &Path, point: &Point, dir: &Path) -> Result<PathBuf> {
+    let text = std::fs::read_to_string(base).map_err(|e| Error::io(base, e))?;
+    let mut doc: toml::Table = toml::from_str(&text).map_err(|e| Error::parse(base, e.to_string()))?;
+    for (k, v) in &point.values {
+        set_dotted(&mut doc, k, v.clone())?;
+    }
+    // Relative terrain paths are relative to the base config: make them absolute.
+    if let Some(t) = doc.get_mut("terrain").and_then(|t| t.as_table_mut()) {
+        if let Some(toml::Value::String(p)) = t.get("path").cloned() {
+            let abs = base.parent().unwrap_or(Path::new(".")).join(p);
+            t.insert("path".into(), toml::Value::String(abs.display().to_string()));
+        }
+    }
+    doc.insert("name".into(), toml::Value::String(point.id.replace([',', '='], "_")));
+    doc.remove("output");
+    let out = dir.join(format!("{}.toml", point.id));
+    let text = toml::to_string(&doc).map_err(|e| Error::input("sweep point", e.to_string()))?;
+    write_atomic(&out, text.as_bytes())?;
+    Config::load(&out).map_err(|e| Error::input(format!("sweep point {}", point.id), e.to_string()))?;
+    Ok(out)
+}
+
+/// What one row of the sweep table holds.
+#[derive(Debug, Clone, Serialize)]
+pub struct SweepRow {
+    pub point: String,
+    pub values: Vec<String>,
+    pub variant: String,
+    pub status: String,
+    pub objective_value: Option<f64>,
+    pub bound: Option<f64>,
+    pub gap: Option<f64>,
+    pub checked: bool,
+    pub total_time_s: f64,
+    pub max_time_s: f64,
+    pub uavs_used: usize,
+    pub waypoints: usize,
+    pub seconds: f64,
+}
+
+/// Runs (or resumes) a sweep with `exe` as the `terraplan` binary. `max_new` stops after that
+/// many newly run points (a controlled interruption, for tests). Returns the output folder.
+pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Result<PathBuf> {
+    let (spec, base) = SweepSpec::load(sweep_file)?;
+    let out = spec.output_dir();
+    let points_dir = out.join("points");
+    let cfg_dir = out.join("configs");
+    std::fs::create_dir_all(&points_dir).map_err(|e| Error::io(&points_dir, e))?;
+    // Leftovers of a killed run: staging folders are never results.
+    if let Ok(rd) = std::fs::read_dir(&points_dir) {
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy().contains(".partial-") {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
+    let points = spec.points();
+    let mut todo = Vec::new();
+    for p in &points {
+        let cfg = point_config(&base, p, &cfg_dir)?;
+        if !points_dir.join(&p.id).join("summary.json").is_file() {
+            todo.push((p.clone(), cfg));
+        }
+    }
+    if let Some(m) = max_new {
+        todo.truncate(m);
+    }
+    eprintln!("sweep {}: {} points, {} to run", spec.name, points.len(), todo.len());
+    let queue = Mutex::new(todo.into_iter());
+    let log = Mutex::new(());
+    let errors = Mutex::new(Vec::new());
+    std::thread::scope(|s| {
+        for _ in 0..spec.parallel {
+            s.spawn(|| {
+                loop {
+                    let Some((p, cfg)) = queue.lock().unwrap().next() else { break };
+                    let dir = points_dir.join(&p.id);
+                    let t = std::time::Instant::now();
+                    let status = Command::new(exe).arg("run").arg(&cfg).arg("--out").arg(&dir).status();
+                    match status {
+                        Ok(s) if s.success() => {
+                            let _g = log.lock().unwrap();
+                            let line = serde_json::json!({"point": p.id, "seconds": t.elapsed().as_secs_f64()});
+                            use std::io::Write;
+                            let mut f =
+                                std::fs::OpenOptions::new().create(true).append(true).open(out.join("runs.jsonl"));
+                            if let Ok(f) = f.as_mut() {
+                                let _ = writeln!(f, "{line}");
+                            }
+                            eprintln!("sweep {}: {} done in {:.1} s", spec.name, p.id, t.elapsed().as_secs_f64());
+                        }
+                        Ok(s) => errors.lock().unwrap().push(format!("point {} failed ({s})", p.id)),
+                        Err(e) => {
+                            errors.lock().unwrap().push(format!("point {}: cannot start {}: {e}", p.id, exe.display()))
+                        }
+                    }
+                }
+            });
+        }
+    });
+    let errors = errors.into_inner().unwrap();
+    if !errors.is_empty() {
+        return Err(Error::Solver(format!("sweep {}: {}", spec.name, errors.join("; "))));
+    }
+    write_table(&spec, &points, &points_dir, &out)?;
+    Ok(out)
+}
+
+/// Collects the finished points into `sweep.csv` and `sweep.json`, and plots the first
+/// parameter against each variant's objective.
+fn write_table(spec: &SweepSpec, points: &[Point], points_dir: &Path, out: &Path) -> Result<()> {
+    let mut rows = Vec::new();
+    for p in points {
+        let Ok(s) = Summary::load(&points_dir.join(&p.id)) else { continue };
+        for v in &s.variants {
+            let times: Vec<f64> = v.routes.iter().map(|r| r.time_s).collect();
+            rows.push(SweepRow {
+                point: p.id.clone(),
+                values: p.values.iter().map(|(_, v)| value_label(v)).collect(),
+                variant: v.variant.clone(),
+                status: v.status.clone(),
+                objective_value: v.objective_value,
+                bound: v.bound,
+                gap: v.gap,
+                checked: v.checked,
+                total_time_s: times.iter().sum(),
+                max_time_s: times.iter().cloned().fold(0.0, f64::max),
+                uavs_used: v.routes.iter().filter(|r| !r.waypoint_ids.is_empty()).count(),
+                waypoints: s.waypoints,
+                seconds: v.seconds,
+            });
+        }
+    }
+    let keys: Vec<String> = spec.parameter.iter().map(|p| p.key.clone()).collect();
+    let mut csv = format!(
+        "point,{},variant,status,objective_value,bound,gap,checked,total_time_s,max_time_s,uavs_used,waypoints,seconds\n",
+        keys.join(",")
+    );
+    let opt = |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_default();
+    for r in &rows {
+        csv.push_str(&format!(
+            "\"{}\",{},{},{},{},{},{},{},{:.3},{:.3},{},{},{:.2}\n",
+            r.point,
+            r.values.join(","),
+            r.variant,
+            r.status,
+            opt(r.objective_value),
+            opt(r.bound),
+            opt(r.gap),
+            r.checked,
+            r.total_time_s,
+            r.max_time_s,
+            r.uavs_used,
+            r.waypoints,
+            r.seconds
+        ));
+    }
+    write_atomic(&out.join("sweep.csv"), csv.as_bytes())?;
+    let json = serde_json::to_string_pretty(&rows).map_err(|e| Error::input("sweep", e.to_string()))?;
+    write_atomic(&out.join("sweep.json"), json.as_bytes())?;
+    sweep_plot(spec, &rows, out)
+}
+
+/// One line per variant: the first parameter (numeric) against the variant's objective in
+/// seconds of flight (total for min-sum, longest for min-max).
+fn sweep_plot(spec: &SweepSpec, rows: &[SweepRow], out: &Path) -> Result<()> {
+    let mut series: std::collections::BTreeMap<String, Vec<(f64, f64)>> = Default::default();
+    for r in rows {
+        let Some(x) = r.values.first().and_then(|v| v.parse::<f64>().ok()) else { continue };
+        let label =
+            if spec.parameter.len() > 1 { format!("{} ({})", r.variant, r.values[1]) } else { r.variant.clone() };
+        let y = if r.variant.starts_with("minmax") { r.max_time_s } else { r.total_time_s };
+        if r.objective_value.is_some() {
+            series.entry(label).or_default().push((x, y));
+        }
+    }
+    let series: Vec<(String, Vec<(f64, f64)>)> = series
+        .into_iter()
+        .map(|(k, mut v)| {
+            v.sort_by(|a, b| a.0.total_cmp(&b.0));
+            (k, v)
+        })
+        .collect();
+    if series.is_empty() {
+        return Ok(());
+    }
+    super::plots::line_plot(
+        &out.join("sweep"),
+        &format!("sweep {}", spec.name),
+        &spec.parameter[0].key,
+        "scanning time, s (min-sum: total; min-max: longest)",
+        &series,
+    )?;
+    Ok(())
+}

@@ -1,0 +1,114 @@
+//! The binary as a user meets it: help, a run of the default scenario, and refusals of bad
+//! configs that name the problem and leave nothing behind.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn exe() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_terraplan"))
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn write_config(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+fn quick_text() -> String {
+    std::fs::read_to_string(root().join("experiments/quick.toml")).unwrap()
+}
+
+#[test]
+fn help_names_every_command() {
+    let out = exe().arg("--help").output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for cmd in ["run"] {
+        assert!(text.contains(cmd), "--help lacks {cmd}: {text}");
+    }
+    let out = exe().args(["run", "--help"]).output().unwrap();
+    assert!(String::from_utf8_lossy(&out.stdout).contains("--out"));
+}
+
+#[test]
+fn bad_configs_are_refused_by_name_and_leave_no_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("out");
+    let cases = [
+        (
+            "unknown.toml",
+            quick_text().replace("overlap = 0.4", "overlap = 0.4\nsidelap = 0.3"),
+            vec!["unknown.toml", "sidelap"],
+        ),
+        (
+            "negative.toml",
+            quick_text().replace("overlap = 0.4", "overlap = -0.2"),
+            vec!["mission.overlap = -0.2", "[0, 1)"],
+        ),
+        (
+            "missing.toml",
+            quick_text().replace("source = \"synthetic\"", "source = \"file\"\npath = \"nowhere.hgt\"\n[unused]"),
+            vec!["missing.toml"],
+        ),
+        ("outside.toml", quick_text().replace("x_max = 580.0", "x_max = 5800.0"), vec!["aoi", "extent"]),
+    ];
+    for (name, text, needles) in cases {
+        let cfg = write_config(dir.path(), name, &text);
+        let out = exe().arg("run").arg(&cfg).arg("--out").arg(&out_dir).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{name} was accepted");
+        for n in needles {
+            assert!(err.contains(n), "{name}: message lacks {n:?}: {err}");
+        }
+        assert!(!out_dir.exists(), "{name}: output folder left behind");
+        let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().contains("partial"))
+            .collect();
+        assert!(leftovers.is_empty(), "{name}: staging left behind");
+    }
+}
+
+#[test]
+fn missing_terrain_file_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = quick_text();
+    let start = text.find("[terrain]").unwrap();
+    let end = text.find("[aoi]").unwrap();
+    let text =
+        format!("{}[terrain]\nsource = \"file\"\npath = \"no/such/tile.hgt\"\n\n{}", &text[..start], &text[end..]);
+    let cfg = write_config(dir.path(), "nofile.toml", &text);
+    let out = exe().arg("run").arg(&cfg).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("terrain.path") && err.contains("no/such/tile.hgt") && err.contains("not found"), "{err}");
+}
+
+#[test]
+fn run_writes_config_waypoints_and_summary() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("quick");
+    let out = exe().arg("run").arg(root().join("experiments/quick.toml")).arg("--out").arg(&out_dir).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(summary["waypoints"], 16);
+    assert!((summary["cell_size_m"][0].as_f64().unwrap() - 130.0).abs() < 0.05);
+    assert_eq!(summary["altitude_m"], 150.0);
+    assert_eq!(summary["terrain_points"], 96 * 96);
+    for stage in ["terrain", "waypoints"] {
+        assert!(summary["timings_s"][stage].as_f64().is_some(), "timing of {stage}");
+    }
+    for view in ["vertical", "normal"] {
+        let csv = std::fs::read_to_string(out_dir.join(format!("waypoints_{view}.csv"))).unwrap();
+        let mut lines = csv.lines();
+        assert!(lines.next().unwrap().starts_with("id,x,y,z,view,pitch_deg,heading_deg"));
+        assert_eq!(lines.filter(|l| l.contains(view)).count(), 16);
+    }
+    assert!(out_dir.join("config.toml").is_file());
+}
