@@ -67,6 +67,16 @@ pub struct FitSummary {
     pub seconds: f64,
 }
 
+/// Fleet sizing in brief.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct FleetSizingSummary {
+    pub view: String,
+    /// The fewest UAVs for which a feasible route set was found (and checked).
+    pub min_uavs: Option<usize>,
+    /// Why one fewer cannot do it (a lower bound against the fleet's total range), if proven.
+    pub fewer_infeasible_because: Option<String>,
+}
+
 /// What `summary.json` holds.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Summary {
@@ -89,6 +99,9 @@ pub struct Summary {
     pub depot: [f64; 3],
     pub uavs: usize,
     pub variants: Vec<VariantResult>,
+    /// The fewest UAVs that can fly the vertical-view instance, with the proof for one fewer.
+    #[serde(default)]
+    pub fleet_sizing: Option<FleetSizingSummary>,
     pub timings_s: BTreeMap<String, f64>,
     pub provenance: Provenance,
 }

@@ -106,6 +106,7 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
         surface: "bicubic".into(),
         fit: None,
         variants: Vec::new(),
+        fleet_sizing: None,
         timings_s: timer.0.clone(),
         provenance: provenance(config_file, started),
     };
