@@ -1,5 +1,8 @@
 //! Output: atomic file writing, tables and mission exports.
 
+pub mod geo;
+pub mod mission;
+
 use std::io::Write;
 use std::path::Path;
 

@@ -2,6 +2,7 @@
 //! grid sampler, and the deterministic synthetic terrains.
 
 pub mod grid;
+pub mod readers;
 pub mod sampler;
 pub mod synthetic;
 

@@ -1,0 +1,198 @@
+//! XYZ / CSV point files through polars: comma-, semicolon-, tab- or whitespace-separated, with or
+//! without a header, `#` comments allowed. Columns: by name when there is a header (x/e/east/
+//! easting/lon/longitude, y/n/north/northing/lat/latitude, z/elev/elevation/height/h/alt/
+//! altitude), else the first three. Coordinates are geographic when the header says lon/lat or
+//! `read.crs` is geographic (projected then to a local transverse Mercator frame about the
+//! points' centre), projected when `read.crs` names a projected CRS, else local metres.
+
+use std::path::Path;
+
+use polars::prelude::*;
+
+use super::raster::bin_points;
+use super::{Crs, ReadOptions, ReadReport, TerrainData, parse_user_crs};
+use crate::export::geo::{GeoRef, VerticalDatum, proj_unit_m};
+use crate::{Error, Result};
+
+const X_NAMES: [&str; 7] = ["x", "e", "east", "easting", "lon", "long", "longitude"];
+const Y_NAMES: [&str; 6] = ["y", "n", "north", "northing", "lat", "latitude"];
+const Z_NAMES: [&str; 7] = ["z", "elev", "elevation", "height", "h", "alt", "altitude"];
+
+/// Reads the file into polars, normalising whitespace-separated text to commas.
+fn frame(path: &Path) -> Result<(DataFrame, bool)> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let first = text
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty() && !l.starts_with('#'))
+        .ok_or_else(|| Error::parse(path, "no data lines"))?;
+    let sep = if first.contains(',') {
+        b','
+    } else if first.contains(';') {
+        b';'
+    } else if first.contains('\t') {
+        b'\t'
+    } else {
+        b' '
+    };
+    let split = |l: &str| -> Vec<String> {
+        if sep == b' ' {
+            l.split_whitespace().map(str::to_string).collect()
+        } else {
+            l.split(sep as char).map(|s| s.trim().to_string()).collect()
+        }
+    };
+    let has_header = split(first).iter().any(|t| t.parse::<f64>().is_err());
+    // Whitespace (runs of it) becomes commas; other separators are kept.
+    let (bytes, sep) = if sep == b' ' || sep == b'\t' {
+        let mut out = String::with_capacity(text.len());
+        for l in text.lines() {
+            let t = l.trim();
+            if t.is_empty() || t.starts_with('#') {
+                continue;
+            }
+            out.push_str(&split(t).join(","));
+            out.push('\n');
+        }
+        (out.into_bytes(), b',')
+    } else {
+        (text.into_bytes(), sep)
+    };
+    let df = CsvReadOptions::default()
+        .with_has_header(has_header)
+        .with_infer_schema_length(Some(1000))
+        .with_parse_options(
+            CsvParseOptions::default()
+                .with_separator(sep)
+                .with_comment_prefix(Some("#"))
+                .with_truncate_ragged_lines(false),
+        )
+        .into_reader_with_file_handle(std::io::Cursor::new(bytes))
+        .finish()
+        .map_err(|e| Error::parse(path, format!("not a readable XYZ/CSV file: {e}")))?;
+    Ok((df, has_header))
+}
+
+fn column(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<Option<f64>>> {
+    let c = df.column(name).map_err(|e| Error::parse(path, format!("column {name}: {e}")))?;
+    let c = c.cast(&DataType::Float64).map_err(|e| Error::parse(path, format!("column {name} is not numeric: {e}")))?;
+    let ca = c.f64().map_err(|e| Error::parse(path, format!("column {name} is not numeric: {e}")))?;
+    Ok(ca.iter().collect())
+}
+
+/// Reads an XYZ/CSV file of points.
+pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
+    let (df, has_header) = frame(path)?;
+    let names: Vec<String> = df.get_column_names().iter().map(|s| s.to_string()).collect();
+    if names.len() < 3 {
+        return Err(Error::parse(path, format!("{} columns; x, y and z are needed", names.len())));
+    }
+    let pick = |cands: &[&str], fallback: usize| -> String {
+        if has_header {
+            if let Some(n) = names.iter().find(|n| cands.contains(&n.trim().to_ascii_lowercase().as_str())) {
+                return n.clone();
+            }
+        }
+        names[fallback].clone()
+    };
+    let (xn, yn, zn) = (pick(&X_NAMES, 0), pick(&Y_NAMES, 1), pick(&Z_NAMES, 2));
+    let lower = |s: &str| s.trim().to_ascii_lowercase();
+    let header_geographic = has_header && lower(&xn).starts_with("lon") && lower(&yn).starts_with("lat");
+    let (xs, ys, zs) = (column(&df, &xn, path)?, column(&df, &yn, path)?, column(&df, &zn, path)?);
+    let mut notes = Vec::new();
+    let crs = match &opts.crs {
+        Some(s) => parse_user_crs(s, path)?,
+        None if header_geographic => Crs::Geographic { name: "WGS 84 longitude/latitude columns".into() },
+        None => {
+            notes.push("no CRS given (read.crs): coordinates read as local metres, no georeference".into());
+            Crs::Local
+        }
+    };
+    let z_u = opts.z_unit_m.unwrap_or(1.0);
+    let mut read_n = 0u64;
+    let mut raw = Vec::with_capacity(xs.len());
+    for ((x, y), z) in xs.iter().zip(&ys).zip(&zs) {
+        read_n += 1;
+        if let (Some(x), Some(y), Some(z)) = (x, y, z) {
+            if x.is_finite() && y.is_finite() && z.is_finite() {
+                raw.push([*x, *y, *z * z_u]);
+            }
+        }
+    }
+    if raw.is_empty() {
+        return Err(Error::parse(path, format!("no complete numeric x, y, z rows among {read_n}")));
+    }
+    let vd = opts.vertical_datum.clone().unwrap_or(VerticalDatum::Unknown);
+    let (local, georef, xy_u) = match crs {
+        Crs::Geographic { name } => {
+            // x = lon, y = lat.
+            let pts: Vec<[f64; 3]> = raw
+                .into_iter()
+                .filter(|p| {
+                    opts.window.is_none_or(|w| {
+                        p[1] >= w.lat_min && p[1] <= w.lat_max && p[0] >= w.lon_min && p[0] <= w.lon_max
+                    })
+                })
+                .collect();
+            if pts.is_empty() {
+                return Err(Error::parse(
+                    path,
+                    format!("window {:?} is outside the data: no points in it", opts.window),
+                ));
+            }
+            if pts.iter().any(|p| p[1].abs() > 90.0 || p[0].abs() > 360.0) {
+                return Err(Error::parse(path, "geographic coordinates out of range (is the CRS right?)"));
+            }
+            let (la0, la1, lo0, lo1) = pts
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY), |(a, b, c, d), p| {
+                    (a.min(p[1]), b.max(p[1]), c.min(p[0]), d.max(p[0]))
+                });
+            let mut g = GeoRef::local_tm(0.5 * (la0 + la1), 0.5 * (lo0 + lo1), vd.clone())?;
+            g.crs = format!("{}; source {name}", g.crs);
+            let mut local = Vec::with_capacity(pts.len());
+            for p in &pts {
+                let (x, y) = g.try_to_local(p[1], p[0])?;
+                local.push([x, y, p[2]]);
+            }
+            (local, Some(g), 1.0)
+        }
+        Crs::Projected { proj, epsg, name } => {
+            let u = opts.xy_unit_m.unwrap_or_else(|| proj_unit_m(&proj));
+            let e0 = raw.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
+            let n0 = raw.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
+            let g = GeoRef::projected(&proj, epsg, &name, e0, n0, vd.clone())?;
+            let mut local: Vec<[f64; 3]> = raw.iter().map(|p| [(p[0] - e0) * u, (p[1] - n0) * u, p[2]]).collect();
+            if let Some(w) = &opts.window {
+                let r = g.window_to_local(w)?;
+                local.retain(|p| p[0] >= r.x_min && p[0] <= r.x_max && p[1] >= r.y_min && p[1] <= r.y_max);
+                if local.is_empty() {
+                    return Err(Error::parse(path, "window is outside the data: no points in it"));
+                }
+            }
+            (local, Some(g), u)
+        }
+        Crs::Local => {
+            if opts.window.is_some() {
+                return Err(Error::parse(path, "a lat/lon window needs a georeferenced source; set read.crs"));
+            }
+            let u = opts.xy_unit_m.unwrap_or(1.0);
+            (raw.into_iter().map(|p| [p[0] * u, p[1] * u, p[2]]).collect(), None, u)
+        }
+    };
+    let (lo, hi) = local.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
+    let mut report = ReadReport {
+        points_read: read_n,
+        points_kept: local.len() as u64,
+        xy_unit_m: xy_u,
+        z_unit_m: z_u,
+        source_z_range: [lo, hi],
+        notes,
+        ..Default::default()
+    };
+    let (grid, measured) = bin_points(path, &local, opts.cell_m, opts, &mut report)?;
+    report.crs =
+        georef.as_ref().map(|g| g.crs.clone()).unwrap_or_else(|| "none: local metres (no georeference)".into());
+    report.vertical_datum = vd.describe();
+    Ok(TerrainData { grid, georef, report, measured })
+}
