@@ -13,7 +13,7 @@ use crate::terrain::{Rect, Surface};
 use crate::{Error, Result};
 
 /// How the camera views the terrain.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum View {
     /// H straight above the cell centre, camera at nadir.
