@@ -56,18 +56,43 @@ pub enum TerrainConfig {
         #[serde(default)]
         seed: u64,
     },
-    /// A terrain file (path relative to the config file).
-    File { path: PathBuf },
+    /// A terrain file (path relative to the config file), with how to read it.
+    File {
+        path: PathBuf,
+        #[serde(default)]
+        read: crate::terrain::readers::ReadOptions,
+    },
 }
 
-/// A rectangle in local metres.
-#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+/// The area of interest: a rectangle in local metres, or a latitude/longitude box (for
+/// georeferenced terrain files; converted to the local frame's bounding rectangle).
+#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AoiConfig {
-    pub x_min: f64,
-    pub y_min: f64,
-    pub x_max: f64,
-    pub y_max: f64,
+    pub x_min: Option<f64>,
+    pub y_min: Option<f64>,
+    pub x_max: Option<f64>,
+    pub y_max: Option<f64>,
+    pub lat_min: Option<f64>,
+    pub lat_max: Option<f64>,
+    pub lon_min: Option<f64>,
+    pub lon_max: Option<f64>,
+}
+
+impl AoiConfig {
+    /// `Some(rect)` for local metres, `None` when given in degrees.
+    pub fn local(&self) -> Option<[f64; 4]> {
+        Some([self.x_min?, self.y_min?, self.x_max?, self.y_max?])
+    }
+    /// The latitude/longitude box, when given in degrees.
+    pub fn geographic(&self) -> Option<crate::terrain::readers::GeoWindow> {
+        Some(crate::terrain::readers::GeoWindow {
+            lat_min: self.lat_min?,
+            lat_max: self.lat_max?,
+            lon_min: self.lon_min?,
+            lon_max: self.lon_max?,
+        })
+    }
 }
 
 /// Named cameras.
@@ -281,9 +306,9 @@ impl Config {
         }
     }
 
-    /// The AOI rectangle, if given.
+    /// The AOI rectangle in local metres, if given so.
     pub fn aoi_rect(&self) -> Option<Rect> {
-        self.aoi.map(|a| Rect { x_min: a.x_min, y_min: a.y_min, x_max: a.x_max, y_max: a.y_max })
+        self.aoi.and_then(|a| a.local()).map(|[x_min, y_min, x_max, y_max]| Rect { x_min, y_min, x_max, y_max })
     }
 
     /// Checks every value, naming the key and what would be valid.
@@ -305,7 +330,8 @@ impl Config {
                     return Err(bad(file, "terrain.noise_sigma_m", noise_sigma_m, "must be ≥ 0 metres"));
                 }
             }
-            TerrainConfig::File { path } => {
+            TerrainConfig::File { path, read } => {
+                read.validate().map_err(|e| Error::Config { file: file.to_string(), message: format!("terrain.{e}") })?;
                 let p = self.resolve_path(path);
                 if !p.is_file() {
                     return Err(bad(
@@ -318,13 +344,26 @@ impl Config {
             }
         }
         if let Some(a) = &self.aoi {
-            if Rect::new(a.x_min, a.y_min, a.x_max, a.y_max).is_err() {
-                return Err(bad(
-                    file,
-                    "aoi",
-                    format!("[{}, {}, {}, {}]", a.x_min, a.y_min, a.x_max, a.y_max),
-                    "needs finite x_min < x_max and y_min < y_max",
-                ));
+            match (a.local(), a.geographic()) {
+                (Some(r), None) => {
+                    if Rect::new(r[0], r[1], r[2], r[3]).is_err() {
+                        return Err(bad(file, "aoi", format!("{r:?}"), "needs finite x_min < x_max and y_min < y_max"));
+                    }
+                }
+                (None, Some(w)) => {
+                    w.validate().map_err(|e| bad(file, "aoi", "lat/lon box", &e.to_string()))?;
+                    if matches!(self.terrain, TerrainConfig::Synthetic { .. }) {
+                        return Err(bad(file, "aoi", "lat/lon box", "a synthetic terrain has no georeference: give x_min, y_min, x_max, y_max in metres"));
+                    }
+                }
+                _ => {
+                    return Err(bad(
+                        file,
+                        "aoi",
+                        "incomplete",
+                        "give all of x_min, y_min, x_max, y_max (local metres) or all of lat_min, lat_max, lon_min, lon_max",
+                    ));
+                }
             }
         }
         self.camera(file)?;

@@ -10,7 +10,9 @@ use super::results::{Provenance, Summary, TerrainPreview};
 use crate::export::write_atomic;
 use crate::mission::{CellGrid, View, Waypoint, depot, scanning_waypoints};
 use crate::routing::{Fleet, Instance};
-use crate::terrain::{GridCloud, GridSampler, Surface};
+use crate::export::geo::GeoRef;
+use crate::terrain::readers::{ReadReport, read_terrain};
+use crate::terrain::{GridCloud, GridSampler, Rect, Surface};
 use crate::{Error, Result};
 
 /// Stage timer.
@@ -24,15 +26,39 @@ impl Timer {
     }
 }
 
+/// A loaded terrain: the grid and, for georeferenced files, how local metres map to the globe.
+pub struct LoadedTerrain {
+    pub grid: GridCloud,
+    pub georef: Option<GeoRef>,
+    pub read_report: Option<ReadReport>,
+}
+
 /// Loads or generates the terrain grid of a config.
-pub fn load_terrain(cfg: &Config) -> Result<GridCloud> {
+pub fn load_terrain(cfg: &Config) -> Result<LoadedTerrain> {
     match &cfg.terrain {
-        TerrainConfig::Synthetic { .. } => cfg.synthetic_spec().expect("synthetic").generate(),
-        TerrainConfig::File { path } => {
+        TerrainConfig::Synthetic { .. } => {
+            let grid = cfg.synthetic_spec().expect("synthetic").generate()?;
+            Ok(LoadedTerrain { grid, georef: None, read_report: None })
+        }
+        TerrainConfig::File { path, read } => {
             let p = cfg.resolve_path(path);
-            Err(Error::input("terrain.path", format!("{}: file terrain readers are not available yet", p.display())))
+            let d = read_terrain(&p, read)?;
+            Ok(LoadedTerrain { grid: d.grid, georef: d.georef, read_report: Some(d.report) })
         }
     }
+}
+
+/// The AOI in local metres: as given, converted from latitude/longitude, or the whole extent.
+pub fn resolve_aoi(cfg: &Config, extent: Rect, georef: Option<&GeoRef>) -> Result<Rect> {
+    let aoi = match (cfg.aoi_rect(), cfg.aoi.and_then(|a| a.geographic())) {
+        (Some(r), _) => r,
+        (None, Some(w)) => {
+            let g = georef.ok_or_else(|| Error::input("aoi", "given in latitude/longitude, but the terrain has no georeference"))?;
+            g.window_to_local(&w)?
+        }
+        (None, None) => extent,
+    };
+    Ok(aoi)
 }
 
 /// Runs the pipeline for `cfg` into `out` (the config's output folder when `None`).
@@ -43,10 +69,11 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     let mut timer = Timer(BTreeMap::new());
     let res = cfg.resolve()?;
 
-    let grid = timer.time("terrain", || load_terrain(cfg))?;
+    let terrain = timer.time("terrain", || load_terrain(cfg))?;
+    let grid = terrain.grid.clone();
     let surface: Box<dyn Surface> = Box::new(GridSampler::new(grid.clone()));
     let extent = surface.extent();
-    let aoi = cfg.aoi_rect().unwrap_or(extent);
+    let aoi = resolve_aoi(cfg, extent, terrain.georef.as_ref())?;
     let (cells, waypoints, depot_node) = timer.time("waypoints", || {
         let cells = CellGrid::cover(aoi, res.cell_m)?;
         let mut wps = BTreeMap::new();

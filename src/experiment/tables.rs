@@ -346,6 +346,7 @@ pub(crate) mod tests {
                     ],
                 ),
             ],
+            fleet_sizing: None,
             timings_s: BTreeMap::new(),
             provenance: Provenance {
                 terraplan_version: "test".into(),
