@@ -23,6 +23,7 @@ use std::path::{Path, PathBuf};
 use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::results::{Summary, TerrainPreview, WaypointRow, load_waypoints};
 use super::tables::ordered_variants;
@@ -171,6 +172,25 @@ fn nice_step(range: f64, n: usize) -> f64 {
         10.0
     };
     f * p
+}
+
+/// Decimals that show a multiple of `step` exactly (0 for steps ≥ 1, up to 6).
+fn decimals(step: f64) -> usize {
+    let mut d = 0;
+    while d < 6 && ((step * 10f64.powi(d as i32)).round() - step * 10f64.powi(d as i32)).abs() > 1e-6 {
+        d += 1;
+    }
+    d
+}
+
+/// `v` with `d` decimals, never `-0`.
+fn fmt_fixed(v: f64, d: usize) -> String {
+    let s = format!("{v:.d$}");
+    if s.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
+        s.trim_start_matches('-').to_string()
+    } else {
+        s
+    }
 }
 
 /// Contour levels `l0 < l1 < … < ln` covering `[lo, hi]` with a nice step.
@@ -379,6 +399,7 @@ impl MapFig<'_> {
 fn equal_aspect_chart<'a, DB: DrawingBackend>(
     area: &'a DrawingArea<DB, Shift>,
     ext: [f64; 4],
+    top_px: u32,
 ) -> std::result::Result<Chart2d<'a, DB>, DrawingAreaErrorKind<DB::ErrorType>> {
     let xr = padded(ext[0], ext[2], 0.03, 1.0);
     let yr = padded(ext[1], ext[3], 0.03, 1.0);
@@ -386,11 +407,14 @@ fn equal_aspect_chart<'a, DB: DrawingBackend>(
         ChartBuilder::on(area).margin(12).x_label_area_size(50).y_label_area_size(80).build_cartesian_2d(xr, yr)
     };
     let (pw, ph) = build(xr.clone(), yr.clone())?.plotting_area().dim_in_pixel();
+    // The data go below a free strip of `top_px` pixels (room for the legend).
+    let top = top_px.min(ph / 3);
     let (w, h) = (xr.end - xr.start, yr.end - yr.start);
-    let s = (w / pw.max(1) as f64).max(h / ph.max(1) as f64);
-    let (cx, cy) = ((xr.start + xr.end) / 2.0, (yr.start + yr.end) / 2.0);
-    let (hw, hh) = (s * pw as f64 / 2.0, s * ph as f64 / 2.0);
-    build((cx - hw)..(cx + hw), (cy - hh)..(cy + hh))
+    let s = (w / pw.max(1) as f64).max(h / (ph - top).max(1) as f64);
+    let cx = (xr.start + xr.end) / 2.0;
+    let hw = s * pw as f64 / 2.0;
+    let y0 = yr.start - (s * (ph - top) as f64 - h) / 2.0;
+    build((cx - hw)..(cx + hw), y0..(y0 + s * ph as f64))
 }
 
 fn mesh<DB: DrawingBackend>(chart: &mut Chart2d<DB>, x: &str, y: &str) -> DrawResult<DB> {
@@ -416,6 +440,7 @@ fn colour_bar<DB: DrawingBackend>(
     desc: &str,
 ) -> DrawResult<DB> {
     let (lo, hi) = (lv[0], lv[lv.len() - 1]);
+    let d = decimals(lv.get(1).map(|l1| l1 - lo).unwrap_or(1.0));
     let mut bar = ChartBuilder::on(area)
         .margin_top(40)
         .margin_bottom(62)
@@ -429,16 +454,7 @@ fn colour_bar<DB: DrawingBackend>(
         .y_labels(10)
         .label_style((FONT, 13))
         .axis_desc_style((FONT, 15))
-        .y_label_formatter(&|v: &f64| {
-            let a = v.abs();
-            if a >= 100.0 || a == 0.0 {
-                format!("{v:.0}")
-            } else if a >= 1.0 {
-                format!("{v:.1}")
-            } else {
-                format!("{v:.2}")
-            }
-        })
+        .y_label_formatter(&|v: &f64| fmt_fixed(*v, d))
         .draw()?;
     bar.draw_series(lv.windows(2).zip(colours).map(|(w, c)| Rectangle::new([(0.0, w[0]), (1.0, w[1])], c.filled())))?;
     bar.draw_series(std::iter::once(Rectangle::new([(0.0, lo), (1.0, hi)], BLACK.stroke_width(1))))?;
@@ -454,7 +470,10 @@ impl Figure for MapFig<'_> {
         let area = root.titled(&self.title, (FONT, 22))?;
         let field = self.values();
         let (main, bar) = area.split_horizontally(area.dim_in_pixel().0.saturating_sub(130));
-        let mut chart = equal_aspect_chart(&main, self.data_extent())?;
+        let entries = self.preview.map(|_| 1 + self.cells as usize + self.knots as usize).unwrap_or(0)
+            + self.routes.len()
+            + self.depot.is_some() as usize;
+        let mut chart = equal_aspect_chart(&main, self.data_extent(), 20 * entries as u32 + 24)?;
         mesh(&mut chart, "east (m)", "north (m)")?;
         if let Some(f) = &field {
             let (lv, colours) = self.legend_levels(f);
@@ -720,6 +739,16 @@ impl Figure for TimesFig {
                     PathElement::new(vec![(x, y), (x + 18, y)], RGBColor(0xd0, 0x10, 0x10).stroke_width(2))
                 });
         }
+        // Values above the bars, drawn last so that the endurance line does not hide them.
+        let style = TextStyle::from((FONT, 12).into_font()).pos(Pos::new(HPos::Center, VPos::Bottom));
+        let values = self.times.iter().enumerate().flat_map(|(col, ts)| {
+            let style = style.clone();
+            ts.iter().filter(|t| t.0 >= 1 && t.0 <= m).map(move |t| {
+                let x = col as f64 - 0.4 + w * (t.0 as f64 - 0.5);
+                EmptyElement::at((x, t.1)) + Text::new(format!("{:.1}", t.1), (0, -3), style.clone())
+            })
+        });
+        chart.draw_series(values)?;
         chart
             .configure_series_labels()
             .position(SeriesLabelPosition::UpperRight)
@@ -747,6 +776,7 @@ impl Figure for HistFig {
         let bins: Vec<_> = self.bins.iter().filter(|b| b.0.is_finite() && b.1.is_finite()).collect();
         let (lo, hi) = finite_range(bins.iter().flat_map(|b| [b.0, b.1])).unwrap_or((-1.0, 1.0));
         let cmax = bins.iter().map(|b| b.2).max().unwrap_or(1).max(1) as f64;
+        let xd = decimals(nice_step(hi - lo, 10));
         let mut chart = ChartBuilder::on(&area)
             .margin(12)
             .x_label_area_size(50)
@@ -758,6 +788,7 @@ impl Figure for HistFig {
             .light_line_style(WHITE.mix(0.0))
             .bold_line_style(BLACK.mix(0.1))
             .x_desc("signed vertical error, surface − data (m)")
+            .x_label_formatter(&|v: &f64| fmt_fixed(*v, xd))
             .y_desc("points")
             .y_label_formatter(&|v| format!("{v:.0}"))
             .label_style((FONT, 14))
@@ -1148,5 +1179,15 @@ mod tests {
         let rows = 10;
         assert_eq!(rects.len(), 2 * rows, "{rects:?}");
         assert!(rects.iter().all(|(r, b)| *b < 2 && r[0] < r[2] && r[1] < r[3]));
+    }
+
+    #[test]
+    fn axis_labels_have_the_decimals_of_their_step_and_no_negative_zero() {
+        assert_eq!(decimals(10.0), 0);
+        assert_eq!(decimals(2.5), 1);
+        assert_eq!(decimals(0.05), 2);
+        assert_eq!(fmt_fixed(-1e-9, 1), "0.0");
+        assert_eq!(fmt_fixed(-0.25, 2), "-0.25");
+        assert_eq!(fmt_fixed(90.0, 0), "90");
     }
 }
