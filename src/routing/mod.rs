@@ -1,6 +1,366 @@
-//! Multi-UAV routing (§2.3): instances, MILP formulations in HiGHS, heuristics and an independent
-//! checker.
+//! Multi-UAV routing (§2.3): instances, MILP formulations in HiGHS, a construction + local-search
+//! heuristic, lower bounds, fleet sizing and an independent checker.
+//!
+//! [`solve`] is the one entry point: it runs the precheck, the heuristic (as a warm start or
+//! alone), the chosen formulation in HiGHS, reads the routes back and always runs
+//! [`checker::check`] on them.
 
+pub mod bench;
+pub mod bounds;
+pub mod checker;
+pub mod generate;
+pub mod heuristic;
 pub mod instance;
+mod milp;
+pub mod result;
+pub mod settings;
 
+use std::time::Instant;
+
+use serde::Serialize;
+
+pub use bounds::{explain_infeasibility, explain_infeasibility_with};
+pub use checker::CheckReport;
 pub use instance::{DistanceMatrix, Fleet, Instance};
+pub use milp::parse_log;
+pub use result::{LowerBounds, ModelSize, Route, SolveResult, SolveStatus, TrajectoryPoint};
+pub use settings::{Formulation, Objective, SolverSettings, WarmStart};
+
+use crate::Result;
+
+fn heuristic_params(objective: Objective, s: &SolverSettings) -> heuristic::HeuristicParams {
+    heuristic::HeuristicParams {
+        objective,
+        allow_empty_routes: s.allow_empty_routes,
+        iterations: s.heuristic_iterations,
+        time_limit_s: s.heuristic_time_limit_s,
+        seed: s.seed,
+    }
+}
+
+/// Solves `inst` for `objective` as `settings` say, and checks the routes independently.
+///
+/// Errors only for invalid settings or instance, or when HiGHS cannot be run at all; every way a
+/// solve can end (infeasible, time limit with or without a solution, …) is a [`SolveStatus`].
+pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -> Result<SolveResult> {
+    settings.validate()?;
+    inst.validate()?;
+    let t0 = Instant::now();
+    let n = inst.n();
+    let m = inst.fleet.uavs;
+    let d_max = inst.fleet.route_bound_m;
+    let mst = bounds::mst_length(inst);
+    let (_, frt) = bounds::farthest_round_trip(inst);
+    let mut lb = LowerBounds {
+        mst_m: mst,
+        farthest_round_trip_m: frt,
+        minsum_over_m: (objective == Objective::MinMax).then(|| mst / m as f64),
+        minsum_highs_bound: None,
+        best: 0.0,
+    };
+    let mut res = SolveResult {
+        instance: inst.name.clone(),
+        waypoints: n,
+        uavs: m,
+        objective,
+        formulation: settings.formulation,
+        warm_start: settings.warm_start,
+        status: SolveStatus::SolverError,
+        highs_status: None,
+        objective_value: None,
+        bound: None,
+        gap: None,
+        lower_bounds: lb,
+        best_gap: None,
+        nodes: None,
+        seconds: 0.0,
+        heuristic_seconds: 0.0,
+        highs_seconds: 0.0,
+        first_feasible_s: None,
+        heuristic_objective: None,
+        start_accepted: None,
+        routes: Vec::new(),
+        checked: false,
+        check: CheckReport::default(),
+        trajectory: Vec::new(),
+        model: ModelSize::default(),
+        infeasibility: None,
+        settings: settings.clone(),
+    };
+    let why = bounds::explain_infeasibility_with(inst, settings.allow_empty_routes);
+    if settings.precheck
+        && let Some(why) = why
+    {
+        res.status = SolveStatus::InfeasiblePrecheck;
+        res.infeasibility = Some(why);
+        return Ok(finish(inst, res, lb, t0));
+    }
+
+    // the heuristic: as a start, or alone
+    let heur = if settings.warm_start == WarmStart::Heuristic || settings.formulation == Formulation::Heuristic {
+        let h = heuristic::run(inst, &heuristic_params(objective, settings));
+        res.heuristic_seconds = t0.elapsed().as_secs_f64();
+        if let Some(h) = &h {
+            res.heuristic_objective = Some(h.objective);
+            res.first_feasible_s = Some(res.heuristic_seconds);
+        }
+        h
+    } else {
+        None
+    };
+    if settings.formulation == Formulation::Heuristic {
+        match heur {
+            Some(h) => {
+                res.status = SolveStatus::HeuristicOnly;
+                res.objective_value = Some(h.objective);
+                res.routes = to_routes(inst, &h.routes, false);
+            }
+            None => res.status = SolveStatus::HeuristicNoSolution,
+        }
+        return Ok(finish(inst, res, lb, t0));
+    }
+
+    let run_opts = |time_limit_s: f64| milp::RunOpts {
+        time_limit_s,
+        mip_rel_gap: settings.mip_rel_gap,
+        threads: settings.threads,
+        seed: settings.seed,
+        presolve: settings.presolve,
+        log_file: settings.log_file.as_deref(),
+    };
+    let mut main_time = settings.time_limit_s;
+    // min-max: a min-sum bound / m as a lower bound on the longest route
+    if objective == Objective::MinMax
+        && settings.formulation == Formulation::TwoIndex
+        && settings.minsum_bound_share > 0.0
+    {
+        let share = settings.time_limit_s * settings.minsum_bound_share;
+        main_time -= share;
+        let o = milp::TwoIndexOpts {
+            route_bound: d_max,
+            min_routes: bounds::min_uavs_mst(inst),
+            l_lower: 0.0,
+            allow_empty: settings.allow_empty_routes,
+        };
+        let (pb, built) = milp::build_two_index(inst, Objective::MinSum, &o);
+        let start = heur.as_ref().and_then(|h| built.start(inst, &h.routes));
+        let mut ro = run_opts(share);
+        let log2 = settings.log_file.as_ref().map(|p| p.with_extension("minsum-bound.log"));
+        ro.log_file = log2.as_deref();
+        let out = milp::run(pb, start.as_deref(), &ro)?;
+        let b = match out.status {
+            SolveStatus::Optimal => out.bound.or(out.objective),
+            _ => out.bound,
+        };
+        if let Some(b) = b {
+            lb.minsum_highs_bound = Some(b);
+            lb.minsum_over_m = Some(b.max(mst) / m as f64);
+        }
+    }
+    let (pb, built) = match settings.formulation {
+        Formulation::Paper | Formulation::PaperSym => milp::build_paper(
+            inst,
+            objective,
+            settings.allow_empty_routes,
+            settings.formulation == Formulation::PaperSym,
+        ),
+        Formulation::TwoIndex | Formulation::Heuristic => {
+            let route_bound = match (objective, &heur) {
+                (Objective::MinMax, Some(h)) => d_max.min(h.objective * (1.0 + 1e-7)),
+                _ => d_max,
+            };
+            let total_lb = mst.max(lb.minsum_highs_bound.unwrap_or(0.0));
+            let min_routes = ((total_lb / route_bound) * (1.0 - 1e-9)).ceil().max(1.0) as usize;
+            let o = milp::TwoIndexOpts {
+                route_bound,
+                min_routes,
+                l_lower: frt.max(lb.minsum_over_m.unwrap_or(0.0)),
+                allow_empty: settings.allow_empty_routes,
+            };
+            milp::build_two_index(inst, objective, &o)
+        }
+    };
+    res.model = built.size;
+    let start = heur.as_ref().and_then(|h| {
+        let mut routes = h.routes.clone();
+        if settings.formulation == Formulation::PaperSym {
+            routes.sort_by(|a, b| {
+                result::route_length(inst, b).total_cmp(&result::route_length(inst, a)).then(b.len().cmp(&a.len()))
+            });
+        }
+        built.start(inst, &routes)
+    });
+    let t_highs = t0.elapsed().as_secs_f64();
+    let out = milp::run(pb, start.as_deref(), &run_opts(main_time))?;
+    res.status = out.status;
+    res.highs_status = Some(out.highs_status);
+    res.objective_value = out.objective;
+    res.bound = out.bound;
+    res.gap = out.gap;
+    res.nodes = out.nodes;
+    res.highs_seconds = out.seconds;
+    res.trajectory = out.trajectory;
+    res.start_accepted = if start.is_some() { Some(out.start_accepted.unwrap_or(true)) } else { None };
+    if res.first_feasible_s.is_none() {
+        res.first_feasible_s = res.trajectory.iter().find(|p| p.incumbent.is_some()).map(|p| t_highs + p.t_s);
+    }
+    if let Some(cols) = &out.cols {
+        res.routes = to_routes(inst, &built.routes(cols), built.vehicles > 1);
+    }
+    if res.status == SolveStatus::Infeasible {
+        res.infeasibility = Some(match why {
+            Some(w) => w,
+            None => format!(
+                "HiGHS proved the {} model infeasible: no {m} routes from the depot, each at most D = {d_max} m, \
+                 cover all {n} waypoints",
+                settings.formulation
+            ),
+        });
+    }
+    Ok(finish(inst, res, lb, t0))
+}
+
+/// Routes from node lists; with `keep_empty` (the paper model: one route per UAV) empty routes
+/// are listed too, otherwise they are dropped and UAVs numbered in order.
+fn to_routes(inst: &Instance, lists: &[Vec<usize>], keep_empty: bool) -> Vec<Route> {
+    let mut out = Vec::new();
+    for (k, r) in lists.iter().enumerate() {
+        if r.is_empty() && !keep_empty {
+            continue;
+        }
+        let uav = if keep_empty { k + 1 } else { out.len() + 1 };
+        out.push(Route::new(inst, uav, r.clone()));
+    }
+    out
+}
+
+fn finish(inst: &Instance, mut res: SolveResult, mut lb: LowerBounds, t0: Instant) -> SolveResult {
+    let claimed = res.objective_value.unwrap_or(f64::NAN);
+    res.check = checker::check(inst, &res.routes, res.objective, claimed);
+    res.checked = res.check.passed;
+    let own = match res.objective {
+        Objective::MinSum => lb.mst_m,
+        Objective::MinMax => lb.farthest_round_trip_m.max(lb.minsum_over_m.unwrap_or(0.0)),
+    };
+    lb.best = own.max(res.bound.unwrap_or(f64::NEG_INFINITY));
+    if let Some(v) = res.objective_value
+        && res.status.has_solution()
+    {
+        if res.status == SolveStatus::Optimal && res.bound.is_none() {
+            lb.best = lb.best.max(v * (1.0 - res.settings.mip_rel_gap));
+        }
+        res.best_gap = Some(((v - lb.best) / v.abs().max(1e-12)).max(0.0));
+    }
+    res.lower_bounds = lb;
+    res.seconds = t0.elapsed().as_secs_f64();
+    res
+}
+
+/// One fleet size tried by [`fleet_size`].
+#[derive(Debug, Clone, Serialize)]
+pub struct FleetAttempt {
+    pub uavs: usize,
+    /// "feasible (heuristic)", "feasible (HiGHS …)", "infeasible (HiGHS)", "undecided (…)".
+    pub outcome: String,
+}
+
+/// The fewest UAVs that can fly the instance.
+#[derive(Debug, Clone, Serialize)]
+pub struct FleetSizing {
+    /// The fewest UAVs found feasible (`None`: no fleet size can do, or none found).
+    pub uavs: Option<usize>,
+    /// Whether one fewer is proven infeasible.
+    pub proven: bool,
+    /// Why one fewer UAV cannot do (the MST bound ⌈MST / D⌉, or HiGHS's infeasibility proof).
+    pub why_not_fewer: String,
+    /// The MST bound on the fleet: ⌈MST / D⌉.
+    pub mst_bound_uavs: usize,
+    pub mst_m: f64,
+    /// A feasible solution (min-sum) with `uavs` UAVs.
+    pub routes: Vec<Route>,
+    pub attempts: Vec<FleetAttempt>,
+}
+
+/// Finds the fewest UAVs for which `inst` is feasible: starts from the MST bound ⌈MST / D⌉ (which
+/// shows that one fewer cannot do), tries the heuristic and then the two-index model in HiGHS
+/// (with `settings`' time limit) for each size upwards. A HiGHS infeasibility proof for k UAVs is
+/// the bound for k + 1. The instance's own `fleet.uavs` is ignored.
+pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSizing> {
+    settings.validate()?;
+    inst.validate()?;
+    let n = inst.n();
+    let d_max = inst.fleet.route_bound_m;
+    let mst = bounds::mst_length(inst);
+    let k0 = bounds::min_uavs_mst(inst);
+    let mut fs = FleetSizing {
+        uavs: None,
+        proven: false,
+        why_not_fewer: String::new(),
+        mst_bound_uavs: k0,
+        mst_m: mst,
+        routes: Vec::new(),
+        attempts: Vec::new(),
+    };
+    let (far, frt) = bounds::farthest_round_trip(inst);
+    if frt > d_max * (1.0 + 1e-9) {
+        fs.why_not_fewer = format!(
+            "no fleet size can do: waypoint {} (node {far}) needs a round trip of {frt:.1} m, over D = {d_max} m",
+            inst.waypoint_ids[far - 1]
+        );
+        return Ok(fs);
+    }
+    if n == 0 {
+        fs.uavs = Some(0);
+        fs.proven = true;
+        fs.why_not_fewer = "no waypoints".into();
+        return Ok(fs);
+    }
+    fs.why_not_fewer = if k0 > 1 {
+        format!(
+            "{} UAV(s) fly at most {} × {d_max} m = {:.1} m, less than the minimum spanning tree over depot and \
+             waypoints, {mst:.1} m, which any covering routes exceed",
+            k0 - 1,
+            k0 - 1,
+            (k0 - 1) as f64 * d_max
+        )
+    } else {
+        "one UAV is the fewest possible".into()
+    };
+    let mut proven = true;
+    for k in k0..=n {
+        let mut ik = inst.clone();
+        ik.fleet.uavs = k;
+        let s = SolverSettings { allow_empty_routes: true, ..settings.clone() };
+        if let Some(h) = heuristic::run(&ik, &heuristic_params(Objective::MinSum, &s)) {
+            fs.attempts.push(FleetAttempt { uavs: k, outcome: "feasible (heuristic)".into() });
+            fs.uavs = Some(k);
+            fs.proven = proven;
+            fs.routes = to_routes(&ik, &h.routes, false);
+            return Ok(fs);
+        }
+        let s = SolverSettings {
+            formulation: Formulation::TwoIndex,
+            warm_start: WarmStart::None,
+            allow_empty_routes: true,
+            precheck: false,
+            ..settings.clone()
+        };
+        let r = solve(&ik, Objective::MinSum, &s)?;
+        if r.status.has_solution() {
+            fs.attempts.push(FleetAttempt { uavs: k, outcome: format!("feasible (HiGHS, {})", r.status) });
+            fs.uavs = Some(k);
+            fs.proven = proven;
+            fs.routes = r.routes;
+            return Ok(fs);
+        }
+        if r.status == SolveStatus::Infeasible {
+            fs.attempts.push(FleetAttempt { uavs: k, outcome: "infeasible (HiGHS)".into() });
+            fs.why_not_fewer = format!("HiGHS proved {k} UAV(s) infeasible (two-index model, {d_max} m per route)");
+        } else {
+            fs.attempts.push(FleetAttempt { uavs: k, outcome: format!("undecided ({})", r.status) });
+            fs.why_not_fewer = format!("{k} UAV(s) undecided within the time limit ({})", r.status);
+            proven = false;
+        }
+    }
+    Ok(fs)
+}

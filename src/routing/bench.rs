@@ -1,0 +1,176 @@
+//! The routing benchmark: formulations × objectives on paper-scale instances, one CSV row per
+//! solve (and the full result JSON beside it). Not a test: it takes tens of minutes.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use super::generate::GridSpec;
+use super::{Formulation, Instance, Objective, SolveResult, SolverSettings, WarmStart, solve};
+use crate::{Error, Result};
+
+/// CSV columns, in order.
+pub const COLUMNS: &[&str] = &[
+    "instance",
+    "waypoints",
+    "uavs",
+    "objective",
+    "formulation",
+    "warm_start",
+    "time_limit_s",
+    "status",
+    "highs_status",
+    "objective_value",
+    "bound",
+    "gap",
+    "best_bound",
+    "best_gap",
+    "seconds",
+    "first_feasible_s",
+    "time_to_1pct_gap_s",
+    "gap_at_60s",
+    "gap_at_300s",
+    "heuristic_objective",
+    "heuristic_seconds",
+    "nodes",
+    "checked",
+    "cols",
+    "rows",
+];
+
+/// The generated paper-scale instances used when no instance files are given: 10 × 10 waypoints
+/// 130 m apart at 150 m over two reliefs (rougher, "san-diego-like", and milder,
+/// "death-valley-like"), 3 UAVs, D = 4800 m.
+pub fn paper_scale_instances() -> Result<Vec<Instance>> {
+    let mut out = Vec::new();
+    for (seed, relief, label) in [(1u64, 40.0, "sd-like"), (2, 12.0, "dv-like")] {
+        let spec = GridSpec { seed, relief_m: relief, ..GridSpec::default() };
+        let mut inst = spec.generate()?;
+        inst.name = format!("{}-{label}", spec.name());
+        out.push(inst);
+    }
+    Ok(out)
+}
+
+/// One planned run.
+#[derive(Debug, Clone)]
+pub struct BenchRun {
+    pub objective: Objective,
+    pub formulation: Formulation,
+    pub warm_start: WarmStart,
+    pub time_limit_s: f64,
+}
+
+/// The runs per instance: the heuristic alone, the paper's model as written (no start), and
+/// terraplan's best method (two-index with the heuristic start). `quick` shrinks the time limits to
+/// seconds for a smoke run.
+pub fn plan(quick: bool) -> Vec<BenchRun> {
+    let (paper_t, best_t) = if quick { (10.0, 20.0) } else { (120.0, 300.0) };
+    let mut v = Vec::new();
+    for objective in [Objective::MinSum, Objective::MinMax] {
+        v.push(BenchRun {
+            objective,
+            formulation: Formulation::Heuristic,
+            warm_start: WarmStart::Heuristic,
+            time_limit_s: 5.0,
+        });
+        v.push(BenchRun {
+            objective,
+            formulation: Formulation::Paper,
+            warm_start: WarmStart::None,
+            time_limit_s: paper_t,
+        });
+        v.push(BenchRun {
+            objective,
+            formulation: Formulation::TwoIndex,
+            warm_start: WarmStart::Heuristic,
+            time_limit_s: best_t,
+        });
+    }
+    v
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map_or(String::new(), |x| format!("{x:.6}"))
+}
+
+/// One CSV row for a result.
+pub fn csv_row(r: &SolveResult, time_limit_s: f64) -> String {
+    let fields = [
+        r.instance.clone(),
+        r.waypoints.to_string(),
+        r.uavs.to_string(),
+        r.objective.to_string(),
+        r.formulation.to_string(),
+        r.warm_start.to_string(),
+        format!("{time_limit_s}"),
+        r.status.to_string(),
+        r.highs_status.clone().unwrap_or_default(),
+        opt(r.objective_value),
+        opt(r.bound),
+        opt(r.gap),
+        format!("{:.6}", r.lower_bounds.best),
+        opt(r.best_gap),
+        format!("{:.3}", r.seconds),
+        opt(r.first_feasible_s),
+        opt(r.time_to_gap(0.01)),
+        opt(r.gap_at(60.0)),
+        opt(r.gap_at(300.0)),
+        opt(r.heuristic_objective),
+        format!("{:.3}", r.heuristic_seconds),
+        r.nodes.map_or(String::new(), |x| x.to_string()),
+        r.checked.to_string(),
+        r.model.cols.to_string(),
+        r.model.rows.to_string(),
+    ];
+    fields.iter().map(|f| if f.contains(',') { format!("\"{f}\"") } else { f.clone() }).collect::<Vec<_>>().join(",")
+}
+
+/// Runs the plan on `instances` (Instance JSON files; generated paper-scale instances when empty)
+/// and writes `out_csv` after every solve, plus each result's JSON in `<out_csv stem>/`.
+pub fn run(instances: &[PathBuf], out_csv: &Path, quick: bool) -> Result<()> {
+    let insts: Vec<Instance> = if instances.is_empty() {
+        paper_scale_instances()?
+    } else {
+        instances.iter().map(|p| Instance::load_json(p)).collect::<Result<_>>()?
+    };
+    let json_dir = out_csv.with_extension("");
+    let mut csv = COLUMNS.join(",");
+    csv.push('\n');
+    for inst in &insts {
+        inst.save_json(&json_dir.join(format!("{}.instance.json", inst.name)))?;
+        for br in plan(quick) {
+            let settings = SolverSettings {
+                time_limit_s: br.time_limit_s,
+                formulation: br.formulation,
+                warm_start: br.warm_start,
+                log_file: Some(
+                    json_dir
+                        .join(format!("{}_{}_{}_{}.highs.log", inst.name, br.objective, br.formulation, br.warm_start)),
+                ),
+                ..SolverSettings::default()
+            };
+            let r = solve(inst, br.objective, &settings)?;
+            eprintln!(
+                "{} {} {} {}: {} obj {:?} bound {:?} best_gap {:?} {:.1}s checked {}",
+                inst.name,
+                br.objective,
+                br.formulation,
+                br.warm_start,
+                r.status,
+                r.objective_value,
+                r.bound,
+                r.best_gap,
+                r.seconds,
+                r.checked
+            );
+            let _ = writeln!(csv, "{}", csv_row(&r, br.time_limit_s));
+            crate::export::write_atomic(out_csv, csv.as_bytes())?;
+            let text = serde_json::to_string_pretty(&r).map_err(|e| Error::Solver(format!("result JSON: {e}")))?;
+            crate::export::write_atomic(
+                &json_dir.join(format!("{}_{}_{}_{}.json", inst.name, br.objective, br.formulation, br.warm_start)),
+                text.as_bytes(),
+            )?;
+        }
+    }
+    Ok(())
+}

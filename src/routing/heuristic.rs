@@ -1,0 +1,666 @@
+//! Construction + local search for min-sum and min-max: sweep and savings starts, then a
+//! ruin-and-recreate search whose local search uses 2-opt, or-opt/relocate (segments of 1–3, either
+//! direction, within and between routes), swap and cross-exchange (segments of 1–3 between two
+//! routes) and 2-opt* (tail exchange). The route bound D is a penalty during the search (so tight
+//! instances can be crossed), and only solutions within D are kept as the best. Deterministic for a
+//! seed and an iteration count (unless the wall-clock cap is hit).
+//!
+//! Move deltas assume a symmetric distance matrix (true for the 3D Euclidean one); every applied
+//! move is re-measured exactly and undone if it did not improve, so an asymmetric matrix only makes
+//! the search weaker, never wrong.
+
+use std::time::Instant;
+
+use super::{Instance, Objective};
+
+/// Penalty per metre over D during the search.
+const PENALTY: f64 = 20.0;
+/// Weight of the total length in the min-max search (tie-breaker among equal longest routes).
+const MINMAX_SUM_WEIGHT: f64 = 1e-3;
+
+/// Knobs for [`run`].
+#[derive(Debug, Clone, Copy)]
+pub struct HeuristicParams {
+    pub objective: Objective,
+    pub allow_empty_routes: bool,
+    pub iterations: usize,
+    pub time_limit_s: f64,
+    pub seed: u64,
+}
+
+/// The heuristic's best solution.
+#[derive(Debug, Clone)]
+pub struct HeuristicSolution {
+    /// `m` routes (some possibly empty), waypoint node indices.
+    pub routes: Vec<Vec<usize>>,
+    pub lengths: Vec<f64>,
+    /// Sum (min-sum) or max (min-max) of the lengths.
+    pub objective: f64,
+    pub seconds: f64,
+    pub iterations: usize,
+}
+
+/// A small deterministic generator (SplitMix64).
+#[derive(Debug, Clone)]
+pub struct SplitMix64(u64);
+
+impl SplitMix64 {
+    pub fn new(seed: u64) -> Self {
+        SplitMix64(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    pub fn next_f64(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    /// Uniform in lo..hi (hi exclusive, hi > lo).
+    pub fn range(&mut self, lo: usize, hi: usize) -> usize {
+        lo + (self.next_u64() % (hi - lo) as u64) as usize
+    }
+}
+
+struct Search<'a> {
+    inst: &'a Instance,
+    obj: Objective,
+    allow_empty: bool,
+    d_max: f64,
+    routes: Vec<Vec<usize>>,
+    lens: Vec<f64>,
+}
+
+#[inline]
+fn at(r: &[usize], p: isize) -> usize {
+    if p < 0 || p as usize >= r.len() { 0 } else { r[p as usize] }
+}
+
+impl<'a> Search<'a> {
+    #[inline]
+    fn d(&self, i: usize, j: usize) -> f64 {
+        self.inst.d(i, j)
+    }
+
+    fn route_len(&self, r: &[usize]) -> f64 {
+        super::result::route_length(self.inst, r)
+    }
+
+    fn f_of(&self, lens: &[f64]) -> f64 {
+        let pen: f64 = lens.iter().map(|&l| (l - self.d_max).max(0.0)).sum::<f64>() * PENALTY;
+        let sum: f64 = lens.iter().sum();
+        match self.obj {
+            Objective::MinSum => sum + pen,
+            Objective::MinMax => lens.iter().copied().fold(0.0, f64::max) + MINMAX_SUM_WEIGHT * sum + pen,
+        }
+    }
+
+    /// f with route `a` at length `la` and route `b` (if any) at `lb`.
+    #[inline]
+    fn f_with(&self, a: usize, la: f64, b: Option<(usize, f64)>) -> f64 {
+        let mut pen = 0.0;
+        let mut sum = 0.0;
+        let mut mx: f64 = 0.0;
+        for (k, &l0) in self.lens.iter().enumerate() {
+            let l = if k == a {
+                la
+            } else {
+                match b {
+                    Some((bk, lb)) if bk == k => lb,
+                    _ => l0,
+                }
+            };
+            pen += (l - self.d_max).max(0.0);
+            sum += l;
+            mx = mx.max(l);
+        }
+        match self.obj {
+            Objective::MinSum => sum + PENALTY * pen,
+            Objective::MinMax => mx + MINMAX_SUM_WEIGHT * sum + PENALTY * pen,
+        }
+    }
+
+    fn f(&self) -> f64 {
+        self.f_of(&self.lens)
+    }
+
+    fn feasible(&self) -> bool {
+        self.lens.iter().all(|&l| l <= self.d_max * (1.0 + 1e-9))
+            && (self.allow_empty || self.routes.iter().all(|r| !r.is_empty()))
+    }
+
+    fn true_objective(&self) -> f64 {
+        match self.obj {
+            Objective::MinSum => self.lens.iter().sum(),
+            Objective::MinMax => self.lens.iter().copied().fold(0.0, f64::max),
+        }
+    }
+
+    fn refresh(&mut self, k: usize) {
+        self.lens[k] = self.route_len(&self.routes[k]);
+    }
+
+    /// Applies `change` to routes; keeps it if f improved, otherwise restores. Returns whether kept.
+    fn commit(&mut self, f_old: f64, touched: &[usize], saved: Vec<Vec<usize>>) -> bool {
+        for &k in touched {
+            self.refresh(k);
+        }
+        if self.f() < f_old - 1e-9 {
+            true
+        } else {
+            for (&k, r) in touched.iter().zip(saved) {
+                self.routes[k] = r;
+                self.refresh(k);
+            }
+            false
+        }
+    }
+
+    fn two_opt(&mut self) -> bool {
+        let f0 = self.f();
+        let mut best = (f0 - 1e-7, usize::MAX, 0, 0);
+        for a in 0..self.routes.len() {
+            let r = &self.routes[a];
+            let n = r.len();
+            for i in 0..n {
+                let p = at(r, i as isize - 1);
+                for j in i + 1..n {
+                    let q = at(r, j as isize + 1);
+                    let nl = self.lens[a] - self.d(p, r[i]) - self.d(r[j], q) + self.d(p, r[j]) + self.d(r[i], q);
+                    let fv = self.f_with(a, nl, None);
+                    if fv < best.0 {
+                        best = (fv, a, i, j);
+                    }
+                }
+            }
+        }
+        if best.1 == usize::MAX {
+            return false;
+        }
+        let (_, a, i, j) = best;
+        let saved = vec![self.routes[a].clone()];
+        self.routes[a][i..=j].reverse();
+        self.commit(f0, &[a], saved)
+    }
+
+    fn relocate(&mut self) -> bool {
+        let f0 = self.f();
+        // (f, a, i, l, b, slot, rev)
+        let mut best = (f0 - 1e-7, usize::MAX, 0, 0, 0, 0, false);
+        let m = self.routes.len();
+        for a in 0..m {
+            let ra = &self.routes[a];
+            let la_n = ra.len();
+            for l in 1..=3.min(la_n) {
+                for i in 0..=la_n - l {
+                    let prev = at(ra, i as isize - 1);
+                    let next = at(ra, (i + l) as isize);
+                    let s0 = ra[i];
+                    let sl = ra[i + l - 1];
+                    let mut int_f = 0.0;
+                    let mut int_r = 0.0;
+                    for t in i..i + l - 1 {
+                        int_f += self.d(ra[t], ra[t + 1]);
+                        int_r += self.d(ra[t + 1], ra[t]);
+                    }
+                    let rem = self.d(prev, next) - self.d(prev, s0) - self.d(sl, next) - int_f;
+                    for b in 0..m {
+                        if b != a && !self.allow_empty && l == la_n {
+                            continue;
+                        }
+                        let rb = &self.routes[b];
+                        let reduced_len = if b == a { la_n - l } else { rb.len() };
+                        let node =
+                            |k: usize| -> usize { if b == a { if k < i { ra[k] } else { ra[k + l] } } else { rb[k] } };
+                        for slot in 0..=reduced_len {
+                            let p = if slot == 0 { 0 } else { node(slot - 1) };
+                            let q = if slot == reduced_len { 0 } else { node(slot) };
+                            let base = -self.d(p, q);
+                            for rev in [false, true] {
+                                if rev && l == 1 {
+                                    continue;
+                                }
+                                if b == a && slot == i && !rev {
+                                    continue;
+                                }
+                                let (first, last, int) = if rev { (sl, s0, int_r) } else { (s0, sl, int_f) };
+                                let ins = base + self.d(p, first) + int + self.d(last, q);
+                                let fv = if b == a {
+                                    self.f_with(a, self.lens[a] + rem + ins, None)
+                                } else {
+                                    self.f_with(a, self.lens[a] + rem, Some((b, self.lens[b] + ins)))
+                                };
+                                if fv < best.0 {
+                                    best = (fv, a, i, l, b, slot, rev);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if best.1 == usize::MAX {
+            return false;
+        }
+        let (_, a, i, l, b, slot, rev) = best;
+        let saved: Vec<Vec<usize>> =
+            if a == b { vec![self.routes[a].clone()] } else { vec![self.routes[a].clone(), self.routes[b].clone()] };
+        let mut seg: Vec<usize> = self.routes[a].drain(i..i + l).collect();
+        if rev {
+            seg.reverse();
+        }
+        let rb = &mut self.routes[b];
+        rb.splice(slot..slot, seg);
+        if a == b { self.commit(f0, &[a], saved) } else { self.commit(f0, &[a, b], saved) }
+    }
+
+    fn prefix(&self, r: &[usize]) -> Vec<f64> {
+        // pre[k] = length of the path r[0] → … → r[k]
+        let mut pre = Vec::with_capacity(r.len());
+        let mut acc = 0.0;
+        for t in 0..r.len() {
+            if t > 0 {
+                acc += self.d(r[t - 1], r[t]);
+            }
+            pre.push(acc);
+        }
+        pre
+    }
+
+    fn cross_exchange(&mut self) -> bool {
+        let f0 = self.f();
+        let m = self.routes.len();
+        let mut best = (f0 - 1e-7, usize::MAX, 0, 0, 0, 0, 0);
+        let pres: Vec<Vec<f64>> = self.routes.iter().map(|r| self.prefix(r)).collect();
+        for a in 0..m {
+            for b in a + 1..m {
+                let (ra, rb) = (&self.routes[a], &self.routes[b]);
+                for la in 1..=3.min(ra.len()) {
+                    for i in 0..=ra.len() - la {
+                        let pa = at(ra, i as isize - 1);
+                        let na = at(ra, (i + la) as isize);
+                        let (sa0, sae) = (ra[i], ra[i + la - 1]);
+                        let int_a = pres[a][i + la - 1] - pres[a][i];
+                        let out_a = self.d(pa, sa0) + self.d(sae, na) + int_a;
+                        for lb in 1..=3.min(rb.len()) {
+                            for j in 0..=rb.len() - lb {
+                                let pb = at(rb, j as isize - 1);
+                                let nb = at(rb, (j + lb) as isize);
+                                let (sb0, sbe) = (rb[j], rb[j + lb - 1]);
+                                let int_b = pres[b][j + lb - 1] - pres[b][j];
+                                let out_b = self.d(pb, sb0) + self.d(sbe, nb) + int_b;
+                                let new_a = self.lens[a] - out_a + self.d(pa, sb0) + int_b + self.d(sbe, na);
+                                let new_b = self.lens[b] - out_b + self.d(pb, sa0) + int_a + self.d(sae, nb);
+                                let fv = self.f_with(a, new_a, Some((b, new_b)));
+                                if fv < best.0 {
+                                    best = (fv, a, b, i, la, j, lb);
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        if best.1 == usize::MAX {
+            return false;
+        }
+        let (_, a, b, i, la, j, lb) = best;
+        let saved = vec![self.routes[a].clone(), self.routes[b].clone()];
+        let sa: Vec<usize> = self.routes[a][i..i + la].to_vec();
+        let sb: Vec<usize> = self.routes[b][j..j + lb].to_vec();
+        self.routes[a].splice(i..i + la, sb);
+        self.routes[b].splice(j..j + lb, sa);
+        self.commit(f0, &[a, b], saved)
+    }
+
+    fn two_opt_star(&mut self) -> bool {
+        let f0 = self.f();
+        let m = self.routes.len();
+        let mut best = (f0 - 1e-7, usize::MAX, 0, 0, 0);
+        // pre[i] = depot → r[0..i] ending at r[i-1] (pre[0] = 0); suf[j] = r[j..] → depot (suf[len] = 0)
+        let cum: Vec<(Vec<f64>, Vec<f64>)> = self
+            .routes
+            .iter()
+            .map(|r| {
+                let n = r.len();
+                let mut pre = vec![0.0; n + 1];
+                for i in 1..=n {
+                    pre[i] = pre[i - 1] + self.d(at(r, i as isize - 2), r[i - 1]);
+                }
+                let mut suf = vec![0.0; n + 1];
+                for j in (0..n).rev() {
+                    suf[j] = suf[j + 1] + self.d(r[j], at(r, j as isize + 1));
+                }
+                (pre, suf)
+            })
+            .collect();
+        for a in 0..m {
+            for b in a + 1..m {
+                let (ra, rb) = (&self.routes[a], &self.routes[b]);
+                for i in 0..=ra.len() {
+                    let la = at(ra, i as isize - 1);
+                    let fa = at(ra, i as isize);
+                    for j in 0..=rb.len() {
+                        if (i == 0 && j == 0) || (i == ra.len() && j == rb.len()) {
+                            continue;
+                        }
+                        if !self.allow_empty && (i + rb.len() - j == 0 || j + ra.len() - i == 0) {
+                            continue;
+                        }
+                        let lb = at(rb, j as isize - 1);
+                        let fb = at(rb, j as isize);
+                        let new_a = cum[a].0[i] + self.d(la, fb) + cum[b].1[j];
+                        let new_b = cum[b].0[j] + self.d(lb, fa) + cum[a].1[i];
+                        let fv = self.f_with(a, new_a, Some((b, new_b)));
+                        if fv < best.0 {
+                            best = (fv, a, b, i, j);
+                        }
+                    }
+                }
+            }
+        }
+        if best.1 == usize::MAX {
+            return false;
+        }
+        let (_, a, b, i, j) = best;
+        let saved = vec![self.routes[a].clone(), self.routes[b].clone()];
+        let tail_a = self.routes[a].split_off(i);
+        let tail_b = self.routes[b].split_off(j);
+        self.routes[a].extend(tail_b);
+        self.routes[b].extend(tail_a);
+        self.commit(f0, &[a, b], saved)
+    }
+
+    fn local_search(&mut self) {
+        for _ in 0..10_000 {
+            if self.two_opt() || self.relocate() || self.cross_exchange() || self.two_opt_star() {
+                continue;
+            }
+            break;
+        }
+    }
+
+    /// Best insertion of `v` into the current routes by penalised f.
+    fn insert_best(&mut self, v: usize) {
+        let mut best = (f64::INFINITY, 0, 0);
+        for b in 0..self.routes.len() {
+            let r = &self.routes[b];
+            for slot in 0..=r.len() {
+                let p = at(r, slot as isize - 1);
+                let q = at(r, slot as isize);
+                let nl = self.lens[b] - self.d(p, q) + self.d(p, v) + self.d(v, q);
+                let fv = self.f_with(b, nl, None);
+                if fv < best.0 {
+                    best = (fv, b, slot);
+                }
+            }
+        }
+        self.routes[best.1].insert(best.2, v);
+        self.refresh(best.1);
+    }
+
+    /// Gives every empty route one waypoint (when empty routes are not allowed).
+    fn fill_empty(&mut self) {
+        if self.allow_empty {
+            return;
+        }
+        while let Some(e) = self.routes.iter().position(|r| r.is_empty()) {
+            // take the waypoint from a route with ≥ 2 nodes whose move to e costs least
+            let mut best = (f64::INFINITY, usize::MAX, 0);
+            for a in 0..self.routes.len() {
+                if self.routes[a].len() < 2 {
+                    continue;
+                }
+                for i in 0..self.routes[a].len() {
+                    let r = &self.routes[a];
+                    let (p, v, q) = (at(r, i as isize - 1), r[i], at(r, i as isize + 1));
+                    let nl = self.lens[a] - self.d(p, v) - self.d(v, q) + self.d(p, q);
+                    let fv = self.f_with(a, nl, Some((e, self.d(0, v) + self.d(v, 0))));
+                    if fv < best.0 {
+                        best = (fv, a, i);
+                    }
+                }
+            }
+            if best.1 == usize::MAX {
+                return;
+            }
+            let v = self.routes[best.1].remove(best.2);
+            self.routes[e].push(v);
+            self.refresh(best.1);
+            self.refresh(e);
+        }
+    }
+}
+
+fn nearest_neighbour_order(inst: &Instance, mut nodes: Vec<usize>) -> Vec<usize> {
+    let mut out = Vec::with_capacity(nodes.len());
+    let mut cur = 0;
+    while !nodes.is_empty() {
+        let (k, _) = nodes
+            .iter()
+            .enumerate()
+            .map(|(k, &v)| (k, inst.d(cur, v)))
+            .fold((0, f64::INFINITY), |a, b| if b.1 < a.1 { b } else { a });
+        cur = nodes.swap_remove(k);
+        out.push(cur);
+    }
+    out
+}
+
+/// Sweep start: waypoints by angle around the depot from `offset`, cut into m chunks of equal
+/// count, each ordered by nearest neighbour.
+fn sweep_start(inst: &Instance, m: usize, offset: f64) -> Vec<Vec<usize>> {
+    let n = inst.n();
+    let mut by_angle: Vec<(f64, usize)> = (1..=n)
+        .map(|i| {
+            let w = inst.waypoints[i - 1];
+            let a = (w[1] - inst.depot[1]).atan2(w[0] - inst.depot[0]) - offset;
+            (a.rem_euclid(std::f64::consts::TAU), i)
+        })
+        .collect();
+    by_angle.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut routes = Vec::with_capacity(m);
+    for k in 0..m {
+        let lo = k * n / m;
+        let hi = (k + 1) * n / m;
+        routes.push(nearest_neighbour_order(inst, by_angle[lo..hi].iter().map(|x| x.1).collect()));
+    }
+    routes
+}
+
+/// Clarke–Wright savings under the route bound, then the shortest routes merged until at most m
+/// remain (the penalty takes care of any excess).
+fn savings_start(inst: &Instance, m: usize) -> Vec<Vec<usize>> {
+    let n = inst.n();
+    let d_max = inst.fleet.route_bound_m;
+    let mut routes: Vec<Option<Vec<usize>>> = (1..=n).map(|i| Some(vec![i])).collect();
+    let mut lens: Vec<f64> = (1..=n).map(|i| inst.d(0, i) + inst.d(i, 0)).collect();
+    let mut owner: Vec<usize> = (0..=n).map(|i| i.saturating_sub(1)).collect();
+    let mut savings = Vec::with_capacity(n * n / 2);
+    for i in 1..=n {
+        for j in i + 1..=n {
+            let s = inst.d(i, 0) + inst.d(0, j) - inst.d(i, j);
+            savings.push((s, i, j));
+        }
+    }
+    savings.sort_by(|a, b| b.0.total_cmp(&a.0).then((a.1, a.2).cmp(&(b.1, b.2))));
+    for &(s, i, j) in &savings {
+        let (ri, rj) = (owner[i], owner[j]);
+        if ri == rj {
+            continue;
+        }
+        let (Some(a), Some(b)) = (&routes[ri], &routes[rj]) else { continue };
+        // join ends: i must be an end of a, j an end of b
+        let a_end_i = *a.last().unwrap() == i;
+        let a_start_i = a[0] == i;
+        let b_start_j = b[0] == j;
+        let b_end_j = *b.last().unwrap() == j;
+        if !(a_end_i || a_start_i) || !(b_start_j || b_end_j) {
+            continue;
+        }
+        let new_len = lens[ri] + lens[rj] - s;
+        if new_len > d_max {
+            continue;
+        }
+        let mut a = routes[ri].take().unwrap();
+        let mut b = routes[rj].take().unwrap();
+        if !a_end_i {
+            a.reverse();
+        }
+        if !b_start_j {
+            b.reverse();
+        }
+        a.extend(b);
+        for &v in &a {
+            owner[v] = ri;
+        }
+        routes[ri] = Some(a);
+        lens[ri] = new_len;
+    }
+    let mut rs: Vec<Vec<usize>> = routes.into_iter().flatten().collect();
+    while rs.len() > m {
+        rs.sort_by_key(|r| std::cmp::Reverse(r.len()));
+        let last = rs.pop().unwrap();
+        let prev = rs.pop().unwrap();
+        let mut merged = prev;
+        merged.extend(last);
+        rs.push(merged);
+    }
+    while rs.len() < m {
+        rs.push(Vec::new());
+    }
+    rs
+}
+
+/// Runs the heuristic; `None` when no solution within D was found.
+pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
+    let t0 = Instant::now();
+    let n = inst.n();
+    let m = inst.fleet.uavs;
+    if !p.allow_empty_routes && m > n {
+        return None;
+    }
+    let mut rng = SplitMix64::new(p.seed);
+    let mut s = Search {
+        inst,
+        obj: p.objective,
+        allow_empty: p.allow_empty_routes,
+        d_max: inst.fleet.route_bound_m,
+        routes: vec![Vec::new(); m],
+        lens: vec![0.0; m],
+    };
+    let set = |s: &mut Search, routes: Vec<Vec<usize>>| {
+        s.routes = routes;
+        for k in 0..m {
+            s.refresh(k);
+        }
+        s.fill_empty();
+    };
+    // Starts: savings and 8 sweep rotations, each improved by local search; keep the best.
+    let mut starts = vec![savings_start(inst, m)];
+    for r in 0..8 {
+        starts.push(sweep_start(inst, m, r as f64 * std::f64::consts::TAU / 8.0 / m as f64));
+    }
+    let mut cur: Option<(f64, Vec<Vec<usize>>)> = None;
+    for st in starts {
+        set(&mut s, st);
+        s.local_search();
+        let f = s.f();
+        if cur.as_ref().is_none_or(|c| f < c.0) {
+            cur = Some((f, s.routes.clone()));
+        }
+    }
+    let (mut f_cur, routes) = cur.unwrap();
+    set(&mut s, routes);
+    let mut best: Option<(f64, Vec<Vec<usize>>)> = None;
+    let note_best = |s: &Search, best: &mut Option<(f64, Vec<Vec<usize>>)>| {
+        if s.feasible() {
+            let f = s.f();
+            if best.as_ref().is_none_or(|b| f < b.0 - 1e-9) {
+                *best = Some((f, s.routes.clone()));
+            }
+        }
+    };
+    note_best(&s, &mut best);
+    // neighbour lists for the ruin step
+    let neigh: Vec<Vec<usize>> = (0..=n)
+        .map(|i| {
+            if i == 0 {
+                return Vec::new();
+            }
+            let mut v: Vec<usize> = (1..=n).filter(|&j| j != i).collect();
+            v.sort_by(|&a, &b| inst.d(i, a).total_cmp(&inst.d(i, b)).then(a.cmp(&b)));
+            v
+        })
+        .collect();
+    let qmax = (n / 5).clamp(1, 25);
+    let qmin = 2.min(qmax);
+    let mut iters = 0;
+    let t_start = 0.02;
+    for it in 0..p.iterations {
+        if n < 2 || t0.elapsed().as_secs_f64() > p.time_limit_s {
+            break;
+        }
+        iters = it + 1;
+        let saved = (s.routes.clone(), s.lens.clone());
+        // ruin: a seed waypoint and its nearest neighbours, or random waypoints
+        let q = rng.range(qmin, qmax + 1);
+        let seed_v = rng.range(1, n + 1);
+        let removed: Vec<usize> = if rng.next_f64() < 0.7 {
+            std::iter::once(seed_v).chain(neigh[seed_v].iter().copied().take(q - 1)).collect()
+        } else {
+            let mut v: Vec<usize> = Vec::with_capacity(q);
+            while v.len() < q {
+                let c = rng.range(1, n + 1);
+                if !v.contains(&c) {
+                    v.push(c);
+                }
+            }
+            v
+        };
+        for k in 0..m {
+            let before = s.routes[k].len();
+            s.routes[k].retain(|v| !removed.contains(v));
+            if s.routes[k].len() != before {
+                s.refresh(k);
+            }
+        }
+        // recreate: random order, or farthest from the depot first
+        let mut order = removed.clone();
+        if rng.next_f64() < 0.5 {
+            order.sort_by(|&a, &b| inst.d(0, b).total_cmp(&inst.d(0, a)).then(a.cmp(&b)));
+        } else {
+            for k in (1..order.len()).rev() {
+                let j = rng.range(0, k + 1);
+                order.swap(k, j);
+            }
+        }
+        for v in order {
+            s.insert_best(v);
+        }
+        s.fill_empty();
+        s.local_search();
+        let f_new = s.f();
+        note_best(&s, &mut best);
+        let temp = t_start * (1.0 - it as f64 / p.iterations as f64);
+        let f_ref = best.as_ref().map_or(f_cur, |b| b.0);
+        if f_new < f_cur - 1e-9 || f_new <= f_ref * (1.0 + temp) {
+            f_cur = f_new;
+        } else {
+            s.routes = saved.0;
+            s.lens = saved.1;
+        }
+    }
+    let (_, routes) = best?;
+    set(&mut s, routes);
+    Some(HeuristicSolution {
+        objective: s.true_objective(),
+        lengths: s.lens.clone(),
+        routes: s.routes,
+        seconds: t0.elapsed().as_secs_f64(),
+        iterations: iters,
+    })
+}

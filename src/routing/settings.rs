@@ -1,0 +1,179 @@
+//! What to solve (objective, formulation, warm start) and how (HiGHS options), validated before any
+//! work starts.
+
+use std::fmt;
+use std::path::PathBuf;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+
+use crate::{Error, Result};
+
+/// The routing objective.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Objective {
+    /// Minimise the total distance of all routes (eq. 30): best when the UAVs fly one after another.
+    MinSum,
+    /// Minimise the longest route (eq. 41/42): best when the UAVs fly at once.
+    MinMax,
+}
+
+/// The model handed to HiGHS (or none, for the heuristic alone).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Formulation {
+    /// The paper's three-index arc-flow model x_ijk, y_ijk (eqs 30–40, 41–52), errata fixed.
+    Paper,
+    /// The paper's model plus symmetry breaking: route lengths non-increasing in k.
+    PaperSym,
+    /// Two-index single-commodity distance-flow model for identical UAVs, with arc elimination,
+    /// a rounded fleet bound, two-cycle cuts and (min-max) y_i0 ≤ L.
+    TwoIndex,
+    /// The construction + local-search heuristic alone; no MILP, no proof.
+    Heuristic,
+}
+
+/// Whether HiGHS gets a starting solution.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WarmStart {
+    /// Run the heuristic first and hand its routes to HiGHS as a full start (`Model::set_solution`).
+    Heuristic,
+    /// No start: HiGHS on its own.
+    None,
+}
+
+macro_rules! text_enum {
+    ($t:ty, $what:literal, $($v:path => $s:literal),+) => {
+        impl $t {
+            /// The name used in JSON, CSV and on the command line.
+            pub fn as_str(&self) -> &'static str {
+                match self { $($v => $s),+ }
+            }
+        }
+        impl fmt::Display for $t {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+        impl FromStr for $t {
+            type Err = Error;
+            fn from_str(s: &str) -> Result<Self> {
+                match s {
+                    $($s => Ok($v),)+
+                    _ => Err(Error::input($what, format!("unknown value {s:?}; expected one of: {}", [$($s),+].join(", ")))),
+                }
+            }
+        }
+    };
+}
+
+text_enum!(Objective, "objective", Objective::MinSum => "minsum", Objective::MinMax => "minmax");
+text_enum!(Formulation, "formulation", Formulation::Paper => "paper", Formulation::PaperSym => "paper-sym",
+    Formulation::TwoIndex => "two-index", Formulation::Heuristic => "heuristic");
+text_enum!(WarmStart, "warm_start", WarmStart::Heuristic => "heuristic", WarmStart::None => "none");
+
+/// Solver settings. Every field has a default; unknown fields are rejected.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SolverSettings {
+    /// HiGHS time limit, seconds (the heuristic's time is not included).
+    pub time_limit_s: f64,
+    /// HiGHS `mip_rel_gap`, |ub − lb| / |ub|. HiGHS's own default is 1e-4 (0.01 %): "optimal" then
+    /// means within that gap. 0 asks for a strict proof.
+    pub mip_rel_gap: f64,
+    /// HiGHS threads. The HiGHS thread pool is fixed by the first solve in a process: every later
+    /// solve in the same process must ask for the same number (checked).
+    pub threads: usize,
+    /// HiGHS `random_seed` and the heuristic's seed.
+    pub seed: u64,
+    /// HiGHS presolve on/off.
+    pub presolve: bool,
+    pub formulation: Formulation,
+    pub warm_start: WarmStart,
+    /// Whether a UAV may stay at the depot (arc 0 → n+1 in the paper model). The paper's arc set
+    /// contains that arc, so its literal model allows it: m is then the fleet available, not the
+    /// number that must fly.
+    pub allow_empty_routes: bool,
+    /// HiGHS log file. Without one, the log goes to a temporary file that is read for the
+    /// incumbent/bound trajectory and then deleted.
+    pub log_file: Option<PathBuf>,
+    /// Local-search iterations (ruin-and-recreate rounds) of the heuristic; deterministic.
+    pub heuristic_iterations: usize,
+    /// Wall-clock cap on the heuristic, seconds (a safety net; results depend on the iteration count
+    /// unless this cap is hit).
+    pub heuristic_time_limit_s: f64,
+    /// Run the quick infeasibility arguments (round trip > D, fleet bound) before HiGHS; when one
+    /// holds, HiGHS is not run and the status is `InfeasiblePrecheck`.
+    pub precheck: bool,
+    /// For min-max with the two-index model: share of the time limit spent on a min-sum solve whose
+    /// bound / m is a lower bound on the longest route (0 = skip).
+    pub minsum_bound_share: f64,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        SolverSettings {
+            time_limit_s: 300.0,
+            mip_rel_gap: 1e-4,
+            threads: 1,
+            seed: 0,
+            presolve: true,
+            formulation: Formulation::TwoIndex,
+            warm_start: WarmStart::Heuristic,
+            allow_empty_routes: true,
+            log_file: None,
+            heuristic_iterations: 1500,
+            heuristic_time_limit_s: 5.0,
+            precheck: true,
+            minsum_bound_share: 0.0,
+        }
+    }
+}
+
+impl SolverSettings {
+    /// Rejects out-of-range values, naming the field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: &str, msg: String| Err(Error::input(format!("solver settings field {field}"), msg));
+        if !(self.time_limit_s > 0.0) || self.time_limit_s.is_nan() {
+            return bad("time_limit_s", format!("{} must be > 0 (may be infinite)", self.time_limit_s));
+        }
+        if !(0.0..1.0).contains(&self.mip_rel_gap) {
+            return bad("mip_rel_gap", format!("{} must be in [0, 1)", self.mip_rel_gap));
+        }
+        if self.threads == 0 || self.threads > 256 {
+            return bad("threads", format!("{} must be in 1..=256", self.threads));
+        }
+        if !(self.heuristic_time_limit_s > 0.0) || self.heuristic_time_limit_s.is_nan() {
+            return bad("heuristic_time_limit_s", format!("{} must be > 0", self.heuristic_time_limit_s));
+        }
+        if !(0.0..1.0).contains(&self.minsum_bound_share) {
+            return bad("minsum_bound_share", format!("{} must be in [0, 1)", self.minsum_bound_share));
+        }
+        if self.formulation == Formulation::Heuristic && self.warm_start == WarmStart::None {
+            return bad("warm_start", "formulation \"heuristic\" needs warm_start \"heuristic\"".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip_and_validation_names_field() {
+        for f in [Formulation::Paper, Formulation::PaperSym, Formulation::TwoIndex, Formulation::Heuristic] {
+            assert_eq!(f.as_str().parse::<Formulation>().unwrap(), f);
+            assert_eq!(serde_json::to_string(&f).unwrap(), format!("\"{f}\""));
+        }
+        assert_eq!("minmax".parse::<Objective>().unwrap(), Objective::MinMax);
+        assert!("max".parse::<Objective>().is_err());
+        let s = SolverSettings { mip_rel_gap: 2.0, ..Default::default() };
+        assert!(s.validate().unwrap_err().to_string().contains("mip_rel_gap"));
+        let s: SolverSettings = serde_json::from_str(r#"{"time_limit_s": 5, "formulation": "paper"}"#).unwrap();
+        assert_eq!(s.formulation, Formulation::Paper);
+        assert!(serde_json::from_str::<SolverSettings>(r#"{"time_limit": 5}"#).is_err());
+    }
+}

@@ -1,0 +1,392 @@
+//! Routing: formulations against brute force, against each other, the checker against bad
+//! solutions, and every status path. Every MILP here is tiny; no timed assertions.
+
+use terraplan::routing::generate::{GridSpec, random_instance};
+use terraplan::routing::{
+    self, Fleet, Formulation, Instance, Objective, Route, SolveStatus, SolverSettings, WarmStart, checker, solve,
+};
+
+/// Brute force: the optimal depot tour of every subset (Held–Karp), then the best split of all
+/// waypoints into at most m (or exactly m non-empty) routes, each within D.
+fn brute_force(inst: &Instance, objective: Objective, allow_empty: bool) -> Option<f64> {
+    let n = inst.n();
+    assert!(n <= 10);
+    let full = (1usize << n) - 1;
+    // hk[mask][last]: shortest path depot → mask (ending at last)
+    let mut hk = vec![vec![f64::INFINITY; n]; 1 << n];
+    for v in 0..n {
+        hk[1 << v][v] = inst.d(0, v + 1);
+    }
+    for mask in 1..=full {
+        for last in 0..n {
+            let c = hk[mask][last];
+            if !c.is_finite() || mask & (1 << last) == 0 {
+                continue;
+            }
+            for nx in 0..n {
+                if mask & (1 << nx) == 0 {
+                    let nm = mask | (1 << nx);
+                    let nc = c + inst.d(last + 1, nx + 1);
+                    if nc < hk[nm][nx] {
+                        hk[nm][nx] = nc;
+                    }
+                }
+            }
+        }
+    }
+    let d_max = inst.fleet.route_bound_m;
+    let tour: Vec<f64> = (0..=full)
+        .map(|mask| {
+            if mask == 0 {
+                return 0.0;
+            }
+            let t = (0..n)
+                .filter(|&l| mask & (1 << l) != 0)
+                .map(|l| hk[mask][l] + inst.d(l + 1, 0))
+                .fold(f64::INFINITY, f64::min);
+            if t <= d_max * (1.0 + 1e-9) { t } else { f64::INFINITY }
+        })
+        .collect();
+    let combine = |a: f64, b: f64| match objective {
+        Objective::MinSum => a + b,
+        Objective::MinMax => a.max(b),
+    };
+    // f[k][mask]: best cover of mask by exactly k routes (non-empty), or ≤ k if allow_empty
+    let m = inst.fleet.uavs;
+    let mut f = vec![f64::INFINITY; full + 1];
+    f[0] = 0.0; // zero routes
+    let mut best_exact = vec![f.clone()];
+    for _k in 1..=m {
+        let prev = best_exact.last().unwrap().clone();
+        let mut cur = vec![f64::INFINITY; full + 1];
+        for mask in 1..=full {
+            let low = mask & mask.wrapping_neg();
+            let mut s = mask;
+            while s > 0 {
+                if s & low != 0 && tour[s].is_finite() && prev[mask ^ s].is_finite() {
+                    let v = combine(tour[s], prev[mask ^ s]);
+                    if v < cur[mask] {
+                        cur[mask] = v;
+                    }
+                }
+                s = (s - 1) & mask;
+            }
+        }
+        best_exact.push(cur);
+    }
+    let v = if allow_empty {
+        (1..=m).map(|k| best_exact[k][full]).fold(f64::INFINITY, f64::min)
+    } else {
+        best_exact[m][full]
+    };
+    v.is_finite().then_some(v)
+}
+
+fn exact(formulation: Formulation, warm: WarmStart) -> SolverSettings {
+    SolverSettings {
+        time_limit_s: 20.0,
+        mip_rel_gap: 0.0,
+        formulation,
+        warm_start: warm,
+        heuristic_iterations: 200,
+        ..SolverSettings::default()
+    }
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-6 * a.abs().max(1.0)
+}
+
+/// A tiny instance where D binds: m UAVs, D = `frac` × the single-tour length.
+fn tiny(n: usize, m: usize, seed: u64, frac: f64) -> Instance {
+    let mut inst = random_instance(n, 800.0, m, 1e9, seed).unwrap();
+    let one = brute_force(&inst, Objective::MinSum, true).unwrap();
+    inst.fleet.route_bound_m = frac * one;
+    inst
+}
+
+#[test]
+fn formulations_match_brute_force_on_tiny_instances() {
+    let forms = [Formulation::Paper, Formulation::PaperSym, Formulation::TwoIndex, Formulation::Heuristic];
+    let mut compared = 0;
+    for (seed, n, m, frac) in [(1, 6, 2, 0.75), (2, 7, 2, 0.7), (3, 8, 3, 0.6), (4, 5, 3, 0.9)] {
+        let inst = tiny(n, m, seed, frac);
+        for objective in [Objective::MinSum, Objective::MinMax] {
+            let Some(opt) = brute_force(&inst, objective, true) else { continue };
+            for f in forms {
+                let ws = if f == Formulation::Heuristic { WarmStart::Heuristic } else { WarmStart::None };
+                let r = solve(&inst, objective, &exact(f, ws)).unwrap();
+                assert!(r.checked, "{f} {objective} seed {seed}: {:?}", r.check.violations);
+                let v = r.objective_value.unwrap();
+                if f == Formulation::Heuristic {
+                    assert_eq!(r.status, SolveStatus::HeuristicOnly);
+                    assert!(v >= opt - 1e-6, "heuristic {v} below the optimum {opt}");
+                } else {
+                    assert_eq!(r.status, SolveStatus::Optimal, "{f} {objective} seed {seed}");
+                    assert!(close(v, opt), "{f} {objective} seed {seed}: {v} vs brute force {opt}");
+                    assert!(r.bound.unwrap() <= opt + 1e-6 * opt);
+                }
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared >= 24);
+}
+
+#[test]
+fn warm_start_and_no_empty_routes_match_brute_force() {
+    let inst = tiny(7, 3, 11, 0.8);
+    for objective in [Objective::MinSum, Objective::MinMax] {
+        for allow_empty in [true, false] {
+            let opt = brute_force(&inst, objective, allow_empty).unwrap();
+            for f in [Formulation::Paper, Formulation::TwoIndex] {
+                let s = SolverSettings { allow_empty_routes: allow_empty, ..exact(f, WarmStart::Heuristic) };
+                let r = solve(&inst, objective, &s).unwrap();
+                assert_eq!(r.status, SolveStatus::Optimal);
+                assert!(r.checked, "{:?}", r.check.violations);
+                assert!(close(r.objective_value.unwrap(), opt), "{f} {objective} empty={allow_empty}");
+                assert_eq!(r.start_accepted, Some(true), "{f} {objective} empty={allow_empty}");
+                if !allow_empty {
+                    assert_eq!(r.routes.len(), 3);
+                    assert!(r.routes.iter().all(|r| !r.nodes.is_empty()));
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn all_formulations_agree_on_small_instances() {
+    // 12 waypoints on a grid, 2 UAVs, D binding
+    let spec = GridSpec {
+        cols: 4,
+        rows: 3,
+        spacing_m: 130.0,
+        relief_m: 20.0,
+        seed: 5,
+        uavs: 2,
+        route_bound_m: 1000.0,
+        ..GridSpec::default()
+    };
+    let inst = spec.generate().unwrap();
+    for objective in [Objective::MinSum, Objective::MinMax] {
+        let mut values = Vec::new();
+        for f in [Formulation::Paper, Formulation::PaperSym, Formulation::TwoIndex] {
+            let r = solve(&inst, objective, &exact(f, WarmStart::Heuristic)).unwrap();
+            assert_eq!(r.status, SolveStatus::Optimal, "{f} {objective}");
+            assert!(r.checked, "{:?}", r.check.violations);
+            values.push((f, r.objective_value.unwrap()));
+        }
+        let h = solve(&inst, objective, &exact(Formulation::Heuristic, WarmStart::Heuristic)).unwrap();
+        for &(f, v) in &values {
+            assert!(close(v, values[0].1), "{objective}: {f} {v} vs {} {}", values[0].0, values[0].1);
+        }
+        assert!(h.objective_value.unwrap() >= values[0].1 - 1e-6);
+    }
+    // 15 random waypoints, 2 UAVs: two-index against the symmetric paper model
+    let mut inst = random_instance(15, 900.0, 2, 1e9, 22).unwrap();
+    let one = routing::heuristic::run(
+        &{
+            let mut i = inst.clone();
+            i.fleet.uavs = 1;
+            i
+        },
+        &routing::heuristic::HeuristicParams {
+            objective: Objective::MinSum,
+            allow_empty_routes: true,
+            iterations: 100,
+            time_limit_s: 2.0,
+            seed: 0,
+        },
+    )
+    .unwrap();
+    inst.fleet.route_bound_m = 0.7 * one.objective;
+    let a = solve(&inst, Objective::MinSum, &exact(Formulation::TwoIndex, WarmStart::Heuristic)).unwrap();
+    let b = solve(&inst, Objective::MinSum, &exact(Formulation::PaperSym, WarmStart::Heuristic)).unwrap();
+    assert_eq!((a.status, b.status), (SolveStatus::Optimal, SolveStatus::Optimal));
+    assert!(a.checked && b.checked);
+    assert!(close(a.objective_value.unwrap(), b.objective_value.unwrap()));
+}
+
+fn good_solution(inst: &Instance) -> Vec<Route> {
+    let r = solve(inst, Objective::MinSum, &exact(Formulation::Heuristic, WarmStart::Heuristic)).unwrap();
+    assert!(r.checked);
+    r.routes
+}
+
+#[test]
+fn checker_rejects_bad_solutions() {
+    let inst = tiny(8, 2, 31, 0.75);
+    let routes = good_solution(&inst);
+    let total: f64 = routes.iter().map(|r| r.length_m).sum();
+    let ok = checker::check(&inst, &routes, Objective::MinSum, total);
+    assert!(ok.passed, "{:?}", ok.violations);
+    let rebuilt = |rs: Vec<Vec<usize>>| -> Vec<Route> {
+        rs.into_iter().enumerate().map(|(k, nodes)| Route::new(&inst, k + 1, nodes)).collect()
+    };
+    let lists: Vec<Vec<usize>> = routes.iter().map(|r| r.nodes.clone()).collect();
+    let sum = |rs: &[Route]| rs.iter().map(|r| r.length_m).sum::<f64>();
+    let expect = |rs: &[Route], claimed: f64, word: &str| {
+        let c = checker::check(&inst, rs, Objective::MinSum, claimed);
+        assert!(!c.passed);
+        assert!(c.violations.iter().any(|v| v.contains(word)), "wanted {word:?} in {:?}", c.violations);
+    };
+    // missed waypoint
+    let mut l = lists.clone();
+    let gone = l[0].pop().unwrap();
+    let rs = rebuilt(l);
+    expect(&rs, sum(&rs), "never visited");
+    // duplicate
+    let mut l = lists.clone();
+    l[1].push(gone);
+    let rs = rebuilt(l);
+    expect(&rs, sum(&rs), "more than once");
+    // over-long route: everything on UAV 1
+    let rs = rebuilt(vec![lists.concat()]);
+    expect(&rs, sum(&rs), "over the bound");
+    // wrong objective
+    expect(&routes, total + 1.0, "claimed objective");
+    // wrong claimed length
+    let mut rs = routes.clone();
+    rs[0].length_m -= 5.0;
+    expect(&rs, total - 5.0, "claims");
+    // depot mid-route, unknown node, bad UAV number, too many routes
+    let mut l = lists.clone();
+    l[0].insert(1, 0);
+    let rs = rebuilt(l);
+    expect(&rs, sum(&rs), "depot mid-route");
+    let mut rs = routes.clone();
+    rs[0].nodes.push(99);
+    expect(&rs, total, "nodes run");
+    let mut rs = routes.clone();
+    rs[0].uav = 7;
+    expect(&rs, total, "UAV numbers");
+    let mut rs = routes.clone();
+    rs.push(Route::new(&inst, 2, vec![]));
+    expect(&rs, total, "routes for a fleet");
+    // min-max objective recomputed as the longest route
+    let longest = routes.iter().map(|r| r.length_m).fold(0.0, f64::max);
+    assert!(checker::check(&inst, &routes, Objective::MinMax, longest).passed);
+    assert!(!checker::check(&inst, &routes, Objective::MinMax, total).passed);
+}
+
+fn line_instance(d_max: f64, uavs: usize) -> Instance {
+    // depot at 0, waypoints at ±100 m: each round trip 200 m, the MST 200 m, one tour 400 m
+    let fleet = Fleet { uavs, route_bound_m: d_max, speed_mps: 8.0 };
+    Instance::new("line", [0.0, 0.0, 150.0], vec![[-100.0, 0.0, 150.0], [100.0, 0.0, 150.0]], vec![10, 11], fleet)
+        .unwrap()
+}
+
+#[test]
+fn infeasible_instances_every_path() {
+    // a waypoint out of reach: the precheck names it, HiGHS is not run
+    let mut inst = line_instance(300.0, 2);
+    inst.waypoints[1] = [400.0, 0.0, 150.0];
+    inst = Instance::new("far", inst.depot, inst.waypoints.clone(), vec![10, 11], inst.fleet).unwrap();
+    let why = routing::explain_infeasibility(&inst).unwrap();
+    assert!(why.contains("waypoint 11") && why.contains("round trip"), "{why}");
+    let r = solve(&inst, Objective::MinSum, &exact(Formulation::TwoIndex, WarmStart::Heuristic)).unwrap();
+    assert_eq!(r.status, SolveStatus::InfeasiblePrecheck);
+    assert!(r.highs_status.is_none() && !r.checked && r.routes.is_empty());
+    // the same with the precheck off: HiGHS proves it
+    let s = SolverSettings { precheck: false, ..exact(Formulation::Paper, WarmStart::None) };
+    let r = solve(&inst, Objective::MinSum, &s).unwrap();
+    assert_eq!(r.status, SolveStatus::Infeasible);
+    assert!(r.infeasibility.unwrap().contains("waypoint 11"));
+    // fleet too small by the MST bound
+    let inst = line_instance(150.0 + 60.0, 1);
+    let inst = Instance::new(
+        "mst",
+        inst.depot,
+        vec![[-100.0, 0.0, 150.0], [100.0, 0.0, 150.0], [0.0, 100.0, 150.0]],
+        vec![1, 2, 3],
+        inst.fleet,
+    )
+    .unwrap();
+    let why = routing::explain_infeasibility(&inst).unwrap();
+    assert!(why.contains("minimum spanning tree"), "{why}");
+    // every round trip fits and the MST bound passes, yet one UAV cannot fly both: only HiGHS knows
+    let inst = line_instance(300.0, 1);
+    assert!(routing::explain_infeasibility(&inst).is_none());
+    for f in [Formulation::Paper, Formulation::PaperSym, Formulation::TwoIndex] {
+        for objective in [Objective::MinSum, Objective::MinMax] {
+            let r = solve(&inst, objective, &exact(f, WarmStart::Heuristic)).unwrap();
+            assert_eq!(r.status, SolveStatus::Infeasible, "{f} {objective}");
+            assert_eq!(r.highs_status.as_deref(), Some("Infeasible"));
+            assert!(!r.checked && r.routes.is_empty() && r.objective_value.is_none());
+            assert!(r.infeasibility.is_some());
+        }
+    }
+    let h = solve(&inst, Objective::MinSum, &exact(Formulation::Heuristic, WarmStart::Heuristic)).unwrap();
+    assert_eq!(h.status, SolveStatus::HeuristicNoSolution);
+    // two UAVs can
+    let r = solve(&line_instance(300.0, 2), Objective::MinMax, &exact(Formulation::TwoIndex, WarmStart::None)).unwrap();
+    assert_eq!(r.status, SolveStatus::Optimal);
+    assert!(close(r.objective_value.unwrap(), 200.0) && r.checked);
+}
+
+#[test]
+fn time_limit_statuses_are_kept_apart() {
+    // the paper model of a 60-waypoint instance, no start, a tiny time limit: no incumbent
+    let spec = GridSpec { cols: 10, rows: 6, seed: 3, ..GridSpec::default() };
+    let inst = spec.generate().unwrap();
+    let s = SolverSettings { time_limit_s: 0.2, ..exact(Formulation::Paper, WarmStart::None) };
+    let r = solve(&inst, Objective::MinMax, &s).unwrap();
+    assert_eq!(r.status, SolveStatus::TimeLimitNoIncumbent, "{:?}", r.highs_status);
+    assert_eq!(r.highs_status.as_deref(), Some("ReachedTimeLimit"));
+    assert!(r.routes.is_empty() && !r.checked && r.objective_value.is_none());
+    // with the heuristic start the same limit leaves an incumbent, checked
+    let s = SolverSettings { time_limit_s: 0.2, ..exact(Formulation::Paper, WarmStart::Heuristic) };
+    let r = solve(&inst, Objective::MinMax, &s).unwrap();
+    assert_eq!(r.status, SolveStatus::TimeLimitWithIncumbent, "{:?}", r.highs_status);
+    assert!(r.checked, "{:?}", r.check.violations);
+    // (HiGHS may not even have a bound yet)
+    assert!(r.gap.is_none_or(|g| g > 0.0));
+    assert!(r.lower_bounds.best >= r.lower_bounds.farthest_round_trip_m);
+    assert!(r.first_feasible_s.unwrap() <= r.seconds);
+}
+
+#[test]
+fn fleet_sizing_finds_the_fewest_uavs() {
+    let inst = line_instance(300.0, 5);
+    let s = SolverSettings { time_limit_s: 5.0, ..SolverSettings::default() };
+    let fs = routing::fleet_size(&inst, &s).unwrap();
+    // one UAV: proven infeasible by HiGHS (the MST bound allows it); two suffice
+    assert_eq!(fs.uavs, Some(2));
+    assert!(fs.proven);
+    assert_eq!(fs.mst_bound_uavs, 1);
+    assert!(fs.why_not_fewer.contains("HiGHS proved 1"), "{}", fs.why_not_fewer);
+    assert_eq!(fs.routes.len(), 2);
+    // a grid that needs 3 by the MST bound alone
+    let spec = GridSpec { cols: 5, rows: 4, route_bound_m: 1100.0, uavs: 1, ..GridSpec::default() };
+    let inst = spec.generate().unwrap();
+    let fs = routing::fleet_size(&inst, &s).unwrap();
+    assert!(fs.uavs.unwrap() >= fs.mst_bound_uavs && fs.mst_bound_uavs >= 3, "{fs:?}");
+    assert!(fs.why_not_fewer.contains("spanning tree") || fs.why_not_fewer.contains("HiGHS"));
+}
+
+#[test]
+fn instances_replay_from_json() {
+    let inst = tiny(6, 2, 41, 0.8);
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("i.json");
+    inst.save_json(&p).unwrap();
+    let back = Instance::load_json(&p).unwrap();
+    let s = exact(Formulation::TwoIndex, WarmStart::Heuristic);
+    let a = solve(&inst, Objective::MinSum, &s).unwrap();
+    let b = solve(&back, Objective::MinSum, &s).unwrap();
+    assert_eq!(a.objective_value, b.objective_value);
+    let text = serde_json::to_string(&a).unwrap();
+    assert!(text.contains("\"status\":\"optimal\"") && text.contains("\"formulation\":\"two-index\""));
+}
+
+#[test]
+fn settings_are_validated_and_threads_fixed_per_process() {
+    let inst = tiny(5, 2, 51, 0.8);
+    let s = SolverSettings { time_limit_s: -1.0, ..SolverSettings::default() };
+    assert!(solve(&inst, Objective::MinSum, &s).unwrap_err().to_string().contains("time_limit_s"));
+    // the first solve fixed threads = 1 (every test uses the default); another count is refused
+    let _ = solve(&inst, Objective::MinSum, &exact(Formulation::TwoIndex, WarmStart::None)).unwrap();
+    let s = SolverSettings { threads: 2, ..exact(Formulation::TwoIndex, WarmStart::None) };
+    assert!(solve(&inst, Objective::MinSum, &s).unwrap_err().to_string().contains("threads"));
+}
