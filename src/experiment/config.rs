@@ -28,8 +28,9 @@ pub struct Config {
     pub camera: CameraConfig,
     pub mission: MissionConfig,
     pub fleet: FleetConfig,
+    /// Routing solver settings (HiGHS time limit, gap, threads, seed, formulation, warm start, …).
     #[serde(default)]
-    pub solver: SolverConfig,
+    pub solver: crate::routing::SolverSettings,
     /// Which of the four variants to run.
     #[serde(default = "Variant::all")]
     pub variants: Vec<Variant>,
@@ -180,34 +181,6 @@ pub struct FleetConfig {
     /// Take-off point in local metres; the depot node sits at mission altitude above it.
     /// The AOI's centre when absent.
     pub takeoff: Option<[f64; 2]>,
-    /// Whether a UAV may stay at the depot (an empty route): then `uavs` is a maximum.
-    #[serde(default)]
-    pub allow_empty_routes: bool,
-}
-
-/// Solver settings for the routing MILPs.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct SolverConfig {
-    pub time_limit_s: f64,
-    pub mip_rel_gap: f64,
-    pub threads: usize,
-    pub seed: u64,
-    pub formulation: String,
-    pub warm_start: String,
-}
-
-impl Default for SolverConfig {
-    fn default() -> Self {
-        SolverConfig {
-            time_limit_s: 60.0,
-            mip_rel_gap: 1e-4,
-            threads: 1,
-            seed: 0,
-            formulation: "two-index".into(),
-            warm_start: "heuristic".into(),
-        }
-    }
 }
 
 /// One of the paper's four variants.
@@ -236,6 +209,9 @@ impl Variant {
     }
     pub fn is_minmax(&self) -> bool {
         matches!(self, Variant::MinMaxVertical | Variant::MinMaxNormal)
+    }
+    pub fn objective(&self) -> crate::routing::Objective {
+        if self.is_minmax() { crate::routing::Objective::MinMax } else { crate::routing::Objective::MinSum }
     }
     pub fn as_str(&self) -> &'static str {
         match self {
@@ -331,7 +307,8 @@ impl Config {
                 }
             }
             TerrainConfig::File { path, read } => {
-                read.validate().map_err(|e| Error::Config { file: file.to_string(), message: format!("terrain.{e}") })?;
+                read.validate()
+                    .map_err(|e| Error::Config { file: file.to_string(), message: format!("terrain.{e}") })?;
                 let p = self.resolve_path(path);
                 if !p.is_file() {
                     return Err(bad(
@@ -353,7 +330,12 @@ impl Config {
                 (None, Some(w)) => {
                     w.validate().map_err(|e| bad(file, "aoi", "lat/lon box", &e.to_string()))?;
                     if matches!(self.terrain, TerrainConfig::Synthetic { .. }) {
-                        return Err(bad(file, "aoi", "lat/lon box", "a synthetic terrain has no georeference: give x_min, y_min, x_max, y_max in metres"));
+                        return Err(bad(
+                            file,
+                            "aoi",
+                            "lat/lon box",
+                            "a synthetic terrain has no georeference: give x_min, y_min, x_max, y_max in metres",
+                        ));
                     }
                 }
                 _ => {
@@ -402,16 +384,7 @@ impl Config {
         if !(f.endurance_s > 0.0 && f.endurance_s.is_finite()) {
             return Err(bad(file, "fleet.endurance_s", f.endurance_s, "must be a positive number of seconds"));
         }
-        let s = &self.solver;
-        if !(s.time_limit_s > 0.0) {
-            return Err(bad(file, "solver.time_limit_s", s.time_limit_s, "must be > 0 seconds"));
-        }
-        if !(0.0..1.0).contains(&s.mip_rel_gap) {
-            return Err(bad(file, "solver.mip_rel_gap", s.mip_rel_gap, "must be in [0, 1)"));
-        }
-        if s.threads == 0 {
-            return Err(bad(file, "solver.threads", 0, "must be ≥ 1"));
-        }
+        self.solver.validate().map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
         if self.variants.is_empty() {
             return Err(bad(
                 file,

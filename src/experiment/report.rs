@@ -10,11 +10,8 @@ use crate::{Error, Result};
 
 /// The paper's Table 4 (Death Valley), seconds per UAV, columns min-vertical, min-normal,
 /// minmax-vertical, minmax-normal (PAPER-NOTES).
-pub const PAPER_TABLE4: [[f64; 4]; 3] = [
-    [572.53, 459.92, 554.64, 580.50],
-    [593.36, 595.25, 542.08, 581.56],
-    [442.92, 599.44, 556.15, 572.09],
-];
+pub const PAPER_TABLE4: [[f64; 4]; 3] =
+    [[572.53, 459.92, 554.64, 580.50], [593.36, 595.25, 542.08, 581.56], [442.92, 599.44, 556.15, 572.09]];
 /// The rows of the paper's Table 3 (San Diego) that survived conversion: UAV-2 and UAV-3.
 pub const PAPER_TABLE3_SURVIVING: [[f64; 4]; 2] = [[553.34, 550.52, 573.67, 542.17], [597.74, 403.72, 579.28, 548.84]];
 /// The paper's fit MSE (point-inversion distances), m²: San Diego, Death Valley.
@@ -168,11 +165,17 @@ pub fn write_report(results: &Path, out: &Path) -> Result<PathBuf> {
          `summary.json` (config, seeds, solver settings, versions, timings) sits beside each table's source.\n",
         results.display()
     );
-    let _ = writeln!(md, "## Regenerate\n\n```sh\nbash scripts/reproduce.sh   # runs both scenarios, the fit example and this report\n```\n");
+    let _ = writeln!(
+        md,
+        "## Regenerate\n\n```sh\nbash scripts/reproduce.sh   # runs both scenarios, the fit example and this report\n```\n"
+    );
 
     // The fit.
     let _ = writeln!(md, "## Terrain fit (§2.1)\n");
-    let _ = writeln!(md, "| scenario | points | control grid | degrees | tolerance E, m | MSE (inversion), m² ours | paper | vertical RMSE, m | RMSE vs truth, m | max error, m | fit time, s |");
+    let _ = writeln!(
+        md,
+        "| scenario | points | control grid | degrees | tolerance E, m | MSE (inversion), m² ours | paper | vertical RMSE, m | RMSE vs truth, m | max error, m | fit time, s |"
+    );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
     for (k, (name, s)) in [("San Diego", &sd), ("Death Valley", &dv)].into_iter().enumerate() {
         match s.as_ref().ok().and_then(|s| s.fit.as_ref().map(|f| (s, f))) {
@@ -203,7 +206,10 @@ pub fn write_report(results: &Path, out: &Path) -> Result<PathBuf> {
     if let Ok(text) = std::fs::read_to_string(&ex) {
         let _ = writeln!(md, "\n### The §2.1 example: f(x, y) = y·sin x − x·cos y, 41 × 41 points, Γ = 0.1\n");
         let _ = writeln!(md, "{}", text.trim());
-        let _ = writeln!(md, "\nThe paper reports 23 × 21 control points (knot vectors 43 × 43 → 26 × 23) without stating the domain or degrees; PAPER-NOTES infers degrees 2 × 1 from the knot counts.\n");
+        let _ = writeln!(
+            md,
+            "\nThe paper reports 23 × 21 control points (knot vectors 43 × 43 → 26 × 23) without stating the domain or degrees; PAPER-NOTES infers degrees 2 × 1 from the knot counts.\n"
+        );
     }
     if let (Ok(a), Ok(b)) = (&sd, &dv) {
         if let (Some(fa), Some(fb)) = (&a.fit, &b.fit) {
@@ -218,7 +224,11 @@ pub fn write_report(results: &Path, out: &Path) -> Result<PathBuf> {
     }
 
     for (title, s, paper) in [
-        ("San Diego — Table 3", &sd, PAPER_TABLE3_SURVIVING.iter().enumerate().map(|(k, r)| (k + 2, *r)).collect::<Vec<_>>()),
+        (
+            "San Diego — Table 3",
+            &sd,
+            PAPER_TABLE3_SURVIVING.iter().enumerate().map(|(k, r)| (k + 2, *r)).collect::<Vec<_>>(),
+        ),
         ("Death Valley — Table 4", &dv, PAPER_TABLE4.iter().enumerate().map(|(k, r)| (k + 1, *r)).collect::<Vec<_>>()),
     ] {
         let _ = writeln!(md, "## {title}: scanning time per UAV, s\n");
@@ -242,7 +252,10 @@ pub fn write_report(results: &Path, out: &Path) -> Result<PathBuf> {
             s.surface
         );
         scenario_table(&mut md, s, &paper);
-        let _ = writeln!(md, "\n| variant | formulation | status | objective | bound | gap | checked | solve time, s |\n|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(
+            md,
+            "\n| variant | formulation | status | objective | bound | gap | checked | solve time, s |\n|---|---|---|---|---|---|---|---|"
+        );
         for v in &s.variants {
             let _ = writeln!(
                 md,
@@ -264,8 +277,11 @@ pub fn write_report(results: &Path, out: &Path) -> Result<PathBuf> {
         let _ = writeln!(md);
         let plots = results.join(&s.scenario).join("plots");
         if let Ok(rd) = std::fs::read_dir(&plots) {
-            let mut pngs: Vec<String> =
-                rd.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.ends_with(".png")).collect();
+            let mut pngs: Vec<String> = rd
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.ends_with(".png"))
+                .collect();
             pngs.sort();
             for p in pngs {
                 let rel = pathdiff(&plots.join(&p), out.parent().unwrap_or(Path::new(".")));

@@ -6,11 +6,11 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use super::config::{Config, TerrainConfig, UavCount};
-use super::results::{Provenance, Summary, TerrainPreview};
+use super::results::{FleetSizingSummary, Provenance, RouteSummary, Summary, TerrainPreview, VariantResult};
+use crate::export::geo::GeoRef;
 use crate::export::write_atomic;
 use crate::mission::{CellGrid, View, Waypoint, depot, scanning_waypoints};
-use crate::routing::{Fleet, Instance};
-use crate::export::geo::GeoRef;
+use crate::routing::{self, Fleet, Instance, Route, SolverSettings};
 use crate::terrain::readers::{ReadReport, read_terrain};
 use crate::terrain::{GridCloud, GridSampler, Rect, Surface};
 use crate::{Error, Result};
@@ -53,7 +53,9 @@ pub fn resolve_aoi(cfg: &Config, extent: Rect, georef: Option<&GeoRef>) -> Resul
     let aoi = match (cfg.aoi_rect(), cfg.aoi.and_then(|a| a.geographic())) {
         (Some(r), _) => r,
         (None, Some(w)) => {
-            let g = georef.ok_or_else(|| Error::input("aoi", "given in latitude/longitude, but the terrain has no georeference"))?;
+            let g = georef.ok_or_else(|| {
+                Error::input("aoi", "given in latitude/longitude, but the terrain has no georeference")
+            })?;
             g.window_to_local(&w)?
         }
         (None, None) => extent,
@@ -84,15 +86,11 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
         let d = depot(surface.as_ref(), takeoff, res.altitude_m)?;
         Ok((cells, wps, d))
     })?;
-    let uavs = match cfg.fleet.uavs {
-        UavCount::Fixed(n) => Some(n),
-        UavCount::Auto => None,
-    };
-    let instances = timer.time("distances", || {
+    // Instances: the vertical view decides the fleet size when it is "auto".
+    let make_instances = |uavs: usize| -> Result<BTreeMap<View, Instance>> {
         let mut m = BTreeMap::new();
         for (view, wps) in &waypoints {
-            let fleet =
-                Fleet { uavs: uavs.unwrap_or(1), route_bound_m: res.route_bound_m, speed_mps: cfg.fleet.speed_mps };
+            let fleet = Fleet { uavs, route_bound_m: res.route_bound_m, speed_mps: cfg.fleet.speed_mps };
             let inst = Instance::new(
                 format!("{}-{}", cfg.name, view),
                 depot_node,
@@ -103,10 +101,87 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
             m.insert(*view, inst);
         }
         Ok(m)
-    })?;
+    };
+    let dir = staging.path().to_path_buf();
+    std::fs::create_dir_all(dir.join("logs")).map_err(|e| Error::io(dir.join("logs"), e))?;
+    let mut instances = timer.time("distances", || make_instances(1))?;
+    let sizing_settings =
+        SolverSettings { time_limit_s: cfg.solver.time_limit_s.min(60.0), log_file: None, ..cfg.solver.clone() };
+    eprintln!("[{}] fleet sizing on {} waypoints (vertical view)…", cfg.name, cells.len());
+    let sizing = timer.time("fleet_sizing", || routing::fleet_size(&instances[&View::Vertical], &sizing_settings))?;
+    let uavs = match cfg.fleet.uavs {
+        UavCount::Fixed(n) => n,
+        UavCount::Auto => sizing.uavs.ok_or_else(|| {
+            Error::input(
+                "fleet.uavs",
+                format!("\"auto\": no fleet size can fly this mission: {}", sizing.why_not_fewer),
+            )
+        })?,
+    };
+    for inst in instances.values_mut() {
+        inst.fleet.uavs = uavs;
+    }
+    let fleet_sizing = FleetSizingSummary {
+        view: View::Vertical.to_string(),
+        min_uavs: sizing.uavs,
+        fewer_infeasible_because: sizing.proven.then(|| sizing.why_not_fewer.clone()),
+    };
+
+    // The variants.
+    let mut variants = Vec::new();
+    for v in &cfg.variants {
+        let inst = &instances[&v.view()];
+        let settings = SolverSettings {
+            log_file: Some(dir.join("logs").join(format!("{}.log", v.as_str()))),
+            ..cfg.solver.clone()
+        };
+        eprintln!(
+            "[{}] {}: {} formulation, time limit {} s…",
+            cfg.name,
+            v.as_str(),
+            settings.formulation,
+            settings.time_limit_s
+        );
+        let r = timer.time(&format!("solve_{}", v.as_str()), || routing::solve(inst, v.objective(), &settings))?;
+        eprintln!(
+            "[{}] {}: {} objective {} bound {} gap {} checked {} ({:.1} s)",
+            cfg.name,
+            v.as_str(),
+            r.status,
+            r.objective_value.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
+            r.bound.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
+            r.gap.map(|g| format!("{:.3}%", 100.0 * g)).unwrap_or_else(|| "-".into()),
+            r.checked,
+            r.seconds
+        );
+        let json = serde_json::to_string_pretty(&r).map_err(|e| Error::input("routes", e.to_string()))?;
+        write_atomic(&dir.join(format!("routes_{}.json", v.as_str())), json.as_bytes())?;
+        write_atomic(&dir.join(format!("routes_{}.csv", v.as_str())), routes_csv(inst, &r.routes).as_bytes())?;
+        variants.push(VariantResult {
+            variant: v.as_str().to_string(),
+            objective: r.objective.to_string(),
+            view: v.view().to_string(),
+            formulation: r.formulation.to_string(),
+            status: r.status.to_string(),
+            objective_value: r.objective_value,
+            bound: r.bound,
+            gap: r.gap,
+            checked: r.checked,
+            seconds: r.seconds,
+            routes: r
+                .routes
+                .iter()
+                .map(|rt| RouteSummary {
+                    uav: rt.uav,
+                    waypoint_ids: rt.waypoint_ids(inst),
+                    length_m: rt.length_m,
+                    time_s: rt.time_s(inst),
+                })
+                .collect(),
+        });
+    }
 
     // Outputs.
-    let dir = staging.path();
     let resolved_cfg = toml::to_string_pretty(cfg).map_err(|e| Error::input("config", e.to_string()))?;
     write_atomic(&dir.join("config.toml"), resolved_cfg.as_bytes())?;
     for (view, wps) in &waypoints {
@@ -129,17 +204,26 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
         speed_mps: cfg.fleet.speed_mps,
         endurance_s: cfg.fleet.endurance_s,
         depot: depot_node,
-        uavs: uavs.unwrap_or(0),
+        uavs,
         surface: "bicubic".into(),
         fit: None,
-        variants: Vec::new(),
-        fleet_sizing: None,
+        variants,
+        fleet_sizing: Some(fleet_sizing),
         timings_s: timer.0.clone(),
         provenance: provenance(config_file, started),
     };
     let preview = terrain_preview(&grid, &cells, None);
     let text = serde_json::to_string(&preview).map_err(|e| Error::input("preview", e.to_string()))?;
     write_atomic(&dir.join("terrain_preview.json"), text.as_bytes())?;
+    let text = serde_json::to_string_pretty(&summary).map_err(|e| Error::input("summary", e.to_string()))?;
+    write_atomic(&dir.join("summary.json"), text.as_bytes())?;
+    // Tables and plots, from the files just saved (not from memory).
+    timer.time("tables", || super::tables::write_tables(&dir).map(|_| ()))?;
+    eprintln!("[{}] plots…", cfg.name);
+    let t = Instant::now();
+    super::plots::render_all(&dir)?;
+    let mut summary = summary;
+    summary.timings_s.insert("plots".into(), t.elapsed().as_secs_f64());
     let text = serde_json::to_string_pretty(&summary).map_err(|e| Error::input("summary", e.to_string()))?;
     write_atomic(&dir.join("summary.json"), text.as_bytes())?;
     staging.commit()?;
@@ -204,6 +288,29 @@ pub fn terrain_preview(grid: &GridCloud, cells: &CellGrid, fit_error: Option<&[f
             })
             .collect(),
     }
+}
+
+/// One row per route stop: `uav,order,waypoint_id,x,y,z` (the depot, id `depot`, first and last).
+pub fn routes_csv(inst: &Instance, routes: &[Route]) -> String {
+    let mut s = String::from("uav,order,waypoint_id,x,y,z\n");
+    let d = inst.depot;
+    for r in routes {
+        s.push_str(&format!("{},0,depot,{:.3},{:.3},{:.3}\n", r.uav, d[0], d[1], d[2]));
+        for (k, &node) in r.nodes.iter().enumerate() {
+            let p = inst.waypoints[node - 1];
+            s.push_str(&format!(
+                "{},{},{},{:.3},{:.3},{:.3}\n",
+                r.uav,
+                k + 1,
+                inst.waypoint_ids[node - 1],
+                p[0],
+                p[1],
+                p[2]
+            ));
+        }
+        s.push_str(&format!("{},{},depot,{:.3},{:.3},{:.3}\n", r.uav, r.nodes.len() + 1, d[0], d[1], d[2]));
+    }
+    s
 }
 
 /// `id,x,y,z,view,pitch_deg,heading_deg` plus the cell and ground height.
