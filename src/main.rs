@@ -1,16 +1,18 @@
 //! The `terraplan` command line: a thin layer over the library.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use anyhow::Context;
+use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
 
-use terraplan::experiment::{self, Config};
+use terraplan::experiment::check::{Baseline, compare};
+use terraplan::experiment::{self, Config, Summary};
+use terraplan::routing::{self, Formulation, Instance, Objective, SolverSettings, WarmStart};
 
 /// terraplan — plan multi-UAV aerial-imaging missions over irregular terrain: a NURBS terrain
 /// model, scanning waypoints from a camera model, and fleet routes from a MILP solved to a
-/// proven gap.
+/// proven gap, every route set re-checked independently.
 #[derive(Parser)]
 #[command(name = "terraplan", version, about, long_about = None)]
 struct Cli {
@@ -20,7 +22,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run an experiment config end to end (terrain → waypoints → routes) and write its results.
+    /// Run an experiment config end to end (terrain → waypoints → the four routing variants) and
+    /// write its results, tables and plots.
     Run {
         /// Experiment config (TOML), e.g. experiments/quick.toml.
         config: PathBuf,
@@ -28,11 +31,101 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Solve a saved routing instance (instance_<view>.json of a run) and print the result as JSON.
+    Solve {
+        /// Instance JSON file.
+        instance: PathBuf,
+        #[arg(long, default_value = "minsum")]
+        objective: Objective,
+        /// paper (the paper's three-index model), paper-sym (with symmetry breaking), two-index, heuristic.
+        #[arg(long, default_value = "two-index")]
+        formulation: Formulation,
+        /// HiGHS time limit, seconds.
+        #[arg(long, default_value_t = 300.0)]
+        time_limit: f64,
+        /// Start HiGHS from the heuristic's solution, or not.
+        #[arg(long, default_value = "heuristic")]
+        warm_start: WarmStart,
+        /// HiGHS relative gap (|ub − lb| / |ub|).
+        #[arg(long, default_value_t = 1e-4)]
+        gap: f64,
+        /// Number of UAVs, overriding the instance's.
+        #[arg(long)]
+        uavs: Option<usize>,
+        /// Require every UAV to fly (no empty routes).
+        #[arg(long)]
+        no_empty_routes: bool,
+        /// HiGHS log file.
+        #[arg(long)]
+        log: Option<PathBuf>,
+    },
+    /// Benchmarks that write CSV files (speed is measured here, never in tests).
+    Bench {
+        #[command(subcommand)]
+        which: BenchCmd,
+    },
+    /// Write paper/REPRODUCTION.md from the saved results.
+    Report {
+        /// Results folder.
+        #[arg(long, default_value = "results")]
+        results: PathBuf,
+        /// Report file.
+        #[arg(long, default_value = "paper/REPRODUCTION.md")]
+        out: PathBuf,
+    },
+    /// Run or resume a parameter sweep (experiments/sweeps/*.toml); finished points are kept.
+    Sweep {
+        /// Sweep file (TOML).
+        sweep: PathBuf,
+        /// Stop after this many newly run points (the rest run on the next call).
+        #[arg(long)]
+        max_points: Option<usize>,
+    },
+    /// Re-run configs and compare gaps, objectives and checker verdicts against the committed
+    /// baselines in results/baselines/; exits non-zero with a diff on a regression.
+    Check {
+        /// Configs to check (default: experiments/quick.toml).
+        configs: Vec<PathBuf>,
+        /// Baselines folder.
+        #[arg(long, default_value = "results/baselines")]
+        baselines: PathBuf,
+        /// Write the fresh results as the new baselines instead of comparing.
+        #[arg(long)]
+        update: bool,
+    },
+    /// Export a run's routes for ground stations and viewers, one file per UAV.
+    Export {
+        /// A results folder written by `terraplan run`.
+        results: PathBuf,
+        /// qgc (QGroundControl .plan), wpl (Mission Planner QGC WPL 110), kml or geojson.
+        #[arg(long, default_value = "qgc")]
+        format: String,
+        /// Which variant's routes (default: every variant with routes).
+        #[arg(long)]
+        variant: Option<String>,
+        /// Output folder (default: RESULTS/export/<variant>/).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchCmd {
+    /// The routing benchmark → results/bench/routing.csv (formulations × objectives).
+    Routing {
+        /// Instance JSON files (default: generated paper-scale instances).
+        instances: Vec<PathBuf>,
+        #[arg(long, default_value = "results/bench/routing.csv")]
+        out: PathBuf,
+        /// Short time limits, for a smoke test.
+        #[arg(long)]
+        quick: bool,
+    },
 }
 
 fn main() -> ExitCode {
     match run() {
-        Ok(()) => ExitCode::SUCCESS,
+        Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
             ExitCode::FAILURE
@@ -40,7 +133,7 @@ fn main() -> ExitCode {
     }
 }
 
-fn run() -> anyhow::Result<()> {
+fn run() -> anyhow::Result<ExitCode> {
     let cli = Cli::parse();
     match cli.command {
         Command::Run { config, out } => {
@@ -48,18 +141,131 @@ fn run() -> anyhow::Result<()> {
             let summary = experiment::run(&cfg, &config, out.as_deref())
                 .with_context(|| format!("running {}", config.display()))?;
             let dir = out.unwrap_or_else(|| cfg.output_dir());
-            println!(
-                "{}: {} terrain points, altitude {:.1} m, cells {:.1} m, {} waypoints ({} × {}) → {}",
-                summary.scenario,
-                summary.terrain_points,
-                summary.altitude_m,
-                summary.cell_size_m[0],
-                summary.waypoints,
-                summary.cells[0],
-                summary.cells[1],
-                dir.display()
-            );
+            print_summary(&summary, &dir);
+        }
+        Command::Solve {
+            instance,
+            objective,
+            formulation,
+            time_limit,
+            warm_start,
+            gap,
+            uavs,
+            no_empty_routes,
+            log,
+        } => {
+            let mut inst = Instance::load_json(&instance)?;
+            if let Some(m) = uavs {
+                inst.fleet.uavs = m;
+            }
+            let settings = SolverSettings {
+                time_limit_s: time_limit,
+                mip_rel_gap: gap,
+                formulation,
+                warm_start,
+                allow_empty_routes: !no_empty_routes,
+                log_file: log,
+                ..SolverSettings::default()
+            };
+            let r = routing::solve(&inst, objective, &settings)?;
+            println!("{}", serde_json::to_string_pretty(&r)?);
+            if !r.checked && r.status.has_solution() {
+                bail!("the routes failed the independent checker: {:?}", r.check);
+            }
+        }
+        Command::Bench { which } => match which {
+            BenchCmd::Routing { instances, out, quick } => {
+                routing::bench::run(&instances, &out, quick)?;
+                println!("wrote {}", out.display());
+            }
+        },
+        Command::Report { results, out } => {
+            let p = experiment::report::write_report(&results, &out)?;
+            println!("wrote {}", p.display());
+        }
+        Command::Sweep { sweep, max_points } => {
+            let exe = std::env::current_exe().context("locating the terraplan binary")?;
+            let out = experiment::sweep::run_sweep(&sweep, &exe, max_points)?;
+            println!("sweep results in {}", out.display());
+        }
+        Command::Check { configs, baselines, update } => {
+            let configs = if configs.is_empty() { vec![PathBuf::from("experiments/quick.toml")] } else { configs };
+            let mut failed = false;
+            for config in &configs {
+                let cfg = Config::load(config)?;
+                let tmp = tempfile::tempdir()?;
+                let out = tmp.path().join(&cfg.name);
+                let summary = experiment::run(&cfg, config, Some(&out))?;
+                let path = baselines.join(format!("{}.json", cfg.name));
+                if update {
+                    Baseline::from_summary(&summary).save(&path)?;
+                    println!("{}: baseline written to {}", cfg.name, path.display());
+                    continue;
+                }
+                let base = Baseline::load(&path).with_context(|| {
+                    format!("no baseline for {} (create it with `terraplan check --update`)", cfg.name)
+                })?;
+                let regressions = compare(&base, &summary);
+                if regressions.is_empty() {
+                    println!(
+                        "{}: ok — {} variants within tolerance (gap +{:.2} points, objective +{:.2} %)",
+                        cfg.name,
+                        base.variants.len(),
+                        100.0 * base.gap_tol,
+                        100.0 * base.objective_rel_tol
+                    );
+                } else {
+                    failed = true;
+                    println!("{}: {} regression(s) against {}:", cfg.name, regressions.len(), path.display());
+                    for r in &regressions {
+                        println!("  {r}");
+                    }
+                }
+            }
+            if failed {
+                return Ok(ExitCode::FAILURE);
+            }
+        }
+        Command::Export { results, format, variant, out } => {
+            let files = experiment::run::export_results(&results, &format, variant.as_deref(), out.as_deref())?;
+            for f in files {
+                println!("{}", f.display());
+            }
         }
     }
-    Ok(())
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_summary(s: &Summary, dir: &Path) {
+    println!(
+        "{}: {} terrain points ({} surface), altitude {:.1} m, cells {:.1} m, {} waypoints ({} × {}), {} UAVs, D = {:.0} m",
+        s.scenario,
+        s.terrain_points,
+        s.surface,
+        s.altitude_m,
+        s.cell_size_m[0],
+        s.waypoints,
+        s.cells[0],
+        s.cells[1],
+        s.uavs,
+        s.route_bound_m
+    );
+    println!(
+        "{:<16} {:<10} {:<26} {:>12} {:>12} {:>9} {:>7} {:>8}",
+        "variant", "formul.", "status", "objective", "bound", "gap", "checked", "time_s"
+    );
+    for v in &s.variants {
+        println!(
+            "{:<16} {:<10} {:<26} {:>12} {:>12} {:>9} {:>7} {:>8.1}",
+            v.variant,
+            v.formulation,
+            v.status,
+            v.objective_value.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
+            v.bound.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
+            v.gap.map(|g| format!("{:.3}%", 100.0 * g)).unwrap_or_else(|| "-".into()),
+            if v.checked { "yes" } else { "NO" },
+            v.seconds
+        );
+    }
+    println!("results in {}", dir.display());
 }

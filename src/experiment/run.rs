@@ -8,6 +8,7 @@ use std::time::Instant;
 use super::config::{Config, TerrainConfig, UavCount};
 use super::results::{FleetSizingSummary, Provenance, RouteSummary, Summary, TerrainPreview, VariantResult};
 use crate::export::geo::GeoRef;
+use crate::export::mission::{ExportFormat, MissionRoute, export_mission};
 use crate::export::write_atomic;
 use crate::mission::{CellGrid, View, Waypoint, depot, scanning_waypoints};
 use crate::routing::{self, Fleet, Instance, Route, SolverSettings};
@@ -31,6 +32,74 @@ pub struct LoadedTerrain {
     pub grid: GridCloud,
     pub georef: Option<GeoRef>,
     pub read_report: Option<ReadReport>,
+}
+
+/// What exports need of a run, saved as `mission.json`: the georeference (absent for synthetic
+/// terrain), depot, cells and the full waypoints of both views.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct MissionFile {
+    pub georef: Option<GeoRef>,
+    pub depot: [f64; 3],
+    pub takeoff_ground_z: f64,
+    pub cells: Vec<Rect>,
+    pub waypoints: BTreeMap<View, Vec<Waypoint>>,
+    pub read_report: Option<ReadReport>,
+}
+
+/// `terraplan export`: routes of a saved run as ground-station or viewer files, one per UAV,
+/// in `out` (default `RESULTS/export/<variant>/`). Synthetic terrain is placed at the
+/// placeholder location of [`GeoRef::synthetic_default`], and every file says so.
+pub fn export_results(results: &Path, format: &str, variant: Option<&str>, out: Option<&Path>) -> Result<Vec<PathBuf>> {
+    let fmt: ExportFormat = format.parse()?;
+    let summary = Summary::load(results)?;
+    let p = results.join("mission.json");
+    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
+    let mission: MissionFile = serde_json::from_str(&text).map_err(|e| Error::parse(&p, e.to_string()))?;
+    let georef = mission.georef.clone().unwrap_or_else(GeoRef::synthetic_default);
+    let chosen: Vec<_> = summary
+        .variants
+        .iter()
+        .filter(|v| variant.is_none_or(|name| v.variant == name) && !v.routes.is_empty())
+        .collect();
+    if chosen.is_empty() {
+        let names: Vec<&str> = summary.variants.iter().map(|v| v.variant.as_str()).collect();
+        return Err(Error::input(
+            "--variant",
+            format!("{}: no routes for {:?}; variants with results: {}", results.display(), variant, names.join(", ")),
+        ));
+    }
+    let mut files = Vec::new();
+    for v in chosen {
+        let view: View = if v.view == "normal" { View::Normal } else { View::Vertical };
+        let wps = &mission.waypoints[&view];
+        let routes: Vec<MissionRoute> = v
+            .routes
+            .iter()
+            .map(|r| {
+                let w = r
+                    .waypoint_ids
+                    .iter()
+                    .map(|id| {
+                        wps.iter().find(|w| w.id == *id).copied().ok_or_else(|| {
+                            Error::parse(&p, format!("variant {}: waypoint id {id} is not in mission.json", v.variant))
+                        })
+                    })
+                    .collect::<Result<Vec<_>>>()?;
+                Ok(MissionRoute { uav: r.uav, waypoints: w })
+            })
+            .collect::<Result<_>>()?;
+        let dir = out.map(|o| o.join(&v.variant)).unwrap_or_else(|| results.join("export").join(&v.variant));
+        files.extend(export_mission(
+            &dir,
+            &georef,
+            mission.depot,
+            mission.takeoff_ground_z,
+            &routes,
+            Some(&mission.cells),
+            fmt,
+        )?);
+    }
+    Ok(files)
 }
 
 /// Loads or generates the terrain grid of a config.
@@ -212,6 +281,19 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
         timings_s: timer.0.clone(),
         provenance: provenance(config_file, started),
     };
+    let mission = MissionFile {
+        georef: terrain.georef.clone(),
+        depot: depot_node,
+        takeoff_ground_z: depot_node[2] - res.altitude_m,
+        cells: (0..cells.rows)
+            .flat_map(|r| (0..cells.cols).map(move |c| (c, r)))
+            .map(|(c, r)| cells.cell_rect(c, r))
+            .collect(),
+        waypoints: waypoints.clone(),
+        read_report: terrain.read_report.clone(),
+    };
+    let text = serde_json::to_string(&mission).map_err(|e| Error::input("mission", e.to_string()))?;
+    write_atomic(&dir.join("mission.json"), text.as_bytes())?;
     let preview = terrain_preview(&grid, &cells, None);
     let text = serde_json::to_string(&preview).map_err(|e| Error::input("preview", e.to_string()))?;
     write_atomic(&dir.join("terrain_preview.json"), text.as_bytes())?;
