@@ -241,7 +241,20 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
                     let Some((p, cfg)) = queue.lock().unwrap().next() else { break };
                     let dir = points_dir.join(&p.id);
                     let t = std::time::Instant::now();
-                    let status = Command::new(exe).arg("run").arg(&cfg).arg("--out").arg(&dir).status();
+                    let log_path = out.join("logs").join(format!("{}.txt", p.id));
+                    let status = std::fs::create_dir_all(out.join("logs"))
+                        .and_then(|_| std::fs::File::create(&log_path))
+                        .and_then(|log| {
+                            let err = log.try_clone()?;
+                            Command::new(exe)
+                                .arg("run")
+                                .arg(&cfg)
+                                .arg("--out")
+                                .arg(&dir)
+                                .stdout(log)
+                                .stderr(err)
+                                .status()
+                        });
                     match status {
                         Ok(s) if s.success() => {
                             let _g = log.lock().unwrap();
@@ -254,7 +267,11 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
                             }
                             eprintln!("sweep {}: {} done in {:.1} s", spec.name, p.id, t.elapsed().as_secs_f64());
                         }
-                        Ok(s) => errors.lock().unwrap().push(format!("point {} failed ({s})", p.id)),
+                        Ok(s) => errors.lock().unwrap().push(format!(
+                            "point {} failed ({s}); see {}",
+                            p.id,
+                            log_path.display()
+                        )),
                         Err(e) => {
                             errors.lock().unwrap().push(format!("point {}: cannot start {}: {e}", p.id, exe.display()))
                         }

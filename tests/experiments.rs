@@ -1,0 +1,128 @@
+//! Regression checks and sweeps as a user runs them: `terraplan check` passes on the committed
+//! baseline and fails, with a readable diff, on a perturbed one; a sweep killed midway and
+//! restarted finishes with every point run exactly once.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn exe() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_terraplan"))
+}
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn check_passes_on_the_committed_baseline_and_fails_on_a_perturbed_one() {
+    let base = root().join("results/baselines/quick.json");
+    let text = std::fs::read_to_string(&base).expect("committed baseline results/baselines/quick.json");
+    let dir = tempfile::tempdir().unwrap();
+
+    let ok = exe()
+        .current_dir(root())
+        .args(["check", "experiments/quick.toml", "--baselines"])
+        .arg(root().join("results/baselines"))
+        .output()
+        .unwrap();
+    assert!(ok.status.success(), "check failed on the committed baseline:\n{}", String::from_utf8_lossy(&ok.stdout));
+
+    // A baseline whose objective is 5 % better than anything reachable must be reported.
+    let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let obj = v["variants"][0]["objective_value"].as_f64().unwrap();
+    v["variants"][0]["objective_value"] = serde_json::json!(obj * 0.95);
+    // …and a gap that was smaller than it can be now.
+    v["variants"][1]["gap"] = serde_json::json!(-1.0);
+    std::fs::write(dir.path().join("quick.json"), serde_json::to_string_pretty(&v).unwrap()).unwrap();
+    let bad = exe()
+        .current_dir(root())
+        .args(["check", "experiments/quick.toml", "--baselines"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&bad.stdout);
+    assert!(!bad.status.success(), "check passed on a perturbed baseline:\n{out}");
+    let name0 = v["variants"][0]["variant"].as_str().unwrap();
+    let name1 = v["variants"][1]["variant"].as_str().unwrap();
+    assert!(out.contains("objective") && out.contains(name0), "diff lacks the objective regression:\n{out}");
+    assert!(out.contains("gap") && out.contains(name1), "diff lacks the gap regression:\n{out}");
+}
+
+fn write_sweep(dir: &Path) -> PathBuf {
+    let quick = std::fs::read_to_string(root().join("experiments/quick.toml")).unwrap();
+    // A smaller, faster base: 9 cells.
+    let base = quick.replace("x_max = 580.0", "x_max = 450.0").replace("y_max = 600.0", "y_max = 470.0");
+    std::fs::write(dir.join("base.toml"), base).unwrap();
+    let sweep = format!(
+        "name = \"t\"\nbase = \"base.toml\"\nparallel = 2\noutput = \"{}\"\n[[parameter]]\nkey = \"fleet.endurance_s\"\nvalues = [250.0, 300.0, 350.0, 400.0, 450.0, 500.0]\n",
+        dir.join("out").display()
+    );
+    let p = dir.join("sweep.toml");
+    std::fs::write(&p, sweep).unwrap();
+    p
+}
+
+fn runs_per_point(out: &Path) -> BTreeMap<String, usize> {
+    let mut m = BTreeMap::new();
+    if let Ok(text) = std::fs::read_to_string(out.join("runs.jsonl")) {
+        for line in text.lines() {
+            let v: serde_json::Value = serde_json::from_str(line).unwrap();
+            *m.entry(v["point"].as_str().unwrap().to_string()).or_insert(0) += 1;
+        }
+    }
+    m
+}
+
+#[test]
+fn a_killed_sweep_resumes_and_runs_every_point_exactly_once() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = write_sweep(dir.path());
+    let out = dir.path().join("out");
+
+    // Start the sweep and kill it once the first point has finished.
+    let mut child = exe().arg("sweep").arg(&sweep).stderr(Stdio::null()).stdout(Stdio::null()).spawn().unwrap();
+    let t = Instant::now();
+    while runs_per_point(&out).is_empty() && t.elapsed() < Duration::from_secs(120) {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    let before = runs_per_point(&out);
+    assert!(!before.is_empty(), "no point finished before the kill");
+
+    // A controlled interruption too: one more point, then stop.
+    let st = exe().arg("sweep").arg(&sweep).arg("--max-points").arg("1").stderr(Stdio::null()).status().unwrap();
+    assert!(st.success());
+
+    let st = exe().arg("sweep").arg(&sweep).stderr(Stdio::null()).status().unwrap();
+    assert!(st.success());
+    let after = runs_per_point(&out);
+    assert_eq!(after.len(), 6, "every point finished: {after:?}");
+    // A point killed mid-run has no summary and is re-run once; a finished one never again.
+    for (p, n) in &after {
+        assert_eq!(*n, 1, "point {p} ran {n} times");
+    }
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 1 + 6 * 4, "one row per point and variant:\n{csv}");
+    assert!(out.join("sweep.png").is_file() && out.join("sweep.svg").is_file());
+    // Nothing half-written is left.
+    let partial = std::fs::read_dir(out.join("points"))
+        .unwrap()
+        .flatten()
+        .any(|e| e.file_name().to_string_lossy().contains("partial"));
+    assert!(!partial);
+}
+
+#[test]
+fn bad_sweep_files_are_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = write_sweep(dir.path());
+    let text = std::fs::read_to_string(&sweep).unwrap().replace("fleet.endurance_s", "fleet.colour");
+    std::fs::write(&sweep, text).unwrap();
+    let out = exe().arg("sweep").arg(&sweep).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(err.contains("fleet.colour") && err.contains("fleet.endurance_s"), "{err}");
+}
