@@ -35,17 +35,26 @@ pub fn linear_unit_m(code: u16) -> Option<f64> {
     }
 }
 
-/// What the GeoKeys (short values only) say.
+/// What the GeoKeys say: short values, and the first double of double-valued keys.
 #[derive(Debug, Default, Clone)]
-pub(crate) struct GeoKeys(pub Vec<(u16, u16)>);
+pub(crate) struct GeoKeys {
+    pub shorts: Vec<(u16, u16)>,
+    pub doubles: Vec<(u16, f64)>,
+}
 
 impl GeoKeys {
     pub fn get(&self, id: u16) -> Option<u16> {
-        self.0.iter().find(|(k, _)| *k == id).map(|(_, v)| *v)
+        self.shorts.iter().find(|(k, _)| *k == id).map(|(_, v)| *v)
     }
-    /// Parses a GeoKeyDirectory (u16 array: header of 4, then 4 per key); keys stored in the
-    /// double or ASCII parameter tags are skipped (not needed here).
-    pub fn from_directory(dir: &[u16], path: &Path) -> Result<Self> {
+    pub fn get_f64(&self, id: u16) -> Option<f64> {
+        self.doubles.iter().find(|(k, _)| *k == id).map(|(_, v)| *v)
+    }
+    pub fn is_empty(&self) -> bool {
+        self.shorts.is_empty() && self.doubles.is_empty()
+    }
+    /// Parses a GeoKeyDirectory (u16 array: header of 4, then 4 per key) with the
+    /// GeoDoubleParams values; ASCII-valued keys are skipped (not needed here).
+    pub fn from_directory(dir: &[u16], doubles: &[f64], path: &Path) -> Result<Self> {
         if dir.len() < 4 || dir[0] != 1 {
             return Err(Error::parse(path, "GeoKeyDirectoryTag is malformed (header)"));
         }
@@ -56,13 +65,71 @@ impl GeoKeys {
                 format!("GeoKeyDirectoryTag lists {n} keys but holds {} values", dir.len()),
             ));
         }
-        let keys = (0..n)
-            .filter_map(|k| {
-                let e = &dir[4 + 4 * k..8 + 4 * k];
-                (e[1] == 0).then_some((e[0], e[3]))
-            })
-            .collect();
-        Ok(GeoKeys(keys))
+        let mut keys = GeoKeys::default();
+        for k in 0..n {
+            let e = &dir[4 + 4 * k..8 + 4 * k];
+            match e[1] {
+                0 => keys.shorts.push((e[0], e[3])),
+                34736 => {
+                    let v = doubles
+                        .get(e[3] as usize)
+                        .ok_or_else(|| Error::parse(path, format!("GeoKey {} points past GeoDoubleParamsTag", e[0])))?;
+                    keys.doubles.push((e[0], *v));
+                }
+                _ => {}
+            }
+        }
+        Ok(keys)
+    }
+
+    /// A PROJ.4 string for a user-defined projected CRS (ProjectedCSTypeGeoKey = 32767) from
+    /// its coordinate-transformation keys: Lambert conformal conic (1SP, 2SP) and transverse
+    /// Mercator, on a datum/ellipsoid given by code or by its axes (taken as WGS 84-compatible,
+    /// no datum shift). `None` if incomplete or unsupported.
+    pub fn user_defined_proj(&self) -> Option<String> {
+        let unit = self.get(key::PROJ_LINEAR_UNITS).and_then(linear_unit_m).unwrap_or(1.0);
+        let units = match self.get(key::PROJ_LINEAR_UNITS) {
+            Some(9002) => "ft",
+            Some(9003) => "us-ft",
+            Some(9001) | None => "m",
+            Some(_) => return None,
+        };
+        let d = |id: u16| self.get_f64(id);
+        let geo = match (self.get(2050), self.get(2056), d(2057), d(2059), d(2058)) {
+            (Some(6326), ..) => "+datum=WGS84".to_string(),
+            (Some(6269 | 6152 | 6759 | 1116), ..) | (_, Some(7019), ..) => "+ellps=GRS80 +towgs84=0,0,0".to_string(),
+            (_, Some(7030), ..) => "+ellps=WGS84 +towgs84=0,0,0".to_string(),
+            (_, _, Some(a), Some(rf), _) if a > 0.0 && rf > 0.0 => format!("+a={a} +rf={rf} +towgs84=0,0,0"),
+            (_, _, Some(a), _, Some(b)) if a > 0.0 && b > 0.0 => format!("+a={a} +b={b} +towgs84=0,0,0"),
+            _ => return None,
+        };
+        // PROJ's +x_0/+y_0 are metres whatever +units says.
+        let fe = |id: u16| d(id).unwrap_or(0.0) * unit;
+        let proj = match self.get(3075)? {
+            // CT_LambertConfConic_2SP: StdParallel1/2, FalseOriginLat/Long, FalseOriginEasting/Northing.
+            8 => format!(
+                "+proj=lcc +lat_1={} +lat_2={} +lat_0={} +lon_0={} +x_0={} +y_0={}",
+                d(3078)?,
+                d(3079)?,
+                d(3085).or(d(3081))?,
+                d(3084).or(d(3080))?,
+                if d(3086).is_some() { fe(3086) } else { fe(3082) },
+                if d(3087).is_some() { fe(3087) } else { fe(3083) }
+            ),
+            // CT_TransverseMercator (1) and CT_LambertConfConic_1SP (9): NatOrigin, scale, FalseEasting/Northing.
+            c @ (1 | 9) => format!(
+                "+proj={} +lat_0={} +lon_0={} +k_0={} +x_0={} +y_0={}{}",
+                if c == 1 { "tmerc" } else { "lcc" },
+                d(3081)?,
+                d(3080)?,
+                d(3092).unwrap_or(1.0),
+                fe(3082),
+                fe(3083),
+                if c == 9 { format!(" +lat_1={}", d(3081)?) } else { String::new() }
+            ),
+            _ => return None,
+        };
+        Some(format!("{proj} {geo} +units={units} +no_defs"))
     }
 
     /// The horizontal CRS: `read.crs` if given, else from the keys; `None` when the keys say
@@ -73,10 +140,16 @@ impl GeoKeys {
         }
         match (self.get(key::MODEL_TYPE), self.get(key::PROJECTED_CS_TYPE), self.get(key::GEOGRAPHIC_TYPE)) {
             (_, Some(code @ 1024..=32766), _) => crs_from_epsg(code as u32, path).map(Some),
+            (_, Some(32767), _) if self.user_defined_proj().is_some() => {
+                let proj = self.user_defined_proj().unwrap_or_default();
+                proj4rs::Proj::from_proj_string(&proj)
+                    .map_err(|e| Error::parse(path, format!("user-defined CRS `{proj}` is not usable: {e}")))?;
+                Ok(Some(Crs::Projected { proj, epsg: None, name: "user-defined projected CRS from GeoKeys".into() }))
+            }
             (_, Some(32767), _) | (Some(1), None, _) => Err(Error::parse(
                 path,
-                "unknown CRS: a user-defined projected CRS (no EPSG code) is not supported; give read.crs as \
-                 EPSG:<code> or a PROJ.4 string",
+                "unknown CRS: a user-defined projected CRS whose projection or datum is not supported (Lambert \
+                 conformal conic and transverse Mercator are); give read.crs as EPSG:<code> or a PROJ.4 string",
             )),
             (Some(2), _, code) | (None, None, code @ Some(_)) => {
                 let code = code.unwrap_or(4326);
@@ -165,8 +238,9 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     if scale.len() < 2 || tie.len() < 6 || !(scale[0] > 0.0 && scale[1] > 0.0) {
         return Err(Error::parse(path, format!("unusable pixel scale {scale:?} or tiepoint {tie:?}")));
     }
+    let doubles = find_f64(&mut dec, Tag::GeoDoubleParamsTag)?.unwrap_or_default();
     let keys = match dec.find_tag(Tag::GeoKeyDirectoryTag).map_err(|e| tiff_err(path, e))? {
-        Some(v) => GeoKeys::from_directory(&v.into_u16_vec().map_err(|e| tiff_err(path, e))?, path)?,
+        Some(v) => GeoKeys::from_directory(&v.into_u16_vec().map_err(|e| tiff_err(path, e))?, &doubles, path)?,
         None => GeoKeys::default(),
     };
     let nodata: Option<f64> = match dec.find_tag(Tag::GdalNodata).map_err(|e| tiff_err(path, e))? {

@@ -76,15 +76,17 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     let header = reader.header().clone();
     let mut notes = Vec::new();
     let keys = match header.get_geotiff_crs() {
-        Ok(Some(g)) => GeoKeys(
-            g.entries
-                .iter()
-                .filter_map(|e| match e.data {
-                    las::crs::GeoTiffData::U16(v) => Some((e.id, v)),
-                    _ => None,
-                })
-                .collect(),
-        ),
+        Ok(Some(g)) => {
+            let mut k = GeoKeys::default();
+            for e in &g.entries {
+                match &e.data {
+                    las::crs::GeoTiffData::U16(v) => k.shorts.push((e.id, *v)),
+                    las::crs::GeoTiffData::Doubles(v) if !v.is_empty() => k.doubles.push((e.id, v[0])),
+                    _ => {}
+                }
+            }
+            k
+        }
         Ok(None) => GeoKeys::default(),
         Err(e) => return Err(Error::parse(path, format!("unreadable GeoTIFF CRS VLR: {e}"))),
     };
@@ -126,7 +128,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         ));
     }
     let xy_u = match (opts.xy_unit_m, wkt_unit) {
-        (None, Some(u)) if keys.0.is_empty() => u,
+        (None, Some(u)) if keys.is_empty() => u,
         _ => xy_unit(&keys, &crs, opts, &mut notes),
     };
     let z_u = match (opts.z_unit_m, keys.get(key::VERTICAL_UNITS).and_then(linear_unit_m)) {
