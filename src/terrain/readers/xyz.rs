@@ -1,4 +1,5 @@
-//! XYZ / CSV point files through polars: comma-, semicolon-, tab- or whitespace-separated, with or
+//! XYZ / CSV point files through polars: comma- or semicolon-separated, or whitespace (spaces,
+//! tabs)-separated, with or
 //! without a header, `#` comments allowed. Columns: by name when there is a header (x/e/east/
 //! easting/lon/longitude, y/n/north/northing/lat/latitude, z/elev/elevation/height/h/alt/
 //! altitude), else the first three. Coordinates are geographic when the header says lon/lat or
@@ -30,8 +31,6 @@ fn frame(path: &Path) -> Result<(DataFrame, bool)> {
         b','
     } else if first.contains(';') {
         b';'
-    } else if first.contains('\t') {
-        b'\t'
     } else {
         b' '
     };
@@ -44,7 +43,7 @@ fn frame(path: &Path) -> Result<(DataFrame, bool)> {
     };
     let has_header = split(first).iter().any(|t| t.parse::<f64>().is_err());
     // Whitespace (runs of it) becomes commas; other separators are kept.
-    let (bytes, sep) = if sep == b' ' || sep == b'\t' {
+    let (bytes, sep) = if sep == b' ' {
         let mut out = String::with_capacity(text.len());
         for l in text.lines() {
             let t = l.trim();
