@@ -373,7 +373,8 @@ pub fn export_mission_with(
         written.push(path);
     }
     if matches!(format, ExportFormat::Kml | ExportFormat::GeoJson) {
-        let all: Vec<(usize, &Vec<GeoWaypoint>)> = p.routes.iter().map(|(u, w)| (*u, w)).collect();
+        let all: Vec<(usize, &Vec<GeoWaypoint>)> =
+            p.routes.iter().filter(|(_, w)| !w.is_empty()).map(|(u, w)| (*u, w)).collect();
         let all_cells: Vec<usize> = (0..p.cells.len()).collect();
         let path = dir.join(format!("mission.{}", format.extension()));
         let bytes = match format {
