@@ -24,6 +24,7 @@ enum Samples<'a> {
 }
 
 /// Writes a one-band GeoTIFF.
+#[allow(clippy::too_many_arguments)]
 fn write_geotiff(
     path: &Path,
     w: u32,

@@ -52,7 +52,7 @@ fn point_loma_ridge_in_the_srtm_zip() {
     let e = t.grid.extent();
     for (x, y) in [(e.x_min, e.y_min), (e.x_max, e.y_max)] {
         let (lat, lon) = g.to_geographic(x, y);
-        assert!(lat >= 32.66 - 1e-9 && lat <= 32.76 + 1e-9 && lon >= -117.26 - 1e-9 && lon <= -117.22 + 1e-9);
+        assert!((32.66 - 1e-9..=32.76 + 1e-9).contains(&lat) && (-117.26 - 1e-9..=-117.22 + 1e-9).contains(&lon));
     }
     // Round trip lat/lon ↔ local within 1 cm.
     for (lat, lon) in [(32.6724, -117.2413), (32.75, -117.23), (32.665, -117.255)] {

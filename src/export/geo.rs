@@ -123,10 +123,10 @@ pub fn epsg_definition(code: u32) -> Option<(String, String)> {
 /// Metres per unit of a PROJ.4 `+units=` / `+to_meter=` in `proj`, 1 when unstated.
 pub fn proj_unit_m(proj: &str) -> f64 {
     for tok in proj.split_whitespace() {
-        if let Some(u) = tok.strip_prefix("+to_meter=") {
-            if let Ok(v) = u.parse::<f64>() {
-                return v;
-            }
+        if let Some(u) = tok.strip_prefix("+to_meter=")
+            && let Ok(v) = u.parse::<f64>()
+        {
+            return v;
         }
         if let Some(u) = tok.strip_prefix("+units=") {
             return match u {

@@ -118,7 +118,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             crs: format!("ASCII grid {name}"),
             vertical_datum: vd,
         }
-        .to_terrain(path, opts, ReadReport { xy_unit_m: 1.0, ..report }),
+        .into_terrain(path, opts, ReadReport { xy_unit_m: 1.0, ..report }),
         Crs::Projected { proj, epsg, name } => {
             let u = opts.xy_unit_m.unwrap_or_else(|| proj_unit_m(&proj));
             ProjRaster {
@@ -133,7 +133,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
                 proj: Some((proj, epsg, name)),
                 vertical_datum: vd,
             }
-            .to_terrain(path, opts, report)
+            .into_terrain(path, opts, report)
         }
         Crs::Local => {
             let u = opts.xy_unit_m.unwrap_or(1.0);
@@ -149,7 +149,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
                 proj: None,
                 vertical_datum: vd,
             }
-            .to_terrain(path, opts, report)
+            .into_terrain(path, opts, report)
         }
     }
 }

@@ -196,10 +196,10 @@ pub(crate) fn xy_unit(keys: &GeoKeys, crs: &Crs, opts: &ReadOptions, notes: &mut
     };
     match keys.get(key::PROJ_LINEAR_UNITS).and_then(linear_unit_m) {
         Some(u) => {
-            if let Some(p) = from_proj {
-                if (p - u).abs() > 1e-6 {
-                    notes.push(format!("ProjLinearUnitsGeoKey gives {u} m per unit, the CRS {p}; using the GeoKey"));
-                }
+            if let Some(p) = from_proj
+                && (p - u).abs() > 1e-6
+            {
+                notes.push(format!("ProjLinearUnitsGeoKey gives {u} m per unit, the CRS {p}; using the GeoKey"));
             }
             u
         }
@@ -303,7 +303,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             crs: format!("GeoTIFF {name}"),
             vertical_datum: vd,
         }
-        .to_terrain(path, opts, report),
+        .into_terrain(path, opts, report),
         Crs::Projected { proj, epsg, name } => ProjRaster {
             ncols: w,
             nrows: h,
@@ -316,7 +316,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             proj: Some((proj, epsg, name)),
             vertical_datum: vd,
         }
-        .to_terrain(path, opts, report),
+        .into_terrain(path, opts, report),
         Crs::Local => ProjRaster {
             ncols: w,
             nrows: h,
@@ -329,6 +329,6 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             proj: None,
             vertical_datum: vd,
         }
-        .to_terrain(path, opts, report),
+        .into_terrain(path, opts, report),
     }
 }

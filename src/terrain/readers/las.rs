@@ -192,10 +192,10 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         if opts.ground_only && c != GROUND {
             continue;
         }
-        if let Some(bx) = window_box {
-            if x < bx[0] || x > bx[2] || y < bx[1] || y > bx[3] {
-                continue;
-            }
+        if let Some(bx) = window_box
+            && (x < bx[0] || x > bx[2] || y < bx[1] || y > bx[3])
+        {
+            continue;
         }
         if x.is_finite() && y.is_finite() && z.is_finite() {
             kept.push([x, y, z]);

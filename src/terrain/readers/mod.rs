@@ -161,10 +161,10 @@ impl Default for ReadOptions {
 impl ReadOptions {
     /// Rejects out-of-range values before any file is opened.
     pub fn validate(&self) -> Result<()> {
-        if let Some(c) = self.cell_m {
-            if !(c > 0.0 && c.is_finite()) {
-                return Err(Error::input("read.cell_m", format!("{c} must be a positive number of metres")));
-            }
+        if let Some(c) = self.cell_m
+            && !(c > 0.0 && c.is_finite())
+        {
+            return Err(Error::input("read.cell_m", format!("{c} must be a positive number of metres")));
         }
         if !(0.0..=1.0).contains(&self.max_void_fraction) {
             return Err(Error::input(
@@ -173,10 +173,10 @@ impl ReadOptions {
             ));
         }
         for (k, v) in [("read.xy_unit_m", self.xy_unit_m), ("read.z_unit_m", self.z_unit_m)] {
-            if let Some(u) = v {
-                if !(u > 0.0 && u.is_finite()) {
-                    return Err(Error::input(k, format!("{u} must be positive")));
-                }
+            if let Some(u) = v
+                && !(u > 0.0 && u.is_finite())
+            {
+                return Err(Error::input(k, format!("{u} must be positive")));
             }
         }
         if let Some(w) = &self.window {

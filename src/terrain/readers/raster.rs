@@ -63,7 +63,7 @@ impl GeoRaster {
 
     /// Cuts the window, fills voids, and resamples bilinearly onto a local transverse Mercator
     /// metre grid centred on the window.
-    pub fn to_terrain(self, path: &Path, opts: &ReadOptions, mut report: ReadReport) -> Result<TerrainData> {
+    pub fn into_terrain(self, path: &Path, opts: &ReadOptions, mut report: ReadReport) -> Result<TerrainData> {
         let (lat_s, lon_e) = (self.lat_s(), self.lon_e());
         let data_box = format!("lat {:.5}..{:.5}, lon {:.5}..{:.5}", lat_s, self.lat_n, self.lon_w, lon_e);
         let w = match opts.window {
@@ -195,7 +195,7 @@ impl GeoRaster {
 impl ProjRaster {
     /// The raster on its own grid (or resampled to `cell_m`), local origin at the south-west
     /// sample; a lat/lon window is cut through the georeference.
-    pub fn to_terrain(self, path: &Path, opts: &ReadOptions, mut report: ReadReport) -> Result<TerrainData> {
+    pub fn into_terrain(self, path: &Path, opts: &ReadOptions, mut report: ReadReport) -> Result<TerrainData> {
         let u = self.unit_m;
         // South-west sample in CRS units.
         let e0 = self.e_w;

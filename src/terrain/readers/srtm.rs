@@ -104,5 +104,5 @@ pub(crate) fn read_raster(path: &Path) -> Result<GeoRaster> {
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     let r = read_raster(path)?;
     let report = ReadReport { xy_unit_m: 1.0, z_unit_m: 1.0, ..Default::default() };
-    r.to_terrain(path, opts, report)
+    r.into_terrain(path, opts, report)
 }

@@ -87,10 +87,8 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         return Err(Error::parse(path, format!("{} columns; x, y and z are needed", names.len())));
     }
     let pick = |cands: &[&str], fallback: usize| -> String {
-        if has_header {
-            if let Some(n) = names.iter().find(|n| cands.contains(&n.trim().to_ascii_lowercase().as_str())) {
-                return n.clone();
-            }
+        if has_header && let Some(n) = names.iter().find(|n| cands.contains(&n.trim().to_ascii_lowercase().as_str())) {
+            return n.clone();
         }
         names[fallback].clone()
     };
@@ -112,10 +110,12 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     let mut raw = Vec::with_capacity(xs.len());
     for ((x, y), z) in xs.iter().zip(&ys).zip(&zs) {
         read_n += 1;
-        if let (Some(x), Some(y), Some(z)) = (x, y, z) {
-            if x.is_finite() && y.is_finite() && z.is_finite() {
-                raw.push([*x, *y, *z * z_u]);
-            }
+        if let (Some(x), Some(y), Some(z)) = (x, y, z)
+            && x.is_finite()
+            && y.is_finite()
+            && z.is_finite()
+        {
+            raw.push([*x, *y, *z * z_u]);
         }
     }
     if raw.is_empty() {
