@@ -343,3 +343,50 @@ fn esri_ascii_grid_with_nodata_and_prj() {
     let e = read_terrain(&junk, &ReadOptions::default()).unwrap_err().to_string();
     assert!(e.contains("junk.asc"), "{e}");
 }
+
+/// Garbled bytes anywhere in a file give a result or an error, never a panic.
+#[test]
+fn garbled_files_never_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("g.tif");
+    let z: Vec<i16> = (0..64 * 48).map(|k| (k % 300) as i16).collect();
+    write_geotiff(&p, 64, 48, Samples::I16(&z), [0.001, 0.001], [-117.3, 32.75], &[(1024, 2), (2048, 4326)], None);
+    let good = std::fs::read(&p).unwrap();
+    let mut s: u64 = 99;
+    for trial in 0..40 {
+        let mut b = good.clone();
+        for _ in 0..8 {
+            s = s.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            let at = (s >> 33) as usize % b.len();
+            b[at] ^= (s >> 20) as u8 | 1;
+        }
+        let q = dir.path().join(format!("g{trial}.tif"));
+        std::fs::write(&q, &b).unwrap();
+        let r = std::panic::catch_unwind(|| read_terrain(&q, &ReadOptions::default()).map(|_| ()));
+        assert!(r.is_ok(), "trial {trial}: the GeoTIFF reader panicked");
+        if let Ok(Err(e)) = r {
+            assert!(e.to_string().contains(&format!("g{trial}.tif")), "{e}");
+        }
+    }
+    let src = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/srtm/N36W117_sub6.hgt"));
+    if src.exists() {
+        // A zipped copy of the 601² tile, garbled inside the deflate stream.
+        let zp = dir.path().join("N36W117_sub6.hgt.zip");
+        let mut w = zip::ZipWriter::new(std::fs::File::create(&zp).unwrap());
+        w.start_file("N36W117_sub6.hgt", zip::write::SimpleFileOptions::default()).unwrap();
+        std::io::Write::write_all(&mut w, &std::fs::read(src).unwrap()).unwrap();
+        w.finish().unwrap();
+        let t = read_terrain(&zp, &ReadOptions::default()).unwrap();
+        assert_eq!(t.report.points_read, 601 * 601);
+        let mut b = std::fs::read(&zp).unwrap();
+        let mid = b.len() / 2;
+        b[mid..mid + 64].iter_mut().for_each(|x| *x ^= 0x5a);
+        std::fs::write(&zp, &b).unwrap();
+        let r = std::panic::catch_unwind(|| read_terrain(&zp, &ReadOptions::default()).map(|_| ()));
+        let e = r.expect("no panic").unwrap_err().to_string();
+        println!("{e}");
+        assert!(e.contains("N36W117_sub6.hgt.zip"), "{e}");
+    } else {
+        println!("SKIPPED: {} not found", src.display());
+    }
+}

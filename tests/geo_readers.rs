@@ -169,6 +169,18 @@ fn bad_srtm_files_are_refused_with_the_file_and_problem() {
     std::fs::write(&p, vec![0u8; 1000]).unwrap();
     let e = read_terrain(&p, &ReadOptions::default()).unwrap_err().to_string();
     assert!(e.contains("N10E010.hgt") && e.contains("not a known SRTM tile size"), "{e}");
+    // The size says the spacing: 1201² is a 3″ tile (≈ 93 × 92 m at 10° N).
+    let p3 = dir.path().join("N10E010.hgt");
+    let raw3: Vec<u8> = (0..1201 * 1201).flat_map(|k| (50 + (k % 1201) as i16 / 20).to_be_bytes()).collect();
+    std::fs::write(&p3, &raw3).unwrap();
+    let w3 = GeoWindow { lat_min: 10.1, lat_max: 10.2, lon_min: 10.1, lon_max: 10.2 };
+    let t3 = read_terrain(&p3, &ReadOptions { window: Some(w3), ..Default::default() }).unwrap();
+    assert!(t3.report.crs.contains("3″"), "{}", t3.report.crs);
+    assert!(
+        (t3.report.native_spacing_m[0] - 91.3).abs() < 1.0 && (t3.report.native_spacing_m[1] - 92.2).abs() < 1.0,
+        "{:?}",
+        t3.report.native_spacing_m
+    );
     // A 601² file named badly.
     let q = dir.path().join("tile.hgt");
     std::fs::write(&q, vec![0u8; 601 * 601 * 2]).unwrap();
@@ -227,6 +239,19 @@ fn bad_las_files_are_refused() {
         let e = read_terrain(&t, &ReadOptions::default()).unwrap_err().to_string();
         println!("{e}");
         assert!(e.contains("autzen_cut.laz"), "{e}");
+        // Bytes garbled in the middle of the compressed points (the LAZ decoder panics on some
+        // such streams; the reader must turn every case into an error naming the file).
+        for frac in [0.3, 0.5, 0.8] {
+            let mut b = bytes.clone();
+            let at = (b.len() as f64 * frac) as usize;
+            b[at..at + 2000].iter_mut().for_each(|x| *x = x.wrapping_mul(31).wrapping_add(7));
+            let t = dir.path().join("autzen_garbled.laz");
+            std::fs::write(&t, &b).unwrap();
+            let e =
+                read_terrain(&t, &ReadOptions { cell_m: Some(10.0), ..Default::default() }).unwrap_err().to_string();
+            println!("{frac}: {e}");
+            assert!(e.contains("autzen_garbled.laz") && e.contains("corrupt"), "{e}");
+        }
         // A window far from Oregon.
         let w = GeoWindow { lat_min: 32.0, lat_max: 32.1, lon_min: -117.3, lon_max: -117.2 };
         let e = read_terrain(real.as_path(), &ReadOptions { window: Some(w), ..Default::default() })

@@ -141,7 +141,17 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             xy_u
         }
     };
-    let data = reader.read_all().map_err(|e| Error::parse(path, format!("corrupt or truncated point data: {e}")))?;
+    // The LAZ decoder panics on some corrupt streams: turn that into an error too.
+    let data = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| reader.read_all()))
+        .map_err(|payload| {
+            let why = payload
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| payload.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "decoder failure".into());
+            Error::parse(path, format!("corrupt compressed point data (the LAZ decoder failed: {why})"))
+        })?
+        .map_err(|e| Error::parse(path, format!("corrupt or truncated point data: {e}")))?;
     let n_header = header.number_of_points();
     if (data.len() as u64) < n_header {
         return Err(Error::parse(path, format!("truncated: header lists {n_header} points, {} read", data.len())));
