@@ -346,3 +346,66 @@ fn bad_export_input_is_refused() {
     assert_eq!(serde_json::to_string(&ExportFormat::GeoJson).unwrap(), "\"geojson\"");
     assert_eq!(serde_json::from_str::<ExportFormat>("\"wpl\"").unwrap(), ExportFormat::Wpl);
 }
+
+/// Real terrain in, flyable mission out: the Point Loma window, an AOI given in lat/lon, normal
+/// view waypoints 150 m off the ground, three UAVs, every format.
+#[test]
+fn point_loma_end_to_end() {
+    use terraplan::mission::waypoints::{CellGrid, depot, scanning_waypoints};
+    use terraplan::terrain::readers::{GeoWindow, ReadOptions, read_terrain};
+    use terraplan::terrain::{GridSampler, Surface};
+    let src = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/srtm/N32W118.hgt.zip"));
+    if !src.exists() {
+        println!("SKIPPED: {} not found", src.display());
+        return;
+    }
+    let win = GeoWindow { lat_min: 32.66, lat_max: 32.76, lon_min: -117.26, lon_max: -117.22 };
+    let t = read_terrain(src, &ReadOptions { window: Some(win), ..Default::default() }).unwrap();
+    let g = t.georef.clone().unwrap();
+    let sampler = GridSampler::new(t.grid.clone());
+    // The AOI over the ridge, in degrees.
+    let aoi =
+        g.window_to_local(&GeoWindow { lat_min: 32.68, lat_max: 32.69, lon_min: -117.250, lon_max: -117.235 }).unwrap();
+    let cells = CellGrid::cover(aoi, [130.0, 130.0]).unwrap();
+    let wps = scanning_waypoints(&sampler, &cells, 150.0, View::Normal).unwrap();
+    let (tx, ty) = g.to_local(32.685, -117.24);
+    let dep = depot(&sampler, [tx, ty], 150.0).unwrap();
+    let ground = sampler.height(tx, ty);
+    let rects: Vec<Rect> = (0..cells.rows)
+        .flat_map(|r| (0..cells.cols).map(move |c| (c, r)))
+        .map(|(c, r)| cells.cell_rect(c, r))
+        .collect();
+    let per = wps.len().div_ceil(3);
+    let rs: Vec<MissionRoute> =
+        wps.chunks(per).enumerate().map(|(k, c)| MissionRoute { uav: k + 1, waypoints: c.to_vec() }).collect();
+    let dir = tempfile::tempdir().unwrap();
+    for fmt in ExportFormat::ALL {
+        export_mission(dir.path(), &g, dep, ground, &rs, Some(&rects), fmt).unwrap();
+    }
+    let mut seen = 0;
+    for r in &rs {
+        let v = read_json(&dir.path().join(format!("uav{}.plan", r.uav)));
+        check_qgc_plan(&v).unwrap();
+        check_wpl(&std::fs::read_to_string(dir.path().join(format!("uav{}.waypoints", r.uav))).unwrap()).unwrap();
+        let items = v["mission"]["items"].as_array().unwrap();
+        for (k, w) in r.waypoints.iter().enumerate() {
+            let p = items[1 + 3 * k]["params"].as_array().unwrap();
+            let (lat, lon, alt) = (p[4].as_f64().unwrap(), p[5].as_f64().unwrap(), p[6].as_f64().unwrap());
+            // AMSL altitude = EGM96 ground under the camera's target + the stand-off along the normal.
+            assert!((alt - w.position[2]).abs() < 1e-9);
+            assert!(alt > 140.0 && alt < 127.0 + 151.0, "alt {alt}"); // sea (0 m) to the ridge
+            // The UAV is 150 m from its cell centre on the ground.
+            let (x, y) = g.to_local(lat, lon);
+            let d = ((x - w.ground[0]).powi(2) + (y - w.ground[1]).powi(2) + (alt - w.ground[2]).powi(2)).sqrt();
+            assert!((d - 150.0).abs() < 0.01, "stand-off {d}");
+            assert!((32.67..32.70).contains(&lat) && (-117.26..-117.225).contains(&lon));
+            seen += 1;
+        }
+    }
+    assert_eq!(seen, wps.len());
+    let overview = read_json(&dir.path().join("mission.geojson"));
+    let feats = overview["features"].as_array().unwrap();
+    assert_eq!(feats.iter().filter(|f| f["properties"]["kind"] == "cell").count(), cells.len());
+    assert_eq!(feats.iter().filter(|f| f["properties"]["kind"] == "route").count(), 3);
+    println!("{} cells, {} waypoints, depot {:.1} m AMSL over ground {:.1} m", cells.len(), wps.len(), dep[2], ground);
+}
