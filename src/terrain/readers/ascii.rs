@@ -86,13 +86,19 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
                 Ok(wkt) => {
                     let (code, _, _) = super::las::wkt_projcs(&wkt);
                     let geog = wkt.trim_start().starts_with("GEOGCS");
-                    match code {
-                        Some(c) => crs_from_epsg(c, path)?,
-                        None if geog => Crs::Geographic { name: "GEOGCS from .prj, taken as WGS 84".into() },
-                        None => {
+                    match (code, super::las::wkt_proj_string(&wkt)) {
+                        (Some(c), _) => crs_from_epsg(c, path)?,
+                        (None, _) if geog => Crs::Geographic { name: "GEOGCS from .prj, taken as WGS 84".into() },
+                        (None, Some(proj)) => {
+                            Crs::Projected { proj, epsg: None, name: format!("WKT of {}", prj.display()) }
+                        }
+                        (None, None) => {
                             return Err(Error::parse(
                                 path,
-                                format!("unknown CRS: {} names no EPSG code; give read.crs", prj.display()),
+                                format!(
+                                    "unknown CRS: {} names no EPSG code and no supported projection; give read.crs",
+                                    prj.display()
+                                ),
                             ));
                         }
                     }

@@ -40,32 +40,105 @@ fn wkt_section<'a>(wkt: &'a str, name: &str) -> Option<&'a str> {
     None
 }
 
-/// EPSG code and linear unit (metres per unit) of the projected CRS in a WKT 1 string.
+/// The direct children of a WKT node `NAME[...]` (text of each child at depth 1).
+fn wkt_children(node: &str) -> Vec<&str> {
+    let Some(open) = node.find('[') else { return Vec::new() };
+    let mut out = Vec::new();
+    let (mut depth, mut start, mut in_str) = (0, open + 1, false);
+    for (i, c) in node.char_indices().skip(open) {
+        match c {
+            '"' => in_str = !in_str,
+            '[' | '(' if !in_str => depth += 1,
+            ']' | ')' if !in_str => {
+                depth -= 1;
+                if depth == 0 {
+                    out.push(node[start..i].trim());
+                    break;
+                }
+            }
+            ',' if !in_str && depth == 1 => {
+                out.push(node[start..i].trim());
+                start = i + 1;
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
+/// EPSG code, linear unit (metres per unit) and name of the projected CRS in a WKT string
+/// (its own `AUTHORITY`/`ID` and `UNIT`, the direct children of PROJCS, not those of its parts).
 pub(crate) fn wkt_projcs(wkt: &str) -> (Option<u32>, Option<f64>, Option<String>) {
     let Some(p) = wkt_section(wkt, "PROJCS").or_else(|| wkt_section(wkt, "PROJCRS")) else {
         return (None, None, None);
     };
-    let name = p.split('"').nth(1).map(str::to_string);
-    // The last AUTHORITY/ID at the PROJCS's own level is its code: the last one in its body.
-    let code = p
-        .rmatch_indices("AUTHORITY[\"EPSG\",\"")
-        .next()
-        .and_then(|(i, m)| p[i + m.len()..].split('"').next())
-        .or_else(|| {
-            p.rmatch_indices("ID[\"EPSG\",").next().and_then(|(i, m)| p[i + m.len()..].split([']', ',']).next())
-        })
-        .and_then(|s| s.trim().parse().ok());
-    // The projected CRS's own unit: the last UNIT outside its GEOGCS.
-    let outer = match wkt_section(p, "GEOGCS").or_else(|| wkt_section(p, "BASEGEOGCRS")) {
-        Some(g) => p.replacen(g, "", 1),
-        None => p.to_string(),
-    };
-    let unit = outer
-        .rmatch_indices("UNIT[")
-        .next()
-        .and_then(|(i, _)| outer[i..].split(',').nth(1))
-        .and_then(|s| s.trim_end_matches(']').trim().parse::<f64>().ok());
+    let kids = wkt_children(p);
+    let name = kids.first().map(|n| n.trim_matches('"').to_string());
+    let mut code = None;
+    let mut unit = None;
+    for k in &kids {
+        let args = wkt_children(k);
+        if k.starts_with("AUTHORITY[") || k.starts_with("ID[") {
+            if args.first().is_some_and(|a| a.trim_matches('"').eq_ignore_ascii_case("EPSG")) {
+                code = args.get(1).and_then(|c| c.trim_matches('"').trim().parse().ok());
+            }
+        } else if k.starts_with("UNIT[") || k.starts_with("LENGTHUNIT[") {
+            unit = args.get(1).and_then(|u| u.trim().parse::<f64>().ok());
+        }
+    }
     (code, unit, name)
+}
+
+/// The numeric value of `PARAMETER["name", v]` in a WKT 1 body.
+fn wkt_param(p: &str, name: &str) -> Option<f64> {
+    let key = format!("PARAMETER[\"{name}\",");
+    let i = p.to_ascii_lowercase().find(&key.to_ascii_lowercase())?;
+    p[i + key.len()..].split(']').next()?.trim().parse().ok()
+}
+
+/// A PROJ.4 string for a WKT 1 PROJCS without an EPSG code: Lambert conformal conic (1SP, 2SP)
+/// and transverse Mercator on the SPHEROID it names (no datum shift: taken as WGS 84-compatible).
+pub(crate) fn wkt_proj_string(wkt: &str) -> Option<String> {
+    let p = wkt_section(wkt, "PROJCS")?;
+    let (_, unit, _) = wkt_projcs(wkt);
+    let unit = unit.unwrap_or(1.0);
+    let units = if (unit - 0.3048).abs() < 1e-9 {
+        "ft"
+    } else if (unit - 1200.0 / 3937.0).abs() < 1e-9 {
+        "us-ft"
+    } else if (unit - 1.0).abs() < 1e-12 {
+        "m"
+    } else {
+        return None;
+    };
+    let sph = wkt_section(p, "SPHEROID")?;
+    let mut it = sph.split(',').skip(1);
+    let a: f64 = it.next()?.trim().parse().ok()?;
+    let rf: f64 = it.next()?.trim_end_matches(']').trim().parse().ok()?;
+    let projection = p.split("PROJECTION[\"").nth(1)?.split('"').next()?.to_ascii_lowercase();
+    let q = |n: &str| wkt_param(p, n);
+    let (fe, fn_) = (q("false_easting").unwrap_or(0.0) * unit, q("false_northing").unwrap_or(0.0) * unit);
+    let lat0 = q("latitude_of_origin").unwrap_or(0.0);
+    let lon0 = q("central_meridian").or_else(|| q("longitude_of_center"))?;
+    let core = match projection.as_str() {
+        "lambert_conformal_conic_2sp" | "lambert_conformal_conic" if q("standard_parallel_2").is_some() => format!(
+            "+proj=lcc +lat_1={} +lat_2={} +lat_0={lat0} +lon_0={lon0} +x_0={fe} +y_0={fn_}",
+            q("standard_parallel_1")?,
+            q("standard_parallel_2")?
+        ),
+        "lambert_conformal_conic_1sp" | "lambert_conformal_conic" => format!(
+            "+proj=lcc +lat_1={lat0} +lat_0={lat0} +lon_0={lon0} +k_0={} +x_0={fe} +y_0={fn_}",
+            q("scale_factor").unwrap_or(1.0)
+        ),
+        "transverse_mercator" => {
+            format!(
+                "+proj=tmerc +lat_0={lat0} +lon_0={lon0} +k_0={} +x_0={fe} +y_0={fn_}",
+                q("scale_factor").unwrap_or(1.0)
+            )
+        }
+        _ => return None,
+    };
+    Some(format!("{core} +a={a} +rf={rf} +towgs84=0,0,0 +units={units} +no_defs"))
 }
 
 /// Reads a LAS/LAZ file.
@@ -99,13 +172,19 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             Some(w) => {
                 let (code, unit, name) = wkt_projcs(w);
                 wkt_unit = unit;
-                match code {
-                    Some(c) => crs_from_epsg(c, path)?,
-                    None => {
+                match (code, wkt_proj_string(w)) {
+                    (Some(c), _) => crs_from_epsg(c, path)?,
+                    (None, Some(proj)) => {
+                        proj4rs::Proj::from_proj_string(&proj).map_err(|e| {
+                            Error::parse(path, format!("CRS `{proj}` from the WKT VLR is not usable: {e}"))
+                        })?;
+                        Crs::Projected { proj, epsg: None, name: name.unwrap_or_else(|| "WKT CRS".into()) }
+                    }
+                    (None, None) => {
                         return Err(Error::parse(
                             path,
                             format!(
-                                "unknown CRS: the WKT VLR names no EPSG code ({}); give read.crs",
+                                "unknown CRS: the WKT VLR names no EPSG code and no supported projection ({}); give read.crs",
                                 name.unwrap_or_else(|| w.chars().take(60).collect())
                             ),
                         ));
@@ -258,5 +337,25 @@ mod tests {
             format!("COMPD_CS[\"x\",{wkt},VERT_CS[\"NAVD88\",AUTHORITY[\"EPSG\",\"5703\"]],AUTHORITY[\"EPSG\",\"1\"]]");
         assert_eq!(wkt_projcs(&compd).0, Some(2992));
         assert_eq!(wkt_projcs("GEOGCS[\"WGS 84\"]"), (None, None, None));
+    }
+
+    #[test]
+    fn wkt_without_code_gives_the_same_frame_as_the_geokeys() {
+        // The WKT VLR of autzen_trim.laz (no EPSG code), and the PROJ string its GeoKeys give.
+        let wkt = r#"PROJCS["NAD_1983_HARN_Lambert_Conformal_Conic",GEOGCS["GCS_North_American_1983_HARN",DATUM["NAD83_High_Accuracy_Regional_Network",SPHEROID["GRS_1980",6378137,298.257222101,AUTHORITY["EPSG","7019"]],AUTHORITY["EPSG","6152"]],PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433]],PROJECTION["Lambert_Conformal_Conic_2SP"],PARAMETER["standard_parallel_1",43],PARAMETER["standard_parallel_2",45.5],PARAMETER["latitude_of_origin",41.75],PARAMETER["central_meridian",-120.5],PARAMETER["false_easting",1312335.958005249],PARAMETER["false_northing",0],UNIT["foot",0.3048,AUTHORITY["EPSG","9002"]]]"#;
+        assert_eq!(wkt_projcs(wkt).0, None);
+        let proj = wkt_proj_string(wkt).unwrap();
+        assert!(proj.starts_with("+proj=lcc") && proj.contains("+units=ft"), "{proj}");
+        let a =
+            GeoRef::projected(&proj, None, "wkt", 636_001.76, 848_935.2, crate::export::geo::VerticalDatum::Unknown)
+                .unwrap();
+        let keys = "+proj=lcc +lat_1=43 +lat_2=45.5 +lat_0=41.75 +lon_0=-120.5 +x_0=400000 +y_0=0 +ellps=GRS80 +towgs84=0,0,0 +units=ft +no_defs";
+        let b =
+            GeoRef::projected(keys, None, "keys", 636_001.76, 848_935.2, crate::export::geo::VerticalDatum::Unknown)
+                .unwrap();
+        assert!((a.origin_lat - b.origin_lat).abs() < 1e-8 && (a.origin_lon - b.origin_lon).abs() < 1e-8);
+        // Snyder's inverse (independent): 44.049900° N, 123.073381° W.
+        assert!((a.origin_lat - 44.049900).abs() < 1e-6 && (a.origin_lon + 123.073381).abs() < 1e-6);
+        assert!(wkt_proj_string(r#"PROJCS["x",GEOGCS["g",SPHEROID["s",6378137,298.3]],PROJECTION["Mollweide"],PARAMETER["central_meridian",0],UNIT["metre",1]]"#).is_none());
     }
 }

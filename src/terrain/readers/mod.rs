@@ -363,7 +363,7 @@ pub(crate) fn check_holes(path: &Path, holes: u64, total: u64, opts: &ReadOption
         return Err(Error::parse(
             path,
             format!(
-                "{holes} of {total} {what} ({:.1} %) are void or empty, more than max_void_fraction = {:.1} %; \
+                "{holes} of {total} {what} ({:.2} %) are void or empty, more than max_void_fraction = {:.2} %; \
                  choose a window with data{}",
                 100.0 * frac,
                 100.0 * opts.max_void_fraction,
