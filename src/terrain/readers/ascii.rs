@@ -86,13 +86,19 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
                 Ok(wkt) => {
                     let (code, _, _) = super::las::wkt_projcs(&wkt);
                     let geog = wkt.trim_start().starts_with("GEOGCS");
-                    match code {
-                        Some(c) => crs_from_epsg(c, path)?,
-                        None if geog => Crs::Geographic { name: "GEOGCS from .prj, taken as WGS 84".into() },
-                        None => {
+                    match (code, super::las::wkt_proj_string(&wkt)) {
+                        (Some(c), _) => crs_from_epsg(c, path)?,
+                        (None, _) if geog => Crs::Geographic { name: "GEOGCS from .prj, taken as WGS 84".into() },
+                        (None, Some(proj)) => {
+                            Crs::Projected { proj, epsg: None, name: format!("WKT of {}", prj.display()) }
+                        }
+                        (None, None) => {
                             return Err(Error::parse(
                                 path,
-                                format!("unknown CRS: {} names no EPSG code; give read.crs", prj.display()),
+                                format!(
+                                    "unknown CRS: {} names no EPSG code and no supported projection; give read.crs",
+                                    prj.display()
+                                ),
                             ));
                         }
                     }
@@ -118,7 +124,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             crs: format!("ASCII grid {name}"),
             vertical_datum: vd,
         }
-        .to_terrain(path, opts, ReadReport { xy_unit_m: 1.0, ..report }),
+        .into_terrain(path, opts, ReadReport { xy_unit_m: 1.0, ..report }),
         Crs::Projected { proj, epsg, name } => {
             let u = opts.xy_unit_m.unwrap_or_else(|| proj_unit_m(&proj));
             ProjRaster {
@@ -133,7 +139,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
                 proj: Some((proj, epsg, name)),
                 vertical_datum: vd,
             }
-            .to_terrain(path, opts, report)
+            .into_terrain(path, opts, report)
         }
         Crs::Local => {
             let u = opts.xy_unit_m.unwrap_or(1.0);
@@ -149,7 +155,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
                 proj: None,
                 vertical_datum: vd,
             }
-            .to_terrain(path, opts, report)
+            .into_terrain(path, opts, report)
         }
     }
 }

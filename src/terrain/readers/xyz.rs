@@ -1,4 +1,5 @@
-//! XYZ / CSV point files through polars: comma-, semicolon-, tab- or whitespace-separated, with or
+//! XYZ / CSV point files through polars: comma- or semicolon-separated, or whitespace (spaces,
+//! tabs)-separated, with or
 //! without a header, `#` comments allowed. Columns: by name when there is a header (x/e/east/
 //! easting/lon/longitude, y/n/north/northing/lat/latitude, z/elev/elevation/height/h/alt/
 //! altitude), else the first three. Coordinates are geographic when the header says lon/lat or
@@ -30,8 +31,6 @@ fn frame(path: &Path) -> Result<(DataFrame, bool)> {
         b','
     } else if first.contains(';') {
         b';'
-    } else if first.contains('\t') {
-        b'\t'
     } else {
         b' '
     };
@@ -44,7 +43,7 @@ fn frame(path: &Path) -> Result<(DataFrame, bool)> {
     };
     let has_header = split(first).iter().any(|t| t.parse::<f64>().is_err());
     // Whitespace (runs of it) becomes commas; other separators are kept.
-    let (bytes, sep) = if sep == b' ' || sep == b'\t' {
+    let (bytes, sep) = if sep == b' ' {
         let mut out = String::with_capacity(text.len());
         for l in text.lines() {
             let t = l.trim();
@@ -88,10 +87,8 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         return Err(Error::parse(path, format!("{} columns; x, y and z are needed", names.len())));
     }
     let pick = |cands: &[&str], fallback: usize| -> String {
-        if has_header {
-            if let Some(n) = names.iter().find(|n| cands.contains(&n.trim().to_ascii_lowercase().as_str())) {
-                return n.clone();
-            }
+        if has_header && let Some(n) = names.iter().find(|n| cands.contains(&n.trim().to_ascii_lowercase().as_str())) {
+            return n.clone();
         }
         names[fallback].clone()
     };
@@ -113,10 +110,12 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     let mut raw = Vec::with_capacity(xs.len());
     for ((x, y), z) in xs.iter().zip(&ys).zip(&zs) {
         read_n += 1;
-        if let (Some(x), Some(y), Some(z)) = (x, y, z) {
-            if x.is_finite() && y.is_finite() && z.is_finite() {
-                raw.push([*x, *y, *z * z_u]);
-            }
+        if let (Some(x), Some(y), Some(z)) = (x, y, z)
+            && x.is_finite()
+            && y.is_finite()
+            && z.is_finite()
+        {
+            raw.push([*x, *y, *z * z_u]);
         }
     }
     if raw.is_empty() {
