@@ -308,3 +308,48 @@ fn pathdiff(target: &Path, base: &Path) -> String {
     }
     p.display().to_string()
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn report_tests_claims_against_saved_figures() {
+        let tmp = tempfile::tempdir().unwrap();
+        let results = tmp.path().join("results");
+        let dv = results.join("death_valley");
+        std::fs::create_dir_all(&dv).unwrap();
+        let mut s = crate::experiment::tables::tests::synthetic_results(&dv);
+        s.scenario = "death_valley".into();
+        s.variants.retain(|v| VARIANT_ORDER.contains(&v.variant.as_str()));
+        std::fs::write(dv.join("summary.json"), serde_json::to_string(&s).unwrap()).unwrap();
+        let out = tmp.path().join("paper/REPRODUCTION.md");
+        write_report(&results, &out).unwrap();
+        let md = std::fs::read_to_string(&out).unwrap();
+        // The paper's Table 4 figures sit beside ours.
+        assert!(md.contains("572.53") && md.contains("1608.81"), "{md}");
+        // Each claim is decided from the saved routes.
+        let mut decided = 0;
+        for view in ["vertical", "normal"] {
+            let sum = s.variants.iter().find(|v| v.variant == format!("minsum-{view}"));
+            let max = s.variants.iter().find(|v| v.variant == format!("minmax-{view}"));
+            if let (Some(a), Some(b)) = (sum, max) {
+                if a.routes.is_empty() || b.routes.is_empty() {
+                    continue;
+                }
+                let holds = total(a) <= total(b) + 1e-6;
+                let line = md
+                    .lines()
+                    .find(|l| l.contains(&format!("min-sum gives the smaller total time ({view} view)")))
+                    .unwrap_or_else(|| panic!("claim for {view} missing:\n{md}"));
+                assert!(line.contains(if holds { "**holds**" } else { "**does not hold**" }), "{line}");
+                decided += 1;
+            }
+        }
+        assert!(decided >= 1, "no claim could be decided from the synthetic results");
+        assert!(md.contains("No saved results") || md.contains("San Diego"));
+        // Without any results the report refuses, naming what to run.
+        let e = write_report(&tmp.path().join("nothing"), &out).unwrap_err().to_string();
+        assert!(e.contains("terraplan run"), "{e}");
+    }
+}
