@@ -11,7 +11,7 @@
 //! seeded ChaCha8 generator, and LiDAR-like noise is i.i.d. Gaussian with the given σ from an
 //! independent stream of the same seed, so the noise-free surface is kept beside the noisy heights.
 
-use rand::{Rng, SeedableRng};
+use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 

@@ -1,0 +1,145 @@
+//! The fit benchmark: terraplan's fit on the synthetic desert scene at 640 × 640 and the coastal one
+//! at 512 × 512 (σ = 0.1 m), written to a CSV that `scripts/fitpack_compare.py` extends with scipy's
+//! FITPACK (`RectBivariateSpline`, s = m·σ²) on the very same grids.
+//!
+//! The grids are dumped beside the CSV in `grids/` (raw little-endian f64 heights `<scene>.bin`, the
+//! noise-free heights `<scene>_truth.bin`, a JSON header `<scene>.json`); a `.gitignore` keeps them out
+//! of the repository. Rows of other methods already in the CSV are kept, so the bench can be re-run
+//! after the script.
+//!
+//! Columns: `scene, points, method, seconds, control_points, rmse_data, rmse_truth, max_error,
+//! tolerance_m, max_error_truth, mse_inversion, inversion_seconds, unmet_points, notes`. `seconds` is
+//! the wall time of the fit (Algorithm 3 and the guarantee); the inversion of every data point (the
+//! paper's metric) is timed separately in `inversion_seconds`.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use super::{FitOptions, fit_grid};
+use crate::export::write_atomic;
+use crate::terrain::{GridCloud, SyntheticKind, SyntheticSpec};
+use crate::{Error, Result};
+
+/// The CSV header.
+pub const COLUMNS: &str = "scene,points,method,seconds,control_points,rmse_data,rmse_truth,max_error,tolerance_m,max_error_truth,mse_inversion,inversion_seconds,unmet_points,notes";
+
+/// Extent of the synthetic scenes, metres (5 m spacing at 512 points).
+pub const EXTENT_M: f64 = 2555.0;
+/// Noise of the synthetic scenes, metres.
+pub const SIGMA_M: f64 = 0.1;
+/// Seed of the synthetic scenes.
+pub const SEED: u64 = 7;
+
+/// The scenes: `(name, kind, points per side)`.
+pub fn scenes(quick: bool) -> Vec<(&'static str, SyntheticKind, usize)> {
+    if quick {
+        vec![("desert", SyntheticKind::Desert, 64), ("coastal", SyntheticKind::Coastal, 48)]
+    } else {
+        vec![("desert", SyntheticKind::Desert, 640), ("coastal", SyntheticKind::Coastal, 512)]
+    }
+}
+
+/// Tolerances E the bench fits with.
+pub fn tolerances(quick: bool) -> Vec<f64> {
+    if quick { vec![1.0] } else { vec![0.5, 1.0, 2.0] }
+}
+
+fn dump_grid(dir: &Path, name: &str, g: &GridCloud) -> Result<()> {
+    let bytes = |v: &[f64]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    write_atomic(&dir.join(format!("{name}.bin")), &bytes(&g.z))?;
+    if let Some(t) = &g.truth {
+        write_atomic(&dir.join(format!("{name}_truth.bin")), &bytes(t))?;
+    }
+    let header = serde_json::json!({
+        "scene": name, "nx": g.nx, "ny": g.ny, "x0": g.x0, "y0": g.y0, "dx": g.dx, "dy": g.dy,
+        "sigma_m": SIGMA_M, "source": g.source, "dtype": "float64 little-endian, row-major, x fastest",
+        "truth": g.truth.is_some(),
+    });
+    let s = serde_json::to_vec_pretty(&header).map_err(|e| Error::parse(dir, e.to_string()))?;
+    write_atomic(&dir.join(format!("{name}.json")), &s)
+}
+
+fn opt(v: Option<f64>) -> String {
+    v.map(|x| format!("{x:.6}")).unwrap_or_default()
+}
+
+/// Runs the benchmark and writes `out_csv` (see the module docs); `quick` uses small grids.
+pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
+    let dir = match out_csv.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => Path::new(".").to_path_buf(),
+    };
+    let grids = dir.join("grids");
+    let ignore = dir.join(".gitignore");
+    if !ignore.exists() {
+        write_atomic(&ignore, b"grids/\n")?;
+    }
+    // Keep the rows of other methods (FITPACK) already in the file.
+    let mut kept = Vec::new();
+    if let Ok(old) = std::fs::read_to_string(out_csv) {
+        for line in old.lines().skip(1) {
+            let method = line.split(',').nth(2).unwrap_or("");
+            if !line.is_empty() && !method.starts_with("terraplan") {
+                kept.push(line.to_string());
+            }
+        }
+    }
+    let mut csv = String::new();
+    csv.push_str(COLUMNS);
+    csv.push('\n');
+    for (name, kind, n) in scenes(quick) {
+        let spec = SyntheticSpec {
+            kind,
+            width_m: EXTENT_M,
+            height_m: EXTENT_M,
+            nx: n,
+            ny: n,
+            noise_sigma_m: SIGMA_M,
+            seed: SEED,
+        };
+        let g = spec.generate()?;
+        dump_grid(&grids, name, &g)?;
+        for tol in tolerances(quick) {
+            for guarantee in [true, false] {
+                if !guarantee && tol != 1.0 {
+                    continue;
+                }
+                let opts = FitOptions { tolerance_m: tol, max_error_guarantee: guarantee, ..FitOptions::default() };
+                let (_, rep) = fit_grid(&g, &opts)?;
+                eprintln!("{}", rep.to_text());
+                let method =
+                    if guarantee { format!("terraplan E={tol}") } else { format!("terraplan E={tol} no-guarantee") };
+                let notes = format!(
+                    "ctrl {}x{}; knots {}x{}; removal {:.3}s lsq {:.3}s qp {:.3}s; inversion not converged {}",
+                    rep.control_grid[0],
+                    rep.control_grid[1],
+                    rep.knot_vector_sizes[0],
+                    rep.knot_vector_sizes[1],
+                    rep.timings.knot_removal,
+                    rep.timings.least_squares,
+                    rep.timings.guarantee,
+                    rep.inversion_not_converged
+                );
+                let _ = writeln!(
+                    csv,
+                    "{name},{},{method},{:.4},{},{:.6},{},{:.6},{tol},{},{},{:.4},{},{notes}",
+                    g.len(),
+                    rep.timings.fit,
+                    rep.control_points,
+                    rep.rmse_vertical,
+                    opt(rep.rmse_truth),
+                    rep.max_error,
+                    opt(rep.max_error_truth),
+                    opt(rep.mse_inversion),
+                    rep.timings.inversion,
+                    rep.unmet_points.len(),
+                );
+            }
+        }
+    }
+    for line in kept {
+        csv.push_str(&line);
+        csv.push('\n');
+    }
+    write_atomic(out_csv, csv.as_bytes())
+}

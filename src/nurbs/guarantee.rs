@@ -1,0 +1,325 @@
+//! Beyond the paper: a max-error guarantee by constrained refit.
+//!
+//! Least squares bounds no single error, so after Algorithm 3 some points can lie more than E from the
+//! surface. For those, a QP in clarabel moves the z of the control points that influence them (plus
+//! one ring of neighbours):
+//!
+//! ```text
+//! minimise  ½‖r_R − B δ‖² + ½λ‖δ‖²        over the free control values δ
+//! subject to −E′ ≤ r_a − B_a δ ≤ E′        for every point a in the active set
+//! ```
+//!
+//! where `r = z − S` are the residuals, `R` every data point the free control points touch (so the
+//! objective is the least-squares fit of that region with the rest of the net fixed), `E′ = E(1 − 10⁻⁶)`
+//! a margin for the solver's tolerance and λ a tiny ridge that keeps the Hessian definite. The active
+//! set starts with the violators; after each solve the errors are recomputed and new violators added,
+//! round after round, until none remain. If a QP is infeasible, a penalised version (`+ M Σ t`,
+//! `|·| ≤ E′ + t`) names the points that cannot be met; their constraints are dropped and they are
+//! reported.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT};
+use serde::Serialize;
+
+use super::knots::{NB, basis_funs, find_span};
+use crate::terrain::GridCloud;
+use crate::{Error, Result};
+
+/// A data point whose vertical error exceeds E.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct UnmetPoint {
+    pub i: usize,
+    pub j: usize,
+    pub x: f64,
+    pub y: f64,
+    pub error_m: f64,
+}
+
+/// What the guarantee did.
+#[derive(Debug, Clone, Serialize)]
+pub struct GuaranteeReport {
+    /// Points above E before the guarantee.
+    pub violators_before: usize,
+    pub max_error_before_m: f64,
+    pub rounds: usize,
+    pub qp_solves: usize,
+    /// Points constrained in the last round.
+    pub constrained_points: usize,
+    /// Free control points in the last round.
+    pub free_control_points: usize,
+    /// The last clarabel status (`"none needed"` when there was nothing to do).
+    pub status: String,
+    pub qp_seconds: f64,
+    pub qp_iterations: u32,
+    /// Points that could not be brought within E.
+    pub unmet: Vec<UnmetPoint>,
+    pub max_error_after_m: f64,
+}
+
+struct Basis {
+    spans: Vec<usize>,
+    vals: Vec<[f64; NB]>,
+}
+
+fn basis(p: usize, k: &[f64], params: &[f64]) -> Basis {
+    let mut spans = Vec::with_capacity(params.len());
+    let mut vals = Vec::with_capacity(params.len());
+    for &u in params {
+        let s = find_span(p, k, u);
+        let mut b = [0.0; NB];
+        basis_funs(p, k, s, u, &mut b);
+        spans.push(s);
+        vals.push(b);
+    }
+    Basis { spans, vals }
+}
+
+/// Brings every node's vertical error within `tol` by changing the control values `cz` (see the
+/// module docs). Returns what happened; points that cannot be met are listed, not an error.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn enforce(
+    grid: &GridCloud,
+    pu: usize,
+    ku: &[f64],
+    pv: usize,
+    kv: &[f64],
+    cz: &mut [f64],
+    ubar: &[f64],
+    vbar: &[f64],
+    tol: f64,
+    max_rounds: usize,
+) -> Result<GuaranteeReport> {
+    let (nx, ny) = (grid.nx, grid.ny);
+    let nu = ku.len() - pu - 1;
+    let nv = kv.len() - pv - 1;
+    let bu = basis(pu, ku, ubar);
+    let bv = basis(pv, kv, vbar);
+    let residuals = |cz: &[f64]| -> Result<Vec<f64>> {
+        let s = super::NurbsSurface::from_heights(pu, pv, ku.to_vec(), kv.to_vec(), cz.to_vec(), grid.extent())?;
+        let e = s.eval_grid_z(ubar, vbar);
+        Ok(grid.z.iter().zip(&e).map(|(z, s)| z - s).collect())
+    };
+    let mut r = residuals(cz)?;
+    let viol = |r: &[f64]| -> Vec<usize> { (0..r.len()).filter(|&k| r[k].abs() > tol).collect() };
+    let v0 = viol(&r);
+    let max_before = r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+    let mut rep = GuaranteeReport {
+        violators_before: v0.len(),
+        max_error_before_m: max_before,
+        rounds: 0,
+        qp_solves: 0,
+        constrained_points: 0,
+        free_control_points: 0,
+        status: "none needed".into(),
+        qp_seconds: 0.0,
+        qp_iterations: 0,
+        unmet: Vec::new(),
+        max_error_after_m: max_before,
+    };
+    if v0.is_empty() {
+        return Ok(rep);
+    }
+    let emargin = tol * (1.0 - 1e-6);
+    let mut active: Vec<bool> = vec![false; nx * ny];
+    let mut unmet: Vec<bool> = vec![false; nx * ny];
+    for &k in &v0 {
+        active[k] = true;
+    }
+    let ctrl_of = |k: usize| -> (usize, usize) { (bu.spans[k % nx] - pu, bv.spans[k / nx] - pv) };
+    for round in 1..=max_rounds {
+        rep.rounds = round;
+        // Free control points: those influencing an active point, plus one ring.
+        let mut free = vec![false; nu * nv];
+        for k in 0..nx * ny {
+            if !active[k] || unmet[k] {
+                continue;
+            }
+            let (i0, j0) = ctrl_of(k);
+            for j in j0.saturating_sub(1)..(j0 + pv + 2).min(nv) {
+                for i in i0.saturating_sub(1)..(i0 + pu + 2).min(nu) {
+                    free[j * nu + i] = true;
+                }
+            }
+        }
+        let mut var = vec![usize::MAX; nu * nv];
+        let mut nvar = 0;
+        for (c, f) in free.iter().enumerate() {
+            if *f {
+                var[c] = nvar;
+                nvar += 1;
+            }
+        }
+        if nvar == 0 {
+            break;
+        }
+        // Objective: Hessian BᵀB accumulated per variable over neighbour offsets, linear term −Bᵀr.
+        let wu = 2 * pu + 1;
+        let wv = 2 * pv + 1;
+        let mut hess = vec![0.0; nvar * wu * wv];
+        let mut lin = vec![0.0; nvar];
+        let mut ids = [0usize; NB * NB];
+        let mut vals = [0.0; NB * NB];
+        let mut cidx = [(0usize, 0usize); NB * NB];
+        for k in 0..nx * ny {
+            let (i0, j0) = ctrl_of(k);
+            let (bk, bl) = (&bu.vals[k % nx], &bv.vals[k / nx]);
+            let mut m = 0;
+            for t in 0..=pv {
+                for s in 0..=pu {
+                    let c = (j0 + t) * nu + i0 + s;
+                    if var[c] != usize::MAX {
+                        ids[m] = var[c];
+                        vals[m] = bl[t] * bk[s];
+                        cidx[m] = (i0 + s, j0 + t);
+                        m += 1;
+                    }
+                }
+            }
+            if m == 0 {
+                continue;
+            }
+            for a in 0..m {
+                lin[ids[a]] -= vals[a] * r[k];
+                for b in 0..m {
+                    let di = cidx[b].0 as isize - cidx[a].0 as isize + pu as isize;
+                    let dj = cidx[b].1 as isize - cidx[a].1 as isize + pv as isize;
+                    hess[ids[a] * wu * wv + dj as usize * wu + di as usize] += vals[a] * vals[b];
+                }
+            }
+        }
+        let diag_max = (0..nvar).map(|a| hess[a * wu * wv + pv * wu + pu]).fold(0.0, f64::max);
+        let lambda = 1e-9 * diag_max.max(1e-12);
+        // Upper-triangular P in triplets (row = var a ≤ col = var b).
+        let (mut pi, mut pj, mut pval) = (Vec::new(), Vec::new(), Vec::new());
+        for (c, &a) in var.iter().enumerate() {
+            if a == usize::MAX {
+                continue;
+            }
+            let (ci, cj) = (c % nu, c / nu);
+            for dj in 0..wv {
+                for di in 0..wu {
+                    let h = hess[a * wu * wv + dj * wu + di];
+                    let (bi, bj) = (ci as isize + di as isize - pu as isize, cj as isize + dj as isize - pv as isize);
+                    if h == 0.0 || bi < 0 || bj < 0 || bi >= nu as isize || bj >= nv as isize {
+                        continue;
+                    }
+                    let b = var[bj as usize * nu + bi as usize];
+                    if b == usize::MAX || b < a {
+                        continue;
+                    }
+                    pi.push(a);
+                    pj.push(b);
+                    pval.push(if a == b { h + lambda } else { h });
+                }
+            }
+        }
+        // Constraints for the active points: B_a δ ≤ r_a + E′ and −B_a δ ≤ E′ − r_a.
+        let act: Vec<usize> = (0..nx * ny).filter(|&k| active[k] && !unmet[k]).collect();
+        let (mut ai, mut aj, mut aval, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        for (row, &k) in act.iter().enumerate() {
+            let (i0, j0) = ctrl_of(k);
+            let (bk, bl) = (&bu.vals[k % nx], &bv.vals[k / nx]);
+            for t in 0..=pv {
+                for s in 0..=pu {
+                    let v = var[(j0 + t) * nu + i0 + s];
+                    let w = bl[t] * bk[s];
+                    if v != usize::MAX && w != 0.0 {
+                        ai.push(2 * row);
+                        aj.push(v);
+                        aval.push(w);
+                        ai.push(2 * row + 1);
+                        aj.push(v);
+                        aval.push(-w);
+                    }
+                }
+            }
+            b.push(r[k] + emargin);
+            b.push(emargin - r[k]);
+        }
+        rep.constrained_points = act.len();
+        rep.free_control_points = nvar;
+        let pm = CscMatrix::new_from_triplets(nvar, nvar, pi.clone(), pj.clone(), pval.clone());
+        let am = CscMatrix::new_from_triplets(2 * act.len(), nvar, ai.clone(), aj.clone(), aval.clone());
+        let cones = [NonnegativeConeT(2 * act.len())];
+        let (status, x, iters, secs) = solve(&pm, &lin, &am, &b, &cones)?;
+        rep.qp_solves += 1;
+        rep.qp_seconds += secs;
+        rep.qp_iterations += iters;
+        rep.status = format!("{status:?}");
+        let delta = match status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => x,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
+                // Penalised version: variables [δ, t], |r_a − B_a δ| ≤ E′ + t_a, t ≥ 0, + M Σ t.
+                let na = act.len();
+                let big = 1e4 * (1.0 + diag_max) * (1.0 + max_before);
+                let mut lin2 = lin.clone();
+                lin2.extend(std::iter::repeat_n(big, na));
+                let p2 = CscMatrix::new_from_triplets(nvar + na, nvar + na, pi, pj, pval);
+                let (mut ai2, mut aj2, mut av2) = (ai, aj, aval);
+                for row in 0..na {
+                    for (rr, col) in [(2 * row, nvar + row), (2 * row + 1, nvar + row), (2 * na + row, nvar + row)] {
+                        ai2.push(rr);
+                        aj2.push(col);
+                        av2.push(-1.0);
+                    }
+                }
+                let mut b2 = b.clone();
+                b2.extend(std::iter::repeat_n(0.0, na));
+                let a2 = CscMatrix::new_from_triplets(3 * na, nvar + na, ai2, aj2, av2);
+                let cones2 = [NonnegativeConeT(3 * na)];
+                let (st2, x2, it2, s2) = solve(&p2, &lin2, &a2, &b2, &cones2)?;
+                rep.qp_solves += 1;
+                rep.qp_seconds += s2;
+                rep.qp_iterations += it2;
+                rep.status = format!("{status:?}; penalised: {st2:?}");
+                if !matches!(st2, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+                    return Err(Error::numerical("max-error guarantee", format!("penalised QP ended {st2:?}")));
+                }
+                for (row, &k) in act.iter().enumerate() {
+                    if x2[nvar + row] > 1e-6 * tol {
+                        unmet[k] = true;
+                    }
+                }
+                x2[..nvar].to_vec()
+            }
+            other => return Err(Error::numerical("max-error guarantee", format!("QP ended {other:?}"))),
+        };
+        for (c, &a) in var.iter().enumerate() {
+            if a != usize::MAX {
+                cz[c] += delta[a];
+            }
+        }
+        r = residuals(cz)?;
+        let new: Vec<usize> = viol(&r).into_iter().filter(|&k| !unmet[k]).collect();
+        if new.is_empty() {
+            break;
+        }
+        for k in new {
+            active[k] = true;
+        }
+    }
+    rep.max_error_after_m = r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+    rep.unmet = (0..nx * ny)
+        .filter(|&k| r[k].abs() > tol)
+        .map(|k| {
+            let (i, j) = (k % nx, k / nx);
+            UnmetPoint { i, j, x: grid.x(i), y: grid.y(j), error_m: r[k].abs() }
+        })
+        .collect();
+    Ok(rep)
+}
+
+fn solve(
+    p: &CscMatrix<f64>,
+    q: &[f64],
+    a: &CscMatrix<f64>,
+    b: &[f64],
+    cones: &[SupportedConeT<f64>],
+) -> Result<(SolverStatus, Vec<f64>, u32, f64)> {
+    let settings = DefaultSettings { verbose: false, max_iter: 200, ..DefaultSettings::default() };
+    let mut solver = DefaultSolver::new(p, q, a, b, cones, settings)
+        .map_err(|e| Error::numerical("max-error guarantee", format!("clarabel setup: {e:?}")))?;
+    solver.solve();
+    let s = &solver.solution;
+    Ok((s.status, s.x.clone(), s.iterations, s.solve_time))
+}

@@ -1,0 +1,432 @@
+//! Knot removal for surfaces with Tiller's error bound (eqs 11–14) and the paper's Algorithm 1, in
+//! both parameter directions.
+//!
+//! Removing one occurrence of the knot `u_r` (multiplicity `s`) from every row curve of the net gives
+//! per-row distances `B_r^j` (The NURBS Book A5.8 with one removal). Tiller's bound on the change of the
+//! surface at `(u, v)` is
+//!
+//! * `(p + s)` even, `k = (p + s)/2`: `φ₁ = N_{r−k,p}(u) Σ_j N_{j,q}(v) B_r^j`,
+//! * `(p + s)` odd, `k = (p + s + 1)/2`: `φ₂ = (1 − α_{r−k+1}) N_{r−k+1,p}(u) Σ_j N_{j,q}(v) B_r^j`,
+//!
+//! with the basis functions of the knot vectors *before* the removal. Each data point carries an
+//! accumulated error `e_kl` (its error before removal plus every bound added since); a knot is removed
+//! only if every affected `e_kl + φ ≤ E`, so after the call no data point's error exceeds `E` unless it
+//! did before. Candidates are tried smallest bound first across both directions (the ranking key of a
+//! knot is `c · max_j B_r^j`, refreshed exactly before each attempt); a knot that fails is flagged
+//! (`B_r = ∞`) and never tried again in this call, as in Algorithm 1.
+//!
+//! The control net of a height-field fit is handled through its z coordinates only: x and y are linear
+//! in u and v, linear functions are reproduced exactly by every knot vector, so their part of every
+//! `B_r^j` is zero and their new control values are again the Greville abscissae.
+//!
+//! Removal never moves memory: control columns and rows stay in place and an index list of the live
+//! ones is edited, so one removal costs O(p · rows) rather than O(size of the net).
+
+use super::knots::{NB, basis_funs, find_span};
+
+/// Counters returned by [`remove_knots`].
+#[derive(Debug, Clone, Copy, Default, serde::Serialize)]
+pub struct RemovalStats {
+    /// Knot occurrences removed along u and v.
+    pub removed: [usize; 2],
+    /// Attempts refused because some data point's accumulated error would exceed E.
+    pub flagged: [usize; 2],
+}
+
+/// One parameter direction of the removal state.
+struct Dir {
+    p: usize,
+    knots: Vec<f64>,
+    /// Physical indices of the live control columns (u) or rows (v), in order.
+    live: Vec<usize>,
+    params: Vec<f64>,
+    spans: Vec<usize>,
+    basis: Vec<[f64; NB]>,
+    /// Distinct interior knot values still present and not flagged, with their ranking keys.
+    cands: Vec<(f64, f64)>,
+}
+
+impl Dir {
+    fn new(p: usize, knots: Vec<f64>, params: &[f64]) -> Self {
+        let n = knots.len() - p - 1;
+        let (a, b) = (knots[p], knots[n]);
+        let mut cands: Vec<(f64, f64)> = Vec::new();
+        for &k in &knots {
+            if k > a && k < b && cands.last().is_none_or(|c| c.0 != k) {
+                cands.push((k, 0.0));
+            }
+        }
+        let mut d = Dir {
+            p,
+            knots,
+            live: (0..n).collect(),
+            params: params.to_vec(),
+            spans: vec![0; params.len()],
+            basis: vec![[0.0; NB]; params.len()],
+            cands,
+        };
+        d.refresh_basis();
+        d
+    }
+
+    fn refresh_basis(&mut self) {
+        for (k, &u) in self.params.iter().enumerate() {
+            let s = find_span(self.p, &self.knots, u);
+            self.spans[k] = s;
+            basis_funs(self.p, &self.knots, s, u, &mut self.basis[k]);
+        }
+    }
+
+    /// `(r, s)`: index of the last occurrence of `u` and its multiplicity.
+    fn locate(&self, u: f64) -> (usize, usize) {
+        let r = self.knots.partition_point(|&k| k <= u) - 1;
+        let first = self.knots.partition_point(|&k| k < u);
+        (r, r + 1 - first)
+    }
+
+    /// `N_{i,p}(params[k])` from the cached basis.
+    #[inline]
+    fn n_at(&self, i: usize, k: usize) -> f64 {
+        let s = self.spans[k];
+        if i + self.p >= s && i <= s { self.basis[k][i + self.p - s] } else { 0.0 }
+    }
+}
+
+/// Data of one removal attempt on one curve (A5.8, one removal).
+struct Step {
+    first: usize,
+    last: usize,
+    fout: usize,
+    /// Index of the basis function in Tiller's bound and its factor (1 or 1 − α).
+    bound_index: usize,
+    bound_factor: f64,
+}
+
+fn step(d: &Dir, r: usize, s: usize) -> Step {
+    let p = d.p;
+    let first = r - p;
+    let last = r - s;
+    let fout = (2 * r - s - p) / 2;
+    let u = d.knots[r];
+    let (bound_index, bound_factor) = if (p + s) % 2 == 0 {
+        (fout, 1.0)
+    } else {
+        let i = fout + 1;
+        let alpha = (u - d.knots[i]) / (d.knots[i + p + 1] - d.knots[i]);
+        (i, 1.0 - alpha)
+    };
+    Step { first, last, fout, bound_index, bound_factor }
+}
+
+/// A5.8 on one curve: `local` holds control values `first − 1 ..= last + 1`; returns `B` and writes the
+/// new values of `first ..= last` into `out` (the value at `fout` is dropped afterwards by the caller).
+#[inline]
+fn remove_local(d: &Dir, r: usize, st: &Step, local: &[f64], out: &mut [f64]) -> f64 {
+    let p = d.p;
+    let kn = &d.knots;
+    let u = kn[r];
+    let off = st.first - 1;
+    let mut temp = [0.0; 2 * NB + 2];
+    let nl = st.last + 1 - off;
+    temp[0] = local[0];
+    temp[nl] = local[nl];
+    let (mut i, mut j) = (st.first, st.last);
+    let (mut ii, mut jj) = (1usize, nl - 1);
+    while j > i {
+        let alfi = (u - kn[i]) / (kn[i + p + 1] - kn[i]);
+        let alfj = (u - kn[j]) / (kn[j + p + 1] - kn[j]);
+        temp[ii] = (local[i - off] - (1.0 - alfi) * temp[ii - 1]) / alfi;
+        temp[jj] = (local[j - off] - alfj * temp[jj + 1]) / (1.0 - alfj);
+        i += 1;
+        ii += 1;
+        j -= 1;
+        jj -= 1;
+    }
+    let b = if j < i {
+        (temp[ii - 1] - temp[jj + 1]).abs()
+    } else {
+        let alfi = (u - kn[i]) / (kn[i + p + 1] - kn[i]);
+        (local[i - off] - (alfi * temp[ii + 1] + (1.0 - alfi) * temp[ii - 1])).abs()
+    };
+    // New control values (the book's save loop): left side from the left recurrence, right side
+    // from the right one; an untouched middle value (even case) is the one removed.
+    out[..=st.last - st.first].copy_from_slice(&local[1..=st.last - st.first + 1]);
+    let (mut i, mut j) = (st.first, st.last);
+    while j > i {
+        out[i - st.first] = temp[i - off];
+        out[j - st.first] = temp[j - off];
+        i += 1;
+        j -= 1;
+    }
+    b
+}
+
+/// Knot removal state over a z control net.
+pub(crate) struct Removal<'a> {
+    dirs: [Dir; 2],
+    /// Physical net, `z[row_phys · stride + col_phys]`.
+    z: Vec<f64>,
+    stride: usize,
+    /// Accumulated error per data point, `err[l·nx + k]`.
+    pub(crate) err: &'a mut [f64],
+    nx: usize,
+    tol: f64,
+    pub(crate) stats: RemovalStats,
+}
+
+impl<'a> Removal<'a> {
+    /// Sets up removal for the net `z[j·n_u + i]` with knots `ku`, `kv`, data parameters `ubar`, `vbar`
+    /// and accumulated errors `err` (modified in place).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn new(
+        pu: usize,
+        ku: Vec<f64>,
+        pv: usize,
+        kv: Vec<f64>,
+        z: Vec<f64>,
+        ubar: &[f64],
+        vbar: &[f64],
+        err: &'a mut [f64],
+        tol: f64,
+    ) -> Self {
+        let stride = ku.len() - pu - 1;
+        let du = Dir::new(pu, ku, ubar);
+        let dv = Dir::new(pv, kv, vbar);
+        Removal { dirs: [du, dv], z, stride, err, nx: ubar.len(), tol, stats: RemovalStats::default() }
+    }
+
+    #[inline]
+    fn at(&self, dir: usize, a: usize, c: usize) -> f64 {
+        let (along, across) = (&self.dirs[dir].live, &self.dirs[1 - dir].live);
+        if dir == 0 { self.z[across[c] * self.stride + along[a]] } else { self.z[along[a] * self.stride + across[c]] }
+    }
+
+    #[inline]
+    fn set(&mut self, dir: usize, a: usize, c: usize, v: f64) {
+        let idx = if dir == 0 {
+            self.dirs[1].live[c] * self.stride + self.dirs[0].live[a]
+        } else {
+            self.dirs[1].live[a] * self.stride + self.dirs[0].live[c]
+        };
+        self.z[idx] = v;
+    }
+
+    /// `B_r^c` for the curves `c` in `curves` (all when `None`) of knot value `u` in direction `dir`.
+    fn bounds(&self, dir: usize, u: f64, curves: Option<std::ops::Range<usize>>, out: &mut Vec<f64>) -> Step {
+        let d = &self.dirs[dir];
+        let (r, s) = d.locate(u);
+        let st = step(d, r, s);
+        let nc = self.dirs[1 - dir].live.len();
+        let range = curves.unwrap_or(0..nc);
+        out.clear();
+        let mut local = [0.0; 2 * NB + 2];
+        let mut new = [0.0; 2 * NB + 2];
+        for c in range {
+            for (t, a) in (st.first - 1..=st.last + 1).enumerate() {
+                local[t] = self.at(dir, a, c);
+            }
+            out.push(remove_local(d, r, &st, &local, &mut new));
+        }
+        st
+    }
+
+    fn key(&self, dir: usize, u: f64, buf: &mut Vec<f64>) -> f64 {
+        let st = self.bounds(dir, u, None, buf);
+        st.bound_factor * buf.iter().cloned().fold(0.0, f64::max)
+    }
+
+    /// Runs Algorithm 1: removes knots, smallest bound first over both directions, while every data
+    /// point's accumulated error stays within the tolerance.
+    pub(crate) fn run(&mut self) {
+        let mut buf = Vec::new();
+        for dir in 0..2 {
+            let keys: Vec<f64> = self.dirs[dir].cands.iter().map(|c| self.key(dir, c.0, &mut buf)).collect();
+            for (c, k) in self.dirs[dir].cands.iter_mut().zip(keys) {
+                c.1 = k;
+            }
+        }
+        loop {
+            // Smallest key over both directions.
+            let mut best: Option<(usize, usize, f64)> = None;
+            for dir in 0..2 {
+                for (i, c) in self.dirs[dir].cands.iter().enumerate() {
+                    if best.is_none_or(|b| c.1 < b.2) {
+                        best = Some((dir, i, c.1));
+                    }
+                }
+            }
+            let Some((dir, ci, key)) = best else { break };
+            let u = self.dirs[dir].cands[ci].0;
+            let exact = self.key(dir, u, &mut buf);
+            if exact > key * (1.0 + 1e-12) + 1e-300 {
+                // The key was a stale estimate; re-rank with the exact value.
+                self.dirs[dir].cands[ci].1 = exact;
+                let smaller_elsewhere = self.dirs.iter().flat_map(|d| d.cands.iter()).any(|c| c.1 < exact);
+                if smaller_elsewhere {
+                    continue;
+                }
+            }
+            if self.try_remove(dir, u, &mut buf) {
+                self.stats.removed[dir] += 1;
+            } else {
+                self.stats.flagged[dir] += 1;
+                self.dirs[dir].cands.remove(ci);
+            }
+            if self.dirs[0].cands.is_empty() && self.dirs[1].cands.is_empty() {
+                break;
+            }
+        }
+    }
+
+    /// One attempt: checks Tiller's bound against the accumulated errors and removes the knot if it fits.
+    fn try_remove(&mut self, dir: usize, u: f64, buf: &mut Vec<f64>) -> bool {
+        let st = self.bounds(dir, u, None, buf);
+        let (d, o) = (&self.dirs[dir], &self.dirs[1 - dir]);
+        // Σ_j N_{j,q}(v̄_l) B^j for every across-direction data parameter l.
+        let sums: Vec<f64> = (0..o.params.len())
+            .map(|l| {
+                let s = o.spans[l];
+                (0..=o.p).map(|t| o.basis[l][t] * buf[s - o.p + t]).sum::<f64>()
+            })
+            .collect();
+        // Data parameters along `dir` inside the support of N_{bound_index}.
+        let (lo, hi) = (d.knots[st.bound_index], d.knots[st.bound_index + d.p + 1]);
+        let k0 = d.params.partition_point(|&t| t < lo);
+        let k1 = d.params.partition_point(|&t| t <= hi);
+        let nx = self.nx;
+        let idx = |k: usize, l: usize| if dir == 0 { l * nx + k } else { k * nx + l };
+        let mut ok = true;
+        'check: for k in k0..k1 {
+            let nk = st.bound_factor * d.n_at(st.bound_index, k);
+            if nk == 0.0 {
+                continue;
+            }
+            for (l, &sl) in sums.iter().enumerate() {
+                if self.err[idx(k, l)] + nk * sl > self.tol {
+                    ok = false;
+                    break 'check;
+                }
+            }
+        }
+        if !ok {
+            return false;
+        }
+        for k in k0..k1 {
+            let nk = st.bound_factor * d.n_at(st.bound_index, k);
+            if nk == 0.0 {
+                continue;
+            }
+            for (l, &sl) in sums.iter().enumerate() {
+                self.err[idx(k, l)] += nk * sl;
+            }
+        }
+        // Apply the removal to every curve.
+        let (r, _) = self.dirs[dir].locate(u);
+        let nc = self.dirs[1 - dir].live.len();
+        let mut local = [0.0; 2 * NB + 2];
+        let mut new = [0.0; 2 * NB + 2];
+        for c in 0..nc {
+            for (t, a) in (st.first - 1..=st.last + 1).enumerate() {
+                local[t] = self.at(dir, a, c);
+            }
+            remove_local(&self.dirs[dir], r, &st, &local, &mut new);
+            for a in st.first..=st.last {
+                self.set(dir, a, c, new[a - st.first]);
+            }
+        }
+        let old_lo = self.dirs[dir].knots[r.saturating_sub(d_p(self, dir) + 2)];
+        let old_hi = {
+            let k = &self.dirs[dir].knots;
+            k[(r + d_p(self, dir) + 2).min(k.len() - 1)]
+        };
+        {
+            let dm = &mut self.dirs[dir];
+            dm.live.remove(st.fout);
+            dm.knots.remove(r);
+            if !dm.knots.contains(&u) {
+                dm.cands.retain(|c| c.0 != u);
+            }
+            dm.refresh_basis();
+        }
+        // Refresh the keys of nearby knots in this direction exactly.
+        let near: Vec<usize> = self.dirs[dir]
+            .cands
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| c.0 >= old_lo && c.0 <= old_hi)
+            .map(|(i, _)| i)
+            .collect();
+        for i in near {
+            let v = self.dirs[dir].cands[i].0;
+            let k = self.key(dir, v, buf);
+            self.dirs[dir].cands[i].1 = k;
+        }
+        // The other direction's curves first−1 ..= last (new numbering) changed: raise their keys to an
+        // upper estimate; the exact value is recomputed before any attempt.
+        let other = 1 - dir;
+        let n_curves = self.dirs[dir].live.len();
+        let range = st.first.saturating_sub(1)..(st.last + 1).min(n_curves);
+        let vals: Vec<f64> = self.dirs[other].cands.iter().map(|c| c.0).collect();
+        for (i, v) in vals.into_iter().enumerate() {
+            let stp = self.bounds(other, v, Some(range.clone()), buf);
+            let m = stp.bound_factor * buf.iter().cloned().fold(0.0, f64::max);
+            let c = &mut self.dirs[other].cands[i];
+            c.1 = c.1.max(m);
+        }
+        true
+    }
+
+    /// The reduced net: knots `(ku, kv)` and control values `[j·n_u + i]`.
+    pub(crate) fn into_net(self) -> (Vec<f64>, Vec<f64>, Vec<f64>, RemovalStats) {
+        let [du, dv] = self.dirs;
+        let mut z = Vec::with_capacity(du.live.len() * dv.live.len());
+        for &rj in &dv.live {
+            for &ci in &du.live {
+                z.push(self.z[rj * self.stride + ci]);
+            }
+        }
+        (du.knots, dv.knots, z, self.stats)
+    }
+}
+
+fn d_p(r: &Removal, dir: usize) -> usize {
+    r.dirs[dir].p
+}
+
+/// Algorithm 1 on its own: removes knots from a graph surface fitted to `grid` (nodes at the affine
+/// parameters of their x, y) while no node whose vertical error is within `tol` gets past it. The
+/// starting error of each node is its current vertical error. Returns the reduced surface.
+pub fn remove_knots(
+    surface: &super::NurbsSurface,
+    grid: &crate::terrain::GridCloud,
+    tol: f64,
+) -> crate::Result<(super::NurbsSurface, RemovalStats)> {
+    if !surface.is_graph() {
+        return Err(crate::Error::input("knot removal", "needs a non-rational graph surface (a height-field fit)"));
+    }
+    let ubar: Vec<f64> = (0..grid.nx).map(|i| surface.affine_params(grid.x(i), grid.y0).0).collect();
+    let vbar: Vec<f64> = (0..grid.ny).map(|j| surface.affine_params(grid.x0, grid.y(j)).1).collect();
+    let mut err: Vec<f64> = super::error_grid(surface, grid).iter().map(|e| e.abs()).collect();
+    let mut rm = Removal::new(
+        surface.degree_u(),
+        surface.knots_u().to_vec(),
+        surface.degree_v(),
+        surface.knots_v().to_vec(),
+        surface.control_z().to_vec(),
+        &ubar,
+        &vbar,
+        &mut err,
+        tol,
+    );
+    rm.run();
+    let (ku, kv, z, st) = rm.into_net();
+    let s = super::NurbsSurface::from_heights(
+        surface.degree_u(),
+        surface.degree_v(),
+        ku,
+        kv,
+        z,
+        crate::terrain::Surface::extent(surface),
+    )?;
+    Ok((s, st))
+}
