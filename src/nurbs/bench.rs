@@ -41,7 +41,7 @@ pub fn scenes(quick: bool) -> Vec<(&'static str, SyntheticKind, usize)> {
 
 /// Tolerances E the bench fits with.
 pub fn tolerances(quick: bool) -> Vec<f64> {
-    if quick { vec![1.0] } else { vec![0.5, 1.0, 2.0] }
+    if quick { vec![1.0] } else { vec![0.5, 0.75, 1.0, 1.5, 2.0] }
 }
 
 fn dump_grid(dir: &Path, name: &str, g: &GridCloud) -> Result<()> {

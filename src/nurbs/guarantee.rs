@@ -2,7 +2,7 @@
 //!
 //! Least squares bounds no single error, so after Algorithm 3 some points can lie more than E from the
 //! surface. For those, a QP in clarabel moves the z of the control points that influence them (plus
-//! one ring of neighbours):
+//! one ring of neighbours, widened to three when a QP is infeasible):
 //!
 //! ```text
 //! minimise  ½‖r_R − B δ‖² + ½λ‖δ‖²        over the free control values δ
@@ -11,11 +11,15 @@
 //!
 //! where `r = z − S` are the residuals, `R` every data point the free control points touch (so the
 //! objective is the least-squares fit of that region with the rest of the net fixed), `E′ = E(1 − 10⁻⁶)`
-//! a margin for the solver's tolerance and λ a tiny ridge that keeps the Hessian definite. The active
-//! set starts with the violators; after each solve the errors are recomputed and new violators added,
-//! round after round, until none remain. If a QP is infeasible, a penalised version (`+ M Σ t`,
-//! `|·| ≤ E′ + t`) names the points that cannot be met; their constraints are dropped and they are
-//! reported.
+//! a margin for the solver's tolerance, λ a tiny ridge that keeps the Hessian definite, and a trust
+//! region `|δ| ≤ 10 (max error + E)`. The active set starts with the violators; after each solve the
+//! errors are recomputed and new violators added, round after round, until none remain. If a QP is
+//! infeasible, the free neighbourhood is widened (up to three rings); if it still is, a penalised
+//! version (`+ M Σ t`, `|·| ≤ E′ + t`) names the points that cannot be met with these knots; their
+//! constraints are dropped and they are reported. A solve that ends otherwise (iteration limit,
+//! numerical error) stops the loop with its status recorded; a round that makes the worst error ten
+//! times larger is undone. The guarantee changes control values only, never knots: a cliff sharper
+//! than the knot vector can follow stays unmet and is listed.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT};
@@ -126,17 +130,19 @@ pub(crate) fn enforce(
         active[k] = true;
     }
     let ctrl_of = |k: usize| -> (usize, usize) { (bu.spans[k % nx] - pu, bv.spans[k / nx] - pv) };
+    // Rings of neighbours freed around the violators' control points; widened when a QP is infeasible.
+    let mut ring = 1usize;
     for round in 1..=max_rounds {
         rep.rounds = round;
-        // Free control points: those influencing an active point, plus one ring.
+        // Free control points: those influencing an active point, plus `ring` rings.
         let mut free = vec![false; nu * nv];
         for k in 0..nx * ny {
             if !active[k] || unmet[k] {
                 continue;
             }
             let (i0, j0) = ctrl_of(k);
-            for j in j0.saturating_sub(1)..(j0 + pv + 2).min(nv) {
-                for i in i0.saturating_sub(1)..(i0 + pu + 2).min(nu) {
+            for j in j0.saturating_sub(ring)..(j0 + pv + 1 + ring).min(nv) {
+                for i in i0.saturating_sub(ring)..(i0 + pu + 1 + ring).min(nu) {
                     free[j * nu + i] = true;
                 }
             }
@@ -188,7 +194,7 @@ pub(crate) fn enforce(
             }
         }
         let diag_max = (0..nvar).map(|a| hess[a * wu * wv + pv * wu + pu]).fold(0.0, f64::max);
-        let lambda = 1e-9 * diag_max.max(1e-12);
+        let lambda = 1e-7 * diag_max.max(1e-12);
         // Upper-triangular P in triplets (row = var a ≤ col = var b).
         let (mut pi, mut pj, mut pval) = (Vec::new(), Vec::new(), Vec::new());
         for (c, &a) in var.iter().enumerate() {
@@ -236,11 +242,25 @@ pub(crate) fn enforce(
             b.push(r[k] + emargin);
             b.push(emargin - r[k]);
         }
-        rep.constrained_points = act.len();
+        // A trust region |δ| ≤ D keeps directions the data hardly see from running away.
+        let na = act.len();
+        let d_box = 10.0 * (max_before + tol);
+        for v in 0..nvar {
+            ai.push(2 * na + 2 * v);
+            aj.push(v);
+            aval.push(1.0);
+            ai.push(2 * na + 2 * v + 1);
+            aj.push(v);
+            aval.push(-1.0);
+            b.push(d_box);
+            b.push(d_box);
+        }
+        let nrows = 2 * na + 2 * nvar;
+        rep.constrained_points = na;
         rep.free_control_points = nvar;
         let pm = CscMatrix::new_from_triplets(nvar, nvar, pi.clone(), pj.clone(), pval.clone());
-        let am = CscMatrix::new_from_triplets(2 * act.len(), nvar, ai.clone(), aj.clone(), aval.clone());
-        let cones = [NonnegativeConeT(2 * act.len())];
+        let am = CscMatrix::new_from_triplets(nrows, nvar, ai.clone(), aj.clone(), aval.clone());
+        let cones = [NonnegativeConeT(nrows)];
         let (status, x, iters, secs) = solve(&pm, &lin, &am, &b, &cones)?;
         rep.qp_solves += 1;
         rep.qp_seconds += secs;
@@ -248,16 +268,21 @@ pub(crate) fn enforce(
         rep.status = format!("{status:?}");
         let delta = match status {
             SolverStatus::Solved | SolverStatus::AlmostSolved => x,
+            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible if ring < 3 => {
+                // More freedom first: widen the ring and solve again.
+                ring += 1;
+                continue;
+            }
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
                 // Penalised version: variables [δ, t], |r_a − B_a δ| ≤ E′ + t_a, t ≥ 0, + M Σ t.
-                let na = act.len();
-                let big = 1e4 * (1.0 + diag_max) * (1.0 + max_before);
+                // Large against the multipliers of the hard constraints (≈ Hessian × error).
+                let big = 100.0 * diag_max.max(1.0) * (tol + max_before);
                 let mut lin2 = lin.clone();
                 lin2.extend(std::iter::repeat_n(big, na));
                 let p2 = CscMatrix::new_from_triplets(nvar + na, nvar + na, pi, pj, pval);
                 let (mut ai2, mut aj2, mut av2) = (ai, aj, aval);
                 for row in 0..na {
-                    for (rr, col) in [(2 * row, nvar + row), (2 * row + 1, nvar + row), (2 * na + row, nvar + row)] {
+                    for (rr, col) in [(2 * row, nvar + row), (2 * row + 1, nvar + row), (nrows + row, nvar + row)] {
                         ai2.push(rr);
                         aj2.push(col);
                         av2.push(-1.0);
@@ -265,15 +290,16 @@ pub(crate) fn enforce(
                 }
                 let mut b2 = b.clone();
                 b2.extend(std::iter::repeat_n(0.0, na));
-                let a2 = CscMatrix::new_from_triplets(3 * na, nvar + na, ai2, aj2, av2);
-                let cones2 = [NonnegativeConeT(3 * na)];
+                let a2 = CscMatrix::new_from_triplets(nrows + na, nvar + na, ai2, aj2, av2);
+                let cones2 = [NonnegativeConeT(nrows + na)];
                 let (st2, x2, it2, s2) = solve(&p2, &lin2, &a2, &b2, &cones2)?;
                 rep.qp_solves += 1;
                 rep.qp_seconds += s2;
                 rep.qp_iterations += it2;
                 rep.status = format!("{status:?}; penalised: {st2:?}");
                 if !matches!(st2, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-                    return Err(Error::numerical("max-error guarantee", format!("penalised QP ended {st2:?}")));
+                    // Keep the surface as it is; the report carries the status and the unmet points.
+                    break;
                 }
                 for (row, &k) in act.iter().enumerate() {
                     if x2[nvar + row] > 1e-6 * tol {
@@ -282,14 +308,26 @@ pub(crate) fn enforce(
                 }
                 x2[..nvar].to_vec()
             }
-            other => return Err(Error::numerical("max-error guarantee", format!("QP ended {other:?}"))),
+            // MaxIterations, NumericalError, …: stop here with the surface unchanged by this round;
+            // the status and the points still above E go into the report.
+            _ => break,
         };
+        let before = cz.to_vec();
         for (c, &a) in var.iter().enumerate() {
             if a != usize::MAX {
                 cz[c] += delta[a];
             }
         }
-        r = residuals(cz)?;
+        let r_new = residuals(cz)?;
+        // Safeguard against an inaccurate solve: points outside the active set may get worse (the next
+        // round constrains them), but not by an order of magnitude; such a round is undone.
+        let worst = |r: &[f64]| r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+        if worst(&r_new) > 10.0 * worst(&r).max(tol) {
+            cz.copy_from_slice(&before);
+            rep.status.push_str("; round undone (max error grew)");
+            break;
+        }
+        r = r_new;
         let new: Vec<usize> = viol(&r).into_iter().filter(|&k| !unmet[k]).collect();
         if new.is_empty() {
             break;
@@ -322,4 +360,40 @@ fn solve(
     solver.solve();
     let s = &solver.solution;
     Ok((s.status, s.x.clone(), s.iterations, s.solve_time))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn grid(f: impl Fn(usize, usize) -> f64) -> GridCloud {
+        let z = (0..25).map(|k| f(k % 5, k / 5)).collect();
+        GridCloud::new(5, 5, 0.0, 0.0, 1.0, 1.0, z).unwrap()
+    }
+    const P: [f64; 5] = [0.0, 0.25, 0.5, 0.75, 1.0];
+    const K: [f64; 4] = [0.0, 0.0, 1.0, 1.0];
+
+    #[test]
+    fn nothing_to_do_when_every_point_is_within() {
+        let g = grid(|i, j| i as f64 + 2.0 * j as f64);
+        // The bilinear patch through the corners reproduces the plane.
+        let mut cz = vec![0.0, 4.0, 8.0, 12.0];
+        let r = enforce(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 5).unwrap();
+        assert_eq!((r.violators_before, r.qp_solves, r.status.as_str()), (0, 0, "none needed"));
+    }
+
+    #[test]
+    fn violators_are_brought_within_or_named() {
+        // A bump the flat patch misses: feasible with four free control values.
+        let g = grid(|i, j| 0.05 * (i + j) as f64);
+        let mut cz = vec![1.0; 4];
+        let r = enforce(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 5).unwrap();
+        assert!(r.violators_before == 25 && r.unmet.is_empty() && r.max_error_after_m <= 0.1, "{r:?}");
+        // A checkerboard of ±1 cannot be met by a bilinear patch within 0.1: the points are named.
+        let g = grid(|i, j| if (i + j) % 2 == 0 { 1.0 } else { -1.0 });
+        let mut cz = vec![0.0; 4];
+        let r = enforce(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 8).unwrap();
+        assert!(!r.unmet.is_empty() && r.status.contains("Infeasible"), "{r:?}");
+        assert!(r.unmet.iter().all(|u| u.error_m > 0.1));
+    }
 }

@@ -30,7 +30,7 @@ impl BandedCholesky {
                     s -= a[i * w + (i - k)] * a[j * w + (j - k)];
                 }
                 if i == j {
-                    if !(s > 1e-13 * max_diag) {
+                    if s.is_nan() || s <= 1e-13 * max_diag {
                         return Err(Error::numerical(
                             "least squares",
                             format!(

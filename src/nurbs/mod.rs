@@ -23,6 +23,11 @@
 //! * **Error measure.** The per-point error budget that knot removal spends is the *vertical* error
 //!   `|z_kl − S_z(ū_k, v̄_l)|`. For a graph surface it is an upper bound on the 3D point-inversion
 //!   distance, so bounding it by E bounds the paper's error too. Both are reported.
+//! * **Error refresh** ([`FitOptions::refresh_errors`], on by default). Algorithm 1 only accumulates
+//!   Tiller's bounds, which add the magnitudes of changes of either sign; when a knot fails against the
+//!   accumulated bounds, the errors on its strip are replaced by the actual ones and the check repeated.
+//!   Still rigorous (`|z − Ŝ| ≤ |z − S| + φ`); on the 640 × 640 desert at E = 1 m it halves the
+//!   control points. `false` runs the paper's version.
 //! * **Derivatives.** Exact basis-function derivatives everywhere; the paper's finite differences are an
 //!   option of the point inversion ([`Derivatives::FiniteDifference`]).
 //! * **Singular refits.** When the elevated knot vector (every multiplicity raised by one) has more
@@ -30,6 +35,9 @@
 //!   where the degree-1 removal keeps more than half of the knots — the refit uses the same breakpoints
 //!   with simple knots; if that fails too the exactly elevated surface is kept. Either way the actual
 //!   errors replace the accumulated bounds, and the stage report says what happened.
+
+// The numerical kernels follow the book's pseudocode index for index.
+#![allow(clippy::needless_range_loop, clippy::explicit_counter_loop, clippy::too_many_arguments)]
 
 pub mod bench;
 pub mod elevate;
@@ -80,6 +88,10 @@ pub struct FitOptions {
     pub fd_step: f64,
     /// Compute the paper's metric (point inversion of every data point) for the report.
     pub report_inversion: bool,
+    /// Beyond the paper: when a knot fails Tiller's check against the accumulated error bounds, replace
+    /// the bounds on its strip by the actual errors and check again (still rigorous). `false` is the
+    /// paper's Algorithm 1 literally (bounds only accumulate between fits).
+    pub refresh_errors: bool,
 }
 
 impl Default for FitOptions {
@@ -96,6 +108,7 @@ impl Default for FitOptions {
             inversion_max_iter: 30,
             fd_step: 1e-5,
             report_inversion: true,
+            refresh_errors: true,
         }
     }
 }
@@ -441,6 +454,9 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
                   stages: &mut Vec<StageReport>| {
         let t = Instant::now();
         let mut rm = removal::Removal::new(du, ku, dv, kv, cz, &ubar, &vbar, err, tol);
+        if opts.refresh_errors {
+            rm = rm.with_data(&grid.z);
+        }
         rm.run();
         let (ku, kv, cz, st) = rm.into_net();
         let secs = t.elapsed().as_secs_f64();

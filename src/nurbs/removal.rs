@@ -108,7 +108,7 @@ fn step(d: &Dir, r: usize, s: usize) -> Step {
     let last = r - s;
     let fout = (2 * r - s - p) / 2;
     let u = d.knots[r];
-    let (bound_index, bound_factor) = if (p + s) % 2 == 0 {
+    let (bound_index, bound_factor) = if (p + s).is_multiple_of(2) {
         (fout, 1.0)
     } else {
         let i = fout + 1;
@@ -171,6 +171,8 @@ pub(crate) struct Removal<'a> {
     pub(crate) err: &'a mut [f64],
     nx: usize,
     tol: f64,
+    /// Data heights `[l·nx + k]`, for refreshing errors from the actual surface.
+    data: Option<&'a [f64]>,
     pub(crate) stats: RemovalStats,
 }
 
@@ -192,7 +194,52 @@ impl<'a> Removal<'a> {
         let stride = ku.len() - pu - 1;
         let du = Dir::new(pu, ku, ubar);
         let dv = Dir::new(pv, kv, vbar);
-        Removal { dirs: [du, dv], z, stride, err, nx: ubar.len(), tol, stats: RemovalStats::default() }
+        Removal { dirs: [du, dv], z, stride, err, nx: ubar.len(), tol, data: None, stats: RemovalStats::default() }
+    }
+
+    /// Lets a failed check refresh the errors on its strip from the actual surface (beyond the
+    /// paper, which only accumulates bounds); `data` are the heights `[l·nx + k]`.
+    pub(crate) fn with_data(mut self, data: &'a [f64]) -> Self {
+        self.data = Some(data);
+        self
+    }
+
+    /// Actual errors `(index, |z − S|)` on the strip of data parameters `k0..k1` along `dir` (all
+    /// parameters across), evaluated row by row with one contraction per row.
+    fn strip_errors(&self, dir: usize, k0: usize, k1: usize, data: &[f64]) -> Vec<(usize, f64)> {
+        let (du, dv) = (&self.dirs[0], &self.dirs[1]);
+        let (p, q) = (du.p, dv.p);
+        let nx = self.nx;
+        let mut out = Vec::new();
+        // Rows (v parameters) and columns (u parameters) of the strip.
+        let (rows, cols) = if dir == 0 { (0..dv.params.len(), k0..k1) } else { (k0..k1, 0..du.params.len()) };
+        if cols.is_empty() || rows.is_empty() {
+            return out;
+        }
+        let i_lo = du.spans[cols.start] - p;
+        let i_hi = du.spans[cols.end - 1];
+        let mut tmp = vec![0.0; i_hi - i_lo + 1];
+        for l in rows {
+            let sv = dv.spans[l];
+            tmp.fill(0.0);
+            for t in 0..=q {
+                let row = dv.live[sv - q + t] * self.stride;
+                let b = dv.basis[l][t];
+                for (x, i) in tmp.iter_mut().zip(i_lo..=i_hi) {
+                    *x += b * self.z[row + du.live[i]];
+                }
+            }
+            for k in cols.clone() {
+                let su = du.spans[k];
+                let mut sval = 0.0;
+                for sidx in 0..=p {
+                    sval += du.basis[k][sidx] * tmp[su - p + sidx - i_lo];
+                }
+                let id = l * nx + k;
+                out.push((id, (data[id] - sval).abs()));
+            }
+        }
+        out
     }
 
     #[inline]
@@ -213,12 +260,28 @@ impl<'a> Removal<'a> {
 
     /// `B_r^c` for the curves `c` in `curves` (all when `None`) of knot value `u` in direction `dir`.
     fn bounds(&self, dir: usize, u: f64, curves: Option<std::ops::Range<usize>>, out: &mut Vec<f64>) -> Step {
+        self.bounds_new(dir, u, curves, out, None)
+    }
+
+    /// As [`Self::bounds`], also keeping every curve's new control values `first ..= last` in `newvals`.
+    fn bounds_new(
+        &self,
+        dir: usize,
+        u: f64,
+        curves: Option<std::ops::Range<usize>>,
+        out: &mut Vec<f64>,
+        mut newvals: Option<&mut Vec<f64>>,
+    ) -> Step {
         let d = &self.dirs[dir];
         let (r, s) = d.locate(u);
         let st = step(d, r, s);
         let nc = self.dirs[1 - dir].live.len();
         let range = curves.unwrap_or(0..nc);
+        let w = st.last - st.first + 1;
         out.clear();
+        if let Some(nv) = newvals.as_deref_mut() {
+            nv.clear();
+        }
         let mut local = [0.0; 2 * NB + 2];
         let mut new = [0.0; 2 * NB + 2];
         for c in range {
@@ -226,6 +289,9 @@ impl<'a> Removal<'a> {
                 local[t] = self.at(dir, a, c);
             }
             out.push(remove_local(d, r, &st, &local, &mut new));
+            if let Some(nv) = newvals.as_deref_mut() {
+                nv.extend_from_slice(&new[..w]);
+            }
         }
         st
     }
@@ -239,6 +305,7 @@ impl<'a> Removal<'a> {
     /// point's accumulated error stays within the tolerance.
     pub(crate) fn run(&mut self) {
         let mut buf = Vec::new();
+        let mut newvals = Vec::new();
         for dir in 0..2 {
             let keys: Vec<f64> = self.dirs[dir].cands.iter().map(|c| self.key(dir, c.0, &mut buf)).collect();
             for (c, k) in self.dirs[dir].cands.iter_mut().zip(keys) {
@@ -257,7 +324,8 @@ impl<'a> Removal<'a> {
             }
             let Some((dir, ci, key)) = best else { break };
             let u = self.dirs[dir].cands[ci].0;
-            let exact = self.key(dir, u, &mut buf);
+            let st = self.bounds_new(dir, u, None, &mut buf, Some(&mut newvals));
+            let exact = st.bound_factor * buf.iter().cloned().fold(0.0, f64::max);
             if exact > key * (1.0 + 1e-12) + 1e-300 {
                 // The key was a stale estimate; re-rank with the exact value.
                 self.dirs[dir].cands[ci].1 = exact;
@@ -266,7 +334,7 @@ impl<'a> Removal<'a> {
                     continue;
                 }
             }
-            if self.try_remove(dir, u, &mut buf) {
+            if self.try_remove(dir, u, st, &mut buf, &newvals) {
                 self.stats.removed[dir] += 1;
             } else {
                 self.stats.flagged[dir] += 1;
@@ -279,8 +347,9 @@ impl<'a> Removal<'a> {
     }
 
     /// One attempt: checks Tiller's bound against the accumulated errors and removes the knot if it fits.
-    fn try_remove(&mut self, dir: usize, u: f64, buf: &mut Vec<f64>) -> bool {
-        let st = self.bounds(dir, u, None, buf);
+    /// `st`, `buf` and `newvals` are the step, the bounds `B^c` and the new control values of every
+    /// curve, as computed by [`Self::bounds_new`] on the current state.
+    fn try_remove(&mut self, dir: usize, u: f64, st: Step, buf: &mut Vec<f64>, newvals: &[f64]) -> bool {
         let (d, o) = (&self.dirs[dir], &self.dirs[1 - dir]);
         // Σ_j N_{j,q}(v̄_l) B^j for every across-direction data parameter l.
         let sums: Vec<f64> = (0..o.params.len())
@@ -295,22 +364,42 @@ impl<'a> Removal<'a> {
         let k1 = d.params.partition_point(|&t| t <= hi);
         let nx = self.nx;
         let idx = |k: usize, l: usize| if dir == 0 { l * nx + k } else { k * nx + l };
-        let mut ok = true;
-        'check: for k in k0..k1 {
-            let nk = st.bound_factor * d.n_at(st.bound_index, k);
-            if nk == 0.0 {
-                continue;
-            }
-            for (l, &sl) in sums.iter().enumerate() {
-                if self.err[idx(k, l)] + nk * sl > self.tol {
-                    ok = false;
-                    break 'check;
+        let fits = |err: &[f64]| {
+            for k in k0..k1 {
+                let nk = st.bound_factor * d.n_at(st.bound_index, k);
+                if nk == 0.0 {
+                    continue;
+                }
+                for (l, &sl) in sums.iter().enumerate() {
+                    if err[idx(k, l)] + nk * sl > self.tol {
+                        return false;
+                    }
                 }
             }
+            true
+        };
+        if !fits(self.err) {
+            // The accumulated bounds over-count (they add magnitudes of changes of either sign). With
+            // the data at hand, replace them by the actual errors on this strip and check again: still
+            // rigorous, since |z − Ŝ| ≤ |z − S| + φ.
+            let Some(data) = self.data else { return false };
+            let fresh = self.strip_errors(dir, k0, k1, data);
+            for (i, e) in fresh {
+                self.err[i] = self.err[i].min(e);
+            }
+            let d = &self.dirs[dir];
+            let fits2 = {
+                let err: &[f64] = self.err;
+                (k0..k1).all(|k| {
+                    let nk = st.bound_factor * d.n_at(st.bound_index, k);
+                    nk == 0.0 || sums.iter().enumerate().all(|(l, &sl)| err[idx(k, l)] + nk * sl <= self.tol)
+                })
+            };
+            if !fits2 {
+                return false;
+            }
         }
-        if !ok {
-            return false;
-        }
+        let d = &self.dirs[dir];
         for k in k0..k1 {
             let nk = st.bound_factor * d.n_at(st.bound_index, k);
             if nk == 0.0 {
@@ -323,15 +412,10 @@ impl<'a> Removal<'a> {
         // Apply the removal to every curve.
         let (r, _) = self.dirs[dir].locate(u);
         let nc = self.dirs[1 - dir].live.len();
-        let mut local = [0.0; 2 * NB + 2];
-        let mut new = [0.0; 2 * NB + 2];
+        let w = st.last - st.first + 1;
         for c in 0..nc {
-            for (t, a) in (st.first - 1..=st.last + 1).enumerate() {
-                local[t] = self.at(dir, a, c);
-            }
-            remove_local(&self.dirs[dir], r, &st, &local, &mut new);
             for a in st.first..=st.last {
-                self.set(dir, a, c, new[a - st.first]);
+                self.set(dir, a, c, newvals[c * w + a - st.first]);
             }
         }
         let old_lo = self.dirs[dir].knots[r.saturating_sub(d_p(self, dir) + 2)];
@@ -361,18 +445,8 @@ impl<'a> Removal<'a> {
             let k = self.key(dir, v, buf);
             self.dirs[dir].cands[i].1 = k;
         }
-        // The other direction's curves first−1 ..= last (new numbering) changed: raise their keys to an
-        // upper estimate; the exact value is recomputed before any attempt.
-        let other = 1 - dir;
-        let n_curves = self.dirs[dir].live.len();
-        let range = st.first.saturating_sub(1)..(st.last + 1).min(n_curves);
-        let vals: Vec<f64> = self.dirs[other].cands.iter().map(|c| c.0).collect();
-        for (i, v) in vals.into_iter().enumerate() {
-            let stp = self.bounds(other, v, Some(range.clone()), buf);
-            let m = stp.bound_factor * buf.iter().cloned().fold(0.0, f64::max);
-            let c = &mut self.dirs[other].cands[i];
-            c.1 = c.1.max(m);
-        }
+        // The other direction's keys are not touched: the exact key of a candidate is recomputed
+        // before every attempt, and a stale one re-ranked (see `run`).
         true
     }
 
@@ -417,7 +491,8 @@ pub fn remove_knots(
         &vbar,
         &mut err,
         tol,
-    );
+    )
+    .with_data(&grid.z);
     rm.run();
     let (ku, kv, z, st) = rm.into_net();
     let s = super::NurbsSurface::from_heights(

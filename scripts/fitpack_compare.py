@@ -1,0 +1,108 @@
+#!/usr/bin/env python3
+"""FITPACK baseline for the NURBS fit benchmark (optional tooling, not a dependency).
+
+Reads the grids that `terraplan::nurbs::bench::run` dumped into results/bench/grids/ (raw little-endian
+f64 heights, row-major with x fastest, plus a JSON header), fits scipy's RectBivariateSpline (FITPACK
+regrid, bicubic) with smoothing s = k * m * sigma^2 for a few k (k = 1 is the standard choice), and
+writes its rows into results/bench/fit.csv with the same columns, replacing earlier FITPACK rows and
+keeping terraplan's. Timing covers the spline construction (the fit) only.
+
+Usage:  python3 scripts/fitpack_compare.py [results/bench/fit.csv]
+Needs:  pip install scipy numpy
+"""
+
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy
+from scipy.interpolate import RectBivariateSpline
+
+COLUMNS = [
+    "scene", "points", "method", "seconds", "control_points", "rmse_data", "rmse_truth", "max_error",
+    "tolerance_m", "max_error_truth", "mse_inversion", "inversion_seconds", "unmet_points", "notes",
+]
+FACTORS = [1.0, 2.0, 4.0, 8.0]
+
+
+def load(grid_dir: Path, scene: str):
+    h = json.loads((grid_dir / f"{scene}.json").read_text())
+    nx, ny = h["nx"], h["ny"]
+    z = np.fromfile(grid_dir / f"{scene}.bin", dtype="<f8").reshape(ny, nx)
+    truth = None
+    if h.get("truth"):
+        truth = np.fromfile(grid_dir / f"{scene}_truth.bin", dtype="<f8").reshape(ny, nx)
+    x = h["x0"] + h["dx"] * np.arange(nx)
+    y = h["y0"] + h["dy"] * np.arange(ny)
+    return h, x, y, z, truth
+
+
+def fit_rows(h, x, y, z, truth):
+    rows = []
+    m = z.size
+    sigma = h["sigma_m"]
+    for k in FACTORS:
+        s = k * m * sigma**2
+        t0 = time.perf_counter()
+        # RectBivariateSpline wants z[i, j] at (x[i], y[j]); our grid is z[j, i].
+        spl = RectBivariateSpline(x, y, z.T, kx=3, ky=3, s=s)
+        secs = time.perf_counter() - t0
+        fit = spl(x, y).T  # back to [j, i]
+        err = fit - z
+        tx, ty = spl.get_knots()
+        ncoef = len(spl.get_coeffs())
+        row = {
+            "scene": h["scene"],
+            "points": m,
+            "method": f"fitpack s={k:g}*m*sigma^2",
+            "seconds": f"{secs:.4f}",
+            "control_points": ncoef,
+            "rmse_data": f"{np.sqrt(np.mean(err**2)):.6f}",
+            "rmse_truth": "",
+            "max_error": f"{np.max(np.abs(err)):.6f}",
+            "tolerance_m": "",
+            "max_error_truth": "",
+            "mse_inversion": "",
+            "inversion_seconds": "",
+            "unmet_points": "",
+            "notes": f"scipy {scipy.__version__} RectBivariateSpline kx=ky=3; knots {len(tx)}x{len(ty)}; "
+            f"coefficients {len(tx) - 4}x{len(ty) - 4}; residual {spl.get_residual():.1f}",
+        }
+        if truth is not None:
+            d = fit - truth
+            row["rmse_truth"] = f"{np.sqrt(np.mean(d**2)):.6f}"
+            row["max_error_truth"] = f"{np.max(np.abs(d)):.6f}"
+        print(f"{h['scene']:8} k={k:<4g} {secs:8.3f} s  coef {ncoef:7d}  rmse_data {row['rmse_data']}  "
+              f"rmse_truth {row['rmse_truth']}  max {row['max_error']}", flush=True)
+        rows.append(row)
+    return rows
+
+
+def main():
+    out = Path(sys.argv[1] if len(sys.argv) > 1 else "results/bench/fit.csv")
+    grid_dir = out.parent / "grids"
+    scenes = sorted(p.stem for p in grid_dir.glob("*.json"))
+    if not scenes:
+        sys.exit(f"no grids in {grid_dir}: run the bench first (cargo test --test nurbs_bench -- --ignored)")
+    kept = []
+    if out.exists():
+        with out.open() as f:
+            kept = [r for r in csv.DictReader(f) if not r["method"].startswith("fitpack")]
+    rows = []
+    for scene in scenes:
+        rows += fit_rows(*load(grid_dir, scene))
+    tmp = out.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS, lineterminator="\n")
+        w.writeheader()
+        for r in kept + rows:
+            w.writerow({c: r.get(c, "") for c in COLUMNS})
+    tmp.replace(out)
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

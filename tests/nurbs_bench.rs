@@ -1,0 +1,66 @@
+//! The fit benchmark (`results/bench/fit.csv`): run with
+//! `cargo test --test nurbs_bench -- --ignored --nocapture` from the repository root.
+
+use std::path::Path;
+
+/// The full benchmark: desert 640 × 640 and coastal 512 × 512, σ = 0.1 m.
+#[test]
+#[ignore]
+fn bench_fit() {
+    terraplan::nurbs::bench::run(Path::new("results/bench/fit.csv"), false).unwrap();
+}
+
+/// The quick mode writes one row per scene and tolerance with every column, and dumps the grids.
+#[test]
+fn bench_quick_smoke() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("fit.csv");
+    std::fs::write(
+        &csv,
+        format!("{}\ndesert,4096,fitpack s=m*sigma^2,0.1,100,0.1,0.05,0.4,,,,,,\n", terraplan::nurbs::bench::COLUMNS),
+    )
+    .unwrap();
+    terraplan::nurbs::bench::run(&csv, true).unwrap();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    let ncol = terraplan::nurbs::bench::COLUMNS.split(',').count();
+    assert_eq!(lines[0], terraplan::nurbs::bench::COLUMNS);
+    let ours: Vec<&&str> = lines.iter().filter(|l| l.contains(",terraplan E=")).collect();
+    assert_eq!(ours.len(), 4, "{text}"); // 2 scenes × (with, without guarantee)
+    assert!(lines.iter().all(|l| l.split(',').count() == ncol), "{text}");
+    // Rows of other methods survive a re-run.
+    assert!(text.contains("fitpack s=m*sigma^2"));
+    // With the guarantee, no point is above E.
+    for l in ours.iter().filter(|l| !l.contains("no-guarantee")) {
+        let f: Vec<&str> = l.split(',').collect();
+        assert_eq!(f[12], "0", "{l}");
+        assert!(f[7].parse::<f64>().unwrap() <= f[8].parse::<f64>().unwrap());
+    }
+    for g in ["desert.bin", "desert_truth.bin", "desert.json", "coastal.bin"] {
+        assert!(dir.path().join("grids").join(g).exists(), "{g}");
+    }
+    assert_eq!(std::fs::metadata(dir.path().join("grids/desert.bin")).unwrap().len(), 64 * 64 * 8);
+    assert!(dir.path().join(".gitignore").exists());
+}
+
+/// One 640 × 640 desert fit, printed (a probe while tuning; not part of the bench CSV).
+#[test]
+#[ignore]
+fn probe_desert_640() {
+    use terraplan::terrain::{SyntheticKind, SyntheticSpec};
+    let kind = if std::env::var("PROBE_SCENE").as_deref() == Ok("coastal") {
+        SyntheticKind::Coastal
+    } else {
+        SyntheticKind::Desert
+    };
+    let n: usize = std::env::var("PROBE_N").ok().and_then(|s| s.parse().ok()).unwrap_or(640);
+    let tol: f64 = std::env::var("PROBE_E").ok().and_then(|s| s.parse().ok()).unwrap_or(1.0);
+    let g = SyntheticSpec { kind, width_m: 2555.0, height_m: 2555.0, nx: n, ny: n, noise_sigma_m: 0.1, seed: 7 }
+        .generate()
+        .unwrap();
+    let t = std::time::Instant::now();
+    let (_, rep) =
+        terraplan::nurbs::fit_grid(&g, &terraplan::nurbs::FitOptions { tolerance_m: tol, ..Default::default() })
+            .unwrap();
+    eprintln!("{}\nwall {:.3} s", rep.to_text(), t.elapsed().as_secs_f64());
+}
