@@ -264,9 +264,12 @@ fn paper_example_y_sin_x_minus_x_cos_y() {
     assert!(s.n_u() < 41 && s.n_v() < 41);
     // The error histogram covers every point.
     assert_eq!(rep.error_histogram.iter().map(|b| b.count).sum::<usize>(), 41 * 41);
-    // Without the guarantee the paper's algorithm alone: record how far the last fit strays.
-    let (_, plain) = fit_grid(&g, &FitOptions { max_error_guarantee: false, ..opts.clone() }).unwrap();
-    eprintln!("without the guarantee:\n{}", plain.to_text());
+    // The paper's Algorithm 3 literally (no error refresh, no extra passes, no guarantee).
+    let literal =
+        FitOptions { refresh_errors: false, extra_final_passes: 0, max_error_guarantee: false, ..opts.clone() };
+    let (_, plain) = fit_grid(&g, &literal).unwrap();
+    eprintln!("paper-literal Algorithm 3:\n{}", plain.to_text());
+    assert!(plain.control_points < 41 * 41 && plain.max_inversion_distance.unwrap() <= plain.max_error + 1e-9);
     // The paper's literal degrees (2 × 1, from the knot and control counts).
     let (_, lit) = fit_grid(&g, &FitOptions { degree_u: 2, degree_v: 1, ..opts }).unwrap();
     eprintln!("degrees 2 × 1:\n{}", lit.to_text());

@@ -26,12 +26,12 @@ fn bench_quick_smoke() {
     let ncol = terraplan::nurbs::bench::COLUMNS.split(',').count();
     assert_eq!(lines[0], terraplan::nurbs::bench::COLUMNS);
     let ours: Vec<&&str> = lines.iter().filter(|l| l.contains(",terraplan E=")).collect();
-    assert_eq!(ours.len(), 4, "{text}"); // 2 scenes × (with, without guarantee)
+    assert_eq!(ours.len(), 6, "{text}"); // 2 scenes × (defaults, no guarantee, paper-literal)
     assert!(lines.iter().all(|l| l.split(',').count() == ncol), "{text}");
     // Rows of other methods survive a re-run.
     assert!(text.contains("fitpack s=m*sigma^2"));
     // With the guarantee, no point is above E.
-    for l in ours.iter().filter(|l| !l.contains("no-guarantee")) {
+    for l in ours.iter().filter(|l| !l.contains("no-guarantee") && !l.contains("paper-literal")) {
         let f: Vec<&str> = l.split(',').collect();
         assert_eq!(f[12], "0", "{l}");
         assert!(f[7].parse::<f64>().unwrap() <= f[8].parse::<f64>().unwrap());
@@ -55,12 +55,15 @@ fn probe_desert_640() {
     };
     let n: usize = std::env::var("PROBE_N").ok().and_then(|s| s.parse().ok()).unwrap_or(640);
     let tol: f64 = std::env::var("PROBE_E").ok().and_then(|s| s.parse().ok()).unwrap_or(1.0);
+    let extra: usize = std::env::var("PROBE_PASSES").ok().and_then(|s| s.parse().ok()).unwrap_or(0);
     let g = SyntheticSpec { kind, width_m: 2555.0, height_m: 2555.0, nx: n, ny: n, noise_sigma_m: 0.1, seed: 7 }
         .generate()
         .unwrap();
     let t = std::time::Instant::now();
-    let (_, rep) =
-        terraplan::nurbs::fit_grid(&g, &terraplan::nurbs::FitOptions { tolerance_m: tol, ..Default::default() })
-            .unwrap();
+    let (_, rep) = terraplan::nurbs::fit_grid(
+        &g,
+        &terraplan::nurbs::FitOptions { tolerance_m: tol, extra_final_passes: extra, ..Default::default() },
+    )
+    .unwrap();
     eprintln!("{}\nwall {:.3} s", rep.to_text(), t.elapsed().as_secs_f64());
 }

@@ -8,7 +8,9 @@
 //! after the script.
 //!
 //! Columns: `scene, points, method, seconds, control_points, rmse_data, rmse_truth, max_error,
-//! tolerance_m, max_error_truth, mse_inversion, inversion_seconds, unmet_points, notes`. `seconds` is
+//! tolerance_m, max_error_truth, mse_inversion, inversion_seconds, unmet_points, notes`. Methods:
+//! `terraplan E=<E>` (default options), `terraplan E=1 no-guarantee`, `terraplan E=1 paper-literal`
+//! (Algorithm 3 as printed: no error refresh, no extra passes, no guarantee). `seconds` is
 //! the wall time of the fit (Algorithm 3 and the guarantee); the inversion of every data point (the
 //! paper's metric) is timed separately in `inversion_seconds`.
 
@@ -99,42 +101,47 @@ pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
         };
         let g = spec.generate()?;
         dump_grid(&grids, name, &g)?;
-        for tol in tolerances(quick) {
-            for guarantee in [true, false] {
-                if !guarantee && tol != 1.0 {
-                    continue;
-                }
-                let opts = FitOptions { tolerance_m: tol, max_error_guarantee: guarantee, ..FitOptions::default() };
-                let (_, rep) = fit_grid(&g, &opts)?;
-                eprintln!("{}", rep.to_text());
-                let method =
-                    if guarantee { format!("terraplan E={tol}") } else { format!("terraplan E={tol} no-guarantee") };
-                let notes = format!(
-                    "ctrl {}x{}; knots {}x{}; removal {:.3}s lsq {:.3}s qp {:.3}s; inversion not converged {}",
-                    rep.control_grid[0],
-                    rep.control_grid[1],
-                    rep.knot_vector_sizes[0],
-                    rep.knot_vector_sizes[1],
-                    rep.timings.knot_removal,
-                    rep.timings.least_squares,
-                    rep.timings.guarantee,
-                    rep.inversion_not_converged
-                );
-                let _ = writeln!(
-                    csv,
-                    "{name},{},{method},{:.4},{},{:.6},{},{:.6},{tol},{},{},{:.4},{},{notes}",
-                    g.len(),
-                    rep.timings.fit,
-                    rep.control_points,
-                    rep.rmse_vertical,
-                    opt(rep.rmse_truth),
-                    rep.max_error,
-                    opt(rep.max_error_truth),
-                    opt(rep.mse_inversion),
-                    rep.timings.inversion,
-                    rep.unmet_points.len(),
-                );
-            }
+        // (label, options): the defaults at every E, and at E = 1 m without the guarantee and the
+        // paper's Algorithm 3 literally.
+        let mut configs: Vec<(String, FitOptions)> = tolerances(quick)
+            .into_iter()
+            .map(|t| (format!("terraplan E={t}"), FitOptions { tolerance_m: t, ..FitOptions::default() }))
+            .collect();
+        let one = FitOptions { tolerance_m: 1.0, ..FitOptions::default() };
+        configs.push(("terraplan E=1 no-guarantee".into(), FitOptions { max_error_guarantee: false, ..one.clone() }));
+        configs.push((
+            "terraplan E=1 paper-literal".into(),
+            FitOptions { max_error_guarantee: false, refresh_errors: false, extra_final_passes: 0, ..one },
+        ));
+        for (method, opts) in configs {
+            let tol = opts.tolerance_m;
+            let (_, rep) = fit_grid(&g, &opts)?;
+            eprintln!("{method}: {}", rep.to_text());
+            let notes = format!(
+                "ctrl {}x{}; knots {}x{}; removal {:.3}s lsq {:.3}s qp {:.3}s; inversion not converged {}",
+                rep.control_grid[0],
+                rep.control_grid[1],
+                rep.knot_vector_sizes[0],
+                rep.knot_vector_sizes[1],
+                rep.timings.knot_removal,
+                rep.timings.least_squares,
+                rep.timings.guarantee,
+                rep.inversion_not_converged
+            );
+            let _ = writeln!(
+                csv,
+                "{name},{},{method},{:.4},{},{:.6},{},{:.6},{tol},{},{},{:.4},{},{notes}",
+                g.len(),
+                rep.timings.fit,
+                rep.control_points,
+                rep.rmse_vertical,
+                opt(rep.rmse_truth),
+                rep.max_error,
+                opt(rep.max_error_truth),
+                opt(rep.mse_inversion),
+                rep.timings.inversion,
+                rep.unmet_points.len(),
+            );
         }
     }
     for line in kept {

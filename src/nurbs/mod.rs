@@ -92,6 +92,10 @@ pub struct FitOptions {
     /// the bounds on its strip by the actual errors and check again (still rigorous). `false` is the
     /// paper's Algorithm 1 literally (bounds only accumulate between fits).
     pub refresh_errors: bool,
+    /// Beyond the paper: further "fit, then remove" passes after Algorithm 3's final ones, while they
+    /// still remove knots (each fit resets the error budget to the actual errors). 0 is the paper;
+    /// the default 8 usually stops earlier, on a pass that removes nothing, so the result is a fit.
+    pub extra_final_passes: usize,
 }
 
 impl Default for FitOptions {
@@ -109,6 +113,7 @@ impl Default for FitOptions {
             fd_step: 1e-5,
             report_inversion: true,
             refresh_errors: true,
+            extra_final_passes: 8,
         }
     }
 }
@@ -541,8 +546,11 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             note,
         });
     }
-    if removed_last > 0 {
-        // Final fit with the reduced knot vectors, then a last removal.
+    // Final fit with the reduced knot vectors, then a last removal (Algorithm 3's tail), repeated
+    // `extra_final_passes` more times while the removal still removes knots.
+    let mut pass = 0;
+    while removed_last > 0 && pass <= opts.extra_final_passes {
+        pass += 1;
         let t = Instant::now();
         let fitted = lsq::fit_surface(&grid.z, &ubar, &vbar, du, &ku, dv, &kv);
         let ok = fitted.is_ok();
@@ -556,8 +564,9 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         };
         let secs = t.elapsed().as_secs_f64();
         timings.least_squares += secs;
+        let suffix = if pass > 1 { format!(" {pass}") } else { String::new() };
         stages.push(StageReport {
-            name: "final fit".into(),
+            name: format!("final fit{suffix}"),
             degree_u: du,
             degree_v: dv,
             knots_u: ku.len(),
@@ -570,11 +579,13 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             seconds: secs,
             note,
         });
-        if ok {
-            let (k1, k2, c, _) =
-                remove(du, ku, dv, kv, cz, &mut err, "final removal".into(), &mut timings, &mut stages);
-            (ku, kv, cz) = (k1, k2, c);
+        if !ok {
+            break;
         }
+        let (k1, k2, c, st) =
+            remove(du, ku, dv, kv, cz, &mut err, format!("final removal{suffix}"), &mut timings, &mut stages);
+        (ku, kv, cz) = (k1, k2, c);
+        removed_last = st.removed[0] + st.removed[1];
     }
 
     // Beyond the paper: the max-error guarantee.
