@@ -24,6 +24,12 @@ pub struct Config {
     /// Area of interest in local metres; the whole terrain extent when absent.
     #[serde(default)]
     pub aoi: Option<AoiConfig>,
+    /// Which surface places the waypoints: the NURBS fit (default) or a bicubic sampler of the grid.
+    #[serde(default)]
+    pub surface: SurfaceKind,
+    /// NURBS fit options (tolerance E, degrees, the max-error guarantee, …).
+    #[serde(default)]
+    pub fit: crate::nurbs::FitOptions,
     #[serde(default)]
     pub camera: CameraConfig,
     pub mission: MissionConfig,
@@ -40,6 +46,17 @@ pub struct Config {
     /// The folder of the config file, for resolving relative paths (not read from TOML).
     #[serde(skip)]
     pub base_dir: PathBuf,
+}
+
+/// The terrain model waypoints and normals come from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SurfaceKind {
+    /// The paper's NURBS surface fitted to the grid (§2.1).
+    #[default]
+    Nurbs,
+    /// A C¹ bicubic interpolant of the grid (no fit): a baseline and a fallback.
+    Bicubic,
 }
 
 /// Where the terrain comes from.
@@ -348,6 +365,7 @@ impl Config {
                 }
             }
         }
+        self.fit.validate().map_err(|e| Error::Config { file: file.to_string(), message: format!("fit: {e}") })?;
         self.camera(file)?;
         let m = &self.mission;
         match (m.gsd_m, m.altitude_m) {

@@ -5,8 +5,10 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use super::config::{Config, TerrainConfig, UavCount};
-use super::results::{FleetSizingSummary, Provenance, RouteSummary, Summary, TerrainPreview, VariantResult};
+use super::config::{Config, SurfaceKind, TerrainConfig, UavCount};
+use super::results::{
+    FitSummary, FleetSizingSummary, Provenance, RouteSummary, Summary, TerrainPreview, VariantResult,
+};
 use crate::export::geo::GeoRef;
 use crate::export::mission::{ExportFormat, MissionRoute, export_mission};
 use crate::export::write_atomic;
@@ -142,7 +144,56 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
 
     let terrain = timer.time("terrain", || load_terrain(cfg))?;
     let grid = terrain.grid.clone();
-    let surface: Box<dyn Surface> = Box::new(GridSampler::new(grid.clone()));
+    let mut fit_summary = None;
+    let mut fit_errors = None;
+    let mut fit_knots = None;
+    let surface: Box<dyn Surface> = match cfg.surface {
+        SurfaceKind::Bicubic => Box::new(GridSampler::new(grid.clone())),
+        SurfaceKind::Nurbs => {
+            eprintln!(
+                "[{}] fitting a NURBS surface to {} points (E = {} m)…",
+                cfg.name,
+                grid.len(),
+                cfg.fit.tolerance_m
+            );
+            let t = Instant::now();
+            let (surf, report) = timer.time("fit", || crate::nurbs::fit_grid(&grid, &cfg.fit))?;
+            let secs = t.elapsed().as_secs_f64();
+            eprintln!(
+                "[{}] fit: {} × {} control points, vertical RMSE {:.3} m, max {:.3} m ({:.1} s)",
+                cfg.name, report.control_grid[0], report.control_grid[1], report.rmse_vertical, report.max_error, secs
+            );
+            let text = serde_json::to_string_pretty(&report).map_err(|e| Error::input("fit report", e.to_string()))?;
+            write_atomic(&staging.path().join("fit_report.json"), text.as_bytes())?;
+            write_atomic(&staging.path().join("fit_report.txt"), report.to_text().as_bytes())?;
+            surf.save_json(&staging.path().join("surface.json"))?;
+            fit_summary = Some(FitSummary {
+                control_points: report.control_grid,
+                degrees: [report.degree_u, report.degree_v],
+                tolerance_m: report.tolerance_m,
+                mse_inversion_m2: report.mse_inversion.unwrap_or(f64::NAN),
+                rmse_vertical_m: report.rmse_vertical,
+                rmse_truth_m: report.rmse_truth,
+                max_error_m: report.max_error,
+                seconds: secs,
+            });
+            fit_errors = Some(crate::nurbs::error_grid(&surf, &grid));
+            let (u0, u1) = (grid.x0, grid.x(grid.nx - 1));
+            let (v0, v1) = (grid.y0, grid.y(grid.ny - 1));
+            let distinct = |k: &[f64], a: f64, b: f64| -> Vec<f64> {
+                let mut out: Vec<f64> = Vec::new();
+                for &t in k {
+                    let x = a + t * (b - a);
+                    if out.last().is_none_or(|l| (x - l).abs() > 1e-9) {
+                        out.push(x);
+                    }
+                }
+                out
+            };
+            fit_knots = Some((distinct(surf.knots_u(), u0, u1), distinct(surf.knots_v(), v0, v1)));
+            Box::new(surf)
+        }
+    };
     let extent = surface.extent();
     let aoi = resolve_aoi(cfg, extent, terrain.georef.as_ref())?;
     let (cells, waypoints, depot_node) = timer.time("waypoints", || {
@@ -274,8 +325,11 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
         endurance_s: cfg.fleet.endurance_s,
         depot: depot_node,
         uavs,
-        surface: "bicubic".into(),
-        fit: None,
+        surface: match cfg.surface {
+            SurfaceKind::Nurbs => "nurbs".into(),
+            SurfaceKind::Bicubic => "bicubic".into(),
+        },
+        fit: fit_summary,
         variants,
         fleet_sizing: Some(fleet_sizing),
         timings_s: timer.0.clone(),
@@ -294,7 +348,11 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     };
     let text = serde_json::to_string(&mission).map_err(|e| Error::input("mission", e.to_string()))?;
     write_atomic(&dir.join("mission.json"), text.as_bytes())?;
-    let preview = terrain_preview(&grid, &cells, None);
+    let mut preview = terrain_preview(&grid, &cells, fit_errors.as_deref());
+    if let Some((kx, ky)) = fit_knots {
+        preview.knots_x = Some(kx);
+        preview.knots_y = Some(ky);
+    }
     let text = serde_json::to_string(&preview).map_err(|e| Error::input("preview", e.to_string()))?;
     write_atomic(&dir.join("terrain_preview.json"), text.as_bytes())?;
     let text = serde_json::to_string_pretty(&summary).map_err(|e| Error::input("summary", e.to_string()))?;
