@@ -81,13 +81,18 @@ fn a_killed_sweep_resumes_and_runs_every_point_exactly_once() {
     let sweep = write_sweep(dir.path());
     let out = dir.path().join("out");
 
-    // Start the sweep and kill it once the first point has finished.
-    let mut child = exe().arg("sweep").arg(&sweep).stderr(Stdio::null()).stdout(Stdio::null()).spawn().unwrap();
+    // Start the sweep in its own process group and kill the whole group (as a terminal's Ctrl-C
+    // or a batch scheduler would) once the first point has finished; the other point in flight
+    // dies half-way.
+    use std::os::unix::process::CommandExt;
+    let mut child =
+        exe().arg("sweep").arg(&sweep).stderr(Stdio::null()).stdout(Stdio::null()).process_group(0).spawn().unwrap();
     let t = Instant::now();
     while runs_per_point(&out).is_empty() && t.elapsed() < Duration::from_secs(120) {
         std::thread::sleep(Duration::from_millis(20));
     }
-    let _ = child.kill();
+    let pgid = child.id();
+    let _ = Command::new("kill").args(["-KILL", "--", &format!("-{pgid}")]).status();
     let _ = child.wait();
     let before = runs_per_point(&out);
     assert!(!before.is_empty(), "no point finished before the kill");
