@@ -31,6 +31,25 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Fit a NURBS surface (§2.1) to a terrain and print the fit report.
+    Fit {
+        /// A terrain file the readers accept (.hgt, .hgt.zip, .tif, .las, .laz, .xyz, .csv, .asc) or
+        /// an experiment config (.toml) whose terrain is used. Not needed with --example.
+        input: Option<PathBuf>,
+        /// Error bound E (Γ), metres.
+        #[arg(long)]
+        tolerance: Option<f64>,
+        /// Final degrees P,Q (default 3,3).
+        #[arg(long, value_parser = parse_degrees)]
+        degree: Option<(usize, usize)>,
+        /// Write the fitted surface (knots, weights, control points) as JSON here; with
+        /// --example, the output folder (default results/fit_example).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Run the paper's §2.1 example (y·sin x − x·cos y, 41 × 41, Γ = 0.1) instead.
+        #[arg(long)]
+        example: bool,
+    },
     /// Solve a saved routing instance (instance_<view>.json of a run) and print the result as JSON.
     Solve {
         /// Instance JSON file.
@@ -111,6 +130,14 @@ enum Command {
 
 #[derive(Subcommand)]
 enum BenchCmd {
+    /// The terrain-fit benchmark → results/bench/fit.csv (synthetic desert 640², coastal 512², σ = 0.1 m).
+    Fit {
+        #[arg(long, default_value = "results/bench/fit.csv")]
+        out: PathBuf,
+        /// Small grids, for a smoke test.
+        #[arg(long)]
+        quick: bool,
+    },
     /// The routing benchmark → results/bench/routing.csv (formulations × objectives).
     Routing {
         /// Instance JSON files (default: generated paper-scale instances).
@@ -173,7 +200,42 @@ fn run() -> anyhow::Result<ExitCode> {
                 bail!("the routes failed the independent checker: {:?}", r.check);
             }
         }
+        Command::Fit { input, tolerance, degree, out, example } => {
+            if example {
+                let dir = out.unwrap_or_else(|| PathBuf::from("results/fit_example"));
+                for f in experiment::fit_example::run(&dir)? {
+                    println!("wrote {}", f.display());
+                }
+                print!("{}", std::fs::read_to_string(dir.join("report.md"))?);
+                return Ok(ExitCode::SUCCESS);
+            }
+            let Some(input) = input else { bail!("give a terrain file or config to fit, or --example") };
+            let (grid, mut opts) = if input.extension().is_some_and(|e| e == "toml") {
+                let cfg = Config::load(&input)?;
+                (experiment::run::load_terrain(&cfg)?.grid, cfg.fit.clone())
+            } else {
+                let d = terraplan::terrain::readers::read_terrain(&input, &Default::default())?;
+                (d.grid, terraplan::nurbs::FitOptions::default())
+            };
+            if let Some(t) = tolerance {
+                opts.tolerance_m = t;
+            }
+            if let Some((p, q)) = degree {
+                opts.degree_u = p;
+                opts.degree_v = q;
+            }
+            let (surface, report) = terraplan::nurbs::fit_grid(&grid, &opts)?;
+            print!("{}", report.to_text());
+            if let Some(out) = out {
+                surface.save_json(&out)?;
+                println!("surface written to {}", out.display());
+            }
+        }
         Command::Bench { which } => match which {
+            BenchCmd::Fit { out, quick } => {
+                terraplan::nurbs::bench::run(&out, quick)?;
+                println!("wrote {}", out.display());
+            }
             BenchCmd::Routing { instances, out, quick } => {
                 routing::bench::run(&instances, &out, quick)?;
                 println!("wrote {}", out.display());
@@ -234,6 +296,17 @@ fn run() -> anyhow::Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+fn parse_degrees(s: &str) -> Result<(usize, usize), String> {
+    let parts: Vec<&str> = s.split(',').collect();
+    match parts.as_slice() {
+        [p, q] => match (p.trim().parse::<usize>(), q.trim().parse::<usize>()) {
+            (Ok(p), Ok(q)) if (1..=9).contains(&p) && (1..=9).contains(&q) => Ok((p, q)),
+            _ => Err(format!("{s:?}: degrees must be two integers in 1..=9, e.g. 3,3")),
+        },
+        _ => Err(format!("{s:?}: expected P,Q, e.g. 3,3")),
+    }
 }
 
 fn print_summary(s: &Summary, dir: &Path) {

@@ -3,6 +3,7 @@
 
 pub mod check;
 pub mod config;
+pub mod fit_example;
 pub mod plots;
 pub mod report;
 pub mod results;
