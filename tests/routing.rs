@@ -390,3 +390,59 @@ fn settings_are_validated_and_threads_fixed_per_process() {
     let s = SolverSettings { threads: 2, ..exact(Formulation::TwoIndex, WarmStart::None) };
     assert!(solve(&inst, Objective::MinSum, &s).unwrap_err().to_string().contains("threads"));
 }
+
+#[test]
+fn two_index_options_match_brute_force() {
+    // root subtour cuts, and for min-max the min-sum bound solve first
+    let inst = tiny(8, 2, 61, 0.7);
+    for objective in [Objective::MinSum, Objective::MinMax] {
+        let opt = brute_force(&inst, objective, true).unwrap();
+        let s = SolverSettings {
+            sec_rounds: 5,
+            minsum_bound_share: 0.3,
+            ..exact(Formulation::TwoIndex, WarmStart::Heuristic)
+        };
+        let r = solve(&inst, objective, &s).unwrap();
+        assert_eq!(r.status, SolveStatus::Optimal);
+        assert!(r.checked && close(r.objective_value.unwrap(), opt), "{objective}");
+        assert!(r.lower_bounds.best <= opt * (1.0 + 1e-9));
+        if objective == Objective::MinMax {
+            let b = r.lower_bounds.minsum_over_m.unwrap();
+            assert!(r.lower_bounds.minsum_highs_bound.is_some() && b <= opt * (1.0 + 1e-9));
+        }
+    }
+}
+
+#[test]
+fn highs_log_trajectory_is_parsed() {
+    let log = "\
+        Nodes      |    B&B Tree     |            Objective Bounds              |  Dynamic Constraints |       Work
+Src  Proc. InQueue |  Leaves   Expl. | BestBound       BestSol              Gap |   Cuts   InLp Confl. | LpIters     Time
+
+         0       0         0   0.00%   0               13417.127481     100.00%        0      0      0         0     1.2s
+ R       0       0         0   0.00%   13390.537977    13417.127481       0.20%        0      0      0     22738    14.6s
+      3702       6       967  97.78%   13415.709562    inf                  inf     3113    164    626     1602k   182.9s
+MIP start solution is feasible: objective value is 13417.127481
+";
+    let (t, accepted) = routing::parse_log(log, true);
+    assert_eq!(t.len(), 3);
+    assert_eq!((t[0].t_s, t[0].bound, t[0].incumbent), (1.2, Some(0.0), Some(13417.127481)));
+    assert_eq!(t[1].bound, Some(13390.537977));
+    assert_eq!((t[2].t_s, t[2].incumbent), (182.9, None));
+    assert_eq!(accepted, Some(true));
+}
+
+#[test]
+fn bench_writes_its_csv() {
+    let inst = tiny(6, 2, 71, 0.8);
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("i.json");
+    inst.save_json(&p).unwrap();
+    let out = dir.path().join("bench/routing.csv");
+    routing::bench::run(&[p], &out, true).unwrap();
+    let text = std::fs::read_to_string(&out).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 1 + routing::bench::plan(true).len());
+    assert!(lines[0].starts_with("instance,waypoints,uavs,objective,formulation,warm_start"));
+    assert!(lines[1..].iter().all(|l| l.contains(",true,")), "{text}");
+}

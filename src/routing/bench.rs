@@ -17,6 +17,7 @@ pub const COLUMNS: &[&str] = &[
     "formulation",
     "warm_start",
     "time_limit_s",
+    "minsum_bound_share",
     "status",
     "highs_status",
     "objective_value",
@@ -58,33 +59,29 @@ pub struct BenchRun {
     pub formulation: Formulation,
     pub warm_start: WarmStart,
     pub time_limit_s: f64,
+    /// For min-max: share of the time limit for the min-sum bound solve.
+    pub minsum_bound_share: f64,
 }
 
 /// The runs per instance: the heuristic alone, the paper's model as written (no start), and
-/// terraplan's best method (two-index with the heuristic start). `quick` shrinks the time limits to
-/// seconds for a smoke run.
+/// terraplan's best method (two-index with the heuristic start; for min-max with a min-sum bound
+/// solve of up to 30 % of the time first). `quick` shrinks the time limits to seconds for a smoke
+/// run.
 pub fn plan(quick: bool) -> Vec<BenchRun> {
     let (paper_t, best_t) = if quick { (10.0, 20.0) } else { (120.0, 300.0) };
     let mut v = Vec::new();
     for objective in [Objective::MinSum, Objective::MinMax] {
-        v.push(BenchRun {
+        let share = if objective == Objective::MinMax { 0.3 } else { 0.0 };
+        let run = |formulation, warm_start, time_limit_s, minsum_bound_share| BenchRun {
             objective,
-            formulation: Formulation::Heuristic,
-            warm_start: WarmStart::Heuristic,
-            time_limit_s: 5.0,
-        });
-        v.push(BenchRun {
-            objective,
-            formulation: Formulation::Paper,
-            warm_start: WarmStart::None,
-            time_limit_s: paper_t,
-        });
-        v.push(BenchRun {
-            objective,
-            formulation: Formulation::TwoIndex,
-            warm_start: WarmStart::Heuristic,
-            time_limit_s: best_t,
-        });
+            formulation,
+            warm_start,
+            time_limit_s,
+            minsum_bound_share,
+        };
+        v.push(run(Formulation::Heuristic, WarmStart::Heuristic, 5.0, 0.0));
+        v.push(run(Formulation::Paper, WarmStart::None, paper_t, 0.0));
+        v.push(run(Formulation::TwoIndex, WarmStart::Heuristic, best_t, share));
     }
     v
 }
@@ -94,7 +91,7 @@ fn opt(v: Option<f64>) -> String {
 }
 
 /// One CSV row for a result.
-pub fn csv_row(r: &SolveResult, time_limit_s: f64) -> String {
+pub fn csv_row(r: &SolveResult) -> String {
     let fields = [
         r.instance.clone(),
         r.waypoints.to_string(),
@@ -102,7 +99,8 @@ pub fn csv_row(r: &SolveResult, time_limit_s: f64) -> String {
         r.objective.to_string(),
         r.formulation.to_string(),
         r.warm_start.to_string(),
-        format!("{time_limit_s}"),
+        format!("{}", r.settings.time_limit_s),
+        format!("{}", r.settings.minsum_bound_share),
         r.status.to_string(),
         r.highs_status.clone().unwrap_or_default(),
         opt(r.objective_value),
@@ -141,6 +139,7 @@ pub fn run(instances: &[PathBuf], out_csv: &Path, quick: bool) -> Result<()> {
         for br in plan(quick) {
             let settings = SolverSettings {
                 time_limit_s: br.time_limit_s,
+                minsum_bound_share: br.minsum_bound_share,
                 formulation: br.formulation,
                 warm_start: br.warm_start,
                 log_file: Some(
@@ -163,7 +162,7 @@ pub fn run(instances: &[PathBuf], out_csv: &Path, quick: bool) -> Result<()> {
                 r.seconds,
                 r.checked
             );
-            let _ = writeln!(csv, "{}", csv_row(&r, br.time_limit_s));
+            let _ = writeln!(csv, "{}", csv_row(&r));
             crate::export::write_atomic(out_csv, csv.as_bytes())?;
             let text = serde_json::to_string_pretty(&r).map_err(|e| Error::Solver(format!("result JSON: {e}")))?;
             crate::export::write_atomic(

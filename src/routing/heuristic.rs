@@ -599,7 +599,9 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
     let qmax = (n / 5).clamp(1, 25);
     let qmin = 2.min(qmax);
     let mut iters = 0;
-    let t_start = 0.02;
+    // record-to-record acceptance: within 0.5 % of the best, shrinking to 0 (measured on the paper-scale
+    // grids: 2 % and 5 % wander off and occasionally end 1–2 % worse)
+    let t_start = 0.005;
     for it in 0..p.iterations {
         if n < 2 || t0.elapsed().as_secs_f64() > p.time_limit_s {
             break;

@@ -32,14 +32,19 @@ pub(crate) struct Built {
 struct Rows {
     pb: RowProblem,
     size: ModelSize,
+    /// LP relaxation: "binary" columns become continuous in [0, 1].
+    relax: bool,
 }
 
 impl Rows {
     fn new() -> Self {
-        Rows { pb: RowProblem::new(), size: ModelSize::default() }
+        Rows { pb: RowProblem::new(), size: ModelSize::default(), relax: false }
     }
     fn binary(&mut self, cost: f64) -> Col {
         self.size.cols += 1;
+        if self.relax {
+            return self.pb.add_column(cost, 0.0..=1.0);
+        }
         self.size.integer_cols += 1;
         self.pb.add_integer_column(cost, 0.0..=1.0)
     }
@@ -179,6 +184,10 @@ pub(crate) struct TwoIndexOpts {
     /// Lower bound on L (min-max).
     pub l_lower: f64,
     pub allow_empty: bool,
+    /// Subtour elimination cuts x(δ⁺(S)) ≥ 1 for these waypoint sets S (found by [`sec_cuts`]).
+    pub cuts: Vec<Vec<usize>>,
+    /// Build the LP relaxation instead (x continuous).
+    pub relax: bool,
 }
 
 /// The two-index single-commodity distance-flow model for identical UAVs. x_ij = 1 when some UAV
@@ -191,13 +200,16 @@ pub(crate) struct TwoIndexOpts {
 ///   (d_0i + d_ij) x_ij ≤ y_ij ≤ (R − d_j0) x_ij, R the route bound;
 /// * arc elimination: no arc with d_0i + d_ij + d_j0 > R;
 /// * two-cycle cuts x_ij + x_ji ≤ 1 between waypoints;
-/// * min-max: min L with y_i0 ≤ L (route lengths), Σ d x ≤ m L, L ≥ l_lower, L ≤ R.
+/// * min-max: min L with y_i0 ≤ L (route lengths), Σ d x ≤ m L, L ≥ l_lower, L ≤ R;
+/// * subtour elimination cuts x(δ⁺(S)) ≥ 1 for the sets in `cuts` (the distance flow implies them
+///   only weakly in the LP: a near-integral subtour needs only a sliver of flow out of S).
 pub(crate) fn build_two_index(inst: &Instance, obj: Objective, o: &TwoIndexOpts) -> (RowProblem, Built) {
     let n = inst.n();
     let m = inst.fleet.uavs;
     let big_r = o.route_bound;
     let d = |i: usize, j: usize| inst.d(i, j);
     let mut r = Rows::new();
+    r.relax = o.relax;
     let min_sum = obj == Objective::MinSum;
     let mut arcs = Vec::new();
     let mut id = vec![usize::MAX; (n + 1) * (n + 1)];
@@ -265,7 +277,117 @@ pub(crate) fn build_two_index(inst: &Instance, obj: Objective, o: &TwoIndexOpts)
         t.push((l, -(m as f64)));
         r.row(-INF, 0.0, &t);
     }
+    let mut in_s = vec![false; n + 1];
+    for set in &o.cuts {
+        for &v in set {
+            in_s[v] = true;
+        }
+        let t: Vec<(Col, f64)> = set
+            .iter()
+            .flat_map(|&i| out_of[i].iter().copied())
+            .filter(|&a| !in_s[arcs[a].2])
+            .map(|a| (arcs[a].3, 1.0))
+            .collect();
+        r.row(1.0, INF, &t);
+        for &v in set {
+            in_s[v] = false;
+        }
+    }
     (r.pb, Built { size: r.size, arcs, z, end: 0, vehicles: 1 })
+}
+
+/// Separates subtour elimination cuts x(δ⁺(S)) ≥ 1 (S a set of waypoints) at the root: solve the
+/// LP relaxation of the two-index model, find for every waypoint t the minimum cut between t and
+/// the depot in the support graph (capacities x*), add each cut below 1 − 1e-4, and repeat for up
+/// to `rounds` rounds or `time_cap_s` seconds. HiGHS has no lazy-constraint callback, so the cuts
+/// are found here and then added as rows to the MILP. Returns the cuts and the last LP bound.
+pub(crate) fn sec_cuts(
+    inst: &Instance,
+    obj: Objective,
+    base: &TwoIndexOpts,
+    rounds: usize,
+    time_cap_s: f64,
+    ro: &RunOpts,
+) -> Result<(Vec<Vec<usize>>, Option<f64>)> {
+    let t0 = Instant::now();
+    let n = inst.n();
+    let mut cuts: Vec<Vec<usize>> = base.cuts.clone();
+    let mut seen: std::collections::HashSet<Vec<usize>> = cuts.iter().cloned().collect();
+    let mut lp_bound = None;
+    for _ in 0..rounds {
+        let left = time_cap_s - t0.elapsed().as_secs_f64();
+        if left <= 0.0 {
+            break;
+        }
+        let o = TwoIndexOpts { cuts: cuts.clone(), relax: true, ..*base };
+        let (pb, built) = build_two_index(inst, obj, &o);
+        let out = run(pb, None, &RunOpts { time_limit_s: left, log_file: None, ..*ro })?;
+        let Some(cols) = out.cols.filter(|_| out.status == SolveStatus::Optimal) else { break };
+        lp_bound = out.objective;
+        let mut cap = vec![0.0; (n + 1) * (n + 1)];
+        for &(_, i, j, x, _) in &built.arcs {
+            cap[i * (n + 1) + j] += cols[x.index()];
+        }
+        let mut added = 0;
+        for t in 1..=n {
+            if let Some(set) = min_cut_set(&cap, n + 1, t, 0, 1.0 - 1e-4) {
+                if seen.insert(set.clone()) {
+                    cuts.push(set);
+                    added += 1;
+                }
+            }
+        }
+        if added == 0 {
+            break;
+        }
+    }
+    Ok((cuts, lp_bound))
+}
+
+/// If the maximum flow from `s` to `t` under `cap` (dense, row-major) is below `limit`, the source
+/// side of a minimum cut (sorted); otherwise `None`. Augments only until the flow reaches `limit`.
+fn min_cut_set(cap: &[f64], size: usize, s: usize, t: usize, limit: f64) -> Option<Vec<usize>> {
+    let mut res = cap.to_vec();
+    let mut flow = 0.0;
+    let mut parent = vec![usize::MAX; size];
+    loop {
+        parent.iter_mut().for_each(|p| *p = usize::MAX);
+        parent[s] = s;
+        let mut queue = std::collections::VecDeque::from([s]);
+        while let Some(u) = queue.pop_front() {
+            if u == t {
+                break;
+            }
+            for v in 0..size {
+                if parent[v] == usize::MAX && res[u * size + v] > 1e-9 {
+                    parent[v] = u;
+                    queue.push_back(v);
+                }
+            }
+        }
+        if parent[t] == usize::MAX {
+            let set: Vec<usize> = (0..size).filter(|&v| parent[v] != usize::MAX).collect();
+            return Some(set);
+        }
+        let mut aug = f64::INFINITY;
+        let mut v = t;
+        while v != s {
+            let u = parent[v];
+            aug = aug.min(res[u * size + v]);
+            v = u;
+        }
+        let mut v = t;
+        while v != s {
+            let u = parent[v];
+            res[u * size + v] -= aug;
+            res[v * size + u] += aug;
+            v = u;
+        }
+        flow += aug;
+        if flow >= limit {
+            return None;
+        }
+    }
 }
 
 impl Built {

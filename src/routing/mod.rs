@@ -78,6 +78,10 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         highs_seconds: 0.0,
         first_feasible_s: None,
         heuristic_objective: None,
+        minsum_bound_seconds: None,
+        sec_cuts: 0,
+        sec_lp_bound: None,
+        sec_seconds: 0.0,
         start_accepted: None,
         routes: Vec::new(),
         checked: false,
@@ -134,28 +138,47 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         && settings.formulation == Formulation::TwoIndex
         && settings.minsum_bound_share > 0.0
     {
+        // the min-sum solve gets at most this share of the time limit; the min-max solve gets the
+        // rest, including what the min-sum solve did not use
         let share = settings.time_limit_s * settings.minsum_bound_share;
-        main_time -= share;
-        let o = milp::TwoIndexOpts {
+        let mut o = milp::TwoIndexOpts {
             route_bound: d_max,
             min_routes: bounds::min_uavs_mst(inst),
             l_lower: 0.0,
             allow_empty: settings.allow_empty_routes,
+            cuts: Vec::new(),
+            relax: false,
         };
+        let t_cuts = Instant::now();
+        if settings.sec_rounds > 0 {
+            let cap = 0.2 * share;
+            let (cuts, _) = milp::sec_cuts(inst, Objective::MinSum, &o, settings.sec_rounds, cap, &run_opts(cap))?;
+            o.cuts = cuts;
+        }
+        let cut_s = t_cuts.elapsed().as_secs_f64();
         let (pb, built) = milp::build_two_index(inst, Objective::MinSum, &o);
-        let start = heur.as_ref().and_then(|h| built.start(inst, &h.routes));
-        let mut ro = run_opts(share);
+        let start = if settings.warm_start == WarmStart::Heuristic {
+            let t = Instant::now();
+            let hs = heuristic::run(inst, &heuristic_params(Objective::MinSum, settings));
+            res.heuristic_seconds += t.elapsed().as_secs_f64();
+            hs.or(heur.clone()).and_then(|h| built.start(inst, &h.routes))
+        } else {
+            None
+        };
+        let mut ro = run_opts((share - cut_s).max(1.0));
         let log2 = settings.log_file.as_ref().map(|p| p.with_extension("minsum-bound.log"));
         ro.log_file = log2.as_deref();
         let out = milp::run(pb, start.as_deref(), &ro)?;
-        let b = match out.status {
-            SolveStatus::Optimal => out.bound.or(out.objective),
-            _ => out.bound,
-        };
+        main_time = (settings.time_limit_s - out.seconds - cut_s).max(1.0);
+        let b = out.bound.or(match out.status {
+            SolveStatus::Optimal => out.objective.map(|v| v * (1.0 - settings.mip_rel_gap)),
+            _ => None,
+        });
         if let Some(b) = b {
             lb.minsum_highs_bound = Some(b);
             lb.minsum_over_m = Some(b.max(mst) / m as f64);
         }
+        res.minsum_bound_seconds = Some(out.seconds);
     }
     let (pb, built) = match settings.formulation {
         Formulation::Paper | Formulation::PaperSym => milp::build_paper(
@@ -171,12 +194,25 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
             };
             let total_lb = mst.max(lb.minsum_highs_bound.unwrap_or(0.0));
             let min_routes = ((total_lb / route_bound) * (1.0 - 1e-9)).ceil().max(1.0) as usize;
-            let o = milp::TwoIndexOpts {
+            let mut o = milp::TwoIndexOpts {
                 route_bound,
                 min_routes,
                 l_lower: frt.max(lb.minsum_over_m.unwrap_or(0.0)),
                 allow_empty: settings.allow_empty_routes,
+                cuts: Vec::new(),
+                relax: false,
             };
+            if settings.sec_rounds > 0 {
+                let t = Instant::now();
+                let cap = 0.2 * main_time;
+                let (cuts, lp) = milp::sec_cuts(inst, objective, &o, settings.sec_rounds, cap, &run_opts(cap))?;
+                res.sec_cuts = cuts.len();
+                res.sec_lp_bound = lp;
+                o.cuts = cuts;
+                let used = t.elapsed().as_secs_f64();
+                res.sec_seconds = used;
+                main_time = (main_time - used).max(1.0);
+            }
             milp::build_two_index(inst, objective, &o)
         }
     };

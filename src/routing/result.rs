@@ -176,6 +176,14 @@ pub struct SolveResult {
     pub first_feasible_s: Option<f64>,
     /// The heuristic's objective (when it ran).
     pub heuristic_objective: Option<f64>,
+    /// Min-max with `minsum_bound_share > 0`: seconds spent on the min-sum bound solve (included in
+    /// `seconds`, not in `highs_seconds`).
+    pub minsum_bound_seconds: Option<f64>,
+    /// Two-index: subtour elimination cuts found at the root and added as rows, the LP bound
+    /// with them, and the seconds spent finding them (included in `seconds`).
+    pub sec_cuts: usize,
+    pub sec_lp_bound: Option<f64>,
+    pub sec_seconds: f64,
     /// Whether HiGHS accepted the heuristic start as feasible (when one was given).
     pub start_accepted: Option<bool>,
     pub routes: Vec<Route>,

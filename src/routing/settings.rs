@@ -110,6 +110,9 @@ pub struct SolverSettings {
     /// For min-max with the two-index model: share of the time limit spent on a min-sum solve whose
     /// bound / m is a lower bound on the longest route (0 = skip).
     pub minsum_bound_share: f64,
+    /// Two-index: rounds of root subtour-elimination cut separation (LP, min cuts, re-solve) before
+    /// the MILP; 0 = none. Capped at 20 % of the time limit.
+    pub sec_rounds: usize,
 }
 
 impl Default for SolverSettings {
@@ -128,6 +131,7 @@ impl Default for SolverSettings {
             heuristic_time_limit_s: 5.0,
             precheck: true,
             minsum_bound_share: 0.0,
+            sec_rounds: 0,
         }
     }
 }
