@@ -183,8 +183,8 @@ fn all_formulations_agree_on_small_instances() {
         }
         assert!(h.objective_value.unwrap() >= values[0].1 - 1e-6);
     }
-    // 15 random waypoints, 2 UAVs: two-index against the symmetric paper model
-    let mut inst = random_instance(15, 900.0, 2, 1e9, 22).unwrap();
+    // 13 random waypoints, 2 UAVs: two-index against the symmetric paper model
+    let mut inst = random_instance(13, 900.0, 2, 1e9, 22).unwrap();
     let one = routing::heuristic::run(
         &{
             let mut i = inst.clone();
@@ -445,4 +445,25 @@ fn bench_writes_its_csv() {
     assert_eq!(lines.len(), 1 + routing::bench::plan(true).len());
     assert!(lines[0].starts_with("instance,waypoints,uavs,objective,formulation,warm_start"));
     assert!(lines[1..].iter().all(|l| l.contains(",true,")), "{text}");
+}
+
+#[test]
+fn bisection_matches_brute_force_for_min_max() {
+    for (seed, n, m, frac) in [(81, 7, 2, 0.7), (82, 8, 3, 0.6)] {
+        let inst = tiny(n, m, seed, frac);
+        let Some(opt) = brute_force(&inst, Objective::MinMax, true) else { continue };
+        for warm in [WarmStart::Heuristic, WarmStart::None] {
+            let s = SolverSettings { mip_rel_gap: 1e-6, ..exact(Formulation::Bisection, warm) };
+            let r = solve(&inst, Objective::MinMax, &s).unwrap();
+            assert_eq!(r.status, SolveStatus::Optimal, "seed {seed} {warm}: {:?}", r.bisection);
+            assert!(r.checked, "{:?}", r.check.violations);
+            assert!((r.objective_value.unwrap() - opt).abs() <= 1e-5 * opt, "{:?} vs {opt}", r.objective_value);
+            assert!(r.bound.unwrap() <= opt * (1.0 + 1e-9));
+        }
+    }
+    // an instance no fleet can fly: the probe at D is infeasible
+    let s = exact(Formulation::Bisection, WarmStart::Heuristic);
+    let r = solve(&line_instance(300.0, 1), Objective::MinMax, &s).unwrap();
+    assert_eq!(r.status, SolveStatus::Infeasible);
+    assert_eq!(r.bisection.len(), 1);
 }

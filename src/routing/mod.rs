@@ -23,7 +23,7 @@ pub use bounds::{explain_infeasibility, explain_infeasibility_with};
 pub use checker::CheckReport;
 pub use instance::{DistanceMatrix, Fleet, Instance};
 pub use milp::parse_log;
-pub use result::{LowerBounds, ModelSize, Route, SolveResult, SolveStatus, TrajectoryPoint};
+pub use result::{BisectionProbe, LowerBounds, ModelSize, Route, SolveResult, SolveStatus, TrajectoryPoint};
 pub use settings::{Formulation, Objective, SolverSettings, WarmStart};
 
 use crate::Result;
@@ -82,6 +82,7 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         sec_cuts: 0,
         sec_lp_bound: None,
         sec_seconds: 0.0,
+        bisection: Vec::new(),
         start_accepted: None,
         routes: Vec::new(),
         checked: false,
@@ -135,7 +136,7 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
     let mut main_time = settings.time_limit_s;
     // min-max: a min-sum bound / m as a lower bound on the longest route
     if objective == Objective::MinMax
-        && settings.formulation == Formulation::TwoIndex
+        && matches!(settings.formulation, Formulation::TwoIndex | Formulation::Bisection)
         && settings.minsum_bound_share > 0.0
     {
         // the min-sum solve gets at most this share of the time limit; the min-max solve gets the
@@ -180,6 +181,10 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         }
         res.minsum_bound_seconds = Some(out.seconds);
     }
+    if settings.formulation == Formulation::Bisection && objective == Objective::MinMax {
+        bisection(inst, settings, &mut res, &mut lb, heur.as_ref(), main_time, t0)?;
+        return Ok(finish(inst, res, lb, t0));
+    }
     let (pb, built) = match settings.formulation {
         Formulation::Paper | Formulation::PaperSym => milp::build_paper(
             inst,
@@ -187,13 +192,14 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
             settings.allow_empty_routes,
             settings.formulation == Formulation::PaperSym,
         ),
-        Formulation::TwoIndex | Formulation::Heuristic => {
+        Formulation::TwoIndex | Formulation::Heuristic | Formulation::Bisection => {
             let route_bound = match (objective, &heur) {
                 (Objective::MinMax, Some(h)) => d_max.min(h.objective * (1.0 + 1e-7)),
                 _ => d_max,
             };
             let total_lb = mst.max(lb.minsum_highs_bound.unwrap_or(0.0));
-            let min_routes = ((total_lb / route_bound) * (1.0 - 1e-9)).ceil().max(1.0) as usize;
+            let min_routes =
+                ((total_lb / route_bound) * (1.0 - 1e-9)).ceil().max(if n == 0 { 0.0 } else { 1.0 }) as usize;
             let mut o = milp::TwoIndexOpts {
                 route_bound,
                 min_routes,
@@ -254,6 +260,162 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         });
     }
     Ok(finish(inst, res, lb, t0))
+}
+
+/// Min-max by bisection on the route bound L. Each probe v asks HiGHS for the min-max two-index
+/// model restricted to routes ≤ v (arcs with d_0i + d_ij + d_j0 > v removed, flows bounded by
+/// v − d_j0): "infeasible" proves L* > v (the lower bound rises to v); a solution lowers the
+/// upper bound to its longest route; a probe's own dual bound b gives L* ≥ min(b, v) in every case;
+/// an optimal probe with a solution ends the search. The restricted models are much tighter than
+/// the min-max model over D, which is what closes gaps.
+fn bisection(
+    inst: &Instance,
+    settings: &SolverSettings,
+    res: &mut SolveResult,
+    lb_out: &mut LowerBounds,
+    heur: Option<&heuristic::HeuristicSolution>,
+    time_s: f64,
+    t0: Instant,
+) -> Result<()> {
+    let n = inst.n();
+    let d_max = inst.fleet.route_bound_m;
+    // trajectory times here are cumulative HiGHS seconds over the probes
+    let t_off = t0.elapsed().as_secs_f64();
+    let mst = lb_out.mst_m.max(lb_out.minsum_highs_bound.unwrap_or(0.0));
+    let mut lo = lb_out.farthest_round_trip_m.max(lb_out.minsum_over_m.unwrap_or(0.0));
+    let mut best: Option<(f64, Vec<Vec<usize>>)> = heur.map(|h| (h.objective, h.routes.clone()));
+    let mut hi = best.as_ref().map_or(d_max, |b| b.0);
+    let mut undecided = false;
+    // probes bisect [lo, ceiling]; an undecided probe at v lowers the ceiling to v, so the next
+    // probe is easier; a decided one resets it to the incumbent
+    let mut ceiling = hi;
+    let mut proven_optimal = false;
+    let mut nodes = 0i64;
+    let mut highs_s = 0.0;
+    let mut infeasible_at_d = false;
+    let gap_of = |hi: f64, lo: f64| (hi - lo) / hi.abs().max(1e-12);
+    // closed: within mip_rel_gap (with room for rounding in hi · (1 − gap))
+    let closed = |hi: f64, lo: f64| gap_of(hi, lo) <= settings.mip_rel_gap * (1.0 + 1e-6) + 1e-12;
+    res.trajectory.push(TrajectoryPoint { t_s: 0.0, incumbent: best.as_ref().map(|b| b.0), bound: Some(lo) });
+    loop {
+        // the budget counts HiGHS's time only (not waiting for another solve's lock)
+        let left = time_s - highs_s;
+        if left < 0.5 || proven_optimal {
+            break;
+        }
+        if best.is_some() && closed(hi, lo) {
+            proven_optimal = true;
+            break;
+        }
+        // the first probe without any solution is D itself; then bisect (nearer the lower bound after
+        // an undecided probe, where infeasibility is easier to prove)
+        // The first probe without any solution is D itself. Within 2 % of the incumbent, probe just
+        // below it: "infeasible" then proves the incumbent within mip_rel_gap. Otherwise bisect
+        // [lo, ceiling].
+        let v = if best.is_none() && res.bisection.is_empty() {
+            d_max
+        } else if best.is_some() && gap_of(hi, lo) < 0.02 && !undecided {
+            (hi * (1.0 - settings.mip_rel_gap.max(1e-9))).max(lo)
+        } else {
+            lo + 0.5 * (ceiling - lo)
+        };
+        if v <= lo * (1.0 + 1e-9) && res.bisection.len() > 1 {
+            break;
+        }
+        let probe_t = (left / 3.0).max(left.min(10.0));
+        let o = milp::TwoIndexOpts {
+            route_bound: v,
+            min_routes: ((mst / v) * (1.0 - 1e-9)).ceil().max(if n == 0 { 0.0 } else { 1.0 }) as usize,
+            l_lower: lo.min(v),
+            allow_empty: settings.allow_empty_routes,
+            cuts: Vec::new(),
+            relax: false,
+        };
+        let (pb, built) = milp::build_two_index(inst, Objective::MinMax, &o);
+        if res.model.cols == 0 {
+            res.model = built.size;
+        }
+        let ro = milp::RunOpts {
+            time_limit_s: probe_t,
+            mip_rel_gap: settings.mip_rel_gap,
+            threads: settings.threads,
+            seed: settings.seed,
+            presolve: settings.presolve,
+            log_file: None,
+        };
+        let out = milp::run(pb, None, &ro)?;
+        highs_s += out.seconds;
+        nodes += out.nodes.unwrap_or(0);
+        let mut probe = result::BisectionProbe {
+            route_bound: v,
+            status: out.status,
+            highs_status: out.highs_status.clone(),
+            objective: out.objective,
+            bound: out.bound,
+            seconds: out.seconds,
+        };
+        undecided = false;
+        match out.status {
+            SolveStatus::Infeasible => {
+                if v >= d_max {
+                    infeasible_at_d = true;
+                }
+                lo = lo.max(v);
+            }
+            _ => {
+                if let Some(b) = out.bound {
+                    lo = lo.max(b.min(v));
+                }
+                if let Some(cols) = &out.cols {
+                    let routes = built.routes(cols);
+                    let longest = routes.iter().map(|r| result::route_length(inst, r)).fold(0.0, f64::max);
+                    probe.objective = Some(longest);
+                    if best.as_ref().is_none_or(|b| longest < b.0) {
+                        best = Some((longest, routes));
+                        hi = longest;
+                    }
+                    if out.status == SolveStatus::Optimal {
+                        // the restricted optimum is the global one: any better solution is within v
+                        lo = lo.max(out.bound.unwrap_or(longest).min(longest));
+                        proven_optimal = closed(hi, lo) || gap_of(hi, lo) <= 1e-9;
+                    }
+                } else {
+                    undecided = true;
+                }
+            }
+        }
+        ceiling = if undecided { v } else { hi };
+        res.bisection.push(probe);
+        res.trajectory.push(TrajectoryPoint { t_s: highs_s, incumbent: best.as_ref().map(|b| b.0), bound: Some(lo) });
+        if infeasible_at_d {
+            break;
+        }
+    }
+    res.highs_seconds = highs_s;
+    res.nodes = Some(nodes);
+    res.highs_status = res.bisection.last().map(|p| p.highs_status.clone());
+    res.bound = Some(lo);
+    res.status = match (&best, infeasible_at_d) {
+        (None, true) => SolveStatus::Infeasible,
+        (Some(_), _) if proven_optimal || closed(hi, lo) => SolveStatus::Optimal,
+        (Some(_), _) => SolveStatus::TimeLimitWithIncumbent,
+        (None, false) => SolveStatus::TimeLimitNoIncumbent,
+    };
+    if let Some((v, routes)) = best {
+        res.objective_value = Some(v);
+        res.gap = Some(gap_of(v, lo).max(0.0));
+        res.routes = to_routes(inst, &routes, false);
+        if res.first_feasible_s.is_none() {
+            res.first_feasible_s = res.trajectory.iter().find(|p| p.incumbent.is_some()).map(|p| t_off + p.t_s);
+        }
+    }
+    if res.status == SolveStatus::Infeasible {
+        res.infeasibility = Some(format!(
+            "HiGHS proved that no {} routes of at most D = {d_max} m cover all {n} waypoints",
+            inst.fleet.uavs
+        ));
+    }
+    Ok(())
 }
 
 /// Routes from node lists; with `keep_empty` (the paper model: one route per UAV) empty routes

@@ -135,6 +135,18 @@ pub struct LowerBounds {
     pub best: f64,
 }
 
+/// One probe of the min-max bisection: HiGHS on the model restricted to routes ≤ `route_bound`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BisectionProbe {
+    pub route_bound: f64,
+    pub status: SolveStatus,
+    pub highs_status: String,
+    /// Longest route of the probe's solution, if any.
+    pub objective: Option<f64>,
+    pub bound: Option<f64>,
+    pub seconds: f64,
+}
+
 /// Model size handed to HiGHS.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct ModelSize {
@@ -184,6 +196,9 @@ pub struct SolveResult {
     pub sec_cuts: usize,
     pub sec_lp_bound: Option<f64>,
     pub sec_seconds: f64,
+    /// Min-max by bisection: every probe (route bound, HiGHS status, objective, bound, time).
+    /// `bound` and `gap` are then the bisection's, built from these HiGHS results.
+    pub bisection: Vec<BisectionProbe>,
     /// Whether HiGHS accepted the heuristic start as feasible (when one was given).
     pub start_accepted: Option<bool>,
     pub routes: Vec<Route>,

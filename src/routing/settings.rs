@@ -32,6 +32,9 @@ pub enum Formulation {
     TwoIndex,
     /// The construction + local-search heuristic alone; no MILP, no proof.
     Heuristic,
+    /// Min-max: bisection on the route bound L, each probe the two-index model restricted to
+    /// routes ≤ L. For min-sum it is the two-index model.
+    Bisection,
 }
 
 /// Whether HiGHS gets a starting solution.
@@ -71,7 +74,7 @@ macro_rules! text_enum {
 
 text_enum!(Objective, "objective", Objective::MinSum => "minsum", Objective::MinMax => "minmax");
 text_enum!(Formulation, "formulation", Formulation::Paper => "paper", Formulation::PaperSym => "paper-sym",
-    Formulation::TwoIndex => "two-index", Formulation::Heuristic => "heuristic");
+    Formulation::TwoIndex => "two-index", Formulation::Heuristic => "heuristic", Formulation::Bisection => "bisection");
 text_enum!(WarmStart, "warm_start", WarmStart::Heuristic => "heuristic", WarmStart::None => "none");
 
 /// Solver settings. Every field has a default; unknown fields are rejected.
@@ -168,7 +171,13 @@ mod tests {
 
     #[test]
     fn names_round_trip_and_validation_names_field() {
-        for f in [Formulation::Paper, Formulation::PaperSym, Formulation::TwoIndex, Formulation::Heuristic] {
+        for f in [
+            Formulation::Paper,
+            Formulation::PaperSym,
+            Formulation::TwoIndex,
+            Formulation::Heuristic,
+            Formulation::Bisection,
+        ] {
             assert_eq!(f.as_str().parse::<Formulation>().unwrap(), f);
             assert_eq!(serde_json::to_string(&f).unwrap(), format!("\"{f}\""));
         }
