@@ -2,7 +2,8 @@
 //! `cargo test --test routing_bench -- --ignored --nocapture`; it writes results/bench/routing.csv
 //! (and per-solve JSON and HiGHS logs in results/bench/routing/). `TERRAPLAN_BENCH_QUICK=1` runs
 //! the same plan with time limits of seconds; `TERRAPLAN_BENCH_INSTANCES=a.json,b.json` replaces the
-//! generated paper-scale instances.
+//! generated paper-scale instances; `TERRAPLAN_BENCH_ONLY=bisection` runs only that formulation's
+//! rows and appends them.
 
 use std::path::PathBuf;
 
@@ -18,6 +19,16 @@ fn routing_bench() {
     } else {
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("results/bench/routing.csv")
     };
-    terraplan::routing::bench::run(&instances, &out, quick).unwrap();
+    // TERRAPLAN_BENCH_ONLY=bisection: only the plan's runs of that formulation, appended to the CSV
+    match std::env::var("TERRAPLAN_BENCH_ONLY") {
+        Ok(only) => {
+            let f: terraplan::routing::Formulation = only.parse().unwrap();
+            let plan: Vec<_> =
+                terraplan::routing::bench::plan(quick).into_iter().filter(|r| r.formulation == f).collect();
+            let insts = terraplan::routing::bench::load_or_generate(&instances).unwrap();
+            terraplan::routing::bench::run_plan(&insts, &out, &plan, true).unwrap();
+        }
+        Err(_) => terraplan::routing::bench::run(&instances, &out, quick).unwrap(),
+    }
     eprintln!("wrote {}", out.display());
 }

@@ -65,7 +65,7 @@ pub struct BenchRun {
 
 /// The runs per instance: the heuristic alone, the paper's model as written (no start), and
 /// terraplan's best method (two-index with the heuristic start; for min-max with a min-sum bound
-/// solve of up to 30 % of the time first). `quick` shrinks the time limits to seconds for a smoke
+/// solve of up to 30 % of the time first; and min-max by bisection). `quick` shrinks the time limits to seconds for a smoke
 /// run.
 pub fn plan(quick: bool) -> Vec<BenchRun> {
     let (paper_t, best_t) = if quick { (10.0, 20.0) } else { (120.0, 300.0) };
@@ -82,6 +82,9 @@ pub fn plan(quick: bool) -> Vec<BenchRun> {
         v.push(run(Formulation::Heuristic, WarmStart::Heuristic, 5.0, 0.0));
         v.push(run(Formulation::Paper, WarmStart::None, paper_t, 0.0));
         v.push(run(Formulation::TwoIndex, WarmStart::Heuristic, best_t, share));
+        if objective == Objective::MinMax {
+            v.push(run(Formulation::Bisection, WarmStart::Heuristic, best_t, share));
+        }
     }
     v
 }
@@ -126,17 +129,29 @@ pub fn csv_row(r: &SolveResult) -> String {
 /// Runs the plan on `instances` (Instance JSON files; generated paper-scale instances when empty)
 /// and writes `out_csv` after every solve, plus each result's JSON in `<out_csv stem>/`.
 pub fn run(instances: &[PathBuf], out_csv: &Path, quick: bool) -> Result<()> {
-    let insts: Vec<Instance> = if instances.is_empty() {
-        paper_scale_instances()?
+    run_plan(&load_or_generate(instances)?, out_csv, &plan(quick), false)
+}
+
+/// The instances from files, or the generated paper-scale ones when `instances` is empty.
+pub fn load_or_generate(instances: &[PathBuf]) -> Result<Vec<Instance>> {
+    if instances.is_empty() {
+        paper_scale_instances()
     } else {
-        instances.iter().map(|p| Instance::load_json(p)).collect::<Result<_>>()?
-    };
+        instances.iter().map(|p| Instance::load_json(p)).collect()
+    }
+}
+
+/// Runs `plan` on `insts`; with `append`, adds rows to an existing `out_csv` instead of starting
+/// a new one.
+pub fn run_plan(insts: &[Instance], out_csv: &Path, plan: &[BenchRun], append: bool) -> Result<()> {
     let json_dir = out_csv.with_extension("");
-    let mut csv = COLUMNS.join(",");
-    csv.push('\n');
-    for inst in &insts {
+    let mut csv = match std::fs::read_to_string(out_csv) {
+        Ok(old) if append && old.starts_with("instance,") => old,
+        _ => format!("{}\n", COLUMNS.join(",")),
+    };
+    for inst in insts {
         inst.save_json(&json_dir.join(format!("{}.instance.json", inst.name)))?;
-        for br in plan(quick) {
+        for br in plan {
             let settings = SolverSettings {
                 time_limit_s: br.time_limit_s,
                 minsum_bound_share: br.minsum_bound_share,
