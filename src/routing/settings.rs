@@ -32,6 +32,9 @@ pub enum Formulation {
     TwoIndex,
     /// The construction + local-search heuristic alone; no MILP, no proof.
     Heuristic,
+    /// Min-max: bisection on the route bound L, each probe the two-index model restricted to
+    /// routes ≤ L. For min-sum it is the two-index model.
+    Bisection,
 }
 
 /// Whether HiGHS gets a starting solution.
@@ -71,7 +74,7 @@ macro_rules! text_enum {
 
 text_enum!(Objective, "objective", Objective::MinSum => "minsum", Objective::MinMax => "minmax");
 text_enum!(Formulation, "formulation", Formulation::Paper => "paper", Formulation::PaperSym => "paper-sym",
-    Formulation::TwoIndex => "two-index", Formulation::Heuristic => "heuristic");
+    Formulation::TwoIndex => "two-index", Formulation::Heuristic => "heuristic", Formulation::Bisection => "bisection");
 text_enum!(WarmStart, "warm_start", WarmStart::Heuristic => "heuristic", WarmStart::None => "none");
 
 /// Solver settings. Every field has a default; unknown fields are rejected.
@@ -110,6 +113,9 @@ pub struct SolverSettings {
     /// For min-max with the two-index model: share of the time limit spent on a min-sum solve whose
     /// bound / m is a lower bound on the longest route (0 = skip).
     pub minsum_bound_share: f64,
+    /// Two-index: rounds of root subtour-elimination cut separation (LP, min cuts, re-solve) before
+    /// the MILP; 0 = none. Capped at 20 % of the time limit.
+    pub sec_rounds: usize,
 }
 
 impl Default for SolverSettings {
@@ -128,6 +134,7 @@ impl Default for SolverSettings {
             heuristic_time_limit_s: 5.0,
             precheck: true,
             minsum_bound_share: 0.0,
+            sec_rounds: 0,
         }
     }
 }
@@ -164,7 +171,13 @@ mod tests {
 
     #[test]
     fn names_round_trip_and_validation_names_field() {
-        for f in [Formulation::Paper, Formulation::PaperSym, Formulation::TwoIndex, Formulation::Heuristic] {
+        for f in [
+            Formulation::Paper,
+            Formulation::PaperSym,
+            Formulation::TwoIndex,
+            Formulation::Heuristic,
+            Formulation::Bisection,
+        ] {
             assert_eq!(f.as_str().parse::<Formulation>().unwrap(), f);
             assert_eq!(serde_json::to_string(&f).unwrap(), format!("\"{f}\""));
         }
