@@ -231,6 +231,12 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
         todo.truncate(m);
     }
     eprintln!("sweep {}: {} points, {} to run", spec.name, points.len(), todo.len());
+    let bar = indicatif::ProgressBar::new(todo.len() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} points, {elapsed} elapsed, ~{eta} left")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_prefix(format!("sweep {}", spec.name));
     let queue = Mutex::new(todo.into_iter());
     let log = Mutex::new(());
     let errors = Mutex::new(Vec::new());
@@ -265,7 +271,8 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
                             if let Ok(f) = f.as_mut() {
                                 let _ = writeln!(f, "{line}");
                             }
-                            eprintln!("sweep {}: {} done in {:.1} s", spec.name, p.id, t.elapsed().as_secs_f64());
+                            bar.println(format!("sweep {}: {} done in {:.1} s", spec.name, p.id, t.elapsed().as_secs_f64()));
+                            bar.inc(1);
                         }
                         Ok(s) => errors.lock().unwrap().push(format!(
                             "point {} failed ({s}); see {}",
@@ -280,6 +287,7 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
             });
         }
     });
+    bar.finish_and_clear();
     let errors = errors.into_inner().unwrap();
     if !errors.is_empty() {
         return Err(Error::Solver(format!("sweep {}: {}", spec.name, errors.join("; "))));
