@@ -92,6 +92,32 @@ impl Dir {
     }
 }
 
+/// Visits every data point `(index, N_k · Σ_l)` of a removal strip in memory order; stops early
+/// (returning false) when `f` does. `nks` are `(k, N(ū_k))` along `dir`, `sums` the across sums.
+#[inline]
+fn strip_all(dir: usize, nx: usize, nks: &[(usize, f64)], sums: &[f64], mut f: impl FnMut(usize, f64) -> bool) -> bool {
+    if dir == 0 {
+        for (l, &sl) in sums.iter().enumerate() {
+            let row = l * nx;
+            for &(k, nk) in nks {
+                if !f(row + k, nk * sl) {
+                    return false;
+                }
+            }
+        }
+    } else {
+        for &(k, nk) in nks {
+            let row = k * nx;
+            for (l, &sl) in sums.iter().enumerate() {
+                if !f(row + l, nk * sl) {
+                    return false;
+                }
+            }
+        }
+    }
+    true
+}
+
 /// Data of one removal attempt on one curve (A5.8, one removal).
 struct Step {
     first: usize,
@@ -169,6 +195,8 @@ pub(crate) struct Removal<'a> {
     stride: usize,
     /// Accumulated error per data point, `err[l·nx + k]`.
     pub(crate) err: &'a mut [f64],
+    /// Whether a point's error is an accumulated bound (true) or its actual error (false).
+    stale: Vec<bool>,
     nx: usize,
     tol: f64,
     /// Data heights `[l·nx + k]`, for refreshing errors from the actual surface.
@@ -194,7 +222,18 @@ impl<'a> Removal<'a> {
         let stride = ku.len() - pu - 1;
         let du = Dir::new(pu, ku, ubar);
         let dv = Dir::new(pv, kv, vbar);
-        Removal { dirs: [du, dv], z, stride, err, nx: ubar.len(), tol, data: None, stats: RemovalStats::default() }
+        let stale = vec![false; err.len()];
+        Removal {
+            dirs: [du, dv],
+            z,
+            stride,
+            err,
+            stale,
+            nx: ubar.len(),
+            tol,
+            data: None,
+            stats: RemovalStats::default(),
+        }
     }
 
     /// Lets a failed check refresh the errors on its strip from the actual surface (beyond the
@@ -363,52 +402,34 @@ impl<'a> Removal<'a> {
         let k0 = d.params.partition_point(|&t| t < lo);
         let k1 = d.params.partition_point(|&t| t <= hi);
         let nx = self.nx;
-        let idx = |k: usize, l: usize| if dir == 0 { l * nx + k } else { k * nx + l };
-        let fits = |err: &[f64]| {
-            for k in k0..k1 {
-                let nk = st.bound_factor * d.n_at(st.bound_index, k);
-                if nk == 0.0 {
-                    continue;
-                }
-                for (l, &sl) in sums.iter().enumerate() {
-                    if err[idx(k, l)] + nk * sl > self.tol {
-                        return false;
-                    }
-                }
-            }
-            true
-        };
-        if !fits(self.err) {
+        // N_{bound_index}(ū_k) times the bound factor on the strip.
+        let nks: Vec<(usize, f64)> =
+            (k0..k1).map(|k| (k, st.bound_factor * d.n_at(st.bound_index, k))).filter(|&(_, nk)| nk != 0.0).collect();
+        let tol = self.tol;
+        if !strip_all(dir, nx, &nks, &sums, |i, phi| self.err[i] + phi <= tol) {
             // The accumulated bounds over-count (they add magnitudes of changes of either sign). With
             // the data at hand, replace them by the actual errors on this strip and check again: still
             // rigorous, since |z − Ŝ| ≤ |z − S| + φ.
             let Some(data) = self.data else { return false };
+            // Only worth it if some point of the strip carries an accumulated bound.
+            if strip_all(dir, nx, &nks, &sums, |i, _| !self.stale[i]) {
+                return false;
+            }
             let fresh = self.strip_errors(dir, k0, k1, data);
             for (i, e) in fresh {
+                self.stale[i] = false;
                 self.err[i] = self.err[i].min(e);
             }
-            let d = &self.dirs[dir];
-            let fits2 = {
-                let err: &[f64] = self.err;
-                (k0..k1).all(|k| {
-                    let nk = st.bound_factor * d.n_at(st.bound_index, k);
-                    nk == 0.0 || sums.iter().enumerate().all(|(l, &sl)| err[idx(k, l)] + nk * sl <= self.tol)
-                })
-            };
-            if !fits2 {
+            if !strip_all(dir, nx, &nks, &sums, |i, phi| self.err[i] + phi <= tol) {
                 return false;
             }
         }
-        let d = &self.dirs[dir];
-        for k in k0..k1 {
-            let nk = st.bound_factor * d.n_at(st.bound_index, k);
-            if nk == 0.0 {
-                continue;
-            }
-            for (l, &sl) in sums.iter().enumerate() {
-                self.err[idx(k, l)] += nk * sl;
-            }
-        }
+        let (err, stale) = (&mut *self.err, &mut self.stale);
+        strip_all(dir, nx, &nks, &sums, |i, phi| {
+            err[i] += phi;
+            stale[i] = true;
+            true
+        });
         // Apply the removal to every curve.
         let (r, _) = self.dirs[dir].locate(u);
         let nc = self.dirs[1 - dir].live.len();
@@ -418,11 +439,6 @@ impl<'a> Removal<'a> {
                 self.set(dir, a, c, newvals[c * w + a - st.first]);
             }
         }
-        let old_lo = self.dirs[dir].knots[r.saturating_sub(d_p(self, dir) + 2)];
-        let old_hi = {
-            let k = &self.dirs[dir].knots;
-            k[(r + d_p(self, dir) + 2).min(k.len() - 1)]
-        };
         {
             let dm = &mut self.dirs[dir];
             dm.live.remove(st.fout);
@@ -432,21 +448,9 @@ impl<'a> Removal<'a> {
             }
             dm.refresh_basis();
         }
-        // Refresh the keys of nearby knots in this direction exactly.
-        let near: Vec<usize> = self.dirs[dir]
-            .cands
-            .iter()
-            .enumerate()
-            .filter(|(_, c)| c.0 >= old_lo && c.0 <= old_hi)
-            .map(|(i, _)| i)
-            .collect();
-        for i in near {
-            let v = self.dirs[dir].cands[i].0;
-            let k = self.key(dir, v, buf);
-            self.dirs[dir].cands[i].1 = k;
-        }
-        // The other direction's keys are not touched: the exact key of a candidate is recomputed
-        // before every attempt, and a stale one re-ranked (see `run`).
+        // Keys are not refreshed here (neither the neighbours' nor the other direction's): the exact key
+        // of a candidate is recomputed before every attempt and a stale one re-ranked (see `run`), so
+        // the knot tried is always the one with the smallest exact bound among the current keys.
         true
     }
 
@@ -461,10 +465,6 @@ impl<'a> Removal<'a> {
         }
         (du.knots, dv.knots, z, self.stats)
     }
-}
-
-fn d_p(r: &Removal, dir: usize) -> usize {
-    r.dirs[dir].p
 }
 
 /// Algorithm 1 on its own: removes knots from a graph surface fitted to `grid` (nodes at the affine
