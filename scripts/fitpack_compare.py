@@ -25,7 +25,7 @@ COLUMNS = [
     "scene", "points", "method", "seconds", "control_points", "rmse_data", "rmse_truth", "max_error",
     "tolerance_m", "max_error_truth", "mse_inversion", "inversion_seconds", "unmet_points", "notes",
 ]
-FACTORS = [1.0, 2.0, 4.0, 8.0]
+FACTORS = [1.0, 1.1, 1.25, 1.5, 2.0, 4.0, 8.0]
 
 
 def load(grid_dir: Path, scene: str):
