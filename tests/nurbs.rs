@@ -138,7 +138,7 @@ fn interpolation_passes_through_every_point() {
             assert!((s.height(g.x(i), g.y(j)) - g.at(i, j)).abs() < 1e-10);
         }
     }
-    assert_eq!(rep.unmet_points.len(), 0);
+    assert_eq!(rep.unmet_count, 0);
 }
 
 /// After knot removal no data point's error exceeds E (nor its error before, where that was larger),
@@ -256,7 +256,7 @@ fn paper_example_y_sin_x_minus_x_cos_y() {
     eprintln!("paper: 23 × 21 control points, knot vectors 26 × 23 (from 43 × 43)");
     assert_eq!(rep.initial_knot_vector_sizes, [43, 43]);
     // The bound holds at every point, vertically and so in 3D.
-    assert!(rep.max_error <= 0.1 && rep.unmet_points.is_empty(), "max error {}", rep.max_error);
+    assert!(rep.max_error <= 0.1 && rep.unmet_count == 0, "max error {}", rep.max_error);
     assert!(rep.max_inversion_distance.unwrap() <= rep.max_error + 1e-9);
     assert_eq!(rep.inversion_not_converged, 0);
     // Far fewer control points than data points.
@@ -380,7 +380,7 @@ fn guarantee_brings_every_point_within_tolerance() {
     let (s, rep) = fit_grid(&g, &base).unwrap();
     let gr = rep.guarantee.as_ref().unwrap();
     assert!(gr.violators_before > 0 && gr.qp_solves > 0, "{gr:?}");
-    assert!(rep.max_error <= tol && rep.unmet_points.is_empty(), "{}", rep.to_text());
+    assert!(rep.max_error <= tol && rep.unmet_count == 0, "{}", rep.to_text());
     assert!(error_grid(&s, &g).iter().all(|v| v.abs() <= tol));
     // The constrained refit is still a fit: its RMSE stays near the least-squares one.
     assert!(rep.rmse_vertical < 1.2 * plain.rmse_vertical, "{} vs {}", rep.rmse_vertical, plain.rmse_vertical);

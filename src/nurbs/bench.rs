@@ -140,7 +140,7 @@ pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
                 opt(rep.max_error_truth),
                 opt(rep.mse_inversion),
                 rep.timings.inversion,
-                rep.unmet_points.len(),
+                rep.unmet_count,
             );
         }
     }

@@ -55,7 +55,9 @@ pub struct GuaranteeReport {
     pub status: String,
     pub qp_seconds: f64,
     pub qp_iterations: u32,
-    /// Points that could not be brought within E.
+    /// How many points could not be brought within E.
+    pub unmet_count: usize,
+    /// Those points, worst first (at most [`super::MAX_LISTED_UNMET`]).
     pub unmet: Vec<UnmetPoint>,
     pub max_error_after_m: f64,
 }
@@ -117,6 +119,7 @@ pub(crate) fn enforce(
         status: "none needed".into(),
         qp_seconds: 0.0,
         qp_iterations: 0,
+        unmet_count: 0,
         unmet: Vec::new(),
         max_error_after_m: max_before,
     };
@@ -344,6 +347,9 @@ pub(crate) fn enforce(
             UnmetPoint { i, j, x: grid.x(i), y: grid.y(j), error_m: r[k].abs() }
         })
         .collect();
+    rep.unmet_count = rep.unmet.len();
+    rep.unmet.sort_by(|a, b| b.error_m.total_cmp(&a.error_m));
+    rep.unmet.truncate(super::MAX_LISTED_UNMET);
     Ok(rep)
 }
 

@@ -62,6 +62,9 @@ pub use surface::{NurbsSurface, SurfaceDerivs};
 use crate::terrain::GridCloud;
 use crate::{Error, Result};
 
+/// At most this many unmet points are listed in a [`FitReport`] (all are counted).
+pub const MAX_LISTED_UNMET: usize = 1000;
+
 /// Settings of [`fit_grid`]. Every field has a default; unknown fields are refused.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -241,7 +244,9 @@ pub struct FitReport {
     /// Histogram of point-inversion distances (same bins).
     pub inversion_histogram: Vec<HistogramBin>,
     pub guarantee: Option<GuaranteeReport>,
-    /// Points whose vertical error exceeds E in the result (empty when the guarantee holds).
+    /// How many points' vertical error exceeds E in the result (0 when the guarantee holds).
+    pub unmet_count: usize,
+    /// Those points, worst first, at most [`MAX_LISTED_UNMET`] of them.
     pub unmet_points: Vec<UnmetPoint>,
     pub stages: Vec<StageReport>,
     pub timings: Timings,
@@ -288,19 +293,15 @@ impl FitReport {
             let _ = writeln!(
                 s,
                 "  guarantee: {} violators before, {} rounds, {} constrained points, {} unmet, status {}",
-                g.violators_before,
-                g.rounds,
-                g.constrained_points,
-                g.unmet.len(),
-                g.status
+                g.violators_before, g.rounds, g.constrained_points, g.unmet_count, g.status
             );
         }
         for u in self.unmet_points.iter().take(10) {
             let _ =
                 writeln!(s, "    unmet: node ({}, {}) at ({:.2}, {:.2}) error {:.4} m", u.i, u.j, u.x, u.y, u.error_m);
         }
-        if self.unmet_points.len() > 10 {
-            let _ = writeln!(s, "    … {} more unmet points", self.unmet_points.len() - 10);
+        if self.unmet_count > 10 {
+            let _ = writeln!(s, "    … {} more unmet points", self.unmet_count - 10);
         }
         let _ = writeln!(s, "  stages:");
         for st in &self.stages {
@@ -606,7 +607,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
     let rmse_vertical = (signed.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
     let abs: Vec<f64> = signed.iter().map(|e| e.abs()).collect();
     let max_error = maxf(&abs);
-    let unmet_points: Vec<UnmetPoint> = abs
+    let mut unmet_points: Vec<UnmetPoint> = abs
         .iter()
         .enumerate()
         .filter(|(_, e)| **e > tol)
@@ -615,6 +616,9 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             UnmetPoint { i, j, x: grid.x(i), y: grid.y(j), error_m: e }
         })
         .collect();
+    let unmet_count = unmet_points.len();
+    unmet_points.sort_by(|a, b| b.error_m.total_cmp(&a.error_m));
+    unmet_points.truncate(MAX_LISTED_UNMET);
     let (rmse_truth, max_error_truth) = match &grid.truth {
         Some(tr) => {
             let d: Vec<f64> = signed.iter().zip(&grid.z).zip(tr).map(|((e, z), t)| e + z - t).collect();
@@ -661,7 +665,8 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         rmse_truth,
         max_error_truth,
         max_error,
-        share_above_tolerance: unmet_points.len() as f64 / n,
+        share_above_tolerance: unmet_count as f64 / n,
+        unmet_count,
         error_histogram: histogram(&abs, tol),
         inversion_histogram: inv_hist,
         guarantee,
