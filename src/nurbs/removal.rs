@@ -388,7 +388,7 @@ impl<'a> Removal<'a> {
     /// One attempt: checks Tiller's bound against the accumulated errors and removes the knot if it fits.
     /// `st`, `buf` and `newvals` are the step, the bounds `B^c` and the new control values of every
     /// curve, as computed by [`Self::bounds_new`] on the current state.
-    fn try_remove(&mut self, dir: usize, u: f64, st: Step, buf: &mut Vec<f64>, newvals: &[f64]) -> bool {
+    fn try_remove(&mut self, dir: usize, u: f64, st: Step, buf: &mut [f64], newvals: &[f64]) -> bool {
         let (d, o) = (&self.dirs[dir], &self.dirs[1 - dir]);
         // Σ_j N_{j,q}(v̄_l) B^j for every across-direction data parameter l.
         let sums: Vec<f64> = (0..o.params.len())
