@@ -122,7 +122,13 @@ fn strip_all(dir: usize, nx: usize, nks: &[(usize, f64)], sums: &[f64], mut f: i
 struct Step {
     first: usize,
     last: usize,
-    fout: usize,
+    /// The control point dropped after the save loop. A5.8 drops `fout = (2r − s − p)/2`; in the odd
+    /// case `(p + s)` odd that keeps the right-hand recurrence's value of the new point `Q_fout`, and
+    /// the deviation then sits on `N_fout`, not where Tiller's bound puts it. Dropping `fout + 1`
+    /// instead keeps the left value, every other new point reproduces the old net exactly under knot
+    /// reinsertion, and the change is exactly `(1 − α_{fout+1}) N_{fout+1,p}(u) (Q^L − Q^R)` — the
+    /// bound of eq. 14. (Checked point by point in `curve_tests`.)
+    drop: usize,
     /// Index of the basis function in Tiller's bound and its factor (1 or 1 − α).
     bound_index: usize,
     bound_factor: f64,
@@ -134,18 +140,18 @@ fn step(d: &Dir, r: usize, s: usize) -> Step {
     let last = r - s;
     let fout = (2 * r - s - p) / 2;
     let u = d.knots[r];
-    let (bound_index, bound_factor) = if (p + s).is_multiple_of(2) {
-        (fout, 1.0)
+    let (bound_index, bound_factor, drop) = if (p + s).is_multiple_of(2) {
+        (fout, 1.0, fout)
     } else {
         let i = fout + 1;
         let alpha = (u - d.knots[i]) / (d.knots[i + p + 1] - d.knots[i]);
-        (i, 1.0 - alpha)
+        (i, 1.0 - alpha, fout + 1)
     };
-    Step { first, last, fout, bound_index, bound_factor }
+    Step { first, last, drop, bound_index, bound_factor }
 }
 
 /// A5.8 on one curve: `local` holds control values `first − 1 ..= last + 1`; returns `B` and writes the
-/// new values of `first ..= last` into `out` (the value at `fout` is dropped afterwards by the caller).
+/// new values of `first ..= last` into `out` (the value at `Step::drop` is dropped afterwards by the caller).
 #[inline]
 fn remove_local(d: &Dir, r: usize, st: &Step, local: &[f64], out: &mut [f64]) -> f64 {
     let p = d.p;
@@ -441,7 +447,7 @@ impl<'a> Removal<'a> {
         }
         {
             let dm = &mut self.dirs[dir];
-            dm.live.remove(st.fout);
+            dm.live.remove(st.drop);
             dm.knots.remove(r);
             if !dm.knots.contains(&u) {
                 dm.cands.retain(|c| c.0 != u);
@@ -504,4 +510,117 @@ pub fn remove_knots(
         crate::terrain::Surface::extent(surface),
     )?;
     Ok((s, st))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::nurbs::elevate::elevate_surface;
+
+    /// Surface value at `(u, v)` of the net `z[j·n_u + i]`.
+    fn eval(pu: usize, ku: &[f64], pv: usize, kv: &[f64], z: &[f64], u: f64, v: f64) -> f64 {
+        let nu = ku.len() - pu - 1;
+        let (su, sv) = (find_span(pu, ku, u), find_span(pv, kv, v));
+        let (mut bu, mut bv) = ([0.0; NB], [0.0; NB]);
+        basis_funs(pu, ku, su, u, &mut bu);
+        basis_funs(pv, kv, sv, v, &mut bv);
+        let mut s = 0.0;
+        for t in 0..=pv {
+            for r in 0..=pu {
+                s += bv[t] * bu[r] * z[(sv - pv + t) * nu + su - pu + r];
+            }
+        }
+        s
+    }
+
+    /// Removal from multiple knots (s = 1..p, both parities of p + s): the actual change at every data
+    /// point stays within the accumulated bound, hence within E.
+    #[test]
+    fn bound_holds_for_multiple_knots_of_either_parity() {
+        let n = 24;
+        let params: Vec<f64> = (0..n).map(|k| k as f64 / (n - 1) as f64).collect();
+        let interior: Vec<f64> = (1..8).map(|k| k as f64 / 8.0).collect();
+        let k1: Vec<f64> = [vec![0.0; 2], interior.clone(), vec![1.0; 2]].concat();
+        let n1 = k1.len() - 2;
+        let g = crate::nurbs::knots::greville(1, &k1);
+        let z1: Vec<f64> =
+            (0..n1 * n1).map(|k| 0.3 * (3.0 * g[k % n1]).sin() * (2.0 * g[k / n1]).cos() + 0.05 * g[k % n1]).collect();
+        for (t, tol) in [(1usize, 0.02), (2, 0.05), (1, 0.2)] {
+            let (ku, kv, z) = elevate_surface(1, &k1, 1, &k1, &z1, t, t);
+            let p = 1 + t;
+            let mut err = vec![0.0; n * n];
+            let mut rm = Removal::new(p, ku.clone(), p, kv.clone(), z.clone(), &params, &params, &mut err, tol);
+            rm.run();
+            let (ku2, kv2, z2, st) = rm.into_net();
+            assert!(st.removed[0] + st.removed[1] > 0, "degree {p}, E {tol}: nothing removed");
+            for l in 0..n {
+                for k in 0..n {
+                    let (u, v) = (params[k], params[l]);
+                    let d = (eval(p, &ku, p, &kv, &z, u, v) - eval(p, &ku2, p, &kv2, &z2, u, v)).abs();
+                    assert!(
+                        d <= err[l * n + k] + 1e-12 && d <= tol + 1e-12,
+                        "degree {p}: change {d} at ({k}, {l}) bound {} stats {st:?} ku {ku:?} ku2 {ku2:?} kv2 {kv2:?}",
+                        err[l * n + k]
+                    );
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod curve_tests {
+    use super::*;
+    use crate::nurbs::elevate::elevate_curve;
+
+    fn eval1(p: usize, k: &[f64], c: &[f64], u: f64) -> f64 {
+        let s = find_span(p, k, u);
+        let mut b = [0.0; NB];
+        basis_funs(p, k, s, u, &mut b);
+        (0..=p).map(|r| b[r] * c[s - p + r]).sum()
+    }
+    fn n_i(p: usize, k: &[f64], i: usize, u: f64) -> f64 {
+        let s = find_span(p, k, u);
+        let mut b = [0.0; NB];
+        basis_funs(p, k, s, u, &mut b);
+        if i + p >= s && i <= s { b[i + p - s] } else { 0.0 }
+    }
+
+    #[test]
+    fn single_removal_bound_on_curves() {
+        let k1 = vec![0.0, 0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.0];
+        let c1 = vec![0.0, 0.3, 0.1, 0.5, 0.2, 0.6];
+        for t in 0..3 {
+            let (k, c) = elevate_curve(1, &k1, &c1, 1, t);
+            let p = 1 + t;
+            let params: Vec<f64> = (0..=200).map(|i| i as f64 / 200.0).collect();
+            // Remove every knot occurrence in turn (multiplicities p, p − 1, …, 1), checking each step.
+            let (mut k, mut c) = (k, c);
+            let values: Vec<f64> = Dir::new(p, k.clone(), &params).cands.iter().map(|c| c.0).collect();
+            for u in values.into_iter().flat_map(|u| std::iter::repeat_n(u, p)) {
+                let d = Dir::new(p, k.clone(), &params);
+                if !d.knots.contains(&u) {
+                    continue;
+                }
+                let (r, s) = d.locate(u);
+                let st = step(&d, r, s);
+                let local: Vec<f64> = (st.first - 1..=st.last + 1).map(|i| c[i]).collect();
+                let mut out = [0.0; 2 * NB + 2];
+                let b = remove_local(&d, r, &st, &local, &mut out);
+                let mut c2 = c.clone();
+                for a in st.first..=st.last {
+                    c2[a] = out[a - st.first];
+                }
+                c2.remove(st.drop);
+                let mut k2 = k.clone();
+                k2.remove(r);
+                for &x in &params {
+                    let diff = (eval1(p, &k, &c, x) - eval1(p, &k2, &c2, x)).abs();
+                    let bound = st.bound_factor * n_i(p, &k, st.bound_index, x) * b;
+                    assert!(diff <= bound + 1e-12, "p {p} s {s} r {r} u {u}: diff {diff} bound {bound} at {x}; {k:?}");
+                }
+                (k, c) = (k2, c2);
+            }
+        }
+    }
 }
