@@ -5,7 +5,7 @@ Reads the grids that `terraplan::nurbs::bench::run` dumped into results/bench/gr
 f64 heights, row-major with x fastest, plus a JSON header), fits scipy's RectBivariateSpline (FITPACK
 regrid, bicubic) with smoothing s = k * m * sigma^2 for a few k (k = 1 is the standard choice), and
 writes its rows into results/bench/fit.csv with the same columns, replacing earlier FITPACK rows and
-keeping terraplan's. Timing covers the spline construction (the fit) only.
+keeping terraplan's. Timing covers the spline construction (the fit) only, median of 3 runs.
 
 Usage:  python3 scripts/fitpack_compare.py [results/bench/fit.csv]
 Needs:  pip install scipy numpy
@@ -26,6 +26,7 @@ COLUMNS = [
     "tolerance_m", "max_error_truth", "mse_inversion", "inversion_seconds", "unmet_points", "notes",
 ]
 FACTORS = [1.0, 1.1, 1.25, 1.5, 2.0, 4.0, 8.0]
+REPEATS = 3
 
 
 def load(grid_dir: Path, scene: str):
@@ -46,10 +47,15 @@ def fit_rows(h, x, y, z, truth):
     sigma = h["sigma_m"]
     for k in FACTORS:
         s = k * m * sigma**2
-        t0 = time.perf_counter()
-        # RectBivariateSpline wants z[i, j] at (x[i], y[j]); our grid is z[j, i].
-        spl = RectBivariateSpline(x, y, z.T, kx=3, ky=3, s=s)
-        secs = time.perf_counter() - t0
+        # RectBivariateSpline wants z[i, j] at (x[i], y[j]); our grid is z[j, i]. Median of REPEATS
+        # runs, as on the Rust side (the machine is shared).
+        zt = np.ascontiguousarray(z.T)
+        times = []
+        for _ in range(REPEATS):
+            t0 = time.perf_counter()
+            spl = RectBivariateSpline(x, y, zt, kx=3, ky=3, s=s)
+            times.append(time.perf_counter() - t0)
+        secs = sorted(times)[len(times) // 2]
         fit = spl(x, y).T  # back to [j, i]
         err = fit - z
         tx, ty = spl.get_knots()

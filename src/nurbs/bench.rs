@@ -10,9 +10,9 @@
 //! Columns: `scene, points, method, seconds, control_points, rmse_data, rmse_truth, max_error,
 //! tolerance_m, max_error_truth, mse_inversion, inversion_seconds, unmet_points, notes`. Methods:
 //! `terraplan E=<E>` (default options), `terraplan E=1 no-guarantee`, `terraplan E=1 paper-literal`
-//! (Algorithm 3 as printed: no error refresh, no extra passes, no guarantee). `seconds` is
-//! the wall time of the fit (Algorithm 3 and the guarantee); the inversion of every data point (the
-//! paper's metric) is timed separately in `inversion_seconds`.
+//! (Algorithm 3 as printed: no error refresh, no extra passes, no guarantee). `seconds` is the median
+//! wall time ([`REPEATS`] runs) of the fit (Algorithm 3 and the guarantee); the inversion of every data
+//! point (the paper's metric) is timed separately in `inversion_seconds` (median too).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -31,6 +31,8 @@ pub const EXTENT_M: f64 = 2555.0;
 pub const SIGMA_M: f64 = 0.1;
 /// Seed of the synthetic scenes.
 pub const SEED: u64 = 7;
+/// Runs per configuration; the CSV reports median times.
+pub const REPEATS: usize = 3;
 
 /// The scenes: `(name, kind, points per side)`.
 pub fn scenes(quick: bool) -> Vec<(&'static str, SyntheticKind, usize)> {
@@ -115,7 +117,22 @@ pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
         ));
         for (method, opts) in configs {
             let tol = opts.tolerance_m;
-            let (_, rep) = fit_grid(&g, &opts)?;
+            // The machine is shared: the fit is run REPEATS times and the median wall time kept (the
+            // results are deterministic, so the last report stands for all).
+            let mut times = Vec::new();
+            let mut last = None;
+            for _ in 0..REPEATS {
+                let (_, rep) = fit_grid(&g, &opts)?;
+                times.push((rep.timings.fit, rep.timings.inversion));
+                last = Some(rep);
+            }
+            let mut rep = last.expect("REPEATS >= 1");
+            let median = |mut v: Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                v[v.len() / 2]
+            };
+            rep.timings.fit = median(times.iter().map(|t| t.0).collect());
+            rep.timings.inversion = median(times.iter().map(|t| t.1).collect());
             eprintln!("{method}: {}", rep.to_text());
             let notes = format!(
                 "ctrl {}x{}; knots {}x{}; removal {:.3}s lsq {:.3}s qp {:.3}s; inversion not converged {}",
