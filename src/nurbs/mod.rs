@@ -175,6 +175,8 @@ pub struct StageReport {
     pub removed: [usize; 2],
     /// Removal attempts refused `[u, v]`.
     pub flagged: [usize; 2],
+    /// Exact bound evaluations of a candidate knot over every curve (removal stages).
+    pub key_evaluations: usize,
     /// Largest per-point error after the stage (the accumulated bound after a removal, the actual
     /// vertical error after a fit), metres.
     pub max_error_m: f64,
@@ -307,7 +309,7 @@ impl FitReport {
         for st in &self.stages {
             let _ = writeln!(
                 s,
-                "    {:<22} deg {}×{} ctrl {:>5}×{:<5} removed {:>5}/{:<5} refused {:>4}/{:<4} max err {:.4} m  {:.3} s{}",
+                "    {:<22} deg {}×{} ctrl {:>5}×{:<5} removed {:>5}/{:<5} refused {:>4}/{:<4} keys {:>5} max err {:.4} m  {:.3} s{}",
                 st.name,
                 st.degree_u,
                 st.degree_v,
@@ -317,6 +319,7 @@ impl FitReport {
                 st.removed[1],
                 st.flagged[0],
                 st.flagged[1],
+                st.key_evaluations,
                 st.max_error_m,
                 st.seconds,
                 st.note.as_ref().map(|n| format!("  ({n})")).unwrap_or_default()
@@ -444,6 +447,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         control_v: ny,
         removed: [0; 2],
         flagged: [0; 2],
+        key_evaluations: 0,
         max_error_m: 0.0,
         seconds: timings.interpolation,
         note: None,
@@ -477,6 +481,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             control_v: kv.len() - dv - 1,
             removed: st.removed,
             flagged: st.flagged,
+            key_evaluations: st.key_evaluations,
             max_error_m: maxf(err),
             seconds: secs,
             note: None,
@@ -542,6 +547,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             control_v: nctrl(&kv, dv),
             removed: [0; 2],
             flagged: [0; 2],
+            key_evaluations: 0,
             max_error_m: maxf(&err),
             seconds: secs,
             note,
@@ -576,6 +582,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             control_v: nctrl(&kv, dv),
             removed: [0; 2],
             flagged: [0; 2],
+            key_evaluations: 0,
             max_error_m: maxf(&err),
             seconds: secs,
             note,

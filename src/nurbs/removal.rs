@@ -31,6 +31,8 @@ pub struct RemovalStats {
     pub removed: [usize; 2],
     /// Attempts refused because some data point's accumulated error would exceed E.
     pub flagged: [usize; 2],
+    /// Exact key evaluations (one pass over every curve each), including re-rankings of stale keys.
+    pub key_evaluations: usize,
 }
 
 /// One parameter direction of the removal state.
@@ -370,6 +372,7 @@ impl<'a> Removal<'a> {
             let Some((dir, ci, key)) = best else { break };
             let u = self.dirs[dir].cands[ci].0;
             let st = self.bounds_new(dir, u, None, &mut buf, Some(&mut newvals));
+            self.stats.key_evaluations += 1;
             let exact = st.bound_factor * buf.iter().cloned().fold(0.0, f64::max);
             if exact > key * (1.0 + 1e-12) + 1e-300 {
                 // The key was a stale estimate; re-rank with the exact value.
