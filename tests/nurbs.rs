@@ -262,8 +262,10 @@ fn paper_example_y_sin_x_minus_x_cos_y() {
     // Far fewer control points than data points.
     assert!(rep.control_points * 3 <= 41 * 41, "{:?}", rep.control_grid);
     assert!(s.n_u() < 41 && s.n_v() < 41);
-    // The error histogram covers every point.
+    // The error histogram covers every point; the report serialises.
     assert_eq!(rep.error_histogram.iter().map(|b| b.count).sum::<usize>(), 41 * 41);
+    let json = serde_json::to_string(&rep).unwrap();
+    assert!(json.contains("\"mse_inversion\"") && json.contains("\"stages\""));
     // The paper's Algorithm 3 literally (no error refresh, no extra passes, no guarantee).
     let literal =
         FitOptions { refresh_errors: false, extra_final_passes: 0, max_error_guarantee: false, ..opts.clone() };
