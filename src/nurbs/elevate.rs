@@ -217,6 +217,49 @@ pub(crate) fn elevate_surface(
     (ku2, kv2, zv)
 }
 
+/// Boehm's knot insertion (A5.1 with one insertion): the curve is unchanged, `x` is added to the knots.
+/// Points of dimension `dim`, stored `pts[i·dim + c]`.
+pub(crate) fn insert_knot_curve(p: usize, k: &[f64], pts: &[f64], dim: usize, x: f64) -> (Vec<f64>, Vec<f64>) {
+    let n = k.len() - p - 1;
+    let s = super::knots::find_span(p, k, x);
+    let mut out = vec![0.0; (n + 1) * dim];
+    for i in 0..=n {
+        let dst = &mut out[i * dim..(i + 1) * dim];
+        if i + p <= s {
+            dst.copy_from_slice(&pts[i * dim..(i + 1) * dim]);
+        } else if i > s {
+            dst.copy_from_slice(&pts[(i - 1) * dim..i * dim]);
+        } else {
+            let a = (x - k[i]) / (k[i + p] - k[i]);
+            for c in 0..dim {
+                dst[c] = a * pts[i * dim + c] + (1.0 - a) * pts[(i - 1) * dim + c];
+            }
+        }
+    }
+    let mut k2 = k.to_vec();
+    k2.insert(s + 1, x);
+    (k2, out)
+}
+
+/// Inserts `x` into the u knots of the net `z[j·n_u + i]` (every row curve).
+pub(crate) fn insert_knot_surface_u(
+    p: usize,
+    ku: &[f64],
+    z: &[f64],
+    nu: usize,
+    nv: usize,
+    x: f64,
+) -> (Vec<f64>, Vec<f64>) {
+    let zt = super::lsq::transpose(z, nv, nu);
+    let (k2, e) = insert_knot_curve(p, ku, &zt, nv, x);
+    (k2, super::lsq::transpose(&e, nu + 1, nv))
+}
+
+/// Inserts `x` into the v knots of the net `z[j·n_u + i]` (every column curve).
+pub(crate) fn insert_knot_surface_v(q: usize, kv: &[f64], z: &[f64], nu: usize, x: f64) -> (Vec<f64>, Vec<f64>) {
+    insert_knot_curve(q, kv, z, nu, x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -227,6 +270,21 @@ mod tests {
         let mut b = [0.0; NB];
         basis_funs(p, k, s, u, &mut b);
         (0..=p).map(|r| b[r] * c[s - p + r]).sum()
+    }
+
+    #[test]
+    fn knot_insertion_keeps_the_curve() {
+        let k = vec![0.0, 0.0, 0.0, 0.2, 0.5, 0.5, 0.8, 1.0, 1.0, 1.0];
+        let c = vec![0.0, 1.0, -1.0, 2.0, 0.5, 3.0, 1.0];
+        for x in [0.1, 0.2, 0.5, 0.65, 0.99] {
+            let (k2, c2) = insert_knot_curve(2, &k, &c, 1, x);
+            assert_eq!((k2.len(), c2.len()), (k.len() + 1, c.len() + 1));
+            assert!(k2.windows(2).all(|w| w[0] <= w[1]));
+            for s in 0..=100 {
+                let u = s as f64 / 100.0;
+                assert!((eval(2, &k, &c, u) - eval(2, &k2, &c2, u)).abs() < 1e-12, "x {x} u {u}");
+            }
+        }
     }
 
     #[test]

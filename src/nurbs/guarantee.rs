@@ -18,8 +18,9 @@
 //! version (`+ M Σ t`, `|·| ≤ E′ + t`) names the points that cannot be met with these knots; their
 //! constraints are dropped and they are reported. A solve that ends otherwise (iteration limit,
 //! numerical error) stops the loop with its status recorded; a round that makes the worst error ten
-//! times larger is undone. The guarantee changes control values only, never knots: a cliff sharper
-//! than the knot vector can follow stays unmet and is listed.
+//! times larger is undone. Points still unmet then get knots: the u and v parameters of each unmet
+//! point are inserted exactly (Boehm's algorithm, multiplicity at most the degree) and the rounds run
+//! again, up to [`super::FitOptions::guarantee_insertion_rounds`] times; what is left is listed.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, SupportedConeT};
@@ -55,6 +56,8 @@ pub struct GuaranteeReport {
     pub status: String,
     pub qp_seconds: f64,
     pub qp_iterations: u32,
+    /// Knots inserted `[u, v]` at unmet points before further QP rounds.
+    pub knots_inserted: [usize; 2],
     /// How many points could not be brought within E.
     pub unmet_count: usize,
     /// Those points, worst first (at most [`super::MAX_LISTED_UNMET`]).
@@ -84,6 +87,70 @@ fn basis(p: usize, k: &[f64], params: &[f64]) -> Basis {
 /// module docs). Returns what happened; points that cannot be met are listed, not an error.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn enforce(
+    grid: &GridCloud,
+    pu: usize,
+    ku: &mut Vec<f64>,
+    pv: usize,
+    kv: &mut Vec<f64>,
+    cz: &mut Vec<f64>,
+    ubar: &[f64],
+    vbar: &[f64],
+    tol: f64,
+    max_rounds: usize,
+    insertion_rounds: usize,
+) -> Result<GuaranteeReport> {
+    let mut rep = enforce_fixed(grid, pu, ku, pv, kv, cz, ubar, vbar, tol, max_rounds)?;
+    for _ in 0..insertion_rounds {
+        if rep.unmet_count == 0 {
+            break;
+        }
+        // Knots at the parameters of the unmet points (each value once, multiplicity kept ≤ the
+        // degree), inserted exactly (Boehm), then the QP again with the extra freedom.
+        let mut us: Vec<f64> = rep.unmet.iter().map(|p| ubar[p.i]).collect();
+        let mut vs: Vec<f64> = rep.unmet.iter().map(|p| vbar[p.j]).collect();
+        let mut added = [0usize; 2];
+        for (dir, vals) in [(0usize, &mut us), (1, &mut vs)] {
+            vals.sort_by(f64::total_cmp);
+            vals.dedup();
+            for &x in vals.iter() {
+                let (k, deg) = if dir == 0 { (&*ku, pu) } else { (&*kv, pv) };
+                let mult = k.iter().filter(|&&y| y == x).count();
+                if x <= k[0] || x >= k[k.len() - 1] || mult >= deg {
+                    continue;
+                }
+                let (nu, nv) = (ku.len() - pu - 1, kv.len() - pv - 1);
+                if dir == 0 {
+                    let (k2, z2) = super::elevate::insert_knot_surface_u(pu, ku, cz, nu, nv, x);
+                    (*ku, *cz) = (k2, z2);
+                } else {
+                    let (k2, z2) = super::elevate::insert_knot_surface_v(pv, kv, cz, nu, x);
+                    (*kv, *cz) = (k2, z2);
+                }
+                added[dir] += 1;
+            }
+        }
+        if added == [0, 0] {
+            break;
+        }
+        let next = enforce_fixed(grid, pu, ku, pv, kv, cz, ubar, vbar, tol, max_rounds)?;
+        rep = GuaranteeReport {
+            violators_before: rep.violators_before,
+            max_error_before_m: rep.max_error_before_m,
+            rounds: rep.rounds + next.rounds,
+            qp_solves: rep.qp_solves + next.qp_solves,
+            qp_seconds: rep.qp_seconds + next.qp_seconds,
+            qp_iterations: rep.qp_iterations + next.qp_iterations,
+            knots_inserted: [rep.knots_inserted[0] + added[0], rep.knots_inserted[1] + added[1]],
+            status: format!("{}; after inserting {added:?} knots: {}", rep.status, next.status),
+            ..next
+        };
+    }
+    Ok(rep)
+}
+
+/// The guarantee with the knot vectors fixed (see the module docs).
+#[allow(clippy::too_many_arguments)]
+fn enforce_fixed(
     grid: &GridCloud,
     pu: usize,
     ku: &[f64],
@@ -119,6 +186,7 @@ pub(crate) fn enforce(
         status: "none needed".into(),
         qp_seconds: 0.0,
         qp_iterations: 0,
+        knots_inserted: [0, 0],
         unmet_count: 0,
         unmet: Vec::new(),
         max_error_after_m: max_before,
@@ -384,7 +452,7 @@ mod tests {
         let g = grid(|i, j| i as f64 + 2.0 * j as f64);
         // The bilinear patch through the corners reproduces the plane.
         let mut cz = vec![0.0, 4.0, 8.0, 12.0];
-        let r = enforce(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 5).unwrap();
+        let r = enforce_fixed(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 5).unwrap();
         assert_eq!((r.violators_before, r.qp_solves, r.status.as_str()), (0, 0, "none needed"));
     }
 
@@ -393,12 +461,12 @@ mod tests {
         // A bump the flat patch misses: feasible with four free control values.
         let g = grid(|i, j| 0.05 * (i + j) as f64);
         let mut cz = vec![1.0; 4];
-        let r = enforce(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 5).unwrap();
+        let r = enforce_fixed(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 5).unwrap();
         assert!(r.violators_before == 25 && r.unmet.is_empty() && r.max_error_after_m <= 0.1, "{r:?}");
         // A checkerboard of ±1 cannot be met by a bilinear patch within 0.1: the points are named.
         let g = grid(|i, j| if (i + j) % 2 == 0 { 1.0 } else { -1.0 });
         let mut cz = vec![0.0; 4];
-        let r = enforce(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 8).unwrap();
+        let r = enforce_fixed(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 8).unwrap();
         assert!(!r.unmet.is_empty() && r.status.contains("Infeasible"), "{r:?}");
         assert!(r.unmet.iter().all(|u| u.error_m > 0.1));
     }

@@ -81,6 +81,8 @@ pub struct FitOptions {
     pub derivatives: Derivatives,
     /// Rounds of the active-set loop of the guarantee.
     pub guarantee_max_rounds: usize,
+    /// Times the guarantee may insert knots at points it cannot meet and try again (0: knots fixed).
+    pub guarantee_insertion_rounds: usize,
     /// Point-inversion tolerance ε₁ (eqs 23–24), metres.
     pub inversion_eps1_m: f64,
     /// Point-inversion cosine tolerance ε₂ (eqs 25–26).
@@ -110,6 +112,7 @@ impl Default for FitOptions {
             max_error_guarantee: true,
             derivatives: Derivatives::Exact,
             guarantee_max_rounds: 20,
+            guarantee_insertion_rounds: 3,
             inversion_eps1_m: 1e-7,
             inversion_eps2: 1e-9,
             inversion_max_iter: 30,
@@ -294,8 +297,8 @@ impl FitReport {
         if let Some(g) = &self.guarantee {
             let _ = writeln!(
                 s,
-                "  guarantee: {} violators before, {} rounds, {} constrained points, {} unmet, status {}",
-                g.violators_before, g.rounds, g.constrained_points, g.unmet_count, g.status
+                "  guarantee: {} violators before, {} rounds, {} constrained points, knots inserted {:?}, {} unmet, status {}",
+                g.violators_before, g.rounds, g.constrained_points, g.knots_inserted, g.unmet_count, g.status
             );
         }
         for u in self.unmet_points.iter().take(10) {
@@ -599,7 +602,19 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
     // Beyond the paper: the max-error guarantee.
     let guarantee = if opts.max_error_guarantee {
         let t = Instant::now();
-        let g = guarantee::enforce(grid, du, &ku, dv, &kv, &mut cz, &ubar, &vbar, tol, opts.guarantee_max_rounds)?;
+        let g = guarantee::enforce(
+            grid,
+            du,
+            &mut ku,
+            dv,
+            &mut kv,
+            &mut cz,
+            &ubar,
+            &vbar,
+            tol,
+            opts.guarantee_max_rounds,
+            opts.guarantee_insertion_rounds,
+        )?;
         timings.guarantee = t.elapsed().as_secs_f64();
         Some(g)
     } else {
