@@ -62,6 +62,9 @@ pub use surface::{NurbsSurface, SurfaceDerivs};
 use crate::terrain::GridCloud;
 use crate::{Error, Result};
 
+/// At most this many unmet points are listed in a [`FitReport`] (all are counted).
+pub const MAX_LISTED_UNMET: usize = 1000;
+
 /// Settings of [`fit_grid`]. Every field has a default; unknown fields are refused.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -78,6 +81,8 @@ pub struct FitOptions {
     pub derivatives: Derivatives,
     /// Rounds of the active-set loop of the guarantee.
     pub guarantee_max_rounds: usize,
+    /// Times the guarantee may insert knots at points it cannot meet and try again (0: knots fixed).
+    pub guarantee_insertion_rounds: usize,
     /// Point-inversion tolerance ε₁ (eqs 23–24), metres.
     pub inversion_eps1_m: f64,
     /// Point-inversion cosine tolerance ε₂ (eqs 25–26).
@@ -107,6 +112,7 @@ impl Default for FitOptions {
             max_error_guarantee: true,
             derivatives: Derivatives::Exact,
             guarantee_max_rounds: 20,
+            guarantee_insertion_rounds: 3,
             inversion_eps1_m: 1e-7,
             inversion_eps2: 1e-9,
             inversion_max_iter: 30,
@@ -172,6 +178,8 @@ pub struct StageReport {
     pub removed: [usize; 2],
     /// Removal attempts refused `[u, v]`.
     pub flagged: [usize; 2],
+    /// Exact bound evaluations of a candidate knot over every curve (removal stages).
+    pub key_evaluations: usize,
     /// Largest per-point error after the stage (the accumulated bound after a removal, the actual
     /// vertical error after a fit), metres.
     pub max_error_m: f64,
@@ -241,7 +249,9 @@ pub struct FitReport {
     /// Histogram of point-inversion distances (same bins).
     pub inversion_histogram: Vec<HistogramBin>,
     pub guarantee: Option<GuaranteeReport>,
-    /// Points whose vertical error exceeds E in the result (empty when the guarantee holds).
+    /// How many points' vertical error exceeds E in the result (0 when the guarantee holds).
+    pub unmet_count: usize,
+    /// Those points, worst first, at most [`MAX_LISTED_UNMET`] of them.
     pub unmet_points: Vec<UnmetPoint>,
     pub stages: Vec<StageReport>,
     pub timings: Timings,
@@ -287,26 +297,22 @@ impl FitReport {
         if let Some(g) = &self.guarantee {
             let _ = writeln!(
                 s,
-                "  guarantee: {} violators before, {} rounds, {} constrained points, {} unmet, status {}",
-                g.violators_before,
-                g.rounds,
-                g.constrained_points,
-                g.unmet.len(),
-                g.status
+                "  guarantee: {} violators before, {} rounds, {} constrained points, knots inserted {:?}, {} unmet, status {}",
+                g.violators_before, g.rounds, g.constrained_points, g.knots_inserted, g.unmet_count, g.status
             );
         }
         for u in self.unmet_points.iter().take(10) {
             let _ =
                 writeln!(s, "    unmet: node ({}, {}) at ({:.2}, {:.2}) error {:.4} m", u.i, u.j, u.x, u.y, u.error_m);
         }
-        if self.unmet_points.len() > 10 {
-            let _ = writeln!(s, "    … {} more unmet points", self.unmet_points.len() - 10);
+        if self.unmet_count > 10 {
+            let _ = writeln!(s, "    … {} more unmet points", self.unmet_count - 10);
         }
         let _ = writeln!(s, "  stages:");
         for st in &self.stages {
             let _ = writeln!(
                 s,
-                "    {:<22} deg {}×{} ctrl {:>5}×{:<5} removed {:>5}/{:<5} refused {:>4}/{:<4} max err {:.4} m  {:.3} s{}",
+                "    {:<22} deg {}×{} ctrl {:>5}×{:<5} removed {:>5}/{:<5} refused {:>4}/{:<4} keys {:>5} max err {:.4} m  {:.3} s{}",
                 st.name,
                 st.degree_u,
                 st.degree_v,
@@ -316,6 +322,7 @@ impl FitReport {
                 st.removed[1],
                 st.flagged[0],
                 st.flagged[1],
+                st.key_evaluations,
                 st.max_error_m,
                 st.seconds,
                 st.note.as_ref().map(|n| format!("  ({n})")).unwrap_or_default()
@@ -443,6 +450,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         control_v: ny,
         removed: [0; 2],
         flagged: [0; 2],
+        key_evaluations: 0,
         max_error_m: 0.0,
         seconds: timings.interpolation,
         note: None,
@@ -476,6 +484,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             control_v: kv.len() - dv - 1,
             removed: st.removed,
             flagged: st.flagged,
+            key_evaluations: st.key_evaluations,
             max_error_m: maxf(err),
             seconds: secs,
             note: None,
@@ -541,6 +550,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             control_v: nctrl(&kv, dv),
             removed: [0; 2],
             flagged: [0; 2],
+            key_evaluations: 0,
             max_error_m: maxf(&err),
             seconds: secs,
             note,
@@ -575,6 +585,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             control_v: nctrl(&kv, dv),
             removed: [0; 2],
             flagged: [0; 2],
+            key_evaluations: 0,
             max_error_m: maxf(&err),
             seconds: secs,
             note,
@@ -591,7 +602,19 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
     // Beyond the paper: the max-error guarantee.
     let guarantee = if opts.max_error_guarantee {
         let t = Instant::now();
-        let g = guarantee::enforce(grid, du, &ku, dv, &kv, &mut cz, &ubar, &vbar, tol, opts.guarantee_max_rounds)?;
+        let g = guarantee::enforce(
+            grid,
+            du,
+            &mut ku,
+            dv,
+            &mut kv,
+            &mut cz,
+            &ubar,
+            &vbar,
+            tol,
+            opts.guarantee_max_rounds,
+            opts.guarantee_insertion_rounds,
+        )?;
         timings.guarantee = t.elapsed().as_secs_f64();
         Some(g)
     } else {
@@ -606,7 +629,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
     let rmse_vertical = (signed.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
     let abs: Vec<f64> = signed.iter().map(|e| e.abs()).collect();
     let max_error = maxf(&abs);
-    let unmet_points: Vec<UnmetPoint> = abs
+    let mut unmet_points: Vec<UnmetPoint> = abs
         .iter()
         .enumerate()
         .filter(|(_, e)| **e > tol)
@@ -615,6 +638,9 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             UnmetPoint { i, j, x: grid.x(i), y: grid.y(j), error_m: e }
         })
         .collect();
+    let unmet_count = unmet_points.len();
+    unmet_points.sort_by(|a, b| b.error_m.total_cmp(&a.error_m));
+    unmet_points.truncate(MAX_LISTED_UNMET);
     let (rmse_truth, max_error_truth) = match &grid.truth {
         Some(tr) => {
             let d: Vec<f64> = signed.iter().zip(&grid.z).zip(tr).map(|((e, z), t)| e + z - t).collect();
@@ -661,7 +687,8 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         rmse_truth,
         max_error_truth,
         max_error,
-        share_above_tolerance: unmet_points.len() as f64 / n,
+        share_above_tolerance: unmet_count as f64 / n,
+        unmet_count,
         error_histogram: histogram(&abs, tol),
         inversion_histogram: inv_hist,
         guarantee,
