@@ -111,4 +111,18 @@ fn run_writes_config_waypoints_and_summary() {
         assert_eq!(lines.filter(|l| l.contains(view)).count(), 16);
     }
     assert!(out_dir.join("config.toml").is_file());
+    // quick.toml asks for QGroundControl and KML exports: one plan per flying UAV, loadable.
+    let plan = out_dir.join("export/minmax-normal/uav1.plan");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&plan).unwrap()).unwrap();
+    terraplan::export::mission::check_qgc_plan(&v).unwrap();
+    assert!(out_dir.join("export/minmax-normal/mission.kml").is_file());
+    // Every variant was solved and independently checked.
+    let variants = summary["variants"].as_array().unwrap();
+    assert_eq!(variants.len(), 4);
+    for v in variants {
+        assert_eq!(v["checked"], true, "{v}");
+        let routes = v["routes"].as_array().unwrap();
+        let visited: usize = routes.iter().map(|r| r["waypoint_ids"].as_array().unwrap().len()).sum();
+        assert_eq!(visited, 16);
+    }
 }

@@ -40,12 +40,27 @@ pub struct Config {
     /// Which of the four variants to run.
     #[serde(default = "Variant::all")]
     pub variants: Vec<Variant>,
+    /// Ground-station / viewer exports written by every run (none by default).
+    #[serde(default)]
+    pub export: ExportConfig,
     /// Output folder (relative to the working directory); `results/<name>` when absent.
     #[serde(default)]
     pub output: Option<PathBuf>,
     /// The folder of the config file, for resolving relative paths (not read from TOML).
     #[serde(skip)]
     pub base_dir: PathBuf,
+}
+
+/// Which exports a run writes, and how.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExportConfig {
+    /// Any of `qgc`, `wpl`, `kml`, `geojson`.
+    #[serde(default)]
+    pub formats: Vec<crate::export::mission::ExportFormat>,
+    /// Firmware, vehicle type, speeds, gimbal and capture commands.
+    #[serde(default)]
+    pub options: crate::export::mission::ExportOptions,
 }
 
 /// The terrain model waypoints and normals come from.
@@ -365,6 +380,7 @@ impl Config {
                 }
             }
         }
+        self.export.options.validate().map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
         self.fit.validate().map_err(|e| Error::Config { file: file.to_string(), message: format!("fit: {e}") })?;
         self.camera(file)?;
         let m = &self.mission;

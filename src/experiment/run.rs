@@ -10,7 +10,7 @@ use super::results::{
     FitSummary, FleetSizingSummary, Provenance, RouteSummary, Summary, TerrainPreview, VariantResult,
 };
 use crate::export::geo::GeoRef;
-use crate::export::mission::{ExportFormat, MissionRoute, export_mission};
+use crate::export::mission::{ExportFormat, ExportOptions, MissionRoute, export_mission_with};
 use crate::export::write_atomic;
 use crate::mission::{CellGrid, View, Waypoint, depot, scanning_waypoints};
 use crate::routing::{self, Fleet, Instance, Route, SolverSettings};
@@ -52,7 +52,17 @@ pub struct MissionFile {
 /// in `out` (default `RESULTS/export/<variant>/`). Synthetic terrain is placed at the
 /// placeholder location of [`GeoRef::synthetic_default`], and every file says so.
 pub fn export_results(results: &Path, format: &str, variant: Option<&str>, out: Option<&Path>) -> Result<Vec<PathBuf>> {
-    let fmt: ExportFormat = format.parse()?;
+    export_results_with(results, format.parse()?, variant, out, &ExportOptions::default())
+}
+
+/// [`export_results`] with explicit export options.
+pub fn export_results_with(
+    results: &Path,
+    fmt: ExportFormat,
+    variant: Option<&str>,
+    out: Option<&Path>,
+    opts: &ExportOptions,
+) -> Result<Vec<PathBuf>> {
     let summary = Summary::load(results)?;
     let p = results.join("mission.json");
     let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
@@ -91,7 +101,7 @@ pub fn export_results(results: &Path, format: &str, variant: Option<&str>, out: 
             })
             .collect::<Result<_>>()?;
         let dir = out.map(|o| o.join(&v.variant)).unwrap_or_else(|| results.join("export").join(&v.variant));
-        files.extend(export_mission(
+        files.extend(export_mission_with(
             &dir,
             &georef,
             mission.depot,
@@ -99,6 +109,7 @@ pub fn export_results(results: &Path, format: &str, variant: Option<&str>, out: 
             &routes,
             Some(&mission.cells),
             fmt,
+            opts,
         )?);
     }
     Ok(files)
@@ -364,6 +375,9 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     super::plots::render_all(&dir)?;
     let mut summary = summary;
     summary.timings_s.insert("plots".into(), t.elapsed().as_secs_f64());
+    for f in &cfg.export.formats {
+        export_results_with(&dir, *f, None, None, &cfg.export.options)?;
+    }
     let text = serde_json::to_string_pretty(&summary).map_err(|e| Error::input("summary", e.to_string()))?;
     write_atomic(&dir.join("summary.json"), text.as_bytes())?;
     staging.commit()?;

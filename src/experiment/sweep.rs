@@ -233,8 +233,10 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
     eprintln!("sweep {}: {} points, {} to run", spec.name, points.len(), todo.len());
     let bar = indicatif::ProgressBar::new(todo.len() as u64);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} points, {elapsed} elapsed, ~{eta} left")
-            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        indicatif::ProgressStyle::with_template(
+            "{prefix} [{bar:30}] {pos}/{len} points, {elapsed} elapsed, ~{eta} left",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     bar.set_prefix(format!("sweep {}", spec.name));
     let queue = Mutex::new(todo.into_iter());
@@ -271,7 +273,12 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
                             if let Ok(f) = f.as_mut() {
                                 let _ = writeln!(f, "{line}");
                             }
-                            bar.println(format!("sweep {}: {} done in {:.1} s", spec.name, p.id, t.elapsed().as_secs_f64()));
+                            bar.println(format!(
+                                "sweep {}: {} done in {:.1} s",
+                                spec.name,
+                                p.id,
+                                t.elapsed().as_secs_f64()
+                            ));
                             bar.inc(1);
                         }
                         Ok(s) => errors.lock().unwrap().push(format!(
