@@ -8,6 +8,7 @@ use terraplan::routing::{
 
 /// Brute force: the optimal depot tour of every subset (Held–Karp), then the best split of all
 /// waypoints into at most m (or exactly m non-empty) routes, each within D.
+#[allow(clippy::needless_range_loop)] // index loops mirror the Held–Karp recurrence
 fn brute_force(inst: &Instance, objective: Objective, allow_empty: bool) -> Option<f64> {
     let n = inst.n();
     assert!(n <= 10);

@@ -114,9 +114,9 @@ pub(crate) fn build_paper(inst: &Instance, obj: Objective, allow_empty: bool, sy
         into[j].push(a);
     }
     // g1: every waypoint left exactly once, by some UAV
-    for i in 1..=n {
+    for outs in &out_of[1..=n] {
         let t: Vec<(Col, f64)> =
-            (0..m).flat_map(|k| out_of[i].iter().map(move |&a| (k, a))).map(|(k, a)| (at(k, a).3, 1.0)).collect();
+            (0..m).flat_map(|k| outs.iter().map(move |&a| (k, a))).map(|(k, a)| (at(k, a).3, 1.0)).collect();
         r.row(1.0, 1.0, &t);
     }
     for k in 0..m {
@@ -330,11 +330,11 @@ pub(crate) fn sec_cuts(
         }
         let mut added = 0;
         for t in 1..=n {
-            if let Some(set) = min_cut_set(&cap, n + 1, t, 0, 1.0 - 1e-4) {
-                if seen.insert(set.clone()) {
-                    cuts.push(set);
-                    added += 1;
-                }
+            if let Some(set) = min_cut_set(&cap, n + 1, t, 0, 1.0 - 1e-4)
+                && seen.insert(set.clone())
+            {
+                cuts.push(set);
+                added += 1;
             }
         }
         if added == 0 {
@@ -630,7 +630,7 @@ pub fn parse_log(log: &str, had_start: bool) -> (Vec<TrajectoryPoint>, Option<bo
         let Some(last) = toks.last() else { continue };
         let Some(t) = last.strip_suffix('s').and_then(|s| s.parse::<f64>().ok()) else { continue };
         let Some(p) = toks.iter().position(|s| s.ends_with('%')) else { continue };
-        if p + 2 >= toks.len() || !toks[p].trim_end_matches('%').parse::<f64>().is_ok() {
+        if p + 2 >= toks.len() || toks[p].trim_end_matches('%').parse::<f64>().is_err() {
             continue;
         }
         // the tokens before the first % must be numbers (or a one-letter source)

@@ -143,7 +143,7 @@ impl SolverSettings {
     /// Rejects out-of-range values, naming the field.
     pub fn validate(&self) -> Result<()> {
         let bad = |field: &str, msg: String| Err(Error::input(format!("solver settings field {field}"), msg));
-        if !(self.time_limit_s > 0.0) || self.time_limit_s.is_nan() {
+        if self.time_limit_s.is_nan() || self.time_limit_s <= 0.0 {
             return bad("time_limit_s", format!("{} must be > 0 (may be infinite)", self.time_limit_s));
         }
         if !(0.0..1.0).contains(&self.mip_rel_gap) {
@@ -152,7 +152,7 @@ impl SolverSettings {
         if self.threads == 0 || self.threads > 256 {
             return bad("threads", format!("{} must be in 1..=256", self.threads));
         }
-        if !(self.heuristic_time_limit_s > 0.0) || self.heuristic_time_limit_s.is_nan() {
+        if self.heuristic_time_limit_s.is_nan() || self.heuristic_time_limit_s <= 0.0 {
             return bad("heuristic_time_limit_s", format!("{} must be > 0", self.heuristic_time_limit_s));
         }
         if !(0.0..1.0).contains(&self.minsum_bound_share) {
