@@ -110,8 +110,9 @@ pub struct SolverSettings {
     /// Run the quick infeasibility arguments (round trip > D, fleet bound) before HiGHS; when one
     /// holds, HiGHS is not run and the status is `InfeasiblePrecheck`.
     pub precheck: bool,
-    /// For min-max with the two-index model: share of the time limit spent on a min-sum solve whose
-    /// bound / m is a lower bound on the longest route (0 = skip).
+    /// For min-max with the two-index or bisection model: at most this share of the time limit goes
+    /// to a min-sum solve whose bound / m is a lower bound on the longest route (0 = skip; the
+    /// unused part returns to the min-max solve). Default 0.3, as in the bench.
     pub minsum_bound_share: f64,
     /// Two-index: rounds of root subtour-elimination cut separation (LP, min cuts, re-solve) before
     /// the MILP; 0 = none. Capped at 20 % of the time limit.
@@ -133,7 +134,7 @@ impl Default for SolverSettings {
             heuristic_iterations: 1500,
             heuristic_time_limit_s: 5.0,
             precheck: true,
-            minsum_bound_share: 0.0,
+            minsum_bound_share: 0.3,
             sec_rounds: 0,
         }
     }
