@@ -110,8 +110,9 @@ pub struct SolverSettings {
     /// Run the quick infeasibility arguments (round trip > D, fleet bound) before HiGHS; when one
     /// holds, HiGHS is not run and the status is `InfeasiblePrecheck`.
     pub precheck: bool,
-    /// For min-max with the two-index model: share of the time limit spent on a min-sum solve whose
-    /// bound / m is a lower bound on the longest route (0 = skip).
+    /// For min-max with the two-index or bisection model: at most this share of the time limit goes
+    /// to a min-sum solve whose bound / m is a lower bound on the longest route (0 = skip; the
+    /// unused part returns to the min-max solve). Default 0.3, as in the bench.
     pub minsum_bound_share: f64,
     /// Two-index: rounds of root subtour-elimination cut separation (LP, min cuts, re-solve) before
     /// the MILP; 0 = none. Capped at 20 % of the time limit.
@@ -133,7 +134,7 @@ impl Default for SolverSettings {
             heuristic_iterations: 1500,
             heuristic_time_limit_s: 5.0,
             precheck: true,
-            minsum_bound_share: 0.0,
+            minsum_bound_share: 0.3,
             sec_rounds: 0,
         }
     }
@@ -143,7 +144,7 @@ impl SolverSettings {
     /// Rejects out-of-range values, naming the field.
     pub fn validate(&self) -> Result<()> {
         let bad = |field: &str, msg: String| Err(Error::input(format!("solver settings field {field}"), msg));
-        if !(self.time_limit_s > 0.0) || self.time_limit_s.is_nan() {
+        if self.time_limit_s.is_nan() || self.time_limit_s <= 0.0 {
             return bad("time_limit_s", format!("{} must be > 0 (may be infinite)", self.time_limit_s));
         }
         if !(0.0..1.0).contains(&self.mip_rel_gap) {
@@ -152,7 +153,7 @@ impl SolverSettings {
         if self.threads == 0 || self.threads > 256 {
             return bad("threads", format!("{} must be in 1..=256", self.threads));
         }
-        if !(self.heuristic_time_limit_s > 0.0) || self.heuristic_time_limit_s.is_nan() {
+        if self.heuristic_time_limit_s.is_nan() || self.heuristic_time_limit_s <= 0.0 {
             return bad("heuristic_time_limit_s", format!("{} must be > 0", self.heuristic_time_limit_s));
         }
         if !(0.0..1.0).contains(&self.minsum_bound_share) {
