@@ -202,6 +202,12 @@ pub fn write_report(results: &Path, out: &Path) -> Result<PathBuf> {
             }
         }
     }
+    let _ = writeln!(
+        md,
+        "\nOur synthetic clouds carry Gaussian noise of σ = 0.1 m (MSE floor σ² = 0.01 m²) and the fit is held to E = 1 m at \
+         every point by the max-error guarantee, so their MSE sits at the noise floor; the paper's 8.966 and 0.760 m² come from \
+         real clouds whose noise and fit bound it does not state. The real-terrain sections below give MSE on SRTM data.\n"
+    );
     let ex = results.join("fit_example/report.md");
     if let Ok(text) = std::fs::read_to_string(&ex) {
         let _ = writeln!(md, "\n### The §2.1 example: f(x, y) = y·sin x − x·cos y, 41 × 41 points, Γ = 0.1\n");
@@ -289,6 +295,36 @@ pub fn write_report(results: &Path, out: &Path) -> Result<PathBuf> {
             }
             let _ = writeln!(md);
         }
+    }
+    // Real terrain: the same pipeline on SRTM tiles (no paper figures to compare with).
+    for (title, name) in
+        [("Point Loma from SRTM 1″", "point_loma_srtm"), ("Death Valley from SRTM 6″", "death_valley_srtm")]
+    {
+        let Ok(s) = load(name) else { continue };
+        let _ = writeln!(md, "## Real terrain: {title}\n");
+        let _ = writeln!(
+            md,
+            "Scenario `{}`: {} ({} grid nodes, {} holes filled), {} waypoints, {} UAVs.",
+            s.scenario, s.terrain_source, s.terrain_points, s.terrain_filled_voids, s.waypoints, s.uavs
+        );
+        if let Some(f) = &s.fit {
+            let _ = writeln!(
+                md,
+                "Fit: {} × {} control points at E = {} m, vertical RMSE {:.3} m, max {:.3} m, MSE (inversion) {:.3} m².",
+                f.control_points[0],
+                f.control_points[1],
+                f.tolerance_m,
+                f.rmse_vertical_m,
+                f.max_error_m,
+                f.mse_inversion_m2
+            );
+        }
+        let _ = writeln!(md, "\n{}\n", super::tables::times_markdown(&s).trim());
+        let _ = writeln!(md, "| claim | verdict | our figures |\n|---|---|---|");
+        for c in claims(&s) {
+            let _ = writeln!(md, "| {} | **{}** | {} |", c.text, verdict(c.holds), c.figures);
+        }
+        let _ = writeln!(md);
     }
     write_atomic(out, md.as_bytes())?;
     Ok(out.to_path_buf())

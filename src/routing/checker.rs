@@ -25,8 +25,17 @@ pub struct CheckReport {
     pub claimed_objective: f64,
 }
 
+/// Relative tolerance between the objective a solver claims and the one recomputed from the
+/// routes. HiGHS accepts binaries within its `mip_feasibility_tolerance` (1e-6) of 0 or 1, and
+/// each such x carries a distance coefficient of up to a few kilometres into the objective row
+/// (for min-max, into the rows that bound L): the claimed value can sit a few millimetres off the
+/// exact length of the rounded routes (seen: 1523.2984 vs 1523.3004 m, 1.35e-6). 1e-5 admits
+/// that and is still ten times tighter than HiGHS's default `mip_rel_gap` (1e-4), so no verdict
+/// on optimality depends on it. Route lengths and the route bound are checked at [`REL_TOL`].
+pub const OBJECTIVE_REL_TOL: f64 = 1e-5;
+
 fn close(a: f64, b: f64) -> bool {
-    (a - b).abs() <= REL_TOL * a.abs().max(b.abs()).max(1.0)
+    (a - b).abs() <= OBJECTIVE_REL_TOL * a.abs().max(b.abs()).max(1.0)
 }
 
 /// Checks `routes` against `inst`. A route's nodes are waypoint indices 1..=n; the depot at both
