@@ -77,6 +77,9 @@ enum Command {
         /// HiGHS log file.
         #[arg(long)]
         log: Option<PathBuf>,
+        /// Turn HiGHS presolve off.
+        #[arg(long)]
+        no_presolve: bool,
     },
     /// Benchmarks that write CSV files (speed is measured here, never in tests).
     Bench {
@@ -180,6 +183,7 @@ fn run() -> anyhow::Result<ExitCode> {
             uavs,
             no_empty_routes,
             log,
+            no_presolve,
         } => {
             let mut inst = Instance::load_json(&instance)?;
             if let Some(m) = uavs {
@@ -192,6 +196,7 @@ fn run() -> anyhow::Result<ExitCode> {
                 warm_start,
                 allow_empty_routes: !no_empty_routes,
                 log_file: log,
+                presolve: !no_presolve,
                 ..SolverSettings::default()
             };
             let r = routing::solve(&inst, objective, &settings)?;
