@@ -468,3 +468,27 @@ fn bisection_matches_brute_force_for_min_max() {
     assert_eq!(r.status, SolveStatus::Infeasible);
     assert_eq!(r.bisection.len(), 1);
 }
+
+/// Min-max without presolve (`presolve_minmax = false`) still proves the brute-force optimum, for
+/// the two-index model and for bisection, and reads back from TOML.
+#[test]
+fn min_max_without_presolve_matches_brute_force() {
+    let s: SolverSettings = toml::from_str("presolve_minmax = false").unwrap();
+    assert_eq!(s.presolve_minmax, Some(false));
+    let mut compared = 0;
+    for (seed, n, m, frac) in [(81, 7, 2, 0.7), (82, 8, 3, 0.6)] {
+        let inst = tiny(n, m, seed, frac);
+        let Some(want) = brute_force(&inst, Objective::MinMax, true) else { continue };
+        for f in [Formulation::TwoIndex, Formulation::Bisection] {
+            let settings =
+                SolverSettings { presolve_minmax: Some(false), mip_rel_gap: 1e-6, ..exact(f, WarmStart::None) };
+            let r = solve(&inst, Objective::MinMax, &settings).unwrap();
+            assert_eq!(r.status, SolveStatus::Optimal, "{f:?} seed {seed}: {:?}", r.bisection);
+            assert!(r.checked, "{:?}", r.check);
+            let v = r.objective_value.unwrap();
+            assert!((v - want).abs() <= 1e-5 * want, "{f:?} seed {seed}: {v} vs {want}");
+            compared += 1;
+        }
+    }
+    assert!(compared >= 2, "no feasible tiny instance to compare");
+}

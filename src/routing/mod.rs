@@ -233,7 +233,11 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         built.start(inst, &routes)
     });
     let t_highs = t0.elapsed().as_secs_f64();
-    let out = milp::run(pb, start.as_deref(), &run_opts(main_time))?;
+    let mut main_opts = run_opts(main_time);
+    if objective == Objective::MinMax {
+        main_opts.presolve = settings.presolve_minmax.unwrap_or(settings.presolve);
+    }
+    let out = milp::run(pb, start.as_deref(), &main_opts)?;
     res.status = out.status;
     res.highs_status = Some(out.highs_status);
     res.objective_value = out.objective;
@@ -340,7 +344,7 @@ fn bisection(
             mip_rel_gap: settings.mip_rel_gap,
             threads: settings.threads,
             seed: settings.seed,
-            presolve: settings.presolve,
+            presolve: settings.presolve_minmax.unwrap_or(settings.presolve),
             log_file: None,
         };
         let out = milp::run(pb, None, &ro)?;

@@ -93,6 +93,11 @@ pub struct SolverSettings {
     pub seed: u64,
     /// HiGHS presolve on/off.
     pub presolve: bool,
+    /// Presolve for the min-max model (and its bisection probes), overriding `presolve` there.
+    /// On the two-index min-max model of some instances HiGHS's presolve runs for the whole time
+    /// limit and never reaches the root LP (seen on point_loma_srtm, normal view: no bound after
+    /// 120 s with presolve, a 2.97 % gap in 90 s without).
+    pub presolve_minmax: Option<bool>,
     pub formulation: Formulation,
     pub warm_start: WarmStart,
     /// Whether a UAV may stay at the depot (arc 0 → n+1 in the paper model). The paper's arc set
@@ -127,6 +132,7 @@ impl Default for SolverSettings {
             threads: 1,
             seed: 0,
             presolve: true,
+            presolve_minmax: None,
             formulation: Formulation::TwoIndex,
             warm_start: WarmStart::Heuristic,
             allow_empty_routes: true,
