@@ -10,8 +10,8 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use super::results::Summary;
-use crate::export::write_atomic;
-use crate::{Error, Result};
+use crate::Result;
+use crate::export::{read_json, write_json};
 
 /// Baseline figures of one variant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -58,12 +58,10 @@ impl Baseline {
         }
     }
     pub fn load(path: &Path) -> Result<Baseline> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        serde_json::from_str(&text).map_err(|e| Error::parse(path, e.to_string()))
+        read_json(path)
     }
     pub fn save(&self, path: &Path) -> Result<()> {
-        let text = serde_json::to_string_pretty(self).map_err(|e| Error::input("baseline", e.to_string()))?;
-        write_atomic(path, text.as_bytes())
+        write_json(path, self)
     }
 }
 

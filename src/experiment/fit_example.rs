@@ -77,7 +77,6 @@ pub fn run(out: &Path) -> Result<Vec<PathBuf>> {
     let p_md = out.join("report.md");
     write_atomic(&p_md, md.as_bytes())?;
     let p_json = out.join("report.json");
-    let json = serde_json::to_string_pretty(&reports).map_err(|e| Error::input("fit example", e.to_string()))?;
-    write_atomic(&p_json, json.as_bytes())?;
+    crate::export::write_json(&p_json, &reports)?;
     Ok(vec![p_md, p_json])
 }

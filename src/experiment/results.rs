@@ -109,9 +109,7 @@ pub struct Summary {
 impl Summary {
     /// Reads `DIR/summary.json`.
     pub fn load(dir: &Path) -> Result<Summary> {
-        let p = dir.join("summary.json");
-        let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-        serde_json::from_str(&text).map_err(|e| Error::parse(&p, e.to_string()))
+        crate::export::read_json(&dir.join("summary.json"))
     }
 }
 
@@ -141,9 +139,7 @@ pub struct TerrainPreview {
 
 impl TerrainPreview {
     pub fn load(dir: &Path) -> Result<TerrainPreview> {
-        let p = dir.join("terrain_preview.json");
-        let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-        serde_json::from_str(&text).map_err(|e| Error::parse(&p, e.to_string()))
+        crate::export::read_json(&dir.join("terrain_preview.json"))
     }
 }
 

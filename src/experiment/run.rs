@@ -11,7 +11,7 @@ use super::results::{
 };
 use crate::export::geo::GeoRef;
 use crate::export::mission::{ExportFormat, ExportOptions, MissionRoute, export_mission_with};
-use crate::export::write_atomic;
+use crate::export::{read_json, write_atomic, write_json};
 use crate::mission::{CellGrid, View, Waypoint, depot, scanning_waypoints};
 use crate::routing::{self, Fleet, Instance, Route, SolverSettings};
 use crate::terrain::readers::{ReadReport, read_terrain};
@@ -65,8 +65,7 @@ pub fn export_results_with(
 ) -> Result<Vec<PathBuf>> {
     let summary = Summary::load(results)?;
     let p = results.join("mission.json");
-    let text = std::fs::read_to_string(&p).map_err(|e| Error::io(&p, e))?;
-    let mission: MissionFile = serde_json::from_str(&text).map_err(|e| Error::parse(&p, e.to_string()))?;
+    let mission: MissionFile = read_json(&p)?;
     let georef = mission.georef.clone().unwrap_or_else(GeoRef::synthetic_default);
     let chosen: Vec<_> = summary
         .variants
@@ -174,8 +173,7 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
                 "[{}] fit: {} × {} control points, vertical RMSE {:.3} m, max {:.3} m ({:.1} s)",
                 cfg.name, report.control_grid[0], report.control_grid[1], report.rmse_vertical, report.max_error, secs
             );
-            let text = serde_json::to_string_pretty(&report).map_err(|e| Error::input("fit report", e.to_string()))?;
-            write_atomic(&staging.path().join("fit_report.json"), text.as_bytes())?;
+            write_json(&staging.path().join("fit_report.json"), &report)?;
             write_atomic(&staging.path().join("fit_report.txt"), report.to_text().as_bytes())?;
             surf.save_json(&staging.path().join("surface.json"))?;
             fit_summary = Some(FitSummary {
@@ -285,8 +283,7 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
             r.checked,
             r.seconds
         );
-        let json = serde_json::to_string_pretty(&r).map_err(|e| Error::input("routes", e.to_string()))?;
-        write_atomic(&dir.join(format!("routes_{}.json", v.as_str())), json.as_bytes())?;
+        write_json(&dir.join(format!("routes_{}.json", v.as_str())), &r)?;
         write_atomic(&dir.join(format!("routes_{}.csv", v.as_str())), routes_csv(inst, &r.routes).as_bytes())?;
         variants.push(VariantResult {
             variant: v.as_str().to_string(),
@@ -366,8 +363,7 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     }
     let text = serde_json::to_string(&preview).map_err(|e| Error::input("preview", e.to_string()))?;
     write_atomic(&dir.join("terrain_preview.json"), text.as_bytes())?;
-    let text = serde_json::to_string_pretty(&summary).map_err(|e| Error::input("summary", e.to_string()))?;
-    write_atomic(&dir.join("summary.json"), text.as_bytes())?;
+    write_json(&dir.join("summary.json"), &summary)?;
     // Tables and plots, from the files just saved (not from memory).
     timer.time("tables", || super::tables::write_tables(&dir).map(|_| ()))?;
     eprintln!("[{}] plots…", cfg.name);
@@ -378,8 +374,7 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     for f in &cfg.export.formats {
         export_results_with(&dir, *f, None, None, &cfg.export.options)?;
     }
-    let text = serde_json::to_string_pretty(&summary).map_err(|e| Error::input("summary", e.to_string()))?;
-    write_atomic(&dir.join("summary.json"), text.as_bytes())?;
+    write_json(&dir.join("summary.json"), &summary)?;
     staging.commit()?;
     Ok(summary)
 }

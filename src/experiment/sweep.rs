@@ -353,8 +353,7 @@ fn write_table(spec: &SweepSpec, points: &[Point], points_dir: &Path, out: &Path
         ));
     }
     write_atomic(&out.join("sweep.csv"), csv.as_bytes())?;
-    let json = serde_json::to_string_pretty(&rows).map_err(|e| Error::input("sweep", e.to_string()))?;
-    write_atomic(&out.join("sweep.json"), json.as_bytes())?;
+    crate::export::write_json(&out.join("sweep.json"), &rows)?;
     sweep_plot(spec, &rows, out)
 }
 

@@ -8,6 +8,18 @@ use std::path::Path;
 
 use crate::{Error, Result};
 
+/// Writes `value` as pretty JSON to `path`, atomically (see [`write_atomic`]).
+pub fn write_json<T: serde::Serialize + ?Sized>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| Error::parse(path, e.to_string()))?;
+    write_atomic(path, text.as_bytes())
+}
+
+/// Reads JSON from `path`; errors name the file.
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::parse(path, e.to_string()))
+}
+
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so a
 /// reader never sees a half-written file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {

@@ -132,14 +132,12 @@ impl Instance {
 
     /// Saves as pretty JSON (written to a temporary file, then renamed).
     pub fn save_json(&self, path: &Path) -> Result<()> {
-        let text = serde_json::to_string_pretty(self).map_err(|e| Error::parse(path, e.to_string()))?;
-        crate::export::write_atomic(path, text.as_bytes())
+        crate::export::write_json(path, self)
     }
 
     /// Loads and validates an instance saved by [`Instance::save_json`].
     pub fn load_json(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let inst: Instance = serde_json::from_str(&text).map_err(|e| Error::parse(path, e.to_string()))?;
+        let inst: Instance = crate::export::read_json(path)?;
         inst.validate().map_err(|e| Error::parse(path, e.to_string()))?;
         Ok(inst)
     }
