@@ -80,6 +80,11 @@ enum Command {
         /// Turn HiGHS presolve off.
         #[arg(long)]
         no_presolve: bool,
+        /// Any other solver setting, as KEY=VALUE (a TOML value), e.g. --set sec_rounds=5
+        /// --set heuristic_time_limit_s=20 --set threads=2; repeatable. Keys are the fields of
+        /// `[solver]` in an experiment config.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
     },
     /// Benchmarks that write CSV files (speed is measured here, never in tests).
     Bench {
@@ -150,6 +155,16 @@ enum BenchCmd {
         /// Short time limits, for a smoke test.
         #[arg(long)]
         quick: bool,
+        /// Solver settings for every solve, as KEY=VALUE (see `solve --set`); the plan's time
+        /// limits, formulations and starts still apply.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// Add rows to an existing CSV instead of starting a new one.
+        #[arg(long)]
+        append: bool,
+        /// Only the plan's runs of this formulation (e.g. two-index).
+        #[arg(long)]
+        only: Option<Formulation>,
     },
 }
 
@@ -184,6 +199,7 @@ fn run() -> anyhow::Result<ExitCode> {
             no_empty_routes,
             log,
             no_presolve,
+            set,
         } => {
             let mut inst = Instance::load_json(&instance)?;
             if let Some(m) = uavs {
@@ -199,6 +215,7 @@ fn run() -> anyhow::Result<ExitCode> {
                 presolve: !no_presolve,
                 ..SolverSettings::default()
             };
+            let settings = settings.with_overrides(&set)?;
             let r = routing::solve(&inst, objective, &settings)?;
             println!("{}", serde_json::to_string_pretty(&r)?);
             if !r.checked && r.status.has_solution() {
@@ -241,8 +258,14 @@ fn run() -> anyhow::Result<ExitCode> {
                 terraplan::nurbs::bench::run(&out, quick)?;
                 println!("wrote {}", out.display());
             }
-            BenchCmd::Routing { instances, out, quick } => {
-                routing::bench::run(&instances, &out, quick)?;
+            BenchCmd::Routing { instances, out, quick, set, append, only } => {
+                let base = SolverSettings::default().with_overrides(&set)?;
+                let insts = routing::bench::load_or_generate(&instances)?;
+                let plan: Vec<_> = routing::bench::plan(quick)
+                    .into_iter()
+                    .filter(|r| only.is_none_or(|f| r.formulation == f))
+                    .collect();
+                routing::bench::run_plan(&insts, &out, &plan, append, &base)?;
                 println!("wrote {}", out.display());
             }
         },

@@ -108,7 +108,13 @@ fn tiny(n: usize, m: usize, seed: u64, frac: f64) -> Instance {
 
 #[test]
 fn formulations_match_brute_force_on_tiny_instances() {
-    let forms = [Formulation::Paper, Formulation::PaperSym, Formulation::TwoIndex, Formulation::Heuristic];
+    let forms = [
+        Formulation::Paper,
+        Formulation::PaperSym,
+        Formulation::TwoIndex,
+        Formulation::TwoCommodity,
+        Formulation::Heuristic,
+    ];
     let mut compared = 0;
     for (seed, n, m, frac) in [(1, 6, 2, 0.75), (2, 7, 2, 0.7), (3, 8, 3, 0.6), (4, 5, 3, 0.9)] {
         let inst = tiny(n, m, seed, frac);
@@ -124,14 +130,17 @@ fn formulations_match_brute_force_on_tiny_instances() {
                     assert!(v >= opt - 1e-6, "heuristic {v} below the optimum {opt}");
                 } else {
                     assert_eq!(r.status, SolveStatus::Optimal, "{f} {objective} seed {seed}");
-                    assert!(close(v, opt), "{f} {objective} seed {seed}: {v} vs brute force {opt}");
+                    // bisection (two-commodity min-max) resolves L to 1e-5 relative
+                    let tol =
+                        if f == Formulation::TwoCommodity && objective == Objective::MinMax { 1e-5 } else { 1e-6 };
+                    assert!((v - opt).abs() <= tol * opt, "{f} {objective} seed {seed}: {v} vs brute force {opt}");
                     assert!(r.bound.unwrap() <= opt + 1e-6 * opt);
                 }
                 compared += 1;
             }
         }
     }
-    assert!(compared >= 24);
+    assert!(compared >= 30);
 }
 
 #[test]
@@ -140,13 +149,18 @@ fn warm_start_and_no_empty_routes_match_brute_force() {
     for objective in [Objective::MinSum, Objective::MinMax] {
         for allow_empty in [true, false] {
             let opt = brute_force(&inst, objective, allow_empty).unwrap();
-            for f in [Formulation::Paper, Formulation::TwoIndex] {
+            for f in [Formulation::Paper, Formulation::TwoIndex, Formulation::TwoCommodity] {
                 let s = SolverSettings { allow_empty_routes: allow_empty, ..exact(f, WarmStart::Heuristic) };
                 let r = solve(&inst, objective, &s).unwrap();
                 assert_eq!(r.status, SolveStatus::Optimal);
                 assert!(r.checked, "{:?}", r.check.violations);
-                assert!(close(r.objective_value.unwrap(), opt), "{f} {objective} empty={allow_empty}");
-                assert_eq!(r.start_accepted, Some(true), "{f} {objective} empty={allow_empty}");
+                if f == Formulation::TwoCommodity && objective == Objective::MinMax {
+                    // bisection: the heuristic's routes are the first incumbent, not a HiGHS start
+                    assert!((r.objective_value.unwrap() - opt).abs() <= 1e-5 * opt, "{f} {objective} {allow_empty}");
+                } else {
+                    assert!(close(r.objective_value.unwrap(), opt), "{f} {objective} empty={allow_empty}");
+                    assert_eq!(r.start_accepted, Some(true), "{f} {objective} empty={allow_empty}");
+                }
                 if !allow_empty {
                     assert_eq!(r.routes.len(), 3);
                     assert!(r.routes.iter().all(|r| !r.nodes.is_empty()));
@@ -172,7 +186,7 @@ fn all_formulations_agree_on_small_instances() {
     let inst = spec.generate().unwrap();
     for objective in [Objective::MinSum, Objective::MinMax] {
         let mut values = Vec::new();
-        for f in [Formulation::Paper, Formulation::PaperSym, Formulation::TwoIndex] {
+        for f in [Formulation::Paper, Formulation::PaperSym, Formulation::TwoIndex, Formulation::TwoCommodity] {
             let r = solve(&inst, objective, &exact(f, WarmStart::Heuristic)).unwrap();
             assert_eq!(r.status, SolveStatus::Optimal, "{f} {objective}");
             assert!(r.checked, "{:?}", r.check.violations);
@@ -180,7 +194,8 @@ fn all_formulations_agree_on_small_instances() {
         }
         let h = solve(&inst, objective, &exact(Formulation::Heuristic, WarmStart::Heuristic)).unwrap();
         for &(f, v) in &values {
-            assert!(close(v, values[0].1), "{objective}: {f} {v} vs {} {}", values[0].0, values[0].1);
+            let tol = if f == Formulation::TwoCommodity && objective == Objective::MinMax { 1e-5 } else { 1e-6 };
+            assert!((v - values[0].1).abs() <= tol * v, "{objective}: {f} {v} vs {} {}", values[0].0, values[0].1);
         }
         assert!(h.objective_value.unwrap() >= values[0].1 - 1e-6);
     }
@@ -309,7 +324,7 @@ fn infeasible_instances_every_path() {
     // every round trip fits and the MST bound passes, yet one UAV cannot fly both: only HiGHS knows
     let inst = line_instance(300.0, 1);
     assert!(routing::explain_infeasibility(&inst).is_none());
-    for f in [Formulation::Paper, Formulation::PaperSym, Formulation::TwoIndex] {
+    for f in [Formulation::Paper, Formulation::PaperSym, Formulation::TwoIndex, Formulation::TwoCommodity] {
         for objective in [Objective::MinSum, Objective::MinMax] {
             let r = solve(&inst, objective, &exact(f, WarmStart::Heuristic)).unwrap();
             assert_eq!(r.status, SolveStatus::Infeasible, "{f} {objective}");

@@ -26,7 +26,14 @@ fn routing_bench() {
             let plan: Vec<_> =
                 terraplan::routing::bench::plan(quick).into_iter().filter(|r| r.formulation == f).collect();
             let insts = terraplan::routing::bench::load_or_generate(&instances).unwrap();
-            terraplan::routing::bench::run_plan(&insts, &out, &plan, true).unwrap();
+            terraplan::routing::bench::run_plan(
+                &insts,
+                &out,
+                &plan,
+                true,
+                &terraplan::routing::SolverSettings::default(),
+            )
+            .unwrap();
         }
         Err(_) => terraplan::routing::bench::run(&instances, &out, quick).unwrap(),
     }

@@ -129,7 +129,7 @@ pub fn csv_row(r: &SolveResult) -> String {
 /// Runs the plan on `instances` (Instance JSON files; generated paper-scale instances when empty)
 /// and writes `out_csv` after every solve, plus each result's JSON in `<out_csv stem>/`.
 pub fn run(instances: &[PathBuf], out_csv: &Path, quick: bool) -> Result<()> {
-    run_plan(&load_or_generate(instances)?, out_csv, &plan(quick), false)
+    run_plan(&load_or_generate(instances)?, out_csv, &plan(quick), false, &SolverSettings::default())
 }
 
 /// The instances from files, or the generated paper-scale ones when `instances` is empty.
@@ -142,8 +142,15 @@ pub fn load_or_generate(instances: &[PathBuf]) -> Result<Vec<Instance>> {
 }
 
 /// Runs `plan` on `insts`; with `append`, adds rows to an existing `out_csv` instead of starting
-/// a new one.
-pub fn run_plan(insts: &[Instance], out_csv: &Path, plan: &[BenchRun], append: bool) -> Result<()> {
+/// a new one. Every solve starts from `base` (e.g. with `--set` overrides), then takes the run's
+/// time limit, formulation, start and min-sum bound share from `plan`.
+pub fn run_plan(
+    insts: &[Instance],
+    out_csv: &Path,
+    plan: &[BenchRun],
+    append: bool,
+    base: &SolverSettings,
+) -> Result<()> {
     let json_dir = out_csv.with_extension("");
     let mut csv = match std::fs::read_to_string(out_csv) {
         Ok(old) if append && old.starts_with("instance,") => old,
@@ -161,7 +168,7 @@ pub fn run_plan(insts: &[Instance], out_csv: &Path, plan: &[BenchRun], append: b
                     json_dir
                         .join(format!("{}_{}_{}_{}.highs.log", inst.name, br.objective, br.formulation, br.warm_start)),
                 ),
-                ..SolverSettings::default()
+                ..base.clone()
             };
             let r = solve(inst, br.objective, &settings)?;
             eprintln!(

@@ -99,6 +99,12 @@ impl Instance {
         self.dist.d(i, j)
     }
 
+    /// Whether d_ij = d_ji for all pairs (to 1e-9 relative).
+    pub fn is_symmetric(&self) -> bool {
+        let n = self.n();
+        (0..=n).all(|i| (i + 1..=n).all(|j| (self.d(i, j) - self.d(j, i)).abs() <= 1e-9 * self.d(i, j).abs().max(1.0)))
+    }
+
     /// Checks shapes and values.
     pub fn validate(&self) -> Result<()> {
         let n = self.n();

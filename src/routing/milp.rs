@@ -26,6 +26,10 @@ pub(crate) struct Built {
     pub end: usize,
     /// Vehicles in the model (m for the paper model, 1 for the two-index one).
     pub vehicles: usize,
+    /// The two-commodity model: each edge {i, j} appears twice in `arcs`, (i, j) and (j, i), with
+    /// one shared x column and the flow column of that direction; the value is the route bound R
+    /// (f_ij + f_ji = (R + d_ij) x_ij).
+    pub undirected: Option<f64>,
 }
 
 /// Counts as columns and rows are added, so the model size can be reported.
@@ -171,7 +175,7 @@ pub(crate) fn build_paper(inst: &Instance, obj: Objective, allow_empty: bool, sy
             r.row(0.0, INF, &t);
         }
     }
-    (r.pb, Built { size: r.size, arcs, z, end, vehicles: m })
+    (r.pb, Built { size: r.size, arcs, z, end, vehicles: m, undirected: None })
 }
 
 /// Options of the two-index model.
@@ -188,6 +192,9 @@ pub(crate) struct TwoIndexOpts {
     pub cuts: Vec<Vec<usize>>,
     /// Build the LP relaxation instead (x continuous).
     pub relax: bool,
+    /// Two-commodity model only: a feasibility model (zero objective) with total distance ≤ this
+    /// cap; a bisection probe "every route ≤ v" uses cap m·v (no set of m routes ≤ v is longer).
+    pub feasibility_cap: Option<f64>,
 }
 
 /// The two-index single-commodity distance-flow model for identical UAVs. x_ij = 1 when some UAV
@@ -293,7 +300,114 @@ pub(crate) fn build_two_index(inst: &Instance, obj: Objective, o: &TwoIndexOpts)
             in_s[v] = false;
         }
     }
-    (r.pb, Built { size: r.size, arcs, z, end: 0, vehicles: 1 })
+    (r.pb, Built { size: r.size, arcs, z, end: 0, vehicles: 1, undirected: None })
+}
+
+/// The two-commodity distance-flow model on undirected edges, after the two-commodity flow
+/// formulation of Baldacci, Hadjiconstantinou & Mingozzi (2004) for the CVRP, with distance as the
+/// commodity; min-sum, symmetric distances. Nodes: the depot as start 0 and as end n + 1, waypoints
+/// 1..=n. x_e ∈ {0, 1} for every edge e = {i, j} (no edge {0, n+1}); two flows per edge, f_ij and
+/// f_ji ≥ 0. On a route 0 → … → i → j → … → n+1, f_ij = t_j (the distance flown on reaching j) and
+/// f_ji = R − t_i (what is left of the route bound R on leaving i), so:
+///
+/// * degree: x(δ(j)) = 2 at every waypoint; x(δ(0)) = x(δ(n+1)) = K with min_routes ≤ K ≤ m;
+/// * f_ij + f_ji = (R + d_ij) x_e on every edge;
+/// * Σ_h (f_jh − f_hj) = Σ_h d_jh x_jh at every waypoint j (with the edge sums this says
+///   f_jk = f_ij + d_jk along a route: the outward flow grows by each leg);
+/// * f_0j = d_0j x_0j out of the start depot;
+/// * (d_0i + d_ij) x_e ≤ f_ij ≤ (R − d_j0) x_e in both directions (so every route is ≤ R);
+/// * edges with d_0i + d_ij + d_j0 > R are left out.
+///
+/// Compared with the directed two-index model this halves the binaries and removes the two
+/// orientations of every route from the search. Every integer solution is a set of closed routes
+/// through the depot, each ≤ R (a route may run 0 → … → 0 only with length exactly R, or
+/// n+1 → … → n+1; both are valid routes and are read back as such).
+pub(crate) fn build_two_commodity(inst: &Instance, o: &TwoIndexOpts) -> (RowProblem, Built) {
+    let n = inst.n();
+    let m = inst.fleet.uavs;
+    let end = n + 1;
+    let big_r = o.route_bound;
+    let d = |i: usize, j: usize| inst.d(if i == end { 0 } else { i }, if j == end { 0 } else { j });
+    let mut r = Rows::new();
+    r.relax = o.relax;
+    let mut arcs = Vec::new();
+    // edges {i, j}, i < j, over 0..=n+1 without {0, n+1}
+    let mut edges: Vec<(usize, usize, Col)> = Vec::new();
+    let mut incident: Vec<Vec<(usize, usize)>> = vec![Vec::new(); end + 1]; // (edge, other end)
+    for i in 0..=n {
+        for j in i + 1..=end {
+            if i == 0 && j == end {
+                continue;
+            }
+            if d(0, i) + d(i, j) + d(j, 0) > big_r * (1.0 + 1e-9) {
+                continue;
+            }
+            let x = r.binary(if o.feasibility_cap.is_some() { 0.0 } else { d(i, j) });
+            let e = edges.len();
+            edges.push((i, j, x));
+            incident[i].push((e, j));
+            incident[j].push((e, i));
+            for (a, b) in [(i, j), (j, i)] {
+                let lo = d(0, a) + d(a, b);
+                let hi = (big_r - d(b, 0)).max(0.0);
+                let f = r.cont(0.0, 0.0, hi);
+                arcs.push((0, a, b, x, f));
+                // bounds as rows with x (the column bounds above allow the x = 0 case)
+                r.row(0.0, INF, &[(f, 1.0), (x, -lo)]);
+                r.row(-INF, 0.0, &[(f, 1.0), (x, -hi)]);
+            }
+        }
+    }
+    // arcs[2e] is (i, j), arcs[2e + 1] is (j, i)
+    let flow = |e: usize, from: usize| {
+        let (i, _, _) = edges[e];
+        if from == i { arcs[2 * e].4 } else { arcs[2 * e + 1].4 }
+    };
+    for (e, &(i, j, x)) in edges.iter().enumerate() {
+        r.row(0.0, 0.0, &[(arcs[2 * e].4, 1.0), (arcs[2 * e + 1].4, 1.0), (x, -(big_r + d(i, j)))]);
+        if i == 0 {
+            r.row(0.0, 0.0, &[(flow(e, 0), 1.0), (x, -d(0, j))]);
+        }
+    }
+    for j in 1..=n {
+        let t: Vec<(Col, f64)> = incident[j].iter().map(|&(e, _)| (edges[e].2, 1.0)).collect();
+        r.row(2.0, 2.0, &t);
+        let mut t: Vec<(Col, f64)> = Vec::new();
+        for &(e, h) in &incident[j] {
+            t.push((flow(e, j), 1.0));
+            t.push((flow(e, h), -1.0));
+            t.push((edges[e].2, -d(j, h)));
+        }
+        r.row(0.0, 0.0, &t);
+    }
+    let lo = if o.allow_empty { o.min_routes.min(m) as f64 } else { m as f64 };
+    let start: Vec<(Col, f64)> = incident[0].iter().map(|&(e, _)| (edges[e].2, 1.0)).collect();
+    r.row(lo, m as f64, &start);
+    let mut t = start.clone();
+    t.extend(incident[end].iter().map(|&(e, _)| (edges[e].2, -1.0)));
+    r.row(0.0, 0.0, &t);
+    if let Some(cap) = o.feasibility_cap {
+        let t: Vec<(Col, f64)> = edges.iter().map(|&(i, j, x)| (x, d(i, j))).collect();
+        r.row(-INF, cap, &t);
+    }
+    // subtour elimination x(δ(S)) ≥ 2 for the given waypoint sets
+    let mut in_s = vec![false; end + 1];
+    for set in &o.cuts {
+        for &v in set {
+            in_s[v] = true;
+        }
+        let t: Vec<(Col, f64)> = set
+            .iter()
+            .flat_map(|&v| incident[v].iter().copied())
+            .filter(|&(_, h)| !in_s[h])
+            .map(|(e, _)| (edges[e].2, 1.0))
+            .collect();
+        r.row(2.0, INF, &t);
+        for &v in set {
+            in_s[v] = false;
+        }
+    }
+    (r.pb, Built { size: r.size, arcs, z: None, end, vehicles: 1, undirected: Some(big_r) })
 }
 
 /// Separates subtour elimination cuts x(δ⁺(S)) ≥ 1 (S a set of waypoints) at the root: solve the
@@ -395,6 +509,9 @@ impl Built {
     /// paper model; any number ≤ m for the two-index one). `None` if a route uses an arc the model
     /// does not have.
     pub fn start(&self, inst: &Instance, routes: &[Vec<usize>]) -> Option<Vec<f64>> {
+        if let Some(big_r) = self.undirected {
+            return self.start_undirected(inst, routes, big_r);
+        }
         let mut cols = vec![0.0; self.size.cols];
         let mut index = std::collections::HashMap::with_capacity(self.arcs.len());
         for &(k, i, j, x, y) in &self.arcs {
@@ -429,8 +546,33 @@ impl Built {
         Some(cols)
     }
 
+    fn start_undirected(&self, inst: &Instance, routes: &[Vec<usize>], big_r: f64) -> Option<Vec<f64>> {
+        let mut cols = vec![0.0; self.size.cols];
+        let index: std::collections::HashMap<(usize, usize), (Col, Col)> =
+            self.arcs.iter().map(|&(_, i, j, x, f)| ((i, j), (x, f))).collect();
+        for r in routes.iter().filter(|r| !r.is_empty()) {
+            let mut prev = 0;
+            let mut cum = 0.0;
+            for &v in r.iter().chain(std::iter::once(&self.end)) {
+                let leg = inst.d(prev_real(prev, self.end), prev_real(v, self.end));
+                let before = cum;
+                cum += leg;
+                let &(x, fwd) = index.get(&(prev, v))?;
+                let &(_, back) = index.get(&(v, prev))?;
+                cols[x.index()] = 1.0;
+                cols[fwd.index()] = cum;
+                cols[back.index()] = big_r - before;
+                prev = v;
+            }
+        }
+        Some(cols)
+    }
+
     /// Routes read from a column vector: for each vehicle, follow x > 0.5 from the depot.
     pub fn routes(&self, cols: &[f64]) -> Vec<Vec<usize>> {
+        if self.undirected.is_some() {
+            return self.routes_undirected(cols);
+        }
         let mut succ: Vec<std::collections::HashMap<usize, Vec<usize>>> = vec![Default::default(); self.vehicles];
         for &(k, i, j, x, _) in &self.arcs {
             if cols[x.index()] > 0.5 {
@@ -456,6 +598,48 @@ impl Built {
             }
             if self.vehicles > 1 && s.get(&0).is_none_or(|v| v.is_empty()) {
                 out.push(Vec::new());
+            }
+        }
+        out
+    }
+}
+
+impl Built {
+    /// Routes of the two-commodity model: walk the chosen edges from the start depot (and then from
+    /// the end depot, for routes that run n+1 → … → n+1) until a depot is reached again.
+    fn routes_undirected(&self, cols: &[f64]) -> Vec<Vec<usize>> {
+        let mut adj: std::collections::HashMap<usize, Vec<(usize, usize)>> = Default::default();
+        let mut used = Vec::new();
+        for (a, &(_, i, j, x, _)) in self.arcs.iter().enumerate() {
+            if a % 2 == 0 && cols[x.index()] > 0.5 {
+                let e = used.len();
+                used.push(false);
+                adj.entry(i).or_default().push((e, j));
+                adj.entry(j).or_default().push((e, i));
+            }
+        }
+        let mut out = Vec::new();
+        for depot in [0, self.end] {
+            let firsts: Vec<(usize, usize)> = adj.get(&depot).cloned().unwrap_or_default();
+            for (e0, first) in firsts {
+                if used[e0] {
+                    continue;
+                }
+                used[e0] = true;
+                let mut route = Vec::new();
+                let mut cur = first;
+                while cur != 0 && cur != self.end && route.len() <= used.len() {
+                    route.push(cur);
+                    let next = adj.get(&cur).and_then(|v| v.iter().find(|&&(e, _)| !used[e]).copied());
+                    match next {
+                        Some((e, h)) => {
+                            used[e] = true;
+                            cur = h;
+                        }
+                        None => break,
+                    }
+                }
+                out.push(route);
             }
         }
         out

@@ -45,6 +45,12 @@ fn heuristic_params(objective: Objective, s: &SolverSettings) -> heuristic::Heur
 pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -> Result<SolveResult> {
     settings.validate()?;
     inst.validate()?;
+    if settings.formulation == Formulation::TwoCommodity && !inst.is_symmetric() {
+        return Err(crate::Error::input(
+            format!("instance {}", inst.name),
+            "formulation two-commodity needs a symmetric distance matrix (d_ij = d_ji); use two-index",
+        ));
+    }
     let t0 = Instant::now();
     let n = inst.n();
     let m = inst.fleet.uavs;
@@ -136,7 +142,7 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
     let mut main_time = settings.time_limit_s;
     // min-max: a min-sum bound / m as a lower bound on the longest route
     if objective == Objective::MinMax
-        && matches!(settings.formulation, Formulation::TwoIndex | Formulation::Bisection)
+        && matches!(settings.formulation, Formulation::TwoIndex | Formulation::TwoCommodity | Formulation::Bisection)
         && settings.minsum_bound_share > 0.0
     {
         // the min-sum solve gets at most this share of the time limit; the min-max solve gets the
@@ -149,6 +155,7 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
             allow_empty: settings.allow_empty_routes,
             cuts: Vec::new(),
             relax: false,
+            feasibility_cap: None,
         };
         let t_cuts = Instant::now();
         if settings.sec_rounds > 0 {
@@ -157,7 +164,11 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
             o.cuts = cuts;
         }
         let cut_s = t_cuts.elapsed().as_secs_f64();
-        let (pb, built) = milp::build_two_index(inst, Objective::MinSum, &o);
+        let (pb, built) = if settings.formulation == Formulation::TwoCommodity {
+            milp::build_two_commodity(inst, &o)
+        } else {
+            milp::build_two_index(inst, Objective::MinSum, &o)
+        };
         let start = if settings.warm_start == WarmStart::Heuristic {
             let t = Instant::now();
             let hs = heuristic::run(inst, &heuristic_params(Objective::MinSum, settings));
@@ -181,7 +192,9 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         }
         res.minsum_bound_seconds = Some(out.seconds);
     }
-    if settings.formulation == Formulation::Bisection && objective == Objective::MinMax {
+    if matches!(settings.formulation, Formulation::Bisection | Formulation::TwoCommodity)
+        && objective == Objective::MinMax
+    {
         bisection(inst, settings, &mut res, &mut lb, heur.as_ref(), main_time, t0)?;
         return Ok(finish(inst, res, lb, t0));
     }
@@ -192,7 +205,7 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
             settings.allow_empty_routes,
             settings.formulation == Formulation::PaperSym,
         ),
-        Formulation::TwoIndex | Formulation::Heuristic | Formulation::Bisection => {
+        Formulation::TwoIndex | Formulation::TwoCommodity | Formulation::Heuristic | Formulation::Bisection => {
             let route_bound = match (objective, &heur) {
                 (Objective::MinMax, Some(h)) => d_max.min(h.objective * (1.0 + 1e-7)),
                 _ => d_max,
@@ -207,6 +220,7 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
                 allow_empty: settings.allow_empty_routes,
                 cuts: Vec::new(),
                 relax: false,
+                feasibility_cap: None,
             };
             if settings.sec_rounds > 0 {
                 let t = Instant::now();
@@ -219,7 +233,11 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
                 res.sec_seconds = used;
                 main_time = (main_time - used).max(1.0);
             }
-            milp::build_two_index(inst, objective, &o)
+            if settings.formulation == Formulation::TwoCommodity && objective == Objective::MinSum {
+                milp::build_two_commodity(inst, &o)
+            } else {
+                milp::build_two_index(inst, objective, &o)
+            }
         }
     };
     res.model = built.size;
@@ -272,6 +290,11 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
 /// upper bound to its longest route; a probe's own dual bound b gives L* ≥ min(b, v) in every case;
 /// an optimal probe with a solution ends the search. The restricted models are much tighter than
 /// the min-max model over D, which is what closes gaps.
+///
+/// With formulation `two-commodity` each probe is instead the two-commodity model with route
+/// bound v as a pure feasibility problem (zero objective, total distance ≤ m·v): "infeasible"
+/// proves L* > v, a solution lowers the upper bound; such a probe's dual bound says nothing about
+/// L and is not used.
 fn bisection(
     inst: &Instance,
     settings: &SolverSettings,
@@ -298,8 +321,12 @@ fn bisection(
     let mut highs_s = 0.0;
     let mut infeasible_at_d = false;
     let gap_of = |hi: f64, lo: f64| (hi - lo) / hi.abs().max(1e-12);
-    // closed: within mip_rel_gap (with room for rounding in hi · (1 − gap))
-    let closed = |hi: f64, lo: f64| gap_of(hi, lo) <= settings.mip_rel_gap * (1.0 + 1e-6) + 1e-12;
+    // Probes cannot resolve finer than HiGHS's tolerances (x within 1e-6 of integral, times flow
+    // coefficients near R, lets a route come back ~1e-6 R over its bound), so the search resolves
+    // L to `step` relative: a gap below 1e-5 means 1e-5 here.
+    let step = settings.mip_rel_gap.max(1e-5);
+    // closed: within that (with room for rounding in hi · (1 − step))
+    let closed = |hi: f64, lo: f64| gap_of(hi, lo) <= step * (1.0 + 1e-6) + 1e-12;
     res.trajectory.push(TrajectoryPoint { t_s: 0.0, incumbent: best.as_ref().map(|b| b.0), bound: Some(lo) });
     loop {
         // the budget counts HiGHS's time only (not waiting for another solve's lock)
@@ -319,7 +346,7 @@ fn bisection(
         let v = if best.is_none() && res.bisection.is_empty() {
             d_max
         } else if best.is_some() && gap_of(hi, lo) < 0.02 && !undecided {
-            (hi * (1.0 - settings.mip_rel_gap.max(1e-9))).max(lo)
+            (hi * (1.0 - step)).max(lo)
         } else {
             lo + 0.5 * (ceiling - lo)
         };
@@ -334,8 +361,15 @@ fn bisection(
             allow_empty: settings.allow_empty_routes,
             cuts: Vec::new(),
             relax: false,
+            feasibility_cap: None,
         };
-        let (pb, built) = milp::build_two_index(inst, Objective::MinMax, &o);
+        let feasibility = settings.formulation == Formulation::TwoCommodity;
+        let (pb, built) = if feasibility {
+            let m = inst.fleet.uavs as f64;
+            milp::build_two_commodity(inst, &milp::TwoIndexOpts { feasibility_cap: Some(m * v), ..o })
+        } else {
+            milp::build_two_index(inst, Objective::MinMax, &o)
+        };
         if res.model.cols == 0 {
             res.model = built.size;
         }
@@ -367,7 +401,7 @@ fn bisection(
                 lo = lo.max(v);
             }
             _ => {
-                if let Some(b) = out.bound {
+                if let Some(b) = out.bound.filter(|_| !feasibility) {
                     lo = lo.max(b.min(v));
                 }
                 if let Some(cols) = &out.cols {
@@ -377,8 +411,14 @@ fn bisection(
                     if best.as_ref().is_none_or(|b| longest < b.0) {
                         best = Some((longest, routes));
                         hi = longest;
+                    } else if feasibility && longest > v {
+                        // a solution over the probe's bound by HiGHS's tolerance, no better than
+                        // the incumbent: nothing more can be resolved here
+                        probe.objective = Some(longest);
+                        res.bisection.push(probe);
+                        break;
                     }
-                    if out.status == SolveStatus::Optimal {
+                    if out.status == SolveStatus::Optimal && !feasibility {
                         // the restricted optimum is the global one: any better solution is within v
                         lo = lo.max(out.bound.unwrap_or(longest).min(longest));
                         proven_optimal = closed(hi, lo) || gap_of(hi, lo) <= 1e-9;

@@ -30,6 +30,10 @@ pub enum Formulation {
     /// Two-index single-commodity distance-flow model for identical UAVs, with arc elimination,
     /// a rounded fleet bound, two-cycle cuts and (min-max) y_i0 ≤ L.
     TwoIndex,
+    /// Two-commodity distance flow on undirected edges (min-sum, symmetric distances): half the
+    /// binaries of `TwoIndex` and no route orientations to branch over. For min-max the main solve
+    /// is `TwoIndex`'s; only its min-sum bound solve uses this model.
+    TwoCommodity,
     /// The construction + local-search heuristic alone; no MILP, no proof.
     Heuristic,
     /// Min-max: bisection on the route bound L, each probe the two-index model restricted to
@@ -74,7 +78,7 @@ macro_rules! text_enum {
 
 text_enum!(Objective, "objective", Objective::MinSum => "minsum", Objective::MinMax => "minmax");
 text_enum!(Formulation, "formulation", Formulation::Paper => "paper", Formulation::PaperSym => "paper-sym",
-    Formulation::TwoIndex => "two-index", Formulation::Heuristic => "heuristic", Formulation::Bisection => "bisection");
+    Formulation::TwoIndex => "two-index", Formulation::TwoCommodity => "two-commodity", Formulation::Heuristic => "heuristic", Formulation::Bisection => "bisection");
 text_enum!(WarmStart, "warm_start", WarmStart::Heuristic => "heuristic", WarmStart::None => "none");
 
 /// Solver settings. Every field has a default; unknown fields are rejected.
@@ -147,6 +151,33 @@ impl Default for SolverSettings {
 }
 
 impl SolverSettings {
+    /// These settings with `KEY=VALUE` overrides applied (VALUE a TOML value; a bare word is read
+    /// as a string), validated. Unknown keys and wrongly typed values are refused by name.
+    pub fn with_overrides(&self, pairs: &[String]) -> Result<Self> {
+        if pairs.is_empty() {
+            return Ok(self.clone());
+        }
+        let mut table = toml::Table::try_from(self)
+            .map_err(|e| Error::input("solver settings", format!("cannot represent as TOML: {e}")))?;
+        for pair in pairs {
+            let Some((key, value)) = pair.split_once('=') else {
+                return Err(Error::input(format!("--set {pair}"), "expected KEY=VALUE, e.g. sec_rounds=5"));
+            };
+            let key = key.trim();
+            let value = value.trim();
+            let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+                Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(value.into())),
+                Err(_) => toml::Value::String(value.into()),
+            };
+            table.insert(key.to_string(), parsed);
+        }
+        let s: SolverSettings = table.try_into().map_err(|e: toml::de::Error| {
+            Error::input(format!("--set {}", pairs.join(" ")), e.message().to_string())
+        })?;
+        s.validate()?;
+        Ok(s)
+    }
+
     /// Rejects out-of-range values, naming the field.
     pub fn validate(&self) -> Result<()> {
         let bad = |field: &str, msg: String| Err(Error::input(format!("solver settings field {field}"), msg));
@@ -182,6 +213,7 @@ mod tests {
             Formulation::Paper,
             Formulation::PaperSym,
             Formulation::TwoIndex,
+            Formulation::TwoCommodity,
             Formulation::Heuristic,
             Formulation::Bisection,
         ] {
@@ -195,5 +227,15 @@ mod tests {
         let s: SolverSettings = serde_json::from_str(r#"{"time_limit_s": 5, "formulation": "paper"}"#).unwrap();
         assert_eq!(s.formulation, Formulation::Paper);
         assert!(serde_json::from_str::<SolverSettings>(r#"{"time_limit": 5}"#).is_err());
+        let base = SolverSettings::default();
+        let s = base.with_overrides(&["sec_rounds=5".into(), "formulation=bisection".into()]).unwrap();
+        assert_eq!((s.sec_rounds, s.formulation), (5, Formulation::Bisection));
+        let s = base.with_overrides(&["presolve_minmax=false".into(), "heuristic_time_limit_s=20".into()]).unwrap();
+        assert_eq!((s.presolve_minmax, s.heuristic_time_limit_s), (Some(false), 20.0));
+        let e = base.with_overrides(&["sec_round=5".into()]).unwrap_err().to_string();
+        assert!(e.contains("sec_round"), "{e}");
+        let e = base.with_overrides(&["threads=0".into()]).unwrap_err().to_string();
+        assert!(e.contains("threads"), "{e}");
+        assert!(base.with_overrides(&["threads".into()]).is_err());
     }
 }
