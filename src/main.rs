@@ -56,8 +56,10 @@ enum Command {
         instance: PathBuf,
         #[arg(long, default_value = "minsum")]
         objective: Objective,
-        /// paper (the paper's three-index model), paper-sym (with symmetry breaking), two-index, heuristic.
-        #[arg(long, default_value = "two-index")]
+        /// paper (the paper's three-index model), paper-sym (with symmetry breaking), two-index,
+        /// two-commodity (undirected edges; min-max: its min-sum bound, then two-index), bisection,
+        /// heuristic.
+        #[arg(long, default_value = "two-commodity")]
         formulation: Formulation,
         /// HiGHS time limit, seconds.
         #[arg(long, default_value_t = 300.0)]
@@ -162,9 +164,9 @@ enum BenchCmd {
         /// Add rows to an existing CSV instead of starting a new one.
         #[arg(long)]
         append: bool,
-        /// Only the plan's runs of this formulation (e.g. two-index).
-        #[arg(long)]
-        only: Option<Formulation>,
+        /// Only the plan's runs of these formulations (comma-separated, e.g. two-index,paper).
+        #[arg(long, value_delimiter = ',')]
+        only: Vec<Formulation>,
     },
 }
 
@@ -263,7 +265,7 @@ fn run() -> anyhow::Result<ExitCode> {
                 let insts = routing::bench::load_or_generate(&instances)?;
                 let plan: Vec<_> = routing::bench::plan(quick)
                     .into_iter()
-                    .filter(|r| only.is_none_or(|f| r.formulation == f))
+                    .filter(|r| only.is_empty() || only.contains(&r.formulation))
                     .collect();
                 routing::bench::run_plan(&insts, &out, &plan, append, &base)?;
                 println!("wrote {}", out.display());

@@ -154,13 +154,8 @@ fn warm_start_and_no_empty_routes_match_brute_force() {
                 let r = solve(&inst, objective, &s).unwrap();
                 assert_eq!(r.status, SolveStatus::Optimal);
                 assert!(r.checked, "{:?}", r.check.violations);
-                if f == Formulation::TwoCommodity && objective == Objective::MinMax {
-                    // bisection: the heuristic's routes are the first incumbent, not a HiGHS start
-                    assert!((r.objective_value.unwrap() - opt).abs() <= 1e-5 * opt, "{f} {objective} {allow_empty}");
-                } else {
-                    assert!(close(r.objective_value.unwrap(), opt), "{f} {objective} empty={allow_empty}");
-                    assert_eq!(r.start_accepted, Some(true), "{f} {objective} empty={allow_empty}");
-                }
+                assert!(close(r.objective_value.unwrap(), opt), "{f} {objective} empty={allow_empty}");
+                assert_eq!(r.start_accepted, Some(true), "{f} {objective} empty={allow_empty}");
                 if !allow_empty {
                     assert_eq!(r.routes.len(), 3);
                     assert!(r.routes.iter().all(|r| !r.nodes.is_empty()));
@@ -194,8 +189,7 @@ fn all_formulations_agree_on_small_instances() {
         }
         let h = solve(&inst, objective, &exact(Formulation::Heuristic, WarmStart::Heuristic)).unwrap();
         for &(f, v) in &values {
-            let tol = if f == Formulation::TwoCommodity && objective == Objective::MinMax { 1e-5 } else { 1e-6 };
-            assert!((v - values[0].1).abs() <= tol * v, "{objective}: {f} {v} vs {} {}", values[0].0, values[0].1);
+            assert!(close(v, values[0].1), "{objective}: {f} {v} vs {} {}", values[0].0, values[0].1);
         }
         assert!(h.objective_value.unwrap() >= values[0].1 - 1e-6);
     }

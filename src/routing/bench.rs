@@ -61,29 +61,37 @@ pub struct BenchRun {
     pub time_limit_s: f64,
     /// For min-max: share of the time limit for the min-sum bound solve.
     pub minsum_bound_share: f64,
+    /// Wall-clock cap on each heuristic run (the heuristic alone; the start of a MILP).
+    pub heuristic_time_limit_s: f64,
 }
 
-/// The runs per instance: the heuristic alone, the paper's model as written (no start), and
-/// terraplan's best method (two-index with the heuristic start; for min-max with a min-sum bound
-/// solve of up to 30 % of the time first; and min-max by bisection). `quick` shrinks the time limits to seconds for a smoke
+/// The runs per instance: the heuristic alone, the paper's model as written (no start), the
+/// two-index model with the heuristic start (for min-max with a min-sum bound solve of up to 30 %
+/// of the time first), the two-commodity model (for min-max: its min-sum bound, then the two-index
+/// min-max model), and min-max by bisection on two-index probes. `quick` shrinks the time limits to seconds for a smoke
 /// run.
 pub fn plan(quick: bool) -> Vec<BenchRun> {
     let (paper_t, best_t) = if quick { (10.0, 20.0) } else { (120.0, 300.0) };
     let mut v = Vec::new();
     for objective in [Objective::MinSum, Objective::MinMax] {
         let share = if objective == Objective::MinMax { 0.3 } else { 0.0 };
-        let run = |formulation, warm_start, time_limit_s, minsum_bound_share| BenchRun {
+        let run = |formulation, warm_start, time_limit_s, minsum_bound_share, heuristic_time_limit_s| BenchRun {
             objective,
             formulation,
             warm_start,
             time_limit_s,
             minsum_bound_share,
+            heuristic_time_limit_s,
         };
-        v.push(run(Formulation::Heuristic, WarmStart::Heuristic, 5.0, 0.0));
-        v.push(run(Formulation::Paper, WarmStart::None, paper_t, 0.0));
-        v.push(run(Formulation::TwoIndex, WarmStart::Heuristic, best_t, share));
+        v.push(run(Formulation::Heuristic, WarmStart::Heuristic, 5.0, 0.0, 5.0));
+        v.push(run(Formulation::Paper, WarmStart::None, paper_t, 0.0, 5.0));
+        v.push(run(Formulation::TwoIndex, WarmStart::Heuristic, best_t, share, 5.0));
+        // terraplan's best method within 300 s in all: up to 20 s for each heuristic run (min-max
+        // runs two: its own and the min-sum bound's start), 260 s for HiGHS
+        let (tc_t, tc_h) = if quick { (best_t, 2.0) } else { (260.0, 20.0) };
+        v.push(run(Formulation::TwoCommodity, WarmStart::Heuristic, tc_t, share, tc_h));
         if objective == Objective::MinMax {
-            v.push(run(Formulation::Bisection, WarmStart::Heuristic, best_t, share));
+            v.push(run(Formulation::Bisection, WarmStart::Heuristic, best_t, share, 5.0));
         }
     }
     v
@@ -162,6 +170,7 @@ pub fn run_plan(
             let settings = SolverSettings {
                 time_limit_s: br.time_limit_s,
                 minsum_bound_share: br.minsum_bound_share,
+                heuristic_time_limit_s: br.heuristic_time_limit_s,
                 formulation: br.formulation,
                 warm_start: br.warm_start,
                 log_file: Some(

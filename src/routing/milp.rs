@@ -192,9 +192,6 @@ pub(crate) struct TwoIndexOpts {
     pub cuts: Vec<Vec<usize>>,
     /// Build the LP relaxation instead (x continuous).
     pub relax: bool,
-    /// Two-commodity model only: a feasibility model (zero objective) with total distance ≤ this
-    /// cap; a bisection probe "every route ≤ v" uses cap m·v (no set of m routes ≤ v is longer).
-    pub feasibility_cap: Option<f64>,
 }
 
 /// The two-index single-commodity distance-flow model for identical UAVs. x_ij = 1 when some UAV
@@ -342,7 +339,7 @@ pub(crate) fn build_two_commodity(inst: &Instance, o: &TwoIndexOpts) -> (RowProb
             if d(0, i) + d(i, j) + d(j, 0) > big_r * (1.0 + 1e-9) {
                 continue;
             }
-            let x = r.binary(if o.feasibility_cap.is_some() { 0.0 } else { d(i, j) });
+            let x = r.binary(d(i, j));
             let e = edges.len();
             edges.push((i, j, x));
             incident[i].push((e, j));
@@ -386,10 +383,6 @@ pub(crate) fn build_two_commodity(inst: &Instance, o: &TwoIndexOpts) -> (RowProb
     let mut t = start.clone();
     t.extend(incident[end].iter().map(|&(e, _)| (edges[e].2, -1.0)));
     r.row(0.0, 0.0, &t);
-    if let Some(cap) = o.feasibility_cap {
-        let t: Vec<(Col, f64)> = edges.iter().map(|&(i, j, x)| (x, d(i, j))).collect();
-        r.row(-INF, cap, &t);
-    }
     // subtour elimination x(δ(S)) ≥ 2 for the given waypoint sets
     let mut in_s = vec![false; end + 1];
     for set in &o.cuts {

@@ -155,7 +155,6 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
             allow_empty: settings.allow_empty_routes,
             cuts: Vec::new(),
             relax: false,
-            feasibility_cap: None,
         };
         let t_cuts = Instant::now();
         if settings.sec_rounds > 0 {
@@ -192,9 +191,7 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         }
         res.minsum_bound_seconds = Some(out.seconds);
     }
-    if matches!(settings.formulation, Formulation::Bisection | Formulation::TwoCommodity)
-        && objective == Objective::MinMax
-    {
+    if settings.formulation == Formulation::Bisection && objective == Objective::MinMax {
         bisection(inst, settings, &mut res, &mut lb, heur.as_ref(), main_time, t0)?;
         return Ok(finish(inst, res, lb, t0));
     }
@@ -220,7 +217,6 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
                 allow_empty: settings.allow_empty_routes,
                 cuts: Vec::new(),
                 relax: false,
-                feasibility_cap: None,
             };
             if settings.sec_rounds > 0 {
                 let t = Instant::now();
@@ -290,11 +286,6 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
 /// upper bound to its longest route; a probe's own dual bound b gives L* ≥ min(b, v) in every case;
 /// an optimal probe with a solution ends the search. The restricted models are much tighter than
 /// the min-max model over D, which is what closes gaps.
-///
-/// With formulation `two-commodity` each probe is instead the two-commodity model with route
-/// bound v as a pure feasibility problem (zero objective, total distance ≤ m·v): "infeasible"
-/// proves L* > v, a solution lowers the upper bound; such a probe's dual bound says nothing about
-/// L and is not used.
 fn bisection(
     inst: &Instance,
     settings: &SolverSettings,
@@ -361,15 +352,8 @@ fn bisection(
             allow_empty: settings.allow_empty_routes,
             cuts: Vec::new(),
             relax: false,
-            feasibility_cap: None,
         };
-        let feasibility = settings.formulation == Formulation::TwoCommodity;
-        let (pb, built) = if feasibility {
-            let m = inst.fleet.uavs as f64;
-            milp::build_two_commodity(inst, &milp::TwoIndexOpts { feasibility_cap: Some(m * v), ..o })
-        } else {
-            milp::build_two_index(inst, Objective::MinMax, &o)
-        };
+        let (pb, built) = milp::build_two_index(inst, Objective::MinMax, &o);
         if res.model.cols == 0 {
             res.model = built.size;
         }
@@ -401,7 +385,7 @@ fn bisection(
                 lo = lo.max(v);
             }
             _ => {
-                if let Some(b) = out.bound.filter(|_| !feasibility) {
+                if let Some(b) = out.bound {
                     lo = lo.max(b.min(v));
                 }
                 if let Some(cols) = &out.cols {
@@ -411,14 +395,8 @@ fn bisection(
                     if best.as_ref().is_none_or(|b| longest < b.0) {
                         best = Some((longest, routes));
                         hi = longest;
-                    } else if feasibility && longest > v {
-                        // a solution over the probe's bound by HiGHS's tolerance, no better than
-                        // the incumbent: nothing more can be resolved here
-                        probe.objective = Some(longest);
-                        res.bisection.push(probe);
-                        break;
                     }
-                    if out.status == SolveStatus::Optimal && !feasibility {
+                    if out.status == SolveStatus::Optimal {
                         // the restricted optimum is the global one: any better solution is within v
                         lo = lo.max(out.bound.unwrap_or(longest).min(longest));
                         proven_optimal = closed(hi, lo) || gap_of(hi, lo) <= 1e-9;
