@@ -79,6 +79,30 @@ impl Dir {
         }
     }
 
+    /// Removes the knot at index `r` and updates spans and basis values: parameters left of
+    /// `knots[r − p]` keep both, those at or right of `knots[r + p]` keep their basis values and
+    /// their span index drops by one, and only those in between (and the last one, whose span is
+    /// the last non-degenerate one) are recomputed.
+    fn remove_knot(&mut self, r: usize) {
+        let p = self.p;
+        let u_lo = self.knots[r.saturating_sub(p)];
+        let u_hi = self.knots[(r + p).min(self.knots.len() - 1)];
+        self.knots.remove(r);
+        let n = self.params.len();
+        let k_lo = self.params.partition_point(|&u| u < u_lo);
+        let k_hi = self.params.partition_point(|&u| u < u_hi).max(k_lo);
+        for k in k_lo..n {
+            if k >= k_hi && k + 1 < n {
+                self.spans[k] -= 1;
+            } else {
+                let u = self.params[k];
+                let s = find_span(p, &self.knots, u);
+                self.spans[k] = s;
+                basis_funs(p, &self.knots, s, u, &mut self.basis[k]);
+            }
+        }
+    }
+
     /// `(r, s)`: index of the last occurrence of `u` and its multiplicity.
     fn locate(&self, u: f64) -> (usize, usize) {
         let r = self.knots.partition_point(|&k| k <= u) - 1;
@@ -251,17 +275,18 @@ impl<'a> Removal<'a> {
         self
     }
 
-    /// Actual errors `(index, |z − S|)` on the strip of data parameters `k0..k1` along `dir` (all
-    /// parameters across), evaluated row by row with one contraction per row.
-    fn strip_errors(&self, dir: usize, k0: usize, k1: usize, data: &[f64]) -> Vec<(usize, f64)> {
+    /// Replaces the error bounds on the strip of data parameters `k0..k1` along `dir` (all
+    /// parameters across) by the actual errors `|z − S|` where those are smaller, and marks the
+    /// strip fresh; evaluated row by row with one contraction per row, in place.
+    fn refresh_strip(&mut self, dir: usize, k0: usize, k1: usize, data: &[f64]) {
         let (du, dv) = (&self.dirs[0], &self.dirs[1]);
         let (p, q) = (du.p, dv.p);
         let nx = self.nx;
-        let mut out = Vec::new();
+        let (err, stale) = (&mut *self.err, &mut self.stale);
         // Rows (v parameters) and columns (u parameters) of the strip.
         let (rows, cols) = if dir == 0 { (0..dv.params.len(), k0..k1) } else { (k0..k1, 0..du.params.len()) };
         if cols.is_empty() || rows.is_empty() {
-            return out;
+            return;
         }
         let i_lo = du.spans[cols.start] - p;
         let i_hi = du.spans[cols.end - 1];
@@ -283,10 +308,10 @@ impl<'a> Removal<'a> {
                     sval += du.basis[k][sidx] * tmp[su - p + sidx - i_lo];
                 }
                 let id = l * nx + k;
-                out.push((id, (data[id] - sval).abs()));
+                stale[id] = false;
+                err[id] = err[id].min((data[id] - sval).abs());
             }
         }
-        out
     }
 
     #[inline]
@@ -424,11 +449,7 @@ impl<'a> Removal<'a> {
             if strip_all(dir, nx, &nks, &sums, |i, _| !self.stale[i]) {
                 return false;
             }
-            let fresh = self.strip_errors(dir, k0, k1, data);
-            for (i, e) in fresh {
-                self.stale[i] = false;
-                self.err[i] = self.err[i].min(e);
-            }
+            self.refresh_strip(dir, k0, k1, data);
             if !strip_all(dir, nx, &nks, &sums, |i, phi| self.err[i] + phi <= tol) {
                 return false;
             }
@@ -451,11 +472,15 @@ impl<'a> Removal<'a> {
         {
             let dm = &mut self.dirs[dir];
             dm.live.remove(st.drop);
-            dm.knots.remove(r);
+            dm.remove_knot(r);
             if !dm.knots.contains(&u) {
                 dm.cands.retain(|c| c.0 != u);
             }
-            dm.refresh_basis();
+            if cfg!(test) {
+                let (spans, basis) = (dm.spans.clone(), dm.basis.clone());
+                dm.refresh_basis();
+                debug_assert!(spans == dm.spans && basis == dm.basis, "incremental basis refresh differs");
+            }
         }
         // Keys are not refreshed here (neither the neighbours' nor the other direction's): the exact key
         // of a candidate is recomputed before every attempt and a stale one re-ranked (see `run`), so
