@@ -5,7 +5,7 @@ Reads the grids that `terraplan::nurbs::bench::run` dumped into results/bench/gr
 f64 heights, row-major with x fastest, plus a JSON header), fits scipy's RectBivariateSpline (FITPACK
 regrid, bicubic) with smoothing s = k * m * sigma^2 for a few k (k = 1 is the standard choice), and
 writes its rows into results/bench/fit.csv with the same columns, replacing earlier FITPACK rows and
-keeping terraplan's. Timing covers the spline construction (the fit) only, median of 3 runs.
+keeping terraplan's. Timing covers the spline construction (the fit) only, median (and minimum, `seconds_min`) of 7 runs.
 
 Usage:  python3 scripts/fitpack_compare.py [results/bench/fit.csv]
 Needs:  pip install scipy numpy
@@ -24,9 +24,10 @@ from scipy.interpolate import RectBivariateSpline
 COLUMNS = [
     "scene", "points", "method", "seconds", "control_points", "rmse_data", "rmse_truth", "max_error",
     "tolerance_m", "max_error_truth", "mse_inversion", "inversion_seconds", "unmet_points", "notes",
+    "seconds_min",
 ]
 FACTORS = [1.0, 1.1, 1.25, 1.5, 2.0, 4.0, 8.0]
-REPEATS = 3
+REPEATS = 7
 
 
 def load(grid_dir: Path, scene: str):
@@ -56,6 +57,7 @@ def fit_rows(h, x, y, z, truth):
             spl = RectBivariateSpline(x, y, zt, kx=3, ky=3, s=s)
             times.append(time.perf_counter() - t0)
         secs = sorted(times)[len(times) // 2]
+        fastest = min(times)
         fit = spl(x, y).T  # back to [j, i]
         err = fit - z
         tx, ty = spl.get_knots()
@@ -74,6 +76,7 @@ def fit_rows(h, x, y, z, truth):
             "mse_inversion": "",
             "inversion_seconds": "",
             "unmet_points": "",
+            "seconds_min": f"{fastest:.4f}",
             "notes": f"scipy {scipy.__version__} RectBivariateSpline kx=ky=3; knots {len(tx)}x{len(ty)}; "
             f"coefficients {len(tx) - 4}x{len(ty) - 4}; residual {spl.get_residual():.1f}",
         }

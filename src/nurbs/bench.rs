@@ -12,7 +12,8 @@
 //! `terraplan E=<E>` (default options), `terraplan E=1 no-guarantee`, `terraplan E=1 paper-literal`
 //! (Algorithm 3 as printed: no error refresh, no extra passes, no guarantee). `seconds` is the median
 //! wall time ([`REPEATS`] runs) of the fit (Algorithm 3 and the guarantee); the inversion of every data
-//! point (the paper's metric) is timed separately in `inversion_seconds` (median too).
+//! point (the paper's metric) is timed separately in `inversion_seconds` (median too); `seconds_min` is the
+//! fastest of the runs.
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -23,7 +24,7 @@ use crate::terrain::{GridCloud, SyntheticKind, SyntheticSpec};
 use crate::{Error, Result};
 
 /// The CSV header.
-pub const COLUMNS: &str = "scene,points,method,seconds,control_points,rmse_data,rmse_truth,max_error,tolerance_m,max_error_truth,mse_inversion,inversion_seconds,unmet_points,notes";
+pub const COLUMNS: &str = "scene,points,method,seconds,control_points,rmse_data,rmse_truth,max_error,tolerance_m,max_error_truth,mse_inversion,inversion_seconds,unmet_points,notes,seconds_min";
 
 /// Extent of the synthetic scenes, metres (5 m spacing at 512 points).
 pub const EXTENT_M: f64 = 2555.0;
@@ -31,8 +32,9 @@ pub const EXTENT_M: f64 = 2555.0;
 pub const SIGMA_M: f64 = 0.1;
 /// Seed of the synthetic scenes.
 pub const SEED: u64 = 7;
-/// Runs per configuration; the CSV reports median times.
-pub const REPEATS: usize = 3;
+/// Runs per configuration; the CSV reports the median time (`seconds`) and the fastest
+/// (`seconds_min`, the usual estimator on a shared machine, where other load only adds time).
+pub const REPEATS: usize = 7;
 
 /// The scenes: `(name, kind, points per side)`.
 pub fn scenes(quick: bool) -> Vec<(&'static str, SyntheticKind, usize)> {
@@ -131,6 +133,7 @@ pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
                 v.sort_by(f64::total_cmp);
                 v[v.len() / 2]
             };
+            let fastest = times.iter().map(|t| t.0).fold(f64::INFINITY, f64::min);
             rep.timings.fit = median(times.iter().map(|t| t.0).collect());
             rep.timings.inversion = median(times.iter().map(|t| t.1).collect());
             eprintln!("{method}: {}", rep.to_text());
@@ -147,7 +150,7 @@ pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
             );
             let _ = writeln!(
                 csv,
-                "{name},{},{method},{:.4},{},{:.6},{},{:.6},{tol},{},{},{:.4},{},{notes}",
+                "{name},{},{method},{:.4},{},{:.6},{},{:.6},{tol},{},{},{:.4},{},{notes},{fastest:.4}",
                 g.len(),
                 rep.timings.fit,
                 rep.control_points,
