@@ -17,7 +17,10 @@ fn bench_quick_smoke() {
     let csv = dir.path().join("fit.csv");
     std::fs::write(
         &csv,
-        format!("{}\ndesert,4096,fitpack s=m*sigma^2,0.1,100,0.1,0.05,0.4,,,,,,,0.1\n", terraplan::nurbs::bench::COLUMNS),
+        format!(
+            "{}\ndesert,4096,fitpack s=m*sigma^2,0.1,100,0.1,0.05,0.4,,,,,,,0.1\n",
+            terraplan::nurbs::bench::COLUMNS
+        ),
     )
     .unwrap();
     terraplan::nurbs::bench::run(&csv, true).unwrap();

@@ -388,6 +388,17 @@ fn instances_replay_from_json() {
     assert_eq!(a.objective_value, b.objective_value);
     let text = serde_json::to_string(&a).unwrap();
     assert!(text.contains("\"status\":\"optimal\"") && text.contains("\"formulation\":\"two-index\""));
+    // the two-commodity model needs d_ij = d_ji: an asymmetric matrix is refused by name, and the
+    // two-index model still solves it
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    let d01 = v["dist"]["data"][1].as_f64().unwrap();
+    v["dist"]["data"][1] = serde_json::json!(d01 + 25.0);
+    let asym: Instance = serde_json::from_value(v).unwrap();
+    assert!(!asym.is_symmetric() && back.is_symmetric());
+    let e = solve(&asym, Objective::MinSum, &exact(Formulation::TwoCommodity, WarmStart::Heuristic)).unwrap_err();
+    assert!(e.to_string().contains("symmetric") && e.to_string().contains("two-index"), "{e}");
+    let r = solve(&asym, Objective::MinSum, &s).unwrap();
+    assert!(r.checked && r.status == SolveStatus::Optimal);
 }
 
 #[test]
