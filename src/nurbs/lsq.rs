@@ -235,11 +235,23 @@ pub(crate) fn fit_surface(
     let fu = CurveFitter::new(pu, ku, ubar)?;
     let fv = CurveFitter::new(pv, kv, vbar)?;
     let nu = fu.n_ctrl();
-    // Rows: data[k·ny + l] = z[l·nx + k], fitted along k for every row l.
-    let zt = transpose(z, ny, nx);
-    let t = fu.fit(&zt, ny); // [i·ny + l]
-    // Columns: data[l·nu + i] = t[i·ny + l], fitted along l for every i.
-    let tt = transpose(&t, nu, ny);
+    // Rows: data[k·h + l] = z[l·nx + k] for a block of h rows, fitted along k for every row l of
+    // the block; the two halves of the grid go to two threads (each row is independent, so the
+    // result is the same as in one block). Then tt[l·nu + i] = t[i·h + l] is the block's part of
+    // the column data.
+    let rows_block = |z_block: &[f64]| {
+        let h = z_block.len() / nx;
+        let t = fu.fit(&transpose(z_block, h, nx), h); // [i·h + l]
+        transpose(&t, nu, h)
+    };
+    let half = (ny / 2) * nx;
+    let tt = if ny >= 64 {
+        let (a, b) = rayon::join(|| rows_block(&z[..half]), || rows_block(&z[half..]));
+        [a, b].concat()
+    } else {
+        rows_block(z)
+    };
+    // Columns: data[l·nu + i], fitted along l for every i.
     Ok(fv.fit(&tt, nu)) // [j·nu + i]
 }
 
