@@ -263,11 +263,7 @@ fn run() -> anyhow::Result<ExitCode> {
             BenchCmd::Routing { instances, out, quick, set, append, only } => {
                 let base = SolverSettings::default().with_overrides(&set)?;
                 let insts = routing::bench::load_or_generate(&instances)?;
-                let plan: Vec<_> = routing::bench::plan(quick)
-                    .into_iter()
-                    .filter(|r| only.is_empty() || only.contains(&r.formulation))
-                    .collect();
-                routing::bench::run_plan(&insts, &out, &plan, append, &base)?;
+                routing::bench::run_plan(&insts, &out, &routing::bench::plan_only(quick, &only), append, &base)?;
                 println!("wrote {}", out.display());
             }
         },

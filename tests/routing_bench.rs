@@ -23,8 +23,7 @@ fn routing_bench() {
     match std::env::var("TERRAPLAN_BENCH_ONLY") {
         Ok(only) => {
             let f: terraplan::routing::Formulation = only.parse().unwrap();
-            let plan: Vec<_> =
-                terraplan::routing::bench::plan(quick).into_iter().filter(|r| r.formulation == f).collect();
+            let plan = terraplan::routing::bench::plan_only(quick, &[f]);
             let insts = terraplan::routing::bench::load_or_generate(&instances).unwrap();
             terraplan::routing::bench::run_plan(
                 &insts,

@@ -68,8 +68,8 @@ pub struct BenchRun {
 /// The runs per instance: the heuristic alone, the paper's model as written (no start), the
 /// two-index model with the heuristic start (for min-max with a min-sum bound solve of up to 30 %
 /// of the time first), the two-commodity model (for min-max: its min-sum bound, then the two-index
-/// min-max model), and min-max by bisection on two-index probes. `quick` shrinks the time limits to seconds for a smoke
-/// run.
+/// min-max model), and min-max by bisection on two-index probes. `quick` shrinks the time limits
+/// to seconds for a smoke run.
 pub fn plan(quick: bool) -> Vec<BenchRun> {
     let (paper_t, best_t) = if quick { (10.0, 20.0) } else { (120.0, 300.0) };
     let mut v = Vec::new();
@@ -95,6 +95,11 @@ pub fn plan(quick: bool) -> Vec<BenchRun> {
         }
     }
     v
+}
+
+/// The plan's runs of the formulations in `only` (all of them when `only` is empty).
+pub fn plan_only(quick: bool, only: &[Formulation]) -> Vec<BenchRun> {
+    plan(quick).into_iter().filter(|r| only.is_empty() || only.contains(&r.formulation)).collect()
 }
 
 fn opt(v: Option<f64>) -> String {

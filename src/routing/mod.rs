@@ -163,11 +163,7 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
             o.cuts = cuts;
         }
         let cut_s = t_cuts.elapsed().as_secs_f64();
-        let (pb, built) = if settings.formulation == Formulation::TwoCommodity {
-            milp::build_two_commodity(inst, &o)
-        } else {
-            milp::build_two_index(inst, Objective::MinSum, &o)
-        };
+        let (pb, built) = build_flow_model(inst, Objective::MinSum, settings.formulation, &o);
         let start = if settings.warm_start == WarmStart::Heuristic {
             let t = Instant::now();
             let hs = heuristic::run(inst, &heuristic_params(Objective::MinSum, settings));
@@ -229,11 +225,7 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
                 res.sec_seconds = used;
                 main_time = (main_time - used).max(1.0);
             }
-            if settings.formulation == Formulation::TwoCommodity && objective == Objective::MinSum {
-                milp::build_two_commodity(inst, &o)
-            } else {
-                milp::build_two_index(inst, objective, &o)
-            }
+            build_flow_model(inst, objective, settings.formulation, &o)
         }
     };
     res.model = built.size;
@@ -438,6 +430,21 @@ fn bisection(
         ));
     }
     Ok(())
+}
+
+/// The flow model for `objective`: the two-commodity one for min-sum with that formulation, the
+/// two-index one otherwise (min-max always: the two-commodity model has no min-max form).
+fn build_flow_model(
+    inst: &Instance,
+    objective: Objective,
+    formulation: Formulation,
+    o: &milp::TwoIndexOpts,
+) -> (highs::RowProblem, milp::Built) {
+    if formulation == Formulation::TwoCommodity && objective == Objective::MinSum {
+        milp::build_two_commodity(inst, o)
+    } else {
+        milp::build_two_index(inst, objective, o)
+    }
 }
 
 /// Routes from node lists; with `keep_empty` (the paper model: one route per UAV) empty routes

@@ -113,8 +113,10 @@ pub struct SolverSettings {
     pub log_file: Option<PathBuf>,
     /// Local-search iterations (ruin-and-recreate rounds) of the heuristic; deterministic.
     pub heuristic_iterations: usize,
-    /// Wall-clock cap on the heuristic, seconds (a safety net; results depend on the iteration count
-    /// unless this cap is hit).
+    /// Wall-clock cap on the heuristic, seconds. Below the cap the result depends on the iteration
+    /// count only; on paper-scale instances (about 90 waypoints) the default 20,000 iterations hit
+    /// the cap, so the heuristic's result there depends on the machine's speed and load (the run
+    /// records the heuristic's time and objective).
     pub heuristic_time_limit_s: f64,
     /// Run the quick infeasibility arguments (round trip > D, fleet bound) before HiGHS; when one
     /// holds, HiGHS is not run and the status is `InfeasiblePrecheck`.
