@@ -3,11 +3,18 @@
 
 Reads the grids that `terraplan::nurbs::bench::run` dumped into results/bench/grids/ (raw little-endian
 f64 heights, row-major with x fastest, plus a JSON header), fits scipy's RectBivariateSpline (FITPACK
-regrid, bicubic) with smoothing s = k * m * sigma^2 for a few k (k = 1 is the standard choice), and
+regrid, bicubic) with smoothing s = k * m * sigma^2 for a few k (k = 1 is the standard choice; 0.9 and
+0.95 give FITPACK's more accurate, costlier fits, so that accurate terraplan fits have a bracket), and
 writes its rows into results/bench/fit.csv with the same columns, replacing earlier FITPACK rows and
 keeping terraplan's. Timing covers the spline construction (the fit) only, median (and minimum, `seconds_min`) of 7 runs.
 
-Usage:  python3 scripts/fitpack_compare.py [results/bench/fit.csv]
+Then it compares the two side by side and writes results/bench/fit_compare.csv: for every terraplan
+row, FITPACK's coefficient count at the same RMSE against the noise-free surface (log-log interpolation
+between the FITPACK rows that bracket it; "extrapolated" when none do), the ratio, and the wall times
+of terraplan and of the bracketing FITPACK fits (median and fastest of 7 each).
+
+Usage:  python3 scripts/fitpack_compare.py [results/bench/fit.csv]            # fit, then compare
+        python3 scripts/fitpack_compare.py --compare-only [results/bench/fit.csv]
 Needs:  pip install scipy numpy
 """
 
@@ -26,7 +33,7 @@ COLUMNS = [
     "tolerance_m", "max_error_truth", "mse_inversion", "inversion_seconds", "unmet_points", "notes",
     "seconds_min",
 ]
-FACTORS = [1.0, 1.1, 1.25, 1.5, 2.0, 4.0, 8.0]
+FACTORS = [0.9, 0.95, 1.0, 1.1, 1.25, 1.5, 2.0, 4.0, 8.0]
 REPEATS = 7
 
 
@@ -90,8 +97,60 @@ def fit_rows(h, x, y, z, truth):
     return rows
 
 
+def compare(out: Path):
+    """Writes fit_compare.csv beside `out` and prints it (see the module docs)."""
+    import math
+
+    with out.open() as f:
+        rows = list(csv.DictReader(f))
+    lines = []
+    header = ("scene,method,control_points,rmse_truth,fitpack_control_points_at_equal_rmse,ratio,"
+              "seconds,seconds_min,fitpack_seconds,fitpack_seconds_min,fitpack_bracket,note")
+    for scene in sorted({r["scene"] for r in rows}):
+        fp = sorted(
+            ((float(r["rmse_truth"]), float(r["control_points"]), float(r["seconds"]), float(r["seconds_min"] or "nan"),
+              r["method"]) for r in rows if r["scene"] == scene and r["method"].startswith("fitpack") and r["rmse_truth"]),
+        )
+        if len(fp) < 2:
+            continue
+        for r in rows:
+            if r["scene"] != scene or not r["method"].startswith("terraplan") or not r["rmse_truth"]:
+                continue
+            e, c = float(r["rmse_truth"]), int(r["control_points"])
+            # The FITPACK pair bracketing e (by RMSE), or the nearest pair when e is outside.
+            i = next((k for k in range(len(fp) - 1) if fp[k][0] <= e <= fp[k + 1][0]), None)
+            note = ""
+            if i is None and e < fp[0][0]:
+                # More accurate than any FITPACK fit: compare with its most accurate one, which bounds
+                # FITPACK's count from below (the ratio is then an upper bound).
+                i, note = 0, "more accurate than every FITPACK fit: ratio against its most accurate one (upper bound)"
+            elif i is None:
+                i, note = len(fp) - 2, "extrapolated beyond FITPACK's least accurate fit"
+            (e0, c0, s0, m0, n0), (e1, c1, s1, m1, n1) = fp[i], fp[i + 1]
+            if e < e0:
+                cf = c0
+            else:
+                t = (math.log(e) - math.log(e0)) / (math.log(e1) - math.log(e0))
+                cf = math.exp(math.log(c0) + t * (math.log(c1) - math.log(c0)))
+            lines.append(
+                f"{scene},{r['method']},{c},{e:.6f},{cf:.0f},{c / cf:.3f},{r['seconds']},{r['seconds_min']},"
+                f"{s0:.4f}/{s1:.4f},{m0:.4f}/{m1:.4f},{n0.split()[1]}/{n1.split()[1]},{note}"
+            )
+    dst = out.with_name("fit_compare.csv")
+    tmp = dst.with_suffix(".csv.tmp")
+    tmp.write_text(header + "\n" + "\n".join(lines) + "\n")
+    tmp.replace(dst)
+    print(header)
+    print("\n".join(lines))
+    print(f"wrote {dst}")
+
+
 def main():
-    out = Path(sys.argv[1] if len(sys.argv) > 1 else "results/bench/fit.csv")
+    args = [a for a in sys.argv[1:] if a != "--compare-only"]
+    out = Path(args[0] if args else "results/bench/fit.csv")
+    if "--compare-only" in sys.argv[1:]:
+        compare(out)
+        return
     grid_dir = out.parent / "grids"
     scenes = sorted(p.stem for p in grid_dir.glob("*.json"))
     if not scenes:
@@ -111,6 +170,7 @@ def main():
             w.writerow({c: r.get(c, "") for c in COLUMNS})
     tmp.replace(out)
     print(f"wrote {out}")
+    compare(out)
 
 
 if __name__ == "__main__":

@@ -266,9 +266,15 @@ fn paper_example_y_sin_x_minus_x_cos_y() {
     assert_eq!(rep.error_histogram.iter().map(|b| b.count).sum::<usize>(), 41 * 41);
     let json = serde_json::to_string(&rep).unwrap();
     assert!(json.contains("\"mse_inversion\"") && json.contains("\"stages\""));
-    // The paper's Algorithm 3 literally (no error refresh, no extra passes, no guarantee).
-    let literal =
-        FitOptions { refresh_errors: false, extra_final_passes: 0, max_error_guarantee: false, ..opts.clone() };
+    // The paper's Algorithm 3 literally (no error refresh, no extra passes, no knot placement, no
+    // guarantee).
+    let literal = FitOptions {
+        refresh_errors: false,
+        extra_final_passes: 0,
+        knot_placement_sweeps: 0,
+        max_error_guarantee: false,
+        ..opts.clone()
+    };
     let (_, plain) = fit_grid(&g, &literal).unwrap();
     eprintln!("paper-literal Algorithm 3:\n{}", plain.to_text());
     assert!(plain.control_points < 41 * 41 && plain.max_inversion_distance.unwrap() <= plain.max_error + 1e-9);
@@ -386,4 +392,40 @@ fn guarantee_brings_every_point_within_tolerance() {
     assert!(error_grid(&s, &g).iter().all(|v| v.abs() <= tol));
     // The constrained refit is still a fit: its RMSE stays near the least-squares one.
     assert!(rep.rmse_vertical < 1.2 * plain.rmse_vertical, "{} vs {}", rep.rmse_vertical, plain.rmse_vertical);
+}
+
+/// Knot placement (beyond the paper) moves knots to lower the least-squares residual, never adds
+/// any, and the bound still holds: on a small noisy desert it ends with no more control points
+/// than without it, a residual that fell, every point within E, and a lower error against the
+/// noise-free surface.
+#[test]
+fn knot_placement_lowers_the_residual_and_keeps_the_bound() {
+    use terraplan::terrain::{SyntheticKind, SyntheticSpec};
+    let spec = SyntheticSpec {
+        kind: SyntheticKind::Desert,
+        width_m: 2555.0,
+        height_m: 2555.0,
+        nx: 256,
+        ny: 256,
+        noise_sigma_m: 0.1,
+        seed: 3,
+    };
+    let g = spec.generate().unwrap();
+    let opts = FitOptions { tolerance_m: 1.0, ..FitOptions::default() };
+    let (s, placed) = fit_grid(&g, &opts).unwrap();
+    let (_, fixed) = fit_grid(&g, &FitOptions { knot_placement_sweeps: 0, ..opts.clone() }).unwrap();
+    eprintln!("placed:\n{}\nfixed:\n{}", placed.to_text(), fixed.to_text());
+    let st = placed.placement.as_ref().expect("placement ran");
+    assert!(fixed.placement.is_none());
+    assert!(st.moves[0] + st.moves[1] > 0 && st.rss_after < st.rss_before, "{st:?}");
+    assert!(placed.stages.iter().any(|s| s.name == "place knots"));
+    assert!(placed.control_points <= fixed.control_points, "{} > {}", placed.control_points, fixed.control_points);
+    assert!(placed.max_error <= 1.0 && placed.unmet_count == 0, "{}", placed.to_text());
+    assert!(error_grid(&s, &g).iter().all(|v| v.abs() <= 1.0));
+    assert!(
+        placed.rmse_truth.unwrap() < fixed.rmse_truth.unwrap(),
+        "{:?} vs {:?}",
+        placed.rmse_truth,
+        fixed.rmse_truth
+    );
 }

@@ -37,7 +37,13 @@ pub fn run(out: &Path) -> Result<Vec<PathBuf>> {
         ("degrees 2 × 1 (the paper's knot counts)", FitOptions { degree_u: 2, degree_v: 1, ..base.clone() }),
         (
             "degrees 3 × 3, the paper's Algorithm 3 literally",
-            FitOptions { refresh_errors: false, extra_final_passes: 0, max_error_guarantee: false, ..base.clone() },
+            FitOptions {
+                refresh_errors: false,
+                extra_final_passes: 0,
+                knot_placement_sweeps: 0,
+                max_error_guarantee: false,
+                ..base.clone()
+            },
         ),
     ];
     let mut reports: Vec<(String, FitReport)> = Vec::new();

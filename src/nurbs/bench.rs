@@ -9,8 +9,9 @@
 //!
 //! Columns: `scene, points, method, seconds, control_points, rmse_data, rmse_truth, max_error,
 //! tolerance_m, max_error_truth, mse_inversion, inversion_seconds, unmet_points, notes`. Methods:
-//! `terraplan E=<E>` (default options), `terraplan E=1 no-guarantee`, `terraplan E=1 paper-literal`
-//! (Algorithm 3 as printed: no error refresh, no extra passes, no guarantee). `seconds` is the median
+//! `terraplan E=<E>` (default options), `terraplan E=1 no-guarantee`, `terraplan E=1 no-placement`
+//! (the knots where removal left them), `terraplan E=1 paper-literal` (Algorithm 3 as printed: no
+//! error refresh, no extra passes, no knot placement, no guarantee). `seconds` is the median
 //! wall time ([`REPEATS`] runs) of the fit (Algorithm 3 and the guarantee); the inversion of every data
 //! point (the paper's metric) is timed separately in `inversion_seconds` (median too); `seconds_min` is the
 //! fastest of the runs.
@@ -113,9 +114,16 @@ pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
             .collect();
         let one = FitOptions { tolerance_m: 1.0, ..FitOptions::default() };
         configs.push(("terraplan E=1 no-guarantee".into(), FitOptions { max_error_guarantee: false, ..one.clone() }));
+        configs.push(("terraplan E=1 no-placement".into(), FitOptions { knot_placement_sweeps: 0, ..one.clone() }));
         configs.push((
             "terraplan E=1 paper-literal".into(),
-            FitOptions { max_error_guarantee: false, refresh_errors: false, extra_final_passes: 0, ..one },
+            FitOptions {
+                max_error_guarantee: false,
+                refresh_errors: false,
+                extra_final_passes: 0,
+                knot_placement_sweeps: 0,
+                ..one
+            },
         ));
         for (method, opts) in configs {
             let tol = opts.tolerance_m;
@@ -138,13 +146,14 @@ pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
             rep.timings.inversion = median(times.iter().map(|t| t.1).collect());
             eprintln!("{method}: {}", rep.to_text());
             let notes = format!(
-                "ctrl {}x{}; knots {}x{}; removal {:.3}s lsq {:.3}s qp {:.3}s; inversion not converged {}",
+                "ctrl {}x{}; knots {}x{}; removal {:.3}s lsq {:.3}s placement {:.3}s qp {:.3}s; inversion not converged {}",
                 rep.control_grid[0],
                 rep.control_grid[1],
                 rep.knot_vector_sizes[0],
                 rep.knot_vector_sizes[1],
                 rep.timings.knot_removal,
                 rep.timings.least_squares,
+                rep.timings.knot_placement,
                 rep.timings.guarantee,
                 rep.inversion_not_converged
             );

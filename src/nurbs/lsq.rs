@@ -50,6 +50,27 @@ impl BandedCholesky {
 
     /// Solves `A X = B` in place for `nrhs` right-hand sides stored `b[i·nrhs + c]`.
     pub(crate) fn solve_multi(&self, b: &mut [f64], nrhs: usize) {
+        self.forward_multi(b, nrhs);
+        let w = self.bw + 1;
+        let mut acc = vec![0.0; nrhs];
+        for i in (0..self.n).rev() {
+            acc.copy_from_slice(&b[i * nrhs..(i + 1) * nrhs]);
+            for k in i + 1..(i + 1 + self.bw).min(self.n) {
+                let lki = self.l[k * w + (k - i)];
+                let bk = &b[k * nrhs..(k + 1) * nrhs];
+                for (a, &x) in acc.iter_mut().zip(bk) {
+                    *a -= lki * x;
+                }
+            }
+            let d = self.l[i * w];
+            for (dst, a) in b[i * nrhs..(i + 1) * nrhs].iter_mut().zip(&acc) {
+                *dst = a / d;
+            }
+        }
+    }
+
+    /// Forward substitution only: `B ← L⁻¹ B` (same layout as [`Self::solve_multi`]).
+    pub(crate) fn forward_multi(&self, b: &mut [f64], nrhs: usize) {
         let w = self.bw + 1;
         let mut acc = vec![0.0; nrhs];
         for i in 0..self.n {
@@ -59,20 +80,6 @@ impl BandedCholesky {
                 let bk = &b[k * nrhs..(k + 1) * nrhs];
                 for (a, &x) in acc.iter_mut().zip(bk) {
                     *a -= lik * x;
-                }
-            }
-            let d = self.l[i * w];
-            for (dst, a) in b[i * nrhs..(i + 1) * nrhs].iter_mut().zip(&acc) {
-                *dst = a / d;
-            }
-        }
-        for i in (0..self.n).rev() {
-            acc.copy_from_slice(&b[i * nrhs..(i + 1) * nrhs]);
-            for k in i + 1..(i + 1 + self.bw).min(self.n) {
-                let lki = self.l[k * w + (k - i)];
-                let bk = &b[k * nrhs..(k + 1) * nrhs];
-                for (a, &x) in acc.iter_mut().zip(bk) {
-                    *a -= lki * x;
                 }
             }
             let d = self.l[i * w];

@@ -45,6 +45,7 @@ pub mod guarantee;
 pub mod inversion;
 pub mod knots;
 pub mod lsq;
+pub mod placement;
 pub mod removal;
 pub mod surface;
 
@@ -56,6 +57,7 @@ use serde::{Deserialize, Serialize};
 pub use guarantee::{GuaranteeReport, UnmetPoint};
 pub use inversion::{Derivatives, InversionSettings, Projection, invert_grid, project};
 pub use knots::{KnotVector, MAX_DEGREE};
+pub use placement::PlacementStats;
 pub use removal::RemovalStats;
 pub use surface::{NurbsSurface, SurfaceDerivs};
 
@@ -101,6 +103,10 @@ pub struct FitOptions {
     /// still remove knots (each fit resets the error budget to the actual errors). 0 is the paper;
     /// the default 8 usually stops earlier, on a pass that removes nothing, so the result is a fit.
     pub extra_final_passes: usize,
+    /// Beyond the paper: sweeps of knot placement ([`placement`]) once the final passes have stopped
+    /// removing knots; every distinct interior knot moves to where the least-squares residual is
+    /// lowest, then the "fit, then remove" passes run again. 0 keeps the knots where removal left them.
+    pub knot_placement_sweeps: usize,
 }
 
 impl Default for FitOptions {
@@ -120,6 +126,7 @@ impl Default for FitOptions {
             report_inversion: true,
             refresh_errors: true,
             extra_final_passes: 8,
+            knot_placement_sweeps: 2,
         }
     }
 }
@@ -203,6 +210,7 @@ pub struct Timings {
     pub knot_removal: f64,
     pub degree_elevation: f64,
     pub least_squares: f64,
+    pub knot_placement: f64,
     pub guarantee: f64,
     /// Algorithm 3 and the guarantee: everything that produces the surface.
     pub fit: f64,
@@ -249,6 +257,8 @@ pub struct FitReport {
     /// Histogram of point-inversion distances (same bins).
     pub inversion_histogram: Vec<HistogramBin>,
     pub guarantee: Option<GuaranteeReport>,
+    /// What knot placement did, when it ran.
+    pub placement: Option<PlacementStats>,
     /// How many points' vertical error exceeds E in the result (0 when the guarantee holds).
     pub unmet_count: usize,
     /// Those points, worst first, at most [`MAX_LISTED_UNMET`] of them.
@@ -331,8 +341,15 @@ impl FitReport {
         let t = &self.timings;
         let _ = writeln!(
             s,
-            "  time: fit {:.3} s (removal {:.3}, elevation {:.3}, least squares {:.3}, guarantee {:.3}), inversion {:.3} s, total {:.3} s",
-            t.fit, t.knot_removal, t.degree_elevation, t.least_squares, t.guarantee, t.inversion, t.total
+            "  time: fit {:.3} s (removal {:.3}, elevation {:.3}, least squares {:.3}, knot placement {:.3}, guarantee {:.3}), inversion {:.3} s, total {:.3} s",
+            t.fit,
+            t.knot_removal,
+            t.degree_elevation,
+            t.least_squares,
+            t.knot_placement,
+            t.guarantee,
+            t.inversion,
+            t.total
         );
         let _ = writeln!(s, "  |vertical error| histogram:");
         for b in &self.error_histogram {
@@ -559,7 +576,47 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
     // Final fit with the reduced knot vectors, then a last removal (Algorithm 3's tail), repeated
     // `extra_final_passes` more times while the removal still removes knots.
     let mut pass = 0;
-    while removed_last > 0 && pass <= opts.extra_final_passes {
+    let mut placed = opts.knot_placement_sweeps == 0;
+    let mut placement = None;
+    loop {
+        if removed_last == 0 || pass > opts.extra_final_passes {
+            if placed {
+                break;
+            }
+            // Beyond the paper: move the knots, then fit and remove again.
+            placed = true;
+            let t = Instant::now();
+            let st = placement::optimise(&grid.z, &ubar, &vbar, du, &mut ku, dv, &mut kv, opts.knot_placement_sweeps);
+            let secs = t.elapsed().as_secs_f64();
+            timings.knot_placement += secs;
+            let note = match st {
+                Ok(st) => {
+                    let note = format!(
+                        "{} sweeps, {}/{} knots moved, {} candidates, residual {:.1} → {:.1} m²",
+                        st.sweeps, st.moves[0], st.moves[1], st.evaluations, st.rss_before, st.rss_after
+                    );
+                    placement = Some(st);
+                    note
+                }
+                Err(e) => format!("skipped: {e}"),
+            };
+            stages.push(StageReport {
+                name: "place knots".into(),
+                degree_u: du,
+                degree_v: dv,
+                knots_u: ku.len(),
+                knots_v: kv.len(),
+                control_u: nctrl(&ku, du),
+                control_v: nctrl(&kv, dv),
+                removed: [0; 2],
+                flagged: [0; 2],
+                key_evaluations: 0,
+                max_error_m: maxf(&err),
+                seconds: secs,
+                note: Some(note),
+            });
+            pass = 0;
+        }
         pass += 1;
         let t = Instant::now();
         let fitted = lsq::fit_surface(&grid.z, &ubar, &vbar, du, &ku, dv, &kv);
@@ -692,6 +749,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         error_histogram: histogram(&abs, tol),
         inversion_histogram: inv_hist,
         guarantee,
+        placement,
         unmet_points,
         stages,
         timings,
