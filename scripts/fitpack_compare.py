@@ -10,7 +10,8 @@ keeping terraplan's. Timing covers the spline construction (the fit) only, media
 
 Then it compares the two side by side and writes results/bench/fit_compare.csv: for every terraplan
 row, FITPACK's coefficient count at the same RMSE against the noise-free surface (log-log interpolation
-between the FITPACK rows that bracket it; "extrapolated" when none do), the ratio, and the wall times
+between the FITPACK rows that bracket it on FITPACK's Pareto front of coefficients against RMSE;
+"extrapolated" when none do), the ratio, and the wall times
 of terraplan and of the bracketing FITPACK fits (median and fastest of 7 each).
 
 Usage:  python3 scripts/fitpack_compare.py [results/bench/fit.csv]            # fit, then compare
@@ -111,6 +112,9 @@ def compare(out: Path):
             ((float(r["rmse_truth"]), float(r["control_points"]), float(r["seconds"]), float(r["seconds_min"] or "nan"),
               r["method"]) for r in rows if r["scene"] == scene and r["method"].startswith("fitpack") and r["rmse_truth"]),
         )
+        # FITPACK's Pareto front: drop fits that another fit beats on both counts (with s < m·σ² it
+        # starts fitting the noise: more coefficients and a worse RMSE against the truth).
+        fp = [f for f in fp if not any(g[0] <= f[0] and g[1] < f[1] for g in fp)]
         if len(fp) < 2:
             continue
         for r in rows:
