@@ -28,7 +28,8 @@
 //!   distance, so bounding it by E bounds the paper's error too. Both are reported.
 //! * **Error refresh** ([`FitOptions::refresh_errors`], on by default). Algorithm 1 only accumulates
 //!   Tiller's bounds, which add the magnitudes of changes of either sign; when a knot fails against the
-//!   accumulated bounds, the errors on its strip are replaced by the actual ones and the check repeated.
+//!   accumulated bounds, the bounds of the failing points are replaced by their actual errors and the
+//!   check repeated.
 //!   Still rigorous (`|z − Ŝ| ≤ |z − S| + φ`); on the 640 × 640 desert at E = 1 m it halves the
 //!   control points. `false` runs the paper's version.
 //! * **Derivatives.** Exact basis-function derivatives everywhere; the paper's finite differences are an
@@ -109,7 +110,7 @@ pub struct FitOptions {
     /// Compute the paper's metric (point inversion of every data point) for the report.
     pub report_inversion: bool,
     /// Beyond the paper: when a knot fails Tiller's check against the accumulated error bounds, replace
-    /// the bounds on its strip by the actual errors and check again (still rigorous). `false` is the
+    /// the failing points' bounds by their actual errors and check again (still rigorous). `false` is the
     /// paper's Algorithm 1 literally (bounds only accumulate between fits).
     pub refresh_errors: bool,
     /// Beyond the paper: further "fit, then remove" passes after Algorithm 3's final ones, while they

@@ -275,43 +275,21 @@ impl<'a> Removal<'a> {
         self
     }
 
-    /// Replaces the error bounds on the strip of data parameters `k0..k1` along `dir` (all
-    /// parameters across) by the actual errors `|z − S|` where those are smaller, and marks the
-    /// strip fresh; evaluated row by row with one contraction per row, in place.
-    fn refresh_strip(&mut self, dir: usize, k0: usize, k1: usize, data: &[f64]) {
+    /// The surface's height at data node `(k, l)` from the current net.
+    #[inline]
+    fn eval_at(&self, k: usize, l: usize) -> f64 {
         let (du, dv) = (&self.dirs[0], &self.dirs[1]);
-        let (p, q) = (du.p, dv.p);
-        let nx = self.nx;
-        let (err, stale) = (&mut *self.err, &mut self.stale);
-        // Rows (v parameters) and columns (u parameters) of the strip.
-        let (rows, cols) = if dir == 0 { (0..dv.params.len(), k0..k1) } else { (k0..k1, 0..du.params.len()) };
-        if cols.is_empty() || rows.is_empty() {
-            return;
-        }
-        let i_lo = du.spans[cols.start] - p;
-        let i_hi = du.spans[cols.end - 1];
-        let mut tmp = vec![0.0; i_hi - i_lo + 1];
-        for l in rows {
-            let sv = dv.spans[l];
-            tmp.fill(0.0);
-            for t in 0..=q {
-                let row = dv.live[sv - q + t] * self.stride;
-                let b = dv.basis[l][t];
-                for (x, i) in tmp.iter_mut().zip(i_lo..=i_hi) {
-                    *x += b * self.z[row + du.live[i]];
-                }
+        let (su, sv) = (du.spans[k], dv.spans[l]);
+        let mut s = 0.0;
+        for t in 0..=dv.p {
+            let row = dv.live[sv - dv.p + t] * self.stride;
+            let mut r = 0.0;
+            for a in 0..=du.p {
+                r += du.basis[k][a] * self.z[row + du.live[su - du.p + a]];
             }
-            for k in cols.clone() {
-                let su = du.spans[k];
-                let mut sval = 0.0;
-                for sidx in 0..=p {
-                    sval += du.basis[k][sidx] * tmp[su - p + sidx - i_lo];
-                }
-                let id = l * nx + k;
-                stale[id] = false;
-                err[id] = err[id].min((data[id] - sval).abs());
-            }
+            s += dv.basis[l][t] * r;
         }
+        s
     }
 
     #[inline]
@@ -440,18 +418,29 @@ impl<'a> Removal<'a> {
         let nks: Vec<(usize, f64)> =
             (k0..k1).map(|k| (k, st.bound_factor * d.n_at(st.bound_index, k))).filter(|&(_, nk)| nk != 0.0).collect();
         let tol = self.tol;
-        if !strip_all(dir, nx, &nks, &sums, |i, phi| self.err[i] + phi <= tol) {
+        let mut violators: Vec<(usize, f64)> = Vec::new();
+        strip_all(dir, nx, &nks, &sums, |i, phi| {
+            if self.err[i] + phi > tol {
+                violators.push((i, phi));
+            }
+            true
+        });
+        if !violators.is_empty() {
             // The accumulated bounds over-count (they add magnitudes of changes of either sign). With
-            // the data at hand, replace them by the actual errors on this strip and check again: still
-            // rigorous, since |z − Ŝ| ≤ |z − S| + φ.
+            // the data at hand, replace a violator's bound by its actual error and check again: still
+            // rigorous, since |z − Ŝ| ≤ |z − S| + φ. A violator whose error is already the actual one
+            // cannot improve, so the knot stays.
             let Some(data) = self.data else { return false };
-            // Only worth it if some point of the strip carries an accumulated bound.
-            if strip_all(dir, nx, &nks, &sums, |i, _| !self.stale[i]) {
+            if violators.iter().any(|&(i, _)| !self.stale[i]) {
                 return false;
             }
-            self.refresh_strip(dir, k0, k1, data);
-            if !strip_all(dir, nx, &nks, &sums, |i, phi| self.err[i] + phi <= tol) {
-                return false;
+            for &(i, phi) in &violators {
+                let actual = (data[i] - self.eval_at(i % nx, i / nx)).abs();
+                self.err[i] = self.err[i].min(actual);
+                self.stale[i] = false;
+                if self.err[i] + phi > tol {
+                    return false;
+                }
             }
         }
         let (err, stale) = (&mut *self.err, &mut self.stale);

@@ -1,0 +1,113 @@
+#!/usr/bin/env python3
+"""Interleaved wall-time comparison of terraplan's fit and FITPACK (optional tooling, not a dependency).
+
+This machine's speed drifts by a factor of up to two over minutes, so timing one method's runs and then
+the other's can compare two different machines. This script alternates them: in every round it runs
+FITPACK (scipy RectBivariateSpline, s = k·m·σ²) and `terraplan fit` on the very same grid, in
+alternating order, and keeps both times. terraplan's time is the fit time its report prints
+(Algorithm 3, knot placement and the guarantee; not the process start, the file read or the report's
+point inversion). The grids are the ones `terraplan bench fit` dumped into results/bench/grids/, written
+once as ESRI ASCII grids (full precision, so the heights are bit-identical).
+
+Writes results/bench/fit_timing.csv: scene, method, rounds, median and fastest seconds, control points,
+and for FITPACK rows the share of rounds in which terraplan was faster.
+
+Usage:  python3 scripts/fit_timing_interleaved.py [TERRAPLAN_BINARY] [--rounds N]
+Needs:  pip install scipy numpy; a built terraplan (default: $CARGO_TARGET_DIR/debug/terraplan)
+"""
+
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.interpolate import RectBivariateSpline
+
+GRIDS = Path("results/bench/grids")
+OUT = Path("results/bench/fit_timing.csv")
+# (scene, terraplan tolerance E, FITPACK factors k to time against)
+CASES = [("desert", 1.0, [1.1, 1.25]), ("coastal", 1.0, [0.9, 1.0])]
+
+
+def load(scene):
+    h = json.loads((GRIDS / f"{scene}.json").read_text())
+    z = np.fromfile(GRIDS / f"{scene}.bin", dtype="<f8").reshape(h["ny"], h["nx"])
+    return h, z
+
+
+def write_asc(h, z, path):
+    """ESRI ASCII grid, node-registered (xllcenter), rows from north to south, repr precision."""
+    if path.exists():
+        return
+    tmp = path.with_suffix(".asc.tmp")
+    with tmp.open("w") as f:
+        f.write(f"ncols {h['nx']}\nnrows {h['ny']}\nxllcenter {h['x0']!r}\nyllcenter {h['y0']!r}\n")
+        f.write(f"cellsize {h['dx']!r}\n")
+        for row in z[::-1]:
+            f.write(" ".join(repr(float(v)) for v in row))
+            f.write("\n")
+    tmp.replace(path)
+
+
+def terraplan_fit(binary, asc, tol):
+    out = subprocess.run([binary, "fit", str(asc), "--tolerance", str(tol)], capture_output=True, text=True, check=True)
+    text = out.stdout + out.stderr
+    secs = float(re.search(r"time: fit ([0-9.]+) s", text).group(1))
+    ctrl = int(re.search(r"control grid \d+ × \d+ = (\d+)", text).group(1))
+    return secs, ctrl
+
+
+def fitpack_fit(h, z, k):
+    x = h["x0"] + h["dx"] * np.arange(h["nx"])
+    y = h["y0"] + h["dy"] * np.arange(h["ny"])
+    zt = np.ascontiguousarray(z.T)
+    t0 = time.perf_counter()
+    spl = RectBivariateSpline(x, y, zt, kx=3, ky=3, s=k * z.size * h["sigma_m"] ** 2)
+    secs = time.perf_counter() - t0
+    return secs, len(spl.get_coeffs())
+
+
+def main():
+    args = sys.argv[1:]
+    rounds = 11
+    if "--rounds" in args:
+        i = args.index("--rounds")
+        rounds = int(args[i + 1])
+        del args[i : i + 2]
+    target = os.environ.get("CARGO_TARGET_DIR", "target")
+    binary = args[0] if args else f"{target}/debug/terraplan"
+    rows = []
+    for scene, tol, factors in CASES:
+        h, z = load(scene)
+        asc = GRIDS / f"{scene}.asc"
+        write_asc(h, z, asc)
+        ours, theirs = [], {k: [] for k in factors}
+        ctrl = {}
+        for r in range(rounds):
+            order = ["t"] + factors if r % 2 == 0 else factors + ["t"]
+            for m in order:
+                if m == "t":
+                    s, ctrl["t"] = terraplan_fit(binary, asc, tol)
+                    ours.append(s)
+                else:
+                    s, ctrl[m] = fitpack_fit(h, z, m)
+                    theirs[m].append(s)
+        med = lambda v: sorted(v)[len(v) // 2]
+        rows.append(f"{scene},terraplan E={tol:g},{rounds},{med(ours):.4f},{min(ours):.4f},{ctrl['t']},")
+        for k in factors:
+            faster = sum(a < b for a, b in zip(ours, theirs[k])) / rounds
+            rows.append(f"{scene},fitpack s={k:g}*m*sigma^2,{rounds},{med(theirs[k]):.4f},{min(theirs[k]):.4f},{ctrl[k]},{faster:.2f}")
+        print("\n".join(rows[-1 - len(factors):]), flush=True)
+    header = "scene,method,rounds,seconds_median,seconds_min,control_points,share_of_rounds_terraplan_faster"
+    tmp = OUT.with_suffix(".csv.tmp")
+    tmp.write_text(header + "\n" + "\n".join(rows) + "\n")
+    tmp.replace(OUT)
+    print(f"wrote {OUT}")
+
+
+if __name__ == "__main__":
+    main()
