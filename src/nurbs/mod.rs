@@ -40,7 +40,7 @@
 //!   (count and multiplicities unchanged); the fit, the errors, removal and the guarantee then run on
 //!   the moved knots as before, so the bound E still holds. On the 640 × 640 desert at E = 1 m it takes
 //!   the control grid from 36 × 40 to 35 × 38 and the RMSE against the noise-free surface from
-//!   0.045 m to 0.033 m, in about 25 ms. `0` keeps the knots where removal left them.
+//!   0.045 m to 0.033 m, in about 12 ms. `0` keeps the knots where removal left them.
 //! * **Singular refits.** When the elevated knot vector (every multiplicity raised by one) has more
 //!   control points than the data can determine (Schoenberg–Whitney fails) — typical of noisy data,
 //!   where the degree-1 removal keeps more than half of the knots — the refit uses the same breakpoints

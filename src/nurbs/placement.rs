@@ -10,12 +10,13 @@
 //! matrices at the data parameters, `A = BᵀB = L Lᵀ` (banded) and `Z` the data (`ny × nx`), the
 //! unconstrained tensor least squares is the orthogonal projection `P_v Z P_u`, so
 //! `RSS = ‖Z‖² − ‖L_u⁻¹ B_uᵀ Yᵀ‖²` with `Y = L_v⁻¹ B_vᵀ Z` (`n_v × nx`) fixed while the u knots move.
-//! A candidate costs one banded factorisation and `nx·(p+1)·n_v` multiply-adds, about a tenth of a
-//! millisecond on 640 × 640 at 40 control points a side. The criterion ignores the end-point
+//! A candidate only changes the `p + m + 1` basis functions whose knots include the moved one, so
+//! [`Mover`] rebuilds just their rows of `B_uᵀ Yᵀ` and of `A` from the data in their support, and
+//! refactors and forward-substitutes from the first of them on: exact, at about 20 µs a candidate on
+//! the 640 × 640 desert (612 candidates in 12 ms). The criterion ignores the end-point
 //! interpolation of eqs 15–17 (it differs only in two rows and two columns); the fit that follows is
 //! the real one, and the errors, the removal and the guarantee all see the real surface.
 
-use rayon::prelude::*;
 use serde::Serialize;
 
 use super::knots::{NB, basis_funs, find_span};
@@ -376,10 +377,9 @@ pub(crate) fn optimise(
                     .filter(|c| c - lo >= gap && hi - c >= gap)
                     .collect();
                 stats.evaluations += cands.len();
-                let best_move = cands
-                    .par_iter()
-                    .filter_map(|&c| mv.eval(start, mult, c))
-                    .max_by(|a, b| a.score.total_cmp(&b.score));
+                // Sequential: a candidate costs tens of microseconds, less than handing it to a thread.
+                let best_move =
+                    cands.iter().filter_map(|&c| mv.eval(start, mult, c)).max_by(|a, b| a.score.total_cmp(&b.score));
                 if let Some(m) = best_move
                     && m.score > cur * (1.0 + 1e-12)
                 {
