@@ -3,7 +3,7 @@
 
 Reads the grids that `terraplan::nurbs::bench::run` dumped into results/bench/grids/ (raw little-endian
 f64 heights, row-major with x fastest, plus a JSON header), fits scipy's RectBivariateSpline (FITPACK
-regrid, bicubic) with smoothing s = k * m * sigma^2 for a few k (k = 1 is the standard choice; 0.9 and
+regrid, bicubic) with smoothing s = k * m * sigma^2 for a few k (k = 1 is the standard choice; 0.8, 0.9 and
 0.95 give FITPACK's more accurate, costlier fits, so that accurate terraplan fits have a bracket), and
 writes its rows into results/bench/fit.csv with the same columns, replacing earlier FITPACK rows and
 keeping terraplan's. Timing covers the spline construction (the fit) only, median (and minimum, `seconds_min`) of 7 runs.
@@ -34,7 +34,7 @@ COLUMNS = [
     "tolerance_m", "max_error_truth", "mse_inversion", "inversion_seconds", "unmet_points", "notes",
     "seconds_min",
 ]
-FACTORS = [0.9, 0.95, 1.0, 1.1, 1.25, 1.5, 2.0, 4.0, 8.0]
+FACTORS = [0.8, 0.9, 0.95, 1.0, 1.1, 1.25, 1.5, 2.0, 4.0, 8.0]
 REPEATS = 7
 
 
