@@ -29,7 +29,7 @@ fn bench_quick_smoke() {
     let ncol = terraplan::nurbs::bench::COLUMNS.split(',').count();
     assert_eq!(lines[0], terraplan::nurbs::bench::COLUMNS);
     let ours: Vec<&&str> = lines.iter().filter(|l| l.contains(",terraplan E=")).collect();
-    assert_eq!(ours.len(), 6, "{text}"); // 2 scenes × (defaults, no guarantee, paper-literal)
+    assert_eq!(ours.len(), 8, "{text}"); // 2 scenes × (defaults, no guarantee, no placement, paper-literal)
     assert!(lines.iter().all(|l| l.split(',').count() == ncol), "{text}");
     // Rows of other methods survive a re-run.
     assert!(text.contains("fitpack s=m*sigma^2"));
