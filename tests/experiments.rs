@@ -120,6 +120,35 @@ fn a_killed_sweep_resumes_and_runs_every_point_exactly_once() {
     assert!(!partial);
 }
 
+/// The race the kill above can hit: a point's run finished (its summary is in place) but the
+/// sweep died before logging it. The next start logs it once and runs nothing again.
+#[test]
+fn a_finished_but_unlogged_point_is_logged_on_resume_not_rerun() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = write_sweep(dir.path());
+    let text = std::fs::read_to_string(&sweep).unwrap();
+    let two = text.replace("values = [250.0, 300.0, 350.0, 400.0, 450.0, 500.0]", "values = [250.0, 300.0]");
+    assert_ne!(two, text);
+    std::fs::write(&sweep, two).unwrap();
+    let out = dir.path().join("out");
+    assert!(exe().arg("sweep").arg(&sweep).stderr(Stdio::null()).status().unwrap().success());
+    assert_eq!(runs_per_point(&out).len(), 2);
+    let stamp =
+        |p: &str| std::fs::metadata(out.join("points").join(p).join("summary.json")).unwrap().modified().unwrap();
+    let before = stamp("fleet.endurance_s=300.0");
+    // Drop the second point's log line, as a kill between its rename and its log would.
+    let log = std::fs::read_to_string(out.join("runs.jsonl")).unwrap();
+    let kept: Vec<&str> = log.lines().filter(|l| !l.contains("endurance_s=300.0")).collect();
+    std::fs::write(out.join("runs.jsonl"), kept.join("\n") + "\n").unwrap();
+    let res = exe().arg("sweep").arg(&sweep).output().unwrap();
+    assert!(res.status.success());
+    assert!(String::from_utf8_lossy(&res.stderr).contains("0 to run"), "{}", String::from_utf8_lossy(&res.stderr));
+    let after = runs_per_point(&out);
+    assert_eq!(after.values().copied().collect::<Vec<_>>(), vec![1, 1], "{after:?}");
+    assert!(std::fs::read_to_string(out.join("runs.jsonl")).unwrap().contains("\"logged_on_resume\":true"));
+    assert_eq!(stamp("fleet.endurance_s=300.0"), before, "the finished point was run again");
+}
+
 #[test]
 fn bad_sweep_files_are_refused_by_name() {
     let dir = tempfile::tempdir().unwrap();

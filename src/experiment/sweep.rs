@@ -6,7 +6,9 @@
 //! `<out>/points/<point-id>/`. A point whose folder holds a `summary.json` is done: runs stage
 //! their output and rename it into place, so a killed sweep leaves no half-finished point, and a
 //! restarted sweep runs only the points that are missing — nothing lost, nothing run twice.
-//! Every finished run appends one line to `<out>/runs.jsonl`, which the tests read to prove it.
+//! Every finished run appends one line to `<out>/runs.jsonl`, which the tests read to prove it; a run
+//! that finished in a sweep killed before it could log it is logged by the next start
+//! (`"logged_on_resume": true`), so every point done has exactly one line.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -225,6 +227,30 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
         let cfg = point_config(&base, p, &cfg_dir)?;
         if !points_dir.join(&p.id).join("summary.json").is_file() {
             todo.push((p.clone(), cfg));
+        }
+    }
+    // A point can finish (its summary renamed into place) in a sweep killed before it logged the
+    // run: log it now, once, so the log still has one line per point run.
+    let logged: std::collections::HashSet<String> = std::fs::read_to_string(out.join("runs.jsonl"))
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| v["point"].as_str().map(str::to_string))
+        .collect();
+    let unlogged: Vec<String> = points
+        .iter()
+        .filter(|p| !logged.contains(&p.id) && points_dir.join(&p.id).join("summary.json").is_file())
+        .map(|p| serde_json::json!({"point": p.id, "seconds": null, "logged_on_resume": true}).to_string())
+        .collect();
+    if !unlogged.is_empty() {
+        use std::io::Write;
+        let mut f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(out.join("runs.jsonl"))
+            .map_err(|e| Error::io(out.join("runs.jsonl"), e))?;
+        for line in unlogged {
+            writeln!(f, "{line}").map_err(|e| Error::io(out.join("runs.jsonl"), e))?;
         }
     }
     if let Some(m) = max_new {
