@@ -602,42 +602,28 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             // residual to lower and every candidate costs a solve over the whole large net.
             placed = true;
             let ctrl = nctrl(&ku, du) * nctrl(&kv, dv);
-            if ctrl * PLACEMENT_MAX_DENSITY > grid.len() {
-                stages.push(StageReport {
-                    name: "place knots".into(),
-                    degree_u: du,
-                    degree_v: dv,
-                    knots_u: ku.len(),
-                    knots_v: kv.len(),
-                    control_u: nctrl(&ku, du),
-                    control_v: nctrl(&kv, dv),
-                    removed: [0; 2],
-                    flagged: [0; 2],
-                    key_evaluations: 0,
-                    max_error_m: maxf(&err),
-                    seconds: 0.0,
-                    note: Some(format!(
-                        "skipped: {ctrl} control points for {} data, more than 1 in {PLACEMENT_MAX_DENSITY}",
-                        grid.len()
-                    )),
-                });
-                break;
-            }
+            let dense = ctrl * PLACEMENT_MAX_DENSITY > grid.len();
             let t = Instant::now();
-            let st = placement::optimise(&grid.z, &ubar, &vbar, du, &mut ku, dv, &mut kv, opts.knot_placement_sweeps);
+            let note = if dense {
+                format!(
+                    "skipped: {ctrl} control points for {} data, more than 1 in {PLACEMENT_MAX_DENSITY}",
+                    grid.len()
+                )
+            } else {
+                match placement::optimise(&grid.z, &ubar, &vbar, du, &mut ku, dv, &mut kv, opts.knot_placement_sweeps) {
+                    Ok(st) => {
+                        let note = format!(
+                            "{} sweeps, {}/{} knots moved, {} candidates, residual {:.1} → {:.1} m²",
+                            st.sweeps, st.moves[0], st.moves[1], st.evaluations, st.rss_before, st.rss_after
+                        );
+                        placement = Some(st);
+                        note
+                    }
+                    Err(e) => format!("skipped: {e}"),
+                }
+            };
             let secs = t.elapsed().as_secs_f64();
             timings.knot_placement += secs;
-            let note = match st {
-                Ok(st) => {
-                    let note = format!(
-                        "{} sweeps, {}/{} knots moved, {} candidates, residual {:.1} → {:.1} m²",
-                        st.sweeps, st.moves[0], st.moves[1], st.evaluations, st.rss_before, st.rss_after
-                    );
-                    placement = Some(st);
-                    note
-                }
-                Err(e) => format!("skipped: {e}"),
-            };
             stages.push(StageReport {
                 name: "place knots".into(),
                 degree_u: du,
@@ -653,6 +639,9 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
                 seconds: secs,
                 note: Some(note),
             });
+            if dense {
+                break;
+            }
             pass = 0;
         }
         pass += 1;

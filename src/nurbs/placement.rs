@@ -60,12 +60,7 @@ impl Gram {
             let s = find_span(p, k, u);
             let mut b = [0.0; NB];
             basis_funs(p, k, s, u, &mut b);
-            for r1 in 0..=p {
-                let i1 = s - p + r1;
-                for r2 in 0..=r1 {
-                    a[i1 * w + (r1 - r2)] += b[r1] * b[r2];
-                }
-            }
+            add_point(p, s, &b, &[], 0, 0, 0, &mut [], 0, &mut a, 0, n);
             spans.push(s);
             basis.push(b);
         }
