@@ -209,6 +209,37 @@ pub struct StageReport {
     pub note: Option<String>,
 }
 
+impl StageReport {
+    /// A stage that fits or moves knots but removes none: degrees, knots and control grid of
+    /// `(du, ku) × (dv, kv)`, the largest error after it, its time and note.
+    fn fit(
+        name: String,
+        du: usize,
+        ku: &[f64],
+        dv: usize,
+        kv: &[f64],
+        max_error_m: f64,
+        seconds: f64,
+        note: Option<String>,
+    ) -> Self {
+        StageReport {
+            name,
+            degree_u: du,
+            degree_v: dv,
+            knots_u: ku.len(),
+            knots_v: kv.len(),
+            control_u: ku.len() - du - 1,
+            control_v: kv.len() - dv - 1,
+            removed: [0; 2],
+            flagged: [0; 2],
+            key_evaluations: 0,
+            max_error_m,
+            seconds,
+            note,
+        }
+    }
+}
+
 /// A histogram bin of absolute errors.
 #[derive(Debug, Clone, Serialize)]
 pub struct HistogramBin {
@@ -571,21 +602,16 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         };
         let secs = t.elapsed().as_secs_f64();
         timings.least_squares += secs;
-        stages.push(StageReport {
-            name: format!("elevate + fit (deg {du}×{dv})"),
-            degree_u: du,
-            degree_v: dv,
-            knots_u: ku.len(),
-            knots_v: kv.len(),
-            control_u: nctrl(&ku, du),
-            control_v: nctrl(&kv, dv),
-            removed: [0; 2],
-            flagged: [0; 2],
-            key_evaluations: 0,
-            max_error_m: maxf(&err),
-            seconds: secs,
+        stages.push(StageReport::fit(
+            format!("elevate + fit (deg {du}×{dv})"),
+            du,
+            &ku,
+            dv,
+            &kv,
+            maxf(&err),
+            secs,
             note,
-        });
+        ));
     }
     // Final fit with the reduced knot vectors, then a last removal (Algorithm 3's tail), repeated
     // `extra_final_passes` more times while the removal still removes knots.
@@ -624,21 +650,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             };
             let secs = t.elapsed().as_secs_f64();
             timings.knot_placement += secs;
-            stages.push(StageReport {
-                name: "place knots".into(),
-                degree_u: du,
-                degree_v: dv,
-                knots_u: ku.len(),
-                knots_v: kv.len(),
-                control_u: nctrl(&ku, du),
-                control_v: nctrl(&kv, dv),
-                removed: [0; 2],
-                flagged: [0; 2],
-                key_evaluations: 0,
-                max_error_m: maxf(&err),
-                seconds: secs,
-                note: Some(note),
-            });
+            stages.push(StageReport::fit("place knots".into(), du, &ku, dv, &kv, maxf(&err), secs, Some(note)));
             if dense {
                 break;
             }
@@ -659,21 +671,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         let secs = t.elapsed().as_secs_f64();
         timings.least_squares += secs;
         let suffix = if pass > 1 { format!(" {pass}") } else { String::new() };
-        stages.push(StageReport {
-            name: format!("final fit{suffix}"),
-            degree_u: du,
-            degree_v: dv,
-            knots_u: ku.len(),
-            knots_v: kv.len(),
-            control_u: nctrl(&ku, du),
-            control_v: nctrl(&kv, dv),
-            removed: [0; 2],
-            flagged: [0; 2],
-            key_evaluations: 0,
-            max_error_m: maxf(&err),
-            seconds: secs,
-            note,
-        });
+        stages.push(StageReport::fit(format!("final fit{suffix}"), du, &ku, dv, &kv, maxf(&err), secs, note));
         if !ok {
             break;
         }
