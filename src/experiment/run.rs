@@ -34,6 +34,10 @@ pub struct LoadedTerrain {
     pub grid: GridCloud,
     pub georef: Option<GeoRef>,
     pub read_report: Option<ReadReport>,
+    /// Per grid node: true where the height is data, false where a hole was filled.
+    pub measured: Vec<bool>,
+    /// The surface model (highest return per node, `NaN` where none), for point clouds.
+    pub dsm: Option<Vec<f64>>,
 }
 
 /// What exports need of a run, saved as `mission.json`: the georeference (absent for synthetic
@@ -119,12 +123,19 @@ pub fn load_terrain(cfg: &Config) -> Result<LoadedTerrain> {
     match &cfg.terrain {
         TerrainConfig::Synthetic { .. } => {
             let grid = cfg.synthetic_spec().expect("synthetic").generate()?;
-            Ok(LoadedTerrain { grid, georef: None, read_report: None })
+            let measured = vec![true; grid.len()];
+            Ok(LoadedTerrain { grid, georef: None, read_report: None, measured, dsm: None })
         }
         TerrainConfig::File { path, read } => {
             let p = cfg.resolve_path(path);
             let d = read_terrain(&p, read)?;
-            Ok(LoadedTerrain { grid: d.grid, georef: d.georef, read_report: Some(d.report) })
+            Ok(LoadedTerrain {
+                grid: d.grid,
+                georef: d.georef,
+                read_report: Some(d.report),
+                measured: d.measured,
+                dsm: d.dsm,
+            })
         }
     }
 }

@@ -225,6 +225,11 @@ pub struct TerrainData {
     /// Per grid node (same order as `grid.z`): true where the height comes from data, false
     /// where a hole was filled.
     pub measured: Vec<bool>,
+    /// A surface model on the same grid (same order as `grid.z`): the highest return per node
+    /// (trees, buildings), `NaN` where the source has none. Point clouds give one; rasters are
+    /// bare-earth or surface models already and give `None`. Clearance is checked against the
+    /// higher of the two.
+    pub dsm: Option<Vec<f64>>,
 }
 
 /// Reads a terrain file into a local metre grid.

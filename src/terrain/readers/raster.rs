@@ -188,7 +188,7 @@ impl GeoRaster {
         report.holes_filled = filled as u64;
         report.crs = georef.crs.clone();
         report.vertical_datum = vd.describe();
-        Ok(TerrainData { grid, georef: Some(georef), report, measured })
+        Ok(TerrainData { grid, georef: Some(georef), report, measured, dsm: None })
     }
 }
 
@@ -317,7 +317,7 @@ impl ProjRaster {
             None => "none: local metres (no georeference)".into(),
         };
         report.vertical_datum = vd.describe();
-        Ok(TerrainData { grid, georef, report, measured })
+        Ok(TerrainData { grid, georef, report, measured, dsm: None })
     }
 }
 

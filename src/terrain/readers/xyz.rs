@@ -193,5 +193,5 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     report.crs =
         georef.as_ref().map(|g| g.crs.clone()).unwrap_or_else(|| "none: local metres (no georeference)".into());
     report.vertical_datum = vd.describe();
-    Ok(TerrainData { grid, georef, report, measured })
+    Ok(TerrainData { grid, georef, report, measured, dsm: None })
 }
