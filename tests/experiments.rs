@@ -56,7 +56,7 @@ fn write_sweep(dir: &Path) -> PathBuf {
     let base = quick.replace("x_max = 580.0", "x_max = 450.0").replace("y_max = 600.0", "y_max = 470.0");
     std::fs::write(dir.join("base.toml"), base).unwrap();
     let sweep = format!(
-        "name = \"t\"\nbase = \"base.toml\"\nparallel = 2\noutput = \"{}\"\n[[parameter]]\nkey = \"fleet.endurance_s\"\nvalues = [250.0, 300.0, 350.0, 400.0, 450.0, 500.0]\n",
+        "name = \"t\"\nbase = \"base.toml\"\nparallel = 2\noutput = \"{}\"\n[[parameter]]\nkey = \"fleet.endurance_s\"\nvalues = [500.0, 600.0, 700.0, 800.0, 900.0, 1000.0]\n",
         dir.join("out").display()
     );
     let p = dir.join("sweep.toml");
@@ -127,7 +127,7 @@ fn a_finished_but_unlogged_point_is_logged_on_resume_not_rerun() {
     let dir = tempfile::tempdir().unwrap();
     let sweep = write_sweep(dir.path());
     let text = std::fs::read_to_string(&sweep).unwrap();
-    let two = text.replace("values = [250.0, 300.0, 350.0, 400.0, 450.0, 500.0]", "values = [250.0, 300.0]");
+    let two = text.replace("values = [500.0, 600.0, 700.0, 800.0, 900.0, 1000.0]", "values = [500.0, 600.0]");
     assert_ne!(two, text);
     std::fs::write(&sweep, two).unwrap();
     let out = dir.path().join("out");
@@ -135,10 +135,10 @@ fn a_finished_but_unlogged_point_is_logged_on_resume_not_rerun() {
     assert_eq!(runs_per_point(&out).len(), 2);
     let stamp =
         |p: &str| std::fs::metadata(out.join("points").join(p).join("summary.json")).unwrap().modified().unwrap();
-    let before = stamp("fleet.endurance_s=300.0");
+    let before = stamp("fleet.endurance_s=600.0");
     // Drop the second point's log line, as a kill between its rename and its log would.
     let log = std::fs::read_to_string(out.join("runs.jsonl")).unwrap();
-    let kept: Vec<&str> = log.lines().filter(|l| !l.contains("endurance_s=300.0")).collect();
+    let kept: Vec<&str> = log.lines().filter(|l| !l.contains("endurance_s=600.0")).collect();
     std::fs::write(out.join("runs.jsonl"), kept.join("\n") + "\n").unwrap();
     let res = exe().arg("sweep").arg(&sweep).output().unwrap();
     assert!(res.status.success());
@@ -146,7 +146,7 @@ fn a_finished_but_unlogged_point_is_logged_on_resume_not_rerun() {
     let after = runs_per_point(&out);
     assert_eq!(after.values().copied().collect::<Vec<_>>(), vec![1, 1], "{after:?}");
     assert!(std::fs::read_to_string(out.join("runs.jsonl")).unwrap().contains("\"logged_on_resume\":true"));
-    assert_eq!(stamp("fleet.endurance_s=300.0"), before, "the finished point was run again");
+    assert_eq!(stamp("fleet.endurance_s=600.0"), before, "the finished point was run again");
 }
 
 #[test]

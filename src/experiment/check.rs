@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use super::results::Summary;
 use crate::Result;
-use crate::export::{read_json, write_json};
+use crate::io::{read_json, write_json};
 
 /// Baseline figures of one variant.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

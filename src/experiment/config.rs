@@ -40,6 +40,9 @@ pub struct Config {
     /// Which of the four variants to run.
     #[serde(default = "Variant::all")]
     pub variants: Vec<Variant>,
+    /// Terrain clearance over the raw data, unknown ground and the altitude limit.
+    #[serde(default)]
+    pub safety: crate::mission::clearance::SafetySettings,
     /// Ground-station / viewer exports written by every run (none by default).
     #[serde(default)]
     pub export: ExportConfig,
@@ -162,6 +165,10 @@ pub struct MissionConfig {
     pub front_overlap: Option<f64>,
     /// Separate side (east-west) overlap.
     pub side_overlap: Option<f64>,
+    /// The normal the normal view follows: `cell` (default: the least-squares plane of the
+    /// terrain over the cell) or `point` (the paper's normal at the cell centre).
+    #[serde(default)]
+    pub view_normal: crate::mission::NormalMode,
 }
 
 fn default_overlap() -> f64 {
@@ -213,6 +220,51 @@ pub struct FleetConfig {
     /// Take-off point in local metres; the depot node sits at mission altitude above it.
     /// The AOI's centre when absent.
     pub takeoff: Option<[f64; 2]>,
+    /// `flown` (default: climb, transit with holds, descent and a reserve) or `paper`
+    /// (D = endurance · speed, cruise only, as Tables 3–4 assume).
+    #[serde(default)]
+    pub endurance_model: crate::mission::endurance::EnduranceModel,
+    /// Climb rate from take-off to mission altitude, m/s (flown model).
+    #[serde(default = "default_climb")]
+    pub climb_rate_mps: f64,
+    /// Descent rate back to the take-off point, m/s (flown model).
+    #[serde(default = "default_descent")]
+    pub descent_rate_mps: f64,
+    /// Share of the battery kept in reserve (flown model; default 0.2).
+    #[serde(default = "default_reserve")]
+    pub reserve: f64,
+    /// Hover at each waypoint while the gimbal settles and the image is taken, seconds (flown
+    /// model; default 2).
+    #[serde(default = "default_hold")]
+    pub hold_s: f64,
+}
+
+fn default_climb() -> f64 {
+    3.0
+}
+fn default_descent() -> f64 {
+    2.0
+}
+fn default_reserve() -> f64 {
+    0.2
+}
+fn default_hold() -> f64 {
+    2.0
+}
+
+impl FleetConfig {
+    /// The endurance model of this fleet.
+    pub fn endurance(&self) -> crate::mission::endurance::Endurance {
+        crate::mission::endurance::Endurance {
+            model: self.endurance_model,
+            endurance_s: self.endurance_s,
+            speed_mps: self.speed_mps,
+            climb_rate_mps: self.climb_rate_mps,
+            descent_rate_mps: self.descent_rate_mps,
+            reserve: self.reserve,
+            hold_s: self.hold_s,
+        }
+    }
 }
 
 /// One of the paper's four variants.
@@ -263,7 +315,8 @@ pub struct Resolved {
     pub altitude_m: f64,
     /// Cell size east-west and north-south, metres.
     pub cell_m: [f64; 2],
-    /// Route bound D = endurance · speed, metres.
+    /// Route bound D = endurance · speed, metres (the paper's; the flown model's bound also
+    /// needs the climb, known only once the depot is placed: see `run`).
     pub route_bound_m: f64,
 }
 
@@ -321,7 +374,7 @@ impl Config {
 
     /// Checks every value, naming the key and what would be valid.
     pub fn validate(&self, file: &str) -> Result<()> {
-        if self.name.trim().is_empty() || self.name.contains(['/', '\\']) {
+        if self.name.trim().is_empty() || self.name.contains(['/', '\\']) || self.name == "." || self.name == ".." {
             return Err(bad(file, "name", format!("{:?}", self.name), "must be a non-empty name without slashes"));
         }
         match &self.terrain {
@@ -418,6 +471,32 @@ impl Config {
         if !(f.endurance_s > 0.0 && f.endurance_s.is_finite()) {
             return Err(bad(file, "fleet.endurance_s", f.endurance_s, "must be a positive number of seconds"));
         }
+        f.endurance().validate().map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
+        self.safety.validate().map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
+        let h = self.resolve()?.altitude_m;
+        if h > self.safety.max_agl_m {
+            return Err(bad(
+                file,
+                "mission.altitude_m",
+                format!("{h:.1}"),
+                &format!(
+                    "is above safety.max_agl_m = {} m (the default 120 m is many countries' limit for small \
+                     UAVs); fly lower, or raise safety.max_agl_m where your airspace allows it",
+                    self.safety.max_agl_m
+                ),
+            ));
+        }
+        if h < self.safety.min_clearance_m {
+            return Err(bad(
+                file,
+                "mission.altitude_m",
+                format!("{h:.1}"),
+                &format!(
+                    "is below safety.min_clearance_m = {} m: no waypoint could keep it",
+                    self.safety.min_clearance_m
+                ),
+            ));
+        }
         self.solver.validate().map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
         if self.variants.is_empty() {
             return Err(bad(
@@ -505,6 +584,8 @@ overlap = 0.4
 uavs = 3
 speed_mps = 8.0
 endurance_s = 600.0
+[safety]
+max_agl_m = 150.0
 "#;
 
     fn load(text: &str) -> Result<Config> {
@@ -520,6 +601,20 @@ endurance_s = 600.0
         assert!((r.cell_m[0] - 130.0).abs() < 0.05 && (r.route_bound_m - 4800.0).abs() < 1e-9);
         assert_eq!(c.variants.len(), 4);
         assert_eq!(c.output_dir(), PathBuf::from("results/t"));
+    }
+
+    #[test]
+    fn altitude_above_the_agl_limit_or_below_the_clearance_is_refused_by_name() {
+        let e = load(&GOOD.replace("max_agl_m = 150.0", "")).unwrap_err().to_string();
+        assert!(e.contains("mission.altitude_m = 150.0") && e.contains("safety.max_agl_m = 120"), "{e}");
+        let e = load(&GOOD.replace("max_agl_m = 150.0", "max_agl_m = 150.0\nmin_clearance_m = 200.0")).unwrap_err();
+        assert!(e.to_string().contains("safety.min_clearance_m = 200"), "{e}");
+        let e = load(&GOOD.replace("max_agl_m = 150.0", "max_agl_m = 150.0\nsafety_radius_m = -1.0")).unwrap_err();
+        assert!(e.to_string().contains("safety.safety_radius_m"), "{e}");
+        let e = load(&GOOD.replace("endurance_s = 600.0", "endurance_s = 600.0\nreserve = 1.5")).unwrap_err();
+        assert!(e.to_string().contains("fleet.reserve"), "{e}");
+        let e = load(&GOOD.replace("name = \"t\"", "name = \"..\"")).unwrap_err();
+        assert!(e.to_string().contains("name"), "{e}");
     }
 
     #[test]

@@ -9,7 +9,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::export::write_atomic;
+use crate::io::write_atomic;
 use crate::nurbs::{FitOptions, FitReport, fit_grid};
 use crate::terrain::GridCloud;
 use crate::{Error, Result};
@@ -83,6 +83,6 @@ pub fn run(out: &Path) -> Result<Vec<PathBuf>> {
     let p_md = out.join("report.md");
     write_atomic(&p_md, md.as_bytes())?;
     let p_json = out.join("report.json");
-    crate::export::write_json(&p_json, &reports)?;
+    crate::io::write_json(&p_json, &reports)?;
     Ok(vec![p_md, p_json])
 }

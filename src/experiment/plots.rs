@@ -27,7 +27,7 @@ use plotters::style::text_anchor::{HPos, Pos, VPos};
 
 use super::results::{Summary, TerrainPreview, WaypointRow, load_waypoints};
 use super::tables::ordered_variants;
-use crate::export::write_atomic;
+use crate::io::write_atomic;
 use crate::{Error, Result};
 
 /// Pixel size of the map figures (terrain, fit error, knots, routes).
@@ -556,6 +556,10 @@ struct Profile {
     title: String,
     flight: Vec<(f64, f64)>,
     ground: Vec<(f64, f64)>,
+    /// From the raw terrain (`flight_<variant>.json`): the highest sample within the safety
+    /// radius under every leg, and that plus the minimum clearance.
+    obstacle: Vec<(f64, f64)>,
+    clearance: Vec<(f64, f64)>,
 }
 
 struct ProfileFig {
@@ -589,7 +593,18 @@ fn profile(uav: usize, title: String, pts: &[[f64; 3]], ground: Option<&Field>) 
         }
         flight.push((s, p[2]));
     }
-    Profile { uav, title, flight, ground: gr }
+    Profile { uav, title, flight, ground: gr, obstacle: Vec::new(), clearance: Vec::new() }
+}
+
+/// A profile of a route as flown, with the raw terrain under it (from `flight_<variant>.json`):
+/// ground, the highest sample within the safety radius, and the clearance line above it.
+fn flown_profile(title: String, f: &crate::mission::flight::FlownRoute, min_clearance: f64) -> Profile {
+    let body = if f.takeoff_column && f.path.len() >= 2 { &f.path[1..f.path.len() - 1] } else { &f.path[..] };
+    let mut p = profile(f.uav, title, body, None);
+    p.ground = f.profile.iter().filter_map(|q| q.1.map(|g| (q.0, g))).collect();
+    p.obstacle = f.profile.iter().filter_map(|q| q.2.map(|o| (q.0, o))).collect();
+    p.clearance = p.obstacle.iter().map(|&(s, o)| (s, o + min_clearance)).collect();
+    p
 }
 
 impl Figure for ProfileFig {
@@ -600,7 +615,7 @@ impl Figure for ProfileFig {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
         let area = root.titled(&self.title, (FONT, 22))?;
         let smax = self.panels.iter().flat_map(|p| p.flight.last().map(|q| q.0)).fold(1.0, f64::max);
-        let all = self.panels.iter().flat_map(|p| p.flight.iter().chain(&p.ground).map(|q| q.1));
+        let all = self.panels.iter().flat_map(|p| p.flight.iter().chain(&p.ground).chain(&p.clearance).map(|q| q.1));
         let (zlo, zhi) = finite_range(all).unwrap_or((0.0, 1.0));
         let yr = padded(zlo, zhi, 0.08, 5.0);
         let ground_colour = RGBColor(0x9c, 0x6b, 0x3c);
@@ -633,6 +648,17 @@ impl Figure for ProfileFig {
                     .legend(move |(x, y)| {
                         Rectangle::new([(x, y - 6), (x + 18, y + 6)], ground_colour.mix(0.45).filled())
                     });
+            }
+            if !panel.obstacle.is_empty() {
+                let red = RGBColor(0xc0, 0x20, 0x20);
+                chart
+                    .draw_series(LineSeries::new(panel.obstacle.iter().copied(), BLACK.mix(0.6).stroke_width(1)))?
+                    .label("highest raw sample within the safety radius")
+                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.mix(0.6).stroke_width(1)));
+                chart
+                    .draw_series(DashedLineSeries::new(panel.clearance.iter().copied(), 6, 4, red.stroke_width(1)))?
+                    .label("minimum clearance")
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], red.stroke_width(1)));
             }
             chart
                 .draw_series(LineSeries::new(panel.flight.iter().copied(), c.stroke_width(2)))?
@@ -963,6 +989,9 @@ pub fn render_all(dir: &Path) -> Result<Vec<PathBuf>> {
             waypoints.insert(v.view.clone(), rows.into_iter().map(|w| (w.id, w)).collect());
         }
         let wps = &waypoints[&v.view];
+        let fp = dir.join(format!("flight_{}.json", v.variant));
+        let flights: Option<crate::experiment::run::FlightFile> =
+            if fp.is_file() { Some(crate::io::read_json(&fp)?) } else { None };
         let mut routes = Vec::new();
         let mut panels = Vec::new();
         let mut sorted: Vec<_> = v.routes.iter().collect();
@@ -980,12 +1009,16 @@ pub fn render_all(dir: &Path) -> Result<Vec<PathBuf>> {
             }
             pts.push(summary.depot);
             let label = format!("UAV-{}: {:.0} m, {:.1} s, {} wp", r.uav, r.length_m, r.time_s, r.waypoint_ids.len());
-            routes.push(RouteLine {
-                label: label.clone(),
-                colour: uav_colour(r.uav),
-                xy: pts.iter().map(|p| (p[0], p[1])).collect(),
+            let flown = flights.as_ref().and_then(|f| f.routes.iter().find(|q| q.uav == r.uav));
+            let xy = match flown {
+                Some(f) => f.path.iter().map(|p| (p[0], p[1])).collect(),
+                None => pts.iter().map(|p| (p[0], p[1])).collect(),
+            };
+            routes.push(RouteLine { label: label.clone(), colour: uav_colour(r.uav), xy });
+            panels.push(match (flown, &summary.safety) {
+                (Some(f), Some(s)) => flown_profile(label, f, s.settings.min_clearance_m),
+                _ => profile(r.uav, label, &pts, ground.as_ref()),
             });
-            panels.push(profile(r.uav, label, &pts, ground.as_ref()));
         }
         let stem = file_stem(&v.variant);
         let title = format!("{name}: {} routes ({}, gap {})", v.variant, v.status, gap_text(v.gap));

@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use super::results::{Summary, VariantResult};
-use crate::export::write_atomic;
+use crate::io::write_atomic;
 use crate::{Error, Result};
 
 /// The paper's Table 4 (Death Valley), seconds per UAV, columns min-vertical, min-normal,

@@ -22,7 +22,7 @@ pub struct Provenance {
 }
 
 /// One UAV's route in a variant.
-#[derive(Debug, Clone, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct RouteSummary {
     /// 1-based UAV number.
     pub uav: usize,
@@ -31,6 +31,23 @@ pub struct RouteSummary {
     pub length_m: f64,
     /// Scanning time = length / speed.
     pub time_s: f64,
+    /// Lowest clearance over the raw terrain along the route as flown (take-off column, legs,
+    /// raised legs and detours), and where; from the independent clearance check.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_clearance_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_clearance_at: Option<[f64; 3]>,
+    /// Highest height above the raw ground along the route, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_agl_m: Option<f64>,
+    /// Time in the air: climb, transit, holds and descent (the endurance model's), seconds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub flight_time_s: Option<f64>,
+    /// Share of the battery the route uses, and share of the battery less the reserve.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub endurance_used: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub endurance_used_of_usable: Option<f64>,
 }
 
 /// One solved variant (objective × view).
@@ -104,12 +121,52 @@ pub struct Summary {
     pub fleet_sizing: Option<FleetSizingSummary>,
     pub timings_s: BTreeMap<String, f64>,
     pub provenance: Provenance,
+    /// Clearance over the raw terrain, repairs, dropped cells and the endurance model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub safety: Option<SafetySummary>,
+}
+
+/// What the clearance stage did, per view.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ViewSafety {
+    pub view: String,
+    /// Waypoints kept (cells flown).
+    pub waypoints: usize,
+    /// Lowest waypoint clearance planned (envelope over the raw samples), metres.
+    pub min_waypoint_clearance_m: Option<f64>,
+    pub repairs: Vec<crate::mission::flight::WaypointRepair>,
+    pub dropped: Vec<crate::mission::flight::DroppedCell>,
+    /// Legs (pairs of nodes) raised over the terrain, legs with no direct flyable path, and legs
+    /// flown over other nodes because that is shorter or the only way.
+    pub raised_legs: usize,
+    pub forbidden_legs: usize,
+    pub detour_legs: usize,
+}
+
+/// The safety settings, the endurance model and what they did.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SafetySummary {
+    pub settings: crate::mission::clearance::SafetySettings,
+    pub endurance: crate::mission::endurance::Endurance,
+    /// Which normal the normal view followed (`cell` or `point`).
+    pub view_normal: crate::mission::NormalMode,
+    /// Raw ground at the take-off point and the climb from it to the depot node, metres.
+    pub takeoff_ground_m: f64,
+    pub climb_m: f64,
+    /// Whether the terrain had a surface model (DSM) beside the ground.
+    pub dsm: bool,
+    /// Nodes of the raw grid that are unknown (filled holes without a DSM return).
+    pub unknown_nodes: usize,
+    pub views: Vec<ViewSafety>,
+    /// The depot node was lifted to keep the clearance (from, to).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depot_lifted: Option<([f64; 3], [f64; 3])>,
 }
 
 impl Summary {
     /// Reads `DIR/summary.json`.
     pub fn load(dir: &Path) -> Result<Summary> {
-        crate::export::read_json(&dir.join("summary.json"))
+        crate::io::read_json(&dir.join("summary.json"))
     }
 }
 
@@ -139,7 +196,7 @@ pub struct TerrainPreview {
 
 impl TerrainPreview {
     pub fn load(dir: &Path) -> Result<TerrainPreview> {
-        crate::export::read_json(&dir.join("terrain_preview.json"))
+        crate::io::read_json(&dir.join("terrain_preview.json"))
     }
 }
 

@@ -5,15 +5,20 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use super::config::{Config, SurfaceKind, TerrainConfig, UavCount};
+use super::config::{Config, Resolved, SurfaceKind, TerrainConfig, UavCount, Variant};
 use super::results::{
-    FitSummary, FleetSizingSummary, Provenance, RouteSummary, Summary, TerrainPreview, VariantResult,
+    FitSummary, FleetSizingSummary, Provenance, RouteSummary, SafetySummary, Summary, TerrainPreview, VariantResult,
+    ViewSafety,
 };
 use crate::export::geo::GeoRef;
 use crate::export::mission::{ExportFormat, ExportOptions, MissionRoute, export_mission_with};
-use crate::export::{read_json, write_atomic, write_json};
-use crate::mission::{CellGrid, View, Waypoint, depot, scanning_waypoints};
-use crate::routing::{self, Fleet, Instance, Route, SolverSettings};
+use crate::io::{Staging, read_json, write_atomic, write_json};
+use crate::mission::clearance::{Envelope, OnViolation, RawTerrain};
+use crate::mission::endurance::Endurance;
+use crate::mission::flight::{FlownRoute, LegPlan, SafeWaypoints, check_waypoints, verify_route};
+use crate::mission::{CellGrid, View, Waypoint, depot, scanning_waypoints_with};
+use crate::routing::result::route_length;
+use crate::routing::{self, DistanceMatrix, Fleet, Instance, Route, SolveResult, SolverSettings};
 use crate::terrain::readers::{ReadReport, read_terrain};
 use crate::terrain::{GridCloud, GridSampler, Rect, Surface};
 use crate::{Error, Result};
@@ -155,99 +160,241 @@ pub fn resolve_aoi(cfg: &Config, extent: Rect, georef: Option<&GeoRef>) -> Resul
     Ok(aoi)
 }
 
+/// The fitted model and what the run keeps of the fit.
+struct Fitted {
+    surface: Box<dyn Surface>,
+    summary: Option<FitSummary>,
+    errors: Option<Vec<f64>>,
+    knots: Option<(Vec<f64>, Vec<f64>)>,
+}
+
+/// Fits the terrain model (or builds the bicubic sampler), writing the fit's files into `dir`.
+fn fit_stage(cfg: &Config, grid: &GridCloud, dir: &Path, timer: &mut Timer) -> Result<Fitted> {
+    if cfg.surface == SurfaceKind::Bicubic {
+        return Ok(Fitted {
+            surface: Box::new(GridSampler::new(grid.clone())),
+            summary: None,
+            errors: None,
+            knots: None,
+        });
+    }
+    eprintln!("[{}] fitting a NURBS surface to {} points (E = {} m)…", cfg.name, grid.len(), cfg.fit.tolerance_m);
+    let t = Instant::now();
+    let (surf, report) = timer.time("fit", || crate::nurbs::fit_grid(grid, &cfg.fit))?;
+    let secs = t.elapsed().as_secs_f64();
+    eprintln!(
+        "[{}] fit: {} × {} control points, vertical RMSE {:.3} m, max {:.3} m ({:.1} s)",
+        cfg.name, report.control_grid[0], report.control_grid[1], report.rmse_vertical, report.max_error, secs
+    );
+    write_json(&dir.join("fit_report.json"), &report)?;
+    write_atomic(&dir.join("fit_report.txt"), report.to_text().as_bytes())?;
+    surf.save_json(&dir.join("surface.json"))?;
+    let summary = FitSummary {
+        control_points: report.control_grid,
+        degrees: [report.degree_u, report.degree_v],
+        tolerance_m: report.tolerance_m,
+        mse_inversion_m2: report.mse_inversion.unwrap_or(f64::NAN),
+        rmse_vertical_m: report.rmse_vertical,
+        rmse_truth_m: report.rmse_truth,
+        max_error_m: report.max_error,
+        seconds: secs,
+    };
+    let errors = crate::nurbs::error_grid(&surf, grid);
+    let (u0, u1) = (grid.x0, grid.x(grid.nx - 1));
+    let (v0, v1) = (grid.y0, grid.y(grid.ny - 1));
+    let distinct = |k: &[f64], a: f64, b: f64| -> Vec<f64> {
+        let mut out: Vec<f64> = Vec::new();
+        for &t in k {
+            let x = a + t * (b - a);
+            if out.last().is_none_or(|l| (x - l).abs() > 1e-9) {
+                out.push(x);
+            }
+        }
+        out
+    };
+    let knots = (distinct(surf.knots_u(), u0, u1), distinct(surf.knots_v(), v0, v1));
+    Ok(Fitted { surface: Box::new(surf), summary: Some(summary), errors: Some(errors), knots: Some(knots) })
+}
+
+/// The mission as it will be flown: waypoints checked over the raw terrain, the depot, every
+/// leg planned, and the route bound from the endurance model.
+struct Planned {
+    cells: CellGrid,
+    safe: BTreeMap<View, SafeWaypoints>,
+    legs: BTreeMap<View, LegPlan>,
+    depot: [f64; 3],
+    depot_lifted: Option<([f64; 3], [f64; 3])>,
+    takeoff_ground: [f64; 3],
+    endurance: Endurance,
+    route_bound_m: f64,
+}
+
+/// Places the waypoints on the model, then proves (or repairs) their clearance over the raw
+/// terrain, places the depot, plans every leg and derives the route bound.
+fn plan_stage(cfg: &Config, res: &Resolved, surface: &dyn Surface, aoi: Rect, env: &Envelope) -> Result<Planned> {
+    let s = &cfg.safety;
+    let h = res.altitude_m;
+    let cells = CellGrid::cover(aoi, res.cell_m)?;
+    let mut safe = BTreeMap::new();
+    for view in View::ALL {
+        let wps = scanning_waypoints_with(surface, &cells, h, view, cfg.mission.view_normal)?;
+        safe.insert(view, check_waypoints(env, &wps, h, s)?);
+    }
+    let takeoff = cfg.fleet.takeoff.unwrap_or([(aoi.x_min + aoi.x_max) / 2.0, (aoi.y_min + aoi.y_max) / 2.0]);
+    let mut depot_node = depot(surface, takeoff, h)?;
+    let g = env.raw().ground_at(takeoff[0], takeoff[1]).ok_or_else(|| {
+        Error::input(
+            "fleet.takeoff",
+            format!(
+                "[{}, {}] is over unknown ground (nodata or a filled hole): take off where the data is",
+                takeoff[0], takeoff[1]
+            ),
+        )
+    })?;
+    let takeoff_ground = [takeoff[0], takeoff[1], g];
+    let mut depot_lifted = None;
+    let o = env.obstacle(depot_node[0], depot_node[1]).ok_or_else(|| {
+        Error::input(
+            "fleet.takeoff",
+            format!("[{}, {}]: the depot's safety radius reaches unknown ground", takeoff[0], takeoff[1]),
+        )
+    })?;
+    if depot_node[2] - o < s.min_clearance_m {
+        if s.on_violation == OnViolation::Refuse {
+            return Err(Error::input(
+                "safety.on_violation",
+                format!(
+                    "refuse: the depot at {:.1} m above the take-off point has {:.1} m of clearance over terrain at {o:.1} m, \
+                     less than min_clearance_m = {}",
+                    h,
+                    depot_node[2] - o,
+                    s.min_clearance_m
+                ),
+            ));
+        }
+        let from = depot_node;
+        depot_node[2] = o + s.min_clearance_m;
+        depot_lifted = Some((from, depot_node));
+    }
+    let endurance = cfg.fleet.endurance();
+    let climb = depot_node[2] - g;
+    let route_bound_m = endurance.route_bound_m(climb, climb)?;
+    let mut legs = BTreeMap::new();
+    for (view, sw) in &safe {
+        let mut nodes = vec![depot_node];
+        nodes.extend(sw.waypoints.iter().map(|w| w.position));
+        let plan = LegPlan::new(env, nodes, s, 2.0 * route_bound_m + 1.0)?;
+        legs.insert(*view, plan);
+    }
+    Ok(Planned { cells, safe, legs, depot: depot_node, depot_lifted, takeoff_ground, endurance, route_bound_m })
+}
+
+/// The routing instance of a view: the legs' flown lengths plus the holds.
+fn instance_of(cfg: &Config, p: &Planned, view: View, uavs: usize) -> Result<Instance> {
+    let plan = &p.legs[&view];
+    let wps = &p.safe[&view].waypoints;
+    let n1 = plan.nodes.len();
+    let hold = p.endurance.hold_m();
+    let data = (0..n1 * n1)
+        .map(|k| {
+            let (i, j) = (k / n1, k % n1);
+            if i == j { 0.0 } else { plan.length_m[k] + 0.5 * hold * ((i != 0) as u8 + (j != 0) as u8) as f64 }
+        })
+        .collect();
+    let fleet = Fleet { uavs, route_bound_m: p.route_bound_m, speed_mps: cfg.fleet.speed_mps };
+    Instance::with_distances(
+        format!("{}-{}", cfg.name, view),
+        p.depot,
+        wps.iter().map(|w| w.position).collect(),
+        wps.iter().map(|w| w.id).collect(),
+        fleet,
+        DistanceMatrix { size: n1, data },
+    )
+}
+
+/// The flown routes of one solve, as saved in `flight_<variant>.json`.
+#[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
+pub struct FlightFile {
+    pub variant: String,
+    pub view: View,
+    pub routes: Vec<FlownRoute>,
+}
+
+/// The independent clearance check of every route of a solve: failures are added to the
+/// checker's verdict, and the flown routes are returned.
+fn verify_flights(
+    raw: &RawTerrain,
+    p: &Planned,
+    cfg: &Config,
+    view: View,
+    inst: &Instance,
+    r: &mut SolveResult,
+) -> Vec<FlownRoute> {
+    let plan = &p.legs[&view];
+    let flights: Vec<FlownRoute> = r
+        .routes
+        .iter()
+        .map(|rt| {
+            verify_route(
+                raw,
+                plan,
+                rt.uav,
+                &rt.nodes,
+                &cfg.safety,
+                p.takeoff_ground,
+                p.endurance.hold_m(),
+                route_length(inst, &rt.nodes),
+            )
+        })
+        .collect();
+    for f in &flights {
+        if !f.violations.is_empty() {
+            r.checked = false;
+            r.check.passed = false;
+            r.check.violations.extend(f.violations.iter().cloned());
+        }
+    }
+    flights
+}
+
 /// Runs the pipeline for `cfg` into `out` (the config's output folder when `None`).
 pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summary> {
     let out: PathBuf = out.map(Path::to_path_buf).unwrap_or_else(|| cfg.output_dir());
     let started = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
     let staging = Staging::new(&out)?;
+    let dir = staging.path().to_path_buf();
     let mut timer = Timer(BTreeMap::new());
     let res = cfg.resolve()?;
 
     let terrain = timer.time("terrain", || load_terrain(cfg))?;
-    let grid = terrain.grid.clone();
-    let mut fit_summary = None;
-    let mut fit_errors = None;
-    let mut fit_knots = None;
-    let surface: Box<dyn Surface> = match cfg.surface {
-        SurfaceKind::Bicubic => Box::new(GridSampler::new(grid.clone())),
-        SurfaceKind::Nurbs => {
-            eprintln!(
-                "[{}] fitting a NURBS surface to {} points (E = {} m)…",
-                cfg.name,
-                grid.len(),
-                cfg.fit.tolerance_m
-            );
-            let t = Instant::now();
-            let (surf, report) = timer.time("fit", || crate::nurbs::fit_grid(&grid, &cfg.fit))?;
-            let secs = t.elapsed().as_secs_f64();
-            eprintln!(
-                "[{}] fit: {} × {} control points, vertical RMSE {:.3} m, max {:.3} m ({:.1} s)",
-                cfg.name, report.control_grid[0], report.control_grid[1], report.rmse_vertical, report.max_error, secs
-            );
-            write_json(&staging.path().join("fit_report.json"), &report)?;
-            write_atomic(&staging.path().join("fit_report.txt"), report.to_text().as_bytes())?;
-            surf.save_json(&staging.path().join("surface.json"))?;
-            fit_summary = Some(FitSummary {
-                control_points: report.control_grid,
-                degrees: [report.degree_u, report.degree_v],
-                tolerance_m: report.tolerance_m,
-                mse_inversion_m2: report.mse_inversion.unwrap_or(f64::NAN),
-                rmse_vertical_m: report.rmse_vertical,
-                rmse_truth_m: report.rmse_truth,
-                max_error_m: report.max_error,
-                seconds: secs,
-            });
-            fit_errors = Some(crate::nurbs::error_grid(&surf, &grid));
-            let (u0, u1) = (grid.x0, grid.x(grid.nx - 1));
-            let (v0, v1) = (grid.y0, grid.y(grid.ny - 1));
-            let distinct = |k: &[f64], a: f64, b: f64| -> Vec<f64> {
-                let mut out: Vec<f64> = Vec::new();
-                for &t in k {
-                    let x = a + t * (b - a);
-                    if out.last().is_none_or(|l| (x - l).abs() > 1e-9) {
-                        out.push(x);
-                    }
-                }
-                out
-            };
-            fit_knots = Some((distinct(surf.knots_u(), u0, u1), distinct(surf.knots_v(), v0, v1)));
-            Box::new(surf)
-        }
-    };
-    let extent = surface.extent();
-    let aoi = resolve_aoi(cfg, extent, terrain.georef.as_ref())?;
-    let (cells, waypoints, depot_node) = timer.time("waypoints", || {
-        let cells = CellGrid::cover(aoi, res.cell_m)?;
-        let mut wps = BTreeMap::new();
-        for view in View::ALL {
-            wps.insert(view, scanning_waypoints(surface.as_ref(), &cells, res.altitude_m, view)?);
-        }
-        let takeoff = cfg.fleet.takeoff.unwrap_or([(aoi.x_min + aoi.x_max) / 2.0, (aoi.y_min + aoi.y_max) / 2.0]);
-        let d = depot(surface.as_ref(), takeoff, res.altitude_m)?;
-        Ok((cells, wps, d))
+    let grid = &terrain.grid;
+    let fitted = fit_stage(cfg, grid, &dir, &mut timer)?;
+    let aoi = resolve_aoi(cfg, fitted.surface.extent(), terrain.georef.as_ref())?;
+    let raw = RawTerrain::new(grid, &terrain.measured, terrain.dsm.as_deref())?;
+    let planned = timer.time("waypoints", || {
+        let env = Envelope::new(&raw, cfg.safety.safety_radius_m);
+        plan_stage(cfg, &res, fitted.surface.as_ref(), aoi, &env)
     })?;
-    // Instances: the vertical view decides the fleet size when it is "auto".
-    let make_instances = |uavs: usize| -> Result<BTreeMap<View, Instance>> {
-        let mut m = BTreeMap::new();
-        for (view, wps) in &waypoints {
-            let fleet = Fleet { uavs, route_bound_m: res.route_bound_m, speed_mps: cfg.fleet.speed_mps };
-            let inst = Instance::new(
-                format!("{}-{}", cfg.name, view),
-                depot_node,
-                wps.iter().map(|w| w.position).collect(),
-                wps.iter().map(|w| w.id).collect(),
-                fleet,
-            )?;
-            m.insert(*view, inst);
-        }
-        Ok(m)
-    };
-    let dir = staging.path().to_path_buf();
+    for (view, sw) in &planned.safe {
+        eprintln!(
+            "[{}] {view}: {} waypoints, {} repaired, {} cells dropped; legs: {} raised, {} with no direct path",
+            cfg.name,
+            sw.waypoints.len(),
+            sw.repairs.len(),
+            sw.dropped.len(),
+            planned.legs[view].raised.len(),
+            planned.legs[view].forbidden.len()
+        );
+    }
     std::fs::create_dir_all(dir.join("logs")).map_err(|e| Error::io(dir.join("logs"), e))?;
-    let mut instances = timer.time("distances", || make_instances(1))?;
+    let mut instances = BTreeMap::new();
+    for view in View::ALL {
+        instances.insert(view, instance_of(cfg, &planned, view, 1)?);
+    }
+    // Fleet sizing on the vertical view decides the fleet when it is "auto".
     let sizing_settings =
         SolverSettings { time_limit_s: cfg.solver.time_limit_s.min(60.0), log_file: None, ..cfg.solver.clone() };
-    eprintln!("[{}] fleet sizing on {} waypoints (vertical view)…", cfg.name, cells.len());
+    eprintln!("[{}] fleet sizing on {} waypoints (vertical view)…", cfg.name, instances[&View::Vertical].n());
     let sizing = timer.time("fleet_sizing", || routing::fleet_size(&instances[&View::Vertical], &sizing_settings))?;
     let uavs = match cfg.fleet.uavs {
         UavCount::Fixed(n) => n,
@@ -267,7 +414,6 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
         fewer_infeasible_because: sizing.proven.then(|| sizing.why_not_fewer.clone()),
     };
 
-    // The variants.
     let mut variants = Vec::new();
     for v in &cfg.variants {
         let inst = &instances[&v.view()];
@@ -282,7 +428,8 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
             settings.formulation,
             settings.time_limit_s
         );
-        let r = timer.time(&format!("solve_{}", v.as_str()), || routing::solve(inst, v.objective(), &settings))?;
+        let mut r = timer.time(&format!("solve_{}", v.as_str()), || routing::solve(inst, v.objective(), &settings))?;
+        let flights = verify_flights(&raw, &planned, cfg, v.view(), inst, &mut r);
         eprintln!(
             "[{}] {}: {} objective {} bound {} gap {} checked {} ({:.1} s)",
             cfg.name,
@@ -296,38 +443,22 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
         );
         write_json(&dir.join(format!("routes_{}.json", v.as_str())), &r)?;
         write_atomic(&dir.join(format!("routes_{}.csv", v.as_str())), routes_csv(inst, &r.routes).as_bytes())?;
-        variants.push(VariantResult {
-            variant: v.as_str().to_string(),
-            objective: r.objective.to_string(),
-            view: v.view().to_string(),
-            formulation: r.formulation.to_string(),
-            status: r.status.to_string(),
-            objective_value: r.objective_value,
-            bound: r.bound,
-            gap: r.gap,
-            checked: r.checked,
-            seconds: r.seconds,
-            routes: r
-                .routes
-                .iter()
-                .map(|rt| RouteSummary {
-                    uav: rt.uav,
-                    waypoint_ids: rt.waypoint_ids(inst),
-                    length_m: rt.length_m,
-                    time_s: rt.time_s(inst),
-                })
-                .collect(),
-        });
+        write_json(
+            &dir.join(format!("flight_{}.json", v.as_str())),
+            &FlightFile { variant: v.as_str().to_string(), view: v.view(), routes: flights.clone() },
+        )?;
+        variants.push(variant_result(v, inst, &r, &flights, &planned));
     }
 
     // Outputs.
     let resolved_cfg = toml::to_string_pretty(cfg).map_err(|e| Error::input("config", e.to_string()))?;
     write_atomic(&dir.join("config.toml"), resolved_cfg.as_bytes())?;
-    for (view, wps) in &waypoints {
-        write_atomic(&dir.join(format!("waypoints_{view}.csv")), waypoints_csv(wps).as_bytes())?;
+    for (view, sw) in &planned.safe {
+        write_atomic(&dir.join(format!("waypoints_{view}.csv")), waypoints_csv(&sw.waypoints).as_bytes())?;
         instances[view].save_json(&dir.join(format!("instance_{view}.json")))?;
     }
     let fp = res.camera.footprint(res.altitude_m);
+    let cells = &planned.cells;
     let summary = Summary {
         scenario: cfg.name.clone(),
         terrain_source: grid.source.clone(),
@@ -339,36 +470,37 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
         cell_size_m: res.cell_m,
         cells: [cells.cols, cells.rows],
         waypoints: cells.len(),
-        route_bound_m: res.route_bound_m,
+        route_bound_m: planned.route_bound_m,
         speed_mps: cfg.fleet.speed_mps,
         endurance_s: cfg.fleet.endurance_s,
-        depot: depot_node,
+        depot: planned.depot,
         uavs,
         surface: match cfg.surface {
             SurfaceKind::Nurbs => "nurbs".into(),
             SurfaceKind::Bicubic => "bicubic".into(),
         },
-        fit: fit_summary,
+        fit: fitted.summary.clone(),
         variants,
         fleet_sizing: Some(fleet_sizing),
         timings_s: timer.0.clone(),
         provenance: provenance(config_file, started),
+        safety: Some(safety_summary(cfg, &planned, &raw, terrain.dsm.is_some())),
     };
     let mission = MissionFile {
         georef: terrain.georef.clone(),
-        depot: depot_node,
-        takeoff_ground_z: depot_node[2] - res.altitude_m,
+        depot: planned.depot,
+        takeoff_ground_z: planned.takeoff_ground[2],
         cells: (0..cells.rows)
             .flat_map(|r| (0..cells.cols).map(move |c| (c, r)))
             .map(|(c, r)| cells.cell_rect(c, r))
             .collect(),
-        waypoints: waypoints.clone(),
+        waypoints: planned.safe.iter().map(|(v, s)| (*v, s.waypoints.clone())).collect(),
         read_report: terrain.read_report.clone(),
     };
     let text = serde_json::to_string(&mission).map_err(|e| Error::input("mission", e.to_string()))?;
     write_atomic(&dir.join("mission.json"), text.as_bytes())?;
-    let mut preview = terrain_preview(&grid, &cells, fit_errors.as_deref());
-    if let Some((kx, ky)) = fit_knots {
+    let mut preview = terrain_preview(grid, cells, fitted.errors.as_deref());
+    if let Some((kx, ky)) = fitted.knots {
         preview.knots_x = Some(kx);
         preview.knots_y = Some(ky);
     }
@@ -388,6 +520,72 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     write_json(&dir.join("summary.json"), &summary)?;
     staging.commit()?;
     Ok(summary)
+}
+
+/// A variant's entry in `summary.json`, with each route's clearance and endurance as flown.
+fn variant_result(v: &Variant, inst: &Instance, r: &SolveResult, flights: &[FlownRoute], p: &Planned) -> VariantResult {
+    let climb = p.depot[2] - p.takeoff_ground[2];
+    let e = &p.endurance;
+    VariantResult {
+        variant: v.as_str().to_string(),
+        objective: r.objective.to_string(),
+        view: v.view().to_string(),
+        formulation: r.formulation.to_string(),
+        status: r.status.to_string(),
+        objective_value: r.objective_value,
+        bound: r.bound,
+        gap: r.gap,
+        checked: r.checked,
+        seconds: r.seconds,
+        routes: r
+            .routes
+            .iter()
+            .zip(flights)
+            .map(|(rt, f)| {
+                let t = e.route_time_s(rt.length_m, climb, climb);
+                RouteSummary {
+                    uav: rt.uav,
+                    waypoint_ids: rt.waypoint_ids(inst),
+                    length_m: rt.length_m,
+                    time_s: rt.time_s(inst),
+                    min_clearance_m: f.lowest.map(|l| l.clearance_m),
+                    min_clearance_at: f.lowest.map(|l| l.at),
+                    max_agl_m: f.max_agl_m,
+                    flight_time_s: Some(t),
+                    endurance_used: Some(t / e.endurance_s),
+                    endurance_used_of_usable: Some(t / e.usable_s()),
+                }
+            })
+            .collect(),
+    }
+}
+
+/// What the clearance stage did, for `summary.json`.
+fn safety_summary(cfg: &Config, p: &Planned, raw: &RawTerrain, dsm: bool) -> SafetySummary {
+    SafetySummary {
+        settings: cfg.safety,
+        endurance: p.endurance,
+        view_normal: cfg.mission.view_normal,
+        takeoff_ground_m: p.takeoff_ground[2],
+        climb_m: p.depot[2] - p.takeoff_ground[2],
+        dsm,
+        unknown_nodes: raw.top.iter().filter(|v| !v.is_finite()).count(),
+        views: p
+            .safe
+            .iter()
+            .map(|(view, s)| ViewSafety {
+                view: view.to_string(),
+                waypoints: s.waypoints.len(),
+                min_waypoint_clearance_m: s.min_clearance_m,
+                repairs: s.repairs.clone(),
+                dropped: s.dropped.clone(),
+                raised_legs: p.legs[view].raised.len(),
+                forbidden_legs: p.legs[view].forbidden.len(),
+                detour_legs: p.legs[view].detours.len(),
+            })
+            .collect(),
+        depot_lifted: p.depot_lifted,
+    }
 }
 
 /// Provenance of this process.
@@ -492,51 +690,4 @@ pub fn waypoints_csv(wps: &[Waypoint]) -> String {
         ));
     }
     s
-}
-
-/// A sibling staging folder `.<name>.partial-<pid>` that replaces the output folder on
-/// [`Staging::commit`] and is removed if dropped uncommitted, so a failed run leaves nothing
-/// half-written (and an earlier complete result stays in place).
-pub struct Staging {
-    tmp: PathBuf,
-    target: PathBuf,
-    done: bool,
-}
-
-impl Staging {
-    pub fn new(target: &Path) -> Result<Self> {
-        let parent = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
-        let name = target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
-        let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
-        if tmp.exists() {
-            std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
-        }
-        std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
-        Ok(Staging { tmp, target: target.to_path_buf(), done: false })
-    }
-    pub fn path(&self) -> &Path {
-        &self.tmp
-    }
-    /// Moves the staged folder into place, replacing an older one.
-    pub fn commit(mut self) -> Result<()> {
-        if self.target.exists() {
-            let old = self.tmp.with_extension("old");
-            std::fs::rename(&self.target, &old).map_err(|e| Error::io(&self.target, e))?;
-            std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, e))?;
-            std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
-        } else {
-            std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, e))?;
-        }
-        self.done = true;
-        Ok(())
-    }
-}
-
-impl Drop for Staging {
-    fn drop(&mut self) {
-        if !self.done {
-            let _ = std::fs::remove_dir_all(&self.tmp);
-        }
-    }
 }

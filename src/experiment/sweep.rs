@@ -18,7 +18,7 @@ use serde::{Deserialize, Serialize};
 
 use super::config::Config;
 use super::results::Summary;
-use crate::export::write_atomic;
+use crate::io::write_atomic;
 use crate::{Error, Result};
 
 /// A sweep file.
@@ -379,7 +379,7 @@ fn write_table(spec: &SweepSpec, points: &[Point], points_dir: &Path, out: &Path
         ));
     }
     write_atomic(&out.join("sweep.csv"), csv.as_bytes())?;
-    crate::export::write_json(&out.join("sweep.json"), &rows)?;
+    crate::io::write_json(&out.join("sweep.json"), &rows)?;
     sweep_plot(spec, &rows, out)
 }
 

@@ -17,7 +17,7 @@ use std::path::{Path, PathBuf};
 use polars::prelude::{Column, CsvWriter, DataFrame, SerWriter};
 
 use super::results::{Summary, VariantResult};
-use crate::export::write_atomic;
+use crate::io::write_atomic;
 use crate::{Error, Result};
 
 /// File names written by [`write_tables`].
@@ -282,8 +282,13 @@ pub(crate) mod tests {
         for (view, s) in &csv_text {
             std::fs::write(dir.join(format!("waypoints_{view}.csv")), s).unwrap();
         }
-        let route =
-            |uav: usize, ids: Vec<usize>, t: f64| RouteSummary { uav, waypoint_ids: ids, length_m: 8.0 * t, time_s: t };
+        let route = |uav: usize, ids: Vec<usize>, t: f64| RouteSummary {
+            uav,
+            waypoint_ids: ids,
+            length_m: 8.0 * t,
+            time_s: t,
+            ..Default::default()
+        };
         let variant = |objective: &str, view: &str, routes: Vec<RouteSummary>| VariantResult {
             variant: format!("{objective}-{view}"),
             objective: objective.into(),
@@ -356,6 +361,7 @@ pub(crate) mod tests {
                 host_threads: 1,
                 git: None,
             },
+            safety: None,
         };
         std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap()).unwrap();
         let (gx, gy) = (26usize, 21usize);

@@ -38,6 +38,52 @@ impl std::fmt::Display for View {
     }
 }
 
+/// Which terrain normal the normal view follows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NormalMode {
+    /// The normal of the least-squares plane of the surface over the cell (sampled on a
+    /// 9 × 9 grid across the cell, clipped to the surface's extent): ripples within the fit
+    /// tolerance, a cliff's foot or a single knot cannot steer it.
+    #[default]
+    Cell,
+    /// The paper's point normal at the cell centre (§2.2, eq. 29), kept for reproduction.
+    Point,
+}
+
+/// Samples per side of the cell for [`NormalMode::Cell`].
+const CELL_NORMAL_SAMPLES: usize = 9;
+
+/// The upward unit normal of the least-squares plane z = a·x + b·y + c of `surface` over `cell`
+/// (clipped to the surface's extent).
+pub fn cell_normal(surface: &dyn Surface, cell: &Rect) -> [f64; 3] {
+    let ext = surface.extent();
+    let (x0, x1) = (cell.x_min.max(ext.x_min), cell.x_max.min(ext.x_max));
+    let (y0, y1) = (cell.y_min.max(ext.y_min), cell.y_max.min(ext.y_max));
+    let k = CELL_NORMAL_SAMPLES;
+    // centred coordinates (Σu = Σv = 0 on the symmetric sample grid), so the slope equations
+    // do not involve the intercept
+    let (xm, ym) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+    let (mut sxx, mut syy, mut sxy, mut sxz, mut syz) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for j in 0..k {
+        let y = y0 + (y1 - y0) * j as f64 / (k - 1) as f64;
+        for i in 0..k {
+            let x = x0 + (x1 - x0) * i as f64 / (k - 1) as f64;
+            let z = surface.height(x, y);
+            let (u, v) = (x - xm, y - ym);
+            sxx += u * u;
+            syy += v * v;
+            sxy += u * v;
+            sxz += u * z;
+            syz += v * z;
+        }
+    }
+    let det = sxx * syy - sxy * sxy;
+    let (a, b) = if det > 0.0 { ((syy * sxz - sxy * syz) / det, (sxx * syz - sxy * sxz) / det) } else { (0.0, 0.0) };
+    let n = (a * a + b * b + 1.0).sqrt();
+    [-a / n, -b / n, 1.0 / n]
+}
+
 /// A grid of cells over the area of interest.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CellGrid {
@@ -104,8 +150,20 @@ pub struct Waypoint {
     pub heading_deg: f64,
 }
 
-/// Places one waypoint per cell at stand-off `h_m` in the given view.
+/// Places one waypoint per cell at stand-off `h_m` in the given view, the normal view along the
+/// cell normal ([`NormalMode::Cell`]).
 pub fn scanning_waypoints(surface: &dyn Surface, cells: &CellGrid, h_m: f64, view: View) -> Result<Vec<Waypoint>> {
+    scanning_waypoints_with(surface, cells, h_m, view, NormalMode::Cell)
+}
+
+/// [`scanning_waypoints`] with the choice of normal for the normal view.
+pub fn scanning_waypoints_with(
+    surface: &dyn Surface,
+    cells: &CellGrid,
+    h_m: f64,
+    view: View,
+    normal: NormalMode,
+) -> Result<Vec<Waypoint>> {
     if !(h_m > 0.0 && h_m.is_finite()) {
         return Err(Error::input("altitude", format!("{h_m} m must be positive")));
     }
@@ -135,7 +193,10 @@ pub fn scanning_waypoints(surface: &dyn Surface, cells: &CellGrid, h_m: f64, vie
             let (position, pitch_deg, heading_deg) = match view {
                 View::Vertical => ([cx, cy, gz + h_m], -90.0, 0.0),
                 View::Normal => {
-                    let n = surface.normal(cx, cy);
+                    let n = match normal {
+                        NormalMode::Cell => cell_normal(surface, &cells.cell_rect(col, row)),
+                        NormalMode::Point => surface.normal(cx, cy),
+                    };
                     let pos = [cx + h_m * n[0], cy + h_m * n[1], gz + h_m * n[2]];
                     pointing([-n[0], -n[1], -n[2]]).map(|(p, hd)| (pos, p, hd)).unwrap_or((pos, -90.0, 0.0))
                 }
@@ -248,6 +309,79 @@ mod tests {
         let flat = Plane { a: 0.0, b: 0.0, c: 5.0 };
         let n = scanning_waypoints(&flat, &g, h, View::Normal).unwrap();
         assert!(n.iter().all(|w| w.pitch_deg == -90.0 && (w.position[2] - 155.0).abs() < 1e-12));
+    }
+
+    /// The upper half of a sphere of radius `r` centred at `(cx, cy, cz)`.
+    struct Cap {
+        r: f64,
+        c: [f64; 3],
+    }
+    impl Surface for Cap {
+        fn height(&self, x: f64, y: f64) -> f64 {
+            let (u, v) = (x - self.c[0], y - self.c[1]);
+            self.c[2] + (self.r * self.r - u * u - v * v).sqrt()
+        }
+        fn gradient(&self, x: f64, y: f64) -> [f64; 2] {
+            let (u, v) = (x - self.c[0], y - self.c[1]);
+            let w = (self.r * self.r - u * u - v * v).sqrt();
+            [-u / w, -v / w]
+        }
+        fn extent(&self) -> Rect {
+            Rect { x_min: 0.0, y_min: 0.0, x_max: 1000.0, y_max: 800.0 }
+        }
+    }
+
+    #[test]
+    fn cell_normal_of_a_plane_is_exact_and_of_a_cap_is_radial() {
+        let (a, b) = (0.7, -0.2);
+        let plane = Plane { a, b, c: 3.0 };
+        let len = (a * a + b * b + 1.0_f64).sqrt();
+        let cell = Rect::new(100.0, 100.0, 230.0, 230.0).unwrap();
+        let n = cell_normal(&plane, &cell);
+        for (k, want) in [-a / len, -b / len, 1.0 / len].into_iter().enumerate() {
+            assert!((n[k] - want).abs() < 1e-12, "{n:?}");
+        }
+        // A cell clipped by the extent still gives the plane's normal.
+        let n = cell_normal(&plane, &Rect::new(950.0, 700.0, 1080.0, 830.0).unwrap());
+        assert!((n[2] - 1.0 / len).abs() < 1e-12);
+        // On a sphere the cell normal is close to the radial direction at the cell centre, by
+        // symmetry exact to second order: 130 m cells on R = 2 km, off-centre by up to 800 m.
+        let cap = Cap { r: 2000.0, c: [500.0, 400.0, -1900.0] };
+        for (cx, cy) in [(500.0, 400.0), (800.0, 300.0), (150.0, 700.0), (900.0, 100.0)] {
+            let cell = Rect::new(cx - 65.0, cy - 65.0, cx + 65.0, cy + 65.0).unwrap();
+            let n = cell_normal(&cap, &cell);
+            let p = [cx, cy, cap.height(cx, cy)];
+            let radial: Vec<f64> = (0..3).map(|k| (p[k] - cap.c[k]) / cap.r).collect();
+            let cos = (0..3).map(|k| n[k] * radial[k]).sum::<f64>();
+            assert!(cos.min(1.0).acos().to_degrees() < 0.1, "cell ({cx}, {cy}): {:.4}°", cos.acos().to_degrees());
+        }
+    }
+
+    #[test]
+    fn cell_normal_ignores_a_ripple_the_point_normal_follows() {
+        // a flat plane with a 3 m ripple of 6 m wavelength: at the cell centres (x = 65 + 130k)
+        // the point normal tilts by atan(π·cos 300°) ≈ 57°, the cell normal stays upright
+        struct Ripple;
+        impl Surface for Ripple {
+            fn height(&self, x: f64, _: f64) -> f64 {
+                3.0 * (x * std::f64::consts::TAU / 6.0).sin()
+            }
+            fn gradient(&self, x: f64, _: f64) -> [f64; 2] {
+                [3.0 * std::f64::consts::TAU / 6.0 * (x * std::f64::consts::TAU / 6.0).cos(), 0.0]
+            }
+            fn extent(&self) -> Rect {
+                Rect { x_min: 0.0, y_min: 0.0, x_max: 1000.0, y_max: 800.0 }
+            }
+        }
+        let g = CellGrid::cover(Rect::new(0.0, 0.0, 520.0, 520.0).unwrap(), [130.0, 130.0]).unwrap();
+        let cell = scanning_waypoints_with(&Ripple, &g, 150.0, View::Normal, NormalMode::Cell).unwrap();
+        let point = scanning_waypoints_with(&Ripple, &g, 150.0, View::Normal, NormalMode::Point).unwrap();
+        assert!(cell.iter().all(|w| w.pitch_deg < -85.0), "{:?}", cell.iter().map(|w| w.pitch_deg).collect::<Vec<_>>());
+        assert!(
+            point.iter().all(|w| w.pitch_deg > -45.0),
+            "{:?}",
+            point.iter().map(|w| w.pitch_deg).collect::<Vec<_>>()
+        );
     }
 
     #[test]

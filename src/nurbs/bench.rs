@@ -20,7 +20,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use super::{FitOptions, fit_grid};
-use crate::export::write_atomic;
+use crate::io::write_atomic;
 use crate::terrain::{GridCloud, SyntheticKind, SyntheticSpec};
 use crate::{Error, Result};
 

@@ -390,7 +390,7 @@ impl NurbsSurface {
     /// Writes the surface as JSON (atomically).
     pub fn save_json(&self, path: &Path) -> Result<()> {
         let s = serde_json::to_vec_pretty(self).map_err(|e| Error::parse(path, e.to_string()))?;
-        crate::export::write_atomic(path, &s)
+        crate::io::write_atomic(path, &s)
     }
 
     /// Reads and validates a surface written by [`NurbsSurface::save_json`].

@@ -199,9 +199,9 @@ pub fn run_plan(
                 r.checked
             );
             let _ = writeln!(csv, "{}", csv_row(&r));
-            crate::export::write_atomic(out_csv, csv.as_bytes())?;
+            crate::io::write_atomic(out_csv, csv.as_bytes())?;
             let text = serde_json::to_string_pretty(&r).map_err(|e| Error::Solver(format!("result JSON: {e}")))?;
-            crate::export::write_atomic(
+            crate::io::write_atomic(
                 &json_dir.join(format!("{}_{}_{}_{}.json", inst.name, br.objective, br.formulation, br.warm_start)),
                 text.as_bytes(),
             )?;

@@ -88,6 +88,21 @@ impl Instance {
         Ok(inst)
     }
 
+    /// An instance with given distances (node 0 the depot, then the waypoints): the legs'
+    /// lengths as flown, when they are not straight lines.
+    pub fn with_distances(
+        name: impl Into<String>,
+        depot: [f64; 3],
+        waypoints: Vec<[f64; 3]>,
+        waypoint_ids: Vec<usize>,
+        fleet: Fleet,
+        dist: DistanceMatrix,
+    ) -> Result<Self> {
+        let inst = Instance { name: name.into(), depot, dist, waypoints, waypoint_ids, fleet };
+        inst.validate()?;
+        Ok(inst)
+    }
+
     /// Number of waypoints n.
     pub fn n(&self) -> usize {
         self.waypoints.len()
@@ -138,12 +153,12 @@ impl Instance {
 
     /// Saves as pretty JSON (written to a temporary file, then renamed).
     pub fn save_json(&self, path: &Path) -> Result<()> {
-        crate::export::write_json(path, self)
+        crate::io::write_json(path, self)
     }
 
     /// Loads and validates an instance saved by [`Instance::save_json`].
     pub fn load_json(path: &Path) -> Result<Self> {
-        let inst: Instance = crate::export::read_json(path)?;
+        let inst: Instance = crate::io::read_json(path)?;
         inst.validate().map_err(|e| Error::parse(path, e.to_string()))?;
         Ok(inst)
     }

@@ -1,0 +1,377 @@
+//! The bottom floor: atomic file writes, JSON in and out, and output folders that never lose a
+//! user's data.
+//!
+//! An output folder is written as a hidden sibling staging folder and renamed into place only
+//! when the whole run succeeded ([`Staging`]). The rule is that **nothing terraplan did not write
+//! is ever deleted or renamed**:
+//! - a file in the way of the output folder is refused;
+//! - an existing folder is replaced only when it is a terraplan result: it holds the marker
+//!   [`MARKER`] that lists every file terraplan wrote into it (or, for results written before the
+//!   marker existed, a `summary.json` and only names terraplan writes), and nothing else; any
+//!   other file in it is named in the refusal;
+//! - an existing empty folder is filled in place;
+//! - two runs into one folder exclude each other with a lock file (`.NAME.lock`, flock);
+//! - staging (`.NAME.partial-PID`) and swap (`.NAME.old-PID`) folders left by a killed run are
+//!   recognised by their own marker and the dead PID: a staging folder is removed, and a swap
+//!   folder whose result never came back is restored into place.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use crate::{Error, Result};
+
+/// Writes `value` as pretty JSON to `path`, atomically (see [`write_atomic`]).
+pub fn write_json<T: serde::Serialize + ?Sized>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(value).map_err(|e| Error::parse(path, e.to_string()))?;
+    write_atomic(path, text.as_bytes())
+}
+
+/// Reads JSON from `path`; errors name the file.
+pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    serde_json::from_str(&text).map_err(|e| Error::parse(path, e.to_string()))
+}
+
+/// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so a
+/// reader never sees a half-written file.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mut tmp = tempfile::NamedTempFile::new_in(dir).map_err(|e| Error::io(dir, e))?;
+    tmp.write_all(bytes).map_err(|e| Error::io(path, e))?;
+    // Temporary files are created 0600; results are meant to be read by others.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = tmp.as_file().set_permissions(std::fs::Permissions::from_mode(0o644));
+    }
+    tmp.persist(path).map_err(|e| Error::io(path, e.error))?;
+    Ok(())
+}
+
+/// The marker file in every result folder: the list of the paths (relative, one per line) that
+/// terraplan wrote there.
+pub const MARKER: &str = ".terraplan-result";
+/// The marker of a staging or swap folder, holding the PID of the process that made it.
+const STAGING_MARKER: &str = ".terraplan-staging";
+
+/// Top-level names a result folder written before [`MARKER`] existed may hold.
+fn legacy_name(name: &str) -> bool {
+    const EXACT: &[&str] = &[
+        "summary.json",
+        "config.toml",
+        "fit_report.json",
+        "fit_report.txt",
+        "surface.json",
+        "mission.json",
+        "terrain_preview.json",
+        "logs",
+        "plots",
+        "export",
+        "table_times.csv",
+        "table_times.md",
+        "table_times.tex",
+        "README.md",
+    ];
+    const PREFIX: &[&str] = &["waypoints_", "instance_", "routes_", "flight_", "table_"];
+    EXACT.contains(&name) || PREFIX.iter().any(|p| name.starts_with(p))
+}
+
+/// Every file under `dir`, relative, sorted.
+fn list_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    let mut stack = vec![PathBuf::new()];
+    while let Some(rel) = stack.pop() {
+        let abs = dir.join(&rel);
+        for e in std::fs::read_dir(&abs).map_err(|e| Error::io(&abs, e))? {
+            let e = e.map_err(|e| Error::io(&abs, e))?;
+            let r = rel.join(e.file_name());
+            let ft = e.file_type().map_err(|e| Error::io(dir.join(&r), e))?;
+            if ft.is_dir() { stack.push(r) } else { out.push(r) }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// Why `dir` may not be replaced: the files in it terraplan did not write (empty when it may).
+fn foreign_files(dir: &Path) -> Result<Vec<PathBuf>> {
+    let files = list_files(dir)?;
+    let marker = dir.join(MARKER);
+    if marker.is_file() {
+        let text = std::fs::read_to_string(&marker).map_err(|e| Error::io(&marker, e))?;
+        let ours: std::collections::BTreeSet<PathBuf> = text.lines().map(PathBuf::from).collect();
+        return Ok(files.into_iter().filter(|f| f.as_os_str() != MARKER && !ours.contains(f)).collect());
+    }
+    if !dir.join("summary.json").is_file() {
+        return Ok(if files.is_empty() { Vec::new() } else { files });
+    }
+    Ok(files
+        .into_iter()
+        .filter(|f| {
+            let top = f.components().next().map(|c| c.as_os_str().to_string_lossy().into_owned()).unwrap_or_default();
+            !legacy_name(&top)
+        })
+        .collect())
+}
+
+fn pid_alive(pid: u32) -> bool {
+    Path::new(&format!("/proc/{pid}")).exists()
+}
+
+/// The PID in a staging/swap folder's marker, if it is one of ours.
+fn staging_pid(dir: &Path) -> Option<u32> {
+    std::fs::read_to_string(dir.join(STAGING_MARKER)).ok()?.trim().parse().ok()
+}
+
+/// A sibling staging folder `.<name>.partial-<pid>` that replaces the output folder on
+/// [`Staging::commit`] and is removed if dropped uncommitted, so a failed run leaves nothing
+/// half-written (and an earlier complete result stays in place). See the module docs for what
+/// it refuses.
+pub struct Staging {
+    tmp: PathBuf,
+    target: PathBuf,
+    done: bool,
+    _lock: std::fs::File,
+}
+
+impl Staging {
+    /// Checks `target`, takes its lock, tidies what killed runs left, and makes the staging folder.
+    pub fn new(target: &Path) -> Result<Self> {
+        let parent = target.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+        let name = match target.file_name() {
+            Some(n) if n != ".." => n.to_string_lossy().into_owned(),
+            _ => {
+                return Err(Error::input(
+                    "--out",
+                    format!("{}: give a folder name (not `.`, `..` or `/`)", target.display()),
+                ));
+            }
+        };
+        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+        Self::refuse_unless_replaceable(target)?;
+        let lock_path = parent.join(format!(".{name}.lock"));
+        let lock = std::fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&lock_path)
+            .map_err(|e| Error::io(&lock_path, e))?;
+        match lock.try_lock() {
+            Ok(()) => {}
+            Err(std::fs::TryLockError::WouldBlock) => {
+                return Err(Error::input(
+                    "--out",
+                    format!(
+                        "{}: another terraplan run is writing there (lock {})",
+                        target.display(),
+                        lock_path.display()
+                    ),
+                ));
+            }
+            Err(std::fs::TryLockError::Error(e)) => return Err(Error::io(&lock_path, e)),
+        }
+        Self::tidy(parent, &name, target)?;
+        let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
+        if tmp.exists() && staging_pid(&tmp) == Some(std::process::id()) {
+            std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        } else if tmp.exists() {
+            return Err(Error::input(
+                "--out",
+                format!("{} exists and is not terraplan's staging folder", tmp.display()),
+            ));
+        }
+        std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        std::fs::write(tmp.join(STAGING_MARKER), std::process::id().to_string()).map_err(|e| Error::io(&tmp, e))?;
+        Ok(Staging { tmp, target: target.to_path_buf(), done: false, _lock: lock })
+    }
+
+    /// Errors unless `target` is absent, an empty folder, or a terraplan result with nothing else in it.
+    fn refuse_unless_replaceable(target: &Path) -> Result<()> {
+        let Ok(meta) = std::fs::symlink_metadata(target) else { return Ok(()) };
+        if !meta.is_dir() {
+            return Err(Error::input(
+                "--out",
+                format!(
+                    "{} is a file, not a folder: terraplan will not replace it; choose another --out",
+                    target.display()
+                ),
+            ));
+        }
+        let foreign = foreign_files(target)?;
+        if !foreign.is_empty() {
+            let shown: Vec<String> = foreign.iter().take(5).map(|p| p.display().to_string()).collect();
+            return Err(Error::input(
+                "--out",
+                format!(
+                    "{} holds {} file(s) terraplan did not write ({}{}): it replaces only its own result folders; \
+                     choose a new or empty folder",
+                    target.display(),
+                    foreign.len(),
+                    shown.join(", "),
+                    if foreign.len() > 5 { ", …" } else { "" }
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Removes staging folders of dead runs and restores a swapped-out result whose replacement
+    /// never arrived (a run killed between its two renames).
+    fn tidy(parent: &Path, name: &str, target: &Path) -> Result<()> {
+        let Ok(rd) = std::fs::read_dir(parent) else { return Ok(()) };
+        let (partial, old) = (format!(".{name}.partial-"), format!(".{name}.old-"));
+        for e in rd.flatten() {
+            let f = e.file_name().to_string_lossy().into_owned();
+            let p = e.path();
+            let Some(pid) = staging_pid(&p) else { continue };
+            if pid == std::process::id() || pid_alive(pid) {
+                continue;
+            }
+            if f.starts_with(&partial) {
+                std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+            } else if f.starts_with(&old) {
+                if target.exists() {
+                    std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+                } else {
+                    std::fs::remove_file(p.join(STAGING_MARKER)).map_err(|e| Error::io(&p, e))?;
+                    std::fs::rename(&p, target).map_err(|e| Error::io(target, e))?;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The staging folder to write into.
+    pub fn path(&self) -> &Path {
+        &self.tmp
+    }
+
+    /// Writes the marker listing every staged file, then moves the staged folder into place,
+    /// replacing an older terraplan result (checked again: it may have changed since).
+    pub fn commit(mut self) -> Result<()> {
+        std::fs::remove_file(self.tmp.join(STAGING_MARKER)).map_err(|e| Error::io(&self.tmp, e))?;
+        let files = list_files(&self.tmp)?;
+        let list: String = files.iter().map(|f| format!("{}\n", f.display())).collect();
+        std::fs::write(self.tmp.join(MARKER), list).map_err(|e| Error::io(self.tmp.join(MARKER), e))?;
+        Self::refuse_unless_replaceable(&self.target)?;
+        if self.target.is_dir() && list_files(&self.target)?.is_empty() {
+            std::fs::remove_dir(&self.target).map_err(|e| Error::io(&self.target, e))?;
+        }
+        if self.target.exists() {
+            let name = self.target.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+            let old = self.tmp.with_file_name(format!(".{name}.old-{}", std::process::id()));
+            std::fs::rename(&self.target, &old).map_err(|e| Error::io(&self.target, e))?;
+            std::fs::write(old.join(STAGING_MARKER), std::process::id().to_string()).map_err(|e| Error::io(&old, e))?;
+            std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, e))?;
+            std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+        } else {
+            std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, e))?;
+        }
+        self.done = true;
+        Ok(())
+    }
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        if !self.done && staging_pid(&self.tmp) == Some(std::process::id()) {
+            let _ = std::fs::remove_dir_all(&self.tmp);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stage(target: &Path, files: &[&str]) -> Result<()> {
+        let s = Staging::new(target)?;
+        for f in files {
+            write_atomic(&s.path().join(f), b"x")?;
+        }
+        s.commit()
+    }
+
+    #[test]
+    fn a_users_folder_is_never_replaced() {
+        let dir = tempfile::tempdir().unwrap();
+        let victim = dir.path().join("victim");
+        std::fs::create_dir(&victim).unwrap();
+        std::fs::write(victim.join("thesis.txt"), b"years of work").unwrap();
+        let e = stage(&victim, &["summary.json"]).unwrap_err().to_string();
+        assert!(e.contains("thesis.txt") && e.contains("did not write"), "{e}");
+        assert_eq!(std::fs::read(victim.join("thesis.txt")).unwrap(), b"years of work");
+        // nothing left beside it but the lock
+        let left: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        assert!(left.iter().all(|n| n == "victim" || n == ".victim.lock"), "{left:?}");
+    }
+
+    #[test]
+    fn a_file_in_the_way_is_refused_and_kept() {
+        let dir = tempfile::tempdir().unwrap();
+        let f = dir.path().join("out");
+        std::fs::write(&f, b"mine").unwrap();
+        let e = stage(&f, &["summary.json"]).unwrap_err().to_string();
+        assert!(e.contains("is a file"), "{e}");
+        assert_eq!(std::fs::read(&f).unwrap(), b"mine");
+    }
+
+    #[test]
+    fn a_result_is_replaced_but_not_one_a_user_added_to() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("res");
+        stage(&out, &["summary.json", "plots/a.png"]).unwrap();
+        assert!(out.join(MARKER).is_file());
+        stage(&out, &["summary.json", "routes_x.json"]).unwrap();
+        assert!(out.join("routes_x.json").is_file() && !out.join("plots/a.png").exists());
+        std::fs::write(out.join("notes.txt"), b"mine").unwrap();
+        let e = stage(&out, &["summary.json"]).unwrap_err().to_string();
+        assert!(e.contains("notes.txt"), "{e}");
+        assert!(out.join("notes.txt").is_file() && out.join("routes_x.json").is_file());
+        // an empty folder is filled
+        let empty = dir.path().join("empty");
+        std::fs::create_dir(&empty).unwrap();
+        stage(&empty, &["summary.json"]).unwrap();
+        assert!(empty.join("summary.json").is_file());
+    }
+
+    #[test]
+    fn leftovers_of_a_killed_run_are_tidied_and_a_swapped_result_restored() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("res");
+        stage(&out, &["summary.json"]).unwrap();
+        // a dead run's staging folder, and a dead run killed between its renames (PID 0 is never a process here)
+        let dead = dir.path().join(".res.partial-999999999");
+        std::fs::create_dir(&dead).unwrap();
+        std::fs::write(dead.join(STAGING_MARKER), "999999999").unwrap();
+        std::fs::rename(&out, dir.path().join(".res.old-999999998")).unwrap();
+        std::fs::write(dir.path().join(".res.old-999999998").join(STAGING_MARKER), "999999998").unwrap();
+        // a user's folder that merely looks like one is left alone
+        let lookalike = dir.path().join(".res.partial-123");
+        std::fs::create_dir(&lookalike).unwrap();
+        std::fs::write(lookalike.join("keep.txt"), b"mine").unwrap();
+        let s = Staging::new(&out).unwrap();
+        assert!(!dead.exists());
+        assert!(out.join("summary.json").is_file(), "the swapped-out result is back");
+        assert!(lookalike.join("keep.txt").is_file());
+        drop(s);
+    }
+
+    #[test]
+    fn two_runs_into_one_folder_exclude_each_other() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("res");
+        let a = Staging::new(&out).unwrap();
+        let e = Staging::new(&out).err().expect("second run refused").to_string();
+        assert!(e.contains("another terraplan run"), "{e}");
+        drop(a);
+        assert!(Staging::new(&out).is_ok());
+    }
+}
