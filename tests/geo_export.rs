@@ -1,5 +1,6 @@
 //! Ground-station exports, parsed back and checked against the loaders' rules: QGroundControl
-//! `.plan`, Mission Planner `QGC WPL 110`, KML and GeoJSON.
+//! `.plan`, Mission Planner `QGC WPL 110`, KML (validated against OGC's schema with xmllint) and
+//! GeoJSON; and exports of saved runs, validated before anything is written.
 
 use std::path::Path;
 
@@ -61,6 +62,33 @@ fn read_json(p: &Path) -> Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
 
+/// OGC's KML 2.2 schema, vendored with the schemas it imports (see tests/data/kml-schema/README.md).
+fn kml_schema() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/kml-schema/ogckml22.xsd")
+}
+
+/// Validates a KML file against `ogckml22.xsd` with xmllint; panics with xmllint's report.
+fn assert_kml_valid(file: &Path) {
+    let out = match std::process::Command::new("xmllint")
+        .args(["--noout", "--nonet", "--schema"])
+        .arg(kml_schema())
+        .arg(file)
+        .output()
+    {
+        Ok(o) => o,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+            panic!("xmllint not found: run scripts/setup-system.sh (it installs libxml2-utils) to validate KML")
+        }
+        Err(e) => panic!("running xmllint: {e}"),
+    };
+    assert!(
+        out.status.success(),
+        "{} does not validate against ogckml22.xsd:\n{}",
+        file.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
 #[test]
 fn qgc_plan_follows_the_loader_rules() {
     let dir = tempfile::tempdir().unwrap();
@@ -89,10 +117,18 @@ fn qgc_plan_follows_the_loader_rules() {
         assert_eq!(home[2].as_f64().unwrap(), TAKEOFF_GROUND);
         let items = m["items"].as_array().unwrap();
         let n = r.waypoints.len();
-        assert_eq!(items.len(), 1 + 3 * n + 1);
+        // take-off, speed, 4 per waypoint (waypoint, gimbal, delay, capture), RTL
+        assert_eq!(items.len(), 1 + 1 + 4 * n + 1);
         let cmds: Vec<u64> = items.iter().map(|i| i["command"].as_u64().unwrap()).collect();
         assert_eq!(cmds[0], 22);
         assert_eq!(*cmds.last().unwrap(), 20);
+        // DO_CHANGE_SPEED right after take-off: ground speed (1), the cruise speed, throttle unchanged.
+        assert_eq!(cmds[1], 178);
+        let sp: Vec<f64> = items[1]["params"].as_array().unwrap().iter().map(|p| p.as_f64().unwrap()).collect();
+        assert_eq!(sp, [1.0, 8.0, -1.0, 0.0, 0.0, 0.0, 0.0]);
+        assert_eq!(items[1]["frame"], 2);
+        // Take-off keeps its heading: yaw null, not 0 (north).
+        assert!(items[0]["params"][3].is_null());
         for (k, it) in items.iter().enumerate() {
             assert_eq!(it["type"], "SimpleItem");
             assert_eq!(it["params"].as_array().unwrap().len(), 7);
@@ -103,11 +139,14 @@ fn qgc_plan_follows_the_loader_rules() {
         assert_eq!(items[0]["frame"], 0);
         assert_eq!(items[0]["params"][6].as_f64().unwrap(), DEPOT[2]);
         for (k, w) in r.waypoints.iter().enumerate() {
-            let (nav, gim, cap) = (&items[1 + 3 * k], &items[2 + 3 * k], &items[3 + 3 * k]);
+            let (nav, gim, delay, cap) = (&items[2 + 4 * k], &items[3 + 4 * k], &items[4 + 4 * k], &items[5 + 4 * k]);
             assert_eq!(
-                (nav["command"].as_u64(), gim["command"].as_u64(), cap["command"].as_u64()),
-                (Some(16), Some(1000), Some(2000))
+                (nav["command"].as_u64(), gim["command"].as_u64(), delay["command"].as_u64(), cap["command"].as_u64()),
+                (Some(16), Some(1000), Some(93), Some(2000))
             );
+            // The vehicle holds 2 s at the waypoint, then 2 s for the gimbal to settle.
+            assert_eq!(nav["params"][0].as_f64().unwrap(), 2.0, "hold time");
+            assert_eq!(delay["params"][0].as_f64().unwrap(), 2.0, "gimbal settle delay");
             // NAV_WAYPOINT: MAV_FRAME_GLOBAL, AMSL = the EGM96 height of the position.
             assert_eq!(nav["frame"], 0);
             let (lat, lon) = g.to_geographic(w.position[0], w.position[1]);
@@ -122,7 +161,8 @@ fn qgc_plan_follows_the_loader_rules() {
             let dyaw = (yaw - w.heading_deg + 540.0).rem_euclid(360.0) - 180.0;
             assert!(dyaw.abs() < 0.01, "yaw {yaw} vs heading {}", w.heading_deg);
             assert!(gp[1].as_f64().unwrap() > -180.0 && gp[1].as_f64().unwrap() <= 180.0);
-            assert_eq!(gp[4].as_f64().unwrap(), 16.0, "GIMBAL_MANAGER_FLAGS_YAW_LOCK");
+            assert_eq!(gp[4].as_f64().unwrap(), 28.0, "GIMBAL_MANAGER_FLAGS ROLL_LOCK | PITCH_LOCK | YAW_LOCK");
+            assert_eq!(gp[6].as_f64().unwrap(), 0.0, "gimbal device 0: the primary/all");
             // One image per waypoint.
             let cp = cap["params"].as_array().unwrap();
             assert_eq!(cp[2].as_f64().unwrap(), 1.0);
@@ -138,8 +178,65 @@ fn qgc_plan_follows_the_loader_rules() {
     let o = ExportOptions { firmware: Firmware::ArduPilot, gimbal: false, ..Default::default() };
     let files = export_mission_with(dir.path(), &g, DEPOT, TAKEOFF_GROUND, &rs, None, ExportFormat::Qgc, &o).unwrap();
     let v = read_json(&files[0]);
+    check_qgc_plan(&v).unwrap();
     assert_eq!(v["mission"]["firmwareType"], 3);
-    assert_eq!(v["mission"]["items"].as_array().unwrap().len(), 1 + 2 * 6 + 1);
+    // take-off, speed, per waypoint: waypoint, delay, capture; RTL
+    assert_eq!(v["mission"]["items"].as_array().unwrap().len(), 1 + 1 + 3 * 6 + 1);
+    assert!(v["mission"]["items"].as_array().unwrap().iter().all(|i| i["command"] != 1000));
+}
+
+#[test]
+fn hold_time_speed_and_dwell_options() {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, wps) = scene();
+    let rs = routes(&wps);
+    let g = point_loma();
+    let plan = |o: &ExportOptions| {
+        let files =
+            export_mission_with(dir.path(), &g, DEPOT, TAKEOFF_GROUND, &rs, None, ExportFormat::Qgc, o).unwrap();
+        read_json(&files[0])
+    };
+    // PX4 keeps a fractional hold; ArduPilot stores whole seconds, so it is rounded up.
+    let o = ExportOptions { hold_s: 2.5, gimbal_settle_s: 0.5, cruise_speed_mps: Some(6.0), ..Default::default() };
+    let v = plan(&o);
+    let items = &v["mission"]["items"];
+    assert_eq!(items[2]["params"][0].as_f64().unwrap(), 2.5);
+    assert_eq!(items[4]["params"][0].as_f64().unwrap(), 0.5);
+    assert_eq!(items[1]["params"][1].as_f64().unwrap(), 6.0, "DO_CHANGE_SPEED at the cruise speed");
+    assert_eq!(v["mission"]["cruiseSpeed"], 6.0);
+    assert_eq!(v["mission"]["hoverSpeed"], 6.0, "hover speed defaults to the cruise speed");
+    let v = plan(&ExportOptions { firmware: Firmware::ArduPilot, ..o.clone() });
+    assert_eq!(v["mission"]["items"][2]["params"][0].as_f64().unwrap(), 3.0);
+    // No capture: no delay either; the speed item stays.
+    let v = plan(&ExportOptions { capture: false, ..Default::default() });
+    check_qgc_plan(&v).unwrap();
+    let cmds: Vec<u64> =
+        v["mission"]["items"].as_array().unwrap().iter().map(|i| i["command"].as_u64().unwrap()).collect();
+    assert_eq!(&cmds[..4], [22, 178, 16, 1000]);
+    assert!(!cmds.contains(&93) && !cmds.contains(&2000));
+    // Out-of-range values are refused, naming the key and the valid range.
+    for (o, key) in [
+        (ExportOptions { hold_s: -1.0, ..Default::default() }, "export.options.hold_s"),
+        (ExportOptions { hold_s: f64::NAN, ..Default::default() }, "export.options.hold_s"),
+        (ExportOptions { gimbal_settle_s: 61.0, ..Default::default() }, "export.options.gimbal_settle_s"),
+    ] {
+        let e =
+            export_mission_with(dir.path(), &g, DEPOT, TAKEOFF_GROUND, &rs, None, ExportFormat::Wpl, &o).unwrap_err();
+        let m = e.to_string();
+        assert!(m.contains(key) && m.contains("[0, 60]"), "{m}");
+    }
+    let o = ExportOptions { cruise_speed_mps: Some(0.0), ..Default::default() };
+    let m = o.validate().unwrap_err().to_string();
+    assert!(m.contains("export.options.cruise_speed_mps") && m.contains("positive"), "{m}");
+    // The same through a config file.
+    let text = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/experiments/quick.toml")).unwrap();
+    let bad =
+        text.replace("formats = [\"qgc\", \"kml\"]", "formats = [\"qgc\", \"kml\"]\noptions = { hold_s = 100.0 }");
+    assert_ne!(bad, text);
+    let path = dir.path().join("bad.toml");
+    std::fs::write(&path, bad).unwrap();
+    let m = terraplan::experiment::Config::load(&path).unwrap_err().to_string();
+    assert!(m.contains("bad.toml") && m.contains("hold_s") && m.contains("[0, 60]"), "{m}");
 }
 
 #[test]
@@ -169,9 +266,33 @@ fn the_plan_checker_rejects_what_qgroundcontrol_rejects() {
     let mut v = good.clone();
     v["mission"].as_object_mut().unwrap().remove("firmwareType");
     assert!(check_qgc_plan(&v).is_err());
-    let mut v = good;
-    v["mission"]["items"][1]["params"][4] = 123.0.into();
+    let mut v = good.clone();
+    v["mission"]["items"][2]["params"][4] = 123.0.into();
     assert!(check_qgc_plan(&v).unwrap_err().contains("latitude"));
+    // What flying as planned needs: the speed item, the lock flags, the capture after gimbal and delay.
+    let mut v = good.clone();
+    v["mission"]["items"].as_array_mut().unwrap().remove(1);
+    assert!(check_qgc_plan(&v).unwrap_err().contains("DO_CHANGE_SPEED"));
+    let mut v = good.clone();
+    v["mission"]["items"][1]["params"][1] = 0.0.into();
+    assert!(check_qgc_plan(&v).unwrap_err().contains("speed"));
+    let mut v = good.clone();
+    v["mission"]["items"][3]["params"][4] = 16.0.into();
+    assert!(check_qgc_plan(&v).unwrap_err().contains("PITCH_LOCK"));
+    let mut v = good.clone();
+    v["mission"]["items"][3]["params"][4] = 29.0.into();
+    assert!(check_qgc_plan(&v).unwrap_err().contains("RETRACT"));
+    let mut v = good.clone();
+    v["mission"]["items"].as_array_mut().unwrap().remove(4); // the first NAV_DELAY
+    assert!(check_qgc_plan(&v).unwrap_err().contains("NAV_DELAY"));
+    let mut v = good.clone();
+    v["mission"]["items"].as_array_mut().unwrap().swap(3, 4); // gimbal after the delay
+    v["mission"]["items"][3]["doJumpId"] = 4.into();
+    v["mission"]["items"][4]["doJumpId"] = 5.into();
+    assert!(check_qgc_plan(&v).unwrap_err().contains("gimbal command"));
+    let mut v = good;
+    v["mission"]["items"][6]["params"][6] = serde_json::Value::Null; // second waypoint's altitude
+    assert!(check_qgc_plan(&v).unwrap_err().contains("altitude"));
 }
 
 #[test]
@@ -187,31 +308,64 @@ fn wpl_has_twelve_fields_and_a_home_line() {
     check_wpl(&text).unwrap();
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines[0], "QGC WPL 110");
-    // home + take-off + 3 per waypoint + RTL
-    assert_eq!(lines.len(), 1 + 1 + 1 + 3 * 6 + 1);
+    // home + take-off + speed + 4 per waypoint + RTL
+    assert_eq!(lines.len(), 1 + 1 + 1 + 1 + 4 * 6 + 1);
     for (k, l) in lines[1..].iter().enumerate() {
         let f: Vec<&str> = l.split('\t').collect();
         assert_eq!(f.len(), 12, "line {k}: {l}");
         assert_eq!(f[0].parse::<usize>().unwrap(), k);
     }
-    let home: Vec<f64> = lines[1].split('\t').map(|x| x.parse().unwrap()).collect();
+    let fields = |l: &str| -> Vec<f64> { l.split('\t').map(|x| x.parse().unwrap()).collect() };
+    let home = fields(lines[1]);
     assert_eq!((home[1], home[2], home[3]), (1.0, 0.0, 16.0));
     assert!((home[10] - TAKEOFF_GROUND).abs() < 1e-3);
+    // Take-off and waypoint yaw: NaN ("keep the heading mode"), never 0 ("face north").
+    let takeoff = fields(lines[2]);
+    assert_eq!(takeoff[3], 22.0);
+    assert_eq!(lines[2].split('\t').nth(7), Some("NaN"));
+    let speed = fields(lines[3]);
+    assert_eq!(&speed[2..8], [2.0, 178.0, 1.0, 8.0, -1.0, 0.0]);
     let w0 = &rs[0].waypoints[0];
     let (lat, lon) = g.to_geographic(w0.position[0], w0.position[1]);
-    let nav: Vec<f64> = lines[3].split('\t').map(|x| x.parse().unwrap()).collect();
-    assert_eq!(nav[3], 16.0);
+    let nav = fields(lines[4]);
+    assert_eq!((nav[3], nav[4]), (16.0, 2.0), "NAV_WAYPOINT with a 2 s hold");
+    assert!(nav[7].is_nan());
     assert!((nav[8] - lat).abs() < 1e-8 && (nav[9] - lon).abs() < 1e-8 && (nav[10] - w0.position[2]).abs() < 1e-3);
-    let gim: Vec<f64> = lines[4].split('\t').map(|x| x.parse().unwrap()).collect();
-    assert_eq!((gim[3], gim[4]), (1000.0, w0.pitch_deg));
-    let cap: Vec<f64> = lines[5].split('\t').map(|x| x.parse().unwrap()).collect();
+    let gim = fields(lines[5]);
+    assert_eq!((gim[3], gim[4], gim[8]), (1000.0, w0.pitch_deg, 28.0));
+    let delay = fields(lines[6]);
+    assert_eq!((delay[3], delay[4]), (93.0, 2.0));
+    let cap = fields(lines[7]);
     assert_eq!((cap[3], cap[6]), (2000.0, 1.0));
+    // Every NaN in the file is a navigation item's yaw.
+    for l in &lines[1..] {
+        for (j, x) in l.split('\t').enumerate() {
+            if x == "NaN" {
+                assert_eq!(j, 7, "{l}");
+                assert!(matches!(l.split('\t').nth(3), Some("16" | "22")), "{l}");
+            }
+        }
+    }
     assert!(lines.last().unwrap().split('\t').nth(3) == Some("20"));
     let side = read_json(&files[1]);
     assert!(side["terraplan"]["vertical_datum"].as_str().unwrap().contains("EGM96"));
     // The checker catches a short line and a missing header.
     assert!(check_wpl(&text.replacen("\t1\n", "\n", 1)).unwrap_err().contains("12"));
     assert!(check_wpl(&text.replacen("QGC WPL 110", "QGC WPL 100", 1)).is_err());
+    // … a NaN where it means nothing, a wrong speed type, missing lock flags, a capture not held.
+    let edit = |line: usize, field: usize, to: &str| -> String {
+        let mut ls: Vec<String> = text.lines().map(str::to_string).collect();
+        let mut f: Vec<String> = ls[line].split('\t').map(str::to_string).collect();
+        f[field] = to.to_string();
+        ls[line] = f.join("\t");
+        ls.join("\n") + "\n"
+    };
+    assert_eq!(check_wpl(&edit(4, 4, "2")), Ok(()), "the edit helper keeps the text valid");
+    assert!(check_wpl(&edit(4, 4, "NaN")).unwrap_err().contains("not finite"));
+    assert!(check_wpl(&edit(3, 4, "3")).unwrap_err().contains("speed type"));
+    assert!(check_wpl(&edit(5, 8, "16")).unwrap_err().contains("PITCH_LOCK"));
+    let e = check_wpl(&edit(6, 3, "112")).unwrap_err(); // the NAV_DELAY turned into a CONDITION_DELAY
+    assert!(e.contains("NAV_DELAY") && e.contains("seq"), "{e}");
 }
 
 #[test]
@@ -243,6 +397,26 @@ fn kml_and_geojson_carry_cells_routes_and_datums() {
     let all = std::fs::read_to_string(&files[2]).unwrap();
     assert_eq!(all.matches("<Polygon>").count(), 12);
     assert_eq!(all.matches("<LineString>").count(), 2);
+    // Every file validates against OGC's schema (element order included).
+    for f in &files {
+        assert_kml_valid(f);
+    }
+    // … and the validator is not a rubber stamp: the old order (ExtendedData before Style) fails.
+    let ext_start = kml.find("<ExtendedData>").unwrap();
+    let ext_end = kml.find("</ExtendedData>\n").unwrap() + "</ExtendedData>\n".len();
+    let style = kml.find("<Style ").unwrap();
+    assert!(style < ext_start, "styles come first");
+    let old = format!("{}{}{}", &kml[..style], &kml[ext_start..ext_end], &kml[style..ext_start]) + &kml[ext_end..];
+    let bad = dir.path().join("old-order.kml");
+    std::fs::write(&bad, old).unwrap();
+    let out = std::process::Command::new("xmllint")
+        .args(["--noout", "--nonet", "--schema"])
+        .arg(kml_schema())
+        .arg(&bad)
+        .output()
+        .unwrap();
+    assert!(!out.status.success(), "the old element order must not validate");
+    std::fs::remove_file(&bad).unwrap();
 
     let files =
         export_mission(dir.path(), &g, DEPOT, TAKEOFF_GROUND, &rs, Some(&cells), ExportFormat::GeoJson).unwrap();
@@ -294,6 +468,9 @@ fn synthetic_terrains_export_at_the_documented_placeholder() {
             }
             let s = std::fs::read_to_string(f).unwrap();
             assert!(s.contains("SYNTHETIC"), "{} does not say the terrain is synthetic", f.display());
+            if fmt == ExportFormat::Kml {
+                assert_kml_valid(f);
+            }
         }
     }
     let v = read_json(&dir.path().join("uav0.plan"));
@@ -318,7 +495,8 @@ fn projected_georef_headings_include_grid_convergence() {
     let files = export_mission(dir.path(), &g, DEPOT, TAKEOFF_GROUND, &rs, None, ExportFormat::Qgc).unwrap();
     let v = read_json(&files[0]);
     assert!(files[0].ends_with("uav3.plan"));
-    let yaw = v["mission"]["items"][2]["params"][1].as_f64().unwrap();
+    assert_eq!(v["mission"]["items"][3]["command"], 1000);
+    let yaw = v["mission"]["items"][3]["params"][1].as_f64().unwrap();
     let want = (wps[0].heading_deg + g.grid_convergence_deg(wps[0].position[0], wps[0].position[1]).unwrap())
         .rem_euclid(360.0);
     assert!(((yaw.rem_euclid(360.0) - want + 540.0).rem_euclid(360.0) - 180.0).abs() < 1e-6);
@@ -388,8 +566,10 @@ fn point_loma_end_to_end() {
         check_qgc_plan(&v).unwrap();
         check_wpl(&std::fs::read_to_string(dir.path().join(format!("uav{}.waypoints", r.uav))).unwrap()).unwrap();
         let items = v["mission"]["items"].as_array().unwrap();
+        assert_eq!(items[1]["command"], 178);
         for (k, w) in r.waypoints.iter().enumerate() {
-            let p = items[1 + 3 * k]["params"].as_array().unwrap();
+            assert_eq!(items[2 + 4 * k]["command"], 16);
+            let p = items[2 + 4 * k]["params"].as_array().unwrap();
             let (lat, lon, alt) = (p[4].as_f64().unwrap(), p[5].as_f64().unwrap(), p[6].as_f64().unwrap());
             // AMSL altitude = EGM96 ground under the camera's target + the stand-off along the normal.
             assert!((alt - w.position[2]).abs() < 1e-9);
@@ -407,5 +587,9 @@ fn point_loma_end_to_end() {
     let feats = overview["features"].as_array().unwrap();
     assert_eq!(feats.iter().filter(|f| f["properties"]["kind"] == "cell").count(), cells.len());
     assert_eq!(feats.iter().filter(|f| f["properties"]["kind"] == "route").count(), 3);
+    for r in &rs {
+        assert_kml_valid(&dir.path().join(format!("uav{}.kml", r.uav)));
+    }
+    assert_kml_valid(&dir.path().join("mission.kml"));
     println!("{} cells, {} waypoints, depot {:.1} m AMSL over ground {:.1} m", cells.len(), wps.len(), dep[2], ground);
 }

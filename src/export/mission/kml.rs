@@ -2,6 +2,10 @@
 //! line string (depot → waypoints → depot) and its waypoints as points. KML `absolute`
 //! altitudes are metres above sea level as Google Earth renders them (EGM96), so they are the
 //! AMSL heights, not ellipsoidal ones; the document description says so.
+//!
+//! Element order follows the sequences of OGC's `ogckml22.xsd` (KML 2.2), which an XML schema
+//! validator enforces: the files validate against it (`tests/geo_export.rs` runs xmllint with the
+//! schema vendored in `tests/data/kml-schema/`).
 
 use super::{GeoWaypoint, Prepared};
 
@@ -31,6 +35,15 @@ pub(crate) fn document(p: &Prepared, routes: &[(usize, &Vec<GeoWaypoint>)], cell
         meta.origin_lon
     );
     s.push_str(&format!("<description>{}</description>\n", esc(&desc)));
+    s.push_str("<Style id=\"cell\"><LineStyle><color>ff00ffff</color><width>1</width></LineStyle><PolyStyle><color>3300ffff</color></PolyStyle></Style>\n");
+    for (uav, _) in routes {
+        s.push_str(&format!(
+            "<Style id=\"uav{uav}\"><LineStyle><color>{}</color><width>3</width></LineStyle></Style>\n",
+            COLOURS[uav % COLOURS.len()]
+        ));
+    }
+    // ExtendedData after the styles: the schema's AbstractFeatureType sequence is name,
+    // description, …, styleUrl, StyleSelector*, Region, ExtendedData, then the Document's features.
     s.push_str("<ExtendedData>\n");
     for (k, v) in [
         ("generator", meta.generator.clone()),
@@ -42,13 +55,6 @@ pub(crate) fn document(p: &Prepared, routes: &[(usize, &Vec<GeoWaypoint>)], cell
         s.push_str(&format!("<Data name=\"{k}\"><value>{}</value></Data>\n", esc(&v)));
     }
     s.push_str("</ExtendedData>\n");
-    s.push_str("<Style id=\"cell\"><LineStyle><color>ff00ffff</color><width>1</width></LineStyle><PolyStyle><color>3300ffff</color></PolyStyle></Style>\n");
-    for (uav, _) in routes {
-        s.push_str(&format!(
-            "<Style id=\"uav{uav}\"><LineStyle><color>{}</color><width>3</width></LineStyle></Style>\n",
-            COLOURS[uav % COLOURS.len()]
-        ));
-    }
     if !cells.is_empty() {
         s.push_str("<Folder><name>cells</name>\n");
         for &k in cells {

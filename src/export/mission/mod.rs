@@ -1,10 +1,46 @@
 //! Ground-station exports of planned routes, one file per UAV:
-//! - [`ExportFormat::Qgc`]: QGroundControl `.plan` JSON (take-off, per waypoint a
-//!   NAV_WAYPOINT at AMSL altitude, a gimbal pitch/yaw and one image capture, then RTL);
+//! - [`ExportFormat::Qgc`]: QGroundControl `.plan` JSON;
 //! - [`ExportFormat::Wpl`]: Mission Planner `QGC WPL 110` text, the same items, with a JSON
 //!   sidecar carrying the metadata the text format has no room for;
 //! - [`ExportFormat::Kml`] and [`ExportFormat::GeoJson`]: cells (polygons) and routes
-//!   (line strings, waypoints as points) for viewing, per UAV plus one overview of all UAVs.
+//!   (line strings, waypoints as points) for viewing, per UAV plus one overview of all UAVs. The
+//!   KML validates against OGC's `ogckml22.xsd` (tested with xmllint).
+//!
+//! Mission items (`.plan` and WPL alike, built once by [`mission_items`]):
+//! 1. NAV_TAKEOFF (22) at the take-off point, climbing to the depot's AMSL altitude; yaw NaN
+//!    (keep the current heading).
+//! 2. DO_CHANGE_SPEED (178): speed type 1 (ground speed), the planned cruise speed, throttle −1
+//!    (unchanged). Without it the vehicle flies its own default (PX4's mission default is
+//!    5 m/s; `cruiseSpeed` in a `.plan` only feeds QGroundControl's time estimate), and the
+//!    routes, planned at `fleet.speed_mps` against the endurance, would not be flown as planned.
+//! 3. Per waypoint, in this order:
+//!    - NAV_WAYPOINT (16, MAV_FRAME_GLOBAL: altitude AMSL), param1 = [`ExportOptions::hold_s`]
+//!      (the vehicle stops and holds), param4 yaw NaN (`null` in `.plan`, `NaN` in WPL: "keep
+//!      the yaw mode", never 0, which means "face north");
+//!    - DO_GIMBAL_MANAGER_PITCHYAW (1000): pitch and true-north yaw with
+//!      [`cmd::GIMBAL_LOCK_FLAGS`] = ROLL_LOCK | PITCH_LOCK | YAW_LOCK (4 + 8 + 16 = 28), see there;
+//!    - NAV_DELAY (93), param1 = [`ExportOptions::gimbal_settle_s`]: the vehicle keeps holding
+//!      while the gimbal settles;
+//!    - IMAGE_START_CAPTURE (2000): one image, sequence number counting from 1.
+//! 4. NAV_RETURN_TO_LAUNCH (20).
+//!
+//! Why a NAV_DELAY and not only the hold time: PX4 runs mission items strictly in turn (the
+//! NAV_WAYPOINT completes after arrival and its hold, then the gimbal command, then the delay,
+//! then the capture), but ArduPilot starts the DO items that follow a NAV item as soon as that
+//! NAV item *starts*: a capture placed right after the NAV_WAYPOINT would fire while the vehicle
+//! is still flying to it. With the NAV_DELAY in between, ArduPilot points the gimbal during the
+//! leg, holds `hold_s` at the waypoint, and fires the capture when the NAV_DELAY starts; PX4 holds
+//! `hold_s`, points the gimbal, waits `gimbal_settle_s` and fires. Either way the capture comes
+//! with the vehicle holding and the gimbal settled. Each waypoint so costs about
+//! `hold_s + gimbal_settle_s` of flight time that the routing's distance bound does not count.
+//!
+//! Gimbal command choice. DO_GIMBAL_MANAGER_PITCHYAW is written for both firmwares. PX4 reads the
+//! lock flags per axis (absolute, horizon/north-referenced angles where set, vehicle-relative
+//! where not). ArduPilot (4.3 and later) runs it in missions, takes the yaw as earth-frame when
+//! YAW_LOCK is set and always stabilises pitch and roll to the horizon. The older DO_MOUNT_CONTROL
+//! (205), deprecated in MAVLink's common.xml, is *not* the better choice for ArduPilot: Copter's
+//! mission handler passes its yaw as vehicle-relative (body frame), so a true-north heading would
+//! be turned by the vehicle's own heading.
 //!
 //! Heights. Local heights are in the terrain's vertical datum ([`GeoRef::vertical_datum`]).
 //! SRTM heights are orthometric above the EGM96 geoid, which is what "AMSL" means to
@@ -16,6 +52,7 @@
 //!
 //! Headings. Waypoint headings are grid headings (clockwise from local +y); they are turned into
 //! true headings with the local grid convergence before export.
+//!
 
 mod geojson;
 mod kml;
@@ -112,6 +149,12 @@ impl Firmware {
     }
 }
 
+/// The cruise speed written when neither the options nor the run give one (the paper's 8 m/s).
+pub const DEFAULT_CRUISE_SPEED_MPS: f64 = 8.0;
+
+/// Valid range of [`ExportOptions::hold_s`] and [`ExportOptions::gimbal_settle_s`], seconds.
+pub const DWELL_RANGE_S: (f64, f64) = (0.0, 60.0);
+
 /// Export settings; `ExportOptions::default()` is what [`export_mission`] uses.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -119,13 +162,27 @@ pub struct ExportOptions {
     pub firmware: Firmware,
     /// MAV_TYPE of the vehicle (2 = quadrotor).
     pub vehicle_type: u32,
-    /// Cruise and hover speeds written to the plan, m/s (the paper's 8 m/s).
-    pub cruise_speed_mps: f64,
-    pub hover_speed_mps: f64,
+    /// Cruise speed, m/s: the DO_CHANGE_SPEED at the start of the mission and the plan's
+    /// `cruiseSpeed`. Absent (the default): the run's planned `fleet.speed_mps` for saved runs
+    /// ([`export_saved_run`]), else [`DEFAULT_CRUISE_SPEED_MPS`]. A value other than the planned
+    /// speed flies the routes at another speed than the endurance bound assumed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cruise_speed_mps: Option<f64>,
+    /// The plan's `hoverSpeed` (QGroundControl's time estimate for multirotors), m/s; absent:
+    /// the cruise speed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub hover_speed_mps: Option<f64>,
     /// Add a MAV_CMD_DO_GIMBAL_MANAGER_PITCHYAW per waypoint.
     pub gimbal: bool,
     /// Add a MAV_CMD_IMAGE_START_CAPTURE (one image) per waypoint.
     pub capture: bool,
+    /// Hold time at each waypoint before the capture (NAV_WAYPOINT param1), seconds, in
+    /// [`DWELL_RANGE_S`]; default 2. ArduPilot keeps whole seconds only, so for
+    /// `firmware = "ardupilot"` it is rounded up.
+    pub hold_s: f64,
+    /// Time for the gimbal to settle after its command, before the capture (the NAV_DELAY),
+    /// seconds, in [`DWELL_RANGE_S`]; default 2 (a 180° yaw slew at 90°/s).
+    pub gimbal_settle_s: f64,
 }
 
 impl Default for ExportOptions {
@@ -133,40 +190,258 @@ impl Default for ExportOptions {
         ExportOptions {
             firmware: Firmware::Px4,
             vehicle_type: 2,
-            cruise_speed_mps: 8.0,
-            hover_speed_mps: 8.0,
+            cruise_speed_mps: None,
+            hover_speed_mps: None,
             gimbal: true,
             capture: true,
+            hold_s: 2.0,
+            gimbal_settle_s: 2.0,
         }
     }
 }
 
 impl ExportOptions {
+    /// Checks every value; errors name the key (`export.options.<key>`) and the valid range.
     pub fn validate(&self) -> Result<()> {
-        for (k, v) in
-            [("export.cruise_speed_mps", self.cruise_speed_mps), ("export.hover_speed_mps", self.hover_speed_mps)]
+        for (k, v) in [
+            ("export.options.cruise_speed_mps", self.cruise_speed_mps),
+            ("export.options.hover_speed_mps", self.hover_speed_mps),
+        ] {
+            if let Some(v) = v
+                && !(v > 0.0 && v.is_finite())
+            {
+                return Err(Error::input(k, format!("{v} m/s; must be a positive, finite speed")));
+            }
+        }
+        let (lo, hi) = DWELL_RANGE_S;
+        for (k, v) in [("export.options.hold_s", self.hold_s), ("export.options.gimbal_settle_s", self.gimbal_settle_s)]
         {
-            if !(v > 0.0 && v.is_finite()) {
-                return Err(Error::input(k, format!("{v} must be positive")));
+            if !(lo..=hi).contains(&v) {
+                return Err(Error::input(k, format!("{v} s; must be within [{lo}, {hi}] s")));
             }
         }
         Ok(())
     }
+    /// The cruise speed written: the option, else [`DEFAULT_CRUISE_SPEED_MPS`].
+    pub fn cruise_speed(&self) -> f64 {
+        self.cruise_speed_mps.unwrap_or(DEFAULT_CRUISE_SPEED_MPS)
+    }
+    /// The hover speed written: the option, else the cruise speed.
+    pub fn hover_speed(&self) -> f64 {
+        self.hover_speed_mps.unwrap_or_else(|| self.cruise_speed())
+    }
+    /// NAV_WAYPOINT param1: `hold_s`, rounded up to whole seconds for ArduPilot.
+    pub fn nav_hold_s(&self) -> f64 {
+        match self.firmware {
+            Firmware::Px4 => self.hold_s,
+            Firmware::ArduPilot => self.hold_s.ceil(),
+        }
+    }
 }
 
-/// MAVLink command ids used.
+/// MAVLink command ids and flags used (MAVLink `common.xml`).
 pub mod cmd {
     pub const NAV_WAYPOINT: u32 = 16;
     pub const NAV_RETURN_TO_LAUNCH: u32 = 20;
     pub const NAV_TAKEOFF: u32 = 22;
+    pub const NAV_DELAY: u32 = 93;
+    pub const DO_CHANGE_SPEED: u32 = 178;
     pub const DO_GIMBAL_MANAGER_PITCHYAW: u32 = 1000;
     pub const IMAGE_START_CAPTURE: u32 = 2000;
     /// MAV_FRAME_GLOBAL: altitude above mean sea level.
     pub const FRAME_GLOBAL: u32 = 0;
     /// MAV_FRAME_MISSION: a command without a position.
     pub const FRAME_MISSION: u32 = 2;
-    /// GIMBAL_MANAGER_FLAGS_YAW_LOCK: yaw is relative to north, not to the vehicle.
+    /// DO_CHANGE_SPEED param1: speed type 1 = ground speed (0 = airspeed).
+    pub const SPEED_TYPE_GROUND: u32 = 1;
+    /// GIMBAL_MANAGER_FLAGS_RETRACT: retract the gimbal (overrides the angles; never written).
+    pub const GIMBAL_RETRACT: u32 = 1;
+    /// GIMBAL_MANAGER_FLAGS_NEUTRAL: neutral position (overrides the angles; never written).
+    pub const GIMBAL_NEUTRAL: u32 = 2;
+    /// GIMBAL_MANAGER_FLAGS_ROLL_LOCK: roll relative to the horizon, not to the vehicle.
+    pub const GIMBAL_ROLL_LOCK: u32 = 4;
+    /// GIMBAL_MANAGER_FLAGS_PITCH_LOCK: pitch relative to the horizon, not to the vehicle.
+    pub const GIMBAL_PITCH_LOCK: u32 = 8;
+    /// GIMBAL_MANAGER_FLAGS_YAW_LOCK: yaw relative to north, not to the vehicle.
     pub const GIMBAL_YAW_LOCK: u32 = 16;
+    /// The flags written with every gimbal command: 28. The planned pitch is an angle below the
+    /// horizon and the yaw a true heading, so both must be earth-referenced: without PITCH_LOCK
+    /// PX4 applies the pitch relative to the vehicle body (which tilts as it brakes and holds
+    /// against wind), without YAW_LOCK the yaw is taken relative to the vehicle's heading.
+    /// ROLL_LOCK keeps the image level (roll 0 to the horizon) on 3-axis gimbals; a 2-axis
+    /// gimbal has no roll axis and ignores it. ArduPilot reads only YAW_LOCK and always
+    /// stabilises pitch and roll to the horizon, so the flags agree with it too.
+    pub const GIMBAL_LOCK_FLAGS: u32 = GIMBAL_ROLL_LOCK | GIMBAL_PITCH_LOCK | GIMBAL_YAW_LOCK;
+}
+
+/// One mission item as both writers emit it: `None` is a parameter left unset (`null` in a
+/// `.plan`; in WPL `NaN` where MAVLink gives NaN a meaning, else 0, see the `wpl` module).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Item {
+    pub command: u32,
+    pub frame: u32,
+    pub params: [Option<f64>; 7],
+}
+
+/// Yaw in (−180, 180].
+pub(crate) fn signed_deg(a: f64) -> f64 {
+    let a = a.rem_euclid(360.0);
+    if a > 180.0 { a - 360.0 } else { a }
+}
+
+/// The mission items of one UAV, home excluded (see the module documentation for the order).
+pub(crate) fn mission_items(p: &Prepared, wps: &[GeoWaypoint]) -> Vec<Item> {
+    let o = &p.opts;
+    let (h, d) = (p.home, p.depot);
+    let it = |command, frame, params| Item { command, frame, params };
+    let mut items = vec![
+        it(cmd::NAV_TAKEOFF, cmd::FRAME_GLOBAL, [Some(0.0), None, None, None, Some(h.lat), Some(h.lon), Some(d.amsl)]),
+        it(
+            cmd::DO_CHANGE_SPEED,
+            cmd::FRAME_MISSION,
+            [
+                Some(cmd::SPEED_TYPE_GROUND as f64),
+                Some(o.cruise_speed()),
+                Some(-1.0),
+                Some(0.0),
+                Some(0.0),
+                Some(0.0),
+                Some(0.0),
+            ],
+        ),
+    ];
+    for (k, w) in wps.iter().enumerate() {
+        let a = w.at;
+        items.push(it(
+            cmd::NAV_WAYPOINT,
+            cmd::FRAME_GLOBAL,
+            [Some(o.nav_hold_s()), Some(0.0), Some(0.0), None, Some(a.lat), Some(a.lon), Some(a.amsl)],
+        ));
+        if o.gimbal {
+            items.push(it(
+                cmd::DO_GIMBAL_MANAGER_PITCHYAW,
+                cmd::FRAME_MISSION,
+                [
+                    Some(w.pitch_deg),
+                    Some(signed_deg(w.heading_true_deg)),
+                    None,
+                    None,
+                    Some(cmd::GIMBAL_LOCK_FLAGS as f64),
+                    Some(0.0),
+                    Some(0.0),
+                ],
+            ));
+        }
+        if o.capture {
+            items.push(it(
+                cmd::NAV_DELAY,
+                cmd::FRAME_MISSION,
+                [Some(o.gimbal_settle_s), Some(-1.0), Some(-1.0), Some(-1.0), Some(0.0), Some(0.0), Some(0.0)],
+            ));
+            items.push(it(
+                cmd::IMAGE_START_CAPTURE,
+                cmd::FRAME_MISSION,
+                [Some(0.0), Some(0.0), Some(1.0), Some((k + 1) as f64), None, None, None],
+            ));
+        }
+    }
+    items.push(it(cmd::NAV_RETURN_TO_LAUNCH, cmd::FRAME_MISSION, [Some(0.0); 7]));
+    items
+}
+
+/// Checks what both validators require of the item sequence (`params` with unset values as
+/// NaN), home excluded; an error gives the index of the offending item:
+/// - navigation items (NAV_TAKEOFF, NAV_WAYPOINT) have a finite latitude, longitude and
+///   altitude, NAV_WAYPOINT a finite hold time ≥ 0 and a yaw that is NaN or finite;
+/// - a DO_CHANGE_SPEED with speed type 0 or 1 and a positive finite speed comes after the
+///   take-off and before the first NAV_WAYPOINT;
+/// - every gimbal command has a pitch within ±90° (ArduPilot ignores others), a yaw within
+///   ±180°, [`cmd::GIMBAL_LOCK_FLAGS`]' PITCH_LOCK and YAW_LOCK set and RETRACT/NEUTRAL unset;
+/// - every IMAGE_START_CAPTURE follows a NAV_WAYPOINT, with a NAV_DELAY (finite, ≥ 0) in
+///   between; if the mission has gimbal commands, one comes between that NAV_WAYPOINT and the
+///   NAV_DELAY, so the capture is pointed, settled and taken holding.
+pub(crate) fn check_items(items: &[(u64, [f64; 7])]) -> std::result::Result<(), (usize, String)> {
+    let is = |c: u64, x: u32| c == x as u64;
+    let first_nav = items.iter().position(|(c, _)| is(*c, cmd::NAV_WAYPOINT));
+    let takeoff = items.iter().position(|(c, _)| is(*c, cmd::NAV_TAKEOFF));
+    let any_gimbal = items.iter().any(|(c, _)| is(*c, cmd::DO_GIMBAL_MANAGER_PITCHYAW));
+    let mut speed_ok = false;
+    for (k, (c, p)) in items.iter().enumerate() {
+        let c = *c;
+        if is(c, cmd::NAV_WAYPOINT) || is(c, cmd::NAV_TAKEOFF) {
+            if !(p[4].is_finite() && p[5].is_finite() && p[4].abs() <= 90.0 && p[5].abs() <= 180.0) {
+                return Err((k, format!("({}, {}) is not a latitude/longitude", p[4], p[5])));
+            }
+            if !p[6].is_finite() {
+                return Err((k, format!("altitude {} is not finite", p[6])));
+            }
+            if p[3].is_infinite() {
+                return Err((k, "yaw is infinite (NaN keeps the heading mode)".into()));
+            }
+        }
+        if is(c, cmd::NAV_WAYPOINT) && !(p[0].is_finite() && p[0] >= 0.0) {
+            return Err((k, format!("hold time {} s must be finite and ≥ 0", p[0])));
+        }
+        if is(c, cmd::DO_CHANGE_SPEED) {
+            if !(p[0] == 0.0 || p[0] == 1.0) {
+                return Err((k, format!("DO_CHANGE_SPEED speed type {} must be 0 (air) or 1 (ground)", p[0])));
+            }
+            if !(p[1].is_finite() && p[1] > 0.0) {
+                return Err((k, format!("DO_CHANGE_SPEED speed {} m/s must be positive", p[1])));
+            }
+            if takeoff.is_none_or(|t| t < k) && first_nav.is_none_or(|n| k < n) {
+                speed_ok = true;
+            }
+        }
+        if is(c, cmd::DO_GIMBAL_MANAGER_PITCHYAW) {
+            if !(p[0].is_finite() && p[0].abs() <= 90.0) {
+                return Err((k, format!("gimbal pitch {}° must be within ±90°", p[0])));
+            }
+            if !(p[1].is_finite() && p[1].abs() <= 180.0) {
+                return Err((k, format!("gimbal yaw {}° must be within ±180°", p[1])));
+            }
+            let f = p[4];
+            if !(f.is_finite() && f >= 0.0 && f.fract() == 0.0) {
+                return Err((k, format!("gimbal flags {f} are not an integer")));
+            }
+            let f = f as u64;
+            let need = (cmd::GIMBAL_PITCH_LOCK | cmd::GIMBAL_YAW_LOCK) as u64;
+            if f & need != need {
+                return Err((k, format!("gimbal flags {f} lack PITCH_LOCK (8) and YAW_LOCK (16)")));
+            }
+            if f & (cmd::GIMBAL_RETRACT | cmd::GIMBAL_NEUTRAL) as u64 != 0 {
+                return Err((k, format!("gimbal flags {f} set RETRACT (1) or NEUTRAL (2), which override the angles")));
+            }
+        }
+        if is(c, cmd::IMAGE_START_CAPTURE) {
+            let nav = items[..k]
+                .iter()
+                .rposition(|(c, _)| is(*c, cmd::NAV_WAYPOINT))
+                .ok_or((k, "image capture before any NAV_WAYPOINT".to_string()))?;
+            let delay = (nav + 1..k).rev().find(|&j| is(items[j].0, cmd::NAV_DELAY)).ok_or((
+                k,
+                format!("image capture without a NAV_DELAY after its NAV_WAYPOINT (item {nav}): it would not wait for the hold"),
+            ))?;
+            let d = items[delay].1[0];
+            if !(d.is_finite() && d >= 0.0) {
+                return Err((delay, format!("NAV_DELAY {d} s must be finite and ≥ 0")));
+            }
+            if any_gimbal && !(nav + 1..delay).any(|j| is(items[j].0, cmd::DO_GIMBAL_MANAGER_PITCHYAW)) {
+                return Err((
+                    k,
+                    format!(
+                        "image capture without a gimbal command between its NAV_WAYPOINT (item {nav}) and NAV_DELAY"
+                    ),
+                ));
+            }
+        }
+    }
+    if let Some(n) = first_nav
+        && !speed_ok
+    {
+        return Err((n, "no DO_CHANGE_SPEED (178) between the take-off and the first NAV_WAYPOINT".into()));
+    }
+    Ok(())
 }
 
 /// The `terraplan` metadata block of every export.

@@ -1,78 +1,30 @@
-//! QGroundControl `.plan` files (JSON, plan version 1, mission version 2).
-//!
-//! Items: NAV_TAKEOFF (22) at the take-off point climbing to the depot's AMSL altitude; per
-//! waypoint NAV_WAYPOINT (16, MAV_FRAME_GLOBAL: altitude AMSL), DO_GIMBAL_MANAGER_PITCHYAW (1000:
-//! pitch and true-north yaw with GIMBAL_MANAGER_FLAGS_YAW_LOCK) and IMAGE_START_CAPTURE (2000: one
-//! image, sequence number counting from 1); then NAV_RETURN_TO_LAUNCH (20). NaN parameters are
-//! written as `null`, as QGroundControl itself does.
+//! QGroundControl `.plan` files (JSON, plan version 1, mission version 2), with the items of
+//! [`super::mission_items`] (take-off, DO_CHANGE_SPEED, per waypoint NAV_WAYPOINT with a hold,
+//! gimbal pitch/yaw with the lock flags, NAV_DELAY and one image capture, then RTL). Unset
+//! parameters (NaN in MAVLink, such as the NAV_WAYPOINT yaw that keeps the heading mode) are
+//! written as `null`, as QGroundControl itself does: JSON has no NaN, and QGroundControl reads
+//! `null` back as NaN.
 
 use serde_json::{Value, json};
 
-use super::{GeoWaypoint, Prepared, cmd};
+use super::{GeoWaypoint, Item, Prepared, check_items, cmd};
 
-fn item(jump: &mut u32, command: u32, frame: u32, params: [Option<f64>; 7]) -> Value {
-    *jump += 1;
+fn item(jump: u32, it: &Item) -> Value {
     json!({
         "type": "SimpleItem",
-        "command": command,
-        "frame": frame,
-        "params": params.iter().map(|p| p.map_or(Value::Null, |v| json!(v))).collect::<Vec<_>>(),
+        "command": it.command,
+        "frame": it.frame,
+        "params": it.params.iter().map(|p| p.map_or(Value::Null, |v| json!(v))).collect::<Vec<_>>(),
         "autoContinue": true,
-        "doJumpId": *jump,
+        "doJumpId": jump,
     })
-}
-
-/// Yaw in (−180, 180].
-pub(crate) fn signed_deg(a: f64) -> f64 {
-    let a = a.rem_euclid(360.0);
-    if a > 180.0 { a - 360.0 } else { a }
 }
 
 /// The `.plan` document of one UAV.
 pub(crate) fn plan(p: &Prepared, wps: &[GeoWaypoint]) -> Value {
-    let mut jump = 0;
-    let mut items = Vec::new();
-    let (h, d) = (p.home, p.depot);
-    items.push(item(
-        &mut jump,
-        cmd::NAV_TAKEOFF,
-        cmd::FRAME_GLOBAL,
-        [Some(0.0), None, None, None, Some(h.lat), Some(h.lon), Some(d.amsl)],
-    ));
-    for (k, w) in wps.iter().enumerate() {
-        let a = w.at;
-        items.push(item(
-            &mut jump,
-            cmd::NAV_WAYPOINT,
-            cmd::FRAME_GLOBAL,
-            [Some(0.0), Some(0.0), Some(0.0), None, Some(a.lat), Some(a.lon), Some(a.amsl)],
-        ));
-        if p.opts.gimbal {
-            items.push(item(
-                &mut jump,
-                cmd::DO_GIMBAL_MANAGER_PITCHYAW,
-                cmd::FRAME_MISSION,
-                [
-                    Some(w.pitch_deg),
-                    Some(signed_deg(w.heading_true_deg)),
-                    None,
-                    None,
-                    Some(cmd::GIMBAL_YAW_LOCK as f64),
-                    Some(0.0),
-                    Some(0.0),
-                ],
-            ));
-        }
-        if p.opts.capture {
-            items.push(item(
-                &mut jump,
-                cmd::IMAGE_START_CAPTURE,
-                cmd::FRAME_MISSION,
-                [Some(0.0), Some(0.0), Some(1.0), Some((k + 1) as f64), None, None, None],
-            ));
-        }
-    }
-    items.push(item(&mut jump, cmd::NAV_RETURN_TO_LAUNCH, cmd::FRAME_MISSION, [Some(0.0); 7]));
+    let items: Vec<Value> =
+        super::mission_items(p, wps).iter().enumerate().map(|(k, it)| item(k as u32 + 1, it)).collect();
+    let h = p.home;
     json!({
         "fileType": "Plan",
         "version": 1,
@@ -82,8 +34,8 @@ pub(crate) fn plan(p: &Prepared, wps: &[GeoWaypoint]) -> Value {
             "version": 2,
             "firmwareType": p.opts.firmware.mav_autopilot(),
             "vehicleType": p.opts.vehicle_type,
-            "cruiseSpeed": p.opts.cruise_speed_mps,
-            "hoverSpeed": p.opts.hover_speed_mps,
+            "cruiseSpeed": p.opts.cruise_speed(),
+            "hoverSpeed": p.opts.hover_speed(),
             "items": items,
             "plannedHomePosition": [h.lat, h.lon, h.amsl],
         },
@@ -98,7 +50,10 @@ pub(crate) fn plan(p: &Prepared, wps: &[GeoWaypoint]) -> Value {
 /// numeric `firmwareType`, `vehicleType`, `cruiseSpeed`, `hoverSpeed`, a `plannedHomePosition`
 /// of [lat, lon, alt] and `items` each of type "SimpleItem" with `command`, `frame`, exactly 7
 /// `params` (numbers or null), boolean `autoContinue` and `doJumpId`; coordinates of navigation
-/// items in range.
+/// items in range. Then what terraplan's missions need to be flown as planned
+/// ([`super::check_items`], `null` read as NaN): the DO_CHANGE_SPEED after take-off, gimbal
+/// commands with PITCH_LOCK and YAW_LOCK, and each capture after its waypoint's gimbal command
+/// and NAV_DELAY.
 pub fn check_qgc_plan(v: &Value) -> Result<(), String> {
     let s = |k: &str| v.get(k).ok_or_else(|| format!("missing top-level key `{k}`"));
     if s("fileType")? != "Plan" {
@@ -134,6 +89,7 @@ pub fn check_qgc_plan(v: &Value) -> Result<(), String> {
         return Err("mission.items is empty".into());
     }
     let mut last_jump = 0;
+    let mut seq = Vec::with_capacity(items.len());
     for (k, it) in items.iter().enumerate() {
         if it["type"] != "SimpleItem" {
             return Err(format!("item {k}: type must be \"SimpleItem\""));
@@ -165,8 +121,13 @@ pub fn check_qgc_plan(v: &Value) -> Result<(), String> {
                 return Err(format!("item {k}: altitude must be a number"));
             }
         }
+        let mut p = [f64::NAN; 7];
+        for (x, v) in p.iter_mut().zip(params) {
+            *x = v.as_f64().unwrap_or(f64::NAN);
+        }
+        seq.push((command, p));
     }
-    Ok(())
+    check_items(&seq).map_err(|(k, m)| format!("item {k}: {m}"))
 }
 
 fn check_latlon(lat: f64, lon: f64, what: &str) -> Result<(), String> {
