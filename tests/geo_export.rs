@@ -593,3 +593,256 @@ fn point_loma_end_to_end() {
     assert_kml_valid(&dir.path().join("mission.kml"));
     println!("{} cells, {} waypoints, depot {:.1} m AMSL over ground {:.1} m", cells.len(), wps.len(), dep[2], ground);
 }
+
+/// A saved run folder as `terraplan run` leaves it, for the scene: `mission.json` with both
+/// views, `routes_minsum-normal.json` (UAV 1: nodes 1, 2, 6, 5, 9, 10; UAV 2: the rest; UAV 3
+/// stays home) and a `summary.json` with the planned speed.
+fn saved_run(dir: &Path) {
+    let (cells, wps) = scene();
+    let vertical: Vec<Waypoint> =
+        wps.iter().map(|w| Waypoint { view: View::Vertical, pitch_deg: -90.0, ..*w }).collect();
+    let mission = serde_json::json!({
+        "georef": point_loma(),
+        "depot": DEPOT,
+        "takeoff_ground_z": TAKEOFF_GROUND,
+        "cells": cells,
+        "waypoints": { "normal": wps, "vertical": vertical },
+        "read_report": null,
+    });
+    std::fs::write(dir.join("mission.json"), serde_json::to_string(&mission).unwrap()).unwrap();
+    write_routes(dir, &[vec![1, 2, 6, 5, 9, 10], vec![3, 4, 8, 7, 11, 12], vec![]], "optimal", true);
+    std::fs::write(dir.join("summary.json"), r#"{"scenario": "test", "speed_mps": 6.5}"#).unwrap();
+}
+
+fn write_routes(dir: &Path, nodes: &[Vec<usize>], status: &str, checked: bool) {
+    let routes: Vec<Value> = nodes
+        .iter()
+        .enumerate()
+        .map(|(k, n)| serde_json::json!({ "uav": k + 1, "nodes": n, "length_m": 100.0 * n.len() as f64 }))
+        .collect();
+    let v = serde_json::json!({
+        "instance": "test-normal", "waypoints": 12, "uavs": nodes.len(), "status": status,
+        "routes": routes, "checked": checked, "infeasibility": if checked { Value::Null } else { "UAV range".into() },
+        "seconds": 0.1,
+    });
+    std::fs::write(dir.join("routes_minsum-normal.json"), serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
+#[test]
+fn saved_runs_export_from_the_routes_file() {
+    use terraplan::experiment::run::export_results_with;
+    let dir = tempfile::tempdir().unwrap();
+    saved_run(dir.path());
+    let (_, wps) = scene();
+    let o = ExportOptions::default();
+    let files = export_results_with(dir.path(), ExportFormat::Qgc, None, None, &o).unwrap();
+    let out = dir.path().join("export/minsum-normal");
+    assert_eq!(files, [out.join("uav1.plan"), out.join("uav2.plan")]);
+    // Node k is waypoint k − 1 of the normal view; the speed is the run's planned 6.5 m/s.
+    let g = point_loma();
+    for (f, nodes) in files.iter().zip([[1, 2, 6, 5, 9, 10], [3, 4, 8, 7, 11, 12]]) {
+        let v = read_json(f);
+        check_qgc_plan(&v).unwrap();
+        let items = v["mission"]["items"].as_array().unwrap();
+        assert_eq!(items[1]["params"][1].as_f64().unwrap(), 6.5);
+        let navs: Vec<&Value> = items.iter().filter(|i| i["command"] == 16).collect();
+        assert_eq!(navs.len(), 6);
+        for (nav, node) in navs.iter().zip(nodes) {
+            let w = &wps[node - 1];
+            let (lat, lon) = g.to_geographic(w.position[0], w.position[1]);
+            assert!((nav["params"][4].as_f64().unwrap() - lat).abs() < 1e-10, "node {node}");
+            assert!((nav["params"][5].as_f64().unwrap() - lon).abs() < 1e-10, "node {node}");
+        }
+    }
+    // A second format lands beside the first; no staging folder is left behind.
+    let kml = export_results_with(dir.path(), ExportFormat::Kml, Some("minsum-normal"), None, &o).unwrap();
+    assert_eq!(kml.len(), 3);
+    for f in &kml {
+        assert_kml_valid(f);
+    }
+    let mut names: Vec<String> = std::fs::read_dir(dir.path().join("export"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["minsum-normal"]);
+    assert!(out.join("uav1.plan").is_file() && out.join("mission.kml").is_file());
+    // An explicit cruise speed wins over the run's, and then no summary is needed.
+    std::fs::remove_file(dir.path().join("summary.json")).unwrap();
+    let o7 = ExportOptions { cruise_speed_mps: Some(7.0), ..Default::default() };
+    let other = dir.path().join("elsewhere");
+    let files = export_results_with(dir.path(), ExportFormat::Wpl, None, Some(&other), &o7).unwrap();
+    assert!(files[0].starts_with(other.join("minsum-normal")));
+    let text = std::fs::read_to_string(&files[0]).unwrap();
+    check_wpl(&text).unwrap();
+    assert_eq!(text.lines().nth(3).unwrap().split('\t').nth(5), Some("7"));
+    // Without it, the missing summary is named.
+    let e = export_results_with(dir.path(), ExportFormat::Wpl, None, Some(&dir.path().join("x")), &o).unwrap_err();
+    assert!(e.to_string().contains("summary.json"), "{e}");
+    assert!(!dir.path().join("x").exists());
+}
+
+/// Every bad saved run is refused with an error naming the file and the fault, and no export
+/// file (nor the export folder) is written.
+#[test]
+fn bad_saved_runs_are_refused_before_anything_is_written() {
+    use terraplan::experiment::run::export_results_with;
+    type Spoil = Box<dyn Fn(&Path)>;
+    let routes = |d: &Path| d.join("routes_minsum-normal.json");
+    let cases: Vec<(&str, Spoil, Vec<&str>)> = vec![
+        (
+            "truncated routes file",
+            Box::new(move |d: &Path| {
+                let t = std::fs::read_to_string(routes(d)).unwrap();
+                std::fs::write(routes(d), &t[..t.len() / 2]).unwrap();
+            }),
+            vec!["routes_minsum-normal.json", "truncated"],
+        ),
+        (
+            "empty routes file",
+            Box::new(move |d: &Path| std::fs::write(routes(d), "").unwrap()),
+            vec!["routes_minsum-normal.json", "empty"],
+        ),
+        (
+            "corrupt routes file",
+            Box::new(move |d: &Path| std::fs::write(routes(d), "{\"routes\": 3}").unwrap()),
+            vec!["routes_minsum-normal.json", "not a complete routing result"],
+        ),
+        (
+            "node 99",
+            Box::new(|d: &Path| {
+                write_routes(d, &[vec![1, 2, 6, 5, 9, 99], vec![3, 4, 8, 7, 11, 12, 10]], "optimal", true)
+            }),
+            vec!["routes_minsum-normal.json", "node 99 is out of range 1..=12"],
+        ),
+        (
+            "node 0 (the depot)",
+            Box::new(|d: &Path| {
+                write_routes(d, &[vec![0, 1, 2, 6, 5, 9, 10], vec![3, 4, 8, 7, 11, 12]], "optimal", true)
+            }),
+            vec!["node 0 is out of range"],
+        ),
+        (
+            "a node visited twice",
+            Box::new(|d: &Path| {
+                write_routes(d, &[vec![1, 2, 6, 5, 9, 10], vec![3, 4, 8, 7, 11, 12, 5]], "optimal", true)
+            }),
+            vec!["node 5 is visited twice (UAV 1 and UAV 2)"],
+        ),
+        (
+            "a node in no route",
+            Box::new(|d: &Path| write_routes(d, &[vec![1, 2, 6, 5, 9], vec![3, 4, 8, 7, 11, 12]], "optimal", true)),
+            vec!["waypoint nodes in no route: 10"],
+        ),
+        (
+            "routes the checker refused",
+            Box::new(|d: &Path| {
+                write_routes(d, &[vec![1, 2, 6, 5, 9, 10], vec![3, 4, 8, 7, 11, 12]], "optimal", false)
+            }),
+            vec!["checked: false"],
+        ),
+        (
+            "no solution",
+            Box::new(|d: &Path| write_routes(d, &[], "infeasible_precheck", false)),
+            vec!["no variant has routes", "infeasible_precheck", "UAV range"],
+        ),
+        (
+            "mission.json lacking the normal view",
+            Box::new(|d: &Path| {
+                let mut m = read_json(&d.join("mission.json"));
+                m["waypoints"].as_object_mut().unwrap().remove("normal");
+                std::fs::write(d.join("mission.json"), m.to_string()).unwrap();
+            }),
+            vec!["mission.json", "no normal view (views present: vertical)"],
+        ),
+        (
+            "mission.json with fewer waypoints than the routes",
+            Box::new(|d: &Path| {
+                let mut m = read_json(&d.join("mission.json"));
+                m["waypoints"]["normal"].as_array_mut().unwrap().pop();
+                std::fs::write(d.join("mission.json"), m.to_string()).unwrap();
+            }),
+            vec!["solved over 12 waypoints", "has 11"],
+        ),
+        (
+            "no mission.json",
+            Box::new(|d: &Path| std::fs::remove_file(d.join("mission.json")).unwrap()),
+            vec!["mission.json"],
+        ),
+        (
+            "a waypoint that cannot be located",
+            Box::new(|d: &Path| {
+                let mut m = read_json(&d.join("mission.json"));
+                m["waypoints"]["normal"][11]["position"][0] = 1e12.into();
+                std::fs::write(d.join("mission.json"), m.to_string()).unwrap();
+            }),
+            vec!["invalid input export of minsum-normal: UAV 2 waypoint 11"],
+        ),
+    ];
+    for (what, spoil, words) in &cases {
+        let dir = tempfile::tempdir().unwrap();
+        saved_run(dir.path());
+        spoil(dir.path());
+        for fmt in ExportFormat::ALL {
+            let e = export_results_with(dir.path(), fmt, None, None, &ExportOptions::default())
+                .expect_err(&format!("{what}: {fmt} export should fail"));
+            let m = e.to_string();
+            if fmt == ExportFormat::Qgc {
+                println!("{what}: {m}");
+            }
+            for w in words {
+                assert!(m.contains(w), "{what}: `{m}` lacks `{w}`");
+            }
+            assert!(!dir.path().join("export").exists(), "{what}: {fmt} export left files behind");
+        }
+    }
+    // A variant name that does not exist, or whose routes file is missing.
+    let dir = tempfile::tempdir().unwrap();
+    saved_run(dir.path());
+    let e =
+        export_results_with(dir.path(), ExportFormat::Qgc, Some("bogus"), None, &ExportOptions::default()).unwrap_err();
+    assert!(e.to_string().contains("--variant") && e.to_string().contains("minmax-normal"), "{e}");
+    let e =
+        export_results_with(dir.path(), ExportFormat::Qgc, Some("minmax-vertical"), None, &ExportOptions::default())
+            .unwrap_err();
+    assert!(e.to_string().contains("routes_minmax-vertical.json"), "{e}");
+    assert!(!dir.path().join("export").exists());
+}
+
+/// With the run's `instance_<view>.json`, route nodes are mapped through its waypoint ids.
+#[test]
+fn saved_runs_map_nodes_through_the_instance_ids() {
+    use terraplan::experiment::run::export_results_with;
+    let dir = tempfile::tempdir().unwrap();
+    saved_run(dir.path());
+    let (_, wps) = scene();
+    // The instance lists the waypoints in reverse: node k is waypoint id 12 − k.
+    let ids: Vec<usize> = (0..12).rev().collect();
+    let inst = dir.path().join("instance_normal.json");
+    std::fs::write(&inst, serde_json::json!({ "name": "test-normal", "waypoint_ids": ids }).to_string()).unwrap();
+    let files = export_results_with(dir.path(), ExportFormat::Qgc, None, None, &ExportOptions::default()).unwrap();
+    let v = read_json(&files[0]);
+    let first = v["mission"]["items"].as_array().unwrap().iter().find(|i| i["command"] == 16).unwrap();
+    // UAV 1 starts at node 1 = id 11.
+    let (lat, _) = point_loma().to_geographic(wps[11].position[0], wps[11].position[1]);
+    assert!((first["params"][4].as_f64().unwrap() - lat).abs() < 1e-10);
+    std::fs::remove_dir_all(dir.path().join("export")).unwrap();
+    // An id the mission does not have, a repeated id, a truncated instance: refused, nothing written.
+    for (text, words) in [
+        (
+            serde_json::json!({ "waypoint_ids": [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 40] }).to_string(),
+            "waypoint id 40 is not in the normal view",
+        ),
+        (
+            serde_json::json!({ "waypoint_ids": [0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 10] }).to_string(),
+            "waypoint id 10 belongs to two nodes",
+        ),
+        (serde_json::json!({ "waypoint_ids": [0, 1, 2] }).to_string(), "3 waypoint ids"),
+        ("{\"waypoint_ids\": [0, 1,".to_string(), "truncated"),
+    ] {
+        std::fs::write(&inst, text).unwrap();
+        let e = export_results_with(dir.path(), ExportFormat::Qgc, None, None, &ExportOptions::default()).unwrap_err();
+        assert!(e.to_string().contains(words) && e.to_string().contains("instance_normal.json"), "{e}");
+        assert!(!dir.path().join("export").exists());
+    }
+}

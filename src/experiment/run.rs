@@ -10,8 +10,8 @@ use super::results::{
     FitSummary, FleetSizingSummary, Provenance, RouteSummary, Summary, TerrainPreview, VariantResult,
 };
 use crate::export::geo::GeoRef;
-use crate::export::mission::{ExportFormat, ExportOptions, MissionRoute, export_mission_with};
-use crate::export::{read_json, write_atomic, write_json};
+use crate::export::mission::{ExportFormat, ExportOptions};
+use crate::export::{write_atomic, write_json};
 use crate::mission::{CellGrid, View, Waypoint, depot, scanning_waypoints};
 use crate::routing::{self, Fleet, Instance, Route, SolverSettings};
 use crate::terrain::readers::{ReadReport, read_terrain};
@@ -59,7 +59,9 @@ pub fn export_results(results: &Path, format: &str, variant: Option<&str>, out: 
     export_results_with(results, format.parse()?, variant, out, &ExportOptions::default())
 }
 
-/// [`export_results`] with explicit export options.
+/// [`export_results`] with explicit export options: reads the routes from
+/// `routes_<variant>.json` and validates them against `mission.json` before writing anything
+/// (see [`crate::export::mission::export_saved_run`]).
 pub fn export_results_with(
     results: &Path,
     fmt: ExportFormat,
@@ -67,55 +69,7 @@ pub fn export_results_with(
     out: Option<&Path>,
     opts: &ExportOptions,
 ) -> Result<Vec<PathBuf>> {
-    let summary = Summary::load(results)?;
-    let p = results.join("mission.json");
-    let mission: MissionFile = read_json(&p)?;
-    let georef = mission.georef.clone().unwrap_or_else(GeoRef::synthetic_default);
-    let chosen: Vec<_> = summary
-        .variants
-        .iter()
-        .filter(|v| variant.is_none_or(|name| v.variant == name) && !v.routes.is_empty())
-        .collect();
-    if chosen.is_empty() {
-        let names: Vec<&str> = summary.variants.iter().map(|v| v.variant.as_str()).collect();
-        return Err(Error::input(
-            "--variant",
-            format!("{}: no routes for {:?}; variants with results: {}", results.display(), variant, names.join(", ")),
-        ));
-    }
-    let mut files = Vec::new();
-    for v in chosen {
-        let view: View = if v.view == "normal" { View::Normal } else { View::Vertical };
-        let wps = &mission.waypoints[&view];
-        let routes: Vec<MissionRoute> = v
-            .routes
-            .iter()
-            .map(|r| {
-                let w = r
-                    .waypoint_ids
-                    .iter()
-                    .map(|id| {
-                        wps.iter().find(|w| w.id == *id).copied().ok_or_else(|| {
-                            Error::parse(&p, format!("variant {}: waypoint id {id} is not in mission.json", v.variant))
-                        })
-                    })
-                    .collect::<Result<Vec<_>>>()?;
-                Ok(MissionRoute { uav: r.uav, waypoints: w })
-            })
-            .collect::<Result<_>>()?;
-        let dir = out.map(|o| o.join(&v.variant)).unwrap_or_else(|| results.join("export").join(&v.variant));
-        files.extend(export_mission_with(
-            &dir,
-            &georef,
-            mission.depot,
-            mission.takeoff_ground_z,
-            &routes,
-            Some(&mission.cells),
-            fmt,
-            opts,
-        )?);
-    }
-    Ok(files)
+    crate::export::mission::export_saved_run(results, fmt, variant, out, opts)
 }
 
 /// Loads or generates the terrain grid of a config.

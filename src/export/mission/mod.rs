@@ -53,10 +53,14 @@
 //! Headings. Waypoint headings are grid headings (clockwise from local +y); they are turned into
 //! true headings with the local grid convergence before export.
 //!
+//! Saved runs. [`export_saved_run`] (behind `terraplan export` and the `[export]` formats of a
+//! run) reads the routes from `routes_<variant>.json` and the waypoints from `mission.json`,
+//! validates the one against the other and writes nothing unless everything is valid.
 
 mod geojson;
 mod kml;
 mod qgc;
+mod saved;
 mod wpl;
 
 use std::path::{Path, PathBuf};
@@ -65,6 +69,7 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 pub use qgc::check_qgc_plan;
+pub use saved::{SavedVariant, export_saved_run, load_saved_variants};
 pub use wpl::check_wpl;
 
 use crate::export::geo::GeoRef;

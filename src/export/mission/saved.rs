@@ -1,0 +1,347 @@
+//! Exports of a saved run (`terraplan export`, and the `[export]` formats of `terraplan run`):
+//! one source of truth, validated before anything is written.
+//!
+//! - The routes come from `routes_<variant>.json`, the full routing result the run saved
+//!   ([`crate::routing::SolveResult`]), never from the summary.
+//! - The waypoints, depot, cells and georeference come from `mission.json`
+//!   ([`MissionFile`]). Route node `k` (1..=n) is the waypoint with id `waypoint_ids[k − 1]` of
+//!   the instance the routes were solved on (`instance_<view>.json`, only that field is read);
+//!   without an instance file, waypoint `k − 1` of the view's list (the run builds each instance
+//!   from that list in that order).
+//! - Checked before any file is written: the routes file is complete JSON with routes, the
+//!   independent checker passed them, it was solved over as many waypoints as the view holds,
+//!   every node is within 1..=n and visited exactly once over all routes, UAV numbers are
+//!   distinct and within the fleet, `mission.json` has the view and distinct waypoint ids, and
+//!   every waypoint id of the instance exists in the view.
+//!   The georeferenced mission of every variant is then prepared (all coordinates converted),
+//!   the files are written into a staging folder and only then moved into place, so a failure
+//!   leaves no export file behind.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use super::{ExportFormat, ExportOptions, MissionRoute, export_mission_with, prepare};
+use crate::experiment::Variant;
+use crate::experiment::run::MissionFile;
+use crate::export::geo::GeoRef;
+use crate::mission::View;
+use crate::routing::{Route, SolveStatus};
+use crate::{Error, Result};
+
+/// What the export reads of a `routes_<variant>.json`; its other fields are ignored.
+#[derive(Debug, Deserialize)]
+struct SavedSolve {
+    /// Number of waypoints the instance had.
+    waypoints: usize,
+    uavs: usize,
+    status: SolveStatus,
+    routes: Vec<Route>,
+    checked: bool,
+    #[serde(default)]
+    infeasibility: Option<String>,
+}
+
+/// What the export reads of an `instance_<view>.json`: the waypoint id of each node.
+#[derive(Debug, Deserialize)]
+struct SavedInstanceIds {
+    waypoint_ids: Vec<usize>,
+}
+
+/// One variant of a saved run, validated against `mission.json`.
+#[derive(Debug, Clone)]
+pub struct SavedVariant {
+    /// The variant's name, e.g. `minmax-normal`.
+    pub variant: String,
+    pub view: View,
+    /// The routes file read.
+    pub path: PathBuf,
+    pub status: SolveStatus,
+    /// One route per UAV of the routes file (UAV numbers as there, 1..=m), as waypoints of
+    /// `mission.json`; a UAV that stays home has an empty route.
+    pub routes: Vec<MissionRoute>,
+}
+
+fn variant_names() -> String {
+    Variant::all().iter().map(|v| v.as_str()).collect::<Vec<_>>().join(", ")
+}
+
+/// Reads and validates `mission.json` and the routes of `variant` (or of every variant with a
+/// `routes_<variant>.json` file and a solution, when `None`) in the run folder `results`.
+/// Errors name the file and what is wrong; see the module documentation for the checks.
+pub fn load_saved_variants(results: &Path, variant: Option<&str>) -> Result<(MissionFile, Vec<SavedVariant>)> {
+    let routes_path = |v: &Variant| results.join(format!("routes_{}.json", v.as_str()));
+    let wanted: Vec<Variant> = match variant {
+        Some(name) => vec![
+            Variant::all()
+                .into_iter()
+                .find(|v| v.as_str() == name)
+                .ok_or_else(|| Error::input("--variant", format!("`{name}`; expected one of {}", variant_names())))?,
+        ],
+        None => {
+            let found: Vec<Variant> = Variant::all().into_iter().filter(|v| routes_path(v).exists()).collect();
+            if found.is_empty() {
+                return Err(Error::input(
+                    "export",
+                    format!(
+                        "{}: no routes_<variant>.json file (variants: {}); is this the output folder of `terraplan run`?",
+                        results.display(),
+                        variant_names()
+                    ),
+                ));
+            }
+            found
+        }
+    };
+    let mission_path = results.join("mission.json");
+    let mission: MissionFile = crate::export::read_json(&mission_path)?;
+    let mut out = Vec::new();
+    let mut without = Vec::new();
+    for v in &wanted {
+        let path = routes_path(v);
+        let saved = read_routes(&path)?;
+        if !saved.status.has_solution() {
+            let why = format!(
+                "{}: status {}{}",
+                v.as_str(),
+                saved.status,
+                saved.infeasibility.as_deref().map(|r| format!(" ({r})")).unwrap_or_default()
+            );
+            if variant.is_some() {
+                return Err(Error::input("--variant", format!("{}: no routes to export: {why}", path.display())));
+            }
+            without.push(why);
+            continue;
+        }
+        let ids = read_instance_ids(results, v.view())?;
+        let routes = validate(&path, &saved, &mission_path, &mission, v.view(), ids.as_ref())?;
+        out.push(SavedVariant { variant: v.as_str().to_string(), view: v.view(), path, status: saved.status, routes });
+    }
+    if out.is_empty() {
+        return Err(Error::input(
+            "export",
+            format!("{}: no variant has routes to export: {}", results.display(), without.join("; ")),
+        ));
+    }
+    Ok((mission, out))
+}
+
+fn read_routes(path: &Path) -> Result<SavedSolve> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    if text.trim().is_empty() {
+        return Err(Error::parse(path, "empty file; expected the routing result saved by `terraplan run`"));
+    }
+    serde_json::from_str(&text).map_err(|e| {
+        Error::parse(path, format!("not a complete routing result ({e}); the file may be truncated or corrupt"))
+    })
+}
+
+/// The node → waypoint id map of `instance_<view>.json`, when the file exists.
+fn read_instance_ids(results: &Path, view: View) -> Result<Option<(PathBuf, Vec<usize>)>> {
+    let path = results.join(format!("instance_{view}.json"));
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let inst: SavedInstanceIds = serde_json::from_str(&text).map_err(|e| {
+        Error::parse(&path, format!("not a complete routing instance ({e}); the file may be truncated or corrupt"))
+    })?;
+    Ok(Some((path, inst.waypoint_ids)))
+}
+
+/// The routes of `saved` as waypoints of `mission`'s `view`, after every check; node `k` is
+/// the waypoint with id `ids[k − 1]` when the instance's ids are given, else the `k − 1`-th.
+fn validate(
+    path: &Path,
+    saved: &SavedSolve,
+    mission_path: &Path,
+    mission: &MissionFile,
+    view: View,
+    ids: Option<&(PathBuf, Vec<usize>)>,
+) -> Result<Vec<MissionRoute>> {
+    let wps = mission.waypoints.get(&view).ok_or_else(|| {
+        let have: Vec<&str> = mission.waypoints.keys().map(|v| v.as_str()).collect();
+        Error::parse(
+            mission_path,
+            format!(
+                "no {view} view (views present: {}), which {} needs",
+                if have.is_empty() { "none".to_string() } else { have.join(", ") },
+                path.display()
+            ),
+        )
+    })?;
+    let mut distinct = BTreeSet::new();
+    for w in wps {
+        if !distinct.insert(w.id) {
+            return Err(Error::parse(mission_path, format!("{view} view: waypoint id {} appears twice", w.id)));
+        }
+    }
+    let n = wps.len();
+    if saved.waypoints != n {
+        return Err(Error::parse(
+            path,
+            format!(
+                "solved over {} waypoints, but the {view} view of {} has {n}",
+                saved.waypoints,
+                mission_path.display()
+            ),
+        ));
+    }
+    // The waypoint of each node 1..=n (index 0 unused).
+    let node_wp: Vec<usize> = match ids {
+        None => (0..n).collect(),
+        Some((ipath, ids)) => {
+            if ids.len() != n {
+                return Err(Error::parse(
+                    ipath,
+                    format!("{} waypoint ids, but {} was solved over {n} waypoints", ids.len(), path.display()),
+                ));
+            }
+            let mut once = BTreeSet::new();
+            if let Some(id) = ids.iter().find(|id| !once.insert(**id)) {
+                return Err(Error::parse(ipath, format!("waypoint id {id} belongs to two nodes")));
+            }
+            ids.iter()
+                .map(|id| {
+                    wps.iter().position(|w| w.id == *id).ok_or_else(|| {
+                        Error::parse(
+                            ipath,
+                            format!("waypoint id {id} is not in the {view} view of {}", mission_path.display()),
+                        )
+                    })
+                })
+                .collect::<Result<_>>()?
+        }
+    };
+    if !saved.checked {
+        return Err(Error::parse(
+            path,
+            "the independent checker did not pass these routes (`checked: false`); refusing to export them",
+        ));
+    }
+    let mut uavs = BTreeSet::new();
+    let mut seen = vec![None; n + 1];
+    let mut routes = Vec::with_capacity(saved.routes.len());
+    for r in &saved.routes {
+        if !(1..=saved.uavs).contains(&r.uav) || !uavs.insert(r.uav) {
+            return Err(Error::parse(
+                path,
+                format!("UAV {} is out of range 1..={} or has two routes", r.uav, saved.uavs),
+            ));
+        }
+        if !(r.length_m.is_finite() && r.length_m >= 0.0) {
+            return Err(Error::parse(path, format!("UAV {}: route length {} m is not a length", r.uav, r.length_m)));
+        }
+        let mut route = Vec::with_capacity(r.nodes.len());
+        for &node in &r.nodes {
+            if !(1..=n).contains(&node) {
+                return Err(Error::parse(
+                    path,
+                    format!("UAV {}: node {node} is out of range 1..={n} (the {view} view's waypoints)", r.uav),
+                ));
+            }
+            if let Some(other) = seen[node].replace(r.uav) {
+                return Err(Error::parse(
+                    path,
+                    format!("node {node} is visited twice (UAV {other} and UAV {})", r.uav),
+                ));
+            }
+            route.push(wps[node_wp[node - 1]]);
+        }
+        routes.push(MissionRoute { uav: r.uav, waypoints: route });
+    }
+    let missed: Vec<String> = (1..=n).filter(|&k| seen[k].is_none()).map(|k| k.to_string()).collect();
+    if !missed.is_empty() {
+        return Err(Error::parse(path, format!("waypoint nodes in no route: {}", missed.join(", "))));
+    }
+    Ok(routes)
+}
+
+/// The run's planned cruise speed: `speed_mps` of its `summary.json`.
+fn planned_speed(results: &Path) -> Result<f64> {
+    let path = results.join("summary.json");
+    let v: serde_json::Value = crate::export::read_json(&path)?;
+    v.get("speed_mps").and_then(|s| s.as_f64()).filter(|s| s.is_finite() && *s > 0.0).ok_or_else(|| {
+        Error::parse(
+            &path,
+            "no positive `speed_mps` (the planned cruise speed); give [export.options] cruise_speed_mps instead",
+        )
+    })
+}
+
+/// Exports the routes of a saved run in `fmt`: for each variant (or the one named), one file
+/// per UAV with a route into `<out>/<variant>/` (default `out`: `<results>/export`). The
+/// cruise speed is `opts.cruise_speed_mps`, else the run's planned `speed_mps`. Everything is
+/// read and validated first ([`load_saved_variants`], then every variant's geographic
+/// mission); files are written into a staging folder and moved into place at the end, so on
+/// any error no export file is left. Returns the paths written.
+pub fn export_saved_run(
+    results: &Path,
+    fmt: ExportFormat,
+    variant: Option<&str>,
+    out: Option<&Path>,
+    opts: &ExportOptions,
+) -> Result<Vec<PathBuf>> {
+    opts.validate()?;
+    let (mission, variants) = load_saved_variants(results, variant)?;
+    let mut opts = opts.clone();
+    if opts.cruise_speed_mps.is_none() {
+        opts.cruise_speed_mps = Some(planned_speed(results)?);
+    }
+    let georef = mission.georef.clone().unwrap_or_else(GeoRef::synthetic_default);
+    for v in &variants {
+        prepare(&georef, mission.depot, mission.takeoff_ground_z, &v.routes, Some(&mission.cells), &opts).map_err(
+            |e| match e {
+                Error::Input { message, .. } => Error::input(format!("export of {}", v.variant), message),
+                e => e,
+            },
+        )?;
+    }
+    let base = out.map(Path::to_path_buf).unwrap_or_else(|| results.join("export"));
+    let created = !base.exists();
+    let result = stage_and_move(&base, &variants, &georef, &mission, fmt, &opts);
+    if result.is_err() && created {
+        // Only removes the folder if it is still empty (nothing else was ever in it).
+        let _ = std::fs::remove_dir(&base);
+    }
+    result
+}
+
+fn stage_and_move(
+    base: &Path,
+    variants: &[SavedVariant],
+    georef: &GeoRef,
+    mission: &MissionFile,
+    fmt: ExportFormat,
+    opts: &ExportOptions,
+) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(base).map_err(|e| Error::io(base, e))?;
+    let staging = tempfile::Builder::new().prefix(".staging-").tempdir_in(base).map_err(|e| Error::io(base, e))?;
+    let mut staged = Vec::new();
+    for v in variants {
+        let dir = staging.path().join(&v.variant);
+        for f in export_mission_with(
+            &dir,
+            georef,
+            mission.depot,
+            mission.takeoff_ground_z,
+            &v.routes,
+            Some(&mission.cells),
+            fmt,
+            opts,
+        )? {
+            staged.push((v.variant.clone(), f));
+        }
+    }
+    let mut written = Vec::with_capacity(staged.len());
+    for (variant, f) in staged {
+        let dir = base.join(&variant);
+        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
+        let name = f.file_name().ok_or_else(|| Error::input("export", format!("{}: no file name", f.display())))?;
+        let target = dir.join(name);
+        std::fs::rename(&f, &target).map_err(|e| Error::io(&target, e))?;
+        written.push(target);
+    }
+    Ok(written)
+}
