@@ -846,3 +846,26 @@ fn saved_runs_map_nodes_through_the_instance_ids() {
         assert!(!dir.path().join("export").exists());
     }
 }
+
+/// `terraplan export` writes with the run's own `[export.options]` from its saved config.toml.
+#[test]
+fn saved_runs_export_with_the_runs_options() {
+    use terraplan::experiment::run::export_results;
+    let dir = tempfile::tempdir().unwrap();
+    saved_run(dir.path());
+    let cfg = "name = \"t\"\n[export]\nformats = [\"qgc\"]\n[export.options]\nfirmware = \"ardupilot\"\nhold_s = 2.5\n";
+    std::fs::write(dir.path().join("config.toml"), cfg).unwrap();
+    let files = export_results(dir.path(), "qgc", None, None).unwrap();
+    let v = read_json(&files[0]);
+    assert_eq!(v["mission"]["firmwareType"], 3);
+    assert_eq!(v["mission"]["items"][2]["params"][0].as_f64().unwrap(), 3.0, "ArduPilot: whole seconds, rounded up");
+    assert_eq!(v["mission"]["items"][1]["params"][1].as_f64().unwrap(), 6.5, "the run's planned speed");
+    std::fs::remove_dir_all(dir.path().join("export")).unwrap();
+    std::fs::write(dir.path().join("config.toml"), cfg.replace("2.5", "-2.5")).unwrap();
+    let e = export_results(dir.path(), "qgc", None, None).unwrap_err().to_string();
+    assert!(e.contains("config.toml") && e.contains("hold_s"), "{e}");
+    std::fs::write(dir.path().join("config.toml"), cfg.replace("hold_s", "hold_seconds")).unwrap();
+    let e = export_results(dir.path(), "qgc", None, None).unwrap_err().to_string();
+    assert!(e.contains("config.toml") && e.contains("hold_seconds"), "{e}");
+    assert!(!dir.path().join("export").exists());
+}

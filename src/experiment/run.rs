@@ -53,10 +53,12 @@ pub struct MissionFile {
 }
 
 /// `terraplan export`: routes of a saved run as ground-station or viewer files, one per UAV,
-/// in `out` (default `RESULTS/export/<variant>/`). Synthetic terrain is placed at the
-/// placeholder location of [`GeoRef::synthetic_default`], and every file says so.
+/// in `out` (default `RESULTS/export/<variant>/`), with the run's own `[export.options]` (from
+/// its saved `config.toml`). Synthetic terrain is placed at the placeholder location of
+/// [`GeoRef::synthetic_default`], and every file says so.
 pub fn export_results(results: &Path, format: &str, variant: Option<&str>, out: Option<&Path>) -> Result<Vec<PathBuf>> {
-    export_results_with(results, format.parse()?, variant, out, &ExportOptions::default())
+    let opts = crate::export::mission::saved_options(results)?;
+    export_results_with(results, format.parse()?, variant, out, &opts)
 }
 
 /// [`export_results`] with explicit export options: reads the routes from

@@ -69,7 +69,7 @@ use std::str::FromStr;
 use serde::{Deserialize, Serialize};
 
 pub use qgc::check_qgc_plan;
-pub use saved::{SavedVariant, export_saved_run, load_saved_variants};
+pub use saved::{SavedVariant, export_saved_run, load_saved_variants, saved_options};
 pub use wpl::check_wpl;
 
 use crate::export::geo::GeoRef;

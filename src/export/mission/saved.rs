@@ -270,6 +270,25 @@ fn planned_speed(results: &Path) -> Result<f64> {
     })
 }
 
+/// The `[export.options]` of the run's saved `config.toml` (the resolved config `terraplan run`
+/// writes), so that `terraplan export` writes what the run did; the defaults when the file or
+/// the table is absent. Keys missing from older configs take their defaults.
+pub fn saved_options(results: &Path) -> Result<ExportOptions> {
+    let path = results.join("config.toml");
+    if !path.exists() {
+        return Ok(ExportOptions::default());
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+    let v: toml::Value = toml::from_str(&text).map_err(|e| Error::parse(&path, e.to_string()))?;
+    let Some(o) = v.get("export").and_then(|e| e.get("options")) else {
+        return Ok(ExportOptions::default());
+    };
+    let opts: ExportOptions =
+        o.clone().try_into().map_err(|e| Error::parse(&path, format!("[export.options]: {e}")))?;
+    opts.validate().map_err(|e| Error::parse(&path, format!("[export.options]: {e}")))?;
+    Ok(opts)
+}
+
 /// Exports the routes of a saved run in `fmt`: for each variant (or the one named), one file
 /// per UAV with a route into `<out>/<variant>/` (default `out`: `<results>/export`). The
 /// cruise speed is `opts.cruise_speed_mps`, else the run's planned `speed_mps`. Everything is
