@@ -274,6 +274,11 @@ fn the_plan_checker_rejects_what_qgroundcontrol_rejects() {
     v["mission"]["items"].as_array_mut().unwrap().remove(1);
     assert!(check_qgc_plan(&v).unwrap_err().contains("DO_CHANGE_SPEED"));
     let mut v = good.clone();
+    v["mission"]["items"].as_array_mut().unwrap().swap(0, 1); // speed before the take-off
+    v["mission"]["items"][0]["doJumpId"] = 1.into();
+    v["mission"]["items"][1]["doJumpId"] = 2.into();
+    assert!(check_qgc_plan(&v).unwrap_err().contains("between the take-off and the first NAV_WAYPOINT"));
+    let mut v = good.clone();
     v["mission"]["items"][1]["params"][1] = 0.0.into();
     assert!(check_qgc_plan(&v).unwrap_err().contains("speed"));
     let mut v = good.clone();

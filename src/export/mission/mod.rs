@@ -6,7 +6,7 @@
 //!   (line strings, waypoints as points) for viewing, per UAV plus one overview of all UAVs. The
 //!   KML validates against OGC's `ogckml22.xsd` (tested with xmllint).
 //!
-//! Mission items (`.plan` and WPL alike, built once by [`mission_items`]):
+//! Mission items (`.plan` and WPL alike, built once by `mission_items`):
 //! 1. NAV_TAKEOFF (22) at the take-off point, climbing to the depot's AMSL altitude; yaw NaN
 //!    (keep the current heading).
 //! 2. DO_CHANGE_SPEED (178): speed type 1 (ground speed), the planned cruise speed, throttle −1

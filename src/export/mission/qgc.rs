@@ -1,5 +1,5 @@
 //! QGroundControl `.plan` files (JSON, plan version 1, mission version 2), with the items of
-//! [`super::mission_items`] (take-off, DO_CHANGE_SPEED, per waypoint NAV_WAYPOINT with a hold,
+//! `mission_items` (take-off, DO_CHANGE_SPEED, per waypoint NAV_WAYPOINT with a hold,
 //! gimbal pitch/yaw with the lock flags, NAV_DELAY and one image capture, then RTL). Unset
 //! parameters (NaN in MAVLink, such as the NAV_WAYPOINT yaw that keeps the heading mode) are
 //! written as `null`, as QGroundControl itself does: JSON has no NaN, and QGroundControl reads
@@ -51,7 +51,7 @@ pub(crate) fn plan(p: &Prepared, wps: &[GeoWaypoint]) -> Value {
 /// of [lat, lon, alt] and `items` each of type "SimpleItem" with `command`, `frame`, exactly 7
 /// `params` (numbers or null), boolean `autoContinue` and `doJumpId`; coordinates of navigation
 /// items in range. Then what terraplan's missions need to be flown as planned
-/// ([`super::check_items`], `null` read as NaN): the DO_CHANGE_SPEED after take-off, gimbal
+/// (`check_items`, `null` read as NaN): the DO_CHANGE_SPEED after take-off, gimbal
 /// commands with PITCH_LOCK and YAW_LOCK, and each capture after its waypoint's gimbal command
 /// and NAV_DELAY.
 pub fn check_qgc_plan(v: &Value) -> Result<(), String> {

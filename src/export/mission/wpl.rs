@@ -1,7 +1,7 @@
 //! Mission Planner / ArduPilot `QGC WPL 110` text: a header line, then one item per line of 12
 //! tab-separated fields `seq current frame command p1 p2 p3 p4 lat lon alt autocontinue`. Line 0
 //! is the home position (current = 1, frame 0, AMSL). The items are those of the `.plan` export
-//! ([`super::mission_items`]). The format has no comments: metadata goes to a JSON sidecar.
+//! (`mission_items`). The format has no comments: metadata goes to a JSON sidecar.
 //!
 //! Unset parameters. The text has no null. The yaw (param4) of NAV_TAKEOFF and NAV_WAYPOINT is
 //! written `NaN` when unset: MAVLink reads a NaN yaw as "keep the current heading / yaw mode",
@@ -68,7 +68,7 @@ pub(crate) fn text(p: &Prepared, wps: &[GeoWaypoint]) -> String {
 /// autocontinue, numeric parameters, line 0 the home position with current = 1, and navigation
 /// items with a latitude/longitude in range. Parameters are finite except the yaw (p4) of
 /// NAV_TAKEOFF and NAV_WAYPOINT, which may be `NaN` ("unchanged"). Then, on the items after home,
-/// what terraplan's missions need to be flown as planned ([`super::check_items`]): the
+/// what terraplan's missions need to be flown as planned (`check_items`): the
 /// DO_CHANGE_SPEED after take-off, gimbal commands with PITCH_LOCK and YAW_LOCK, and each capture
 /// after its waypoint's gimbal command and NAV_DELAY.
 pub fn check_wpl(s: &str) -> Result<(), String> {
