@@ -233,10 +233,6 @@ pub struct FleetConfig {
     /// Share of the battery kept in reserve (flown model; default 0.2).
     #[serde(default = "default_reserve")]
     pub reserve: f64,
-    /// Hover at each waypoint while the gimbal settles and the image is taken, seconds (flown
-    /// model; default 2).
-    #[serde(default = "default_hold")]
-    pub hold_s: f64,
 }
 
 fn default_climb() -> f64 {
@@ -248,21 +244,20 @@ fn default_descent() -> f64 {
 fn default_reserve() -> f64 {
     0.2
 }
-fn default_hold() -> f64 {
-    2.0
-}
-
-impl FleetConfig {
-    /// The endurance model of this fleet.
+impl Config {
+    /// The fleet's endurance model; the time at each waypoint is what the exported missions
+    /// spend there (`[export.options]` `hold_s` and `gimbal_settle_s`, see
+    /// [`crate::export::mission::ExportOptions::time_at_waypoint_s`]).
     pub fn endurance(&self) -> crate::mission::endurance::Endurance {
+        let f = &self.fleet;
         crate::mission::endurance::Endurance {
-            model: self.endurance_model,
-            endurance_s: self.endurance_s,
-            speed_mps: self.speed_mps,
-            climb_rate_mps: self.climb_rate_mps,
-            descent_rate_mps: self.descent_rate_mps,
-            reserve: self.reserve,
-            hold_s: self.hold_s,
+            model: f.endurance_model,
+            endurance_s: f.endurance_s,
+            speed_mps: f.speed_mps,
+            climb_rate_mps: f.climb_rate_mps,
+            descent_rate_mps: f.descent_rate_mps,
+            reserve: f.reserve,
+            hold_s: self.export.options.time_at_waypoint_s(),
         }
     }
 }
@@ -471,7 +466,7 @@ impl Config {
         if !(f.endurance_s > 0.0 && f.endurance_s.is_finite()) {
             return Err(bad(file, "fleet.endurance_s", f.endurance_s, "must be a positive number of seconds"));
         }
-        f.endurance().validate().map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
+        self.endurance().validate().map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
         self.safety.validate().map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
         let h = self.resolve()?.altitude_m;
         if h > self.safety.max_agl_m {

@@ -44,7 +44,7 @@ pub struct Endurance {
     pub descent_rate_mps: f64,
     /// Fraction of the endurance kept in reserve.
     pub reserve: f64,
-    /// Hover at each waypoint for the capture, seconds.
+    /// Time at each waypoint (hold, gimbal settling, capture), seconds.
     pub hold_s: f64,
 }
 
@@ -62,7 +62,10 @@ impl Endurance {
             return Err(Error::input("fleet.reserve", format!("{} must be in [0, 0.95)", self.reserve)));
         }
         if !(self.hold_s >= 0.0 && self.hold_s <= 600.0) {
-            return Err(Error::input("fleet.hold_s", format!("{} must be in [0, 600] seconds", self.hold_s)));
+            return Err(Error::input(
+                "export.options.hold_s + gimbal_settle_s",
+                format!("{} must be in [0, 600] seconds", self.hold_s),
+            ));
         }
         Ok(())
     }

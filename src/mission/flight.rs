@@ -321,6 +321,11 @@ pub struct FlownRoute {
     /// The take-off column (from the clearance height above the highest sample around the
     /// take-off point up to the depot node), the route depot → … → depot with raised legs and detours, and the column back down.
     pub path: Vec<[f64; 3]>,
+    /// The intermediate points of each leg (raised legs' vertices, nodes passed over on a
+    /// detour), in flying order: leg k ends at the route's k-th waypoint, the last leg at the
+    /// depot. Exports fly them as plain waypoints, without a capture.
+    #[serde(default)]
+    pub legs: Vec<Vec<[f64; 3]>>,
     /// Whether `path` starts and ends with the take-off column's base (else at the depot node,
     /// when the mission altitude is below the clearance above the take-off point).
     #[serde(default)]
@@ -364,6 +369,10 @@ pub fn verify_route(
     use super::clearance::verify_flight;
     let mut violations = Vec::new();
     let body = plan.route_path(route);
+    let mut seq = vec![0];
+    seq.extend_from_slice(route);
+    seq.push(0);
+    let legs: Vec<Vec<[f64; 3]>> = seq.windows(2).map(|w| plan.leg_path(w[0], w[1])).collect();
     let flown_length_m: f64 =
         body.windows(2).map(|w| (w[1][0] - w[0][0]).hypot(w[1][1] - w[0][1]).hypot(w[1][2] - w[0][2])).sum();
     let depot = plan.nodes[0];
@@ -437,6 +446,7 @@ pub fn verify_route(
     FlownRoute {
         uav,
         path,
+        legs,
         takeoff_column,
         lowest,
         flown_length_m,

@@ -31,14 +31,14 @@ pub(crate) fn collection(p: &Prepared, routes: &[(usize, &Vec<GeoWaypoint>)], ce
         features.push(json!({
             "type": "Feature",
             "geometry": { "type": "LineString", "coordinates": line },
-            "properties": { "kind": "route", "uav": uav, "waypoints": wps.len() },
+            "properties": { "kind": "route", "uav": uav, "waypoints": wps.iter().filter(|w| !w.transit).count() },
         }));
         features.push(json!({
             "type": "Feature",
             "geometry": { "type": "Point", "coordinates": pos(d) },
             "properties": { "kind": "depot", "uav": uav, "amsl_m": d.amsl, "ellipsoidal_m": d.ell },
         }));
-        for (k, w) in wps.iter().enumerate() {
+        for (k, w) in wps.iter().filter(|w| !w.transit).enumerate() {
             features.push(json!({
                 "type": "Feature",
                 "geometry": { "type": "Point", "coordinates": pos(&w.at) },
