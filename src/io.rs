@@ -10,7 +10,8 @@
 //!   marker existed, a `summary.json` and only names terraplan writes), and nothing else; any
 //!   other file in it is named in the refusal;
 //! - an existing empty folder is filled in place;
-//! - two runs into one folder exclude each other with a lock file (`.NAME.lock`, flock);
+//! - two runs into one folder exclude each other with a lock file (`.NAME.lock`, flock,
+//!   removed when the run ends);
 //! - staging (`.NAME.partial-PID`) and swap (`.NAME.old-PID`) folders left by a killed run are
 //!   recognised by their own marker and the dead PID: a staging folder is removed, and a swap
 //!   folder whose result never came back is restored into place.
@@ -135,7 +136,8 @@ pub struct Staging {
     tmp: PathBuf,
     target: PathBuf,
     done: bool,
-    _lock: std::fs::File,
+    lock: std::fs::File,
+    lock_path: PathBuf,
 }
 
 impl Staging {
@@ -160,19 +162,26 @@ impl Staging {
             .write(true)
             .open(&lock_path)
             .map_err(|e| Error::io(&lock_path, e))?;
+        let busy = || {
+            Error::input(
+                "--out",
+                format!("{}: another terraplan run is writing there (lock {})", target.display(), lock_path.display()),
+            )
+        };
         match lock.try_lock() {
             Ok(()) => {}
-            Err(std::fs::TryLockError::WouldBlock) => {
-                return Err(Error::input(
-                    "--out",
-                    format!(
-                        "{}: another terraplan run is writing there (lock {})",
-                        target.display(),
-                        lock_path.display()
-                    ),
-                ));
-            }
+            Err(std::fs::TryLockError::WouldBlock) => return Err(busy()),
             Err(std::fs::TryLockError::Error(e)) => return Err(Error::io(&lock_path, e)),
+        }
+        // The lock file is removed when a run ends; a run that opened it just before that holds
+        // a lock on a file no longer at the path, which is no lock at all.
+        {
+            use std::os::unix::fs::MetadataExt;
+            let held = lock.metadata().map_err(|e| Error::io(&lock_path, e))?;
+            match std::fs::metadata(&lock_path) {
+                Ok(now) if now.ino() == held.ino() && now.dev() == held.dev() => {}
+                _ => return Err(busy()),
+            }
         }
         Self::tidy(parent, &name, target)?;
         let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
@@ -186,7 +195,7 @@ impl Staging {
         }
         std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
         std::fs::write(tmp.join(STAGING_MARKER), std::process::id().to_string()).map_err(|e| Error::io(&tmp, e))?;
-        Ok(Staging { tmp, target: target.to_path_buf(), done: false, _lock: lock })
+        Ok(Staging { tmp, target: target.to_path_buf(), done: false, lock, lock_path })
     }
 
     /// Errors unless `target` is absent, an empty folder, or a terraplan result with nothing else in it.
@@ -281,6 +290,9 @@ impl Drop for Staging {
         if !self.done && staging_pid(&self.tmp) == Some(std::process::id()) {
             let _ = std::fs::remove_dir_all(&self.tmp);
         }
+        // Removed while still held (see `new`), then released.
+        let _ = std::fs::remove_file(&self.lock_path);
+        let _ = self.lock.unlock();
     }
 }
 
@@ -305,12 +317,12 @@ mod tests {
         let e = stage(&victim, &["summary.json"]).unwrap_err().to_string();
         assert!(e.contains("thesis.txt") && e.contains("did not write"), "{e}");
         assert_eq!(std::fs::read(victim.join("thesis.txt")).unwrap(), b"years of work");
-        // nothing left beside it but the lock
+        // nothing left beside it
         let left: Vec<String> = std::fs::read_dir(dir.path())
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
             .collect();
-        assert!(left.iter().all(|n| n == "victim" || n == ".victim.lock"), "{left:?}");
+        assert_eq!(left, ["victim"]);
     }
 
     #[test]
@@ -372,6 +384,7 @@ mod tests {
         let e = Staging::new(&out).err().expect("second run refused").to_string();
         assert!(e.contains("another terraplan run"), "{e}");
         drop(a);
+        assert!(!dir.path().join(".res.lock").exists(), "the lock file goes with the run");
         assert!(Staging::new(&out).is_ok());
     }
 }

@@ -349,13 +349,29 @@ fn print_summary(s: &Summary, dir: &Path) {
         s.uavs,
         s.route_bound_m
     );
+    if let Some(sf) = &s.safety {
+        for v in &sf.views {
+            println!(
+                "{} view: {} waypoints, lowest planned clearance {}, {} lifted, {} cells dropped; {} legs raised, {} detoured",
+                v.view,
+                v.waypoints,
+                v.min_waypoint_clearance_m.map(|c| format!("{c:.1} m")).unwrap_or_else(|| "-".into()),
+                v.repairs.len(),
+                v.dropped.len(),
+                v.raised_legs,
+                v.detour_legs
+            );
+        }
+    }
     println!(
-        "{:<16} {:<10} {:<26} {:>12} {:>12} {:>9} {:>7} {:>8}",
-        "variant", "formul.", "status", "objective", "bound", "gap", "checked", "time_s"
+        "{:<16} {:<10} {:<26} {:>12} {:>12} {:>9} {:>7} {:>8} {:>10} {:>9}",
+        "variant", "formul.", "status", "objective", "bound", "gap", "checked", "time_s", "min_clr_m", "battery"
     );
     for v in &s.variants {
+        let clr = v.routes.iter().filter_map(|r| r.min_clearance_m).fold(f64::INFINITY, f64::min);
+        let used = v.routes.iter().filter_map(|r| r.endurance_used).fold(f64::NEG_INFINITY, f64::max);
         println!(
-            "{:<16} {:<10} {:<26} {:>12} {:>12} {:>9} {:>7} {:>8.1}",
+            "{:<16} {:<10} {:<26} {:>12} {:>12} {:>9} {:>7} {:>8.1} {:>10} {:>9}",
             v.variant,
             v.formulation,
             v.status,
@@ -363,7 +379,9 @@ fn print_summary(s: &Summary, dir: &Path) {
             v.bound.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
             v.gap.map(|g| format!("{:.3}%", 100.0 * g)).unwrap_or_else(|| "-".into()),
             if v.checked { "yes" } else { "NO" },
-            v.seconds
+            v.seconds,
+            if clr.is_finite() { format!("{clr:.1}") } else { "-".into() },
+            if used.is_finite() { format!("{:.0}%", 100.0 * used) } else { "-".into() }
         );
     }
     println!("results in {}", dir.display());

@@ -169,6 +169,19 @@ pub struct MissionConfig {
     /// terrain over the cell) or `point` (the paper's normal at the cell centre).
     #[serde(default)]
     pub view_normal: crate::mission::NormalMode,
+    /// Most cells (waypoints per view) a run may plan: checked before anything is placed or a
+    /// distance matrix allocated (n² entries per view).
+    #[serde(default = "default_max_cells")]
+    pub max_cells: usize,
+}
+
+/// Default of [`MissionConfig::max_cells`].
+pub const DEFAULT_MAX_CELLS: usize = 3000;
+/// Highest value [`MissionConfig::max_cells`] accepts (two 10,000² distance matrices are 1.6 GB).
+pub const MAX_CELLS_LIMIT: usize = 10_000;
+
+fn default_max_cells() -> usize {
+    DEFAULT_MAX_CELLS
 }
 
 fn default_overlap() -> f64 {
@@ -197,11 +210,19 @@ impl<'de> Deserialize<'de> for UavCount {
         #[serde(untagged)]
         enum Raw {
             N(i64),
+            F(f64),
             S(String),
+            Other(toml::Value),
         }
         match Raw::deserialize(d)? {
-            Raw::N(n) if n >= 1 => Ok(UavCount::Fixed(n as usize)),
-            Raw::N(n) => Err(serde::de::Error::custom(format!("uavs = {n}: must be ≥ 1 or \"auto\""))),
+            Raw::N(n) if (1..=1000).contains(&n) => Ok(UavCount::Fixed(n as usize)),
+            Raw::N(n) => Err(serde::de::Error::custom(format!("uavs = {n}: must be in 1..=1000 or \"auto\""))),
+            Raw::F(f) => Err(serde::de::Error::custom(format!(
+                "uavs = {f}: must be a whole number of UAVs (1..=1000) or \"auto\""
+            ))),
+            Raw::Other(v) => {
+                Err(serde::de::Error::custom(format!("uavs = {v}: must be a number in 1..=1000 or \"auto\"")))
+            }
             Raw::S(s) if s == "auto" => Ok(UavCount::Auto),
             Raw::S(s) => Err(serde::de::Error::custom(format!("uavs = \"{s}\": must be a number ≥ 1 or \"auto\""))),
         }
@@ -390,6 +411,14 @@ impl Config {
                 read.validate()
                     .map_err(|e| Error::Config { file: file.to_string(), message: format!("terrain.{e}") })?;
                 let p = self.resolve_path(path);
+                if p.is_dir() {
+                    return Err(bad(
+                        file,
+                        "terrain.path",
+                        format!("{:?}", path.display().to_string()),
+                        &format!("{} is a folder; give a terrain file in it", p.display()),
+                    ));
+                }
                 if !p.is_file() {
                     return Err(bad(
                         file,
@@ -460,11 +489,14 @@ impl Config {
             return Err(bad(file, "mission.front_overlap/side_overlap", "only one given", "give both or neither"));
         }
         let f = &self.fleet;
-        if !(f.speed_mps > 0.0 && f.speed_mps.is_finite()) {
-            return Err(bad(file, "fleet.speed_mps", f.speed_mps, "must be a positive speed in m/s"));
+        if !(f.speed_mps > 0.0 && f.speed_mps <= 100.0) {
+            return Err(bad(file, "fleet.speed_mps", f.speed_mps, "must be a speed in (0, 100] m/s"));
         }
-        if !(f.endurance_s > 0.0 && f.endurance_s.is_finite()) {
-            return Err(bad(file, "fleet.endurance_s", f.endurance_s, "must be a positive number of seconds"));
+        if !(f.endurance_s > 0.0 && f.endurance_s <= 86_400.0) {
+            return Err(bad(file, "fleet.endurance_s", f.endurance_s, "must be in (0, 86400] seconds (a day)"));
+        }
+        if !(1..=MAX_CELLS_LIMIT).contains(&m.max_cells) {
+            return Err(bad(file, "mission.max_cells", m.max_cells, &format!("must be in 1..={MAX_CELLS_LIMIT}")));
         }
         self.endurance().validate().map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
         self.safety.validate().map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;

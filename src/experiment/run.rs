@@ -190,6 +190,23 @@ struct Planned {
 fn plan_stage(cfg: &Config, res: &Resolved, surface: &dyn Surface, aoi: Rect, env: &Envelope) -> Result<Planned> {
     let s = &cfg.safety;
     let h = res.altitude_m;
+    let (cols, rows) = CellGrid::count(aoi, res.cell_m)?;
+    let n = cols.saturating_mul(rows);
+    if n > cfg.mission.max_cells {
+        return Err(Error::input(
+            "mission.max_cells",
+            format!(
+                "the AOI needs {cols} × {rows} = {n} cells of {:.1} × {:.1} m, more than max_cells = {} (the distance \
+                 matrices alone would take {:.1} GB); enlarge the cells (altitude, overlap), shrink the AOI, or raise \
+                 mission.max_cells (up to {})",
+                res.cell_m[0],
+                res.cell_m[1],
+                cfg.mission.max_cells,
+                2.0 * 2.0 * 8.0 * (n as f64 + 1.0).powi(2) / 1e9,
+                super::config::MAX_CELLS_LIMIT
+            ),
+        ));
+    }
     let cells = CellGrid::cover(aoi, res.cell_m)?;
     let mut safe = BTreeMap::new();
     for view in View::ALL {

@@ -330,8 +330,8 @@ pub struct FlownRoute {
     /// when the mission altitude is below the clearance above the take-off point).
     #[serde(default)]
     pub takeoff_column: bool,
-    /// Lowest clearance along the path above the take-off column's base (raw samples within the
-    /// safety radius, scanned directly).
+    /// Lowest clearance along the route from depot node to depot node (raw samples within the
+    /// safety radius, scanned directly); the take-off column is checked too, on its own.
     pub lowest: Option<super::clearance::LowestPoint>,
     /// Length of the path between the depot nodes recomputed from its geometry, metres.
     pub flown_length_m: f64,
@@ -396,20 +396,27 @@ pub fn verify_route(
     if takeoff_column {
         path.push(column_base);
     }
-    let lowest = match verify_flight(raw, &path, s.safety_radius_m) {
-        Ok(l) => l,
-        Err(at) => {
-            violations.push(format!("UAV {uav}: flies over unknown ground at ({:.1}, {:.1})", at[0], at[1]));
-            None
+    // The route proper (depot node to depot node), then the take-off column on its own: the
+    // column's base sits at the clearance by construction, so it would always be the lowest.
+    let mut check = |pts: &[[f64; 3]], what: &str| -> Option<super::clearance::LowestPoint> {
+        match verify_flight(raw, pts, s.safety_radius_m) {
+            Ok(Some(l)) if l.clearance_m < s.min_clearance_m - 1e-6 => {
+                violations.push(format!(
+                    "UAV {uav}: {what}: clearance {:.2} m at ({:.1}, {:.1}, {:.1}) over terrain at {:.1} m, less than {} m",
+                    l.clearance_m, l.at[0], l.at[1], l.at[2], l.obstacle_m, s.min_clearance_m
+                ));
+                Some(l)
+            }
+            Ok(l) => l,
+            Err(at) => {
+                violations.push(format!("UAV {uav}: {what}: over unknown ground at ({:.1}, {:.1})", at[0], at[1]));
+                None
+            }
         }
     };
-    if let Some(l) = lowest
-        && l.clearance_m < s.min_clearance_m - 1e-6
-    {
-        violations.push(format!(
-            "UAV {uav}: clearance {:.2} m at ({:.1}, {:.1}, {:.1}) over terrain at {:.1} m, less than {} m",
-            l.clearance_m, l.at[0], l.at[1], l.at[2], l.obstacle_m, s.min_clearance_m
-        ));
+    let lowest = check(&body, "route");
+    if takeoff_column {
+        check(&[column_base, depot], "take-off column");
     }
     let want = flown_length_m + hold_m * route.len() as f64;
     if (want - router_length_m).abs() > 1e-6 * want.max(1.0) {

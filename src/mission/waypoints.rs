@@ -99,13 +99,21 @@ pub struct CellGrid {
 }
 
 impl CellGrid {
-    /// The fewest cells that cover `aoi`, centred on it.
-    pub fn cover(aoi: Rect, cell_m: [f64; 2]) -> Result<Self> {
+    /// How many cells (columns, rows) cover `aoi`, saturating at `usize::MAX`; nothing is
+    /// allocated, so a caller can refuse an absurd count first.
+    pub fn count(aoi: Rect, cell_m: [f64; 2]) -> Result<(usize, usize)> {
         if !(cell_m[0] > 0.0 && cell_m[1] > 0.0 && cell_m.iter().all(|c| c.is_finite())) {
             return Err(Error::input("cell size", format!("{cell_m:?} m must be positive")));
         }
+        // `as usize` saturates for huge or infinite values
         let cols = ((aoi.width() / cell_m[0]) - 1e-9).ceil().max(1.0) as usize;
         let rows = ((aoi.height() / cell_m[1]) - 1e-9).ceil().max(1.0) as usize;
+        Ok((cols, rows))
+    }
+
+    /// The fewest cells that cover `aoi`, centred on it.
+    pub fn cover(aoi: Rect, cell_m: [f64; 2]) -> Result<Self> {
+        let (cols, rows) = Self::count(aoi, cell_m)?;
         let origin = [
             aoi.x_min - (cols as f64 * cell_m[0] - aoi.width()) / 2.0,
             aoi.y_min - (rows as f64 * cell_m[1] - aoi.height()) / 2.0,
