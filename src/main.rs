@@ -170,12 +170,24 @@ enum BenchCmd {
     },
 }
 
+/// Exit codes: 0 success, 2 bad input (a config, a file, a value, an option: the user's to fix),
+/// 1 any other failure (a solver or numerical failure, an I/O error).
 fn main() -> ExitCode {
     match run() {
         Ok(code) => code,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            let bad_input = e.chain().any(|c| {
+                matches!(
+                    c.downcast_ref::<terraplan::Error>(),
+                    Some(
+                        terraplan::Error::Config { .. }
+                            | terraplan::Error::Input { .. }
+                            | terraplan::Error::Parse { .. }
+                    )
+                )
+            });
+            if bad_input { ExitCode::from(2) } else { ExitCode::FAILURE }
         }
     }
 }

@@ -126,3 +126,33 @@ fn run_writes_config_waypoints_and_summary() {
         assert_eq!(visited, 16);
     }
 }
+
+/// A mistyped `--out` must never cost a user a file: a folder holding anyone else's files, a
+/// file in the way, or the config's own folder are refused (exit code 2, bad input) before any
+/// work, and left exactly as they were.
+#[test]
+fn out_never_replaces_what_terraplan_did_not_write() {
+    let dir = tempfile::tempdir().unwrap();
+    let victim = dir.path().join("victim");
+    std::fs::create_dir(&victim).unwrap();
+    std::fs::write(victim.join("thesis.txt"), b"years of work").unwrap();
+    let cfg = write_config(&victim, "quick.toml", &quick_text());
+    let file = dir.path().join("notes.txt");
+    std::fs::write(&file, b"mine").unwrap();
+    for out in [&victim, &file] {
+        let o = exe().arg("run").arg(root().join("experiments/quick.toml")).arg("--out").arg(out).output().unwrap();
+        assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("--out") && (err.contains("did not write") || err.contains("is a file")), "{err}");
+    }
+    // run from the config's own folder into it
+    let o = exe().current_dir(&victim).arg("run").arg(&cfg).arg("--out").arg(&victim).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert_eq!(std::fs::read(victim.join("thesis.txt")).unwrap(), b"years of work");
+    assert!(cfg.is_file());
+    assert_eq!(std::fs::read(&file).unwrap(), b"mine");
+    let mut names: Vec<String> =
+        std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    names.sort();
+    assert_eq!(names, ["notes.txt", "victim"], "nothing was added beside them");
+}
