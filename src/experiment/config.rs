@@ -100,9 +100,11 @@ pub enum TerrainConfig {
     },
 }
 
-/// The area of interest: a rectangle in local metres, or a latitude/longitude box (for
-/// georeferenced terrain files; converted to the local frame's bounding rectangle).
-#[derive(Debug, Clone, Copy, Default, Serialize, Deserialize)]
+/// The area of interest: a rectangle in local metres, a latitude/longitude box (for
+/// georeferenced terrain files; converted to the local frame's bounding rectangle), or a polygon
+/// with holes (inline in degrees or metres, or from a GeoJSON/KML file) whose cells are kept by
+/// their overlap with it.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AoiConfig {
     pub x_min: Option<f64>,
@@ -113,6 +115,19 @@ pub struct AoiConfig {
     pub lat_max: Option<f64>,
     pub lon_min: Option<f64>,
     pub lon_max: Option<f64>,
+    /// The polygon's vertices as `[lat, lon]` (WGS 84 degrees).
+    pub polygon: Option<Vec<[f64; 2]>>,
+    /// The polygon's vertices as `[x, y]` in local metres.
+    pub polygon_local: Option<Vec<[f64; 2]>>,
+    /// Holes, in the convention of `polygon` or `polygon_local`.
+    pub holes: Option<Vec<Vec<[f64; 2]>>>,
+    /// A GeoJSON or KML file holding the polygon (path relative to the config file).
+    pub polygon_file: Option<PathBuf>,
+    /// Least share of a cell's footprint inside the polygon for the cell to be kept (0.5).
+    pub min_cell_coverage: Option<f64>,
+    /// Largest share of a cell's raw terrain nodes that may be unknown (nodata, filled holes)
+    /// for the cell to be kept (0.5; also for rectangles).
+    pub max_cell_void: Option<f64>,
 }
 
 impl AoiConfig {
@@ -128,6 +143,18 @@ impl AoiConfig {
             lon_min: self.lon_min?,
             lon_max: self.lon_max?,
         })
+    }
+    /// Whether a polygon is given (inline or as a file).
+    pub fn has_polygon(&self) -> bool {
+        self.polygon.is_some() || self.polygon_local.is_some() || self.polygon_file.is_some()
+    }
+    /// The cell coverage threshold.
+    pub fn min_cell_coverage(&self) -> f64 {
+        self.min_cell_coverage.unwrap_or(0.5)
+    }
+    /// The cell void threshold.
+    pub fn max_cell_void(&self) -> f64 {
+        self.max_cell_void.unwrap_or(0.5)
     }
 }
 
@@ -385,7 +412,12 @@ impl Config {
 
     /// The AOI rectangle in local metres, if given so.
     pub fn aoi_rect(&self) -> Option<Rect> {
-        self.aoi.and_then(|a| a.local()).map(|[x_min, y_min, x_max, y_max]| Rect { x_min, y_min, x_max, y_max })
+        self.aoi.as_ref().and_then(|a| a.local()).map(|[x_min, y_min, x_max, y_max]| Rect {
+            x_min,
+            y_min,
+            x_max,
+            y_max,
+        })
     }
 
     /// Checks every value, naming the key and what would be valid.
@@ -430,30 +462,96 @@ impl Config {
             }
         }
         if let Some(a) = &self.aoi {
-            match (a.local(), a.geographic()) {
-                (Some(r), None) => {
-                    if Rect::new(r[0], r[1], r[2], r[3]).is_err() {
-                        return Err(bad(file, "aoi", format!("{r:?}"), "needs finite x_min < x_max and y_min < y_max"));
-                    }
+            for (k, v) in [("aoi.min_cell_coverage", a.min_cell_coverage), ("aoi.max_cell_void", a.max_cell_void)] {
+                if let Some(v) = v
+                    && !(0.0..=1.0).contains(&v)
+                {
+                    return Err(bad(file, k, v, "must be a share in [0, 1]"));
                 }
-                (None, Some(w)) => {
-                    w.validate().map_err(|e| bad(file, "aoi", "lat/lon box", &e.to_string()))?;
-                    if matches!(self.terrain, TerrainConfig::Synthetic { .. }) {
+            }
+            let kinds = [
+                a.local().is_some(),
+                a.geographic().is_some(),
+                a.polygon.is_some(),
+                a.polygon_local.is_some(),
+                a.polygon_file.is_some(),
+            ];
+            if kinds.iter().filter(|k| **k).count() > 1 {
+                return Err(bad(
+                    file,
+                    "aoi",
+                    "more than one area",
+                    "give one of: x_min…y_max, lat_min…lon_max, polygon, polygon_local or polygon_file",
+                ));
+            }
+            if a.holes.is_some() && !(a.polygon.is_some() || a.polygon_local.is_some()) {
+                return Err(bad(
+                    file,
+                    "aoi.holes",
+                    "without a polygon",
+                    "holes go with polygon or polygon_local (files carry their own)",
+                ));
+            }
+            let geographic_polygon = a.polygon.is_some() || a.polygon_file.is_some();
+            if geographic_polygon && matches!(self.terrain, TerrainConfig::Synthetic { .. }) {
+                return Err(bad(
+                    file,
+                    if a.polygon.is_some() { "aoi.polygon" } else { "aoi.polygon_file" },
+                    "in latitude/longitude",
+                    "a synthetic terrain has no georeference: give aoi.polygon_local in metres",
+                ));
+            }
+            if let Some(f) = &a.polygon_file {
+                let p = self.resolve_path(f);
+                if !p.is_file() {
+                    return Err(bad(
+                        file,
+                        "aoi.polygon_file",
+                        format!("{:?}", f.display().to_string()),
+                        &format!("file not found (looked for {}; paths are relative to the config file)", p.display()),
+                    ));
+                }
+            }
+            if let Some(v) = a.polygon_local.as_ref().or(a.polygon.as_ref()) {
+                let key = if a.polygon_local.is_some() { "aoi.polygon_local" } else { "aoi.polygon" };
+                crate::mission::area::Polygon::new(v.clone(), a.holes.clone().unwrap_or_default(), key)
+                    .map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
+            }
+            if a.has_polygon() {
+                // nothing more to check here: the polygon is placed on the terrain when it is loaded
+            } else {
+                match (a.local(), a.geographic()) {
+                    (Some(r), None) => {
+                        if Rect::new(r[0], r[1], r[2], r[3]).is_err() {
+                            return Err(bad(
+                                file,
+                                "aoi",
+                                format!("{r:?}"),
+                                "needs finite x_min < x_max and y_min < y_max",
+                            ));
+                        }
+                    }
+                    (None, Some(w)) => {
+                        w.validate().map_err(|e| bad(file, "aoi", "lat/lon box", &e.to_string()))?;
+                        if matches!(self.terrain, TerrainConfig::Synthetic { .. }) {
+                            return Err(bad(
+                                file,
+                                "aoi",
+                                "lat/lon box",
+                                "a synthetic terrain has no georeference: give x_min, y_min, x_max, y_max in metres",
+                            ));
+                        }
+                    }
+                    (None, None) if a.min_cell_coverage.is_some() || a.max_cell_void.is_some() => {}
+                    _ => {
                         return Err(bad(
                             file,
                             "aoi",
-                            "lat/lon box",
-                            "a synthetic terrain has no georeference: give x_min, y_min, x_max, y_max in metres",
+                            "incomplete",
+                            "give all of x_min, y_min, x_max, y_max (local metres), all of lat_min, lat_max, lon_min, \
+                         lon_max, or a polygon (polygon, polygon_local, polygon_file)",
                         ));
                     }
-                }
-                _ => {
-                    return Err(bad(
-                        file,
-                        "aoi",
-                        "incomplete",
-                        "give all of x_min, y_min, x_max, y_max (local metres) or all of lat_min, lat_max, lon_min, lon_max",
-                    ));
                 }
             }
         }

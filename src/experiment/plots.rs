@@ -490,6 +490,30 @@ impl Figure for MapFig<'_> {
                 chart.draw_series(
                     p.cells.iter().map(|c| Rectangle::new([(c[0], c[1]), (c[2], c[3])], grey.mix(0.8).stroke_width(1))),
                 )?;
+                let red = RGBColor(0xc0, 0x20, 0x20);
+                for c in p.dropped.iter().filter_map(|&k| p.cells.get(k)) {
+                    chart.draw_series(std::iter::once(PathElement::new(
+                        vec![(c[0], c[1]), (c[2], c[3])],
+                        red.stroke_width(1),
+                    )))?;
+                    chart.draw_series(std::iter::once(PathElement::new(
+                        vec![(c[0], c[3]), (c[2], c[1])],
+                        red.stroke_width(1),
+                    )))?;
+                }
+                if !p.dropped.is_empty() {
+                    chart
+                        .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
+                        .label(format!("cells left out ({})", p.dropped.len()))
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y - 6), (x + 18, y + 6)], red.stroke_width(1)));
+                }
+            }
+            for ring in &p.polygon {
+                let mut pts: Vec<(f64, f64)> = ring.iter().map(|q| (q[0], q[1])).collect();
+                if let Some(f) = pts.first().copied() {
+                    pts.push(f);
+                }
+                chart.draw_series(std::iter::once(PathElement::new(pts, BLUE.stroke_width(2))))?;
             }
             if self.knots {
                 let e = Field { p, v: &p.z }.extent();
@@ -948,7 +972,9 @@ pub fn render_all(dir: &Path) -> Result<Vec<PathBuf>> {
     };
 
     if let Some(p) = &preview {
-        let fig = MapFig { cells: true, depot, ..map(format!("{name}: terrain, AOI and {} cells", p.cells.len())) };
+        let title =
+            format!("{name}: terrain, AOI and {} cells ({} flown)", p.cells.len(), p.cells.len() - p.dropped.len());
+        let fig = MapFig { cells: true, depot, ..map(title) };
         files.extend(save(&fig, &out.join("terrain"))?);
         if p.fit_error.is_some() {
             let fig = MapFig { field: MapField::Error, ..map(format!("{name}: fit error (surface − data)")) };
@@ -1201,6 +1227,8 @@ mod tests {
             knots_y: None,
             aoi: [0.0, 0.0, 20.0, 10.0],
             cells: vec![],
+            dropped: vec![],
+            polygon: vec![],
         };
         let f = Field { p: &p, v: &p.z };
         assert_eq!(f.at(5.0, 5.0), Some(2.5));

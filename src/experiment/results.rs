@@ -192,6 +192,13 @@ pub struct TerrainPreview {
     /// AOI rectangle `[x_min, y_min, x_max, y_max]` and cell rectangles.
     pub aoi: [f64; 4],
     pub cells: Vec<[f64; 4]>,
+    /// Indices into `cells` of the cells left out (outside the polygon, over unknown ground, or
+    /// with no clearance to be had), in either view.
+    #[serde(default)]
+    pub dropped: Vec<usize>,
+    /// The AOI polygon's rings (outer first) in local metres, when the AOI is a polygon.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub polygon: Vec<Vec<[f64; 2]>>,
 }
 
 impl TerrainPreview {

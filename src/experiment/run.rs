@@ -13,9 +13,10 @@ use super::results::{
 use crate::export::geo::GeoRef;
 use crate::export::mission::{ExportFormat, ExportOptions};
 use crate::io::{Staging, write_atomic, write_json};
+use crate::mission::area::{Polygon, read_polygon_file};
 use crate::mission::clearance::{Envelope, OnViolation, RawTerrain};
 use crate::mission::endurance::Endurance;
-use crate::mission::flight::{FlownRoute, LegPlan, SafeWaypoints, check_waypoints, verify_route};
+use crate::mission::flight::{DroppedCell, FlownRoute, LegPlan, SafeWaypoints, check_waypoints, verify_route};
 use crate::mission::{CellGrid, View, Waypoint, depot, scanning_waypoints_with};
 use crate::routing::result::route_length;
 use crate::routing::{self, DistanceMatrix, Fleet, Instance, Route, SolveResult, SolverSettings};
@@ -101,19 +102,122 @@ pub fn load_terrain(cfg: &Config) -> Result<LoadedTerrain> {
     }
 }
 
-/// The AOI in local metres: as given, converted from latitude/longitude, or the whole extent.
-pub fn resolve_aoi(cfg: &Config, extent: Rect, georef: Option<&GeoRef>) -> Result<Rect> {
-    let aoi = match (cfg.aoi_rect(), cfg.aoi.and_then(|a| a.geographic())) {
-        (Some(r), _) => r,
-        (None, Some(w)) => {
-            let g = georef.ok_or_else(|| {
-                Error::input("aoi", "given in latitude/longitude, but the terrain has no georeference")
-            })?;
-            g.window_to_local(&w)?
+/// The area to survey in local metres: its bounding rectangle and, when given as one, the polygon.
+#[derive(Debug, Clone)]
+pub struct Area {
+    pub rect: Rect,
+    pub polygon: Option<Polygon>,
+}
+
+/// The AOI in local metres: as given, converted from latitude/longitude, a polygon (inline or
+/// from a file) with its bounding rectangle, or the whole extent.
+pub fn resolve_aoi(cfg: &Config, extent: Rect, georef: Option<&GeoRef>) -> Result<Area> {
+    let geo = |key: &str| {
+        georef.ok_or_else(|| Error::input(key, "given in latitude/longitude, but the terrain has no georeference"))
+    };
+    let to_local = |key: &str, ring: &[[f64; 2]], lat_first: bool| -> Result<Vec<[f64; 2]>> {
+        let g = geo(key)?;
+        ring.iter()
+            .map(|p| {
+                let (lat, lon) = if lat_first { (p[0], p[1]) } else { (p[1], p[0]) };
+                if !(lat.abs() <= 90.0 && lon.abs() <= 180.0) {
+                    return Err(Error::input(key, format!("vertex {p:?} is not a latitude/longitude")));
+                }
+                g.try_to_local(lat, lon).map(|(x, y)| [x, y])
+            })
+            .collect()
+    };
+    let a = cfg.aoi.clone().unwrap_or_default();
+    let polygon = if let Some(v) = &a.polygon_local {
+        Some(Polygon::new(v.clone(), a.holes.clone().unwrap_or_default(), "aoi.polygon_local")?)
+    } else if let Some(v) = &a.polygon {
+        let holes = a.holes.clone().unwrap_or_default();
+        let holes = holes.iter().map(|h| to_local("aoi.holes", h, true)).collect::<Result<_>>()?;
+        Some(Polygon::new(to_local("aoi.polygon", v, true)?, holes, "aoi.polygon")?)
+    } else if let Some(f) = &a.polygon_file {
+        let path = cfg.resolve_path(f);
+        let (outer, holes) = read_polygon_file(&path)?;
+        let holes = holes.iter().map(|h| to_local("aoi.polygon_file", h, false)).collect::<Result<_>>()?;
+        let p = Polygon::new(to_local("aoi.polygon_file", &outer, false)?, holes, "aoi.polygon_file")
+            .map_err(|e| Error::parse(&path, e.to_string()))?;
+        Some(p)
+    } else {
+        None
+    };
+    if let Some(p) = polygon {
+        let rect = p.bbox();
+        if !extent.contains_rect(&rect) {
+            let key = if a.polygon_local.is_some() {
+                "aoi.polygon_local"
+            } else if a.polygon.is_some() {
+                "aoi.polygon"
+            } else {
+                "aoi.polygon_file"
+            };
+            return Err(Error::input(
+                key,
+                format!(
+                    "the polygon's bounding box [{:.1}, {:.1}, {:.1}, {:.1}] reaches outside the terrain's extent [{:.1}, {:.1}, {:.1}, {:.1}]",
+                    rect.x_min,
+                    rect.y_min,
+                    rect.x_max,
+                    rect.y_max,
+                    extent.x_min,
+                    extent.y_min,
+                    extent.x_max,
+                    extent.y_max
+                ),
+            ));
         }
+        return Ok(Area { rect, polygon: Some(p) });
+    }
+    let rect = match (cfg.aoi_rect(), a.geographic()) {
+        (Some(r), _) => r,
+        (None, Some(w)) => geo("aoi")?.window_to_local(&w)?,
         (None, None) => extent,
     };
-    Ok(aoi)
+    Ok(Area { rect, polygon: None })
+}
+
+/// Cells left out before any waypoint is placed: outside the polygon (less than
+/// `min_cell_coverage` of the footprint inside it) or over too much unknown ground (more than
+/// `max_cell_void` of the raw nodes under it), each with the reason.
+fn area_cells(cfg: &Config, cells: &CellGrid, area: &Area, raw: &RawTerrain) -> Vec<DroppedCell> {
+    let a = cfg.aoi.clone().unwrap_or_default();
+    let (min_cov, max_void) = (a.min_cell_coverage(), a.max_cell_void());
+    let mut out = Vec::new();
+    for row in 0..cells.rows {
+        for col in 0..cells.cols {
+            let r = cells.cell_rect(col, row);
+            let id = row * cells.cols + col;
+            if let Some(p) = &area.polygon {
+                let c = p.coverage(&r);
+                if c < min_cov {
+                    out.push(DroppedCell {
+                        id,
+                        col,
+                        row,
+                        reason: format!(
+                            "outside the AOI polygon: {:.0} % of it inside, less than min_cell_coverage = {:.0} %",
+                            100.0 * c,
+                            100.0 * min_cov
+                        ),
+                    });
+                    continue;
+                }
+            }
+            let v = raw.unknown_share(&r);
+            if v > max_void {
+                out.push(DroppedCell {
+                    id,
+                    col,
+                    row,
+                    reason: format!("over unknown ground: {:.0} % of its terrain nodes are nodata or outside the data, more than max_cell_void = {:.0} %", 100.0 * v, 100.0 * max_void),
+                });
+            }
+        }
+    }
+    out
 }
 
 /// The fitted model and what the run keeps of the fit.
@@ -187,7 +291,8 @@ struct Planned {
 
 /// Places the waypoints on the model, then proves (or repairs) their clearance over the raw
 /// terrain, places the depot, plans every leg and derives the route bound.
-fn plan_stage(cfg: &Config, res: &Resolved, surface: &dyn Surface, aoi: Rect, env: &Envelope) -> Result<Planned> {
+fn plan_stage(cfg: &Config, res: &Resolved, surface: &dyn Surface, area: &Area, env: &Envelope) -> Result<Planned> {
+    let aoi = area.rect;
     let s = &cfg.safety;
     let h = res.altitude_m;
     let (cols, rows) = CellGrid::count(aoi, res.cell_m)?;
@@ -209,9 +314,24 @@ fn plan_stage(cfg: &Config, res: &Resolved, surface: &dyn Surface, aoi: Rect, en
     }
     let cells = CellGrid::cover(aoi, res.cell_m)?;
     let mut safe = BTreeMap::new();
+    let left_out = area_cells(cfg, &cells, area, env.raw());
+    let out_ids: std::collections::BTreeSet<usize> = left_out.iter().map(|d| d.id).collect();
     for view in View::ALL {
-        let wps = scanning_waypoints_with(surface, &cells, h, view, cfg.mission.view_normal)?;
-        safe.insert(view, check_waypoints(env, &wps, h, s)?);
+        let mut wps = scanning_waypoints_with(surface, &cells, h, view, cfg.mission.view_normal)?;
+        wps.retain(|w| !out_ids.contains(&w.id));
+        let mut sw = check_waypoints(env, &wps, h, s)?;
+        sw.dropped.splice(0..0, left_out.iter().cloned());
+        if sw.waypoints.is_empty() {
+            return Err(Error::input(
+                "aoi",
+                format!(
+                    "no cell of the {view} view is left to fly ({} dropped: {})",
+                    sw.dropped.len(),
+                    sw.dropped.first().map(|d| d.reason.as_str()).unwrap_or("")
+                ),
+            ));
+        }
+        safe.insert(view, sw);
     }
     let takeoff = cfg.fleet.takeoff.unwrap_or([(aoi.x_min + aoi.x_max) / 2.0, (aoi.y_min + aoi.y_max) / 2.0]);
     let mut depot_node = depot(surface, takeoff, h)?;
@@ -342,11 +462,11 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     let terrain = timer.time("terrain", || load_terrain(cfg))?;
     let grid = &terrain.grid;
     let fitted = fit_stage(cfg, grid, &dir, &mut timer)?;
-    let aoi = resolve_aoi(cfg, fitted.surface.extent(), terrain.georef.as_ref())?;
+    let area = resolve_aoi(cfg, fitted.surface.extent(), terrain.georef.as_ref())?;
     let raw = RawTerrain::new(grid, &terrain.measured, terrain.dsm.as_deref())?;
     let planned = timer.time("waypoints", || {
         let env = Envelope::new(&raw, cfg.safety.safety_radius_m);
-        plan_stage(cfg, &res, fitted.surface.as_ref(), aoi, &env)
+        plan_stage(cfg, &res, fitted.surface.as_ref(), &area, &env)
     })?;
     for (view, sw) in &planned.safe {
         eprintln!(
@@ -473,6 +593,12 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     let text = serde_json::to_string(&mission).map_err(|e| Error::input("mission", e.to_string()))?;
     write_atomic(&dir.join("mission.json"), text.as_bytes())?;
     let mut preview = terrain_preview(grid, cells, fitted.errors.as_deref());
+    preview.dropped = planned.safe.values().flat_map(|s| s.dropped.iter().map(|d| d.id)).collect();
+    preview.dropped.sort_unstable();
+    preview.dropped.dedup();
+    if let Some(p) = &area.polygon {
+        preview.polygon = std::iter::once(p.outer.clone()).chain(p.holes.iter().cloned()).collect();
+    }
     if let Some((kx, ky)) = fitted.knots {
         preview.knots_x = Some(kx);
         preview.knots_y = Some(ky);
@@ -610,6 +736,8 @@ pub fn terrain_preview(grid: &GridCloud, cells: &CellGrid, fit_error: Option<&[f
         fit_error_histogram: histogram,
         knots_x: None,
         knots_y: None,
+        dropped: Vec::new(),
+        polygon: Vec::new(),
         aoi: [a.x_min, a.y_min, a.x_max, a.y_max],
         cells: (0..cells.rows)
             .flat_map(|r| (0..cells.cols).map(move |c| (c, r)))

@@ -398,6 +398,8 @@ pub(crate) mod tests {
             knots_y: Some(vec![0.0, 100.0, 200.0, 300.0, 400.0]),
             aoi: [0.0, 0.0, 500.0, 400.0],
             cells,
+            dropped: vec![],
+            polygon: vec![],
         };
         std::fs::write(dir.join("terrain_preview.json"), serde_json::to_string(&preview).unwrap()).unwrap();
         summary

@@ -142,6 +142,28 @@ impl RawTerrain {
         Ok(RawTerrain { nx: grid.nx, ny: grid.ny, x0: grid.x0, y0: grid.y0, dx: grid.dx, dy: grid.dy, top, ground })
     }
 
+    /// Share of the grid nodes inside `r` that are unknown; a rectangle holding no node counts
+    /// the nodes of the cells it touches, and a rectangle beyond the data counts as unknown.
+    pub fn unknown_share(&self, r: &crate::terrain::Rect) -> f64 {
+        let fx = |x: f64| (x - self.x0) / self.dx;
+        let fy = |y: f64| (y - self.y0) / self.dy;
+        let (i0, i1) = (fx(r.x_min).ceil(), fx(r.x_max).floor());
+        let (j0, j1) = (fy(r.y_min).ceil(), fy(r.y_max).floor());
+        let (mut n, mut unknown) = (0usize, 0usize);
+        let (i0, i1) = if i1 < i0 { (fx(r.x_min).floor(), fx(r.x_max).ceil()) } else { (i0, i1) };
+        let (j0, j1) = if j1 < j0 { (fy(r.y_min).floor(), fy(r.y_max).ceil()) } else { (j0, j1) };
+        for j in j0 as i64..=j1 as i64 {
+            for i in i0 as i64..=i1 as i64 {
+                n += 1;
+                let inside = i >= 0 && j >= 0 && (i as usize) < self.nx && (j as usize) < self.ny;
+                if !inside || !self.top[j as usize * self.nx + i as usize].is_finite() {
+                    unknown += 1;
+                }
+            }
+        }
+        if n == 0 { 1.0 } else { unknown as f64 / n as f64 }
+    }
+
     /// The sample spacing legs are sampled at: the smaller grid spacing.
     pub fn spacing(&self) -> f64 {
         self.dx.min(self.dy)

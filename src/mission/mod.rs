@@ -1,5 +1,6 @@
 //! Camera model and scanning waypoints (§2.2).
 
+pub mod area;
 pub mod camera;
 pub mod clearance;
 pub mod endurance;

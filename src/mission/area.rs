@@ -1,0 +1,275 @@
+//! The area to survey as a polygon (with holes), as survey teams draw it: which cells of the grid
+//! over its bounding box are kept, and why the others are not.
+//!
+//! A cell is kept when its footprint overlaps the polygon (less its holes) by at least
+//! `min_cell_coverage` of its area, and no more than `max_cell_void` of the raw terrain nodes
+//! under it are unknown (nodata, filled holes). Overlap is measured on a 24 × 24 sample grid per
+//! cell (±0.2 % of the area: far finer than any threshold a user sets).
+//!
+//! Polygon files: GeoJSON (a Polygon or MultiPolygon geometry, Feature or FeatureCollection; the
+//! first polygon is used, positions are `[lon, lat]`) and KML (the first `<Polygon>`'s
+//! `<outerBoundaryIs>` and `<innerBoundaryIs>` rings, `lon,lat[,alt]`). KML is read by scanning
+//! for those elements rather than with an XML library: only the coordinates of one polygon are
+//! needed, and the project has no XML dependency.
+
+use serde_json::Value;
+
+use crate::terrain::Rect;
+use crate::{Error, Result};
+
+/// A polygon with holes in local metres (rings not closed: the last vertex joins the first).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Polygon {
+    pub outer: Vec<[f64; 2]>,
+    pub holes: Vec<Vec<[f64; 2]>>,
+}
+
+/// Whether segments `a–b` and `c–d` cross (touching at shared end points does not count).
+fn segments_cross(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> bool {
+    let orient = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0]);
+    let (d1, d2) = (orient(c, d, a), orient(c, d, b));
+    let (d3, d4) = (orient(a, b, c), orient(a, b, d));
+    d1 * d2 < 0.0 && d3 * d4 < 0.0
+}
+
+/// Drops a closing vertex equal to the first.
+fn open_ring(mut r: Vec<[f64; 2]>) -> Vec<[f64; 2]> {
+    if r.len() > 1 && r.first() == r.last() {
+        r.pop();
+    }
+    r
+}
+
+fn ring_area(r: &[[f64; 2]]) -> f64 {
+    let n = r.len();
+    0.5 * (0..n).map(|k| r[k][0] * r[(k + 1) % n][1] - r[(k + 1) % n][0] * r[k][1]).sum::<f64>()
+}
+
+/// Even-odd point-in-ring test.
+fn in_ring(r: &[[f64; 2]], x: f64, y: f64) -> bool {
+    let mut inside = false;
+    let n = r.len();
+    let mut j = n - 1;
+    for i in 0..n {
+        let (a, b) = (r[i], r[j]);
+        if (a[1] > y) != (b[1] > y) && x < (b[0] - a[0]) * (y - a[1]) / (b[1] - a[1]) + a[0] {
+            inside = !inside;
+        }
+        j = i;
+    }
+    inside
+}
+
+impl Polygon {
+    /// A polygon, checked: every ring has at least 3 distinct vertices, a non-zero area, finite
+    /// coordinates and no self-intersection. `key` names the config key in errors.
+    pub fn new(outer: Vec<[f64; 2]>, holes: Vec<Vec<[f64; 2]>>, key: &str) -> Result<Self> {
+        let outer = open_ring(outer);
+        let holes: Vec<_> = holes.into_iter().map(open_ring).collect();
+        for (k, r) in std::iter::once(&outer).chain(&holes).enumerate() {
+            let what = if k == 0 { "the outer ring".to_string() } else { format!("hole {k}") };
+            if r.len() < 3 {
+                return Err(Error::input(key, format!("{what} has {} vertices; a polygon needs at least 3", r.len())));
+            }
+            if let Some(p) = r.iter().find(|p| !(p[0].is_finite() && p[1].is_finite())) {
+                return Err(Error::input(key, format!("{what}: vertex {p:?} is not finite")));
+            }
+            let n = r.len();
+            for i in 0..n {
+                for j in i + 1..n {
+                    if (j + 1) % n == i || j == i + 1 {
+                        continue;
+                    }
+                    if segments_cross(r[i], r[(i + 1) % n], r[j], r[(j + 1) % n]) {
+                        return Err(Error::input(
+                            key,
+                            format!(
+                                "{what} intersects itself: edge {i} ({:?} → {:?}) crosses edge {j} ({:?} → {:?})",
+                                r[i],
+                                r[(i + 1) % n],
+                                r[j],
+                                r[(j + 1) % n]
+                            ),
+                        ));
+                    }
+                }
+            }
+            if ring_area(r).abs() < 1e-6 {
+                return Err(Error::input(
+                    key,
+                    format!("{what} encloses no area (its vertices are collinear or repeated)"),
+                ));
+            }
+        }
+        Ok(Polygon { outer, holes })
+    }
+
+    /// Whether `(x, y)` is inside the outer ring and outside every hole.
+    pub fn contains(&self, x: f64, y: f64) -> bool {
+        in_ring(&self.outer, x, y) && !self.holes.iter().any(|h| in_ring(h, x, y))
+    }
+
+    /// The bounding rectangle of the outer ring.
+    pub fn bbox(&self) -> Rect {
+        let f = |k: usize, hi: bool| {
+            self.outer
+                .iter()
+                .map(|p| p[k])
+                .fold(if hi { f64::NEG_INFINITY } else { f64::INFINITY }, |a, b| if hi { a.max(b) } else { a.min(b) })
+        };
+        Rect { x_min: f(0, false), y_min: f(1, false), x_max: f(0, true), y_max: f(1, true) }
+    }
+
+    /// Share of `cell` inside the polygon, on a 24 × 24 sample grid.
+    pub fn coverage(&self, cell: &Rect) -> f64 {
+        const K: usize = 24;
+        let mut inside = 0;
+        for j in 0..K {
+            let y = cell.y_min + (j as f64 + 0.5) / K as f64 * cell.height();
+            for i in 0..K {
+                let x = cell.x_min + (i as f64 + 0.5) / K as f64 * cell.width();
+                inside += self.contains(x, y) as usize;
+            }
+        }
+        inside as f64 / (K * K) as f64
+    }
+}
+
+/// Rings read from a polygon file, as `[lon, lat]` pairs: the outer ring, then the holes.
+pub fn read_polygon_file(path: &std::path::Path) -> Result<(Vec<[f64; 2]>, Vec<Vec<[f64; 2]>>)> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let name = path.to_string_lossy().to_ascii_lowercase();
+    if name.ends_with(".kml") {
+        return kml_rings(&text).map_err(|m| Error::parse(path, m));
+    }
+    if name.ends_with(".geojson") || name.ends_with(".json") {
+        let v: Value = serde_json::from_str(&text).map_err(|e| Error::parse(path, format!("not JSON: {e}")))?;
+        return geojson_rings(&v).map_err(|m| Error::parse(path, m));
+    }
+    Err(Error::parse(path, "a polygon file must be GeoJSON (.geojson, .json) or KML (.kml)"))
+}
+
+fn geojson_rings(v: &Value) -> std::result::Result<(Vec<[f64; 2]>, Vec<Vec<[f64; 2]>>), String> {
+    let geom = match v["type"].as_str() {
+        Some("FeatureCollection") => {
+            let fs = v["features"].as_array().ok_or("FeatureCollection without features")?;
+            return fs
+                .iter()
+                .find_map(|f| geojson_rings(f).ok())
+                .ok_or_else(|| "no feature holds a Polygon or MultiPolygon".to_string());
+        }
+        Some("Feature") => &v["geometry"],
+        _ => v,
+    };
+    let rings = match geom["type"].as_str() {
+        Some("Polygon") => &geom["coordinates"],
+        Some("MultiPolygon") => &geom["coordinates"][0],
+        Some(t) => return Err(format!("geometry type {t}: expected Polygon or MultiPolygon")),
+        None => return Err("no geometry type".into()),
+    };
+    let rings = rings.as_array().ok_or("polygon coordinates are not an array of rings")?;
+    let parse = |r: &Value| -> std::result::Result<Vec<[f64; 2]>, String> {
+        r.as_array()
+            .ok_or("a ring is not an array of positions")?
+            .iter()
+            .map(|p| match (p[0].as_f64(), p[1].as_f64()) {
+                (Some(lon), Some(lat)) => Ok([lon, lat]),
+                _ => Err(format!("position {p} is not [lon, lat]")),
+            })
+            .collect()
+    };
+    let mut it = rings.iter();
+    let outer = parse(it.next().ok_or("a polygon without rings")?)?;
+    let holes = it.map(parse).collect::<std::result::Result<_, _>>()?;
+    Ok((outer, holes))
+}
+
+fn kml_rings(text: &str) -> std::result::Result<(Vec<[f64; 2]>, Vec<Vec<[f64; 2]>>), String> {
+    let start = text.find("<Polygon").ok_or("no <Polygon> element")?;
+    let end = text[start..].find("</Polygon>").map(|e| start + e).ok_or("<Polygon> is not closed")?;
+    let poly = &text[start..end];
+    let coords_in = |block: &str| -> std::result::Result<Vec<[f64; 2]>, String> {
+        let a = block.find("<coordinates>").ok_or("a boundary without <coordinates>")? + "<coordinates>".len();
+        let b = block[a..].find("</coordinates>").ok_or("<coordinates> is not closed")? + a;
+        block[a..b]
+            .split_whitespace()
+            .map(|t| {
+                let mut f = t.split(',').map(str::parse::<f64>);
+                match (f.next(), f.next()) {
+                    (Some(Ok(lon)), Some(Ok(lat))) => Ok([lon, lat]),
+                    _ => Err(format!("coordinate `{t}` is not lon,lat[,alt]")),
+                }
+            })
+            .collect()
+    };
+    let blocks = |tag: &str| -> Vec<&str> {
+        let open = format!("<{tag}>");
+        let close = format!("</{tag}>");
+        let mut out = Vec::new();
+        let mut rest = poly;
+        while let Some(a) = rest.find(&open) {
+            let Some(b) = rest[a..].find(&close) else { break };
+            out.push(&rest[a..a + b]);
+            rest = &rest[a + b..];
+        }
+        out
+    };
+    let outer = blocks("outerBoundaryIs").first().map(|b| coords_in(b)).ok_or("no <outerBoundaryIs>")??;
+    let holes = blocks("innerBoundaryIs").iter().map(|b| coords_in(b)).collect::<std::result::Result<_, _>>()?;
+    Ok((outer, holes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn square(x0: f64, y0: f64, s: f64) -> Vec<[f64; 2]> {
+        vec![[x0, y0], [x0 + s, y0], [x0 + s, y0 + s], [x0, y0 + s]]
+    }
+
+    #[test]
+    fn coverage_and_holes() {
+        let p = Polygon::new(square(0.0, 0.0, 100.0), vec![square(40.0, 40.0, 20.0)], "aoi.polygon").unwrap();
+        assert!(p.contains(10.0, 10.0) && !p.contains(50.0, 50.0) && !p.contains(150.0, 10.0));
+        let full = Rect { x_min: 0.0, y_min: 0.0, x_max: 30.0, y_max: 30.0 };
+        assert!((p.coverage(&full) - 1.0).abs() < 1e-12);
+        let half = Rect { x_min: 80.0, y_min: 0.0, x_max: 120.0, y_max: 40.0 };
+        assert!((p.coverage(&half) - 0.5).abs() < 1e-12);
+        let hole = Rect { x_min: 40.0, y_min: 40.0, x_max: 60.0, y_max: 60.0 };
+        assert_eq!(p.coverage(&hole), 0.0);
+    }
+
+    #[test]
+    fn bad_polygons_are_refused_naming_the_key() {
+        let bow = vec![[0.0, 0.0], [10.0, 10.0], [10.0, 0.0], [0.0, 10.0]];
+        let e = Polygon::new(bow, vec![], "aoi.polygon").unwrap_err().to_string();
+        assert!(e.contains("aoi.polygon") && e.contains("intersects itself"), "{e}");
+        let e = Polygon::new(vec![[0.0, 0.0], [1.0, 1.0]], vec![], "aoi.polygon").unwrap_err().to_string();
+        assert!(e.contains("at least 3"), "{e}");
+        let e = Polygon::new(vec![[0.0, 0.0], [1.0, 1.0], [2.0, 2.0]], vec![], "aoi.polygon").unwrap_err().to_string();
+        assert!(e.contains("no area"), "{e}");
+        // a closed ring (first vertex repeated) is fine
+        assert!(Polygon::new(vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 0.0]], vec![], "k").is_ok());
+    }
+
+    #[test]
+    fn geojson_and_kml_rings() {
+        let gj: Value = serde_json::json!({"type": "FeatureCollection", "features": [
+            {"type": "Feature", "geometry": {"type": "Point", "coordinates": [1, 2]}},
+            {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": [
+                [[-117.25, 32.69], [-117.24, 32.69], [-117.24, 32.70], [-117.25, 32.69]],
+                [[-117.245, 32.692], [-117.244, 32.692], [-117.244, 32.693], [-117.245, 32.692]]]}}]});
+        let (o, h) = geojson_rings(&gj).unwrap();
+        assert_eq!(o.len(), 4);
+        assert_eq!(h.len(), 1);
+        assert_eq!(o[1], [-117.24, 32.69]);
+        let kml = "<kml><Placemark><Polygon><outerBoundaryIs><LinearRing><coordinates>-117.25,32.69,0 -117.24,32.69,0 \
+                   -117.24,32.70,0 -117.25,32.69,0</coordinates></LinearRing></outerBoundaryIs><innerBoundaryIs><LinearRing>\
+                   <coordinates>-117.245,32.692 -117.244,32.692 -117.244,32.693</coordinates></LinearRing></innerBoundaryIs>\
+                   </Polygon></Placemark></kml>";
+        let (o2, h2) = kml_rings(kml).unwrap();
+        assert_eq!(o2, o);
+        assert_eq!(h2[0].len(), 3);
+        assert!(kml_rings("<kml/>").unwrap_err().contains("Polygon"));
+    }
+}
