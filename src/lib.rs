@@ -12,6 +12,7 @@
 pub mod error;
 pub mod experiment;
 pub mod export;
+pub mod geo;
 pub mod mission;
 pub mod nurbs;
 pub mod routing;

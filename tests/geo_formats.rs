@@ -329,10 +329,18 @@ fn esri_ascii_grid_with_nodata_and_prj() {
     assert_eq!(t.grid.at(0, 0), 130.0);
     assert!(!t.measured[2 * 6 + 2]);
     assert!(t.georef.is_none(), "no CRS without .prj");
-    // A .prj sidecar naming EPSG:32611.
+    // A .prj sidecar that is not a CRS (a PROJCS without its projection) is refused by name, not
+    // silently dropped.
     std::fs::write(dir.path().join("dem.prj"), r#"PROJCS["WGS 84 / UTM zone 11N",GEOGCS["WGS 84",DATUM["WGS_1984",SPHEROID["WGS 84",6378137,298.257223563]]],UNIT["metre",1],AUTHORITY["EPSG","32611"]]"#).unwrap();
+    let e = read_terrain(&p, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("dem.prj") && e.contains("unknown CRS"), "{e}");
+    // The ESRI .prj of UTM zone 11N (as ArcGIS writes it, no EPSG code): GDAL identifies 32611.
+    std::fs::write(dir.path().join("dem.prj"), r#"PROJCS["WGS_1984_UTM_Zone_11N",GEOGCS["GCS_WGS_1984",DATUM["D_WGS_1984",SPHEROID["WGS_1984",6378137.0,298.257223563]],PRIMEM["Greenwich",0.0],UNIT["Degree",0.0174532925199433]],PROJECTION["Transverse_Mercator"],PARAMETER["False_Easting",500000.0],PARAMETER["False_Northing",0.0],PARAMETER["Central_Meridian",-117.0],PARAMETER["Scale_Factor",0.9996],PARAMETER["Latitude_Of_Origin",0.0],UNIT["Meter",1.0]]"#).unwrap();
     let t = read_terrain(&p, &ReadOptions::default()).unwrap();
     assert!(t.georef.is_some() && t.report.crs.contains("32611"), "{}", t.report.crs);
+    // The sample centre of the south-west cell (480012.5, 3618012.5) in UTM 11N.
+    let g = t.georef.as_ref().unwrap();
+    assert!((g.origin_lat - 32.697).abs() < 0.01 && (g.origin_lon + 117.213).abs() < 0.01, "{g:?}");
     // Truncated data.
     let cut = dir.path().join("cut.asc");
     std::fs::write(&cut, &s[..s.len() - 20]).unwrap();

@@ -127,7 +127,11 @@ fn autzen_laz_counts_and_units() {
     let all = read_terrain(&p, &ReadOptions { cell_m: Some(10.0), ..Default::default() }).unwrap();
     println!("{:#?}", all.report);
     assert_eq!(all.report.points_read, 110_000);
-    assert_eq!(all.report.points_kept, 110_000);
+    // The DTM is made of the ground returns (class 2) whatever ground_only says; every other
+    // non-noise return goes into the DSM (a handful beyond the ground points' box fall off it).
+    assert_eq!(all.report.points_kept, 26_107);
+    assert!(all.report.dsm_points > 109_900 && all.report.dsm_points <= 110_000, "{}", all.report.dsm_points);
+    assert!(all.dsm.is_some());
     let ground =
         read_terrain(&p, &ReadOptions { ground_only: true, cell_m: Some(10.0), ..Default::default() }).unwrap();
     println!("{:#?}", ground.report);

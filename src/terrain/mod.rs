@@ -5,6 +5,7 @@ pub mod grid;
 pub mod readers;
 pub mod sampler;
 pub mod synthetic;
+pub mod tin;
 
 pub use grid::{GridCloud, Rect};
 pub use sampler::GridSampler;

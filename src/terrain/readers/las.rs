@@ -1,216 +1,195 @@
-//! LAS/LAZ point clouds through the `las` crate (LAZ through its `laz` feature). The crate
-//! applies each file's scale and offset; this reader applies units, the optional ground-class
-//! filter (ASPRS class 2) and a lat/lon window, then bins the points into a metre grid.
+//! LAS/LAZ point clouds through the `las` crate (LAZ through its `laz` feature) into a DTM and a
+//! DSM on one grid.
 //!
-//! CRS and units: from the GeoTIFF-key VLRs (ProjectedCSTypeGeoKey → EPSG, ProjLinearUnitsGeoKey,
-//! VerticalUnitsGeoKey) or a WKT VLR (its PROJCS `AUTHORITY["EPSG", …]` and `UNIT`), else
-//! `read.crs` / `read.xy_unit_m`. Heights use VerticalUnitsGeoKey when present; otherwise they
-//! are taken in the horizontal unit (the US convention for LiDAR in feet), which the report notes.
-//! A file with no CRS at all is read as local coordinates (times `xy_unit_m`, default metres)
-//! without a georeference.
+//! - **DTM**: the ground returns (ASPRS classes `read.ground_classes`, default `[2]`) are
+//!   triangulated (Delaunay, `spade`) and the TIN is sampled at the grid nodes, linearly or by
+//!   natural neighbours ([`crate::terrain::tin`]), as PDAL and LAStools do. A node outside the
+//!   ground points' hull or in a triangle with an edge longer than `read.max_edge_m` is void
+//!   (`measured = false`) and goes through the hole policy (`fill_holes`, `max_void_fraction`).
+//!   A cloud without any ground-class point is triangulated whole (with a note), unless
+//!   `read.ground_only` asks to refuse it.
+//! - **DSM**: the highest return of every class but noise (7, 18) in the cell centred on each
+//!   node, `NaN` where a cell has none, never below the DTM at that node (a cell's highest
+//!   return can sit lower than the TIN across the cell on a slope; the surface is never below the
+//!   ground). It is [`TerrainData::dsm`].
+//!
+//! CRS: `read.crs`, else the file's WKT VLR (when the header's WKT bit is set, or when there are
+//! no GeoTIFF keys) or its GeoTIFF-key VLRs, all resolved by GDAL: the keys are handed to GDAL's
+//! GeoTIFF reader in a one-pixel TIFF in `/vsimem/` (GDAL has no other entry point for raw
+//! GeoKeys), the WKT to `OSRSetFromUserInput`. Heights use the vertical unit of a compound CRS,
+//! else the horizontal unit (the US convention for LiDAR in feet), which the report notes. A file
+//! with no CRS at all is read as local coordinates (times `xy_unit_m`, default metres) without a
+//! georeference.
 
 use std::path::Path;
+use std::sync::atomic::{AtomicU64, Ordering};
 
-use super::geotiff::{GeoKeys, key, linear_unit_m, xy_unit};
-use super::raster::bin_points;
-use super::{Crs, ReadOptions, ReadReport, TerrainData, crs_from_epsg, parse_user_crs};
-use crate::export::geo::GeoRef;
+use super::{ReadOptions, ReadReport, TerrainData, check_holes, fill_holes};
+use crate::geo::{Crs, CrsKind, GeoRef, parse_user_crs};
+use crate::terrain::GridCloud;
+use crate::terrain::tin::{NodeGrid, tin_to_grid};
 use crate::{Error, Result};
 
 /// ASPRS class code of ground points.
 pub const GROUND: u8 = 2;
 
-/// The bracketed body of the first `NAME[` in `wkt`, brackets matched.
-fn wkt_section<'a>(wkt: &'a str, name: &str) -> Option<&'a str> {
-    let start = wkt.find(&format!("{name}["))?;
-    let body = &wkt[start..];
-    let mut depth = 0;
-    for (i, c) in body.char_indices() {
-        match c {
-            '[' | '(' => depth += 1,
-            ']' | ')' => {
-                depth -= 1;
-                if depth == 0 {
-                    return Some(&body[..=i]);
-                }
-            }
-            _ => {}
-        }
-    }
-    None
-}
+/// ASPRS noise classes (low point, high noise), left out of the DSM.
+pub const NOISE: [u8; 2] = [7, 18];
 
-/// The direct children of a WKT node `NAME[...]` (text of each child at depth 1).
-fn wkt_children(node: &str) -> Vec<&str> {
-    let Some(open) = node.find('[') else { return Vec::new() };
-    let mut out = Vec::new();
-    let (mut depth, mut start, mut in_str) = (0, open + 1, false);
-    for (i, c) in node.char_indices().skip(open) {
-        match c {
-            '"' => in_str = !in_str,
-            '[' | '(' if !in_str => depth += 1,
-            ']' | ')' if !in_str => {
-                depth -= 1;
-                if depth == 0 {
-                    out.push(node[start..i].trim());
-                    break;
-                }
+/// Largest grid built from a point cloud, nodes.
+pub const MAX_NODES: usize = 50_000_000;
+
+/// A little-endian TIFF of one 8-bit pixel carrying the GeoTIFF key VLRs (34735 directory,
+/// 34736 doubles, 34737 ASCII) as tags, so that GDAL's GeoTIFF reader can interpret them.
+fn geokey_tiff(dir: &[u8], doubles: Option<&[u8]>, ascii: Option<&[u8]>) -> Vec<u8> {
+    // (tag, type, count, payload bytes) — type 2 ASCII, 3 SHORT, 4 LONG, 12 DOUBLE.
+    let f64s = |v: &[f64]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+    let mut entries: Vec<(u16, u16, u32, Vec<u8>)> = vec![
+        (256, 3, 1, 1u16.to_le_bytes().to_vec()),
+        (257, 3, 1, 1u16.to_le_bytes().to_vec()),
+        (258, 3, 1, 8u16.to_le_bytes().to_vec()),
+        (259, 3, 1, 1u16.to_le_bytes().to_vec()),
+        (262, 3, 1, 1u16.to_le_bytes().to_vec()),
+        (273, 4, 1, vec![0; 4]), // strip offset, patched below
+        (277, 3, 1, 1u16.to_le_bytes().to_vec()),
+        (278, 3, 1, 1u16.to_le_bytes().to_vec()),
+        (279, 4, 1, 1u32.to_le_bytes().to_vec()),
+        (33550, 12, 3, f64s(&[1.0, 1.0, 0.0])),
+        (33922, 12, 6, f64s(&[0.0; 6])),
+        (34735, 3, (dir.len() / 2) as u32, dir[..dir.len() / 2 * 2].to_vec()),
+    ];
+    if let Some(d) = doubles {
+        entries.push((34736, 12, (d.len() / 8) as u32, d[..d.len() / 8 * 8].to_vec()));
+    }
+    if let Some(a) = ascii {
+        let mut a = a.to_vec();
+        if a.last() != Some(&0) {
+            a.push(0);
+        }
+        entries.push((34737, 2, a.len() as u32, a));
+    }
+    let ifd_len = 2 + 12 * entries.len() + 4;
+    let mut blob_at = 8 + ifd_len;
+    let mut ifd = (entries.len() as u16).to_le_bytes().to_vec();
+    let mut blobs = Vec::new();
+    let pixel_at = {
+        let big: usize = entries.iter().filter(|e| e.3.len() > 4).map(|e| e.3.len() + e.3.len() % 2).sum();
+        blob_at + big
+    };
+    for (tag, ty, count, mut payload) in entries {
+        if tag == 273 {
+            payload = (pixel_at as u32).to_le_bytes().to_vec();
+        }
+        ifd.extend_from_slice(&tag.to_le_bytes());
+        ifd.extend_from_slice(&ty.to_le_bytes());
+        ifd.extend_from_slice(&count.to_le_bytes());
+        if payload.len() <= 4 {
+            let mut v = payload.clone();
+            v.resize(4, 0);
+            ifd.extend_from_slice(&v);
+        } else {
+            ifd.extend_from_slice(&(blob_at as u32).to_le_bytes());
+            blob_at += payload.len() + payload.len() % 2;
+            blobs.extend_from_slice(&payload);
+            if payload.len() % 2 == 1 {
+                blobs.push(0);
             }
-            ',' if !in_str && depth == 1 => {
-                out.push(node[start..i].trim());
-                start = i + 1;
-            }
-            _ => {}
         }
     }
+    ifd.extend_from_slice(&0u32.to_le_bytes());
+    let mut out = b"II".to_vec();
+    out.extend_from_slice(&42u16.to_le_bytes());
+    out.extend_from_slice(&8u32.to_le_bytes());
+    out.extend_from_slice(&ifd);
+    out.extend_from_slice(&blobs);
+    out.push(0); // the pixel
     out
 }
 
-/// EPSG code, linear unit (metres per unit) and name of the projected CRS in a WKT string
-/// (its own `AUTHORITY`/`ID` and `UNIT`, the direct children of PROJCS, not those of its parts).
-pub(crate) fn wkt_projcs(wkt: &str) -> (Option<u32>, Option<f64>, Option<String>) {
-    let Some(p) = wkt_section(wkt, "PROJCS").or_else(|| wkt_section(wkt, "PROJCRS")) else {
-        return (None, None, None);
+/// The CRS GDAL makes of a LAS file's GeoTIFF key VLRs; `Ok(None)` when there are none or they
+/// name no CRS.
+fn crs_from_geokeys(header: &las::Header, path: &Path) -> Result<Option<Crs>> {
+    let find = |id: u16| {
+        header
+            .all_vlrs()
+            .find(|v| v.user_id.trim_end_matches('\0') == "LASF_Projection" && v.record_id == id)
+            .map(|v| v.data.as_slice())
     };
-    let kids = wkt_children(p);
-    let name = kids.first().map(|n| n.trim_matches('"').to_string());
-    let mut code = None;
-    let mut unit = None;
-    for k in &kids {
-        let args = wkt_children(k);
-        if k.starts_with("AUTHORITY[") || k.starts_with("ID[") {
-            if args.first().is_some_and(|a| a.trim_matches('"').eq_ignore_ascii_case("EPSG")) {
-                code = args.get(1).and_then(|c| c.trim_matches('"').trim().parse().ok());
-            }
-        } else if k.starts_with("UNIT[") || k.starts_with("LENGTHUNIT[") {
-            unit = args.get(1).and_then(|u| u.trim().parse::<f64>().ok());
-        }
+    let Some(dir) = find(34735) else { return Ok(None) };
+    if dir.len() < 8 {
+        return Err(Error::parse(path, "the GeoKeyDirectory VLR is shorter than its header"));
     }
-    (code, unit, name)
-}
-
-/// The numeric value of `PARAMETER["name", v]` in a WKT 1 body.
-fn wkt_param(p: &str, name: &str) -> Option<f64> {
-    let key = format!("PARAMETER[\"{name}\",");
-    let i = p.to_ascii_lowercase().find(&key.to_ascii_lowercase())?;
-    p[i + key.len()..].split(']').next()?.trim().parse().ok()
-}
-
-/// A PROJ.4 string for a WKT 1 PROJCS without an EPSG code: Lambert conformal conic (1SP, 2SP)
-/// and transverse Mercator on the SPHEROID it names (no datum shift: taken as WGS 84-compatible).
-pub(crate) fn wkt_proj_string(wkt: &str) -> Option<String> {
-    let p = wkt_section(wkt, "PROJCS")?;
-    let (_, unit, _) = wkt_projcs(wkt);
-    let unit = unit.unwrap_or(1.0);
-    let units = if (unit - 0.3048).abs() < 1e-9 {
-        "ft"
-    } else if (unit - 1200.0 / 3937.0).abs() < 1e-9 {
-        "us-ft"
-    } else if (unit - 1.0).abs() < 1e-12 {
-        "m"
-    } else {
-        return None;
-    };
-    let sph = wkt_section(p, "SPHEROID")?;
-    let mut it = sph.split(',').skip(1);
-    let a: f64 = it.next()?.trim().parse().ok()?;
-    let rf: f64 = it.next()?.trim_end_matches(']').trim().parse().ok()?;
-    let projection = p.split("PROJECTION[\"").nth(1)?.split('"').next()?.to_ascii_lowercase();
-    let q = |n: &str| wkt_param(p, n);
-    let (fe, fn_) = (q("false_easting").unwrap_or(0.0) * unit, q("false_northing").unwrap_or(0.0) * unit);
-    let lat0 = q("latitude_of_origin").unwrap_or(0.0);
-    let lon0 = q("central_meridian").or_else(|| q("longitude_of_center"))?;
-    let core = match projection.as_str() {
-        "lambert_conformal_conic_2sp" | "lambert_conformal_conic" if q("standard_parallel_2").is_some() => format!(
-            "+proj=lcc +lat_1={} +lat_2={} +lat_0={lat0} +lon_0={lon0} +x_0={fe} +y_0={fn_}",
-            q("standard_parallel_1")?,
-            q("standard_parallel_2")?
-        ),
-        "lambert_conformal_conic_1sp" | "lambert_conformal_conic" => format!(
-            "+proj=lcc +lat_1={lat0} +lat_0={lat0} +lon_0={lon0} +k_0={} +x_0={fe} +y_0={fn_}",
-            q("scale_factor").unwrap_or(1.0)
-        ),
-        "transverse_mercator" => {
-            format!(
-                "+proj=tmerc +lat_0={lat0} +lon_0={lon0} +k_0={} +x_0={fe} +y_0={fn_}",
-                q("scale_factor").unwrap_or(1.0)
-            )
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let name =
+        format!("/vsimem/terraplan_geokeys_{}_{}.tif", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
+    let tif = geokey_tiff(dir, find(34736), find(34737));
+    gdal::vsi::create_mem_file(&name, tif)
+        .map_err(|e| Error::parse(path, format!("cannot stage the GeoTIFF keys for GDAL: {e}")))?;
+    let result = (|| {
+        let ds = gdal::Dataset::open(&name)
+            .map_err(|e| Error::parse(path, format!("GDAL cannot read the GeoTIFF key VLRs: {e}")))?;
+        match ds.spatial_ref() {
+            Ok(srs) => Crs::from_srs(&srs)
+                .map_err(|e| Error::parse(path, format!("unusable CRS in the GeoTIFF key VLRs: {e}"))),
+            Err(_) => Ok(None),
         }
-        _ => return None,
-    };
-    Some(format!("{core} +a={a} +rf={rf} +towgs84=0,0,0 +units={units} +no_defs"))
+    })();
+    let _ = gdal::vsi::unlink_mem_file(&name);
+    result
 }
 
-/// Reads a LAS/LAZ file.
+/// The CRS GDAL makes of a WKT VLR.
+fn crs_from_wkt(wkt: &str, path: &Path) -> Result<Option<Crs>> {
+    let srs = crate::geo::crs::srs_from_definition(wkt).map_err(|e| {
+        Error::parse(
+            path,
+            format!(
+                "unknown CRS: GDAL cannot read the WKT VLR ({e}): `{}…`; give read.crs",
+                wkt.chars().take(60).collect::<String>()
+            ),
+        )
+    })?;
+    Crs::from_srs(&srs).map_err(|e| Error::parse(path, format!("unusable CRS in the WKT VLR: {e}")))
+}
+
+/// Reads a LAS/LAZ file into a DTM (the grid) and a DSM.
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
+    crate::geo::crs::init_gdal();
     let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let mut reader = las::Reader::new(std::io::BufReader::new(f))
         .map_err(|e| Error::parse(path, format!("not a readable LAS/LAZ file: {e}")))?;
     let header = reader.header().clone();
     let mut notes = Vec::new();
-    let keys = match header.get_geotiff_crs() {
-        Ok(Some(g)) => {
-            let mut k = GeoKeys::default();
-            for e in &g.entries {
-                match &e.data {
-                    las::crs::GeoTiffData::U16(v) => k.shorts.push((e.id, *v)),
-                    las::crs::GeoTiffData::Doubles(v) if !v.is_empty() => k.doubles.push((e.id, v[0])),
-                    _ => {}
-                }
-            }
-            k
-        }
-        Ok(None) => GeoKeys::default(),
-        Err(e) => return Err(Error::parse(path, format!("unreadable GeoTIFF CRS VLR: {e}"))),
-    };
-    let wkt = header.get_wkt_crs_bytes().map(|b| String::from_utf8_lossy(b).trim_end_matches('\0').to_string());
-    // CRS: user > GeoKeys > WKT > none.
-    let mut wkt_unit = None;
-    let crs = match keys.crs(path, opts)? {
-        Some(c) => c,
-        None => match &wkt {
-            Some(w) => {
-                let (code, unit, name) = wkt_projcs(w);
-                wkt_unit = unit;
-                match (code, wkt_proj_string(w)) {
-                    (Some(c), _) => crs_from_epsg(c, path)?,
-                    (None, Some(proj)) => {
-                        proj4rs::Proj::from_proj_string(&proj).map_err(|e| {
-                            Error::parse(path, format!("CRS `{proj}` from the WKT VLR is not usable: {e}"))
-                        })?;
-                        Crs::Projected { proj, epsg: None, name: name.unwrap_or_else(|| "WKT CRS".into()) }
-                    }
-                    (None, None) => {
-                        return Err(Error::parse(
-                            path,
-                            format!(
-                                "unknown CRS: the WKT VLR names no EPSG code and no supported projection ({}); give read.crs",
-                                name.unwrap_or_else(|| w.chars().take(60).collect())
-                            ),
-                        ));
-                    }
-                }
-            }
-            None => {
+    let wkt = header.get_wkt_crs_bytes().map(|b| String::from_utf8_lossy(b).trim_end_matches('\0').trim().to_string());
+    // CRS: user > WKT (when flagged) > GeoTIFF keys > WKT > none.
+    let crs: Option<Crs> = match &opts.crs {
+        Some(s) => parse_user_crs(s)?,
+        None => {
+            let from_wkt = |w: &str| crs_from_wkt(w, path);
+            let c = match (&wkt, header.has_wkt_crs()) {
+                (Some(w), true) => from_wkt(w)?,
+                _ => match crs_from_geokeys(&header, path)? {
+                    Some(c) => Some(c),
+                    None => match &wkt {
+                        Some(w) if !w.is_empty() => from_wkt(w)?,
+                        _ => None,
+                    },
+                },
+            };
+            if c.is_none() {
                 notes.push("no CRS in the file: coordinates read as local metres, no georeference".into());
-                match &opts.crs {
-                    Some(s) => parse_user_crs(s, path)?,
-                    None => Crs::Local,
-                }
             }
-        },
+            c
+        }
     };
-    if matches!(crs, Crs::Geographic { .. }) {
+    if crs.as_ref().is_some_and(|c| c.kind == CrsKind::Geographic) {
         return Err(Error::parse(
             path,
             "point clouds in geographic degrees are not supported; reproject to a projected CRS",
         ));
     }
-    let xy_u = match (opts.xy_unit_m, wkt_unit) {
-        (None, Some(u)) if keys.is_empty() => u,
-        _ => xy_unit(&keys, &crs, opts, &mut notes),
-    };
-    let z_u = match (opts.z_unit_m, keys.get(key::VERTICAL_UNITS).and_then(linear_unit_m)) {
+    let xy_u = opts.xy_unit_m.or(crs.as_ref().map(|c| c.unit_m)).unwrap_or(1.0);
+    let z_u = match (opts.z_unit_m, crs.as_ref().and_then(|c| c.vertical_unit_m)) {
         (Some(u), _) => u,
         (None, Some(u)) => u,
         (None, None) => {
@@ -235,16 +214,16 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     if (data.len() as u64) < n_header {
         return Err(Error::parse(path, format!("truncated: header lists {n_header} points, {} read", data.len())));
     }
-    let (proj, epsg, name) = match &crs {
-        Crs::Projected { proj, epsg, name } => (Some(proj.clone()), *epsg, name.clone()),
-        _ => (None, None, String::new()),
-    };
-    let vd = opts.vertical_datum.clone().unwrap_or_else(|| keys.vertical_datum());
+    let vd = opts
+        .vertical_datum
+        .clone()
+        .or_else(|| crs.as_ref().and_then(|c| c.vertical.clone()))
+        .unwrap_or(crate::geo::VerticalDatum::Unknown);
     // Window: a box in CRS units through a provisional georeference at the data's corner.
     let b = header.bounds();
-    let window_box = match (&opts.window, &proj) {
-        (Some(w), Some(p)) => {
-            let g = GeoRef::projected(p, epsg, &name, b.min.x, b.min.y, vd.clone())
+    let window_box = match (&opts.window, &crs) {
+        (Some(w), Some(c)) => {
+            let g = GeoRef::projected(&c.definition, c.epsg, &c.name, b.min.x, b.min.y, vd.clone())
                 .map_err(|e| Error::parse(path, e.to_string()))?;
             let r = g.window_to_local(w)?;
             let bx = [
@@ -274,88 +253,142 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         }
         _ => None,
     };
-    let mut kept = Vec::with_capacity(data.len());
+    let mut ground = Vec::new();
+    let mut surface = Vec::with_capacity(data.len());
     let mut read_n = 0u64;
     for (((x, y), z), c) in data.x().zip(data.y()).zip(data.z()).zip(data.classification()) {
         read_n += 1;
-        if opts.ground_only && c != GROUND {
-            continue;
-        }
         if let Some(bx) = window_box
             && (x < bx[0] || x > bx[2] || y < bx[1] || y > bx[3])
         {
             continue;
         }
-        if x.is_finite() && y.is_finite() && z.is_finite() {
-            kept.push([x, y, z]);
+        if !(x.is_finite() && y.is_finite() && z.is_finite()) || NOISE.contains(&c) {
+            continue;
+        }
+        surface.push([x, y, z]);
+        if opts.ground_classes.contains(&c) {
+            ground.push([x, y, z]);
         }
     }
-    if kept.is_empty() {
+    drop(data);
+    if ground.is_empty() {
+        if opts.ground_only || surface.is_empty() {
+            return Err(Error::parse(
+                path,
+                format!(
+                    "no points of the ground classes {:?} kept of {read_n} (window = {:?}); set read.ground_classes{}",
+                    opts.ground_classes,
+                    opts.window,
+                    if opts.ground_only { " or turn read.ground_only off to triangulate every return" } else { "" }
+                ),
+            ));
+        }
+        notes.push(format!(
+            "no point of the ground classes {:?}: the DTM is triangulated from all {} non-noise returns",
+            opts.ground_classes,
+            surface.len()
+        ));
+        ground = surface.clone();
+    }
+    if ground.len() < 3 {
+        return Err(Error::parse(path, format!("{} ground points kept; at least 3 are needed", ground.len())));
+    }
+    let e0 = ground.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
+    let n0 = ground.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
+    let to_local = |p: &[f64; 3]| [(p[0] - e0) * xy_u, (p[1] - n0) * xy_u, p[2] * z_u];
+    let ground: Vec<[f64; 3]> = ground.iter().map(to_local).collect();
+    let surface: Vec<[f64; 3]> = surface.iter().map(to_local).collect();
+    let (x_hi, y_hi) = ground.iter().fold((0.0f64, 0.0f64), |(a, b), p| (a.max(p[0]), b.max(p[1])));
+    let area = x_hi * y_hi;
+    if !(area > 0.0 && area.is_finite()) {
+        return Err(Error::parse(path, "the ground points are collinear or not finite: no area to grid"));
+    }
+    let (lo, hi) = ground.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
+    let spacing = (area / ground.len() as f64).sqrt();
+    let c = match opts.cell_m {
+        Some(c) => c,
+        None => {
+            let c = 2.0 * spacing;
+            notes
+                .push(format!("cell_m not given: a {c:.2} m grid, twice the mean ground-point spacing {spacing:.2} m"));
+            c
+        }
+    };
+    let max_edge = opts.max_edge_m.unwrap_or(3.0 * c.max(spacing));
+    let nx = ((x_hi / c) - 1e-9).ceil().max(1.0) as usize;
+    let ny = ((y_hi / c) - 1e-9).ceil().max(1.0) as usize;
+    if nx < 2 || ny < 2 {
+        return Err(Error::parse(path, format!("cell_m {c} m gives a {nx} × {ny} grid; make it smaller")));
+    }
+    if nx.saturating_mul(ny) > MAX_NODES {
         return Err(Error::parse(
             path,
-            format!("no points kept of {read_n} (ground_only = {}, window = {:?})", opts.ground_only, opts.window),
+            format!("cell_m {c} m gives a {nx} × {ny} grid, more than {MAX_NODES} nodes; make it larger"),
         ));
     }
-    let e0 = kept.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
-    let n0 = kept.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
-    let local: Vec<[f64; 3]> = kept.iter().map(|p| [(p[0] - e0) * xy_u, (p[1] - n0) * xy_u, p[2] * z_u]).collect();
-    let (lo, hi) = local.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
+    let grid = NodeGrid { nx, ny, x0: 0.5 * c, y0: 0.5 * c, dx: c, dy: c };
+    let mut z =
+        tin_to_grid(&ground, &grid, max_edge, opts.interpolation).map_err(|e| Error::parse(path, e.to_string()))?;
+    let measured: Vec<bool> = z.iter().map(|v| v.is_finite()).collect();
+    let holes = measured.iter().filter(|m| !**m).count() as u64;
+    check_holes(
+        path,
+        holes,
+        (nx * ny) as u64,
+        opts,
+        &format!("grid nodes (outside the ground TIN or under a TIN edge longer than max_edge_m = {max_edge:.2} m)"),
+    )?;
+    fill_holes(&mut z, nx, ny).map_err(|e| Error::parse(path, e.to_string()))?;
+    // DSM: highest non-noise return per cell, never below the DTM.
+    let mut dsm = vec![f64::NAN; nx * ny];
+    let mut dsm_points = 0u64;
+    for p in &surface {
+        // Cells are [i·c, (i + 1)·c); a return on the far edge of the ground box joins the last.
+        let (fi, fj) = (p[0] / c, p[1] / c);
+        if fi < 0.0 || fj < 0.0 || p[0] > x_hi || p[1] > y_hi {
+            continue;
+        }
+        let (i, j) = ((fi as usize).min(nx - 1), (fj as usize).min(ny - 1));
+        let k = j * nx + i;
+        dsm_points += 1;
+        if !(dsm[k] >= p[2]) {
+            dsm[k] = p[2];
+        }
+    }
+    for (d, g) in dsm.iter_mut().zip(&z) {
+        if d.is_finite() && *d < *g {
+            *d = *g;
+        }
+    }
     let mut report = ReadReport {
         points_read: read_n,
-        points_kept: local.len() as u64,
+        points_kept: ground.len() as u64,
+        holes_filled: holes,
         xy_unit_m: xy_u,
         z_unit_m: z_u,
+        native_spacing_m: [spacing, spacing],
         source_z_range: [lo, hi],
         notes,
+        dsm_points,
         ..Default::default()
     };
-    let (grid, measured) = bin_points(path, &local, opts.cell_m, opts, &mut report)?;
-    let georef = match proj {
-        Some(p) => Some(
-            GeoRef::projected(&p, epsg, &name, e0, n0, vd.clone()).map_err(|e| Error::parse(path, e.to_string()))?,
+    report.notes.push(format!(
+        "DTM: TIN of {} ground points, {:?} interpolation, max edge {max_edge:.2} m; DSM: highest of {dsm_points} returns per cell",
+        ground.len(),
+        opts.interpolation
+    ));
+    let mut g = GridCloud::new(nx, ny, grid.x0, grid.y0, c, c, z).map_err(|e| Error::parse(path, e.to_string()))?;
+    g.filled = holes as usize;
+    let georef = match &crs {
+        Some(cr) => Some(
+            GeoRef::projected(&cr.definition, cr.epsg, &cr.name, e0, n0, vd.clone())
+                .map_err(|e| Error::parse(path, e.to_string()))?,
         ),
         None => None,
     };
     report.crs =
         georef.as_ref().map(|g| g.crs.clone()).unwrap_or_else(|| "none: local metres (no georeference)".into());
     report.vertical_datum = vd.describe();
-    Ok(TerrainData { grid, georef, report, measured, dsm: None })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn wkt_code_and_unit() {
-        let wkt = r#"PROJCS["NAD83 / Oregon GIC Lambert (ft)",GEOGCS["NAD83",DATUM["North_American_Datum_1983",SPHEROID["GRS 1980",6378137,298.257222101,AUTHORITY["EPSG","7019"]],AUTHORITY["EPSG","6269"]],PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433,AUTHORITY["EPSG","9122"]],AUTHORITY["EPSG","4269"]],PROJECTION["Lambert_Conformal_Conic_2SP"],UNIT["foot",0.3048,AUTHORITY["EPSG","9002"]],AXIS["X",EAST],AUTHORITY["EPSG","2992"]]"#;
-        let (code, unit, name) = wkt_projcs(wkt);
-        assert_eq!(code, Some(2992));
-        assert_eq!(unit, Some(0.3048));
-        assert!(name.unwrap().contains("Oregon"));
-        let compd =
-            format!("COMPD_CS[\"x\",{wkt},VERT_CS[\"NAVD88\",AUTHORITY[\"EPSG\",\"5703\"]],AUTHORITY[\"EPSG\",\"1\"]]");
-        assert_eq!(wkt_projcs(&compd).0, Some(2992));
-        assert_eq!(wkt_projcs("GEOGCS[\"WGS 84\"]"), (None, None, None));
-    }
-
-    #[test]
-    fn wkt_without_code_gives_the_same_frame_as_the_geokeys() {
-        // The WKT VLR of autzen_trim.laz (no EPSG code), and the PROJ string its GeoKeys give.
-        let wkt = r#"PROJCS["NAD_1983_HARN_Lambert_Conformal_Conic",GEOGCS["GCS_North_American_1983_HARN",DATUM["NAD83_High_Accuracy_Regional_Network",SPHEROID["GRS_1980",6378137,298.257222101,AUTHORITY["EPSG","7019"]],AUTHORITY["EPSG","6152"]],PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433]],PROJECTION["Lambert_Conformal_Conic_2SP"],PARAMETER["standard_parallel_1",43],PARAMETER["standard_parallel_2",45.5],PARAMETER["latitude_of_origin",41.75],PARAMETER["central_meridian",-120.5],PARAMETER["false_easting",1312335.958005249],PARAMETER["false_northing",0],UNIT["foot",0.3048,AUTHORITY["EPSG","9002"]]]"#;
-        assert_eq!(wkt_projcs(wkt).0, None);
-        let proj = wkt_proj_string(wkt).unwrap();
-        assert!(proj.starts_with("+proj=lcc") && proj.contains("+units=ft"), "{proj}");
-        let a =
-            GeoRef::projected(&proj, None, "wkt", 636_001.76, 848_935.2, crate::export::geo::VerticalDatum::Unknown)
-                .unwrap();
-        let keys = "+proj=lcc +lat_1=43 +lat_2=45.5 +lat_0=41.75 +lon_0=-120.5 +x_0=400000 +y_0=0 +ellps=GRS80 +towgs84=0,0,0 +units=ft +no_defs";
-        let b =
-            GeoRef::projected(keys, None, "keys", 636_001.76, 848_935.2, crate::export::geo::VerticalDatum::Unknown)
-                .unwrap();
-        assert!((a.origin_lat - b.origin_lat).abs() < 1e-8 && (a.origin_lon - b.origin_lon).abs() < 1e-8);
-        // Snyder's inverse (independent): 44.049900° N, 123.073381° W.
-        assert!((a.origin_lat - 44.049900).abs() < 1e-6 && (a.origin_lon + 123.073381).abs() < 1e-6);
-        assert!(wkt_proj_string(r#"PROJCS["x",GEOGCS["g",SPHEROID["s",6378137,298.3]],PROJECTION["Mollweide"],PARAMETER["central_meridian",0],UNIT["metre",1]]"#).is_none());
-    }
+    Ok(TerrainData { grid: g, georef, report, measured, dsm: Some(dsm) })
 }

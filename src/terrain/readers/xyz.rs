@@ -10,9 +10,9 @@ use std::path::Path;
 
 use polars::prelude::*;
 
-use super::raster::bin_points;
-use super::{Crs, ReadOptions, ReadReport, TerrainData, parse_user_crs};
-use crate::export::geo::{GeoRef, VerticalDatum, proj_unit_m};
+use super::{ReadOptions, ReadReport, TerrainData, check_holes, fill_holes};
+use crate::geo::{CrsKind, GeoRef, VerticalDatum, parse_user_crs};
+use crate::terrain::GridCloud;
 use crate::{Error, Result};
 
 const X_NAMES: [&str; 7] = ["x", "e", "east", "easting", "lon", "long", "longitude"];
@@ -79,6 +79,13 @@ fn column(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<Option<f64>>> {
     Ok(ca.iter().collect())
 }
 
+/// How the XYZ coordinates are read.
+enum XyzCrs {
+    Local,
+    Geographic { name: String },
+    Projected(crate::geo::Crs),
+}
+
 /// Reads an XYZ/CSV file of points.
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     let (df, has_header) = frame(path)?;
@@ -98,11 +105,25 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     let (xs, ys, zs) = (column(&df, &xn, path)?, column(&df, &yn, path)?, column(&df, &zn, path)?);
     let mut notes = Vec::new();
     let crs = match &opts.crs {
-        Some(s) => parse_user_crs(s, path)?,
-        None if header_geographic => Crs::Geographic { name: "WGS 84 longitude/latitude columns".into() },
+        Some(s) => match parse_user_crs(s)? {
+            Some(c) => match c.kind {
+                CrsKind::Geographic => {
+                    if c.epsg != Some(4326) {
+                        notes.push(format!(
+                            "geographic CRS {} taken as WGS 84 for the points (a datum shift of a metre or two is ignored)",
+                            c.describe()
+                        ));
+                    }
+                    XyzCrs::Geographic { name: c.describe() }
+                }
+                CrsKind::Projected => XyzCrs::Projected(c),
+            },
+            None => XyzCrs::Local,
+        },
+        None if header_geographic => XyzCrs::Geographic { name: "WGS 84 longitude/latitude columns".into() },
         None => {
             notes.push("no CRS given (read.crs): coordinates read as local metres, no georeference".into());
-            Crs::Local
+            XyzCrs::Local
         }
     };
     let z_u = opts.z_unit_m.unwrap_or(1.0);
@@ -123,7 +144,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     }
     let vd = opts.vertical_datum.clone().unwrap_or(VerticalDatum::Unknown);
     let (local, georef, xy_u) = match crs {
-        Crs::Geographic { name } => {
+        XyzCrs::Geographic { name } => {
             // x = lon, y = lat.
             let pts: Vec<[f64; 3]> = raw
                 .into_iter()
@@ -156,11 +177,11 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             }
             (local, Some(g), 1.0)
         }
-        Crs::Projected { proj, epsg, name } => {
-            let u = opts.xy_unit_m.unwrap_or_else(|| proj_unit_m(&proj));
+        XyzCrs::Projected(c) => {
+            let u = opts.xy_unit_m.unwrap_or(c.unit_m);
             let e0 = raw.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
             let n0 = raw.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
-            let g = GeoRef::projected(&proj, epsg, &name, e0, n0, vd.clone())?;
+            let g = GeoRef::projected(&c.definition, c.epsg, &c.name, e0, n0, vd.clone())?;
             let mut local: Vec<[f64; 3]> = raw.iter().map(|p| [(p[0] - e0) * u, (p[1] - n0) * u, p[2]]).collect();
             if let Some(w) = &opts.window {
                 let r = g.window_to_local(w)?;
@@ -171,7 +192,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             }
             (local, Some(g), u)
         }
-        Crs::Local => {
+        XyzCrs::Local => {
             if opts.window.is_some() {
                 return Err(Error::parse(path, "a lat/lon window needs a georeferenced source; set read.crs"));
             }
@@ -194,4 +215,70 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         georef.as_ref().map(|g| g.crs.clone()).unwrap_or_else(|| "none: local metres (no georeference)".into());
     report.vertical_datum = vd.describe();
     Ok(TerrainData { grid, georef, report, measured, dsm: None })
+}
+
+/// Bins local-metre points `[x, y, z]` into a grid of `cell`-metre cells (mean height per
+/// cell, node at the cell centre), filling empty cells from their neighbours.
+///
+/// Hand-written: GDAL's `gdal_grid` algorithms (`GDALGridCreate`) are not wrapped by the
+/// `gdal` crate, and the per-cell `measured` flags and counts the hole policy needs are ours.
+pub(crate) fn bin_points(
+    path: &Path,
+    pts: &[[f64; 3]],
+    cell: Option<f64>,
+    opts: &ReadOptions,
+    report: &mut ReadReport,
+) -> Result<(GridCloud, Vec<bool>)> {
+    if pts.len() < 4 {
+        return Err(Error::parse(path, format!("{} points kept; at least 4 are needed for a grid", pts.len())));
+    }
+    let (mut x_lo, mut y_lo, mut x_hi, mut y_hi) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+    for p in pts {
+        x_lo = x_lo.min(p[0]);
+        y_lo = y_lo.min(p[1]);
+        x_hi = x_hi.max(p[0]);
+        y_hi = y_hi.max(p[1]);
+    }
+    let area = (x_hi - x_lo) * (y_hi - y_lo);
+    if !(area > 0.0 && area.is_finite()) {
+        return Err(Error::parse(path, "the points are collinear or not finite: no area to grid"));
+    }
+    let spacing = (area / pts.len() as f64).sqrt();
+    report.native_spacing_m = [spacing, spacing];
+    let c = match cell {
+        Some(c) => c,
+        None => {
+            let c = 2.0 * spacing;
+            report
+                .notes
+                .push(format!("cell_m not given: binned at {c:.2} m, twice the mean point spacing {spacing:.2} m"));
+            c
+        }
+    };
+    let nx = (((x_hi - x_lo) / c) - 1e-9).ceil().max(1.0) as usize;
+    let ny = (((y_hi - y_lo) / c) - 1e-9).ceil().max(1.0) as usize;
+    if nx < 2 || ny < 2 {
+        return Err(Error::parse(path, format!("cell_m {c} m gives a {nx} × {ny} grid; make it smaller")));
+    }
+    if nx.saturating_mul(ny) > 50_000_000 {
+        return Err(Error::parse(path, format!("cell_m {c} m gives a {nx} × {ny} grid; make it larger")));
+    }
+    let mut sum = vec![0.0; nx * ny];
+    let mut cnt = vec![0u32; nx * ny];
+    for p in pts {
+        let i = (((p[0] - x_lo) / c).floor() as usize).min(nx - 1);
+        let j = (((p[1] - y_lo) / c).floor() as usize).min(ny - 1);
+        sum[j * nx + i] += p[2];
+        cnt[j * nx + i] += 1;
+    }
+    let mut z: Vec<f64> = sum.iter().zip(&cnt).map(|(s, &n)| if n > 0 { s / n as f64 } else { f64::NAN }).collect();
+    let measured: Vec<bool> = cnt.iter().map(|&n| n > 0).collect();
+    let holes = measured.iter().filter(|m| !**m).count() as u64;
+    check_holes(path, holes, (nx * ny) as u64, opts, "bins")?;
+    fill_holes(&mut z, nx, ny).map_err(|e| Error::parse(path, e.to_string()))?;
+    report.holes_filled = holes;
+    let mut grid = GridCloud::new(nx, ny, x_lo + 0.5 * c, y_lo + 0.5 * c, c, c, z)
+        .map_err(|e| Error::parse(path, e.to_string()))?;
+    grid.filled = holes as usize;
+    Ok((grid, measured))
 }

@@ -1,15 +1,45 @@
-//! The shared back ends: a geographic raster resampled onto a local metre grid, a projected
-//! raster on its own grid, and scattered points binned into a grid.
+//! From a raster's samples (read by GDAL) to the local metre grid: a geographic raster is
+//! resampled onto a local transverse Mercator grid, a projected raster keeps its own grid (or is
+//! resampled to `cell_m`), with our void accounting.
+//!
+//! Why this stays hand-written rather than GDAL's warper (`GDALReprojectImage`, reachable from
+//! the crate as `gdal::raster::reproject`, or a warped VRT): the readers must know, node by
+//! node, whether a height rests on data (`measured`) or on a filled void, and must count voids
+//! in the window before anything is filled; GDAL's bilinear warp renormalises its weights over
+//! the valid samples and returns a number (or nodata) without saying which nodes touched a void.
+//! So GDAL reads the samples (any format, any layout, only the window's block) and does every
+//! coordinate transformation (the node positions go through GDAL/PROJ in one batch); the
+//! bilinear weights and the void bookkeeping are ours.
 
 use std::path::Path;
 
 use super::{ReadOptions, ReadReport, TerrainData, check_holes, fill_holes};
-use crate::export::geo::{GeoRef, VerticalDatum};
+use crate::geo::{Crs, GeoRef, Transformer, VerticalDatum};
 use crate::terrain::GridCloud;
 use crate::{Error, Result};
 
+/// Largest output grid, nodes: a finer `cell_m` is refused before anything is allocated.
+pub const MAX_GRID_NODES: usize = 50_000_000;
+
+/// Reads the block of `w × h` samples whose north-west sample is column `c0`, row `r0`, as
+/// metres, row-major from the north edge, `NaN` for voids.
+pub(crate) type BlockReader<'a> = dyn Fn(usize, usize, usize, usize) -> Result<Vec<f64>> + 'a;
+
+fn grid_too_big(path: &Path, nx: usize, ny: usize, dx: f64, dy: f64) -> Result<()> {
+    if nx.saturating_mul(ny) > MAX_GRID_NODES {
+        return Err(Error::parse(
+            path,
+            format!(
+                "a {dx:.3} × {dy:.3} m grid over this area is {nx} × {ny} nodes, more than {MAX_GRID_NODES}; \
+                 give a larger read.cell_m or a smaller window"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// A raster regular in degrees. Sample `(c, r)` (column east, row south) sits at longitude
-/// `lon_w + c·dlon`, latitude `lat_n − r·dlat`; `NaN` marks a void.
+/// `lon_w + c·dlon`, latitude `lat_n − r·dlat` in the source's geographic CRS.
 pub(crate) struct GeoRaster {
     pub ncols: usize,
     pub nrows: usize,
@@ -17,14 +47,16 @@ pub(crate) struct GeoRaster {
     pub lat_n: f64,
     pub dlon: f64,
     pub dlat: f64,
-    /// Heights in metres, row-major from the north edge.
-    pub z: Vec<f64>,
+    /// Description of the source CRS, for the report.
     pub crs: String,
+    /// The source's geographic CRS when it is not WGS 84 (e.g. NAD83): WGS 84 positions are
+    /// transformed into it by GDAL/PROJ, datum shift included. `None`: WGS 84.
+    pub datum: Option<String>,
     pub vertical_datum: VerticalDatum,
 }
 
 /// A raster regular in a projected (or local) CRS. Sample `(c, r)` sits at
-/// `(e_w + c·de, n_n − r·dn)` in CRS units; `NaN` marks a void.
+/// `(e_w + c·de, n_n − r·dn)` in CRS units.
 pub(crate) struct ProjRaster {
     pub ncols: usize,
     pub nrows: usize,
@@ -32,12 +64,10 @@ pub(crate) struct ProjRaster {
     pub n_n: f64,
     pub de: f64,
     pub dn: f64,
-    /// Heights in metres, row-major from the north edge.
-    pub z: Vec<f64>,
     /// Metres per CRS unit.
     pub unit_m: f64,
     /// `None`: plain local coordinates without a georeference.
-    pub proj: Option<(String, Option<u32>, String)>,
+    pub crs: Option<Crs>,
     pub vertical_datum: VerticalDatum,
 }
 
@@ -62,20 +92,64 @@ impl GeoRaster {
     }
 
     /// Cuts the window, fills voids, and resamples bilinearly onto a local transverse Mercator
-    /// metre grid centred on the window.
-    pub fn into_terrain(self, path: &Path, opts: &ReadOptions, mut report: ReadReport) -> Result<TerrainData> {
+    /// metre grid centred on the window (WGS 84).
+    pub fn into_terrain(
+        self,
+        path: &Path,
+        opts: &ReadOptions,
+        mut report: ReadReport,
+        read: &BlockReader,
+    ) -> Result<TerrainData> {
         let (lat_s, lon_e) = (self.lat_s(), self.lon_e());
         let data_box = format!("lat {:.5}..{:.5}, lon {:.5}..{:.5}", lat_s, self.lat_n, self.lon_w, lon_e);
-        let w = match opts.window {
-            Some(w) => w,
-            None => super::GeoWindow { lat_min: lat_s, lat_max: self.lat_n, lon_min: self.lon_w, lon_max: lon_e },
+        let to_source = match &self.datum {
+            Some(d) => Some(Transformer::from_wgs84(d).map_err(|e| Error::parse(path, e))?),
+            None => None,
+        };
+        let from_source = match &self.datum {
+            Some(d) => Some(Transformer::to_wgs84(d).map_err(|e| Error::parse(path, e))?),
+            None => None,
+        };
+        // The window in WGS 84 (`w`) and in the source's own degrees (`sw`).
+        let (w, sw) = match (opts.window, &to_source) {
+            (Some(w), None) => (w, w),
+            (Some(w), Some(t)) => (w, bbox_through(&w, t).map_err(|e| Error::parse(path, e))?),
+            (None, None) => {
+                let b = super::GeoWindow { lat_min: lat_s, lat_max: self.lat_n, lon_min: self.lon_w, lon_max: lon_e };
+                (b, b)
+            }
+            (None, Some(_)) => {
+                let b = super::GeoWindow { lat_min: lat_s, lat_max: self.lat_n, lon_min: self.lon_w, lon_max: lon_e };
+                let t = from_source.as_ref().ok_or_else(|| Error::parse(path, "no datum transformation"))?;
+                // The data box in WGS 84, shrunk to lie inside the data: the inner box of the
+                // transformed corners.
+                let c =
+                    [(b.lon_min, b.lat_min), (b.lon_max, b.lat_min), (b.lon_min, b.lat_max), (b.lon_max, b.lat_max)];
+                let mut p = Vec::new();
+                for (x, y) in c {
+                    p.push(t.point(x, y).map_err(|e| Error::parse(path, e))?);
+                }
+                let shrink = 1e-6 * (self.dlon + self.dlat) + 1e-5;
+                let wgs = super::GeoWindow {
+                    lat_min: p[0].1.max(p[1].1) + shrink,
+                    lat_max: p[2].1.min(p[3].1) - shrink,
+                    lon_min: p[0].0.max(p[2].0) + shrink,
+                    lon_max: p[1].0.min(p[3].0) - shrink,
+                };
+                wgs.validate()?;
+                (
+                    wgs,
+                    bbox_through(&wgs, to_source.as_ref().ok_or_else(|| Error::parse(path, "no datum"))?)
+                        .map_err(|e| Error::parse(path, e))?,
+                )
+            }
         };
         let tol_lat = 1e-9 + 1e-6 * self.dlat;
         let tol_lon = 1e-9 + 1e-6 * self.dlon;
-        if w.lat_min < lat_s - tol_lat
-            || w.lat_max > self.lat_n + tol_lat
-            || w.lon_min < self.lon_w - tol_lon
-            || w.lon_max > lon_e + tol_lon
+        if sw.lat_min < lat_s - tol_lat
+            || sw.lat_max > self.lat_n + tol_lat
+            || sw.lon_min < self.lon_w - tol_lon
+            || sw.lon_max > lon_e + tol_lon
         {
             return Err(Error::parse(
                 path,
@@ -86,19 +160,16 @@ impl GeoRaster {
             ));
         }
         // Sample index range covering the window.
-        let c0 = (((w.lon_min - self.lon_w) / self.dlon) + 1e-9).floor().max(0.0) as usize;
-        let c1 = ((((w.lon_max - self.lon_w) / self.dlon) - 1e-9).ceil() as usize).min(self.ncols - 1);
-        let r0 = (((self.lat_n - w.lat_max) / self.dlat) + 1e-9).floor().max(0.0) as usize;
-        let r1 = ((((self.lat_n - w.lat_min) / self.dlat) - 1e-9).ceil() as usize).min(self.nrows - 1);
+        let c0 = (((sw.lon_min - self.lon_w) / self.dlon) + 1e-9).floor().max(0.0) as usize;
+        let c1 = ((((sw.lon_max - self.lon_w) / self.dlon) - 1e-9).ceil().max(0.0) as usize).min(self.ncols - 1);
+        let r0 = (((self.lat_n - sw.lat_max) / self.dlat) + 1e-9).floor().max(0.0) as usize;
+        let r1 = ((((self.lat_n - sw.lat_min) / self.dlat) - 1e-9).ceil().max(0.0) as usize).min(self.nrows - 1);
         if c1 < c0 + 1 || r1 < r0 + 1 {
             return Err(Error::parse(path, "window is narrower than two samples"));
         }
         let (sub_nx, sub_ny) = (c1 - c0 + 1, r1 - r0 + 1);
         // Sub-raster, stored north row first like the source.
-        let mut sub = Vec::with_capacity(sub_nx * sub_ny);
-        for r in r0..=r1 {
-            sub.extend_from_slice(&self.z[r * self.ncols + c0..=r * self.ncols + c1]);
-        }
+        let mut sub = read(c0, r0, sub_nx, sub_ny)?;
         let voids = sub.iter().filter(|v| !v.is_finite()).count() as u64;
         report.points_read = sub.len() as u64;
         report.points_kept = sub.len() as u64 - voids;
@@ -109,12 +180,12 @@ impl GeoRaster {
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
         for jr in 0..sub_ny {
             let lat = self.lat_n - (r0 + jr) as f64 * self.dlat;
-            if lat < w.lat_min - tol_lat || lat > w.lat_max + tol_lat {
+            if lat < sw.lat_min - tol_lat || lat > sw.lat_max + tol_lat {
                 continue;
             }
             for ic in 0..sub_nx {
                 let lon = self.lon_w + (c0 + ic) as f64 * self.dlon;
-                if lon < w.lon_min - tol_lon || lon > w.lon_max + tol_lon {
+                if lon < sw.lon_min - tol_lon || lon > sw.lon_max + tol_lon {
                     continue;
                 }
                 let v = sub[jr * sub_nx + ic];
@@ -158,13 +229,24 @@ impl GeoRaster {
                 format!("window gives a {nx} × {ny} grid at {dx:.1} × {dy:.1} m; make it larger or cell_m smaller"),
             ));
         }
+        grid_too_big(path, nx, ny, dx, dy)?;
         let x0 = x_min + 0.5 * ((x_max - x_min) - (nx - 1) as f64 * dx);
         let y0 = y_min + 0.5 * ((y_max - y_min) - (ny - 1) as f64 * dy);
         let mut z = Vec::with_capacity(nx * ny);
         let mut measured = Vec::with_capacity(nx * ny);
+        // Every node to source degrees in one batch through GDAL/PROJ.
+        let nodes: Vec<[f64; 2]> =
+            (0..ny).flat_map(|j| (0..nx).map(move |i| [x0 + i as f64 * dx, y0 + j as f64 * dy])).collect();
+        let mut geo = georef.try_to_geographic_many(&nodes)?;
+        drop(nodes);
+        if let Some(t) = &to_source {
+            let (mut lons, mut lats): (Vec<f64>, Vec<f64>) = geo.iter().map(|&(la, lo)| (lo, la)).unzip();
+            t.transform(&mut lons, &mut lats).map_err(|e| Error::parse(path, e))?;
+            geo = lats.into_iter().zip(lons).collect();
+        }
         for j in 0..ny {
             for i in 0..nx {
-                let (lat, lon) = georef.try_to_geographic(x0 + i as f64 * dx, y0 + j as f64 * dy)?;
+                let (lat, lon) = geo[j * nx + i];
                 let fc = ((lon - self.lon_w) / self.dlon - c0 as f64).clamp(0.0, (sub_nx - 1) as f64);
                 let fr = ((self.lat_n - lat) / self.dlat - r0 as f64).clamp(0.0, (sub_ny - 1) as f64);
                 let (ic, jr) = ((fc.floor() as usize).min(sub_nx - 2), (fr.floor() as usize).min(sub_ny - 2));
@@ -195,27 +277,27 @@ impl GeoRaster {
 impl ProjRaster {
     /// The raster on its own grid (or resampled to `cell_m`), local origin at the south-west
     /// sample; a lat/lon window is cut through the georeference.
-    pub fn into_terrain(self, path: &Path, opts: &ReadOptions, mut report: ReadReport) -> Result<TerrainData> {
+    pub fn into_terrain(
+        self,
+        path: &Path,
+        opts: &ReadOptions,
+        mut report: ReadReport,
+        read: &BlockReader,
+    ) -> Result<TerrainData> {
         let u = self.unit_m;
         // South-west sample in CRS units.
         let e0 = self.e_w;
         let n0 = self.n_n - (self.nrows - 1) as f64 * self.dn;
         let vd = opts.vertical_datum.clone().unwrap_or(self.vertical_datum.clone());
-        let georef = match &self.proj {
-            Some((proj, epsg, name)) => Some(
-                GeoRef::projected(proj, *epsg, name, e0, n0, vd.clone())
+        let georef = match &self.crs {
+            Some(c) => Some(
+                GeoRef::projected(&c.definition, c.epsg, &c.name, e0, n0, vd.clone())
                     .map_err(|e| Error::parse(path, e.to_string()))?,
             ),
             None => None,
         };
-        // Source grid in local metres, rows south → north.
         let (snx, sny) = (self.ncols, self.nrows);
         let (sdx, sdy) = (self.de * u, self.dn * u);
-        let mut src = vec![f64::NAN; snx * sny];
-        for r in 0..sny {
-            let j = sny - 1 - r;
-            src[j * snx..(j + 1) * snx].copy_from_slice(&self.z[r * snx..(r + 1) * snx]);
-        }
         let ext = [0.0, 0.0, (snx - 1) as f64 * sdx, (sny - 1) as f64 * sdy];
         let (mut bx0, mut by0, mut bx1, mut by1) = (ext[0], ext[1], ext[2], ext[3]);
         if let Some(w) = &opts.window {
@@ -261,18 +343,28 @@ impl ProjRaster {
         if nx < 2 || ny < 2 {
             return Err(Error::parse(path, format!("the window holds a {nx} × {ny} grid; at least 2 × 2 are needed")));
         }
-        // Voids among the source samples used.
-        let si0 = ((x0 / sdx) + 1e-9).floor() as usize;
-        let sj0 = ((y0 / sdy) + 1e-9).floor() as usize;
-        let si1 = (((x0 + (nx - 1) as f64 * dx) / sdx - 1e-9).ceil() as usize).min(snx - 1);
-        let sj1 = (((y0 + (ny - 1) as f64 * dy) / sdy - 1e-9).ceil() as usize).min(sny - 1);
+        grid_too_big(path, nx, ny, dx, dy)?;
+        // The source samples used (south-up indices), at least 2 × 2.
+        let si0 = (((x0 / sdx) + 1e-9).floor().max(0.0) as usize).min(snx - 2);
+        let sj0 = (((y0 / sdy) + 1e-9).floor().max(0.0) as usize).min(sny - 2);
+        let si1 = ((((x0 + (nx - 1) as f64 * dx) / sdx - 1e-9).ceil().max(0.0) as usize).min(snx - 1)).max(si0 + 1);
+        let sj1 = ((((y0 + (ny - 1) as f64 * dy) / sdy - 1e-9).ceil().max(0.0) as usize).min(sny - 1)).max(sj0 + 1);
+        // That block, read by GDAL (north row first), stored south row first.
+        let (bw, bh) = (si1 - si0 + 1, sj1 - sj0 + 1);
+        let block = read(si0, sny - 1 - sj1, bw, bh)?;
+        let mut src = vec![f64::NAN; bw * bh];
+        for r in 0..bh {
+            let j = bh - 1 - r;
+            src[j * bw..(j + 1) * bw].copy_from_slice(&block[r * bw..(r + 1) * bw]);
+        }
+        drop(block);
         let mut voids = 0u64;
         let mut total = 0u64;
         let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for j in sj0..=sj1 {
-            for i in si0..=si1 {
+        for j in 0..bh {
+            for i in 0..bw {
                 total += 1;
-                let v = src[j * snx + i];
+                let v = src[j * bw + i];
                 if v.is_finite() {
                     lo = lo.min(v);
                     hi = hi.max(v);
@@ -287,21 +379,21 @@ impl ProjRaster {
         report.source_z_range = [lo, hi];
         check_holes(path, voids, total, opts, "samples in the window")?;
         let valid: Vec<bool> = src.iter().map(|v| v.is_finite()).collect();
-        fill_holes(&mut src, snx, sny).map_err(|e| Error::parse(path, e.to_string()))?;
+        fill_holes(&mut src, bw, bh).map_err(|e| Error::parse(path, e.to_string()))?;
         let mut z = Vec::with_capacity(nx * ny);
         let mut measured = Vec::with_capacity(nx * ny);
         for j in 0..ny {
             for i in 0..nx {
-                let fx = ((x0 + i as f64 * dx) / sdx).clamp(0.0, (snx - 1) as f64);
-                let fy = ((y0 + j as f64 * dy) / sdy).clamp(0.0, (sny - 1) as f64);
-                let (ic, jc) = ((fx.floor() as usize).min(snx - 2), (fy.floor() as usize).min(sny - 2));
+                let fx = ((x0 + i as f64 * dx) / sdx - si0 as f64).clamp(0.0, (bw - 1) as f64);
+                let fy = ((y0 + j as f64 * dy) / sdy - sj0 as f64).clamp(0.0, (bh - 1) as f64);
+                let (ic, jc) = ((fx.floor() as usize).min(bw - 2), (fy.floor() as usize).min(bh - 2));
                 let (tx, ty) = (fx - ic as f64, fy - jc as f64);
-                let k = jc * snx + ic;
+                let k = jc * bw + ic;
                 let corners = [
                     (k, (1.0 - tx) * (1.0 - ty)),
                     (k + 1, tx * (1.0 - ty)),
-                    (k + snx, (1.0 - tx) * ty),
-                    (k + snx + 1, tx * ty),
+                    (k + bw, (1.0 - tx) * ty),
+                    (k + bw + 1, tx * ty),
                 ];
                 z.push(corners.iter().map(|&(q, wt)| wt * src[q]).sum());
                 measured.push(corners.iter().all(|&(q, wt)| wt < 1e-12 || valid[q]));
@@ -321,65 +413,19 @@ impl ProjRaster {
     }
 }
 
-/// Bins local-metre points `[x, y, z]` into a grid of `cell`-metre cells (mean height per
-/// cell, node at the cell centre), filling empty cells from their neighbours.
-pub(crate) fn bin_points(
-    path: &Path,
-    pts: &[[f64; 3]],
-    cell: Option<f64>,
-    opts: &ReadOptions,
-    report: &mut ReadReport,
-) -> Result<(GridCloud, Vec<bool>)> {
-    if pts.len() < 4 {
-        return Err(Error::parse(path, format!("{} points kept; at least 4 are needed for a grid", pts.len())));
-    }
-    let (mut x_lo, mut y_lo, mut x_hi, mut y_hi) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
-    for p in pts {
-        x_lo = x_lo.min(p[0]);
-        y_lo = y_lo.min(p[1]);
-        x_hi = x_hi.max(p[0]);
-        y_hi = y_hi.max(p[1]);
-    }
-    let area = (x_hi - x_lo) * (y_hi - y_lo);
-    if !(area > 0.0 && area.is_finite()) {
-        return Err(Error::parse(path, "the points are collinear or not finite: no area to grid"));
-    }
-    let spacing = (area / pts.len() as f64).sqrt();
-    report.native_spacing_m = [spacing, spacing];
-    let c = match cell {
-        Some(c) => c,
-        None => {
-            let c = 2.0 * spacing;
-            report
-                .notes
-                .push(format!("cell_m not given: binned at {c:.2} m, twice the mean point spacing {spacing:.2} m"));
-            c
+/// The box, in the target CRS of `t`, of a WGS 84 window's outline (9 points per edge).
+fn bbox_through(w: &super::GeoWindow, t: &Transformer) -> std::result::Result<super::GeoWindow, String> {
+    let (mut xs, mut ys) = (Vec::new(), Vec::new());
+    for k in 0..=8 {
+        let f = k as f64 / 8.0;
+        let (lat, lon) = (w.lat_min + f * (w.lat_max - w.lat_min), w.lon_min + f * (w.lon_max - w.lon_min));
+        for (x, y) in [(w.lon_min, lat), (w.lon_max, lat), (lon, w.lat_min), (lon, w.lat_max)] {
+            xs.push(x);
+            ys.push(y);
         }
-    };
-    let nx = (((x_hi - x_lo) / c) - 1e-9).ceil().max(1.0) as usize;
-    let ny = (((y_hi - y_lo) / c) - 1e-9).ceil().max(1.0) as usize;
-    if nx < 2 || ny < 2 {
-        return Err(Error::parse(path, format!("cell_m {c} m gives a {nx} × {ny} grid; make it smaller")));
     }
-    if nx.saturating_mul(ny) > 50_000_000 {
-        return Err(Error::parse(path, format!("cell_m {c} m gives a {nx} × {ny} grid; make it larger")));
-    }
-    let mut sum = vec![0.0; nx * ny];
-    let mut cnt = vec![0u32; nx * ny];
-    for p in pts {
-        let i = (((p[0] - x_lo) / c).floor() as usize).min(nx - 1);
-        let j = (((p[1] - y_lo) / c).floor() as usize).min(ny - 1);
-        sum[j * nx + i] += p[2];
-        cnt[j * nx + i] += 1;
-    }
-    let mut z: Vec<f64> = sum.iter().zip(&cnt).map(|(s, &n)| if n > 0 { s / n as f64 } else { f64::NAN }).collect();
-    let measured: Vec<bool> = cnt.iter().map(|&n| n > 0).collect();
-    let holes = measured.iter().filter(|m| !**m).count() as u64;
-    check_holes(path, holes, (nx * ny) as u64, opts, "bins")?;
-    fill_holes(&mut z, nx, ny).map_err(|e| Error::parse(path, e.to_string()))?;
-    report.holes_filled = holes;
-    let mut grid = GridCloud::new(nx, ny, x_lo + 0.5 * c, y_lo + 0.5 * c, c, c, z)
-        .map_err(|e| Error::parse(path, e.to_string()))?;
-    grid.filled = holes as usize;
-    Ok((grid, measured))
+    t.transform(&mut xs, &mut ys)?;
+    let fold = |v: &[f64]| v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| (a.min(x), b.max(x)));
+    let ((x0, x1), (y0, y1)) = (fold(&xs), fold(&ys));
+    Ok(super::GeoWindow { lat_min: y0, lat_max: y1, lon_min: x0, lon_max: x1 })
 }

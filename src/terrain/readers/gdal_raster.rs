@@ -1,0 +1,245 @@
+//! The raster reader: GDAL opens the file (GeoTIFF in every layout — tiled or striped, LZW,
+//! DEFLATE or ZSTD, predictors, COG with overviews; SRTM `.hgt`/`.hgt.zip` through
+//! [`super::srtm`]; ESRI ASCII grids with their `.prj`; ERDAS IMG, VRT and the rest), band 1 is
+//! the height. The placement is GDAL's geotransform (north-up, no rotation), the CRS is GDAL's
+//! spatial reference ([`crate::geo::Crs`]), nodata is the band's nodata value (without one, an
+//! int16 band's −32768 is taken as void, as in SRTM-derived files), the vertical unit is the
+//! band's unit. Only the block of samples the window needs is read, at full resolution (never
+//! an overview).
+//!
+//! Geographic rasters are resampled to local metres like SRTM; projected rasters keep their grid
+//! ([`super::resample`] says why that part is ours).
+
+use std::path::Path;
+
+use gdal::Dataset;
+use gdal::raster::GdalDataType;
+
+use super::resample::{GeoRaster, ProjRaster};
+use super::{ReadOptions, ReadReport, TerrainData, TerrainFormat, srtm};
+use crate::geo::{Crs, CrsKind, VerticalDatum, parse_user_crs};
+use crate::{Error, Result};
+
+/// Largest raster read, in samples (width × height): anything larger is refused before a byte
+/// of it is allocated (a 3601² SRTM tile is 13 M; 400 M is a 20,000² DEM).
+pub const MAX_SAMPLES: u64 = 400_000_000;
+
+/// Metres per unit of a band unit string (`m`, `metre`, `ft`, `US survey foot`, …), `None` when
+/// unknown or empty.
+pub fn unit_from_name(unit: &str) -> Option<f64> {
+    let u = unit.trim().to_ascii_lowercase();
+    match u.as_str() {
+        "m" | "metre" | "meter" | "metres" | "meters" => Some(1.0),
+        "ft" | "foot" | "feet" | "international foot" => Some(0.3048),
+        "us-ft" | "us survey foot" | "ftus" | "us_survey_foot" | "foot_us" => Some(1200.0 / 3937.0),
+        "km" | "kilometre" | "kilometer" => Some(1000.0),
+        "cm" | "centimetre" | "centimeter" => Some(0.01),
+        _ => None,
+    }
+}
+
+fn kind_name(format: TerrainFormat) -> &'static str {
+    match format {
+        TerrainFormat::GeoTiff => "GeoTIFF",
+        TerrainFormat::AsciiGrid => "ESRI ASCII grid",
+        TerrainFormat::Srtm => "SRTM tile",
+        _ => "raster",
+    }
+}
+
+/// Reads a raster DEM through GDAL.
+pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<TerrainData> {
+    crate::geo::crs::init_gdal();
+    let mut notes = Vec::new();
+    let (ds, srtm_tile) = if format == TerrainFormat::Srtm {
+        let t = srtm::open(path, opts)?;
+        let info = (t.arcsec, t.name.clone(), t.n);
+        (t.dataset, Some(info))
+    } else {
+        let ds = Dataset::open(path)
+            .map_err(|e| Error::parse(path, format!("GDAL cannot open it as a {}: {e}", kind_name(format))))?;
+        (ds, None)
+    };
+    let driver = ds.driver().short_name();
+    if ds.raster_count() < 1 {
+        return Err(Error::parse(path, format!("the {driver} file has no raster band")));
+    }
+    if ds.raster_count() > 1 {
+        notes.push(format!("{} bands: band 1 is read as the heights", ds.raster_count()));
+    }
+    let (w, h) = ds.raster_size();
+    if (w as u64).saturating_mul(h as u64) > MAX_SAMPLES {
+        return Err(Error::parse(
+            path,
+            format!(
+                "the raster is {w} × {h} = {} samples, more than the {MAX_SAMPLES} read at once; cut it \
+                 (gdal_translate -srcwin) or read a window of it",
+                w as u64 * h as u64
+            ),
+        ));
+    }
+    if w < 2 || h < 2 {
+        return Err(Error::parse(path, format!("the raster is {w} × {h}; at least 2 × 2 samples are needed")));
+    }
+    let gt = ds.geo_transform().map_err(|_| {
+        Error::parse(path, "not georeferenced: GDAL finds no geotransform (no pixel scale / tiepoints / world file)")
+    })?;
+    if gt[2] != 0.0 || gt[4] != 0.0 {
+        return Err(Error::parse(
+            path,
+            format!("the raster is rotated (geotransform {gt:?}); warp it north-up first (gdalwarp)"),
+        ));
+    }
+    if !(gt[1] > 0.0 && gt[5] < 0.0 && gt.iter().all(|v| v.is_finite())) {
+        return Err(Error::parse(
+            path,
+            format!("the raster is not north-up with positive pixel sizes (geotransform {gt:?}); warp it (gdalwarp)"),
+        ));
+    }
+    let band = ds.rasterband(1).map_err(|e| Error::parse(path, format!("band 1: {e}")))?;
+    let band_type = band.band_type();
+    let nodata = band.no_data_value();
+    let int16_void = nodata.is_none() && band_type == GdalDataType::Int16;
+    if int16_void {
+        notes.push("no nodata value: int16 −32768 taken as void".into());
+    }
+    // CRS: read.crs, else the file's.
+    let crs: Option<Crs> = match &opts.crs {
+        Some(s) => parse_user_crs(s)?,
+        None => match ds.spatial_ref() {
+            Ok(srs) => match Crs::from_srs(&srs).map_err(|e| Error::parse(path, format!("unusable CRS: {e}")))? {
+                Some(c) => Some(c),
+                // A GeoTIFF whose keys GDAL could only turn into a local CRS names a CRS it does
+                // not know: refuse rather than read degrees or feet as metres.
+                None if matches!(format, TerrainFormat::GeoTiff | TerrainFormat::Srtm) => {
+                    return Err(Error::parse(
+                        path,
+                        format!(
+                            "unknown CRS: GDAL cannot resolve the file's CRS (it reads `{}`){}; give read.crs \
+                             (EPSG:<code>, a PROJ string, WKT or `local`)",
+                            srs.name().unwrap_or_default(),
+                            gdal_last_error().map(|m| format!(": {m}")).unwrap_or_default()
+                        ),
+                    ));
+                }
+                None => {
+                    notes.push(format!(
+                        "local CRS `{}`: read as local metres, no georeference",
+                        srs.name().unwrap_or_default()
+                    ));
+                    None
+                }
+            },
+            Err(_) if path.with_extension("prj").exists() => {
+                return Err(Error::parse(
+                    path,
+                    format!(
+                        "unknown CRS: GDAL cannot read the sidecar {}; fix it or give read.crs (EPSG:<code>, a PROJ \
+                         string, WKT or `local`)",
+                        path.with_extension("prj").display()
+                    ),
+                ));
+            }
+            Err(_) => match format {
+                TerrainFormat::GeoTiff | TerrainFormat::Srtm => {
+                    return Err(Error::parse(
+                        path,
+                        format!(
+                            "unknown CRS: GDAL finds no usable CRS in the file{}; give read.crs (EPSG:<code>, a PROJ \
+                             string, WKT or `local`)",
+                            gdal_last_error().map(|m| format!(" ({m})")).unwrap_or_default()
+                        ),
+                    ));
+                }
+                _ => {
+                    notes.push("no CRS (read.crs or .prj): read as local metres, no georeference".into());
+                    None
+                }
+            },
+        },
+    };
+    let z_u = match opts.z_unit_m {
+        Some(u) => u,
+        None => match unit_from_name(&band.unit()) {
+            Some(u) => u,
+            None => {
+                if !band.unit().trim().is_empty() {
+                    notes.push(format!("band unit `{}` not known: heights taken in metres", band.unit()));
+                }
+                1.0
+            }
+        },
+    };
+    let default_vd = if srtm_tile.is_some() { VerticalDatum::Egm96 } else { VerticalDatum::Unknown };
+    let vd = crs.as_ref().and_then(|c| c.vertical.clone()).unwrap_or(default_vd);
+    let read_block = |c0: usize, r0: usize, bw: usize, bh: usize| -> Result<Vec<f64>> {
+        if c0 + bw > w || r0 + bh > h {
+            return Err(Error::parse(
+                path,
+                format!("block {bw} × {bh} at ({c0}, {r0}) is outside the {w} × {h} raster"),
+            ));
+        }
+        let buf = band
+            .read_as::<f64>((c0 as isize, r0 as isize), (bw, bh), (bw, bh), None)
+            .map_err(|e| Error::parse(path, format!("corrupt or truncated raster data (GDAL: {e})")))?;
+        let (_, data) = buf.into_shape_and_vec();
+        Ok(data
+            .into_iter()
+            .map(|v| {
+                if !v.is_finite() || nodata.is_some_and(|nd| v == nd) || (int16_void && v == -32768.0) {
+                    f64::NAN
+                } else {
+                    v * z_u
+                }
+            })
+            .collect())
+    };
+    let report = ReadReport { z_unit_m: z_u, notes, ..Default::default() };
+    match crs {
+        Some(c) if c.kind == CrsKind::Geographic => {
+            let name = match &srtm_tile {
+                Some((arcsec, name, _)) => format!("SRTM {arcsec}″ tile {name} ({} geographic)", c.name),
+                None => format!("{} {} (GDAL {driver})", kind_name(format), c.describe()),
+            };
+            let wgs84 = c.epsg == Some(4326) || srtm_tile.is_some();
+            GeoRaster {
+                ncols: w,
+                nrows: h,
+                lon_w: gt[0] + 0.5 * gt[1],
+                lat_n: gt[3] + 0.5 * gt[5],
+                dlon: gt[1],
+                dlat: -gt[5],
+                crs: name,
+                datum: if wgs84 { None } else { Some(c.definition.clone()) },
+                vertical_datum: opts.vertical_datum.clone().unwrap_or(vd),
+            }
+            .into_terrain(path, opts, ReadReport { xy_unit_m: 1.0, ..report }, &read_block)
+        }
+        crs => {
+            let u = opts.xy_unit_m.or(crs.as_ref().map(|c| c.unit_m)).unwrap_or(1.0);
+            ProjRaster {
+                ncols: w,
+                nrows: h,
+                e_w: gt[0] + 0.5 * gt[1],
+                n_n: gt[3] + 0.5 * gt[5],
+                de: gt[1],
+                dn: -gt[5],
+                unit_m: u,
+                crs,
+                vertical_datum: opts.vertical_datum.clone().unwrap_or(vd),
+            }
+            .into_terrain(path, opts, report, &read_block)
+        }
+    }
+}
+
+/// GDAL's last error or warning message, if any (e.g. why a CRS could not be built).
+fn gdal_last_error() -> Option<String> {
+    // SAFETY: CPLGetLastErrorMsg returns a pointer to a thread-local, NUL-terminated string.
+    let p = unsafe { gdal_sys::CPLGetLastErrorMsg() };
+    if p.is_null() {
+        return None;
+    }
+    let s = unsafe { std::ffi::CStr::from_ptr(p) }.to_string_lossy().trim().to_string();
+    (!s.is_empty()).then_some(s)
+}
