@@ -708,3 +708,48 @@ fn autzen_becomes_a_dtm_and_a_dsm_higher_where_vegetation_is_classified() {
     assert_eq!(d.report.points_kept, 26_107);
     assert!(d.dsm.is_some() && d.grid.dx > 2.0 && d.grid.dx < 4.0, "{}", d.grid.dx);
 }
+
+/// Writes a geographic float32 GeoTIFF in `epsg` (0.0005° pixels over lat 32.65–32.75, lon
+/// −117.30 to −117.18), heights `z = 1000 + 20000·(lon + 117.24)` (a plane in the file's own
+/// longitude, 20 m per 0.001°).
+fn write_geographic(path: &Path, epsg: u32) {
+    let (w, h, d) = (240usize, 200usize, 0.0005);
+    let drv = DriverManager::get_driver_by_name("GTiff").unwrap();
+    let mut ds = drv.create_with_band_type::<f32, _>(path, w, h, 1).unwrap();
+    ds.set_geo_transform(&[-117.30, d, 0.0, 32.75, 0.0, -d]).unwrap();
+    ds.set_spatial_ref(&SpatialRef::from_epsg(epsg).unwrap()).unwrap();
+    let z: Vec<f32> = (0..h)
+        .flat_map(|_| (0..w).map(move |c| (1000.0 + 20_000.0 * (-117.30 + (c as f64 + 0.5) * d + 117.24)) as f32))
+        .collect();
+    ds.rasterband(1).unwrap().write((0, 0), (w, h), &mut Buffer::new((w, h), z)).unwrap();
+}
+
+#[test]
+fn geographic_rasters_on_other_datums_are_shifted_by_proj() {
+    let dir = tempfile::tempdir().unwrap();
+    let win =
+        terraplan::terrain::readers::GeoWindow { lat_min: 32.68, lat_max: 32.72, lon_min: -117.26, lon_max: -117.22 };
+    let opts = ReadOptions { window: Some(win), cell_m: Some(30.0), ..Default::default() };
+    let mut grids = Vec::new();
+    for epsg in [4326, 4269, 4267] {
+        let p = dir.path().join(format!("geo_{epsg}.tif"));
+        write_geographic(&p, epsg);
+        let t = read_terrain(&p, &opts).unwrap();
+        assert!(t.report.crs.contains(&format!("EPSG:{epsg}")), "{}", t.report.crs);
+        grids.push(t.grid);
+    }
+    // Same WGS 84 nodes on all three; the heights differ by 20 m per 0.001° of longitude shift
+    // between the datums (≈ 93.6 m of ground per 0.001° here): shift = Δz / 20 · 93.6 m.
+    let shift_m = |a: &terraplan::terrain::GridCloud, b: &terraplan::terrain::GridCloud| {
+        assert_eq!((a.nx, a.ny), (b.nx, b.ny));
+        let mean: f64 = a.z.iter().zip(&b.z).map(|(x, y)| x - y).sum::<f64>() / a.z.len() as f64;
+        mean / 20.0 * 93.6
+    };
+    let nad83 = shift_m(&grids[1], &grids[0]);
+    let nad27 = shift_m(&grids[2], &grids[0]);
+    println!("longitude shift from WGS 84: NAD83 {nad83:.2} m, NAD27 {nad27:.2} m");
+    // NAD83 is within about a metre of WGS 84; NAD27 is tens of metres off in California
+    // (NADCON: ≈ 90 m of longitude near San Diego).
+    assert!(nad83.abs() < 2.0, "NAD83 shift {nad83} m");
+    assert!(nad27.abs() > 30.0 && nad27.abs() < 150.0, "NAD27 shift {nad27} m");
+}

@@ -57,6 +57,7 @@ pub enum CrsKind {
 /// A horizontal CRS as GDAL resolved it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Crs {
+    /// Geographic or projected.
     pub kind: CrsKind,
     /// The horizontal CRS as GDAL reads it back exactly (WKT 2 exported by GDAL, or the user's
     /// `EPSG:<n>`).

@@ -95,9 +95,11 @@ pub struct GeoRef {
     pub origin_lat: f64,
     /// WGS 84 longitude of the local origin, degrees east.
     pub origin_lon: f64,
+    /// How local metres map onto a map projection.
     pub projection: Projection,
     /// Human-readable horizontal CRS, e.g. `local transverse Mercator (WGS 84) at 32.71000° N ...`.
     pub crs: String,
+    /// What the local heights are measured from.
     pub vertical_datum: VerticalDatum,
     /// True for [`GeoRef::synthetic_default`]: the location is a placeholder.
     #[serde(default)]

@@ -29,11 +29,17 @@ pub enum TinInterpolation {
 /// A regular grid of nodes `(x0 + i·dx, y0 + j·dy)`, `i < nx`, `j < ny`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct NodeGrid {
+    /// Nodes along x (east).
     pub nx: usize,
+    /// Nodes along y (north).
     pub ny: usize,
+    /// x of node (0, 0), metres.
     pub x0: f64,
+    /// y of node (0, 0), metres.
     pub y0: f64,
+    /// Node spacing along x, metres.
     pub dx: f64,
+    /// Node spacing along y, metres.
     pub dy: f64,
 }
 
