@@ -322,6 +322,12 @@ pub fn read_terrain(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
 
 /// Fills `NaN` entries of a `nx × ny` row-major array from their valid 8-neighbours, pass after
 /// pass, and returns how many were filled. Errors when nothing at all is valid.
+///
+/// Hand-written rather than GDAL's `GDALFillNodata`: it fills in-memory arrays from every
+/// source alike (raster windows, XYZ bins, TIN nodes of a point cloud, which are not GDAL
+/// bands), its result does not depend on GDAL's search-distance and smoothing settings, and
+/// `GDALFillNodata` is not wrapped by the `gdal` crate. Which nodes were filled is recorded
+/// (`measured`) before it runs.
 pub(crate) fn fill_holes(z: &mut [f64], nx: usize, ny: usize) -> Result<u64> {
     let holes = z.iter().filter(|v| !v.is_finite()).count() as u64;
     if holes == 0 {
