@@ -129,7 +129,6 @@ fn cog_with_overviews_reads_the_full_resolution_band() {
     println!("COG: {n_ov} overviews, layout {:?}", ds.metadata_item("LAYOUT", "IMAGE_STRUCTURE"));
     assert!(n_ov >= 2, "the COG has {n_ov} overviews");
     assert!(band.overview(0).unwrap().size().0 < w);
-    drop(band);
     drop(ds);
     assert_reads_back_exactly(&p, w, h, &z);
 }

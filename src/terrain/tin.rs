@@ -68,7 +68,7 @@ impl HasPosition for Vertex {
 /// Points with the same (x, y) are merged (spade keeps one). Errors when fewer than three
 /// distinct, non-collinear points are given or a coordinate is not finite.
 pub fn tin_to_grid(points: &[[f64; 3]], grid: &NodeGrid, max_edge: f64, method: TinInterpolation) -> Result<Vec<f64>> {
-    if !(max_edge > 0.0) {
+    if max_edge.is_nan() || max_edge <= 0.0 {
         return Err(Error::input("tin", format!("max_edge {max_edge} must be positive")));
     }
     if let Some(p) = points.iter().find(|p| !p.iter().all(|v| v.is_finite())) {

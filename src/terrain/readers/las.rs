@@ -352,7 +352,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         let (i, j) = ((fi as usize).min(nx - 1), (fj as usize).min(ny - 1));
         let k = j * nx + i;
         dsm_points += 1;
-        if !(dsm[k] >= p[2]) {
+        if dsm[k].is_nan() || dsm[k] < p[2] {
             dsm[k] = p[2];
         }
     }
