@@ -395,7 +395,7 @@ fn absurd_raster_sizes_are_refused_before_allocating() {
     std::fs::write(&p, "ncols 1000000000\nnrows 1000000000\nxllcorner 0\nyllcorner 0\ncellsize 1\n1 2 3\n").unwrap();
     let e = read_terrain(&p, &ReadOptions::default()).unwrap_err().to_string();
     println!("{e}");
-    assert!(e.contains("huge.asc"), "{e}");
+    assert!(e.contains("huge.asc") && e.contains("ESRI ASCII grid"), "{e}");
     // A GeoTIFF GDAL opens lazily (sparse, nothing written) that is above the cap.
     let q = dir.path().join("huge.tif");
     let drv = DriverManager::get_driver_by_name("GTiff").unwrap();

@@ -56,8 +56,18 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
         let info = (t.arcsec, t.name.clone(), t.n);
         (t.dataset, Some(info))
     } else {
-        let ds = Dataset::open(path)
-            .map_err(|e| Error::parse(path, format!("GDAL cannot open it as a {}: {e}", kind_name(format))))?;
+        let ds = Dataset::open(path).map_err(|e| {
+            let m = e.to_string();
+            let detail = if m.ends_with("Error msg: ''") { String::new() } else { format!(" ({m})") };
+            Error::parse(
+                path,
+                format!(
+                    "GDAL cannot open it as a {}: not a file GDAL recognises, or corrupt, truncated or with an \
+                     impossible header{detail}",
+                    kind_name(format)
+                ),
+            )
+        })?;
         (ds, None)
     };
     let driver = ds.driver().short_name();
