@@ -222,7 +222,8 @@ fn cells_over_nodata_are_dropped_and_listed() {
         }
     }
     std::fs::write(&grid, lines.join("\n")).unwrap();
-    let cfg = config(dir.path(), &grid, "", "");
+    // gaps are not filled here: the void's own edge is what no point may come near
+    let cfg = config(dir.path(), &grid, "", "fill_gaps_m = 0.0");
     let out = dir.path().join("out");
     let summary = terraplan::experiment::run(&cfg, &dir.path().join("cliff.toml"), Some(&out)).unwrap();
     assert_clear(&out);
@@ -254,4 +255,111 @@ fn cells_over_nodata_are_dropped_and_listed() {
         assert!(!v.dropped.is_empty(), "{} view kept cells over nodata", v.view);
         assert!(v.dropped.iter().all(|d| d.reason.contains("unknown")));
     }
+}
+
+/// Forested LiDAR (autzen_trim.laz, with buildings and trees): the DTM from the ground TIN and
+/// the DSM of the highest returns are written as GeoTIFFs, and every flown point keeps the
+/// clearance over the DSM read back from that file, by brute force: the mission flies over the
+/// trees and roofs, not through them.
+#[test]
+fn a_lidar_mission_clears_the_dsm_it_writes() {
+    let laz = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/las/autzen_trim.laz");
+    if !laz.is_file() {
+        eprintln!("skipped: {} is absent (outside this workplace)", laz.display());
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let text = format!(
+        r#"
+name = "autzen"
+variants = ["minsum-vertical", "minsum-normal"]
+[terrain]
+source = "file"
+path = "{}"
+[terrain.read]
+cell_m = 2.0
+max_void_fraction = 0.6
+[mission]
+altitude_m = 60.0
+[fleet]
+uavs = 2
+speed_mps = 6.0
+endurance_s = 900.0
+[safety]
+min_clearance_m = {CLEARANCE}
+safety_radius_m = {RADIUS}
+[solver]
+time_limit_s = 10.0
+threads = 1
+"#,
+        laz.display()
+    );
+    let p = dir.path().join("autzen.toml");
+    std::fs::write(&p, text).unwrap();
+    let cfg = Config::load(&p).unwrap();
+    let out = dir.path().join("out");
+    let summary = terraplan::experiment::run(&cfg, &p, Some(&out)).unwrap();
+    assert!(summary.safety.as_ref().unwrap().dsm);
+    assert!(out.join("plots/dsm_above_dtm.png").is_file());
+    let read = |name: &str| {
+        let ds = gdal::Dataset::open(out.join(name)).unwrap();
+        let (w, h) = ds.raster_size();
+        let gt = ds.geo_transform().unwrap();
+        let band = ds.rasterband(1).unwrap();
+        let nodata = band.no_data_value().unwrap();
+        let v: Vec<f64> = band.read_as::<f64>((0, 0), (w, h), (w, h), None).unwrap().data().to_vec();
+        (w, h, gt, v.into_iter().map(|x| if x == nodata { f64::NAN } else { x }).collect::<Vec<f64>>())
+    };
+    let (w, h, gt, dsm) = read("dsm.tif");
+    let (_, _, gt2, dtm) = read("dtm.tif");
+    assert_eq!(gt, gt2);
+    let trees = (0..dsm.len()).filter(|&k| dsm[k] > dtm[k] + 5.0).count();
+    assert!(trees > 500, "{trees} pixels with returns 5 m above the ground");
+    assert!((0..dsm.len()).all(|k| !(dsm[k] < dtm[k] - 1e-3)), "DSM below the DTM");
+    // The files are in the run's frame: here the LAS's projected CRS in feet, local metres being
+    // (E − e0, N − n0) · unit. Pixel centres in local metres, then brute force over them.
+    let mission: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("mission.json")).unwrap()).unwrap();
+    let pr = &mission["georef"]["projection"];
+    let (e0, n0, unit) = (pr["e0"].as_f64().unwrap(), pr["n0"].as_f64().unwrap(), pr["unit_m"].as_f64().unwrap());
+    let centre = |col: usize, row: usize| {
+        ((gt[0] + (col as f64 + 0.5) * gt[1] - e0) * unit, (gt[3] + (row as f64 + 0.5) * gt[5] - n0) * unit)
+    };
+    let mut checked = 0;
+    for v in &summary.variants {
+        assert!(v.checked, "{}", v.variant);
+        let flight: FlightFile =
+            serde_json::from_str(&std::fs::read_to_string(out.join(format!("flight_{}.json", v.variant))).unwrap())
+                .unwrap();
+        for r in &flight.routes {
+            let body = if r.takeoff_column { &r.path[1..r.path.len() - 1] } else { &r.path[..] };
+            for seg in body.windows(2) {
+                for t in 0..=100 {
+                    let f = t as f64 / 100.0;
+                    let q: Vec<f64> = (0..3).map(|k| seg[0][k] + f * (seg[1][k] - seg[0][k])).collect();
+                    let mut hi = f64::NEG_INFINITY;
+                    for row in 0..h {
+                        for col in 0..w {
+                            let (px, py) = centre(col, row);
+                            if (px - q[0]).hypot(py - q[1]) <= RADIUS {
+                                let k = row * w + col;
+                                hi = hi.max(dsm[k]).max(dtm[k]);
+                            }
+                        }
+                    }
+                    if hi.is_finite() {
+                        checked += 1;
+                        assert!(
+                            q[2] - hi >= CLEARANCE - 1e-3,
+                            "{} UAV {}: {:.2} m over the DSM at {q:?}",
+                            v.variant,
+                            r.uav,
+                            q[2] - hi
+                        );
+                    }
+                }
+            }
+        }
+    }
+    assert!(checked > 1000, "{checked} points checked");
 }

@@ -319,6 +319,8 @@ fn band_rects(field: &Field, ext: [f64; 4], lv: &[f64], res: usize) -> Vec<([f64
 enum MapField {
     Height,
     Error,
+    /// A point cloud's DSM above its DTM (trees, buildings).
+    Canopy,
 }
 
 struct RouteLine {
@@ -346,6 +348,7 @@ impl MapFig<'_> {
         let v = match self.field {
             MapField::Height => &p.z,
             MapField::Error => p.fit_error.as_ref()?,
+            MapField::Canopy => p.dsm_above_dtm.as_ref()?,
         };
         Some(Field { p, v })
     }
@@ -375,7 +378,7 @@ impl MapFig<'_> {
     fn legend_levels(&self, f: &Field) -> (Vec<f64>, Vec<RGBColor>) {
         let (lo, hi) = finite_range(f.v.iter().copied()).unwrap_or((0.0, 1.0));
         let lv = match self.field {
-            MapField::Height => levels(lo, hi, 14),
+            MapField::Height | MapField::Canopy => levels(lo, hi, 14),
             MapField::Error => {
                 let a = lo.abs().max(hi.abs()).max(1e-9);
                 let step = nice_step(2.0 * a, 11);
@@ -387,7 +390,7 @@ impl MapFig<'_> {
         let colours = (0..nb)
             .map(|b| {
                 let t = (b as f64 + 0.5) / nb as f64;
-                let c = if self.field == MapField::Height { terrain_colour(t) } else { diverging_colour(t) };
+                let c = if self.field == MapField::Error { diverging_colour(t) } else { terrain_colour(t) };
                 lighten(c, self.lighten)
             })
             .collect();
@@ -481,7 +484,11 @@ impl Figure for MapFig<'_> {
             chart.draw_series(
                 rects.iter().map(|(r, b)| Rectangle::new([(r[0], r[1]), (r[2], r[3])], colours[*b].filled())),
             )?;
-            let desc = if self.field == MapField::Height { "height (m)" } else { "surface − data (m)" };
+            let desc = match self.field {
+                MapField::Height => "height (m)",
+                MapField::Error => "surface − data (m)",
+                MapField::Canopy => "DSM − DTM (m)",
+            };
             colour_bar(&bar, &lv, &colours, desc)?;
         }
         if let Some(p) = self.preview {
@@ -976,6 +983,13 @@ pub fn render_all(dir: &Path) -> Result<Vec<PathBuf>> {
             format!("{name}: terrain, AOI and {} cells ({} flown)", p.cells.len(), p.cells.len() - p.dropped.len());
         let fig = MapFig { cells: true, depot, ..map(title) };
         files.extend(save(&fig, &out.join("terrain"))?);
+        if p.dsm_above_dtm.is_some() {
+            let fig = MapFig {
+                field: MapField::Canopy,
+                ..map(format!("{name}: DSM above DTM (highest returns above the ground)"))
+            };
+            files.extend(save(&fig, &out.join("dsm_above_dtm"))?);
+        }
         if p.fit_error.is_some() {
             let fig = MapFig { field: MapField::Error, ..map(format!("{name}: fit error (surface − data)")) };
             files.extend(save(&fig, &out.join("fit_error"))?);
@@ -1228,6 +1242,7 @@ mod tests {
             aoi: [0.0, 0.0, 20.0, 10.0],
             cells: vec![],
             dropped: vec![],
+            dsm_above_dtm: None,
             polygon: vec![],
         };
         let f = Field { p: &p, v: &p.z };

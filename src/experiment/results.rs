@@ -153,10 +153,14 @@ pub struct SafetySummary {
     /// Raw ground at the take-off point and the climb from it to the depot node, metres.
     pub takeoff_ground_m: f64,
     pub climb_m: f64,
-    /// Whether the terrain had a surface model (DSM) beside the ground.
+    /// Whether the terrain had a surface model beside the ground: a point cloud's highest
+    /// returns, or a resampled raster's highest source samples behind each node.
     pub dsm: bool,
-    /// Nodes of the raw grid that are unknown (filled holes without a DSM return).
+    /// Nodes of the raw grid that are unknown (filled holes without a DSM return), after small
+    /// gaps were given their highest neighbour (`safety.fill_gaps_m`; counted in `gaps_filled`).
     pub unknown_nodes: usize,
+    #[serde(default)]
+    pub gaps_filled: usize,
     pub views: Vec<ViewSafety>,
     /// The depot node was lifted to keep the clearance (from, to).
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -196,6 +200,10 @@ pub struct TerrainPreview {
     /// with no clearance to be had), in either view.
     #[serde(default)]
     pub dropped: Vec<usize>,
+    /// Point clouds: the DSM's height above the DTM per preview node (0 where either is
+    /// unknown), for the canopy plot.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dsm_above_dtm: Option<Vec<f64>>,
     /// The AOI polygon's rings (outer first) in local metres, when the AOI is a polygon.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub polygon: Vec<Vec<[f64; 2]>>,

@@ -373,10 +373,38 @@ fn plan_stage(cfg: &Config, res: &Resolved, surface: &dyn Surface, area: &Area, 
     let climb = depot_node[2] - g;
     let route_bound_m = endurance.route_bound_m(climb, climb)?;
     let mut legs = BTreeMap::new();
-    for (view, sw) in &safe {
-        let mut nodes = vec![depot_node];
-        nodes.extend(sw.waypoints.iter().map(|w| w.position));
-        let plan = LegPlan::new(env, nodes, s, 2.0 * route_bound_m + 1.0)?;
+    for (view, sw) in safe.iter_mut() {
+        let forbidden_m = 2.0 * route_bound_m + 1.0;
+        let plan_for = |wps: &[Waypoint]| {
+            let mut nodes = vec![depot_node];
+            nodes.extend(wps.iter().map(|w| w.position));
+            LegPlan::new(env, nodes, s, forbidden_m)
+        };
+        let mut plan = plan_for(&sw.waypoints)?;
+        // A waypoint no path over known ground reaches from the depot cannot be flown: drop it
+        // (no path between reachable nodes passes over it, so the others' legs are unchanged).
+        let n1 = plan.nodes.len();
+        let cut: Vec<usize> = (1..n1).filter(|&k| plan.length_m[k] >= forbidden_m).collect();
+        if !cut.is_empty() {
+            for &k in cut.iter().rev() {
+                let w = sw.waypoints.remove(k - 1);
+                let reason = "no leg over known ground reaches it from the depot (unknown ground all around)";
+                if s.on_unknown == crate::mission::clearance::OnUnknown::Refuse {
+                    return Err(Error::input(
+                        "safety.on_unknown",
+                        format!("refuse: cell {} (col {}, row {}): {reason}", w.id, w.col, w.row),
+                    ));
+                }
+                sw.dropped.push(DroppedCell { id: w.id, col: w.col, row: w.row, reason: reason.into() });
+            }
+            if sw.waypoints.is_empty() {
+                return Err(Error::input(
+                    "aoi",
+                    format!("no cell of the {view} view can be reached over known ground"),
+                ));
+            }
+            plan = plan_for(&sw.waypoints)?;
+        }
         legs.insert(*view, plan);
     }
     Ok(Planned { cells, safe, legs, depot: depot_node, depot_lifted, takeoff_ground, endurance, route_bound_m })
@@ -463,7 +491,8 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     let grid = &terrain.grid;
     let fitted = fit_stage(cfg, grid, &dir, &mut timer)?;
     let area = resolve_aoi(cfg, fitted.surface.extent(), terrain.georef.as_ref())?;
-    let raw = RawTerrain::new(grid, &terrain.measured, terrain.dsm.as_deref())?;
+    let mut raw = RawTerrain::new(grid, &terrain.measured, terrain.dsm.as_deref())?;
+    raw.fill_gaps(cfg.safety.fill_gaps_m);
     let planned = timer.time("waypoints", || {
         let env = Envelope::new(&raw, cfg.safety.safety_radius_m);
         plan_stage(cfg, &res, fitted.surface.as_ref(), &area, &env)
@@ -599,6 +628,16 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     if let Some(p) = &area.polygon {
         preview.polygon = std::iter::once(p.outer.clone()).chain(p.holes.iter().cloned()).collect();
     }
+    let point_cloud = terrain.read_report.as_ref().is_some_and(|r| r.dsm_points > 0);
+    if let (true, Some(dsm)) = (point_cloud, &terrain.dsm) {
+        // The DTM and DSM the mission was checked against, for a GIS, and the canopy plot.
+        let dtm: Vec<f64> = (0..grid.len()).map(|k| if terrain.measured[k] { grid.z[k] } else { f64::NAN }).collect();
+        crate::export::raster::write_geotiff(&dir.join("dtm.tif"), grid, &dtm, terrain.georef.as_ref())?;
+        crate::export::raster::write_geotiff(&dir.join("dsm.tif"), grid, dsm, terrain.georef.as_ref())?;
+        let above: Vec<f64> =
+            (0..grid.len()).map(|k| if (dsm[k] - dtm[k]).is_finite() { dsm[k] - dtm[k] } else { 0.0 }).collect();
+        preview.dsm_above_dtm = Some(downsample(grid, &above));
+    }
     if let Some((kx, ky)) = fitted.knots {
         preview.knots_x = Some(kx);
         preview.knots_y = Some(ky);
@@ -669,6 +708,7 @@ fn safety_summary(cfg: &Config, p: &Planned, raw: &RawTerrain, dsm: bool) -> Saf
         climb_m: p.depot[2] - p.takeoff_ground[2],
         dsm,
         unknown_nodes: raw.top.iter().filter(|v| !v.is_finite()).count(),
+        gaps_filled: raw.gaps_filled,
         views: p
             .safe
             .iter()
@@ -705,14 +745,24 @@ pub fn provenance(config_file: &Path, started_unix_s: u64) -> Provenance {
     }
 }
 
+/// Every how many nodes the preview keeps one (at most 160 per side).
+fn preview_step(grid: &GridCloud) -> usize {
+    grid.nx.max(grid.ny).div_ceil(160).max(1)
+}
+
+/// `v` (one value per grid node) at the preview's nodes.
+fn downsample(grid: &GridCloud, v: &[f64]) -> Vec<f64> {
+    let step = preview_step(grid);
+    (0..grid.ny).step_by(step).flat_map(|j| (0..grid.nx).step_by(step).map(move |i| v[j * grid.nx + i])).collect()
+}
+
 /// A copy of the grid down-sampled to at most 160 nodes per side, with the AOI and cells, and
 /// the signed fit error (surface − data) per full-resolution node when given.
 pub fn terrain_preview(grid: &GridCloud, cells: &CellGrid, fit_error: Option<&[f64]>) -> TerrainPreview {
-    let step = grid.nx.max(grid.ny).div_ceil(160).max(1);
+    let step = preview_step(grid);
     let xs: Vec<usize> = (0..grid.nx).step_by(step).collect();
     let ys: Vec<usize> = (0..grid.ny).step_by(step).collect();
-    let pick =
-        |v: &[f64]| -> Vec<f64> { ys.iter().flat_map(|&j| xs.iter().map(move |&i| v[j * grid.nx + i])).collect() };
+    let pick = |v: &[f64]| downsample(grid, v);
     let histogram = fit_error.map(|e| {
         let lim = e.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-9);
         let bins = 40;
@@ -737,6 +787,7 @@ pub fn terrain_preview(grid: &GridCloud, cells: &CellGrid, fit_error: Option<&[f
         knots_x: None,
         knots_y: None,
         dropped: Vec::new(),
+        dsm_above_dtm: None,
         polygon: Vec::new(),
         aoi: [a.x_min, a.y_min, a.x_max, a.y_max],
         cells: (0..cells.rows)

@@ -399,6 +399,7 @@ pub(crate) mod tests {
             aoi: [0.0, 0.0, 500.0, 400.0],
             cells,
             dropped: vec![],
+            dsm_above_dtm: None,
             polygon: vec![],
         };
         std::fs::write(dir.join("terrain_preview.json"), serde_json::to_string(&preview).unwrap()).unwrap();

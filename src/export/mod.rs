@@ -3,5 +3,6 @@
 
 pub mod geo;
 pub mod mission;
+pub mod raster;
 
 pub use crate::io::{read_json, write_atomic, write_json};

@@ -66,6 +66,11 @@ pub struct SafetySettings {
     pub max_agl_m: f64,
     pub on_violation: OnViolation,
     pub on_unknown: OnUnknown,
+    /// Gaps in the data (nodes with neither a ground height nor any return) that have a known
+    /// node within this distance take the highest known sample within it: a few square metres
+    /// of LiDAR with no return (water, dark roofs, occlusion) inside the cloud. 0 leaves every
+    /// gap unknown. Default 5 m; nothing larger than that is ever assumed.
+    pub fill_gaps_m: f64,
 }
 
 impl Default for SafetySettings {
@@ -76,6 +81,7 @@ impl Default for SafetySettings {
             max_agl_m: 120.0,
             on_violation: OnViolation::Repair,
             on_unknown: OnUnknown::Drop,
+            fill_gaps_m: 5.0,
         }
     }
 }
@@ -90,6 +96,10 @@ impl SafetySettings {
         let r = self.safety_radius_m;
         if !(r >= 0.0 && r.is_finite() && r <= 10_000.0) {
             return Err(Error::input("safety.safety_radius_m", format!("{r} must be in [0, 10000] metres")));
+        }
+        let g = self.fill_gaps_m;
+        if !(g >= 0.0 && g <= 50.0) {
+            return Err(Error::input("safety.fill_gaps_m", format!("{g} must be in [0, 50] metres")));
         }
         let a = self.max_agl_m;
         if !(a > 0.0 && a.is_finite()) {
@@ -113,6 +123,8 @@ pub struct RawTerrain {
     pub top: Vec<f64>,
     /// The DTM heights where measured (`NaN` elsewhere), for heights above ground.
     pub ground: Vec<f64>,
+    /// Gap nodes given the highest known sample around them ([`RawTerrain::fill_gaps`]).
+    pub gaps_filled: usize,
 }
 
 impl RawTerrain {
@@ -139,7 +151,54 @@ impl RawTerrain {
                 }
             })
             .collect();
-        Ok(RawTerrain { nx: grid.nx, ny: grid.ny, x0: grid.x0, y0: grid.y0, dx: grid.dx, dy: grid.dy, top, ground })
+        Ok(RawTerrain {
+            nx: grid.nx,
+            ny: grid.ny,
+            x0: grid.x0,
+            y0: grid.y0,
+            dx: grid.dx,
+            dy: grid.dy,
+            top,
+            ground,
+            gaps_filled: 0,
+        })
+    }
+
+    /// Gives every unknown node that has a known node within `r` metres the highest known sample
+    /// within `r` (conservative for clearance: a gap is taken to be as high as the highest thing
+    /// beside it). Ground heights stay unknown: no cell is centred on a gap. Returns how many.
+    pub fn fill_gaps(&mut self, r: f64) -> usize {
+        let (wi, wj) = ((r / self.dx).floor() as i64, (r / self.dy).floor() as i64);
+        if r <= 0.0 || (wi == 0 && wj == 0) {
+            return 0;
+        }
+        let (nx, ny) = (self.nx as i64, self.ny as i64);
+        let mut fills = Vec::new();
+        for j in 0..ny {
+            for i in 0..nx {
+                if self.top[(j * nx + i) as usize].is_finite() {
+                    continue;
+                }
+                let mut hi = f64::NEG_INFINITY;
+                for b in (j - wj).max(0)..=(j + wj).min(ny - 1) {
+                    for a in (i - wi).max(0)..=(i + wi).min(nx - 1) {
+                        let d = ((a - i) as f64 * self.dx).hypot((b - j) as f64 * self.dy);
+                        let v = self.top[(b * nx + a) as usize];
+                        if d <= r && v.is_finite() {
+                            hi = hi.max(v);
+                        }
+                    }
+                }
+                if hi.is_finite() {
+                    fills.push(((j * nx + i) as usize, hi));
+                }
+            }
+        }
+        for &(k, v) in &fills {
+            self.top[k] = v;
+        }
+        self.gaps_filled += fills.len();
+        fills.len()
     }
 
     /// Share of the grid nodes inside `r` that are unknown; a rectangle holding no node counts
@@ -495,6 +554,26 @@ mod tests {
         let raw = RawTerrain::new(&g, &measured, Some(&dsm)).unwrap();
         assert_eq!(raw.highest_within(15.2, 15.3, 0.5), Some(25.0));
         assert_eq!(raw.ground_at(15.2, 15.3), None, "ground under the tree is still unknown");
+    }
+
+    #[test]
+    fn small_gaps_take_their_highest_neighbour_and_large_voids_stay_unknown() {
+        let g = grid(40, 40, 1.0, |x, _| x);
+        let mut measured = vec![true; g.len()];
+        measured[20 * 40 + 20] = false; // a one-node gap
+        for j in 0..40 {
+            for i in 0..12 {
+                measured[j * 40 + i] = false; // a 12 m wide void along the west edge
+            }
+        }
+        let mut raw = RawTerrain::new(&g, &measured, None).unwrap();
+        let n = raw.fill_gaps(2.0);
+        assert_eq!(raw.top[20 * 40 + 20], 22.0, "the highest known sample within 2 m");
+        assert!(raw.ground_at(20.0, 20.0).is_none(), "ground stays unknown");
+        // the void's inner nodes (more than 2 m from data) stay unknown, its rim is filled
+        assert!(!raw.top[20 * 40 + 5].is_finite());
+        assert_eq!(raw.top[20 * 40 + 11], 13.0);
+        assert_eq!(n, 1 + 2 * 40);
     }
 
     #[test]

@@ -98,11 +98,14 @@ pub fn check_waypoints(env: &Envelope, wps: &[Waypoint], h_m: f64, s: &SafetySet
             out.dropped.push(DroppedCell { id: w.id, col: w.col, row: w.row, reason: why });
             Ok(())
         };
-        let Some(gz) = raw.ground_at(w.ground[0], w.ground[1]) else {
+        // The cell centre must be on known terrain: measured ground, or a surface model's return
+        // (a roof, a canopy) where the ground under it was never seen.
+        if raw.ground_at(w.ground[0], w.ground[1]).is_none()
+            && raw.highest_within(w.ground[0], w.ground[1], 0.0).is_none()
+        {
             drop("lies over unknown ground (outside the data, nodata or a filled hole)".into(), &mut out)?;
             continue;
-        };
-        let _ = gz;
+        }
         let obstacle = env.obstacle(w.position[0], w.position[1]);
         let clearance = obstacle.map(|o| w.position[2] - o);
         if let Some(cl) = clearance

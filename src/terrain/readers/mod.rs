@@ -278,11 +278,12 @@ pub struct TerrainData {
     /// Per grid node (same order as `grid.z`): true where the height comes from data, false
     /// where a hole was filled.
     pub measured: Vec<bool>,
-    /// A surface model on the same grid (same order as `grid.z`): the highest return per node
-    /// (trees, buildings), `NaN` where the source has none. Point clouds give one (LAS/LAZ: the
-    /// highest non-noise return in the cell centred on the node, never below the DTM there);
-    /// rasters are bare-earth or surface models already and give `None`. Clearance is checked
-    /// against the higher of the two.
+    /// A surface model on the same grid (same order as `grid.z`), `NaN` where the source has
+    /// none. Point clouds: the highest non-noise return in the cell centred on the node, never
+    /// below the DTM there (trees, buildings). Resampled rasters: the highest source sample
+    /// behind each node (a bilinear node can sit below a source peak beside it). Rasters read on
+    /// their own grid and XYZ points give `None`. Clearance is checked against the higher of it
+    /// and the ground.
     pub dsm: Option<Vec<f64>>,
 }
 

@@ -25,6 +25,17 @@ pub const MAX_GRID_NODES: usize = 50_000_000;
 /// metres, row-major from the north edge, `NaN` for voids.
 pub(crate) type BlockReader<'a> = dyn Fn(usize, usize, usize, usize) -> Result<Vec<f64>> + 'a;
 
+/// The highest source sample behind a resampled node (the corners with weight), `NaN` when one
+/// of them is void: a bilinear node can sit below a source peak it lies beside, and clearance is
+/// proven against the source samples, so this is given as the node's surface model
+/// ([`TerrainData::dsm`]).
+fn source_top(corners: &[(usize, f64); 4], src: &[f64], all_valid: bool) -> f64 {
+    if !all_valid {
+        return f64::NAN;
+    }
+    corners.iter().filter(|c| c.1 >= 1e-12).map(|&(q, _)| src[q]).fold(f64::NEG_INFINITY, f64::max)
+}
+
 fn grid_too_big(path: &Path, nx: usize, ny: usize, dx: f64, dy: f64) -> Result<()> {
     if nx.saturating_mul(ny) > MAX_GRID_NODES {
         return Err(Error::parse(
@@ -234,6 +245,7 @@ impl GeoRaster {
         let y0 = y_min + 0.5 * ((y_max - y_min) - (ny - 1) as f64 * dy);
         let mut z = Vec::with_capacity(nx * ny);
         let mut measured = Vec::with_capacity(nx * ny);
+        let mut top = Vec::with_capacity(nx * ny);
         // Every node to source degrees in one batch through GDAL/PROJ.
         let nodes: Vec<[f64; 2]> =
             (0..ny).flat_map(|j| (0..nx).map(move |i| [x0 + i as f64 * dx, y0 + j as f64 * dy])).collect();
@@ -262,6 +274,7 @@ impl GeoRaster {
                 let ok = corners.iter().all(|&(q, wt)| wt < 1e-12 || valid[q]);
                 z.push(v);
                 measured.push(ok);
+                top.push(source_top(&corners, &sub, ok));
             }
         }
         let filled = measured.iter().filter(|m| !**m).count();
@@ -270,7 +283,7 @@ impl GeoRaster {
         report.holes_filled = filled as u64;
         report.crs = georef.crs.clone();
         report.vertical_datum = vd.describe();
-        Ok(TerrainData { grid, georef: Some(georef), report, measured, dsm: None })
+        Ok(TerrainData { grid, georef: Some(georef), report, measured, dsm: Some(top) })
     }
 }
 
@@ -382,6 +395,7 @@ impl ProjRaster {
         fill_holes(&mut src, bw, bh).map_err(|e| Error::parse(path, e.to_string()))?;
         let mut z = Vec::with_capacity(nx * ny);
         let mut measured = Vec::with_capacity(nx * ny);
+        let mut top = Vec::with_capacity(nx * ny);
         for j in 0..ny {
             for i in 0..nx {
                 let fx = ((x0 + i as f64 * dx) / sdx - si0 as f64).clamp(0.0, (bw - 1) as f64);
@@ -396,7 +410,9 @@ impl ProjRaster {
                     (k + bw + 1, tx * ty),
                 ];
                 z.push(corners.iter().map(|&(q, wt)| wt * src[q]).sum());
-                measured.push(corners.iter().all(|&(q, wt)| wt < 1e-12 || valid[q]));
+                let ok = corners.iter().all(|&(q, wt)| wt < 1e-12 || valid[q]);
+                measured.push(ok);
+                top.push(source_top(&corners, &src, ok));
             }
         }
         let filled = measured.iter().filter(|m| !**m).count();
@@ -409,7 +425,7 @@ impl ProjRaster {
             None => "none: local metres (no georeference)".into(),
         };
         report.vertical_datum = vd.describe();
-        Ok(TerrainData { grid, georef, report, measured, dsm: None })
+        Ok(TerrainData { grid, georef, report, measured, dsm: Some(top) })
     }
 }
 
