@@ -43,6 +43,10 @@ pub struct Config {
     /// Terrain clearance over the raw data, unknown ground and the altitude limit.
     #[serde(default)]
     pub safety: crate::mission::clearance::SafetySettings,
+    /// No-fly zones (`[[no_fly]]`): no waypoint inside one (or within the safety radius), no leg
+    /// across one; legs go around them.
+    #[serde(default)]
+    pub no_fly: Vec<NoFlyConfig>,
     /// Ground-station / viewer exports written by every run (none by default).
     #[serde(default)]
     pub export: ExportConfig,
@@ -156,6 +160,20 @@ impl AoiConfig {
     pub fn max_cell_void(&self) -> f64 {
         self.max_cell_void.unwrap_or(0.5)
     }
+}
+
+/// One no-fly zone: a polygon in degrees or metres, or from a GeoJSON/KML file.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoFlyConfig {
+    /// A name for messages and plots (default `zone N`).
+    pub name: Option<String>,
+    /// Vertices as `[lat, lon]`.
+    pub polygon: Option<Vec<[f64; 2]>>,
+    /// Vertices as `[x, y]` in local metres.
+    pub polygon_local: Option<Vec<[f64; 2]>>,
+    /// A GeoJSON or KML file (path relative to the config file; its first polygon).
+    pub file: Option<PathBuf>,
 }
 
 /// Named cameras.
@@ -552,6 +570,37 @@ impl Config {
                          lon_max, or a polygon (polygon, polygon_local, polygon_file)",
                         ));
                     }
+                }
+            }
+        }
+        for (k, z) in self.no_fly.iter().enumerate() {
+            let key = format!("no_fly[{k}]");
+            let given = [z.polygon.is_some(), z.polygon_local.is_some(), z.file.is_some()];
+            if given.iter().filter(|g| **g).count() != 1 {
+                return Err(bad(file, &key, "zone", "give exactly one of polygon, polygon_local or file"));
+            }
+            if (z.polygon.is_some() || z.file.is_some()) && matches!(self.terrain, TerrainConfig::Synthetic { .. }) {
+                return Err(bad(
+                    file,
+                    &key,
+                    "in latitude/longitude",
+                    "a synthetic terrain has no georeference: give polygon_local",
+                ));
+            }
+            if let Some(v) = z.polygon_local.as_ref().or(z.polygon.as_ref()) {
+                let which = if z.polygon_local.is_some() { "polygon_local" } else { "polygon" };
+                crate::mission::area::Polygon::new(v.clone(), vec![], &format!("{key}.{which}"))
+                    .map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
+            }
+            if let Some(f) = &z.file {
+                let p = self.resolve_path(f);
+                if !p.is_file() {
+                    return Err(bad(
+                        file,
+                        &format!("{key}.file"),
+                        format!("{:?}", f.display().to_string()),
+                        &format!("file not found (looked for {})", p.display()),
+                    ));
                 }
             }
         }

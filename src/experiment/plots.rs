@@ -522,6 +522,17 @@ impl Figure for MapFig<'_> {
                 }
                 chart.draw_series(std::iter::once(PathElement::new(pts, BLUE.stroke_width(2))))?;
             }
+            let red = RGBColor(0xd0, 0x10, 0x10);
+            for ring in &p.no_fly {
+                let pts: Vec<(f64, f64)> = ring.iter().map(|q| (q[0], q[1])).collect();
+                chart.draw_series(std::iter::once(Polygon::new(pts, red.mix(0.35).filled())))?;
+            }
+            if !p.no_fly.is_empty() {
+                chart
+                    .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
+                    .label(format!("no-fly zones ({})", p.no_fly.len()))
+                    .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 18, y + 6)], red.mix(0.35).filled()));
+            }
             if self.knots {
                 let e = Field { p, v: &p.z }.extent();
                 let style = BLACK.mix(0.75).stroke_width(1);
@@ -1244,6 +1255,7 @@ mod tests {
             dropped: vec![],
             dsm_above_dtm: None,
             polygon: vec![],
+            no_fly: vec![],
         };
         let f = Field { p: &p, v: &p.z };
         assert_eq!(f.at(5.0, 5.0), Some(2.5));

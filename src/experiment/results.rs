@@ -207,6 +207,9 @@ pub struct TerrainPreview {
     /// The AOI polygon's rings (outer first) in local metres, when the AOI is a polygon.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub polygon: Vec<Vec<[f64; 2]>>,
+    /// The no-fly zones' rings in local metres.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub no_fly: Vec<Vec<[f64; 2]>>,
 }
 
 impl TerrainPreview {

@@ -112,20 +112,9 @@ pub struct Area {
 /// The AOI in local metres: as given, converted from latitude/longitude, a polygon (inline or
 /// from a file) with its bounding rectangle, or the whole extent.
 pub fn resolve_aoi(cfg: &Config, extent: Rect, georef: Option<&GeoRef>) -> Result<Area> {
+    let to_local = |key: &str, ring: &[[f64; 2]], lat_first: bool| ring_to_local(georef, key, ring, lat_first);
     let geo = |key: &str| {
         georef.ok_or_else(|| Error::input(key, "given in latitude/longitude, but the terrain has no georeference"))
-    };
-    let to_local = |key: &str, ring: &[[f64; 2]], lat_first: bool| -> Result<Vec<[f64; 2]>> {
-        let g = geo(key)?;
-        ring.iter()
-            .map(|p| {
-                let (lat, lon) = if lat_first { (p[0], p[1]) } else { (p[1], p[0]) };
-                if !(lat.abs() <= 90.0 && lon.abs() <= 180.0) {
-                    return Err(Error::input(key, format!("vertex {p:?} is not a latitude/longitude")));
-                }
-                g.try_to_local(lat, lon).map(|(x, y)| [x, y])
-            })
-            .collect()
     };
     let a = cfg.aoi.clone().unwrap_or_default();
     let polygon = if let Some(v) = &a.polygon_local {
@@ -177,6 +166,46 @@ pub fn resolve_aoi(cfg: &Config, extent: Rect, georef: Option<&GeoRef>) -> Resul
         (None, None) => extent,
     };
     Ok(Area { rect, polygon: None })
+}
+
+/// A ring in degrees (`[lat, lon]` when `lat_first`, else `[lon, lat]` as files have it) in
+/// local metres; errors name `key`.
+fn ring_to_local(georef: Option<&GeoRef>, key: &str, ring: &[[f64; 2]], lat_first: bool) -> Result<Vec<[f64; 2]>> {
+    let g =
+        georef.ok_or_else(|| Error::input(key, "given in latitude/longitude, but the terrain has no georeference"))?;
+    ring.iter()
+        .map(|p| {
+            let (lat, lon) = if lat_first { (p[0], p[1]) } else { (p[1], p[0]) };
+            if !(lat.abs() <= 90.0 && lon.abs() <= 180.0) {
+                return Err(Error::input(key, format!("vertex {p:?} is not a latitude/longitude")));
+            }
+            g.try_to_local(lat, lon).map(|(x, y)| [x, y])
+        })
+        .collect()
+}
+
+/// The no-fly zones in local metres, with their names.
+pub fn resolve_no_fly(cfg: &Config, georef: Option<&GeoRef>) -> Result<Vec<(String, Polygon)>> {
+    cfg.no_fly
+        .iter()
+        .enumerate()
+        .map(|(k, z)| {
+            let key = format!("no_fly[{k}]");
+            let name = z.name.clone().unwrap_or_else(|| format!("zone {}", k + 1));
+            let ring = if let Some(v) = &z.polygon_local {
+                v.clone()
+            } else if let Some(v) = &z.polygon {
+                ring_to_local(georef, &format!("{key}.polygon"), v, true)?
+            } else if let Some(f) = &z.file {
+                let path = cfg.resolve_path(f);
+                let (outer, _) = read_polygon_file(&path)?;
+                ring_to_local(georef, &format!("{key}.file"), &outer, false)?
+            } else {
+                return Err(Error::input(key, "give polygon, polygon_local or file"));
+            };
+            Ok((name, Polygon::new(ring, vec![], &key)?))
+        })
+        .collect()
 }
 
 /// Cells left out before any waypoint is placed: outside the polygon (less than
@@ -287,11 +316,20 @@ struct Planned {
     takeoff_ground: [f64; 3],
     endurance: Endurance,
     route_bound_m: f64,
+    /// The no-fly zones (names, local polygons).
+    zones: Vec<(String, Polygon)>,
 }
 
 /// Places the waypoints on the model, then proves (or repairs) their clearance over the raw
 /// terrain, places the depot, plans every leg and derives the route bound.
-fn plan_stage(cfg: &Config, res: &Resolved, surface: &dyn Surface, area: &Area, env: &Envelope) -> Result<Planned> {
+fn plan_stage(
+    cfg: &Config,
+    res: &Resolved,
+    surface: &dyn Surface,
+    area: &Area,
+    zones: &[(String, Polygon)],
+    env: &Envelope,
+) -> Result<Planned> {
     let aoi = area.rect;
     let s = &cfg.safety;
     let h = res.altitude_m;
@@ -321,6 +359,21 @@ fn plan_stage(cfg: &Config, res: &Resolved, surface: &dyn Surface, area: &Area, 
         wps.retain(|w| !out_ids.contains(&w.id));
         let mut sw = check_waypoints(env, &wps, h, s)?;
         sw.dropped.splice(0..0, left_out.iter().cloned());
+        // No waypoint in a no-fly zone, nor within the safety radius of one.
+        let mut kept = Vec::with_capacity(sw.waypoints.len());
+        for w in std::mem::take(&mut sw.waypoints) {
+            let p = [w.position[0], w.position[1]];
+            match zones.iter().find(|(_, z)| !z.segment_clear(p, p, s.safety_radius_m)) {
+                Some((name, _)) => sw.dropped.push(DroppedCell {
+                    id: w.id,
+                    col: w.col,
+                    row: w.row,
+                    reason: format!("its waypoint is in no-fly zone {name} or within {} m of it", s.safety_radius_m),
+                }),
+                None => kept.push(w),
+            }
+        }
+        sw.waypoints = kept;
         if sw.waypoints.is_empty() {
             return Err(Error::input(
                 "aoi",
@@ -372,19 +425,38 @@ fn plan_stage(cfg: &Config, res: &Resolved, surface: &dyn Surface, area: &Area, 
     let endurance = cfg.endurance();
     let climb = depot_node[2] - g;
     let route_bound_m = endurance.route_bound_m(climb, climb)?;
+    // Transit nodes at the zones' corners, at mission altitude or the clearance, whichever is
+    // higher, where the ground is known and no zone is near.
+    let polys: Vec<Polygon> = zones.iter().map(|z| z.1.clone()).collect();
+    let mut transit = Vec::new();
+    for z in &polys {
+        for c in z.corner_points(s.safety_radius_m) {
+            let ext = surface.extent();
+            if !(c[0] >= ext.x_min && c[0] <= ext.x_max && c[1] >= ext.y_min && c[1] <= ext.y_max) {
+                continue;
+            }
+            let (Some(o), true) =
+                (env.obstacle(c[0], c[1]), polys.iter().all(|q| q.segment_clear(c, c, s.safety_radius_m)))
+            else {
+                continue;
+            };
+            transit.push([c[0], c[1], (surface.height(c[0], c[1]) + h).max(o + s.min_clearance_m)]);
+        }
+    }
     let mut legs = BTreeMap::new();
     for (view, sw) in safe.iter_mut() {
         let forbidden_m = 2.0 * route_bound_m + 1.0;
         let plan_for = |wps: &[Waypoint]| {
             let mut nodes = vec![depot_node];
             nodes.extend(wps.iter().map(|w| w.position));
-            LegPlan::new(env, nodes, s, forbidden_m)
+            let routed = nodes.len();
+            nodes.extend(transit.iter().copied());
+            LegPlan::with_zones(env, nodes, routed, &polys, s, forbidden_m)
         };
         let mut plan = plan_for(&sw.waypoints)?;
         // A waypoint no path over known ground reaches from the depot cannot be flown: drop it
         // (no path between reachable nodes passes over it, so the others' legs are unchanged).
-        let n1 = plan.nodes.len();
-        let cut: Vec<usize> = (1..n1).filter(|&k| plan.length_m[k] >= forbidden_m).collect();
+        let cut: Vec<usize> = (1..plan.routed).filter(|&k| plan.length_m[k] >= forbidden_m).collect();
         if !cut.is_empty() {
             for &k in cut.iter().rev() {
                 let w = sw.waypoints.remove(k - 1);
@@ -407,19 +479,33 @@ fn plan_stage(cfg: &Config, res: &Resolved, surface: &dyn Surface, area: &Area, 
         }
         legs.insert(*view, plan);
     }
-    Ok(Planned { cells, safe, legs, depot: depot_node, depot_lifted, takeoff_ground, endurance, route_bound_m })
+    Ok(Planned {
+        cells,
+        safe,
+        legs,
+        depot: depot_node,
+        depot_lifted,
+        takeoff_ground,
+        endurance,
+        route_bound_m,
+        zones: zones.to_vec(),
+    })
 }
 
 /// The routing instance of a view: the legs' flown lengths plus the holds.
 fn instance_of(cfg: &Config, p: &Planned, view: View, uavs: usize) -> Result<Instance> {
     let plan = &p.legs[&view];
     let wps = &p.safe[&view].waypoints;
-    let n1 = plan.nodes.len();
+    let (n1, all) = (plan.routed, plan.nodes.len());
     let hold = p.endurance.hold_m();
     let data = (0..n1 * n1)
         .map(|k| {
             let (i, j) = (k / n1, k % n1);
-            if i == j { 0.0 } else { plan.length_m[k] + 0.5 * hold * ((i != 0) as u8 + (j != 0) as u8) as f64 }
+            if i == j {
+                0.0
+            } else {
+                plan.length_m[i * all + j] + 0.5 * hold * ((i != 0) as u8 + (j != 0) as u8) as f64
+            }
         })
         .collect();
     let fleet = Fleet { uavs, route_bound_m: p.route_bound_m, speed_mps: cfg.fleet.speed_mps };
@@ -465,6 +551,7 @@ fn verify_flights(
                 p.takeoff_ground,
                 p.endurance.hold_m(),
                 route_length(inst, &rt.nodes),
+                &p.zones,
             )
         })
         .collect();
@@ -495,7 +582,8 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     raw.fill_gaps(cfg.safety.fill_gaps_m);
     let planned = timer.time("waypoints", || {
         let env = Envelope::new(&raw, cfg.safety.safety_radius_m);
-        plan_stage(cfg, &res, fitted.surface.as_ref(), &area, &env)
+        let zones = resolve_no_fly(cfg, terrain.georef.as_ref())?;
+        plan_stage(cfg, &res, fitted.surface.as_ref(), &area, &zones, &env)
     })?;
     for (view, sw) in &planned.safe {
         eprintln!(
@@ -628,6 +716,7 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     if let Some(p) = &area.polygon {
         preview.polygon = std::iter::once(p.outer.clone()).chain(p.holes.iter().cloned()).collect();
     }
+    preview.no_fly = planned.zones.iter().map(|z| z.1.outer.clone()).collect();
     let point_cloud = terrain.read_report.as_ref().is_some_and(|r| r.dsm_points > 0);
     if let (true, Some(dsm)) = (point_cloud, &terrain.dsm) {
         // The DTM and DSM the mission was checked against, for a GIS, and the canopy plot.
@@ -789,6 +878,7 @@ pub fn terrain_preview(grid: &GridCloud, cells: &CellGrid, fit_error: Option<&[f
         dropped: Vec::new(),
         dsm_above_dtm: None,
         polygon: Vec::new(),
+        no_fly: Vec::new(),
         aoi: [a.x_min, a.y_min, a.x_max, a.y_max],
         cells: (0..cells.rows)
             .flat_map(|r| (0..cells.cols).map(move |c| (c, r)))

@@ -401,6 +401,7 @@ pub(crate) mod tests {
             dropped: vec![],
             dsm_above_dtm: None,
             polygon: vec![],
+            no_fly: vec![],
         };
         std::fs::write(dir.join("terrain_preview.json"), serde_json::to_string(&preview).unwrap()).unwrap();
         summary

@@ -135,6 +135,61 @@ impl Polygon {
     }
 }
 
+/// Distance from point `p` to segment `a–b`.
+fn point_segment(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let l2 = dx * dx + dy * dy;
+    let t = if l2 > 0.0 { (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    (p[0] - a[0] - t * dx).hypot(p[1] - a[1] - t * dy)
+}
+
+impl Polygon {
+    /// Whether the segment `a–b` stays at least `r` away from the polygon (outer ring): it neither
+    /// enters it nor comes within `r` of an edge. With `r = 0`, whether it keeps out of it.
+    pub fn segment_clear(&self, a: [f64; 2], b: [f64; 2], r: f64) -> bool {
+        if in_ring(&self.outer, a[0], a[1]) || in_ring(&self.outer, b[0], b[1]) {
+            return false;
+        }
+        let n = self.outer.len();
+        (0..n).all(|k| {
+            let (c, d) = (self.outer[k], self.outer[(k + 1) % n]);
+            if segments_cross(a, b, c, d) {
+                return false;
+            }
+            let dist = point_segment(a, c, d)
+                .min(point_segment(b, c, d))
+                .min(point_segment(c, a, b))
+                .min(point_segment(d, a, b));
+            dist >= r
+        })
+    }
+
+    /// Points just outside each vertex of the outer ring, `r + 1` m from both adjacent edges'
+    /// lines (along the vertex's outward bisector): the corners a shortest path around the
+    /// polygon turns at, kept clear by the safety radius.
+    pub fn corner_points(&self, r: f64) -> Vec<[f64; 2]> {
+        let o = &self.outer;
+        let n = o.len();
+        let ccw = ring_area(o) > 0.0;
+        let normal = |p: [f64; 2], q: [f64; 2]| {
+            let (dx, dy) = (q[0] - p[0], q[1] - p[1]);
+            let l = dx.hypot(dy).max(1e-12);
+            if ccw { [dy / l, -dx / l] } else { [-dy / l, dx / l] }
+        };
+        (0..n)
+            .map(|k| {
+                let (prev, v, next) = (o[(k + n - 1) % n], o[k], o[(k + 1) % n]);
+                let (n1, n2) = (normal(prev, v), normal(v, next));
+                let m = [n1[0] + n2[0], n1[1] + n2[1]];
+                let ml = m[0].hypot(m[1]).max(1e-12);
+                let m = [m[0] / ml, m[1] / ml];
+                let t = (r + 1.0) / (m[0] * n1[0] + m[1] * n1[1]).max(0.2);
+                [v[0] + t * m[0], v[1] + t * m[1]]
+            })
+            .collect()
+    }
+}
+
 /// Rings read from a polygon file, as `[lon, lat]` pairs: the outer ring, then the holes.
 pub fn read_polygon_file(path: &std::path::Path) -> Result<(Vec<[f64; 2]>, Vec<Vec<[f64; 2]>>)> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
@@ -237,6 +292,26 @@ mod tests {
         assert!((p.coverage(&half) - 0.5).abs() < 1e-12);
         let hole = Rect { x_min: 40.0, y_min: 40.0, x_max: 60.0, y_max: 60.0 };
         assert_eq!(p.coverage(&hole), 0.0);
+    }
+
+    #[test]
+    fn segments_around_a_zone_and_its_corners() {
+        let z = Polygon::new(square(100.0, 100.0, 100.0), vec![], "no_fly").unwrap();
+        assert!(!z.segment_clear([0.0, 150.0], [300.0, 150.0], 0.0), "straight through");
+        assert!(z.segment_clear([0.0, 50.0], [300.0, 50.0], 10.0), "50 m south of it");
+        assert!(!z.segment_clear([0.0, 95.0], [300.0, 95.0], 10.0), "within the radius");
+        assert!(z.segment_clear([0.0, 95.0], [300.0, 95.0], 0.0));
+        let c = z.corner_points(10.0);
+        assert_eq!(c.len(), 4);
+        for p in &c {
+            assert!(!z.contains(p[0], p[1]));
+            // 11 m from both edge lines at a right-angled corner
+            let dx = (p[0] - 100.0).abs().min((p[0] - 200.0).abs());
+            let dy = (p[1] - 100.0).abs().min((p[1] - 200.0).abs());
+            assert!((dx - 11.0).abs() < 1e-9 && (dy - 11.0).abs() < 1e-9, "{p:?}");
+        }
+        // a path around it through two corners keeps the radius
+        assert!(z.segment_clear([0.0, 150.0], c[0], 10.0) || z.segment_clear([0.0, 150.0], c[3], 10.0));
     }
 
     #[test]

@@ -389,6 +389,8 @@ pub enum LegProblem {
     /// The straight leg falls short (only reported when raising is not allowed): the lowest
     /// clearance and where.
     TooLow { clearance_m: f64, at: [f64; 3], obstacle_m: f64 },
+    /// The leg enters a no-fly zone or comes within the safety radius of one.
+    NoFly,
 }
 
 /// Plans the leg from `a` to `b`: straight when it keeps `clearance`, raised over the upper hull

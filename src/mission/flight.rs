@@ -205,18 +205,43 @@ pub struct LegPlan {
     pub length_m: Vec<f64>,
     /// The value given to legs with no flyable path (greater than any route bound).
     pub forbidden_m: f64,
+    /// Nodes 0..routed are the depot and the waypoints; the rest are transit nodes (no-fly
+    /// zones' corners) that paths may turn at but routes never visit.
+    #[serde(default)]
+    pub routed: usize,
 }
 
 impl LegPlan {
     /// Plans every leg (in parallel) and closes the lengths under shortest paths.
     pub fn new(env: &Envelope, nodes: Vec<[f64; 3]>, s: &SafetySettings, forbidden_m: f64) -> Result<Self> {
+        let routed = nodes.len();
+        Self::with_zones(env, nodes, routed, &[], s, forbidden_m)
+    }
+
+    /// [`LegPlan::new`] around no-fly zones: a leg that enters a zone or comes within the safety
+    /// radius of one is not flown directly, and shortest paths may turn at transit nodes (nodes
+    /// given after the depot and waypoints, not visited by routes: the zones' corner points).
+    pub fn with_zones(
+        env: &Envelope,
+        nodes: Vec<[f64; 3]>,
+        routed: usize,
+        zones: &[super::area::Polygon],
+        s: &SafetySettings,
+        forbidden_m: f64,
+    ) -> Result<Self> {
         use rayon::prelude::*;
         let n1 = nodes.len();
         let raise = s.on_violation == OnViolation::Repair;
         let pairs: Vec<(usize, usize)> = (0..n1).flat_map(|i| (i + 1..n1).map(move |j| (i, j))).collect();
         let planned: Vec<_> = pairs
             .par_iter()
-            .map(|&(i, j)| (i, j, plan_leg(env, nodes[i], nodes[j], s.min_clearance_m, raise)))
+            .map(|&(i, j)| {
+                let (a, b) = ([nodes[i][0], nodes[i][1]], [nodes[j][0], nodes[j][1]]);
+                if zones.iter().any(|z| !z.segment_clear(a, b, s.safety_radius_m)) {
+                    return (i, j, Err(LegProblem::NoFly));
+                }
+                (i, j, plan_leg(env, nodes[i], nodes[j], s.min_clearance_m, raise))
+            })
             .collect();
         let mut len = vec![f64::INFINITY; n1 * n1];
         let mut raised = Vec::new();
@@ -233,7 +258,7 @@ impl LegPlan {
                         raised.push((i, j, leg.via));
                     }
                 }
-                Err(LegProblem::Unknown(_)) | Err(LegProblem::TooLow { .. }) => forbidden.push((i, j)),
+                Err(_) => forbidden.push((i, j)),
             }
         }
         // Floyd–Warshall with next hops: flying i → j over k (without a capture) is a real path.
@@ -272,7 +297,7 @@ impl LegPlan {
                 *v = forbidden_m;
             }
         }
-        Ok(LegPlan { nodes, raised, forbidden, detours, length_m: len, forbidden_m })
+        Ok(LegPlan { nodes, raised, forbidden, detours, length_m: len, forbidden_m, routed })
     }
 
     /// The flown path of the leg from node `i` to node `j`: intermediate points (vias of raised
@@ -357,8 +382,8 @@ pub const PROFILE_POINTS: usize = 2000;
 /// Checks one route (node indices 1..=n) as flown, trusting only the raw terrain and the
 /// geometry: every point of the path (and the take-off column) is sampled at the grid spacing
 /// and must keep `min_clearance_m` above the highest raw sample within the safety radius, over
-/// known ground; the flown length plus the holds must equal `router_length_m` (the length the
-/// router was given and bounded by D).
+/// known ground; no segment may cross a no-fly zone; the flown length plus the holds must equal
+/// `router_length_m` (the length the router was given and bounded by D).
 pub fn verify_route(
     raw: &super::clearance::RawTerrain,
     plan: &LegPlan,
@@ -368,6 +393,7 @@ pub fn verify_route(
     takeoff_ground: [f64; 3],
     hold_m: f64,
     router_length_m: f64,
+    zones: &[(String, super::area::Polygon)],
 ) -> FlownRoute {
     use super::clearance::verify_flight;
     let mut violations = Vec::new();
@@ -420,6 +446,16 @@ pub fn verify_route(
     let lowest = check(&body, "route");
     if takeoff_column {
         check(&[column_base, depot], "take-off column");
+    }
+    for w in body.windows(2) {
+        for (name, z) in zones {
+            if !z.segment_clear([w[0][0], w[0][1]], [w[1][0], w[1][1]], 0.0) {
+                violations.push(format!(
+                    "UAV {uav}: the leg from ({:.1}, {:.1}) to ({:.1}, {:.1}) crosses no-fly zone {name}",
+                    w[0][0], w[0][1], w[1][0], w[1][1]
+                ));
+            }
+        }
     }
     let want = flown_length_m + hold_m * route.len() as f64;
     if (want - router_length_m).abs() > 1e-6 * want.max(1.0) {
