@@ -1,0 +1,625 @@
+//! [`fit_grid`]: Algorithm 3 and the max-error guarantee (see the [`super`] module docs), as stage
+//! functions over a [`Net`] that each stage takes and hands on.
+
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use super::report::{FitReport, HistogramBin, StageReport, Timings, histogram};
+use super::{Derivatives, GuaranteeReport, InversionSettings, KnotVector, MAX_DEGREE, NurbsSurface, PlacementStats};
+use super::{RemovalStats, UnmetPoint, elevate, guarantee, invert_grid, lsq, placement, removal};
+use crate::terrain::GridCloud;
+use crate::{Error, Result};
+
+/// Knot placement is skipped when the net has more than one control point per this many data points.
+pub const PLACEMENT_MAX_DENSITY: usize = 8;
+
+/// At most this many unmet points are listed in a [`FitReport`] (all are counted).
+pub const MAX_LISTED_UNMET: usize = 1000;
+
+/// Settings of [`fit_grid`]. Every field has a default; unknown fields are refused.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FitOptions {
+    /// The error bound E = Γ in metres (vertical error of every data point).
+    pub tolerance_m: f64,
+    /// Final degree along x (u).
+    pub degree_u: usize,
+    /// Final degree along y (v).
+    pub degree_v: usize,
+    /// Enforce `|error| ≤ E` at every point with a constrained refit after the last fit.
+    pub max_error_guarantee: bool,
+    /// Derivatives used by the point inversion.
+    pub derivatives: Derivatives,
+    /// Rounds of the active-set loop of the guarantee.
+    pub guarantee_max_rounds: usize,
+    /// Times the guarantee may insert knots at points it cannot meet and try again (0: knots fixed).
+    pub guarantee_insertion_rounds: usize,
+    /// Point-inversion tolerance ε₁ (eqs 23–24), metres.
+    pub inversion_eps1_m: f64,
+    /// Point-inversion cosine tolerance ε₂ (eqs 25–26).
+    pub inversion_eps2: f64,
+    /// Newton iterations per point at most.
+    pub inversion_max_iter: usize,
+    /// Finite-difference step in parameter units (only with `derivatives = finite_difference`).
+    pub fd_step: f64,
+    /// Compute the paper's metric (point inversion of every data point) for the report.
+    pub report_inversion: bool,
+    /// Beyond the paper: when a knot fails Tiller's check against the accumulated error bounds, replace
+    /// the failing points' bounds by their actual errors and check again (still rigorous). `false` is the
+    /// paper's Algorithm 1 literally (bounds only accumulate between fits).
+    pub refresh_errors: bool,
+    /// Beyond the paper: further "fit, then remove" passes after Algorithm 3's final ones, while they
+    /// still remove knots (each fit resets the error budget to the actual errors). 0 is the paper;
+    /// the default 8 usually stops earlier, on a pass that removes nothing, so the result is a fit.
+    pub extra_final_passes: usize,
+    /// Beyond the paper: sweeps of knot placement ([`placement`]) once the final passes have stopped
+    /// removing knots; every distinct interior knot moves to where the least-squares residual is
+    /// lowest, then the "fit, then remove" passes run again. 0 keeps the knots where removal left them.
+    pub knot_placement_sweeps: usize,
+}
+
+impl Default for FitOptions {
+    fn default() -> Self {
+        FitOptions {
+            tolerance_m: 1.0,
+            degree_u: 3,
+            degree_v: 3,
+            max_error_guarantee: true,
+            derivatives: Derivatives::Exact,
+            guarantee_max_rounds: 20,
+            guarantee_insertion_rounds: 3,
+            inversion_eps1_m: 1e-7,
+            inversion_eps2: 1e-9,
+            inversion_max_iter: 30,
+            fd_step: 1e-5,
+            report_inversion: true,
+            refresh_errors: true,
+            extra_final_passes: 8,
+            knot_placement_sweeps: 2,
+        }
+    }
+}
+
+impl FitOptions {
+    /// Rejects values no fit can use; the error names the field.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: &str, value: String, why: &str| {
+            Err(Error::input("fit options", format!("fit.{field} = {value}: {why}")))
+        };
+        if !(self.tolerance_m > 0.0 && self.tolerance_m.is_finite()) {
+            return bad("tolerance_m", self.tolerance_m.to_string(), "must be > 0 and finite");
+        }
+        for (f, d) in [("degree_u", self.degree_u), ("degree_v", self.degree_v)] {
+            if d == 0 || d > MAX_DEGREE {
+                return bad(f, d.to_string(), &format!("must be in 1..={MAX_DEGREE}"));
+            }
+        }
+        if !(self.inversion_eps1_m > 0.0 && self.inversion_eps1_m.is_finite()) {
+            return bad("inversion_eps1_m", self.inversion_eps1_m.to_string(), "must be > 0");
+        }
+        if !(self.inversion_eps2 > 0.0 && self.inversion_eps2 < 1.0) {
+            return bad("inversion_eps2", self.inversion_eps2.to_string(), "must be in (0, 1)");
+        }
+        if self.inversion_max_iter == 0 {
+            return bad("inversion_max_iter", "0".into(), "must be ≥ 1");
+        }
+        if !(self.fd_step > 0.0 && self.fd_step < 0.1) {
+            return bad("fd_step", self.fd_step.to_string(), "must be in (0, 0.1) (parameter units)");
+        }
+        Ok(())
+    }
+
+    fn inversion(&self) -> InversionSettings {
+        InversionSettings {
+            eps1: self.inversion_eps1_m,
+            eps2: self.inversion_eps2,
+            max_iter: self.inversion_max_iter,
+            derivatives: self.derivatives,
+            fd_step: self.fd_step,
+        }
+    }
+}
+
+/// Signed vertical error `S(x, y) − z` at every node of `grid` (row-major like `grid.z`; positive where
+/// the surface lies above the data).
+pub fn error_grid(surface: &NurbsSurface, grid: &GridCloud) -> Vec<f64> {
+    let us: Vec<f64> = (0..grid.nx).map(|i| surface.affine_params(grid.x(i), grid.y0).0).collect();
+    let vs: Vec<f64> = (0..grid.ny).map(|j| surface.affine_params(grid.x0, grid.y(j)).1).collect();
+    let s = if surface.is_graph() {
+        surface.eval_grid_z(&us, &vs)
+    } else {
+        use crate::terrain::Surface;
+        (0..grid.len()).map(|k| surface.height(grid.x(k % grid.nx), grid.y(k / grid.nx))).collect()
+    };
+    s.iter().zip(&grid.z).map(|(s, z)| s - z).collect()
+}
+
+/// The clamped knot vector of degree `p` with every distinct interior knot of `k` once.
+fn simple_knots(k: &[f64], p: usize) -> Vec<f64> {
+    let (a, b) = (k[0], k[k.len() - 1]);
+    let mut out = vec![a; p + 1];
+    for &x in k {
+        if x > a && x < b && out.last() != Some(&x) {
+            out.push(x);
+        }
+    }
+    out.extend(std::iter::repeat_n(b, p + 1));
+    out
+}
+
+/// Node parameters `ū_k = k/(n − 1)`.
+fn node_params(n: usize) -> Vec<f64> {
+    let mut p: Vec<f64> = (0..n).map(|k| k as f64 / (n - 1) as f64).collect();
+    p[n - 1] = 1.0;
+    p
+}
+
+/// The largest value of `e` (0 for none).
+fn max_of(e: &[f64]) -> f64 {
+    e.iter().cloned().fold(0.0, f64::max)
+}
+
+/// A control net of a height surface: degrees, clamped knot vectors and the control heights
+/// `cz[j·n_u + i]`.
+#[derive(Debug, Clone)]
+struct Net {
+    du: usize,
+    ku: Vec<f64>,
+    dv: usize,
+    kv: Vec<f64>,
+    cz: Vec<f64>,
+}
+
+impl Net {
+    fn n_u(&self) -> usize {
+        self.ku.len() - self.du - 1
+    }
+
+    fn n_v(&self) -> usize {
+        self.kv.len() - self.dv - 1
+    }
+
+    /// |z − S| at the nodes `ubar × vbar` of `grid`.
+    fn vertical_abs(&self, grid: &GridCloud, ubar: &[f64], vbar: &[f64]) -> Result<Vec<f64>> {
+        let s = NurbsSurface::from_heights(
+            self.du,
+            self.dv,
+            self.ku.to_vec(),
+            self.kv.to_vec(),
+            self.cz.to_vec(),
+            grid.extent(),
+        )?;
+        let e = s.eval_grid_z(ubar, vbar);
+        Ok(e.iter().zip(&grid.z).map(|(s, z)| (s - z).abs()).collect())
+    }
+
+    /// The report of a stage that fits or moves knots but removes none.
+    fn stage(&self, name: String, max_error_m: f64, seconds: f64, note: Option<String>) -> StageReport {
+        StageReport::fit(name, self.du, &self.ku, self.dv, &self.kv, max_error_m, seconds, note)
+    }
+}
+
+/// What the stages share: the data and its node parameters, the options, the per-point error budget
+/// (the accumulated bounds after a removal, the actual vertical errors after a fit) and the report so
+/// far.
+struct Fit<'a> {
+    grid: &'a GridCloud,
+    opts: &'a FitOptions,
+    ubar: Vec<f64>,
+    vbar: Vec<f64>,
+    err: Vec<f64>,
+    timings: Timings,
+    stages: Vec<StageReport>,
+}
+
+/// The point inversion of every data point, summarised for the report.
+struct InversionSummary {
+    mse: Option<f64>,
+    max_distance: Option<f64>,
+    not_converged: usize,
+    mean_iterations: f64,
+    histogram: Vec<HistogramBin>,
+}
+
+/// Fits a NURBS surface to a gridded height field with Algorithm 3 (see the module docs).
+pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, FitReport)> {
+    let t_all = Instant::now();
+    check_inputs(grid, opts)?;
+    let mut fit = Fit::new(grid, opts);
+    let net = fit.interpolate()?;
+    let initial_sizes = [net.ku.len(), net.kv.len()];
+    let (net, removed_last) = fit.remove_and_elevate(net)?;
+    let (mut net, placement) = fit.final_passes(net, removed_last)?;
+    let guarantee = fit.guarantee(&mut net)?;
+    let surface =
+        NurbsSurface::from_heights(net.du, net.dv, net.ku.clone(), net.kv.clone(), net.cz.clone(), grid.extent())?;
+    fit.timings.fit = t_all.elapsed().as_secs_f64();
+    let report = fit.report(&surface, &net, initial_sizes, guarantee, placement, t_all)?;
+    Ok((surface, report))
+}
+
+/// Valid options, a valid grid, and at least degree + 1 points in each direction.
+fn check_inputs(grid: &GridCloud, opts: &FitOptions) -> Result<()> {
+    opts.validate()?;
+    grid.validate()?;
+    let (p, q) = (opts.degree_u, opts.degree_v);
+    if grid.nx < p + 1 || grid.ny < q + 1 {
+        return Err(Error::input(
+            "grid",
+            format!(
+                "{} × {} points is fewer than degree + 1 = {} × {} in some direction",
+                grid.nx,
+                grid.ny,
+                p + 1,
+                q + 1
+            ),
+        ));
+    }
+    Ok(())
+}
+
+impl<'a> Fit<'a> {
+    fn new(grid: &'a GridCloud, opts: &'a FitOptions) -> Self {
+        Fit {
+            grid,
+            opts,
+            ubar: node_params(grid.nx),
+            vbar: node_params(grid.ny),
+            err: Vec::new(),
+            timings: Timings::default(),
+            stages: Vec::new(),
+        }
+    }
+
+    /// Step 1: degree-1 interpolation, every data point a control point (eq. 10).
+    fn interpolate(&mut self) -> Result<Net> {
+        let grid = self.grid;
+        let (nx, ny) = (grid.nx, grid.ny);
+        let t = Instant::now();
+        let ku = KnotVector::clamped(1, &self.ubar[1..nx - 1], 0.0, 1.0)?.knots().to_vec();
+        let kv = KnotVector::clamped(1, &self.vbar[1..ny - 1], 0.0, 1.0)?.knots().to_vec();
+        let net = Net { du: 1, ku, dv: 1, kv, cz: grid.z.clone() };
+        self.err = vec![0.0; grid.len()];
+        self.timings.interpolation = t.elapsed().as_secs_f64();
+        self.stages.push(StageReport {
+            name: "interpolate degree 1".into(),
+            degree_u: 1,
+            degree_v: 1,
+            knots_u: net.ku.len(),
+            knots_v: net.kv.len(),
+            control_u: nx,
+            control_v: ny,
+            removed: [0; 2],
+            flagged: [0; 2],
+            key_evaluations: 0,
+            max_error_m: 0.0,
+            seconds: self.timings.interpolation,
+            note: None,
+        });
+        Ok(net)
+    }
+
+    /// Knot removal with Tiller's bound in both directions (Algorithm 1), spending the error budget.
+    fn remove(&mut self, net: Net, name: String) -> (Net, RemovalStats) {
+        let t = Instant::now();
+        let Net { du, ku, dv, kv, cz } = net;
+        let tol = self.opts.tolerance_m;
+        let mut rm = removal::Removal::new(du, ku, dv, kv, cz, &self.ubar, &self.vbar, &mut self.err, tol);
+        if self.opts.refresh_errors {
+            rm = rm.with_data(&self.grid.z);
+        }
+        rm.run();
+        let (ku, kv, cz, st) = rm.into_net();
+        let secs = t.elapsed().as_secs_f64();
+        self.timings.knot_removal += secs;
+        self.stages.push(StageReport {
+            name,
+            degree_u: du,
+            degree_v: dv,
+            knots_u: ku.len(),
+            knots_v: kv.len(),
+            control_u: ku.len() - du - 1,
+            control_v: kv.len() - dv - 1,
+            removed: st.removed,
+            flagged: st.flagged,
+            key_evaluations: st.key_evaluations,
+            max_error_m: max_of(&self.err),
+            seconds: secs,
+            note: None,
+        });
+        (Net { du, ku, dv, kv, cz }, st)
+    }
+
+    /// Step 2: for each degree up to the target, knot removal, then degree elevation and a refit;
+    /// ends with the removal at the final degree. Returns the net and the knots that removal removed.
+    fn remove_and_elevate(&mut self, mut net: Net) -> Result<(Net, usize)> {
+        let deg_max = self.opts.degree_u.max(self.opts.degree_v);
+        let mut removed_last = 0;
+        for deg in 1..=deg_max {
+            let st;
+            (net, st) = self.remove(net, format!("remove knots (deg {deg})"));
+            removed_last = st.removed[0] + st.removed[1];
+            if deg == deg_max {
+                break;
+            }
+            net = self.elevate(net);
+            self.refit_elevated(&mut net)?;
+        }
+        Ok((net, removed_last))
+    }
+
+    /// Degree elevation (A5.9/A5.10) of the directions still below their target.
+    fn elevate(&mut self, net: Net) -> Net {
+        let t = Instant::now();
+        let (tu, tv) = (usize::from(net.du < self.opts.degree_u), usize::from(net.dv < self.opts.degree_v));
+        let (ku, kv, cz) = elevate::elevate_surface(net.du, &net.ku, net.dv, &net.kv, &net.cz, tu, tv);
+        let net = Net { du: net.du + tu, ku, dv: net.dv + tv, kv, cz };
+        self.timings.degree_elevation += t.elapsed().as_secs_f64();
+        net
+    }
+
+    /// Least-squares refit on the elevated knot vectors (eqs 15–17), then the errors.
+    fn refit_elevated(&mut self, net: &mut Net) -> Result<()> {
+        let grid = self.grid;
+        let t = Instant::now();
+        let note = match lsq::fit_surface(&grid.z, &self.ubar, &self.vbar, net.du, &net.ku, net.dv, &net.kv) {
+            Ok(cz) => {
+                net.cz = cz;
+                self.err = net.vertical_abs(grid, &self.ubar, &self.vbar)?;
+                None
+            }
+            Err(e) => {
+                // The elevated knots (every multiplicity + 1) carry more control points than the data
+                // determine. Refit on the same breakpoints with simple knots; if even that fails, keep
+                // the elevated surface, which is the removed one exactly.
+                let (su, sv) = (simple_knots(&net.ku, net.du), simple_knots(&net.kv, net.dv));
+                match lsq::fit_surface(&grid.z, &self.ubar, &self.vbar, net.du, &su, net.dv, &sv) {
+                    Ok(cz) => {
+                        (net.ku, net.kv, net.cz) = (su, sv, cz);
+                        self.err = net.vertical_abs(grid, &self.ubar, &self.vbar)?;
+                        Some(format!("elevated knots not determinable ({e}); refit with simple knots"))
+                    }
+                    Err(e2) => {
+                        // Actual errors of the kept surface replace the accumulated bounds (the
+                        // paper's "update the error" after every fit).
+                        self.err = net.vertical_abs(grid, &self.ubar, &self.vbar)?;
+                        Some(format!("refit skipped, elevated surface kept: {e}; simple knots: {e2}"))
+                    }
+                }
+            }
+        };
+        let secs = t.elapsed().as_secs_f64();
+        self.timings.least_squares += secs;
+        let name = format!("elevate + fit (deg {}×{})", net.du, net.dv);
+        self.stages.push(net.stage(name, max_of(&self.err), secs, note));
+        Ok(())
+    }
+
+    /// Step 3: final fit with the reduced knot vectors, then a last removal (Algorithm 3's tail),
+    /// repeated `extra_final_passes` more times while the removal still removes knots; then knot
+    /// placement once and the passes again. Returns the net and what placement did.
+    fn final_passes(&mut self, mut net: Net, mut removed_last: usize) -> Result<(Net, Option<PlacementStats>)> {
+        let mut pass = 0;
+        let mut placed = self.opts.knot_placement_sweeps == 0;
+        let mut placement = None;
+        loop {
+            if removed_last == 0 || pass > self.opts.extra_final_passes {
+                if placed {
+                    break;
+                }
+                placed = true;
+                let dense;
+                (dense, placement) = self.place_knots(&mut net);
+                if dense {
+                    break;
+                }
+                pass = 0;
+            }
+            pass += 1;
+            let suffix = if pass > 1 { format!(" {pass}") } else { String::new() };
+            if !self.final_fit(&mut net, &suffix)? {
+                break;
+            }
+            let st;
+            (net, st) = self.remove(net, format!("final removal{suffix}"));
+            removed_last = st.removed[0] + st.removed[1];
+        }
+        Ok((net, placement))
+    }
+
+    /// Beyond the paper: move the knots ([`placement`]), so that the fit and removal can run again; not
+    /// for a near-interpolant (more than one control point per [`PLACEMENT_MAX_DENSITY`] data), where
+    /// there is little residual to lower and every candidate costs a solve over the whole large net.
+    /// Returns whether the net was too dense, and what placement did when it ran.
+    fn place_knots(&mut self, net: &mut Net) -> (bool, Option<PlacementStats>) {
+        let grid = self.grid;
+        let ctrl = net.n_u() * net.n_v();
+        let dense = ctrl * PLACEMENT_MAX_DENSITY > grid.len();
+        let t = Instant::now();
+        let mut stats = None;
+        let note = if dense {
+            format!("skipped: {ctrl} control points for {} data, more than 1 in {PLACEMENT_MAX_DENSITY}", grid.len())
+        } else {
+            let sweeps = self.opts.knot_placement_sweeps;
+            match placement::optimise(&grid.z, &self.ubar, &self.vbar, net.du, &mut net.ku, net.dv, &mut net.kv, sweeps)
+            {
+                Ok(st) => {
+                    let note = format!(
+                        "{} sweeps, {}/{} knots moved, {} candidates, residual {:.1} → {:.1} m²",
+                        st.sweeps, st.moves[0], st.moves[1], st.evaluations, st.rss_before, st.rss_after
+                    );
+                    stats = Some(st);
+                    note
+                }
+                Err(e) => format!("skipped: {e}"),
+            }
+        };
+        let secs = t.elapsed().as_secs_f64();
+        self.timings.knot_placement += secs;
+        self.stages.push(net.stage("place knots".into(), max_of(&self.err), secs, Some(note)));
+        (dense, stats)
+    }
+
+    /// A least-squares fit on the net's knots and the actual errors after it; `false` (net unchanged)
+    /// when the fit fails.
+    fn final_fit(&mut self, net: &mut Net, suffix: &str) -> Result<bool> {
+        let grid = self.grid;
+        let t = Instant::now();
+        let fitted = lsq::fit_surface(&grid.z, &self.ubar, &self.vbar, net.du, &net.ku, net.dv, &net.kv);
+        let ok = fitted.is_ok();
+        let note = match fitted {
+            Ok(cz) => {
+                net.cz = cz;
+                self.err = net.vertical_abs(grid, &self.ubar, &self.vbar)?;
+                None
+            }
+            Err(e) => Some(format!("final fit skipped: {e}")),
+        };
+        let secs = t.elapsed().as_secs_f64();
+        self.timings.least_squares += secs;
+        self.stages.push(net.stage(format!("final fit{suffix}"), max_of(&self.err), secs, note));
+        Ok(ok)
+    }
+
+    /// Step 4, beyond the paper: the max-error guarantee ([`guarantee`]), when the options ask for it.
+    fn guarantee(&mut self, net: &mut Net) -> Result<Option<GuaranteeReport>> {
+        if !self.opts.max_error_guarantee {
+            return Ok(None);
+        }
+        let t = Instant::now();
+        let g = guarantee::enforce(
+            self.grid,
+            net.du,
+            &mut net.ku,
+            net.dv,
+            &mut net.kv,
+            &mut net.cz,
+            &self.ubar,
+            &self.vbar,
+            self.opts.tolerance_m,
+            self.opts.guarantee_max_rounds,
+            self.opts.guarantee_insertion_rounds,
+        )?;
+        self.timings.guarantee = t.elapsed().as_secs_f64();
+        Ok(Some(g))
+    }
+
+    /// Step 5: the report on the finished `surface`, made from `net`.
+    fn report(
+        mut self,
+        surface: &NurbsSurface,
+        net: &Net,
+        initial_sizes: [usize; 2],
+        guarantee: Option<GuaranteeReport>,
+        placement: Option<PlacementStats>,
+        t_all: Instant,
+    ) -> Result<FitReport> {
+        let (grid, tol) = (self.grid, self.opts.tolerance_m);
+        let (du, ku, dv, kv) = (net.du, &net.ku, net.dv, &net.kv);
+        let signed = error_grid(surface, grid);
+        let n = grid.len() as f64;
+        let rmse_vertical = (signed.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
+        let abs: Vec<f64> = signed.iter().map(|e| e.abs()).collect();
+        let max_error = max_of(&abs);
+        let (unmet_count, unmet_points) = unmet_points(grid, &abs, tol);
+        let (rmse_truth, max_error_truth) = truth_errors(grid, &signed);
+        let t = Instant::now();
+        let inv = self.inversion_summary(surface);
+        self.timings.inversion = t.elapsed().as_secs_f64();
+        self.timings.total = t_all.elapsed().as_secs_f64();
+        Ok(FitReport {
+            source: grid.source.clone(),
+            points: grid.len(),
+            grid: [grid.nx, grid.ny],
+            tolerance_m: tol,
+            degree_u: du,
+            degree_v: dv,
+            initial_knot_vector_sizes: initial_sizes,
+            knot_vector_sizes: [ku.len(), kv.len()],
+            distinct_interior_knots: [
+                KnotVector::new(du, ku.clone())?.distinct_interior(),
+                KnotVector::new(dv, kv.clone())?.distinct_interior(),
+            ],
+            control_grid: [surface.n_u(), surface.n_v()],
+            control_points: surface.n_u() * surface.n_v(),
+            mse_inversion: inv.mse,
+            max_inversion_distance: inv.max_distance,
+            inversion_not_converged: inv.not_converged,
+            inversion_mean_iterations: inv.mean_iterations,
+            rmse_vertical,
+            rmse_truth,
+            max_error_truth,
+            max_error,
+            share_above_tolerance: unmet_count as f64 / n,
+            unmet_count,
+            error_histogram: histogram(&abs, tol),
+            inversion_histogram: inv.histogram,
+            guarantee,
+            placement,
+            unmet_points,
+            stages: self.stages,
+            timings: self.timings,
+        })
+    }
+
+    /// The paper's metric: point inversion of every data point (when the options ask for it).
+    fn inversion_summary(&self, surface: &NurbsSurface) -> InversionSummary {
+        if !self.opts.report_inversion {
+            return InversionSummary {
+                mse: None,
+                max_distance: None,
+                not_converged: 0,
+                mean_iterations: 0.0,
+                histogram: Vec::new(),
+            };
+        }
+        let n = self.grid.len() as f64;
+        let pr = invert_grid(surface, self.grid, &self.opts.inversion());
+        let d: Vec<f64> = pr.iter().map(|p| p.distance).collect();
+        let mse = d.iter().map(|x| x * x).sum::<f64>() / n;
+        let nc = pr.iter().filter(|p| !p.converged).count();
+        let it = pr.iter().map(|p| p.iterations as f64).sum::<f64>() / n;
+        InversionSummary {
+            mse: Some(mse),
+            max_distance: Some(max_of(&d)),
+            not_converged: nc,
+            mean_iterations: it,
+            histogram: histogram(&d, self.opts.tolerance_m),
+        }
+    }
+}
+
+/// How many nodes' vertical error `abs` exceeds `tol`, and those points, worst first, at most
+/// [`MAX_LISTED_UNMET`] of them.
+fn unmet_points(grid: &GridCloud, abs: &[f64], tol: f64) -> (usize, Vec<UnmetPoint>) {
+    let nx = grid.nx;
+    let mut unmet: Vec<UnmetPoint> = abs
+        .iter()
+        .enumerate()
+        .filter(|(_, e)| **e > tol)
+        .map(|(k, &e)| {
+            let (i, j) = (k % nx, k / nx);
+            UnmetPoint { i, j, x: grid.x(i), y: grid.y(j), error_m: e }
+        })
+        .collect();
+    let count = unmet.len();
+    unmet.sort_by(|a, b| b.error_m.total_cmp(&a.error_m));
+    unmet.truncate(MAX_LISTED_UNMET);
+    (count, unmet)
+}
+
+/// RMSE and max error against the noise-free heights, when the grid has them (`signed` = S − z).
+fn truth_errors(grid: &GridCloud, signed: &[f64]) -> (Option<f64>, Option<f64>) {
+    match &grid.truth {
+        Some(tr) => {
+            let n = grid.len() as f64;
+            let d: Vec<f64> = signed.iter().zip(&grid.z).zip(tr).map(|((e, z), t)| e + z - t).collect();
+            (
+                Some((d.iter().map(|e| e * e).sum::<f64>() / n).sqrt()),
+                Some(d.iter().fold(0.0f64, |m, e| m.max(e.abs()))),
+            )
+        }
+        None => (None, None),
+    }
+}
