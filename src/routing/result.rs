@@ -156,7 +156,7 @@ pub struct ModelSize {
     pub nonzeros: usize,
 }
 
-/// The result of [`super::solve`].
+/// The result of [`super::solve()`].
 #[derive(Debug, Clone, Serialize)]
 pub struct SolveResult {
     pub instance: String,

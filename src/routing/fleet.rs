@@ -1,0 +1,118 @@
+//! [`fleet_size`]: the fewest UAVs that can fly an instance, from the MST bound upwards.
+
+use serde::Serialize;
+
+use super::solve::{heuristic_params, to_routes};
+use super::{
+    Formulation, Instance, Objective, Route, SolveStatus, SolverSettings, WarmStart, bounds, heuristic, solve,
+};
+use crate::Result;
+
+/// One fleet size tried by [`fleet_size`].
+#[derive(Debug, Clone, Serialize)]
+pub struct FleetAttempt {
+    pub uavs: usize,
+    /// "feasible (heuristic)", "feasible (HiGHS …)", "infeasible (HiGHS)", "undecided (…)".
+    pub outcome: String,
+}
+
+/// The fewest UAVs that can fly the instance.
+#[derive(Debug, Clone, Serialize)]
+pub struct FleetSizing {
+    /// The fewest UAVs found feasible (`None`: no fleet size can do, or none found).
+    pub uavs: Option<usize>,
+    /// Whether one fewer is proven infeasible.
+    pub proven: bool,
+    /// Why one fewer UAV cannot do (the MST bound ⌈MST / D⌉, or HiGHS's infeasibility proof).
+    pub why_not_fewer: String,
+    /// The MST bound on the fleet: ⌈MST / D⌉.
+    pub mst_bound_uavs: usize,
+    pub mst_m: f64,
+    /// A feasible solution (min-sum) with `uavs` UAVs.
+    pub routes: Vec<Route>,
+    pub attempts: Vec<FleetAttempt>,
+}
+
+/// Finds the fewest UAVs for which `inst` is feasible: starts from the MST bound ⌈MST / D⌉ (which
+/// shows that one fewer cannot do), tries the heuristic and then the two-index model in HiGHS
+/// (with `settings`' time limit) for each size upwards. A HiGHS infeasibility proof for k UAVs is
+/// the bound for k + 1. The instance's own `fleet.uavs` is ignored.
+pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSizing> {
+    settings.validate()?;
+    inst.validate()?;
+    let n = inst.n();
+    let d_max = inst.fleet.route_bound_m;
+    let mst = bounds::mst_length(inst);
+    let k0 = bounds::min_uavs_mst(inst);
+    let mut fs = FleetSizing {
+        uavs: None,
+        proven: false,
+        why_not_fewer: String::new(),
+        mst_bound_uavs: k0,
+        mst_m: mst,
+        routes: Vec::new(),
+        attempts: Vec::new(),
+    };
+    let (far, frt) = bounds::farthest_round_trip(inst);
+    if frt > d_max * (1.0 + 1e-9) {
+        fs.why_not_fewer = format!(
+            "no fleet size can do: waypoint {} (node {far}) needs a round trip of {frt:.1} m, over D = {d_max} m",
+            inst.waypoint_ids[far - 1]
+        );
+        return Ok(fs);
+    }
+    if n == 0 {
+        fs.uavs = Some(0);
+        fs.proven = true;
+        fs.why_not_fewer = "no waypoints".into();
+        return Ok(fs);
+    }
+    fs.why_not_fewer = if k0 > 1 {
+        format!(
+            "{} UAV(s) fly at most {} × {d_max} m = {:.1} m, less than the minimum spanning tree over depot and \
+             waypoints, {mst:.1} m, which any covering routes exceed",
+            k0 - 1,
+            k0 - 1,
+            (k0 - 1) as f64 * d_max
+        )
+    } else {
+        "one UAV is the fewest possible".into()
+    };
+    let mut proven = true;
+    for k in k0..=n {
+        let mut ik = inst.clone();
+        ik.fleet.uavs = k;
+        let s = SolverSettings { allow_empty_routes: true, ..settings.clone() };
+        if let Some(h) = heuristic::run(&ik, &heuristic_params(Objective::MinSum, &s)) {
+            fs.attempts.push(FleetAttempt { uavs: k, outcome: "feasible (heuristic)".into() });
+            fs.uavs = Some(k);
+            fs.proven = proven;
+            fs.routes = to_routes(&ik, &h.routes, false);
+            return Ok(fs);
+        }
+        let s = SolverSettings {
+            formulation: Formulation::TwoIndex,
+            warm_start: WarmStart::None,
+            allow_empty_routes: true,
+            precheck: false,
+            ..settings.clone()
+        };
+        let r = solve(&ik, Objective::MinSum, &s)?;
+        if r.status.has_solution() {
+            fs.attempts.push(FleetAttempt { uavs: k, outcome: format!("feasible (HiGHS, {})", r.status) });
+            fs.uavs = Some(k);
+            fs.proven = proven;
+            fs.routes = r.routes;
+            return Ok(fs);
+        }
+        if r.status == SolveStatus::Infeasible {
+            fs.attempts.push(FleetAttempt { uavs: k, outcome: "infeasible (HiGHS)".into() });
+            fs.why_not_fewer = format!("HiGHS proved {k} UAV(s) infeasible (two-index model, {d_max} m per route)");
+        } else {
+            fs.attempts.push(FleetAttempt { uavs: k, outcome: format!("undecided ({})", r.status) });
+            fs.why_not_fewer = format!("{k} UAV(s) undecided within the time limit ({})", r.status);
+            proven = false;
+        }
+    }
+    Ok(fs)
+}
