@@ -534,6 +534,107 @@ fn savings_start(inst: &Instance, m: usize) -> Vec<Vec<usize>> {
     }
     rs
 }
+/// A solution and its search objective.
+type Scored = (f64, Vec<Vec<usize>>);
+
+impl Search<'_> {
+    /// Takes `routes` as the current solution (lengths refreshed, empty routes filled).
+    fn set_routes(&mut self, routes: Vec<Vec<usize>>) {
+        self.routes = routes;
+        for k in 0..self.inst.fleet.uavs {
+            self.refresh(k);
+        }
+        self.fill_empty();
+    }
+
+    /// Keeps the current solution in `best` when it is within D and better.
+    fn note_best(&self, best: &mut Option<Scored>) {
+        if self.feasible() {
+            let f = self.f();
+            if best.as_ref().is_none_or(|b| f < b.0 - 1e-9) {
+                *best = Some((f, self.routes.clone()));
+            }
+        }
+    }
+
+    /// Starts: savings and 8 sweep rotations, each improved by local search; the best of them.
+    fn best_start(&mut self) -> Scored {
+        let (inst, m) = (self.inst, self.inst.fleet.uavs);
+        let mut starts = vec![savings_start(inst, m)];
+        for r in 0..8 {
+            starts.push(sweep_start(inst, m, r as f64 * std::f64::consts::TAU / 8.0 / m as f64));
+        }
+        let mut cur: Option<Scored> = None;
+        for st in starts {
+            self.set_routes(st);
+            self.local_search();
+            let f = self.f();
+            if cur.as_ref().is_none_or(|c| f < c.0) {
+                cur = Some((f, self.routes.clone()));
+            }
+        }
+        cur.unwrap()
+    }
+
+    /// One ruin-and-recreate step: removes `q` waypoints (a seed waypoint and its nearest
+    /// neighbours `neigh`, or random ones), reinserts them (random order, or farthest from the depot
+    /// first) and improves the result by local search.
+    fn ruin_and_recreate(&mut self, rng: &mut SplitMix64, neigh: &[Vec<usize>], qmin: usize, qmax: usize) {
+        let (inst, n, m) = (self.inst, self.inst.n(), self.inst.fleet.uavs);
+        // ruin: a seed waypoint and its nearest neighbours, or random waypoints
+        let q = rng.range(qmin, qmax + 1);
+        let seed_v = rng.range(1, n + 1);
+        let removed: Vec<usize> = if rng.next_f64() < 0.7 {
+            std::iter::once(seed_v).chain(neigh[seed_v].iter().copied().take(q - 1)).collect()
+        } else {
+            let mut v: Vec<usize> = Vec::with_capacity(q);
+            while v.len() < q {
+                let c = rng.range(1, n + 1);
+                if !v.contains(&c) {
+                    v.push(c);
+                }
+            }
+            v
+        };
+        for k in 0..m {
+            let before = self.routes[k].len();
+            self.routes[k].retain(|v| !removed.contains(v));
+            if self.routes[k].len() != before {
+                self.refresh(k);
+            }
+        }
+        // recreate: random order, or farthest from the depot first
+        let mut order = removed.clone();
+        if rng.next_f64() < 0.5 {
+            order.sort_by(|&a, &b| inst.d(0, b).total_cmp(&inst.d(0, a)).then(a.cmp(&b)));
+        } else {
+            for k in (1..order.len()).rev() {
+                let j = rng.range(0, k + 1);
+                order.swap(k, j);
+            }
+        }
+        for v in order {
+            self.insert_best(v);
+        }
+        self.fill_empty();
+        self.local_search();
+    }
+}
+
+/// Each waypoint's other waypoints, nearest first (empty for the depot), for the ruin step.
+fn neighbour_lists(inst: &Instance) -> Vec<Vec<usize>> {
+    let n = inst.n();
+    (0..=n)
+        .map(|i| {
+            if i == 0 {
+                return Vec::new();
+            }
+            let mut v: Vec<usize> = (1..=n).filter(|&j| j != i).collect();
+            v.sort_by(|&a, &b| inst.d(i, a).total_cmp(&inst.d(i, b)).then(a.cmp(&b)));
+            v
+        })
+        .collect()
+}
 
 /// Runs the heuristic; `None` when no solution within D was found.
 pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
@@ -552,50 +653,11 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
         routes: vec![Vec::new(); m],
         lens: vec![0.0; m],
     };
-    let set = |s: &mut Search, routes: Vec<Vec<usize>>| {
-        s.routes = routes;
-        for k in 0..m {
-            s.refresh(k);
-        }
-        s.fill_empty();
-    };
-    // Starts: savings and 8 sweep rotations, each improved by local search; keep the best.
-    let mut starts = vec![savings_start(inst, m)];
-    for r in 0..8 {
-        starts.push(sweep_start(inst, m, r as f64 * std::f64::consts::TAU / 8.0 / m as f64));
-    }
-    let mut cur: Option<(f64, Vec<Vec<usize>>)> = None;
-    for st in starts {
-        set(&mut s, st);
-        s.local_search();
-        let f = s.f();
-        if cur.as_ref().is_none_or(|c| f < c.0) {
-            cur = Some((f, s.routes.clone()));
-        }
-    }
-    let (mut f_cur, routes) = cur.unwrap();
-    set(&mut s, routes);
-    let mut best: Option<(f64, Vec<Vec<usize>>)> = None;
-    let note_best = |s: &Search, best: &mut Option<(f64, Vec<Vec<usize>>)>| {
-        if s.feasible() {
-            let f = s.f();
-            if best.as_ref().is_none_or(|b| f < b.0 - 1e-9) {
-                *best = Some((f, s.routes.clone()));
-            }
-        }
-    };
-    note_best(&s, &mut best);
-    // neighbour lists for the ruin step
-    let neigh: Vec<Vec<usize>> = (0..=n)
-        .map(|i| {
-            if i == 0 {
-                return Vec::new();
-            }
-            let mut v: Vec<usize> = (1..=n).filter(|&j| j != i).collect();
-            v.sort_by(|&a, &b| inst.d(i, a).total_cmp(&inst.d(i, b)).then(a.cmp(&b)));
-            v
-        })
-        .collect();
+    let (mut f_cur, routes) = s.best_start();
+    s.set_routes(routes);
+    let mut best: Option<Scored> = None;
+    s.note_best(&mut best);
+    let neigh = neighbour_lists(inst);
     let qmax = (n / 5).clamp(1, 25);
     let qmin = 2.min(qmax);
     let mut iters = 0;
@@ -608,45 +670,9 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
         }
         iters = it + 1;
         let saved = (s.routes.clone(), s.lens.clone());
-        // ruin: a seed waypoint and its nearest neighbours, or random waypoints
-        let q = rng.range(qmin, qmax + 1);
-        let seed_v = rng.range(1, n + 1);
-        let removed: Vec<usize> = if rng.next_f64() < 0.7 {
-            std::iter::once(seed_v).chain(neigh[seed_v].iter().copied().take(q - 1)).collect()
-        } else {
-            let mut v: Vec<usize> = Vec::with_capacity(q);
-            while v.len() < q {
-                let c = rng.range(1, n + 1);
-                if !v.contains(&c) {
-                    v.push(c);
-                }
-            }
-            v
-        };
-        for k in 0..m {
-            let before = s.routes[k].len();
-            s.routes[k].retain(|v| !removed.contains(v));
-            if s.routes[k].len() != before {
-                s.refresh(k);
-            }
-        }
-        // recreate: random order, or farthest from the depot first
-        let mut order = removed.clone();
-        if rng.next_f64() < 0.5 {
-            order.sort_by(|&a, &b| inst.d(0, b).total_cmp(&inst.d(0, a)).then(a.cmp(&b)));
-        } else {
-            for k in (1..order.len()).rev() {
-                let j = rng.range(0, k + 1);
-                order.swap(k, j);
-            }
-        }
-        for v in order {
-            s.insert_best(v);
-        }
-        s.fill_empty();
-        s.local_search();
+        s.ruin_and_recreate(&mut rng, &neigh, qmin, qmax);
         let f_new = s.f();
-        note_best(&s, &mut best);
+        s.note_best(&mut best);
         let temp = t_start * (1.0 - it as f64 / p.iterations as f64);
         let f_ref = best.as_ref().map_or(f_cur, |b| b.0);
         if f_new < f_cur - 1e-9 || f_new <= f_ref * (1.0 + temp) {
@@ -657,7 +683,7 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
         }
     }
     let (_, routes) = best?;
-    set(&mut s, routes);
+    s.set_routes(routes);
     Some(HeuristicSolution {
         objective: s.true_objective(),
         lengths: s.lens.clone(),
