@@ -7,16 +7,10 @@
 
 use super::knots::binom;
 
-/// A5.9: elevates a degree-`p` curve (knots `k`, `n + 1` points of dimension `dim`) by `t`.
-/// Returns the new knots and points.
-pub(crate) fn elevate_curve(p: usize, k: &[f64], pts: &[f64], dim: usize, t: usize) -> (Vec<f64>, Vec<f64>) {
-    if t == 0 {
-        return (k.to_vec(), pts.to_vec());
-    }
-    let m = k.len() - 1;
+/// Bezier degree-elevation coefficients from degree `p` to `p + t` (A5.9's `bezalfs`).
+fn bezier_alphas(p: usize, t: usize) -> Vec<Vec<f64>> {
     let ph = p + t;
     let ph2 = ph / 2;
-    // Bezier degree-elevation coefficients.
     let mut bezalfs = vec![vec![0.0; p + 1]; ph + 1];
     bezalfs[0][0] = 1.0;
     bezalfs[ph][p] = 1.0;
@@ -33,6 +27,121 @@ pub(crate) fn elevate_curve(p: usize, k: &[f64], pts: &[f64], dim: usize, t: usi
             bezalfs[i][j] = bezalfs[ph - i][p - j];
         }
     }
+    bezalfs
+}
+
+/// A5.9's knot insertion: inserts `ub` `r` times into the segment `bpts` (knots `k` from span `a`,
+/// `ub` of multiplicity `mul`) to get the Bezier segment; the points the next segment starts with go
+/// to `next_bpts`.
+fn insert_to_bezier(
+    k: &[f64],
+    p: usize,
+    a: usize,
+    mul: usize,
+    r: usize,
+    ua: f64,
+    ub: f64,
+    dim: usize,
+    alfs: &mut [f64],
+    bpts: &mut [f64],
+    next_bpts: &mut [f64],
+) {
+    let numer = ub - ua;
+    for kk in (mul + 1..=p).rev() {
+        alfs[kk - mul - 1] = numer / (k[a + kk] - ua);
+    }
+    for j in 1..=r {
+        let save = r - j;
+        let s = mul + j;
+        for kk in (s..=p).rev() {
+            let al = alfs[kk - s];
+            for c in 0..dim {
+                bpts[kk * dim + c] = al * bpts[kk * dim + c] + (1.0 - al) * bpts[(kk - 1) * dim + c];
+            }
+        }
+        let src = bpts[p * dim..(p + 1) * dim].to_vec();
+        next_bpts[save * dim..(save + 1) * dim].copy_from_slice(&src);
+    }
+}
+
+/// Degree-elevates the Bezier segment `bpts` of degree `p` by `t` into `ebpts` (from index `lbz`).
+fn elevate_bezier(bezalfs: &[Vec<f64>], p: usize, t: usize, lbz: usize, dim: usize, bpts: &[f64], ebpts: &mut [f64]) {
+    let ph = p + t;
+    for i in lbz..=ph {
+        let e = &mut ebpts[i * dim..(i + 1) * dim];
+        e.fill(0.0);
+        let mpi = p.min(i);
+        for j in i.saturating_sub(t)..=mpi {
+            let c0 = bezalfs[i][j];
+            for c in 0..dim {
+                e[c] += c0 * bpts[j * dim + c];
+            }
+        }
+    }
+}
+
+/// A5.9's knot removal: removes `ua` `oldr − 1` times between the points written so far (`qw`, up to
+/// `cind`, knots `uh` up to `kind`) and the elevated segment `ebpts`.
+fn remove_knot_ua(
+    oldr: isize,
+    ph: usize,
+    lbz: usize,
+    kind: usize,
+    cind: usize,
+    ua: f64,
+    ub: f64,
+    dim: usize,
+    uh: &[f64],
+    qw: &mut [f64],
+    ebpts: &mut [f64],
+) {
+    let oldr_u = oldr as usize;
+    let mut first = kind - 2;
+    let mut last = kind;
+    let den = ub - ua;
+    let bet = (ub - uh[kind - 1]) / den;
+    for tr in 1..oldr_u {
+        let mut i = first;
+        let mut j = last;
+        let mut kj = j as isize - kind as isize + 1;
+        while j as isize - i as isize > tr as isize {
+            if i < cind {
+                let alf = (ub - uh[i]) / (ua - uh[i]);
+                for c in 0..dim {
+                    qw[i * dim + c] = alf * qw[i * dim + c] + (1.0 - alf) * qw[(i - 1) * dim + c];
+                }
+            }
+            if j >= lbz {
+                let kju = kj as usize;
+                if j as isize - tr as isize <= kind as isize - ph as isize + oldr {
+                    let gam = (ub - uh[j - tr]) / den;
+                    for c in 0..dim {
+                        ebpts[kju * dim + c] = gam * ebpts[kju * dim + c] + (1.0 - gam) * ebpts[(kju + 1) * dim + c];
+                    }
+                } else {
+                    for c in 0..dim {
+                        ebpts[kju * dim + c] = bet * ebpts[kju * dim + c] + (1.0 - bet) * ebpts[(kju + 1) * dim + c];
+                    }
+                }
+            }
+            i += 1;
+            j -= 1;
+            kj -= 1;
+        }
+        first -= 1;
+        last += 1;
+    }
+}
+
+/// A5.9: elevates a degree-`p` curve (knots `k`, `n + 1` points of dimension `dim`) by `t`.
+/// Returns the new knots and points.
+pub(crate) fn elevate_curve(p: usize, k: &[f64], pts: &[f64], dim: usize, t: usize) -> (Vec<f64>, Vec<f64>) {
+    if t == 0 {
+        return (k.to_vec(), pts.to_vec());
+    }
+    let m = k.len() - 1;
+    let ph = p + t;
+    let bezalfs = bezier_alphas(p, t);
     // Upper bounds on the output sizes: every distinct interior knot gains t.
     let distinct = {
         let mut d = 0;
@@ -84,75 +193,11 @@ pub(crate) fn elevate_curve(p: usize, k: &[f64], pts: &[f64], dim: usize, t: usi
         let rbz = if r > 0 { ph - ((r + 1) / 2) as usize } else { ph };
         if r > 0 {
             // Insert knot ub r times to get the Bezier segment.
-            let numer = ub - ua;
-            for kk in (mul + 1..=p).rev() {
-                alfs[kk - mul - 1] = numer / (k[a + kk] - ua);
-            }
-            for j in 1..=r as usize {
-                let save = r as usize - j;
-                let s = mul + j;
-                for kk in (s..=p).rev() {
-                    let al = alfs[kk - s];
-                    for c in 0..dim {
-                        bpts[kk * dim + c] = al * bpts[kk * dim + c] + (1.0 - al) * bpts[(kk - 1) * dim + c];
-                    }
-                }
-                let src = pt!(bpts, p).to_vec();
-                pt!(next_bpts, save).copy_from_slice(&src);
-            }
+            insert_to_bezier(k, p, a, mul, r as usize, ua, ub, dim, &mut alfs, &mut bpts, &mut next_bpts);
         }
-        // Degree-elevate the Bezier segment.
-        for i in lbz..=ph {
-            let e = &mut ebpts[i * dim..(i + 1) * dim];
-            e.fill(0.0);
-            let mpi = p.min(i);
-            for j in i.saturating_sub(t)..=mpi {
-                let c0 = bezalfs[i][j];
-                for c in 0..dim {
-                    e[c] += c0 * bpts[j * dim + c];
-                }
-            }
-        }
+        elevate_bezier(&bezalfs, p, t, lbz, dim, &bpts, &mut ebpts);
         if oldr > 1 {
-            // Remove knot ua oldr − 1 times.
-            let oldr_u = oldr as usize;
-            let mut first = kind - 2;
-            let mut last = kind;
-            let den = ub - ua;
-            let bet = (ub - uh[kind - 1]) / den;
-            for tr in 1..oldr_u {
-                let mut i = first;
-                let mut j = last;
-                let mut kj = j as isize - kind as isize + 1;
-                while j as isize - i as isize > tr as isize {
-                    if i < cind {
-                        let alf = (ub - uh[i]) / (ua - uh[i]);
-                        for c in 0..dim {
-                            qw[i * dim + c] = alf * qw[i * dim + c] + (1.0 - alf) * qw[(i - 1) * dim + c];
-                        }
-                    }
-                    if j >= lbz {
-                        let kju = kj as usize;
-                        if j as isize - tr as isize <= kind as isize - ph as isize + oldr {
-                            let gam = (ub - uh[j - tr]) / den;
-                            for c in 0..dim {
-                                ebpts[kju * dim + c] =
-                                    gam * ebpts[kju * dim + c] + (1.0 - gam) * ebpts[(kju + 1) * dim + c];
-                            }
-                        } else {
-                            for c in 0..dim {
-                                ebpts[kju * dim + c] =
-                                    bet * ebpts[kju * dim + c] + (1.0 - bet) * ebpts[(kju + 1) * dim + c];
-                            }
-                        }
-                    }
-                    i += 1;
-                    j -= 1;
-                    kj -= 1;
-                }
-                first -= 1;
-                last += 1;
-            }
+            remove_knot_ua(oldr, ph, lbz, kind, cind, ua, ub, dim, &uh, &mut qw, &mut ebpts);
         }
         if a != p {
             // Load the knot ua.

@@ -148,6 +148,258 @@ pub(crate) fn enforce(
     Ok(rep)
 }
 
+/// Sparse matrix entries as triplets (row, column, value).
+#[derive(Default)]
+struct Triplets {
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    vals: Vec<f64>,
+}
+
+impl Triplets {
+    fn push(&mut self, row: usize, col: usize, val: f64) {
+        self.rows.push(row);
+        self.cols.push(col);
+        self.vals.push(val);
+    }
+
+    fn csc(&self, m: usize, n: usize) -> CscMatrix<f64> {
+        CscMatrix::new_from_triplets(m, n, self.rows.clone(), self.cols.clone(), self.vals.clone())
+    }
+}
+
+/// What stays fixed over the rounds: the data, the degrees and knots, the basis at the nodes.
+struct Fixed<'a> {
+    grid: &'a GridCloud,
+    pu: usize,
+    ku: &'a [f64],
+    pv: usize,
+    kv: &'a [f64],
+    ubar: &'a [f64],
+    vbar: &'a [f64],
+    nu: usize,
+    nv: usize,
+    bu: Basis,
+    bv: Basis,
+    tol: f64,
+}
+
+/// One round's QP over the free control values δ (`nvar` of them) with `na` constrained points:
+/// the Hessian's upper triangle `p`, the linear term, the constraints `a δ ≤ b` (`nrows` rows).
+struct Qp {
+    p: Triplets,
+    lin: Vec<f64>,
+    a: Triplets,
+    b: Vec<f64>,
+    nvar: usize,
+    na: usize,
+    nrows: usize,
+    /// The largest diagonal entry of BᵀB over the free values.
+    diag_max: f64,
+}
+
+impl Fixed<'_> {
+    /// Residuals `z − S` at every node for the net `cz`.
+    fn residuals(&self, cz: &[f64]) -> Result<Vec<f64>> {
+        let (g, ku, kv) = (self.grid, self.ku, self.kv);
+        let s = super::NurbsSurface::from_heights(self.pu, self.pv, ku.to_vec(), kv.to_vec(), cz.to_vec(), g.extent())?;
+        let e = s.eval_grid_z(self.ubar, self.vbar);
+        Ok(g.z.iter().zip(&e).map(|(z, s)| z - s).collect())
+    }
+
+    /// The nodes whose |residual| exceeds E.
+    fn violators(&self, r: &[f64]) -> Vec<usize> {
+        (0..r.len()).filter(|&k| r[k].abs() > self.tol).collect()
+    }
+
+    /// The first control point (i, j) that influences node `k`.
+    fn ctrl_of(&self, k: usize) -> (usize, usize) {
+        let nx = self.grid.nx;
+        (self.bu.spans[k % nx] - self.pu, self.bv.spans[k / nx] - self.pv)
+    }
+
+    /// Free control points: those influencing an active point (not unmet), plus `ring` rings. Returns
+    /// each control point's variable index (`usize::MAX` when fixed) and the number of variables.
+    fn free_vars(&self, active: &[bool], unmet: &[bool], ring: usize) -> (Vec<usize>, usize) {
+        let (nu, nv, pu, pv) = (self.nu, self.nv, self.pu, self.pv);
+        let mut free = vec![false; nu * nv];
+        for k in 0..active.len() {
+            if !active[k] || unmet[k] {
+                continue;
+            }
+            let (i0, j0) = self.ctrl_of(k);
+            for j in j0.saturating_sub(ring)..(j0 + pv + 1 + ring).min(nv) {
+                for i in i0.saturating_sub(ring)..(i0 + pu + 1 + ring).min(nu) {
+                    free[j * nu + i] = true;
+                }
+            }
+        }
+        let mut var = vec![usize::MAX; nu * nv];
+        let mut nvar = 0;
+        for (c, f) in free.iter().enumerate() {
+            if *f {
+                var[c] = nvar;
+                nvar += 1;
+            }
+        }
+        (var, nvar)
+    }
+
+    /// The QP of one round: objective over every node the free values touch, constraints for the
+    /// active points `act` (within `emargin`) and the trust region `|δ| ≤ d_box`.
+    fn qp(&self, var: &[usize], nvar: usize, act: &[usize], r: &[f64], emargin: f64, d_box: f64) -> Qp {
+        let (hess, lin) = self.objective(var, nvar, r);
+        let (wu, wv) = (2 * self.pu + 1, 2 * self.pv + 1);
+        let diag_max = (0..nvar).map(|a| hess[a * wu * wv + self.pv * wu + self.pu]).fold(0.0, f64::max);
+        let p = self.hessian_triplets(var, &hess, 1e-7 * diag_max.max(1e-12));
+        let (a, b) = self.constraints(var, nvar, act, r, emargin, d_box);
+        Qp { p, lin, a, b, nvar, na: act.len(), nrows: 2 * act.len() + 2 * nvar, diag_max }
+    }
+
+    /// Objective: Hessian BᵀB accumulated per variable over neighbour offsets (`(2p + 1)(2q + 1)`
+    /// entries per variable), linear term −Bᵀr.
+    fn objective(&self, var: &[usize], nvar: usize, r: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let (nx, ny, nu, pu, pv) = (self.grid.nx, self.grid.ny, self.nu, self.pu, self.pv);
+        let wu = 2 * pu + 1;
+        let wv = 2 * pv + 1;
+        let mut hess = vec![0.0; nvar * wu * wv];
+        let mut lin = vec![0.0; nvar];
+        let mut ids = [0usize; NB * NB];
+        let mut vals = [0.0; NB * NB];
+        let mut cidx = [(0usize, 0usize); NB * NB];
+        for k in 0..nx * ny {
+            let (i0, j0) = self.ctrl_of(k);
+            let (bk, bl) = (&self.bu.vals[k % nx], &self.bv.vals[k / nx]);
+            let mut m = 0;
+            for t in 0..=pv {
+                for s in 0..=pu {
+                    let c = (j0 + t) * nu + i0 + s;
+                    if var[c] != usize::MAX {
+                        ids[m] = var[c];
+                        vals[m] = bl[t] * bk[s];
+                        cidx[m] = (i0 + s, j0 + t);
+                        m += 1;
+                    }
+                }
+            }
+            if m == 0 {
+                continue;
+            }
+            for a in 0..m {
+                lin[ids[a]] -= vals[a] * r[k];
+                for b in 0..m {
+                    let di = cidx[b].0 as isize - cidx[a].0 as isize + pu as isize;
+                    let dj = cidx[b].1 as isize - cidx[a].1 as isize + pv as isize;
+                    hess[ids[a] * wu * wv + dj as usize * wu + di as usize] += vals[a] * vals[b];
+                }
+            }
+        }
+        (hess, lin)
+    }
+
+    /// Upper-triangular P in triplets (row = var a ≤ col = var b), with the ridge `lambda` on the
+    /// diagonal.
+    fn hessian_triplets(&self, var: &[usize], hess: &[f64], lambda: f64) -> Triplets {
+        let (nu, nv, pu, pv) = (self.nu, self.nv, self.pu, self.pv);
+        let (wu, wv) = (2 * pu + 1, 2 * pv + 1);
+        let mut p = Triplets::default();
+        for (c, &a) in var.iter().enumerate() {
+            if a == usize::MAX {
+                continue;
+            }
+            let (ci, cj) = (c % nu, c / nu);
+            for dj in 0..wv {
+                for di in 0..wu {
+                    let h = hess[a * wu * wv + dj * wu + di];
+                    let (bi, bj) = (ci as isize + di as isize - pu as isize, cj as isize + dj as isize - pv as isize);
+                    if h == 0.0 || bi < 0 || bj < 0 || bi >= nu as isize || bj >= nv as isize {
+                        continue;
+                    }
+                    let b = var[bj as usize * nu + bi as usize];
+                    if b == usize::MAX || b < a {
+                        continue;
+                    }
+                    p.push(a, b, if a == b { h + lambda } else { h });
+                }
+            }
+        }
+        p
+    }
+
+    /// Constraints for the active points: B_a δ ≤ r_a + E′ and −B_a δ ≤ E′ − r_a; then a trust region
+    /// |δ| ≤ D, which keeps directions the data hardly see from running away.
+    fn constraints(
+        &self,
+        var: &[usize],
+        nvar: usize,
+        act: &[usize],
+        r: &[f64],
+        emargin: f64,
+        d_box: f64,
+    ) -> (Triplets, Vec<f64>) {
+        let (nx, nu, pu, pv) = (self.grid.nx, self.nu, self.pu, self.pv);
+        let mut a = Triplets::default();
+        let mut b = Vec::new();
+        for (row, &k) in act.iter().enumerate() {
+            let (i0, j0) = self.ctrl_of(k);
+            let (bk, bl) = (&self.bu.vals[k % nx], &self.bv.vals[k / nx]);
+            for t in 0..=pv {
+                for s in 0..=pu {
+                    let v = var[(j0 + t) * nu + i0 + s];
+                    let w = bl[t] * bk[s];
+                    if v != usize::MAX && w != 0.0 {
+                        a.push(2 * row, v, w);
+                        a.push(2 * row + 1, v, -w);
+                    }
+                }
+            }
+            b.push(r[k] + emargin);
+            b.push(emargin - r[k]);
+        }
+        let na = act.len();
+        for v in 0..nvar {
+            a.push(2 * na + 2 * v, v, 1.0);
+            a.push(2 * na + 2 * v + 1, v, -1.0);
+            b.push(d_box);
+            b.push(d_box);
+        }
+        (a, b)
+    }
+}
+
+impl Qp {
+    /// Solves the QP as it is.
+    fn solve(&self) -> Result<(SolverStatus, Vec<f64>, u32, f64)> {
+        let pm = self.p.csc(self.nvar, self.nvar);
+        let am = self.a.csc(self.nrows, self.nvar);
+        let cones = [NonnegativeConeT(self.nrows)];
+        solve(&pm, &self.lin, &am, &self.b, &cones)
+    }
+
+    /// The penalised version: variables [δ, t], |r_a − B_a δ| ≤ E′ + t_a, t ≥ 0, + M Σ t, with M
+    /// large against the multipliers of the hard constraints (≈ Hessian × error).
+    fn solve_penalised(self, tol: f64, max_before: f64) -> Result<(SolverStatus, Vec<f64>, u32, f64)> {
+        let (nvar, na, nrows) = (self.nvar, self.na, self.nrows);
+        let big = 100.0 * self.diag_max.max(1.0) * (tol + max_before);
+        let mut lin2 = self.lin.clone();
+        lin2.extend(std::iter::repeat_n(big, na));
+        let p2 = CscMatrix::new_from_triplets(nvar + na, nvar + na, self.p.rows, self.p.cols, self.p.vals);
+        let (mut ai2, mut aj2, mut av2) = (self.a.rows, self.a.cols, self.a.vals);
+        for row in 0..na {
+            for (rr, col) in [(2 * row, nvar + row), (2 * row + 1, nvar + row), (nrows + row, nvar + row)] {
+                ai2.push(rr);
+                aj2.push(col);
+                av2.push(-1.0);
+            }
+        }
+        let mut b2 = self.b.clone();
+        b2.extend(std::iter::repeat_n(0.0, na));
+        let a2 = CscMatrix::new_from_triplets(nrows + na, nvar + na, ai2, aj2, av2);
+        let cones2 = [NonnegativeConeT(nrows + na)];
+        solve(&p2, &lin2, &a2, &b2, &cones2)
+    }
+}
+
 /// The guarantee with the knot vectors fixed (see the module docs).
 #[allow(clippy::too_many_arguments)]
 fn enforce_fixed(
@@ -163,18 +415,11 @@ fn enforce_fixed(
     max_rounds: usize,
 ) -> Result<GuaranteeReport> {
     let (nx, ny) = (grid.nx, grid.ny);
-    let nu = ku.len() - pu - 1;
-    let nv = kv.len() - pv - 1;
-    let bu = basis(pu, ku, ubar);
-    let bv = basis(pv, kv, vbar);
-    let residuals = |cz: &[f64]| -> Result<Vec<f64>> {
-        let s = super::NurbsSurface::from_heights(pu, pv, ku.to_vec(), kv.to_vec(), cz.to_vec(), grid.extent())?;
-        let e = s.eval_grid_z(ubar, vbar);
-        Ok(grid.z.iter().zip(&e).map(|(z, s)| z - s).collect())
-    };
-    let mut r = residuals(cz)?;
-    let viol = |r: &[f64]| -> Vec<usize> { (0..r.len()).filter(|&k| r[k].abs() > tol).collect() };
-    let v0 = viol(&r);
+    let (nu, nv) = (ku.len() - pu - 1, kv.len() - pv - 1);
+    let (bu, bv) = (basis(pu, ku, ubar), basis(pv, kv, vbar));
+    let fx = Fixed { grid, pu, ku, pv, kv, ubar, vbar, nu, nv, bu, bv, tol };
+    let mut r = fx.residuals(cz)?;
+    let v0 = fx.violators(&r);
     let max_before = r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
     let mut rep = GuaranteeReport {
         violators_before: v0.len(),
@@ -200,139 +445,19 @@ fn enforce_fixed(
     for &k in &v0 {
         active[k] = true;
     }
-    let ctrl_of = |k: usize| -> (usize, usize) { (bu.spans[k % nx] - pu, bv.spans[k / nx] - pv) };
     // Rings of neighbours freed around the violators' control points; widened when a QP is infeasible.
     let mut ring = 1usize;
     for round in 1..=max_rounds {
         rep.rounds = round;
-        // Free control points: those influencing an active point, plus `ring` rings.
-        let mut free = vec![false; nu * nv];
-        for k in 0..nx * ny {
-            if !active[k] || unmet[k] {
-                continue;
-            }
-            let (i0, j0) = ctrl_of(k);
-            for j in j0.saturating_sub(ring)..(j0 + pv + 1 + ring).min(nv) {
-                for i in i0.saturating_sub(ring)..(i0 + pu + 1 + ring).min(nu) {
-                    free[j * nu + i] = true;
-                }
-            }
-        }
-        let mut var = vec![usize::MAX; nu * nv];
-        let mut nvar = 0;
-        for (c, f) in free.iter().enumerate() {
-            if *f {
-                var[c] = nvar;
-                nvar += 1;
-            }
-        }
+        let (var, nvar) = fx.free_vars(&active, &unmet, ring);
         if nvar == 0 {
             break;
         }
-        // Objective: Hessian BᵀB accumulated per variable over neighbour offsets, linear term −Bᵀr.
-        let wu = 2 * pu + 1;
-        let wv = 2 * pv + 1;
-        let mut hess = vec![0.0; nvar * wu * wv];
-        let mut lin = vec![0.0; nvar];
-        let mut ids = [0usize; NB * NB];
-        let mut vals = [0.0; NB * NB];
-        let mut cidx = [(0usize, 0usize); NB * NB];
-        for k in 0..nx * ny {
-            let (i0, j0) = ctrl_of(k);
-            let (bk, bl) = (&bu.vals[k % nx], &bv.vals[k / nx]);
-            let mut m = 0;
-            for t in 0..=pv {
-                for s in 0..=pu {
-                    let c = (j0 + t) * nu + i0 + s;
-                    if var[c] != usize::MAX {
-                        ids[m] = var[c];
-                        vals[m] = bl[t] * bk[s];
-                        cidx[m] = (i0 + s, j0 + t);
-                        m += 1;
-                    }
-                }
-            }
-            if m == 0 {
-                continue;
-            }
-            for a in 0..m {
-                lin[ids[a]] -= vals[a] * r[k];
-                for b in 0..m {
-                    let di = cidx[b].0 as isize - cidx[a].0 as isize + pu as isize;
-                    let dj = cidx[b].1 as isize - cidx[a].1 as isize + pv as isize;
-                    hess[ids[a] * wu * wv + dj as usize * wu + di as usize] += vals[a] * vals[b];
-                }
-            }
-        }
-        let diag_max = (0..nvar).map(|a| hess[a * wu * wv + pv * wu + pu]).fold(0.0, f64::max);
-        let lambda = 1e-7 * diag_max.max(1e-12);
-        // Upper-triangular P in triplets (row = var a ≤ col = var b).
-        let (mut pi, mut pj, mut pval) = (Vec::new(), Vec::new(), Vec::new());
-        for (c, &a) in var.iter().enumerate() {
-            if a == usize::MAX {
-                continue;
-            }
-            let (ci, cj) = (c % nu, c / nu);
-            for dj in 0..wv {
-                for di in 0..wu {
-                    let h = hess[a * wu * wv + dj * wu + di];
-                    let (bi, bj) = (ci as isize + di as isize - pu as isize, cj as isize + dj as isize - pv as isize);
-                    if h == 0.0 || bi < 0 || bj < 0 || bi >= nu as isize || bj >= nv as isize {
-                        continue;
-                    }
-                    let b = var[bj as usize * nu + bi as usize];
-                    if b == usize::MAX || b < a {
-                        continue;
-                    }
-                    pi.push(a);
-                    pj.push(b);
-                    pval.push(if a == b { h + lambda } else { h });
-                }
-            }
-        }
-        // Constraints for the active points: B_a δ ≤ r_a + E′ and −B_a δ ≤ E′ − r_a.
         let act: Vec<usize> = (0..nx * ny).filter(|&k| active[k] && !unmet[k]).collect();
-        let (mut ai, mut aj, mut aval, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-        for (row, &k) in act.iter().enumerate() {
-            let (i0, j0) = ctrl_of(k);
-            let (bk, bl) = (&bu.vals[k % nx], &bv.vals[k / nx]);
-            for t in 0..=pv {
-                for s in 0..=pu {
-                    let v = var[(j0 + t) * nu + i0 + s];
-                    let w = bl[t] * bk[s];
-                    if v != usize::MAX && w != 0.0 {
-                        ai.push(2 * row);
-                        aj.push(v);
-                        aval.push(w);
-                        ai.push(2 * row + 1);
-                        aj.push(v);
-                        aval.push(-w);
-                    }
-                }
-            }
-            b.push(r[k] + emargin);
-            b.push(emargin - r[k]);
-        }
-        // A trust region |δ| ≤ D keeps directions the data hardly see from running away.
-        let na = act.len();
-        let d_box = 10.0 * (max_before + tol);
-        for v in 0..nvar {
-            ai.push(2 * na + 2 * v);
-            aj.push(v);
-            aval.push(1.0);
-            ai.push(2 * na + 2 * v + 1);
-            aj.push(v);
-            aval.push(-1.0);
-            b.push(d_box);
-            b.push(d_box);
-        }
-        let nrows = 2 * na + 2 * nvar;
-        rep.constrained_points = na;
+        let qp = fx.qp(&var, nvar, &act, &r, emargin, 10.0 * (max_before + tol));
+        rep.constrained_points = qp.na;
         rep.free_control_points = nvar;
-        let pm = CscMatrix::new_from_triplets(nvar, nvar, pi.clone(), pj.clone(), pval.clone());
-        let am = CscMatrix::new_from_triplets(nrows, nvar, ai.clone(), aj.clone(), aval.clone());
-        let cones = [NonnegativeConeT(nrows)];
-        let (status, x, iters, secs) = solve(&pm, &lin, &am, &b, &cones)?;
+        let (status, x, iters, secs) = qp.solve()?;
         rep.qp_solves += 1;
         rep.qp_seconds += secs;
         rep.qp_iterations += iters;
@@ -345,25 +470,7 @@ fn enforce_fixed(
                 continue;
             }
             SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                // Penalised version: variables [δ, t], |r_a − B_a δ| ≤ E′ + t_a, t ≥ 0, + M Σ t.
-                // Large against the multipliers of the hard constraints (≈ Hessian × error).
-                let big = 100.0 * diag_max.max(1.0) * (tol + max_before);
-                let mut lin2 = lin.clone();
-                lin2.extend(std::iter::repeat_n(big, na));
-                let p2 = CscMatrix::new_from_triplets(nvar + na, nvar + na, pi, pj, pval);
-                let (mut ai2, mut aj2, mut av2) = (ai, aj, aval);
-                for row in 0..na {
-                    for (rr, col) in [(2 * row, nvar + row), (2 * row + 1, nvar + row), (nrows + row, nvar + row)] {
-                        ai2.push(rr);
-                        aj2.push(col);
-                        av2.push(-1.0);
-                    }
-                }
-                let mut b2 = b.clone();
-                b2.extend(std::iter::repeat_n(0.0, na));
-                let a2 = CscMatrix::new_from_triplets(nrows + na, nvar + na, ai2, aj2, av2);
-                let cones2 = [NonnegativeConeT(nrows + na)];
-                let (st2, x2, it2, s2) = solve(&p2, &lin2, &a2, &b2, &cones2)?;
+                let (st2, x2, it2, s2) = qp.solve_penalised(tol, max_before)?;
                 rep.qp_solves += 1;
                 rep.qp_seconds += s2;
                 rep.qp_iterations += it2;
@@ -389,7 +496,7 @@ fn enforce_fixed(
                 cz[c] += delta[a];
             }
         }
-        let r_new = residuals(cz)?;
+        let r_new = fx.residuals(cz)?;
         // Safeguard against an inaccurate solve: points outside the active set may get worse (the next
         // round constrains them), but not by an order of magnitude; such a round is undone.
         let worst = |r: &[f64]| r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
@@ -399,7 +506,7 @@ fn enforce_fixed(
             break;
         }
         r = r_new;
-        let new: Vec<usize> = viol(&r).into_iter().filter(|&k| !unmet[k]).collect();
+        let new: Vec<usize> = fx.violators(&r).into_iter().filter(|&k| !unmet[k]).collect();
         if new.is_empty() {
             break;
         }
@@ -407,8 +514,15 @@ fn enforce_fixed(
             active[k] = true;
         }
     }
+    finish_report(&mut rep, grid, &r, tol);
+    Ok(rep)
+}
+
+/// The largest error after the rounds and the points still above `tol`, worst first.
+fn finish_report(rep: &mut GuaranteeReport, grid: &GridCloud, r: &[f64], tol: f64) {
+    let nx = grid.nx;
     rep.max_error_after_m = r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
-    rep.unmet = (0..nx * ny)
+    rep.unmet = (0..grid.nx * grid.ny)
         .filter(|&k| r[k].abs() > tol)
         .map(|k| {
             let (i, j) = (k % nx, k / nx);
@@ -418,7 +532,6 @@ fn enforce_fixed(
     rep.unmet_count = rep.unmet.len();
     rep.unmet.sort_by(|a, b| b.error_m.total_cmp(&a.error_m));
     rep.unmet.truncate(super::MAX_LISTED_UNMET);
-    Ok(rep)
 }
 
 fn solve(
