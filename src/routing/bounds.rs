@@ -1,6 +1,6 @@
 //! Cheap lower bounds and infeasibility arguments that need no MILP.
 
-use super::Instance;
+use super::{Instance, tol};
 
 /// Length of a minimum spanning tree over all nodes (depot and waypoints), with edge weight
 /// min(d_ij, d_ji). Any set of routes from the depot that visits every waypoint contains a
@@ -48,7 +48,7 @@ pub fn min_uavs_mst(inst: &Instance) -> usize {
     if inst.n() == 0 {
         return 0;
     }
-    let k = (mst_length(inst) / inst.fleet.route_bound_m * (1.0 - 1e-9)).ceil() as usize;
+    let k = (mst_length(inst) / inst.fleet.route_bound_m * (1.0 - tol::CEIL_REL)).ceil() as usize;
     k.max(1)
 }
 
@@ -66,8 +66,10 @@ pub fn explain_infeasibility_with(inst: &Instance, allow_empty_routes: bool) -> 
     let d = inst.fleet.route_bound_m;
     let m = inst.fleet.uavs;
     let mut reasons = Vec::new();
-    let too_far: Vec<(usize, f64)> =
-        (1..=inst.n()).map(|i| (i, inst.d(0, i) + inst.d(i, 0))).filter(|&(_, rt)| rt > d * (1.0 + 1e-9)).collect();
+    let too_far: Vec<(usize, f64)> = (1..=inst.n())
+        .map(|i| (i, inst.d(0, i) + inst.d(i, 0)))
+        .filter(|&(_, rt)| rt > d * (1.0 + tol::LENGTH_REL))
+        .collect();
     for &(i, rt) in too_far.iter().take(5) {
         reasons.push(format!(
             "waypoint {} (node {i}) needs a round trip of {rt:.1} m from the depot, over the route bound D = {d} m",

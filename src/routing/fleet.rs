@@ -4,7 +4,7 @@ use serde::Serialize;
 
 use super::solve::{heuristic_params, to_routes};
 use super::{
-    Formulation, Instance, Objective, Route, SolveStatus, SolverSettings, WarmStart, bounds, heuristic, solve,
+    Formulation, Instance, Objective, Route, SolveStatus, SolverSettings, WarmStart, bounds, heuristic, solve, tol,
 };
 use crate::Result;
 
@@ -54,7 +54,7 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
         attempts: Vec::new(),
     };
     let (far, frt) = bounds::farthest_round_trip(inst);
-    if frt > d_max * (1.0 + 1e-9) {
+    if frt > d_max * (1.0 + tol::LENGTH_REL) {
         fs.why_not_fewer = format!(
             "no fleet size can do: waypoint {} (node {far}) needs a round trip of {frt:.1} m, over D = {d_max} m",
             inst.waypoint_ids[far - 1]

@@ -11,7 +11,7 @@
 
 use std::time::Instant;
 
-use super::{Instance, Objective};
+use super::{Instance, Objective, tol};
 
 /// Penalty per metre over D during the search.
 const PENALTY: f64 = 20.0;
@@ -128,7 +128,7 @@ impl<'a> Search<'a> {
     }
 
     fn feasible(&self) -> bool {
-        self.lens.iter().all(|&l| l <= self.d_max * (1.0 + 1e-9))
+        self.lens.iter().all(|&l| l <= self.d_max * (1.0 + tol::LENGTH_REL))
             && (self.allow_empty || self.routes.iter().all(|r| !r.is_empty()))
     }
 
@@ -148,7 +148,7 @@ impl<'a> Search<'a> {
         for &k in touched {
             self.refresh(k);
         }
-        if self.f() < f_old - 1e-9 {
+        if self.f() < f_old - tol::IMPROVEMENT {
             true
         } else {
             for (&k, r) in touched.iter().zip(saved) {
@@ -161,7 +161,7 @@ impl<'a> Search<'a> {
 
     fn two_opt(&mut self) -> bool {
         let f0 = self.f();
-        let mut best = (f0 - 1e-7, usize::MAX, 0, 0);
+        let mut best = (f0 - tol::MOVE_GAIN, usize::MAX, 0, 0);
         for a in 0..self.routes.len() {
             let r = &self.routes[a];
             let n = r.len();
@@ -189,7 +189,7 @@ impl<'a> Search<'a> {
     fn relocate(&mut self) -> bool {
         let f0 = self.f();
         // (f, a, i, l, b, slot, rev)
-        let mut best = (f0 - 1e-7, usize::MAX, 0, 0, 0, 0, false);
+        let mut best = (f0 - tol::MOVE_GAIN, usize::MAX, 0, 0, 0, 0, false);
         let m = self.routes.len();
         for a in 0..m {
             let ra = &self.routes[a];
@@ -273,7 +273,7 @@ impl<'a> Search<'a> {
     fn cross_exchange(&mut self) -> bool {
         let f0 = self.f();
         let m = self.routes.len();
-        let mut best = (f0 - 1e-7, usize::MAX, 0, 0, 0, 0, 0);
+        let mut best = (f0 - tol::MOVE_GAIN, usize::MAX, 0, 0, 0, 0, 0);
         let pres: Vec<Vec<f64>> = self.routes.iter().map(|r| self.prefix(r)).collect();
         for a in 0..m {
             for b in a + 1..m {
@@ -319,7 +319,7 @@ impl<'a> Search<'a> {
     fn two_opt_star(&mut self) -> bool {
         let f0 = self.f();
         let m = self.routes.len();
-        let mut best = (f0 - 1e-7, usize::MAX, 0, 0, 0);
+        let mut best = (f0 - tol::MOVE_GAIN, usize::MAX, 0, 0, 0);
         // pre[i] = depot → r[0..i] ending at r[i-1] (pre[0] = 0); suf[j] = r[j..] → depot (suf[len] = 0)
         let cum: Vec<(Vec<f64>, Vec<f64>)> = self
             .routes
@@ -551,7 +551,7 @@ impl Search<'_> {
     fn note_best(&self, best: &mut Option<Scored>) {
         if self.feasible() {
             let f = self.f();
-            if best.as_ref().is_none_or(|b| f < b.0 - 1e-9) {
+            if best.as_ref().is_none_or(|b| f < b.0 - tol::IMPROVEMENT) {
                 *best = Some((f, self.routes.clone()));
             }
         }
@@ -675,7 +675,7 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
         s.note_best(&mut best);
         let temp = t_start * (1.0 - it as f64 / p.iterations as f64);
         let f_ref = best.as_ref().map_or(f_cur, |b| b.0);
-        if f_new < f_cur - 1e-9 || f_new <= f_ref * (1.0 + temp) {
+        if f_new < f_cur - tol::IMPROVEMENT || f_new <= f_ref * (1.0 + temp) {
             f_cur = f_new;
         } else {
             s.routes = saved.0;

@@ -10,7 +10,7 @@ use std::time::Instant;
 use highs::{Col, HighsModelStatus, HighsSolutionStatus, RowProblem, Sense};
 
 use super::result::{ModelSize, TrajectoryPoint};
-use super::{Instance, Objective, SolveStatus};
+use super::{Instance, Objective, SolveStatus, tol};
 use crate::{Error, Result};
 
 /// What a built model's columns mean.
@@ -222,7 +222,7 @@ pub(crate) fn build_two_index(inst: &Instance, obj: Objective, o: &TwoIndexOpts)
             if i == j || (i == 0 && j == 0) {
                 continue;
             }
-            if d(0, i) + d(i, j) + d(j, 0) > big_r * (1.0 + 1e-9) {
+            if d(0, i) + d(i, j) + d(j, 0) > big_r * (1.0 + tol::LENGTH_REL) {
                 continue;
             }
             let x = r.binary(if min_sum { d(i, j) } else { 0.0 });
@@ -336,7 +336,7 @@ pub(crate) fn build_two_commodity(inst: &Instance, o: &TwoIndexOpts) -> (RowProb
             if i == 0 && j == end {
                 continue;
             }
-            if d(0, i) + d(i, j) + d(j, 0) > big_r * (1.0 + 1e-9) {
+            if d(0, i) + d(i, j) + d(j, 0) > big_r * (1.0 + tol::LENGTH_REL) {
                 continue;
             }
             let x = r.binary(d(i, j));

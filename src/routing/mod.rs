@@ -16,6 +16,7 @@ mod milp;
 pub mod result;
 pub mod settings;
 mod solve;
+pub mod tol;
 
 pub use bounds::{explain_infeasibility, explain_infeasibility_with};
 pub use checker::CheckReport;

@@ -7,7 +7,7 @@ use std::time::Instant;
 use super::heuristic::{self, HeuristicSolution};
 use super::result::{self, BisectionProbe, LowerBounds, ModelSize, Route, SolveResult, SolveStatus, TrajectoryPoint};
 use super::settings::{Formulation, Objective, SolverSettings, WarmStart};
-use super::{CheckReport, Instance, bounds, checker, milp};
+use super::{CheckReport, Instance, bounds, checker, milp, tol};
 use crate::Result;
 
 pub(super) fn heuristic_params(objective: Objective, s: &SolverSettings) -> heuristic::HeuristicParams {
@@ -35,7 +35,7 @@ fn run_opts(settings: &SolverSettings, time_limit_s: f64) -> milp::RunOpts<'_> {
 /// The fewest routes of at most `route_bound` whose total is at least `total_lb` (at least one when
 /// there are waypoints), with room for rounding.
 fn min_routes(total_lb: f64, route_bound: f64, n: usize) -> usize {
-    ((total_lb / route_bound) * (1.0 - 1e-9)).ceil().max(if n == 0 { 0.0 } else { 1.0 }) as usize
+    ((total_lb / route_bound) * (1.0 - tol::CEIL_REL)).ceil().max(if n == 0 { 0.0 } else { 1.0 }) as usize
 }
 
 /// Solves `inst` for `objective` as `settings` say, and checks the routes independently.
@@ -338,7 +338,7 @@ fn run_main(
 
 /// Relative gap `(hi − lo) / |hi|`.
 fn gap_of(hi: f64, lo: f64) -> f64 {
-    (hi - lo) / hi.abs().max(1e-12)
+    (hi - lo) / hi.abs().max(tol::GAP_DENOM_MIN)
 }
 
 /// Where the bisection on the route bound L stands.
@@ -608,7 +608,7 @@ fn finish(inst: &Instance, mut res: SolveResult, mut lb: LowerBounds, t0: Instan
         if res.status == SolveStatus::Optimal && res.bound.is_none() {
             lb.best = lb.best.max(v * (1.0 - res.settings.mip_rel_gap));
         }
-        res.best_gap = Some(((v - lb.best) / v.abs().max(1e-12)).max(0.0));
+        res.best_gap = Some(((v - lb.best) / v.abs().max(tol::GAP_DENOM_MIN)).max(0.0));
     }
     res.lower_bounds = lb;
     res.seconds = t0.elapsed().as_secs_f64();
