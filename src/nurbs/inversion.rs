@@ -11,6 +11,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::surface::{NurbsSurface, SurfaceDerivs};
+use super::tol;
 use crate::terrain::GridCloud;
 
 /// How the surface derivatives in Newton's method are obtained.
@@ -199,7 +200,7 @@ pub fn project(s: &NurbsSurface, pt: [f64; 3], u0: f64, v0: f64, set: &Inversion
                 nv = (v + lam * dv).clamp(va, vb);
                 nd = derivs(s, nu, nv, set);
                 ndist = norm(sub(nd.s, pt));
-                if ndist <= dist * (1.0 + 1e-12) + 1e-300 {
+                if ndist <= dist * (1.0 + tol::ROUND_REL) + tol::ROUND_ABS {
                     descended = true;
                     break;
                 }

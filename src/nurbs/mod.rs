@@ -61,6 +61,7 @@ pub mod placement;
 pub mod removal;
 pub mod report;
 pub mod surface;
+pub mod tol;
 
 pub use fit::{FitOptions, MAX_LISTED_UNMET, PLACEMENT_MAX_DENSITY, error_grid, fit_grid};
 pub use guarantee::{GuaranteeReport, UnmetPoint};

@@ -21,6 +21,7 @@ use serde::Serialize;
 
 use super::knots::{NB, basis_funs, find_span};
 use super::lsq::{BandedCholesky, transpose};
+use super::tol;
 use crate::Result;
 
 /// Fractions of the gap to the neighbouring distinct knot tried on either side of a knot.
@@ -376,7 +377,7 @@ pub(crate) fn optimise(
                 let best_move =
                     cands.iter().filter_map(|&c| mv.eval(start, mult, c)).max_by(|a, b| a.score.total_cmp(&b.score));
                 if let Some(m) = best_move
-                    && m.score > cur * (1.0 + 1e-12)
+                    && m.score > cur * (1.0 + tol::ROUND_REL)
                 {
                     cur = m.score;
                     mv.commit(m);

@@ -23,6 +23,7 @@
 //! ones is edited, so one removal costs O(p · rows) rather than O(size of the net).
 
 use super::knots::{NB, basis_funs, find_span};
+use super::tol;
 
 /// Counters returned by [`remove_knots`].
 #[derive(Debug, Clone, Copy, Default, serde::Serialize)]
@@ -377,7 +378,7 @@ impl<'a> Removal<'a> {
             let st = self.bounds_new(dir, u, None, &mut buf, Some(&mut newvals));
             self.stats.key_evaluations += 1;
             let exact = st.bound_factor * buf.iter().cloned().fold(0.0, f64::max);
-            if exact > key * (1.0 + 1e-12) + 1e-300 {
+            if exact > key * (1.0 + tol::ROUND_REL) + tol::ROUND_ABS {
                 // The key was a stale estimate; re-rank with the exact value.
                 self.dirs[dir].cands[ci].1 = exact;
                 let smaller_elsewhere = self.dirs.iter().flat_map(|d| d.cands.iter()).any(|c| c.1 < exact);
