@@ -292,6 +292,7 @@ fn main_model(
 
 /// HiGHS on the main `model`, started from the heuristic's routes when there are any; its outcome
 /// and the routes read back go into `res`.
+#[allow(clippy::too_many_arguments)]
 fn run_main(
     inst: &Instance,
     objective: Objective,
