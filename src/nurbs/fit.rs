@@ -1,5 +1,5 @@
 //! [`fit_grid`]: Algorithm 3 and the max-error guarantee (see the [`super`] module docs), as stage
-//! functions over a [`Net`] that each stage takes and hands on.
+//! functions over a `Net` (degrees, knots, control heights) that each stage takes and hands on.
 
 use std::time::Instant;
 
