@@ -181,3 +181,77 @@ threads = 1
     assert!(kept[0].len() >= 6, "{:?}", kept[0]);
     assert_eq!(kept[0], kept[1], "GeoJSON and KML give the same cells");
 }
+
+/// Whether segment a–b enters the axis-aligned box (brute force at 0.5 m steps).
+fn crosses_box(a: [f64; 3], b: [f64; 3], bx: [f64; 4]) -> bool {
+    let l = (b[0] - a[0]).hypot(b[1] - a[1]);
+    let k = (l / 0.5).ceil().max(1.0) as usize;
+    (0..=k).any(|t| {
+        let f = t as f64 / k as f64;
+        let (x, y) = (a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]));
+        x > bx[0] && x < bx[2] && y > bx[1] && y < bx[3]
+    })
+}
+
+/// A no-fly box across the middle of the area: no waypoint in it, every flown leg goes around it
+/// (the straight line between the cells on either side would cross it), and the plot draws it.
+#[test]
+fn a_no_fly_box_forces_a_detour() {
+    let dir = tempfile::tempdir().unwrap();
+    let bx = [500.0, 200.0, 900.0, 1200.0];
+    let text = format!(
+        "{SYNTHETIC}[aoi]\nx_min = 100.0\ny_min = 300.0\nx_max = 1300.0\ny_max = 1100.0\n\
+         [[no_fly]]\nname = \"stadium\"\npolygon_local = [[{0}, {1}], [{2}, {1}], [{2}, {3}], [{0}, {3}]]\n",
+        bx[0], bx[1], bx[2], bx[3]
+    )
+    .replace("takeoff = [700.0, 700.0]", "takeoff = [300.0, 700.0]");
+    let s = run(dir.path(), &text).unwrap();
+    let out = dir.path().join("out");
+    let v = &s.safety.as_ref().unwrap().views[0];
+    assert!(v.dropped.iter().any(|d| d.reason.contains("no-fly zone stadium")), "{:?}", v.dropped);
+    assert!(v.detour_legs > 0, "legs across the box are flown around it");
+    let wps = terraplan::experiment::results::load_waypoints(&out, "vertical").unwrap();
+    assert!(wps.iter().any(|w| w.x > bx[2]) && wps.iter().any(|w| w.x < bx[0]), "cells on both sides are flown");
+    assert!(
+        wps.iter().all(|w| !(w.x > bx[0] - 10.0 && w.x < bx[2] + 10.0 && w.y > bx[1] - 10.0 && w.y < bx[3] + 10.0))
+    );
+    let flight: terraplan::experiment::run::FlightFile =
+        serde_json::from_str(&std::fs::read_to_string(out.join("flight_minsum-vertical.json")).unwrap()).unwrap();
+    for r in &flight.routes {
+        for w in r.path.windows(2) {
+            assert!(!crosses_box(w[0], w[1], bx), "UAV {} crosses the zone: {:?} → {:?}", r.uav, w[0], w[1]);
+        }
+    }
+    assert!(s.variants[0].checked);
+    let prev = terraplan::experiment::results::TerrainPreview::load(&out).unwrap();
+    assert_eq!(prev.no_fly.len(), 1);
+}
+
+/// The independent check rejects a leg that crosses a zone, whatever the planner did.
+#[test]
+fn the_checker_rejects_a_leg_across_a_no_fly_zone() {
+    use terraplan::mission::area::Polygon;
+    use terraplan::mission::clearance::{Envelope, RawTerrain, SafetySettings};
+    use terraplan::mission::flight::{LegPlan, verify_route};
+    let g = terraplan::terrain::GridCloud::new(101, 101, 0.0, 0.0, 10.0, 10.0, vec![0.0; 101 * 101]).unwrap();
+    let raw = RawTerrain::new(&g, &vec![true; g.len()], None).unwrap();
+    let s = SafetySettings::default();
+    let env = Envelope::new(&raw, s.safety_radius_m);
+    let nodes = vec![[200.0, 500.0, 100.0], [800.0, 500.0, 100.0]];
+    // planned without the zone: straight across
+    let plan = LegPlan::new(&env, nodes, &s, 1e9).unwrap();
+    let zone =
+        Polygon::new(vec![[450.0, 300.0], [550.0, 300.0], [550.0, 700.0], [450.0, 700.0]], vec![], "no_fly").unwrap();
+    let f = verify_route(&raw, &plan, 1, &[1], &s, [200.0, 500.0, 0.0], 0.0, 1200.0, &[("box".into(), zone.clone())]);
+    assert!(f.violations.iter().any(|v| v.contains("crosses no-fly zone box")), "{:?}", f.violations);
+    // planned with it: around, and accepted
+    let routed = 2;
+    let mut nodes = vec![[200.0, 500.0, 100.0], [800.0, 500.0, 100.0]];
+    nodes.extend(zone.corner_points(s.safety_radius_m).into_iter().map(|c| [c[0], c[1], 100.0]));
+    let plan = LegPlan::with_zones(&env, nodes, routed, std::slice::from_ref(&zone), &s, 1e9).unwrap();
+    assert!(plan.forbidden.contains(&(0, 1)));
+    let len = 2.0 * plan.length_m[1];
+    let f = verify_route(&raw, &plan, 1, &[1], &s, [200.0, 500.0, 0.0], 0.0, len, &[("box".into(), zone)]);
+    assert!(f.violations.is_empty(), "{:?}", f.violations);
+    assert!(len > 1200.0 + 1.0);
+}
