@@ -14,7 +14,7 @@ use crate::export::geo::GeoRef;
 use crate::export::mission::{ExportFormat, ExportOptions};
 use crate::io::{Staging, write_atomic, write_json};
 use crate::mission::area::{Polygon, read_polygon_file};
-use crate::mission::clearance::{Envelope, OnViolation, RawTerrain};
+use crate::mission::clearance::{Envelope, OnViolation, RawTerrain, SafetySettings};
 use crate::mission::endurance::Endurance;
 use crate::mission::flight::{DroppedCell, FlownRoute, LegPlan, SafeWaypoints, check_waypoints, verify_route};
 use crate::mission::{CellGrid, View, Waypoint, depot, scanning_waypoints_with};
@@ -320,19 +320,9 @@ struct Planned {
     zones: Vec<(String, Polygon)>,
 }
 
-/// Places the waypoints on the model, then proves (or repairs) their clearance over the raw
-/// terrain, places the depot, plans every leg and derives the route bound.
-fn plan_stage(
-    cfg: &Config,
-    res: &Resolved,
-    surface: &dyn Surface,
-    area: &Area,
-    zones: &[(String, Polygon)],
-    env: &Envelope,
-) -> Result<Planned> {
-    let aoi = area.rect;
-    let s = &cfg.safety;
-    let h = res.altitude_m;
+/// The cell grid over the AOI, refused before anything is allocated when it is over
+/// `mission.max_cells`.
+fn cell_grid(cfg: &Config, res: &Resolved, aoi: Rect) -> Result<CellGrid> {
     let (cols, rows) = CellGrid::count(aoi, res.cell_m)?;
     let n = cols.saturating_mul(rows);
     if n > cfg.mission.max_cells {
@@ -350,42 +340,66 @@ fn plan_stage(
             ),
         ));
     }
-    let cells = CellGrid::cover(aoi, res.cell_m)?;
-    let mut safe = BTreeMap::new();
-    let left_out = area_cells(cfg, &cells, area, env.raw());
+    CellGrid::cover(aoi, res.cell_m)
+}
+
+/// One view's waypoints: placed on the model for the cells not left out, checked (and repaired)
+/// over the raw terrain, and kept out of the no-fly zones.
+fn view_waypoints(
+    cfg: &Config,
+    surface: &dyn Surface,
+    cells: &CellGrid,
+    h: f64,
+    view: View,
+    left_out: &[DroppedCell],
+    zones: &[(String, Polygon)],
+    env: &Envelope,
+) -> Result<SafeWaypoints> {
+    let s = &cfg.safety;
     let out_ids: std::collections::BTreeSet<usize> = left_out.iter().map(|d| d.id).collect();
-    for view in View::ALL {
-        let mut wps = scanning_waypoints_with(surface, &cells, h, view, cfg.mission.view_normal)?;
-        wps.retain(|w| !out_ids.contains(&w.id));
-        let mut sw = check_waypoints(env, &wps, h, s)?;
-        sw.dropped.splice(0..0, left_out.iter().cloned());
-        // No waypoint in a no-fly zone, nor within the safety radius of one.
-        let mut kept = Vec::with_capacity(sw.waypoints.len());
-        for w in std::mem::take(&mut sw.waypoints) {
-            let p = [w.position[0], w.position[1]];
-            match zones.iter().find(|(_, z)| !z.segment_clear(p, p, s.safety_radius_m)) {
-                Some((name, _)) => sw.dropped.push(DroppedCell {
-                    id: w.id,
-                    col: w.col,
-                    row: w.row,
-                    reason: format!("its waypoint is in no-fly zone {name} or within {} m of it", s.safety_radius_m),
-                }),
-                None => kept.push(w),
-            }
+    let mut wps = scanning_waypoints_with(surface, cells, h, view, cfg.mission.view_normal)?;
+    wps.retain(|w| !out_ids.contains(&w.id));
+    let mut sw = check_waypoints(env, &wps, h, s)?;
+    sw.dropped.splice(0..0, left_out.iter().cloned());
+    // No waypoint in a no-fly zone, nor within the safety radius of one.
+    let mut kept = Vec::with_capacity(sw.waypoints.len());
+    for w in std::mem::take(&mut sw.waypoints) {
+        let p = [w.position[0], w.position[1]];
+        match zones.iter().find(|(_, z)| !z.segment_clear(p, p, s.safety_radius_m)) {
+            Some((name, _)) => sw.dropped.push(DroppedCell {
+                id: w.id,
+                col: w.col,
+                row: w.row,
+                reason: format!("its waypoint is in no-fly zone {name} or within {} m of it", s.safety_radius_m),
+            }),
+            None => kept.push(w),
         }
-        sw.waypoints = kept;
-        if sw.waypoints.is_empty() {
-            return Err(Error::input(
-                "aoi",
-                format!(
-                    "no cell of the {view} view is left to fly ({} dropped: {})",
-                    sw.dropped.len(),
-                    sw.dropped.first().map(|d| d.reason.as_str()).unwrap_or("")
-                ),
-            ));
-        }
-        safe.insert(view, sw);
     }
+    sw.waypoints = kept;
+    if sw.waypoints.is_empty() {
+        return Err(Error::input(
+            "aoi",
+            format!(
+                "no cell of the {view} view is left to fly ({} dropped: {})",
+                sw.dropped.len(),
+                sw.dropped.first().map(|d| d.reason.as_str()).unwrap_or("")
+            ),
+        ));
+    }
+    Ok(sw)
+}
+
+/// The depot node at mission altitude above the take-off point (lifted to the clearance, or
+/// refused), whether it was lifted, and the raw ground at the take-off point.
+#[allow(clippy::type_complexity)]
+fn place_depot(
+    cfg: &Config,
+    surface: &dyn Surface,
+    aoi: Rect,
+    h: f64,
+    env: &Envelope,
+) -> Result<([f64; 3], Option<([f64; 3], [f64; 3])>, [f64; 3])> {
+    let s = &cfg.safety;
     let takeoff = cfg.fleet.takeoff.unwrap_or([(aoi.x_min + aoi.x_max) / 2.0, (aoi.y_min + aoi.y_max) / 2.0]);
     let mut depot_node = depot(surface, takeoff, h)?;
     let g = env.raw().ground_at(takeoff[0], takeoff[1]).ok_or_else(|| {
@@ -397,14 +411,13 @@ fn plan_stage(
             ),
         )
     })?;
-    let takeoff_ground = [takeoff[0], takeoff[1], g];
-    let mut depot_lifted = None;
     let o = env.obstacle(depot_node[0], depot_node[1]).ok_or_else(|| {
         Error::input(
             "fleet.takeoff",
             format!("[{}, {}]: the depot's safety radius reaches unknown ground", takeoff[0], takeoff[1]),
         )
     })?;
+    let mut lifted = None;
     if depot_node[2] - o < s.min_clearance_m {
         if s.on_violation == OnViolation::Refuse {
             return Err(Error::input(
@@ -420,18 +433,24 @@ fn plan_stage(
         }
         let from = depot_node;
         depot_node[2] = o + s.min_clearance_m;
-        depot_lifted = Some((from, depot_node));
+        lifted = Some((from, depot_node));
     }
-    let endurance = cfg.endurance();
-    let climb = depot_node[2] - g;
-    let route_bound_m = endurance.route_bound_m(climb, climb)?;
-    // Transit nodes at the zones' corners, at mission altitude or the clearance, whichever is
-    // higher, where the ground is known and no zone is near.
-    let polys: Vec<Polygon> = zones.iter().map(|z| z.1.clone()).collect();
+    Ok((depot_node, lifted, [takeoff[0], takeoff[1], g]))
+}
+
+/// Transit nodes at the zones' corners, at mission altitude or the clearance, whichever is
+/// higher, where the ground is known and no zone is near.
+fn transit_nodes(
+    polys: &[Polygon],
+    surface: &dyn Surface,
+    h: f64,
+    env: &Envelope,
+    s: &SafetySettings,
+) -> Vec<[f64; 3]> {
+    let ext = surface.extent();
     let mut transit = Vec::new();
-    for z in &polys {
+    for z in polys {
         for c in z.corner_points(s.safety_radius_m) {
-            let ext = surface.extent();
             if !(c[0] >= ext.x_min && c[0] <= ext.x_max && c[1] >= ext.y_min && c[1] <= ext.y_max) {
                 continue;
             }
@@ -443,40 +462,77 @@ fn plan_stage(
             transit.push([c[0], c[1], (surface.height(c[0], c[1]) + h).max(o + s.min_clearance_m)]);
         }
     }
+    transit
+}
+
+/// Every leg of a view as flown (depot, waypoints, then transit nodes); waypoints that no path
+/// over known ground reaches from the depot are dropped first (no path between reachable nodes
+/// passes over them, so the others' legs are unchanged).
+fn view_legs(
+    sw: &mut SafeWaypoints,
+    view: View,
+    depot_node: [f64; 3],
+    transit: &[[f64; 3]],
+    polys: &[Polygon],
+    env: &Envelope,
+    s: &SafetySettings,
+    forbidden_m: f64,
+) -> Result<LegPlan> {
+    let plan_for = |wps: &[Waypoint]| {
+        let mut nodes = vec![depot_node];
+        nodes.extend(wps.iter().map(|w| w.position));
+        let routed = nodes.len();
+        nodes.extend(transit.iter().copied());
+        LegPlan::with_zones(env, nodes, routed, polys, s, forbidden_m)
+    };
+    let plan = plan_for(&sw.waypoints)?;
+    let cut: Vec<usize> = (1..plan.routed).filter(|&k| plan.length_m[k] >= forbidden_m).collect();
+    if cut.is_empty() {
+        return Ok(plan);
+    }
+    for &k in cut.iter().rev() {
+        let w = sw.waypoints.remove(k - 1);
+        let reason = "no leg over known ground reaches it from the depot (unknown ground all around)";
+        if s.on_unknown == crate::mission::clearance::OnUnknown::Refuse {
+            return Err(Error::input(
+                "safety.on_unknown",
+                format!("refuse: cell {} (col {}, row {}): {reason}", w.id, w.col, w.row),
+            ));
+        }
+        sw.dropped.push(DroppedCell { id: w.id, col: w.col, row: w.row, reason: reason.into() });
+    }
+    if sw.waypoints.is_empty() {
+        return Err(Error::input("aoi", format!("no cell of the {view} view can be reached over known ground")));
+    }
+    plan_for(&sw.waypoints)
+}
+
+/// Places the waypoints on the model, then proves (or repairs) their clearance over the raw
+/// terrain, places the depot, plans every leg and derives the route bound.
+fn plan_stage(
+    cfg: &Config,
+    res: &Resolved,
+    surface: &dyn Surface,
+    area: &Area,
+    zones: &[(String, Polygon)],
+    env: &Envelope,
+) -> Result<Planned> {
+    let (s, h, aoi) = (&cfg.safety, res.altitude_m, area.rect);
+    let cells = cell_grid(cfg, res, aoi)?;
+    let left_out = area_cells(cfg, &cells, area, env.raw());
+    let mut safe = BTreeMap::new();
+    for view in View::ALL {
+        safe.insert(view, view_waypoints(cfg, surface, &cells, h, view, &left_out, zones, env)?);
+    }
+    let (depot_node, depot_lifted, takeoff_ground) = place_depot(cfg, surface, aoi, h, env)?;
+    let endurance = cfg.endurance();
+    let climb = depot_node[2] - takeoff_ground[2];
+    let route_bound_m = endurance.route_bound_m(climb, climb)?;
+    let polys: Vec<Polygon> = zones.iter().map(|z| z.1.clone()).collect();
+    let transit = transit_nodes(&polys, surface, h, env, s);
     let mut legs = BTreeMap::new();
     for (view, sw) in safe.iter_mut() {
-        let forbidden_m = 2.0 * route_bound_m + 1.0;
-        let plan_for = |wps: &[Waypoint]| {
-            let mut nodes = vec![depot_node];
-            nodes.extend(wps.iter().map(|w| w.position));
-            let routed = nodes.len();
-            nodes.extend(transit.iter().copied());
-            LegPlan::with_zones(env, nodes, routed, &polys, s, forbidden_m)
-        };
-        let mut plan = plan_for(&sw.waypoints)?;
-        // A waypoint no path over known ground reaches from the depot cannot be flown: drop it
-        // (no path between reachable nodes passes over it, so the others' legs are unchanged).
-        let cut: Vec<usize> = (1..plan.routed).filter(|&k| plan.length_m[k] >= forbidden_m).collect();
-        if !cut.is_empty() {
-            for &k in cut.iter().rev() {
-                let w = sw.waypoints.remove(k - 1);
-                let reason = "no leg over known ground reaches it from the depot (unknown ground all around)";
-                if s.on_unknown == crate::mission::clearance::OnUnknown::Refuse {
-                    return Err(Error::input(
-                        "safety.on_unknown",
-                        format!("refuse: cell {} (col {}, row {}): {reason}", w.id, w.col, w.row),
-                    ));
-                }
-                sw.dropped.push(DroppedCell { id: w.id, col: w.col, row: w.row, reason: reason.into() });
-            }
-            if sw.waypoints.is_empty() {
-                return Err(Error::input(
-                    "aoi",
-                    format!("no cell of the {view} view can be reached over known ground"),
-                ));
-            }
-            plan = plan_for(&sw.waypoints)?;
-        }
+        let plan = view_legs(sw, *view, depot_node, &transit, &polys, env, s, 2.0 * route_bound_m + 1.0)?;
         legs.insert(*view, plan);
     }
     Ok(Planned {
