@@ -512,3 +512,25 @@ fn min_max_without_presolve_matches_brute_force() {
     }
     assert!(compared >= 2, "no feasible tiny instance to compare");
 }
+
+/// The heuristic's wall clock is a promise at any size: 2,500 waypoints (a 6.25 M-entry matrix,
+/// local search from nine starts would take minutes) with a 0.5 s limit stop well before 20 s.
+/// A missing deadline check makes this test run for minutes, not fail by a margin.
+#[test]
+fn the_heuristic_keeps_its_time_limit_on_a_large_instance() {
+    use terraplan::routing::heuristic::{HeuristicParams, run};
+    let inst = random_instance(2500, 20_000.0, 12, 1e9, 3).unwrap();
+    let p = HeuristicParams {
+        objective: Objective::MinSum,
+        allow_empty_routes: true,
+        iterations: 1_000_000,
+        time_limit_s: 0.5,
+        seed: 1,
+    };
+    let t = std::time::Instant::now();
+    let sol = run(&inst, &p).expect("a solution");
+    let secs = t.elapsed().as_secs_f64();
+    assert!(secs < 20.0, "took {secs:.1} s on a 0.5 s limit");
+    let visited: usize = sol.routes.iter().map(|r| r.len()).sum();
+    assert_eq!(visited, 2500, "every waypoint routed even when stopped early");
+}

@@ -72,6 +72,9 @@ struct Search<'a> {
     d_max: f64,
     routes: Vec<Vec<usize>>,
     lens: Vec<f64>,
+    /// The wall-clock safety net (`time_limit_s` from the start): local search and the starts
+    /// stop here even mid-descent, so no instance size can hold the solve past its limit.
+    deadline: Instant,
 }
 
 #[inline]
@@ -376,6 +379,9 @@ impl<'a> Search<'a> {
 
     fn local_search(&mut self) {
         for _ in 0..10_000 {
+            if Instant::now() >= self.deadline {
+                break;
+            }
             if self.two_opt() || self.relocate() || self.cross_exchange() || self.two_opt_star() {
                 continue;
             }
@@ -565,7 +571,10 @@ impl Search<'_> {
             starts.push(sweep_start(inst, m, r as f64 * std::f64::consts::TAU / 8.0 / m as f64));
         }
         let mut cur: Option<Scored> = None;
-        for st in starts {
+        for (k, st) in starts.into_iter().enumerate() {
+            if k > 0 && Instant::now() >= self.deadline {
+                break;
+            }
             self.set_routes(st);
             self.local_search();
             let f = self.f();
@@ -652,6 +661,7 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
         d_max: inst.fleet.route_bound_m,
         routes: vec![Vec::new(); m],
         lens: vec![0.0; m],
+        deadline: t0 + std::time::Duration::from_secs_f64(p.time_limit_s.clamp(0.0, 1e9)),
     };
     let (mut f_cur, routes) = s.best_start();
     s.set_routes(routes);
