@@ -156,11 +156,70 @@ impl Instance {
         crate::io::write_json(path, self)
     }
 
-    /// Loads and validates an instance saved by [`Instance::save_json`].
+    /// Loads and validates an instance saved by [`Instance::save_json`], including
+    /// [`Instance::check_metric`]: a hand-edited matrix that breaks what the models and their
+    /// reductions assume is refused, never solved into a wrong "optimal".
     pub fn load_json(path: &Path) -> Result<Self> {
         let inst: Instance = crate::io::read_json(path)?;
         inst.validate().map_err(|e| Error::parse(path, e.to_string()))?;
+        inst.check_metric().map_err(|e| Error::parse(path, e.to_string()))?;
         Ok(inst)
+    }
+
+    /// Checks that the distances can be flown and form a metric: a zero diagonal, no entry
+    /// shorter than the straight line between its nodes' coordinates (a leg cannot be shorter
+    /// than that), and the triangle inequality (arc elimination, the flow bounds and the
+    /// round-trip precheck rely on it), each within a relative 1e-9. Terraplan's own instances
+    /// hold it by construction (legs as flown, closed under shortest paths). O(n³).
+    pub fn check_metric(&self) -> Result<()> {
+        let n1 = self.n() + 1;
+        let what = format!("instance {}", self.name);
+        let tol = |v: f64| 1e-9 * v.abs().max(1.0);
+        let mut pts = Vec::with_capacity(n1);
+        pts.push(self.depot);
+        pts.extend_from_slice(&self.waypoints);
+        for i in 0..n1 {
+            if self.d(i, i) != 0.0 {
+                return Err(Error::input(
+                    what,
+                    format!("d[{i}][{i}] = {} must be 0 (a node is no distance from itself)", self.d(i, i)),
+                ));
+            }
+            for j in 0..n1 {
+                let (p, q) = (pts[i], pts[j]);
+                let e = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+                if self.d(i, j) < e - tol(e) {
+                    return Err(Error::input(
+                        what,
+                        format!(
+                            "d[{i}][{j}] = {:.3} m is shorter than the straight line between the two nodes' coordinates ({e:.3} m): \
+                             no leg can be flown that short",
+                            self.d(i, j)
+                        ),
+                    ));
+                }
+            }
+        }
+        for k in 0..n1 {
+            for i in 0..n1 {
+                let dik = self.d(i, k);
+                for j in 0..n1 {
+                    let via = dik + self.d(k, j);
+                    if self.d(i, j) > via + tol(via) {
+                        return Err(Error::input(
+                            what,
+                            format!(
+                                "d[{i}][{j}] = {:.3} m is longer than d[{i}][{k}] + d[{k}][{j}] = {via:.3} m: the matrix breaks the \
+                                 triangle inequality the models rely on; give its shortest-path closure (flying {i} → {k} → {j} \
+                                 is a way from {i} to {j})",
+                                self.d(i, j)
+                            ),
+                        ));
+                    }
+                }
+            }
+        }
+        Ok(())
     }
 }
 
@@ -181,5 +240,37 @@ mod tests {
         let back = Instance::load_json(&p).unwrap();
         assert_eq!(back.dist, inst.dist);
         assert_eq!(back.fleet, inst.fleet);
+    }
+
+    /// The three non-metric instances of the fault report are refused by name when loaded.
+    #[test]
+    fn non_metric_matrices_are_refused() {
+        let fleet = Fleet { uavs: 2, route_bound_m: 5000.0, speed_mps: 8.0 };
+        let pts = vec![[300.0, 0.0, 50.0], [300.0, 400.0, 50.0], [0.0, 400.0, 50.0]];
+        let good = Instance::new("t", [0.0, 0.0, 50.0], pts, vec![0, 1, 2], fleet).unwrap();
+        assert!(good.check_metric().is_ok());
+        let edit = |f: &dyn Fn(&mut Instance)| {
+            let mut i = good.clone();
+            f(&mut i);
+            i.check_metric().unwrap_err().to_string()
+        };
+        let size = good.dist.size;
+        // one entry made 10× smaller than its straight line
+        let e = edit(&|i| i.dist.data[size + 2] /= 10.0);
+        assert!(e.contains("d[1][2]") && e.contains("shorter than the straight line"), "{e}");
+        // a non-zero diagonal
+        let e = edit(&|i| i.dist.data[0] = 50.0);
+        assert!(e.contains("d[0][0] = 50") && e.contains("must be 0"), "{e}");
+        // one depot distance ×10: longer than going over another waypoint
+        let e = edit(&|i| i.dist.data[1] *= 10.0);
+        assert!(e.contains("triangle inequality") && e.contains("d[0][1]"), "{e}");
+        // and through the file, naming it
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("bad.json");
+        let mut bad = good.clone();
+        bad.dist.data[1] *= 10.0;
+        bad.save_json(&p).unwrap();
+        let e = Instance::load_json(&p).unwrap_err().to_string();
+        assert!(e.contains("bad.json") && e.contains("triangle"), "{e}");
     }
 }
