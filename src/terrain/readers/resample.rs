@@ -25,15 +25,25 @@ pub const MAX_GRID_NODES: usize = 50_000_000;
 /// metres, row-major from the north edge, `NaN` for voids.
 pub(crate) type BlockReader<'a> = dyn Fn(usize, usize, usize, usize) -> Result<Vec<f64>> + 'a;
 
-/// The highest source sample behind a resampled node (the corners with weight), `NaN` when one
-/// of them is void: a bilinear node can sit below a source peak it lies beside, and clearance is
-/// proven against the source samples, so this is given as the node's surface model
-/// ([`TerrainData::dsm`]).
-fn source_top(corners: &[(usize, f64); 4], src: &[f64], all_valid: bool) -> f64 {
-    if !all_valid {
-        return f64::NAN;
-    }
-    corners.iter().filter(|c| c.1 >= 1e-12).map(|&(q, _)| src[q]).fold(f64::NEG_INFINITY, f64::max)
+/// One resampled node at fractional source position `(fx, fy)` (clamped to the `w × h` block):
+/// the bilinear height, whether every corner with weight is data (`valid`), and the highest
+/// source sample among those corners (`NaN` when one is void). A bilinear node can sit below a
+/// source peak it lies beside, and clearance is proven against the source samples, so the last
+/// is given as the node's surface model ([`TerrainData::dsm`]).
+fn sample_node(src: &[f64], valid: &[bool], w: usize, h: usize, fx: f64, fy: f64) -> (f64, bool, f64) {
+    let (ic, jc) = ((fx.floor() as usize).min(w - 2), (fy.floor() as usize).min(h - 2));
+    let (tx, ty) = (fx - ic as f64, fy - jc as f64);
+    let k = jc * w + ic;
+    let corners =
+        [(k, (1.0 - tx) * (1.0 - ty)), (k + 1, tx * (1.0 - ty)), (k + w, (1.0 - tx) * ty), (k + w + 1, tx * ty)];
+    let v = corners.iter().map(|&(q, wt)| wt * src[q]).sum();
+    let ok = corners.iter().all(|&(q, wt)| wt < 1e-12 || valid[q]);
+    let top = if ok {
+        corners.iter().filter(|c| c.1 >= 1e-12).map(|&(q, _)| src[q]).fold(f64::NEG_INFINITY, f64::max)
+    } else {
+        f64::NAN
+    };
+    (v, ok, top)
 }
 
 fn grid_too_big(path: &Path, nx: usize, ny: usize, dx: f64, dy: f64) -> Result<()> {
@@ -261,20 +271,10 @@ impl GeoRaster {
                 let (lat, lon) = geo[j * nx + i];
                 let fc = ((lon - self.lon_w) / self.dlon - c0 as f64).clamp(0.0, (sub_nx - 1) as f64);
                 let fr = ((self.lat_n - lat) / self.dlat - r0 as f64).clamp(0.0, (sub_ny - 1) as f64);
-                let (ic, jr) = ((fc.floor() as usize).min(sub_nx - 2), (fr.floor() as usize).min(sub_ny - 2));
-                let (tc, tr) = (fc - ic as f64, fr - jr as f64);
-                let k = jr * sub_nx + ic;
-                let corners = [
-                    (k, (1.0 - tc) * (1.0 - tr)),
-                    (k + 1, tc * (1.0 - tr)),
-                    (k + sub_nx, (1.0 - tc) * tr),
-                    (k + sub_nx + 1, tc * tr),
-                ];
-                let v: f64 = corners.iter().map(|&(q, wt)| wt * sub[q]).sum();
-                let ok = corners.iter().all(|&(q, wt)| wt < 1e-12 || valid[q]);
+                let (v, ok, t) = sample_node(&sub, &valid, sub_nx, sub_ny, fc, fr);
                 z.push(v);
                 measured.push(ok);
-                top.push(source_top(&corners, &sub, ok));
+                top.push(t);
             }
         }
         let filled = measured.iter().filter(|m| !**m).count();
@@ -400,19 +400,10 @@ impl ProjRaster {
             for i in 0..nx {
                 let fx = ((x0 + i as f64 * dx) / sdx - si0 as f64).clamp(0.0, (bw - 1) as f64);
                 let fy = ((y0 + j as f64 * dy) / sdy - sj0 as f64).clamp(0.0, (bh - 1) as f64);
-                let (ic, jc) = ((fx.floor() as usize).min(bw - 2), (fy.floor() as usize).min(bh - 2));
-                let (tx, ty) = (fx - ic as f64, fy - jc as f64);
-                let k = jc * bw + ic;
-                let corners = [
-                    (k, (1.0 - tx) * (1.0 - ty)),
-                    (k + 1, tx * (1.0 - ty)),
-                    (k + bw, (1.0 - tx) * ty),
-                    (k + bw + 1, tx * ty),
-                ];
-                z.push(corners.iter().map(|&(q, wt)| wt * src[q]).sum());
-                let ok = corners.iter().all(|&(q, wt)| wt < 1e-12 || valid[q]);
+                let (v, ok, t) = sample_node(&src, &valid, bw, bh, fx, fy);
+                z.push(v);
                 measured.push(ok);
-                top.push(source_top(&corners, &src, ok));
+                top.push(t);
             }
         }
         let filled = measured.iter().filter(|m| !**m).count();
