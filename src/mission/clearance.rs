@@ -300,14 +300,14 @@ impl RawTerrain {
 /// Queried at the four corners of a point's cell, it bounds [`RawTerrain::highest_within`] from
 /// above (every sample within r of p is within r + diagonal of each corner of p's cell).
 #[derive(Debug, Clone)]
-pub struct Envelope {
-    raw: RawTerrain,
+pub struct Envelope<'a> {
+    raw: &'a RawTerrain,
     hi: Vec<f64>,
 }
 
-impl Envelope {
-    /// Builds the envelope for safety radius `r`.
-    pub fn new(raw: &RawTerrain, r: f64) -> Self {
+impl<'a> Envelope<'a> {
+    /// Builds the envelope of `raw` (borrowed, not copied) for safety radius `r`.
+    pub fn new(raw: &'a RawTerrain, r: f64) -> Self {
         let reach = r + raw.dx.hypot(raw.dy);
         let wx = (reach / raw.dx).ceil() as usize;
         let wy = (reach / raw.dy).ceil() as usize;
@@ -330,12 +330,12 @@ impl Envelope {
                 hi[j * nx + i] = out[j];
             }
         }
-        Envelope { raw: raw.clone(), hi }
+        Envelope { raw, hi }
     }
 
     /// The raw terrain behind the envelope.
-    pub fn raw(&self) -> &RawTerrain {
-        &self.raw
+    pub fn raw(&self) -> &'a RawTerrain {
+        self.raw
     }
 
     /// An upper bound on the highest sample within r of `(x, y)`; `None` over unknown ground.

@@ -523,19 +523,18 @@ mod tests {
     use crate::mission::clearance::{RawTerrain, verify_flight};
     use crate::terrain::GridCloud;
 
-    fn wall_terrain() -> (RawTerrain, Envelope) {
+    fn wall_terrain() -> RawTerrain {
         let (nx, ny, d) = (301, 61, 1.0);
         let z =
             (0..ny).flat_map(|_| (0..nx).map(move |i| if (148..=152).contains(&i) { 120.0 } else { 0.0 })).collect();
         let g = GridCloud::new(nx, ny, 0.0, 0.0, d, d, z).unwrap();
-        let raw = RawTerrain::new(&g, &vec![true; g.len()], None).unwrap();
-        let env = Envelope::new(&raw, 5.0);
-        (raw, env)
+        RawTerrain::new(&g, &vec![true; g.len()], None).unwrap()
     }
 
     #[test]
     fn legs_over_a_wall_are_raised_and_paths_rebuilt_both_ways() {
-        let (raw, env) = wall_terrain();
+        let raw = wall_terrain();
+        let env = Envelope::new(&raw, 5.0);
         let s = SafetySettings { safety_radius_m: 5.0, ..SafetySettings::default() };
         let nodes = vec![[50.0, 30.0, 60.0], [100.0, 30.0, 60.0], [250.0, 30.0, 60.0]];
         let plan = LegPlan::new(&env, nodes.clone(), &s, 1e6).unwrap();
@@ -578,7 +577,8 @@ mod tests {
 
     #[test]
     fn a_waypoint_inside_a_cliff_is_lifted_or_refused_by_name() {
-        let (_, env) = wall_terrain();
+        let raw = wall_terrain();
+        let env = Envelope::new(&raw, 5.0);
         let w = Waypoint {
             id: 7,
             col: 1,
