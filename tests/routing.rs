@@ -3,7 +3,7 @@
 
 use terraplan::routing::generate::{GridSpec, random_instance};
 use terraplan::routing::{
-    self, Fleet, Formulation, Instance, Objective, Route, SolveStatus, SolverSettings, WarmStart, checker, solve,
+    self, ProbeModel, Fleet, Formulation, Instance, Objective, Route, SolveStatus, SolverSettings, WarmStart, checker, solve,
 };
 
 /// Brute force: the optimal depot tour of every subset (Held–Karp), then the best split of all
@@ -207,6 +207,7 @@ fn all_formulations_agree_on_small_instances() {
             iterations: 100,
             time_limit_s: 2.0,
             seed: 0,
+            stop_when_feasible: false,
         },
     )
     .unwrap();
@@ -470,18 +471,38 @@ fn bench_writes_its_csv() {
 
 #[test]
 fn bisection_matches_brute_force_for_min_max() {
+    let mut at_resolution = 0;
     for (seed, n, m, frac) in [(81, 7, 2, 0.7), (82, 8, 3, 0.6)] {
         let inst = tiny(n, m, seed, frac);
         let Some(opt) = brute_force(&inst, Objective::MinMax, true) else { continue };
         for warm in [WarmStart::Heuristic, WarmStart::None] {
-            let s = SolverSettings { mip_rel_gap: 1e-6, ..exact(Formulation::Bisection, warm) };
-            let r = solve(&inst, Objective::MinMax, &s).unwrap();
-            assert_eq!(r.status, SolveStatus::Optimal, "seed {seed} {warm}: {:?}", r.bisection);
-            assert!(r.checked, "{:?}", r.check.violations);
-            assert!((r.objective_value.unwrap() - opt).abs() <= 1e-5 * opt, "{:?} vs {opt}", r.objective_value);
-            assert!(r.bound.unwrap() <= opt * (1.0 + 1e-9));
+            for probe in [ProbeModel::MinSum, ProbeModel::MinMax] {
+                // optimal only within mip_rel_gap: at 1e-6 the probes (resolving 1e-5) stop at their
+                // resolution unless one probe's restricted optimum is the global one
+                for gap in [1e-6, 1e-4] {
+                    let s = SolverSettings {
+                        mip_rel_gap: gap,
+                        bisection_probe: probe,
+                        ..exact(Formulation::Bisection, warm)
+                    };
+                    let r = solve(&inst, Objective::MinMax, &s).unwrap();
+                    let within = r.gap.unwrap() <= gap + routing::tol::CLAIM_REL;
+                    let want = if within { SolveStatus::Optimal } else { SolveStatus::ResolutionLimit };
+                    at_resolution += usize::from(!within);
+                    assert_eq!(r.status, want, "seed {seed} {warm} {probe} gap {:?}: {:?}", r.gap, r.bisection);
+                    assert!(r.checked, "{:?}", r.check.violations);
+                    let v = r.objective_value.unwrap();
+                    assert!(v <= opt * (1.0 + gap.max(1e-5)) + 1e-9, "{probe}: {v} vs {opt}");
+                    assert!(v >= opt * (1.0 - 1e-9), "{probe}: {v} below the optimum {opt}");
+                    let b = r.bound.unwrap();
+                    assert!(b <= opt * (1.0 + 1e-9) && b <= v, "{probe}: bound {b} vs optimum {opt}");
+                    assert!(r.gap.unwrap() <= gap.max(1e-5) * (1.0 + 1e-6) + 1e-12, "{probe}: gap {:?}", r.gap);
+                    assert_eq!(r.bound_source.as_deref(), Some("bisection"));
+                }
+            }
         }
     }
+    assert!(at_resolution > 0, "the resolution-limit path was exercised");
     // an instance no fleet can fly: the probe at D is infeasible
     let s = exact(Formulation::Bisection, WarmStart::Heuristic);
     let r = solve(&line_instance(300.0, 1), Objective::MinMax, &s).unwrap();
@@ -500,13 +521,18 @@ fn min_max_without_presolve_matches_brute_force() {
         let inst = tiny(n, m, seed, frac);
         let Some(want) = brute_force(&inst, Objective::MinMax, true) else { continue };
         for f in [Formulation::TwoIndex, Formulation::Bisection] {
-            let settings =
-                SolverSettings { presolve_minmax: Some(false), mip_rel_gap: 1e-6, ..exact(f, WarmStart::None) };
+            // the min-max probes are the ones presolve_minmax applies to
+            let settings = SolverSettings {
+                presolve_minmax: Some(false),
+                mip_rel_gap: 1e-4,
+                bisection_probe: ProbeModel::MinMax,
+                ..exact(f, WarmStart::None)
+            };
             let r = solve(&inst, Objective::MinMax, &settings).unwrap();
             assert_eq!(r.status, SolveStatus::Optimal, "{f:?} seed {seed}: {:?}", r.bisection);
             assert!(r.checked, "{:?}", r.check);
             let v = r.objective_value.unwrap();
-            assert!((v - want).abs() <= 1e-5 * want, "{f:?} seed {seed}: {v} vs {want}");
+            assert!(v >= want * (1.0 - 1e-9) && v <= want * (1.0 + 1e-4), "{f:?} seed {seed}: {v} vs {want}");
             compared += 1;
         }
     }
@@ -526,6 +552,7 @@ fn the_heuristic_keeps_its_time_limit_on_a_large_instance() {
         iterations: 1_000_000,
         time_limit_s: 0.5,
         seed: 1,
+        stop_when_feasible: false,
     };
     let t = std::time::Instant::now();
     let sol = run(&inst, &p).expect("a solution");
@@ -533,4 +560,5 @@ fn the_heuristic_keeps_its_time_limit_on_a_large_instance() {
     assert!(secs < 20.0, "took {secs:.1} s on a 0.5 s limit");
     let visited: usize = sol.routes.iter().map(|r| r.len()).sum();
     assert_eq!(visited, 2500, "every waypoint routed even when stopped early");
+    assert!(sol.stopped_by_clock, "the safety net is reported when it fires");
 }

@@ -657,18 +657,33 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     for view in View::ALL {
         instances.insert(view, instance_of(cfg, &planned, view, 1)?);
     }
-    // Fleet sizing on the vertical view decides the fleet when it is "auto".
-    let sizing_settings =
-        SolverSettings { time_limit_s: cfg.solver.time_limit_s.min(60.0), log_file: None, ..cfg.solver.clone() };
+    // Fleet sizing on the vertical view decides the fleet when it is "auto". Its whole budget is a
+    // tenth of a solve's time limit (2–60 s): the sizing is a wall-clock promise too.
+    let sizing_settings = SolverSettings {
+        time_limit_s: (0.1 * cfg.solver.time_limit_s).clamp(2.0, 60.0),
+        log_file: None,
+        ..cfg.solver.clone()
+    };
     eprintln!("[{}] fleet sizing on {} waypoints (vertical view)…", cfg.name, instances[&View::Vertical].n());
     let sizing = timer.time("fleet_sizing", || routing::fleet_size(&instances[&View::Vertical], &sizing_settings))?;
     let uavs = match cfg.fleet.uavs {
         UavCount::Fixed(n) => n,
         UavCount::Auto => sizing.uavs.ok_or_else(|| {
-            Error::input(
-                "fleet.uavs",
-                format!("\"auto\": no fleet size can fly this mission: {}", sizing.why_not_fewer),
-            )
+            if sizing.timed_out {
+                Error::input(
+                    "fleet.uavs",
+                    format!(
+                        "\"auto\": fleet sizing found no feasible fleet within its {} s ({}); set fleet.uavs to a \
+                         number, or raise solver.time_limit_s (sizing gets a tenth of it)",
+                        sizing_settings.time_limit_s, sizing.why_not_fewer
+                    ),
+                )
+            } else {
+                Error::input(
+                    "fleet.uavs",
+                    format!("\"auto\": no fleet size can fly this mission: {}", sizing.why_not_fewer),
+                )
+            }
         })?,
     };
     for inst in instances.values_mut() {

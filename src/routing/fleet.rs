@@ -2,7 +2,7 @@
 
 use serde::Serialize;
 
-use super::solve::{heuristic_params, to_routes};
+use super::solve::{Clock, heuristic_params, to_routes};
 use super::{
     Formulation, Instance, Objective, Route, SolveStatus, SolverSettings, WarmStart, bounds, heuristic, solve, tol,
 };
@@ -31,15 +31,20 @@ pub struct FleetSizing {
     /// A feasible solution (min-sum) with `uavs` UAVs.
     pub routes: Vec<Route>,
     pub attempts: Vec<FleetAttempt>,
+    /// The sizing's time limit ran out before a feasible size was found or all sizes were tried.
+    pub timed_out: bool,
 }
 
 /// Finds the fewest UAVs for which `inst` is feasible: starts from the MST bound ⌈MST / D⌉ (which
-/// shows that one fewer cannot do), tries the heuristic and then the two-index model in HiGHS
-/// (with `settings`' time limit) for each size upwards. A HiGHS infeasibility proof for k UAVs is
-/// the bound for k + 1. The instance's own `fleet.uavs` is ignored.
+/// shows that one fewer cannot do), tries the heuristic (stopping at its first solution within D)
+/// and then the two-index model in HiGHS for each size upwards. A HiGHS infeasibility proof for k
+/// UAVs is the bound for k + 1. `settings.time_limit_s` is the wall clock of the whole sizing:
+/// when it runs out, the sizes left are not tried (`uavs` is `None` unless one was found, and
+/// `proven` is false). The instance's own `fleet.uavs` is ignored.
 pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSizing> {
     settings.validate()?;
     inst.validate()?;
+    let clock = Clock::new(settings.time_limit_s);
     let n = inst.n();
     let d_max = inst.fleet.route_bound_m;
     let mst = bounds::mst_length(inst);
@@ -52,6 +57,7 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
         mst_m: mst,
         routes: Vec::new(),
         attempts: Vec::new(),
+        timed_out: false,
     };
     let (far, frt) = bounds::farthest_round_trip(inst);
     if frt > d_max * (1.0 + tol::LENGTH_REL) {
@@ -80,10 +86,20 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
     };
     let mut proven = true;
     for k in k0..=n {
+        if clock.left() < 0.1 {
+            fs.attempts.push(FleetAttempt { uavs: k, outcome: "not tried (the sizing's time limit ran out)".into() });
+            fs.why_not_fewer = format!("{k} UAV(s) not tried within the time limit");
+            fs.proven = false;
+            fs.timed_out = true;
+            return Ok(fs);
+        }
         let mut ik = inst.clone();
         ik.fleet.uavs = k;
         let s = SolverSettings { allow_empty_routes: true, ..settings.clone() };
-        if let Some(h) = heuristic::run(&ik, &heuristic_params(Objective::MinSum, &s)) {
+        let mut p = heuristic_params(Objective::MinSum, &s);
+        p.stop_when_feasible = true;
+        p.time_limit_s = clock.heuristic_cap(&s, 0.5);
+        if let Some(h) = heuristic::run(&ik, &p) {
             fs.attempts.push(FleetAttempt { uavs: k, outcome: "feasible (heuristic)".into() });
             fs.uavs = Some(k);
             fs.proven = proven;
@@ -95,6 +111,7 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
             warm_start: WarmStart::None,
             allow_empty_routes: true,
             precheck: false,
+            time_limit_s: clock.left().max(0.1),
             ..settings.clone()
         };
         let r = solve(&ik, Objective::MinSum, &s)?;

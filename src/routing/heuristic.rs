@@ -24,8 +24,11 @@ pub struct HeuristicParams {
     pub objective: Objective,
     pub allow_empty_routes: bool,
     pub iterations: usize,
+    /// The wall-clock safety net, seconds (the budget is `iterations`).
     pub time_limit_s: f64,
     pub seed: u64,
+    /// Return the first solution within D (fleet sizing needs feasibility only).
+    pub stop_when_feasible: bool,
 }
 
 /// The heuristic's best solution.
@@ -38,6 +41,9 @@ pub struct HeuristicSolution {
     pub objective: f64,
     pub seconds: f64,
     pub iterations: usize,
+    /// The safety net stopped the starts or the iterations before they were done: the result
+    /// then depends on the machine's speed.
+    pub stopped_by_clock: bool,
 }
 
 /// A small deterministic generator (SplitMix64).
@@ -75,6 +81,8 @@ struct Search<'a> {
     /// The wall-clock safety net (`time_limit_s` from the start): local search and the starts
     /// stop here even mid-descent, so no instance size can hold the solve past its limit.
     deadline: Instant,
+    /// Set when the deadline cut a descent, a start or the iterations short.
+    clock_stopped: bool,
 }
 
 #[inline]
@@ -380,6 +388,7 @@ impl<'a> Search<'a> {
     fn local_search(&mut self) {
         for _ in 0..10_000 {
             if Instant::now() >= self.deadline {
+                self.clock_stopped = true;
                 break;
             }
             if self.two_opt() || self.relocate() || self.cross_exchange() || self.two_opt_star() {
@@ -564,7 +573,7 @@ impl Search<'_> {
     }
 
     /// Starts: savings and 8 sweep rotations, each improved by local search; the best of them.
-    fn best_start(&mut self) -> Scored {
+    fn best_start(&mut self, stop_when_feasible: bool) -> Scored {
         let (inst, m) = (self.inst, self.inst.fleet.uavs);
         let mut starts = vec![savings_start(inst, m)];
         for r in 0..8 {
@@ -573,6 +582,7 @@ impl Search<'_> {
         let mut cur: Option<Scored> = None;
         for (k, st) in starts.into_iter().enumerate() {
             if k > 0 && Instant::now() >= self.deadline {
+                self.clock_stopped = true;
                 break;
             }
             self.set_routes(st);
@@ -580,6 +590,11 @@ impl Search<'_> {
             let f = self.f();
             if cur.as_ref().is_none_or(|c| f < c.0) {
                 cur = Some((f, self.routes.clone()));
+            }
+            if stop_when_feasible && self.feasible() {
+                let f = self.f();
+                cur = Some((f, self.routes.clone()));
+                break;
             }
         }
         cur.unwrap()
@@ -662,8 +677,9 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
         routes: vec![Vec::new(); m],
         lens: vec![0.0; m],
         deadline: t0 + std::time::Duration::from_secs_f64(p.time_limit_s.clamp(0.0, 1e9)),
+        clock_stopped: false,
     };
-    let (mut f_cur, routes) = s.best_start();
+    let (mut f_cur, routes) = s.best_start(p.stop_when_feasible);
     s.set_routes(routes);
     let mut best: Option<Scored> = None;
     s.note_best(&mut best);
@@ -675,7 +691,11 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
     // grids: 2 % and 5 % wander off and occasionally end 1–2 % worse)
     let t_start = 0.005;
     for it in 0..p.iterations {
-        if n < 2 || t0.elapsed().as_secs_f64() > p.time_limit_s {
+        if n < 2 || (p.stop_when_feasible && best.is_some()) {
+            break;
+        }
+        if Instant::now() >= s.deadline {
+            s.clock_stopped = true;
             break;
         }
         iters = it + 1;
@@ -700,5 +720,6 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
         routes: s.routes,
         seconds: t0.elapsed().as_secs_f64(),
         iterations: iters,
+        stopped_by_clock: s.clock_stopped,
     })
 }

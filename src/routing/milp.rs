@@ -192,6 +192,8 @@ pub(crate) struct TwoIndexOpts {
     pub cuts: Vec<Vec<usize>>,
     /// Build the LP relaxation instead (x continuous).
     pub relax: bool,
+    /// A cap on the total distance, Σ d x ≤ cap (the min-sum bisection probe at v: m·v).
+    pub total_cap: Option<f64>,
 }
 
 /// The two-index single-commodity distance-flow model for identical UAVs. x_ij = 1 when some UAV
@@ -280,6 +282,10 @@ pub(crate) fn build_two_index(inst: &Instance, obj: Objective, o: &TwoIndexOpts)
         let mut t: Vec<(Col, f64)> = arcs.iter().map(|&(_, i, j, x, _)| (x, d(i, j))).collect();
         t.push((l, -(m as f64)));
         r.row(-INF, 0.0, &t);
+    }
+    if let Some(cap) = o.total_cap {
+        let t: Vec<(Col, f64)> = arcs.iter().map(|&(_, i, j, x, _)| (x, d(i, j))).collect();
+        r.row(-INF, cap, &t);
     }
     let mut in_s = vec![false; n + 1];
     for set in &o.cuts {
@@ -383,6 +389,10 @@ pub(crate) fn build_two_commodity(inst: &Instance, o: &TwoIndexOpts) -> (RowProb
     let mut t = start.clone();
     t.extend(incident[end].iter().map(|&(e, _)| (edges[e].2, -1.0)));
     r.row(0.0, 0.0, &t);
+    if let Some(cap) = o.total_cap {
+        let t: Vec<(Col, f64)> = edges.iter().map(|&(i, j, x)| (x, d(i, j))).collect();
+        r.row(-INF, cap, &t);
+    }
     // subtour elimination x(δ(S)) ≥ 2 for the given waypoint sets
     let mut in_s = vec![false; end + 1];
     for set in &o.cuts {

@@ -24,5 +24,5 @@ pub use fleet::{FleetAttempt, FleetSizing, fleet_size};
 pub use instance::{DistanceMatrix, Fleet, Instance};
 pub use milp::parse_log;
 pub use result::{BisectionProbe, LowerBounds, ModelSize, Route, SolveResult, SolveStatus, TrajectoryPoint};
-pub use settings::{Formulation, Objective, SolverSettings, WarmStart};
+pub use settings::{Formulation, Objective, ProbeModel, SolverSettings, WarmStart};
 pub use solve::solve;

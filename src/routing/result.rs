@@ -50,8 +50,13 @@ pub fn route_length(inst: &Instance, nodes: &[usize]) -> f64 {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SolveStatus {
-    /// HiGHS proved optimality within `mip_rel_gap`.
+    /// Proved optimal within `mip_rel_gap`: the gap between the objective of the routes returned
+    /// and the bound is at most `mip_rel_gap`.
     Optimal,
+    /// The search closed its gap as far as its numerical resolution allows (the bisection's probes
+    /// resolve L to 1e-5 relative), which is above the `mip_rel_gap` asked for: routes and bound are
+    /// valid, the proof is to that resolution.
+    ResolutionLimit,
     /// HiGHS hit the time limit holding a feasible solution.
     TimeLimitWithIncumbent,
     /// HiGHS hit the time limit without any feasible solution.
@@ -79,6 +84,7 @@ impl SolveStatus {
     pub fn as_str(&self) -> &'static str {
         match self {
             SolveStatus::Optimal => "optimal",
+            SolveStatus::ResolutionLimit => "resolution_limit",
             SolveStatus::TimeLimitWithIncumbent => "time_limit_with_incumbent",
             SolveStatus::TimeLimitNoIncumbent => "time_limit_no_incumbent",
             SolveStatus::Infeasible => "infeasible",
@@ -97,6 +103,7 @@ impl SolveStatus {
         matches!(
             self,
             SolveStatus::Optimal
+                | SolveStatus::ResolutionLimit
                 | SolveStatus::TimeLimitWithIncumbent
                 | SolveStatus::OtherLimitWithIncumbent
                 | SolveStatus::HeuristicOnly
@@ -168,12 +175,21 @@ pub struct SolveResult {
     pub status: SolveStatus,
     /// HiGHS's model status verbatim (`None` when HiGHS was not run).
     pub highs_status: Option<String>,
-    /// Objective of the routes returned (HiGHS's objective value, or the heuristic's).
+    /// Objective of the routes returned, recomputed from the distance matrix: the total, or the
+    /// longest route (never a solver's auxiliary variable, which only bounds it from above).
     pub objective_value: Option<f64>,
-    /// HiGHS's dual bound (`mip_dual_bound`).
+    /// The objective HiGHS (or the heuristic) reported for these routes, beside the recomputed one.
+    pub solver_objective: Option<f64>,
+    /// The best valid lower bound on the optimum (HiGHS's, the bisection's or a combinatorial
+    /// one: `bound_source` says which), never above `objective_value`.
     pub bound: Option<f64>,
-    /// HiGHS's relative gap |ub − lb| / |ub|.
+    /// Where `bound` comes from: "highs", "bisection", "minsum_bound/m", "mst", "farthest_round_trip".
+    pub bound_source: Option<String>,
+    /// Relative gap (objective − bound) / objective.
     pub gap: Option<f64>,
+    /// HiGHS's own dual bound (`mip_dual_bound`) and gap on its last model, as it reported them.
+    pub highs_bound: Option<f64>,
+    pub highs_gap: Option<f64>,
     /// Our bounds beside HiGHS's; `best_gap` is the gap against `lower_bounds.best`.
     pub lower_bounds: LowerBounds,
     pub best_gap: Option<f64>,
@@ -188,6 +204,11 @@ pub struct SolveResult {
     pub first_feasible_s: Option<f64>,
     /// The heuristic's objective (when it ran).
     pub heuristic_objective: Option<f64>,
+    /// The heuristic's ruin-and-recreate iterations done (its budget is `heuristic_iterations`).
+    pub heuristic_iterations: Option<usize>,
+    /// Whether a heuristic run was stopped by its wall-clock safety net before its iterations were
+    /// done (its result then depends on the machine's speed).
+    pub heuristic_stopped_by_clock: bool,
     /// Min-max with `minsum_bound_share > 0`: seconds spent on the min-sum bound solve (included in
     /// `seconds`, not in `highs_seconds`).
     pub minsum_bound_seconds: Option<f64>,

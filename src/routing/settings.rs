@@ -36,9 +36,23 @@ pub enum Formulation {
     TwoCommodity,
     /// The construction + local-search heuristic alone; no MILP, no proof.
     Heuristic,
-    /// Min-max: bisection on the route bound L, each probe the two-index model restricted to
-    /// routes ≤ L. For min-sum it is the two-index model.
+    /// Min-max: bisection on the route bound L; each probe decides whether m routes of at most L
+    /// cover every waypoint, with the model `bisection_probe` names. For min-sum it is the
+    /// two-index model.
     Bisection,
+}
+
+/// The model of a min-max bisection probe at route bound v.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ProbeModel {
+    /// The min-sum distance-constrained model with route bound R = v and at most m routes, its total
+    /// capped at m·v (two-commodity for a symmetric matrix, two-index otherwise): infeasible, or a
+    /// proven bound above m·v, shows L* > v; any solution has every route ≤ v. Its LP is much
+    /// stronger than the min-max model's, whose L only bounds each route's flow from above.
+    MinSum,
+    /// The min-max two-index model restricted to routes ≤ v.
+    MinMax,
 }
 
 /// Whether HiGHS gets a starting solution.
@@ -79,13 +93,15 @@ macro_rules! text_enum {
 text_enum!(Objective, "objective", Objective::MinSum => "minsum", Objective::MinMax => "minmax");
 text_enum!(Formulation, "formulation", Formulation::Paper => "paper", Formulation::PaperSym => "paper-sym",
     Formulation::TwoIndex => "two-index", Formulation::TwoCommodity => "two-commodity", Formulation::Heuristic => "heuristic", Formulation::Bisection => "bisection");
+text_enum!(ProbeModel, "bisection_probe", ProbeModel::MinSum => "minsum", ProbeModel::MinMax => "minmax");
 text_enum!(WarmStart, "warm_start", WarmStart::Heuristic => "heuristic", WarmStart::None => "none");
 
 /// Solver settings. Every field has a default; unknown fields are rejected.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SolverSettings {
-    /// HiGHS time limit, seconds (the heuristic's time is not included).
+    /// Wall-clock limit of the whole solve, seconds: the heuristic starts, the min-sum bound solve,
+    /// cut rounds, bisection probes and HiGHS all take their time from it.
     pub time_limit_s: f64,
     /// HiGHS `mip_rel_gap`, |ub − lb| / |ub|. HiGHS's own default is 1e-4 (0.01 %): "optimal" then
     /// means within that gap. 0 asks for a strict proof.
@@ -113,10 +129,10 @@ pub struct SolverSettings {
     pub log_file: Option<PathBuf>,
     /// Local-search iterations (ruin-and-recreate rounds) of the heuristic; deterministic.
     pub heuristic_iterations: usize,
-    /// Wall-clock cap on the heuristic, seconds. Below the cap the result depends on the iteration
-    /// count only; on paper-scale instances (about 90 waypoints) the default 20,000 iterations hit
-    /// the cap, so the heuristic's result there depends on the machine's speed and load (the run
-    /// records the heuristic's time and objective).
+    /// Wall-clock safety net of the heuristic, seconds (a run used as a start also stops at a
+    /// quarter of the solve's time left). Its budget is `heuristic_iterations`: below the cap the
+    /// result depends on the iterations and the seed only, the same on every machine; a result
+    /// records its iterations and whether the cap stopped it (`heuristic_stopped_by_clock`).
     pub heuristic_time_limit_s: f64,
     /// Run the quick infeasibility arguments (round trip > D, fleet bound) before HiGHS; when one
     /// holds, HiGHS is not run and the status is `InfeasiblePrecheck`.
@@ -128,6 +144,8 @@ pub struct SolverSettings {
     /// Two-index: rounds of root subtour-elimination cut separation (LP, min cuts, re-solve) before
     /// the MILP; 0 = none. Capped at 20 % of the time limit.
     pub sec_rounds: usize,
+    /// The model of each min-max bisection probe.
+    pub bisection_probe: ProbeModel,
 }
 
 impl Default for SolverSettings {
@@ -148,6 +166,7 @@ impl Default for SolverSettings {
             precheck: true,
             minsum_bound_share: 0.3,
             sec_rounds: 0,
+            bisection_probe: ProbeModel::MinSum,
         }
     }
 }

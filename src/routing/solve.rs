@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use super::heuristic::{self, HeuristicSolution};
 use super::result::{self, BisectionProbe, LowerBounds, ModelSize, Route, SolveResult, SolveStatus, TrajectoryPoint};
-use super::settings::{Formulation, Objective, SolverSettings, WarmStart};
+use super::settings::{Formulation, Objective, ProbeModel, SolverSettings, WarmStart};
 use super::{CheckReport, Instance, bounds, checker, milp, tol};
 use crate::Result;
 
@@ -17,6 +17,48 @@ pub(super) fn heuristic_params(objective: Objective, s: &SolverSettings) -> heur
         iterations: s.heuristic_iterations,
         time_limit_s: s.heuristic_time_limit_s,
         seed: s.seed,
+        stop_when_feasible: false,
+    }
+}
+
+/// Share of the time left that a heuristic run used as a start may take (its budget is its
+/// iterations; this and `heuristic_time_limit_s` are safety nets only).
+const HEURISTIC_SHARE: f64 = 0.25;
+/// Seconds kept back from HiGHS's time limit for reading its solution and checking the routes.
+const FINISH_MARGIN_S: f64 = 0.25;
+
+/// The wall clock of one solve: `time_limit_s` is the whole solve (heuristics, bound solves, cuts,
+/// HiGHS), so every stage takes its time from what is left.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Clock {
+    t0: Instant,
+    limit_s: f64,
+}
+
+impl Clock {
+    pub(crate) fn new(limit_s: f64) -> Self {
+        Clock { t0: Instant::now(), limit_s }
+    }
+    /// A clock that started at `t0`.
+    pub(crate) fn since(t0: Instant, limit_s: f64) -> Self {
+        Clock { t0, limit_s }
+    }
+    pub(crate) fn elapsed(&self) -> f64 {
+        self.t0.elapsed().as_secs_f64()
+    }
+    /// Seconds left (0 when past the limit; infinite with an infinite limit).
+    pub(crate) fn left(&self) -> f64 {
+        (self.limit_s - self.elapsed()).max(0.0)
+    }
+    /// The time limit for one HiGHS run that may use at most `want` seconds: what is left less
+    /// the margin for finishing, never negative.
+    pub(crate) fn highs_limit(&self, want: f64) -> f64 {
+        want.min(self.left() - FINISH_MARGIN_S).max(0.0)
+    }
+    /// The heuristic's wall-clock safety net: `heuristic_time_limit_s`, and at most `share` of what
+    /// is left.
+    pub(crate) fn heuristic_cap(&self, settings: &SolverSettings, share: f64) -> f64 {
+        settings.heuristic_time_limit_s.min(share * self.left())
     }
 }
 
@@ -45,6 +87,7 @@ fn min_routes(total_lb: f64, route_bound: f64, n: usize) -> usize {
 pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -> Result<SolveResult> {
     check_inputs(inst, settings)?;
     let t0 = Instant::now();
+    let clock = Clock::since(t0, settings.time_limit_s);
     let mut lb = initial_bounds(inst, objective);
     let mut res = empty_result(inst, objective, settings, lb);
     let why = bounds::explain_infeasibility_with(inst, settings.allow_empty_routes);
@@ -55,26 +98,33 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         res.infeasibility = Some(why);
         return Ok(finish(inst, res, lb, t0));
     }
-    let heur = run_heuristic(inst, objective, settings, &mut res, t0);
+    if inst.n() == 0 {
+        // nothing to visit: the empty route set is optimal (HiGHS is not run on an empty model)
+        res.status = SolveStatus::Optimal;
+        res.objective_value = Some(0.0);
+        res.bound = Some(0.0);
+        res.gap = Some(0.0);
+        return Ok(finish(inst, res, lb, t0));
+    }
+    let heur = run_heuristic(inst, objective, settings, &mut res, &clock);
     if settings.formulation == Formulation::Heuristic {
         heuristic_only(inst, &mut res, heur);
         return Ok(finish(inst, res, lb, t0));
     }
-    let mut main_time = settings.time_limit_s;
     // min-max: a min-sum bound / m as a lower bound on the longest route
     if objective == Objective::MinMax
         && matches!(settings.formulation, Formulation::TwoIndex | Formulation::TwoCommodity | Formulation::Bisection)
         && settings.minsum_bound_share > 0.0
     {
-        main_time = minsum_bound(inst, settings, &mut res, &mut lb, heur.as_ref())?;
+        minsum_bound(inst, settings, &mut res, &mut lb, heur.as_ref(), &clock)?;
     }
     if settings.formulation == Formulation::Bisection && objective == Objective::MinMax {
-        bisection(inst, settings, &mut res, &lb, heur.as_ref(), main_time, t0)?;
+        bisection(inst, settings, &mut res, &lb, heur.as_ref(), &clock)?;
         return Ok(finish(inst, res, lb, t0));
     }
-    let (pb, built) = main_model(inst, objective, settings, &mut res, &lb, heur.as_ref(), &mut main_time)?;
+    let (pb, built) = main_model(inst, objective, settings, &mut res, &lb, heur.as_ref(), &clock)?;
     res.model = built.size;
-    run_main(inst, objective, settings, &mut res, (pb, built), heur.as_ref(), main_time, t0)?;
+    run_main(inst, objective, settings, &mut res, (pb, built), heur.as_ref(), &clock)?;
     if res.status == SolveStatus::Infeasible {
         let (m, n, d_max) = (inst.fleet.uavs, inst.n(), inst.fleet.route_bound_m);
         res.infeasibility = Some(match why {
@@ -127,8 +177,12 @@ fn empty_result(inst: &Instance, objective: Objective, settings: &SolverSettings
         status: SolveStatus::SolverError,
         highs_status: None,
         objective_value: None,
+        solver_objective: None,
         bound: None,
+        bound_source: None,
         gap: None,
+        highs_bound: None,
+        highs_gap: None,
         lower_bounds: lb,
         best_gap: None,
         nodes: None,
@@ -137,6 +191,8 @@ fn empty_result(inst: &Instance, objective: Objective, settings: &SolverSettings
         highs_seconds: 0.0,
         first_feasible_s: None,
         heuristic_objective: None,
+        heuristic_iterations: None,
+        heuristic_stopped_by_clock: false,
         minsum_bound_seconds: None,
         sec_cuts: 0,
         sec_lp_bound: None,
@@ -160,14 +216,19 @@ fn run_heuristic(
     objective: Objective,
     settings: &SolverSettings,
     res: &mut SolveResult,
-    t0: Instant,
+    clock: &Clock,
 ) -> Option<HeuristicSolution> {
     if settings.warm_start == WarmStart::Heuristic || settings.formulation == Formulation::Heuristic {
-        let h = heuristic::run(inst, &heuristic_params(objective, settings));
-        res.heuristic_seconds = t0.elapsed().as_secs_f64();
+        let alone = settings.formulation == Formulation::Heuristic;
+        let mut p = heuristic_params(objective, settings);
+        p.time_limit_s = clock.heuristic_cap(settings, if alone { 1.0 } else { HEURISTIC_SHARE });
+        let h = heuristic::run(inst, &p);
+        res.heuristic_seconds = clock.elapsed();
         if let Some(h) = &h {
             res.heuristic_objective = Some(h.objective);
             res.first_feasible_s = Some(res.heuristic_seconds);
+            res.heuristic_iterations = Some(h.iterations);
+            res.heuristic_stopped_by_clock = h.stopped_by_clock;
         }
         h
     } else {
@@ -188,16 +249,18 @@ fn heuristic_only(inst: &Instance, res: &mut SolveResult, heur: Option<Heuristic
 }
 
 /// Min-max: a min-sum solve in HiGHS whose bound / m bounds the longest route from below (into
-/// `lb`). The min-sum solve gets at most `minsum_bound_share` of the time limit; returns the time
-/// left for the min-max solve, including what the min-sum solve did not use.
+/// `lb`). The min-sum solve (its start, cuts and HiGHS) gets at most `minsum_bound_share` of the
+/// time left; what it does not use stays on the clock for the min-max solve.
 fn minsum_bound(
     inst: &Instance,
     settings: &SolverSettings,
     res: &mut SolveResult,
     lb: &mut LowerBounds,
     heur: Option<&HeuristicSolution>,
-) -> Result<f64> {
-    let share = settings.time_limit_s * settings.minsum_bound_share;
+    clock: &Clock,
+) -> Result<()> {
+    let t_stage = Instant::now();
+    let share = clock.left() * settings.minsum_bound_share;
     let mut o = milp::TwoIndexOpts {
         route_bound: inst.fleet.route_bound_m,
         min_routes: bounds::min_uavs_mst(inst),
@@ -205,10 +268,11 @@ fn minsum_bound(
         allow_empty: settings.allow_empty_routes,
         cuts: Vec::new(),
         relax: false,
+        total_cap: None,
     };
     let t_cuts = Instant::now();
     if settings.sec_rounds > 0 {
-        let cap = 0.2 * share;
+        let cap = clock.highs_limit(0.2 * share);
         let (cuts, _) =
             milp::sec_cuts(inst, Objective::MinSum, &o, settings.sec_rounds, cap, &run_opts(settings, cap))?;
         o.cuts = cuts;
@@ -217,17 +281,20 @@ fn minsum_bound(
     let (pb, built) = build_flow_model(inst, Objective::MinSum, settings.formulation, &o);
     let start = if settings.warm_start == WarmStart::Heuristic {
         let t = Instant::now();
-        let hs = heuristic::run(inst, &heuristic_params(Objective::MinSum, settings));
+        let mut p = heuristic_params(Objective::MinSum, settings);
+        p.time_limit_s = settings.heuristic_time_limit_s.min(HEURISTIC_SHARE * (share - cut_s).max(0.0));
+        let hs = heuristic::run(inst, &p);
         res.heuristic_seconds += t.elapsed().as_secs_f64();
+        res.heuristic_stopped_by_clock |= hs.as_ref().is_some_and(|h| h.stopped_by_clock);
         hs.or(heur.cloned()).and_then(|h| built.start(inst, &h.routes))
     } else {
         None
     };
-    let mut ro = run_opts(settings, (share - cut_s).max(1.0));
+    let used = t_stage.elapsed().as_secs_f64();
+    let mut ro = run_opts(settings, clock.highs_limit(share - used));
     let log2 = settings.log_file.as_ref().map(|p| p.with_extension("minsum-bound.log"));
     ro.log_file = log2.as_deref();
     let out = milp::run(pb, start.as_deref(), &ro)?;
-    let main_time = (settings.time_limit_s - out.seconds - cut_s).max(1.0);
     let b = out.bound.or(match out.status {
         SolveStatus::Optimal => out.objective.map(|v| v * (1.0 - settings.mip_rel_gap)),
         _ => None,
@@ -236,8 +303,8 @@ fn minsum_bound(
         lb.minsum_highs_bound = Some(b);
         lb.minsum_over_m = Some(b.max(lb.mst_m) / inst.fleet.uavs as f64);
     }
-    res.minsum_bound_seconds = Some(out.seconds);
-    Ok(main_time)
+    res.minsum_bound_seconds = Some(t_stage.elapsed().as_secs_f64());
+    Ok(())
 }
 
 /// The model of the chosen formulation for the main solve; for the flow models with subtour cuts
@@ -249,7 +316,7 @@ fn main_model(
     res: &mut SolveResult,
     lb: &LowerBounds,
     heur: Option<&HeuristicSolution>,
-    main_time: &mut f64,
+    clock: &Clock,
 ) -> Result<(highs::RowProblem, milp::Built)> {
     Ok(match settings.formulation {
         Formulation::Paper | Formulation::PaperSym => milp::build_paper(
@@ -272,18 +339,17 @@ fn main_model(
                 allow_empty: settings.allow_empty_routes,
                 cuts: Vec::new(),
                 relax: false,
+                total_cap: None,
             };
             if settings.sec_rounds > 0 {
                 let t = Instant::now();
-                let cap = 0.2 * *main_time;
+                let cap = clock.highs_limit(0.2 * clock.left());
                 let (cuts, lp) =
                     milp::sec_cuts(inst, objective, &o, settings.sec_rounds, cap, &run_opts(settings, cap))?;
                 res.sec_cuts = cuts.len();
                 res.sec_lp_bound = lp;
                 o.cuts = cuts;
-                let used = t.elapsed().as_secs_f64();
-                res.sec_seconds = used;
-                *main_time = (*main_time - used).max(1.0);
+                res.sec_seconds = t.elapsed().as_secs_f64();
             }
             build_flow_model(inst, objective, settings.formulation, &o)
         }
@@ -300,8 +366,7 @@ fn run_main(
     res: &mut SolveResult,
     model: (highs::RowProblem, milp::Built),
     heur: Option<&HeuristicSolution>,
-    main_time: f64,
-    t0: Instant,
+    clock: &Clock,
 ) -> Result<()> {
     let (pb, built) = model;
     let start = heur.and_then(|h| {
@@ -313,8 +378,8 @@ fn run_main(
         }
         built.start(inst, &routes)
     });
-    let t_highs = t0.elapsed().as_secs_f64();
-    let mut main_opts = run_opts(settings, main_time);
+    let t_highs = clock.elapsed();
+    let mut main_opts = run_opts(settings, clock.highs_limit(f64::INFINITY));
     if objective == Objective::MinMax {
         main_opts.presolve = settings.presolve_minmax.unwrap_or(settings.presolve);
     }
@@ -322,12 +387,16 @@ fn run_main(
     res.status = out.status;
     res.highs_status = Some(out.highs_status);
     res.objective_value = out.objective;
+    res.solver_objective = out.objective;
     res.bound = out.bound;
+    res.highs_bound = out.bound;
+    res.highs_gap = out.gap;
     res.gap = out.gap;
     res.nodes = out.nodes;
     res.highs_seconds = out.seconds;
     res.trajectory = out.trajectory;
-    res.start_accepted = if start.is_some() { Some(out.start_accepted.unwrap_or(true)) } else { None };
+    // `None` when no start was given or the log does not say
+    res.start_accepted = if start.is_some() { out.start_accepted } else { None };
     if res.first_feasible_s.is_none() {
         res.first_feasible_s = res.trajectory.iter().find(|p| p.incumbent.is_some()).map(|p| t_highs + p.t_s);
     }
@@ -356,6 +425,7 @@ struct Bisection {
     /// probe is easier; a decided one resets it to the incumbent.
     ceiling: f64,
     undecided: bool,
+    /// A probe's restricted optimum is the global one (min-max probes only).
     proven_optimal: bool,
     infeasible_at_d: bool,
     nodes: i64,
@@ -363,12 +433,17 @@ struct Bisection {
     highs_s: f64,
     /// Probes cannot resolve finer than HiGHS's tolerances (x within 1e-6 of integral, times flow
     /// coefficients near R, lets a route come back ~1e-6 R over its bound), so the search resolves
-    /// L to `step` relative: a gap below 1e-5 means 1e-5 here.
+    /// L to `step` relative: max(mip_rel_gap, 1e-5). Closing at a step above `mip_rel_gap` is
+    /// reported as `ResolutionLimit`, not `Optimal`.
     step: f64,
+    model: ProbeModel,
 }
 
+/// The finest relative step the bisection's probes resolve.
+const BISECTION_RESOLUTION: f64 = 1e-5;
+
 impl Bisection {
-    fn new(lb: &LowerBounds, heur: Option<&HeuristicSolution>, d_max: f64, mip_rel_gap: f64) -> Self {
+    fn new(lb: &LowerBounds, heur: Option<&HeuristicSolution>, d_max: f64, settings: &SolverSettings) -> Self {
         let best: Option<(f64, Vec<Vec<usize>>)> = heur.map(|h| (h.objective, h.routes.clone()));
         let hi = best.as_ref().map_or(d_max, |b| b.0);
         Bisection {
@@ -382,7 +457,8 @@ impl Bisection {
             infeasible_at_d: false,
             nodes: 0,
             highs_s: 0.0,
-            step: mip_rel_gap.max(1e-5),
+            step: settings.mip_rel_gap.max(BISECTION_RESOLUTION),
+            model: settings.bisection_probe,
         }
     }
 
@@ -396,7 +472,7 @@ impl Bisection {
     }
 
     /// The next route bound to probe. The first probe without any solution is D itself. Within 2 % of
-    /// the incumbent, probe just below it: "infeasible" then proves the incumbent within mip_rel_gap.
+    /// the incumbent, probe just below it: "infeasible" then proves the incumbent within the step.
     /// Otherwise bisect [lo, ceiling] (nearer the lower bound after an undecided probe, where
     /// infeasibility is easier to prove).
     fn next_bound(&self, d_max: f64, first: bool) -> f64 {
@@ -409,27 +485,39 @@ impl Bisection {
         }
     }
 
-    /// One probe: HiGHS on the min-max two-index model restricted to routes ≤ `v`, with a share of
-    /// the time `left`; the bounds and the incumbent are updated from its outcome.
+    /// The probe's model at route bound `v`: min-sum with R = v and Σ d x ≤ m·v (two-commodity
+    /// for a symmetric matrix), or the min-max two-index model restricted to routes ≤ v.
+    fn probe_model(&self, inst: &Instance, settings: &SolverSettings, v: f64) -> (highs::RowProblem, milp::Built) {
+        let minsum = self.model == ProbeModel::MinSum;
+        let o = milp::TwoIndexOpts {
+            route_bound: v,
+            min_routes: min_routes(self.mst, v, inst.n()),
+            l_lower: if minsum { 0.0 } else { self.lo.min(v) },
+            allow_empty: settings.allow_empty_routes,
+            cuts: Vec::new(),
+            relax: false,
+            total_cap: minsum.then(|| inst.fleet.uavs as f64 * v * (1.0 + tol::LENGTH_REL)),
+        };
+        match (minsum, inst.is_symmetric()) {
+            (true, true) => milp::build_two_commodity(inst, &o),
+            (true, false) => milp::build_two_index(inst, Objective::MinSum, &o),
+            (false, _) => milp::build_two_index(inst, Objective::MinMax, &o),
+        }
+    }
+
+    /// One probe: HiGHS on the probe model at `v`, for at most `probe_t` seconds; the bounds and
+    /// the incumbent are updated from its outcome.
     fn probe(
         &mut self,
         inst: &Instance,
         settings: &SolverSettings,
         res: &mut SolveResult,
         v: f64,
-        left: f64,
+        probe_t: f64,
     ) -> Result<BisectionProbe> {
         let d_max = inst.fleet.route_bound_m;
-        let probe_t = (left / 3.0).max(left.min(10.0));
-        let o = milp::TwoIndexOpts {
-            route_bound: v,
-            min_routes: min_routes(self.mst, v, inst.n()),
-            l_lower: self.lo.min(v),
-            allow_empty: settings.allow_empty_routes,
-            cuts: Vec::new(),
-            relax: false,
-        };
-        let (pb, built) = milp::build_two_index(inst, Objective::MinMax, &o);
+        let m = inst.fleet.uavs as f64;
+        let (pb, built) = self.probe_model(inst, settings, v);
         if res.model.cols == 0 {
             res.model = built.size;
         }
@@ -438,7 +526,10 @@ impl Bisection {
             mip_rel_gap: settings.mip_rel_gap,
             threads: settings.threads,
             seed: settings.seed,
-            presolve: settings.presolve_minmax.unwrap_or(settings.presolve),
+            presolve: match self.model {
+                ProbeModel::MinSum => settings.presolve,
+                ProbeModel::MinMax => settings.presolve_minmax.unwrap_or(settings.presolve),
+            },
             log_file: None,
         };
         let out = milp::run(pb, None, &ro)?;
@@ -448,51 +539,60 @@ impl Bisection {
             route_bound: v,
             status: out.status,
             highs_status: out.highs_status.clone(),
-            objective: out.objective,
+            objective: None,
             bound: out.bound,
             seconds: out.seconds,
         };
         self.undecided = false;
-        match out.status {
-            SolveStatus::Infeasible => {
-                if v >= d_max {
-                    self.infeasible_at_d = true;
-                }
-                self.lo = self.lo.max(v);
+        if out.status == SolveStatus::Infeasible {
+            // no m routes ≤ v (min-sum: none totalling ≤ m·v either, which any such set would)
+            if v >= d_max {
+                self.infeasible_at_d = true;
             }
-            _ => {
-                if let Some(b) = out.bound {
-                    self.lo = self.lo.max(b.min(v));
+            self.lo = self.lo.max(v);
+        } else {
+            // a valid bound whatever the status: HiGHS's, or an optimum's within mip_rel_gap
+            let b = out.bound.or_else(|| {
+                (out.status == SolveStatus::Optimal).then(|| out.objective.map(|z| z * (1.0 - settings.mip_rel_gap)))?
+            });
+            if let Some(b) = b {
+                // min-sum: L* ≤ v would give a total ≤ m·L*, and the total is ≥ b, so L* ≥ min(v, b/m);
+                // min-max: the restricted optimum is ≥ b, so L* ≥ min(v, b)
+                let per_route = if self.model == ProbeModel::MinSum { b / m } else { b };
+                self.lo = self.lo.max(per_route.min(v));
+            }
+            if let Some(cols) = &out.cols {
+                let routes = built.routes(cols);
+                let longest = routes.iter().map(|r| result::route_length(inst, r)).fold(0.0, f64::max);
+                probe.objective = Some(longest);
+                if self.best.as_ref().is_none_or(|b| longest < b.0) {
+                    self.best = Some((longest, routes));
+                    self.hi = longest;
                 }
-                if let Some(cols) = &out.cols {
-                    let routes = built.routes(cols);
-                    let longest = routes.iter().map(|r| result::route_length(inst, r)).fold(0.0, f64::max);
-                    probe.objective = Some(longest);
-                    if self.best.as_ref().is_none_or(|b| longest < b.0) {
-                        self.best = Some((longest, routes));
-                        self.hi = longest;
+                if out.status == SolveStatus::Optimal && self.model == ProbeModel::MinMax {
+                    // the restricted optimum is the global one: any better solution is within v
+                    if let Some(b) = b {
+                        self.lo = self.lo.max(b.min(longest));
                     }
-                    if out.status == SolveStatus::Optimal {
-                        // the restricted optimum is the global one: any better solution is within v
-                        self.lo = self.lo.max(out.bound.unwrap_or(longest).min(longest));
-                        self.proven_optimal = self.closed() || gap_of(self.hi, self.lo) <= 1e-9;
-                    }
-                } else {
-                    self.undecided = true;
+                    self.proven_optimal = self.closed();
                 }
+            } else {
+                self.undecided = true;
             }
         }
+        self.lo = self.lo.min(self.hi);
         self.ceiling = if self.undecided { v } else { self.hi };
         Ok(probe)
     }
 
     /// The search's outcome into `res` (trajectory times are offset by `t_off` for the first
-    /// feasible time).
+    /// feasible time). `Optimal` only within `mip_rel_gap`; see [`finish`].
     fn finish(self, inst: &Instance, res: &mut SolveResult, t_off: f64) {
         res.highs_seconds = self.highs_s;
         res.nodes = Some(self.nodes);
         res.highs_status = res.bisection.last().map(|p| p.highs_status.clone());
         res.bound = Some(self.lo);
+        res.bound_source = Some("bisection".into());
         let closed = self.closed();
         res.status = match (&self.best, self.infeasible_at_d) {
             (None, true) => SolveStatus::Infeasible,
@@ -502,6 +602,7 @@ impl Bisection {
         };
         if let Some((v, routes)) = self.best {
             res.objective_value = Some(v);
+            res.solver_objective = Some(v);
             res.gap = Some(gap_of(v, self.lo).max(0.0));
             res.routes = to_routes(inst, &routes, false);
             if res.first_feasible_s.is_none() {
@@ -519,41 +620,39 @@ impl Bisection {
     }
 }
 
-/// Min-max by bisection on the route bound L. Each probe v asks HiGHS for the min-max two-index
-/// model restricted to routes ≤ v (arcs with d_0i + d_ij + d_j0 > v removed, flows bounded by
-/// v − d_j0): "infeasible" proves L* > v (the lower bound rises to v); a solution lowers the
-/// upper bound to its longest route; a probe's own dual bound b gives L* ≥ min(b, v) in every case;
-/// an optimal probe with a solution ends the search. The restricted models are much tighter than
-/// the min-max model over D, which is what closes gaps.
+/// Min-max by bisection on the route bound L. Each probe v decides (as far as its time allows)
+/// whether m routes of at most v cover every waypoint: "infeasible" proves L* > v (the lower
+/// bound rises to v); a solution lowers the upper bound to its longest route; a probe's own dual
+/// bound gives L* ≥ min(b/m, v) (min-sum probes) or min(b, v) (min-max probes) in every case.
+/// Each probe gets a third of the time left (at least 10 s, or all of it when less is left); the
+/// search stops when the clock runs out, so `time_limit_s` holds for the whole solve.
 fn bisection(
     inst: &Instance,
     settings: &SolverSettings,
     res: &mut SolveResult,
     lb: &LowerBounds,
     heur: Option<&HeuristicSolution>,
-    time_s: f64,
-    t0: Instant,
+    clock: &Clock,
 ) -> Result<()> {
     let d_max = inst.fleet.route_bound_m;
     // trajectory times here are cumulative HiGHS seconds over the probes
-    let t_off = t0.elapsed().as_secs_f64();
-    let mut b = Bisection::new(lb, heur, d_max, settings.mip_rel_gap);
+    let t_off = clock.elapsed();
+    let mut b = Bisection::new(lb, heur, d_max, settings);
     res.trajectory.push(b.point(0.0));
     loop {
-        // the budget counts HiGHS's time only (not waiting for another solve's lock)
-        let left = time_s - b.highs_s;
-        if left < 0.5 || b.proven_optimal {
+        let left = clock.highs_limit(f64::INFINITY);
+        if left < 0.05 || b.proven_optimal {
             break;
         }
         if b.best.is_some() && b.closed() {
-            b.proven_optimal = true;
             break;
         }
         let v = b.next_bound(d_max, res.bisection.is_empty());
         if v <= b.lo * (1.0 + 1e-9) && res.bisection.len() > 1 {
             break;
         }
-        let probe = b.probe(inst, settings, res, v, left)?;
+        let probe_t = (left / 3.0).max(left.min(10.0));
+        let probe = b.probe(inst, settings, res, v, probe_t)?;
         res.bisection.push(probe);
         res.trajectory.push(b.point(b.highs_s));
         if b.infeasible_at_d {
@@ -593,25 +692,76 @@ pub(super) fn to_routes(inst: &Instance, lists: &[Vec<usize>], keep_empty: bool)
     out
 }
 
-/// The independent check of the routes, the best lower bound and the gap to it, and the total time.
+/// The objective recomputed from the routes, the independent check, the best valid bound (never
+/// above the objective) with its source and the gap to it, the status claim held to
+/// `mip_rel_gap`, and the total time.
 fn finish(inst: &Instance, mut res: SolveResult, mut lb: LowerBounds, t0: Instant) -> SolveResult {
-    let claimed = res.objective_value.unwrap_or(f64::NAN);
-    res.check = checker::check(inst, &res.routes, res.objective, claimed);
-    res.checked = res.check.passed;
-    let own = match res.objective {
-        Objective::MinSum => lb.mst_m,
-        Objective::MinMax => lb.farthest_round_trip_m.max(lb.minsum_over_m.unwrap_or(0.0)),
-    };
-    lb.best = own.max(res.bound.unwrap_or(f64::NEG_INFINITY));
-    if let Some(v) = res.objective_value
-        && res.status.has_solution()
-    {
-        if res.status == SolveStatus::Optimal && res.bound.is_none() {
-            lb.best = lb.best.max(v * (1.0 - res.settings.mip_rel_gap));
+    let has_routes = res.status.has_solution() && (!res.routes.is_empty() || inst.n() == 0);
+    if has_routes {
+        let lens = res.routes.iter().map(|r| r.length_m);
+        let v = match res.objective {
+            Objective::MinSum => lens.sum(),
+            Objective::MinMax => lens.fold(0.0, f64::max),
+        };
+        if res.solver_objective.is_none() {
+            res.solver_objective = res.objective_value;
         }
-        res.best_gap = Some(((v - lb.best) / v.abs().max(tol::GAP_DENOM_MIN)).max(0.0));
+        res.objective_value = Some(v);
     }
+    // min-sum: the checker holds the solver's own total to the one it recomputes; min-max: the
+    // longest route as reported (the solver's L only bounds it from above)
+    let claimed = match res.objective {
+        Objective::MinSum => res.solver_objective.or(res.objective_value),
+        Objective::MinMax => res.objective_value,
+    };
+    res.check = checker::check(inst, &res.routes, res.objective, claimed.unwrap_or(f64::NAN));
+    res.checked = res.check.passed;
+    best_bound(&mut res, &mut lb);
     res.lower_bounds = lb;
     res.seconds = t0.elapsed().as_secs_f64();
     res
+}
+
+/// The best of the solver's bound and the combinatorial ones, clamped to the objective, with its
+/// source; the gap to it; `Optimal` downgraded to `ResolutionLimit` when that gap exceeds
+/// `mip_rel_gap`.
+fn best_bound(res: &mut SolveResult, lb: &mut LowerBounds) {
+    let mut cands: Vec<(f64, &str)> = Vec::new();
+    match res.objective {
+        Objective::MinSum => cands.push((lb.mst_m, "mst")),
+        Objective::MinMax => {
+            cands.push((lb.farthest_round_trip_m, "farthest_round_trip"));
+            if let Some(b) = lb.minsum_over_m {
+                cands.push((b, "minsum_bound/m"));
+            }
+        }
+    }
+    let solver_source = res.bound_source.clone().unwrap_or_else(|| "highs".into());
+    let solver_source = solver_source.as_str();
+    if let Some(b) = res.bound.filter(|b| b.is_finite()) {
+        cands.push((b, solver_source));
+    } else if res.status == SolveStatus::Optimal
+        && let Some(z) = res.solver_objective
+    {
+        // HiGHS proved its value within mip_rel_gap without reporting a dual bound
+        cands.push((z * (1.0 - res.settings.mip_rel_gap), solver_source));
+    }
+    let Some(&(mut best, src)) = cands.iter().max_by(|a, b| a.0.total_cmp(&b.0)) else { return };
+    if res.status == SolveStatus::Infeasible || res.status == SolveStatus::InfeasiblePrecheck {
+        lb.best = best;
+        return;
+    }
+    if let Some(v) = res.objective_value.filter(|_| res.status.has_solution()) {
+        // a bound above the routes' own objective is rounding in the solver's tolerances
+        best = best.min(v);
+        let gap = ((v - best) / v.abs().max(tol::GAP_DENOM_MIN)).max(0.0);
+        res.gap = Some(gap);
+        res.best_gap = Some(gap);
+        if res.status == SolveStatus::Optimal && gap > res.settings.mip_rel_gap + tol::CLAIM_REL {
+            res.status = SolveStatus::ResolutionLimit;
+        }
+    }
+    lb.best = best;
+    res.bound = Some(best);
+    res.bound_source = Some(src.to_string());
 }

@@ -15,3 +15,8 @@ pub const IMPROVEMENT: f64 = 1e-9;
 
 /// The least gain of a local-search move of the heuristic worth applying.
 pub const MOVE_GAIN: f64 = 1e-7;
+
+/// Relative slack on "gap ≤ mip_rel_gap" before a solve may be called optimal: HiGHS accepts binaries
+/// within 1e-6 of integral, so the objective recomputed from the rounded routes can sit a few 1e-7
+/// above HiGHS's own (seen: 7.3e-7 on a min-max optimum proven at mip_rel_gap = 0).
+pub const CLAIM_REL: f64 = 5e-6;
