@@ -562,3 +562,50 @@ fn the_heuristic_keeps_its_time_limit_on_a_large_instance() {
     assert_eq!(visited, 2500, "every waypoint routed even when stopped early");
     assert!(sol.stopped_by_clock, "the safety net is reported when it fires");
 }
+
+/// The Lagrangian forest bound never exceeds the brute-force optimum of the total (nor, / m, of
+/// the longest route), on 50 random instances of 5–8 waypoints with 1–3 UAVs, with and without
+/// empty routes and with D binding or not; and it is at least as strong as the MST bound on most.
+#[test]
+fn lagrangian_bound_never_exceeds_the_optimum() {
+    use terraplan::routing::bounds::{lagrangian, mst_length};
+    let far = std::time::Instant::now() + std::time::Duration::from_secs(3600);
+    let (mut compared, mut above_mst) = (0, 0);
+    for seed in 0..50u64 {
+        let n = 5 + (seed % 4) as usize;
+        let m = 1 + (seed % 3) as usize;
+        let frac = if seed % 2 == 0 { 0.8 } else { 1e3 };
+        let inst = tiny(n, m, 500 + seed, frac);
+        for allow_empty in [true, false] {
+            let Some(opt) = brute_force(&inst, Objective::MinSum, allow_empty) else { continue };
+            let lag = lagrangian(&inst, allow_empty, Some(opt * 1.05), 300, far);
+            assert!(lag.value <= opt * (1.0 + 1e-9), "seed {seed} empty={allow_empty}: {} > optimum {opt}", lag.value);
+            let mm = brute_force(&inst, Objective::MinMax, allow_empty).unwrap();
+            assert!(lag.value / m as f64 <= mm * (1.0 + 1e-9), "seed {seed}: {} / {m} > min-max {mm}", lag.value);
+            compared += 1;
+            above_mst += usize::from(lag.value > mst_length(&inst) * (1.0 + 1e-6));
+        }
+    }
+    assert!(compared >= 60, "{compared} comparisons");
+    assert!(above_mst * 2 >= compared, "stronger than the MST on only {above_mst} of {compared}");
+}
+
+/// A single route: the bound is the Held–Karp bound of the TSP through depot and waypoints, so on
+/// points on a circle (where the tour is optimal and every degree is met) it is exact.
+#[test]
+fn lagrangian_bound_is_exact_on_a_circle() {
+    use terraplan::routing::bounds::lagrangian;
+    let k = 9;
+    let wps: Vec<[f64; 3]> = (1..k)
+        .map(|i| {
+            let a = std::f64::consts::TAU * i as f64 / k as f64;
+            [500.0 * a.cos(), 500.0 * a.sin(), 0.0]
+        })
+        .collect();
+    let fleet = Fleet { uavs: 1, route_bound_m: 1e9, speed_mps: 8.0 };
+    let inst = Instance::new("circle", [500.0, 0.0, 0.0], wps, (0..k - 1).collect(), fleet).unwrap();
+    let tour = k as f64 * 2.0 * 500.0 * (std::f64::consts::PI / k as f64).sin();
+    let far = std::time::Instant::now() + std::time::Duration::from_secs(3600);
+    let lag = lagrangian(&inst, true, Some(tour), 1000, far);
+    assert!((lag.value - tour).abs() <= 1e-3 * tour, "{} vs the tour {tour}", lag.value);
+}

@@ -194,6 +194,59 @@ pub(crate) struct TwoIndexOpts {
     pub relax: bool,
     /// A cap on the total distance, Σ d x ≤ cap (the min-sum bisection probe at v: m·v).
     pub total_cap: Option<f64>,
+    /// Only these waypoint–waypoint edges (depot edges always stay): a restricted model, whose
+    /// solutions are routes of the full instance but whose bound is not a bound of it.
+    pub edges: Option<std::sync::Arc<EdgeSet>>,
+}
+
+/// A symmetric set of waypoint–waypoint edges over nodes 0..=n.
+#[derive(Debug, Clone)]
+pub(crate) struct EdgeSet {
+    size: usize,
+    keep: Vec<bool>,
+}
+
+impl EdgeSet {
+    /// Each waypoint's `k` nearest waypoints (both directions), plus the consecutive pairs of
+    /// `routes` (so a start from those routes stays feasible in the restricted model).
+    pub(crate) fn nearest(inst: &Instance, k: usize, routes: &[Vec<usize>]) -> Self {
+        let n = inst.n();
+        let size = n + 1;
+        let mut keep = vec![false; size * size];
+        let mut add = |i: usize, j: usize| {
+            keep[i * size + j] = true;
+            keep[j * size + i] = true;
+        };
+        for i in 1..=n {
+            let mut near: Vec<usize> = (1..=n).filter(|&j| j != i).collect();
+            let k = k.min(near.len());
+            if k == 0 {
+                continue;
+            }
+            near.select_nth_unstable_by(k - 1, |&a, &b| inst.d(i, a).total_cmp(&inst.d(i, b)).then(a.cmp(&b)));
+            for &j in &near[..k] {
+                add(i, j);
+            }
+        }
+        for r in routes {
+            for w in r.windows(2) {
+                add(w[0], w[1]);
+            }
+        }
+        EdgeSet { size, keep }
+    }
+    /// Whether edge {i, j} is in the model (always for the depot, 0, and the end copy ≥ size).
+    pub(crate) fn has(&self, i: usize, j: usize) -> bool {
+        i == 0 || j == 0 || i >= self.size || j >= self.size || self.keep[i * self.size + j]
+    }
+    /// Number of waypoint–waypoint edges kept.
+    pub(crate) fn count(&self) -> usize {
+        self.keep.iter().filter(|&&b| b).count() / 2
+    }
+}
+
+fn edge_kept(o: &TwoIndexOpts, i: usize, j: usize) -> bool {
+    o.edges.as_ref().is_none_or(|e| e.has(i, j))
 }
 
 /// The two-index single-commodity distance-flow model for identical UAVs. x_ij = 1 when some UAV
@@ -221,7 +274,7 @@ pub(crate) fn build_two_index(inst: &Instance, obj: Objective, o: &TwoIndexOpts)
     let mut id = vec![usize::MAX; (n + 1) * (n + 1)];
     for i in 0..=n {
         for j in 0..=n {
-            if i == j || (i == 0 && j == 0) {
+            if i == j || (i == 0 && j == 0) || !edge_kept(o, i, j) {
                 continue;
             }
             if d(0, i) + d(i, j) + d(j, 0) > big_r * (1.0 + tol::LENGTH_REL) {
@@ -339,7 +392,7 @@ pub(crate) fn build_two_commodity(inst: &Instance, o: &TwoIndexOpts) -> (RowProb
     let mut incident: Vec<Vec<(usize, usize)>> = vec![Vec::new(); end + 1]; // (edge, other end)
     for i in 0..=n {
         for j in i + 1..=end {
-            if i == 0 && j == end {
+            if (i == 0 && j == end) || !edge_kept(o, i, j) {
                 continue;
             }
             if d(0, i) + d(i, j) + d(j, 0) > big_r * (1.0 + tol::LENGTH_REL) {
@@ -436,7 +489,7 @@ pub(crate) fn sec_cuts(
         if left <= 0.0 {
             break;
         }
-        let o = TwoIndexOpts { cuts: cuts.clone(), relax: true, ..*base };
+        let o = TwoIndexOpts { cuts: cuts.clone(), relax: true, edges: base.edges.clone(), ..*base };
         let (pb, built) = build_two_index(inst, obj, &o);
         let out = run(pb, None, &RunOpts { time_limit_s: left, log_file: None, ..*ro })?;
         let Some(cols) = out.cols.filter(|_| out.status == SolveStatus::Optimal) else { break };

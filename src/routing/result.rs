@@ -57,6 +57,12 @@ pub enum SolveStatus {
     /// resolve L to 1e-5 relative), which is above the `mip_rel_gap` asked for: routes and bound are
     /// valid, the proof is to that resolution.
     ResolutionLimit,
+    /// HiGHS proved optimality on the restricted model (each waypoint's nearest-neighbour edges
+    /// only, `settings.sparse_above`): the routes are feasible, but not proven optimal for the full
+    /// instance; `bound` is a valid bound of the full instance.
+    RestrictedOptimal,
+    /// HiGHS proved the restricted model infeasible: not a proof for the full instance.
+    RestrictedInfeasible,
     /// HiGHS hit the time limit holding a feasible solution.
     TimeLimitWithIncumbent,
     /// HiGHS hit the time limit without any feasible solution.
@@ -85,6 +91,8 @@ impl SolveStatus {
         match self {
             SolveStatus::Optimal => "optimal",
             SolveStatus::ResolutionLimit => "resolution_limit",
+            SolveStatus::RestrictedOptimal => "restricted_optimal",
+            SolveStatus::RestrictedInfeasible => "restricted_infeasible",
             SolveStatus::TimeLimitWithIncumbent => "time_limit_with_incumbent",
             SolveStatus::TimeLimitNoIncumbent => "time_limit_no_incumbent",
             SolveStatus::Infeasible => "infeasible",
@@ -104,6 +112,7 @@ impl SolveStatus {
             self,
             SolveStatus::Optimal
                 | SolveStatus::ResolutionLimit
+                | SolveStatus::RestrictedOptimal
                 | SolveStatus::TimeLimitWithIncumbent
                 | SolveStatus::OtherLimitWithIncumbent
                 | SolveStatus::HeuristicOnly
@@ -138,6 +147,9 @@ pub struct LowerBounds {
     pub minsum_over_m: Option<f64>,
     /// The min-sum bound used for `minsum_over_m` when it came from a HiGHS solve.
     pub minsum_highs_bound: Option<f64>,
+    /// The Lagrangian forest bound on the total ([`super::bounds::lagrangian`]), when computed.
+    #[serde(default)]
+    pub lagrangian_m: Option<f64>,
     /// The best of these and HiGHS's bound, for the objective solved.
     pub best: f64,
 }
@@ -204,6 +216,9 @@ pub struct SolveResult {
     pub first_feasible_s: Option<f64>,
     /// The heuristic's objective (when it ran).
     pub heuristic_objective: Option<f64>,
+    /// The number of waypoint–waypoint edges of a restricted model (`None`: the full model). A
+    /// restricted model's HiGHS bound is not a bound of the instance and is not used as one.
+    pub restricted_edges: Option<usize>,
     /// The heuristic's ruin-and-recreate iterations done (its budget is `heuristic_iterations`).
     pub heuristic_iterations: Option<usize>,
     /// Whether a heuristic run was stopped by its wall-clock safety net before its iterations were

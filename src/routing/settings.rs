@@ -146,6 +146,13 @@ pub struct SolverSettings {
     pub sec_rounds: usize,
     /// The model of each min-max bisection probe.
     pub bisection_probe: ProbeModel,
+    /// Above this many waypoints the flow models keep only each waypoint's `neighbours` nearest
+    /// waypoint edges (and the depot's and the heuristic routes' edges): their size grows as n·k,
+    /// not n². Their solutions are routes of the full instance; their HiGHS bound is not a bound of
+    /// it, so the reported bound is then the Lagrangian or another combinatorial one.
+    pub sparse_above: usize,
+    /// Nearest neighbours per waypoint in a restricted model.
+    pub neighbours: usize,
 }
 
 impl Default for SolverSettings {
@@ -162,11 +169,13 @@ impl Default for SolverSettings {
             allow_empty_routes: true,
             log_file: None,
             heuristic_iterations: 20000,
-            heuristic_time_limit_s: 20.0,
+            heuristic_time_limit_s: 60.0,
             precheck: true,
             minsum_bound_share: 0.3,
             sec_rounds: 0,
             bisection_probe: ProbeModel::MinSum,
+            sparse_above: 250,
+            neighbours: 12,
         }
     }
 }
@@ -216,6 +225,9 @@ impl SolverSettings {
         }
         if !(0.0..1.0).contains(&self.minsum_bound_share) {
             return bad("minsum_bound_share", format!("{} must be in [0, 1)", self.minsum_bound_share));
+        }
+        if self.neighbours == 0 || self.neighbours > 1000 {
+            return bad("neighbours", format!("{} must be in 1..=1000", self.neighbours));
         }
         if self.formulation == Formulation::Heuristic && self.warm_start == WarmStart::None {
             return bad("warm_start", "formulation \"heuristic\" needs warm_start \"heuristic\"".into());

@@ -107,6 +107,9 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         return Ok(finish(inst, res, lb, t0));
     }
     let heur = run_heuristic(inst, objective, settings, &mut res, &clock);
+    lagrangian_stage(inst, settings, heur.as_ref(), &mut lb, &clock);
+    let edges = restricted_edges(inst, settings, heur.as_ref());
+    res.restricted_edges = edges.as_ref().map(|e| e.count());
     if settings.formulation == Formulation::Heuristic {
         heuristic_only(inst, &mut res, heur);
         return Ok(finish(inst, res, lb, t0));
@@ -115,16 +118,27 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
     if objective == Objective::MinMax
         && matches!(settings.formulation, Formulation::TwoIndex | Formulation::TwoCommodity | Formulation::Bisection)
         && settings.minsum_bound_share > 0.0
+        && edges.is_none()
     {
         minsum_bound(inst, settings, &mut res, &mut lb, heur.as_ref(), &clock)?;
     }
     if settings.formulation == Formulation::Bisection && objective == Objective::MinMax {
-        bisection(inst, settings, &mut res, &lb, heur.as_ref(), &clock)?;
+        bisection(inst, settings, &mut res, &lb, heur.as_ref(), edges, &clock)?;
         return Ok(finish(inst, res, lb, t0));
     }
-    let (pb, built) = main_model(inst, objective, settings, &mut res, &lb, heur.as_ref(), &clock)?;
+    let (pb, built) = main_model(inst, objective, settings, &mut res, &lb, heur.as_ref(), edges, &clock)?;
     res.model = built.size;
     run_main(inst, objective, settings, &mut res, (pb, built), heur.as_ref(), &clock)?;
+    if res.restricted_edges.is_some() {
+        // the restricted model's proofs are not proofs for the instance
+        res.bound = None;
+        res.gap = None;
+        res.status = match res.status {
+            SolveStatus::Optimal => SolveStatus::RestrictedOptimal,
+            SolveStatus::Infeasible => SolveStatus::RestrictedInfeasible,
+            s => s,
+        };
+    }
     if res.status == SolveStatus::Infeasible {
         let (m, n, d_max) = (inst.fleet.uavs, inst.n(), inst.fleet.route_bound_m);
         res.infeasibility = Some(match why {
@@ -161,6 +175,7 @@ fn initial_bounds(inst: &Instance, objective: Objective) -> LowerBounds {
         farthest_round_trip_m: frt,
         minsum_over_m: (objective == Objective::MinMax).then(|| mst / inst.fleet.uavs as f64),
         minsum_highs_bound: None,
+        lagrangian_m: None,
         best: 0.0,
     }
 }
@@ -191,6 +206,7 @@ fn empty_result(inst: &Instance, objective: Objective, settings: &SolverSettings
         highs_seconds: 0.0,
         first_feasible_s: None,
         heuristic_objective: None,
+        restricted_edges: None,
         heuristic_iterations: None,
         heuristic_stopped_by_clock: false,
         minsum_bound_seconds: None,
@@ -236,6 +252,43 @@ fn run_heuristic(
     }
 }
 
+/// The restricted model's edge set when the instance has more than `sparse_above` waypoints.
+fn restricted_edges(
+    inst: &Instance,
+    settings: &SolverSettings,
+    heur: Option<&HeuristicSolution>,
+) -> Option<std::sync::Arc<milp::EdgeSet>> {
+    (inst.n() > settings.sparse_above).then(|| {
+        let routes = heur.map(|h| h.routes.as_slice()).unwrap_or(&[]);
+        std::sync::Arc::new(milp::EdgeSet::nearest(inst, settings.neighbours, routes))
+    })
+}
+
+/// Subgradient iterations of the Lagrangian bound (deterministic; O(n²) each).
+const LAGRANGIAN_ITERS: usize = 300;
+
+/// The Lagrangian forest bound on the total (and / m on the longest route) into `lb`, with at most
+/// 5 % of the time left (a safety net: its budget is its iterations).
+fn lagrangian_stage(
+    inst: &Instance,
+    settings: &SolverSettings,
+    heur: Option<&HeuristicSolution>,
+    lb: &mut LowerBounds,
+    clock: &Clock,
+) {
+    let upper = heur.map(|h| h.lengths.iter().sum::<f64>());
+    let deadline = Instant::now() + std::time::Duration::from_secs_f64((0.05 * clock.left()).min(1e6));
+    let lag = bounds::lagrangian(inst, settings.allow_empty_routes, upper, LAGRANGIAN_ITERS, deadline);
+    lb.lagrangian_m = Some(lag.value);
+}
+
+/// The best combinatorial bound on the longest route: the farthest round trip, a min-sum bound / m
+/// and the Lagrangian bound / m.
+fn minmax_lower(lb: &LowerBounds, m: usize) -> f64 {
+    let per = |v: Option<f64>| v.unwrap_or(0.0) / m.max(1) as f64;
+    lb.farthest_round_trip_m.max(lb.minsum_over_m.unwrap_or(0.0)).max(per(lb.lagrangian_m))
+}
+
 /// The heuristic's solution as the result (formulation `heuristic`).
 fn heuristic_only(inst: &Instance, res: &mut SolveResult, heur: Option<HeuristicSolution>) {
     match heur {
@@ -269,6 +322,7 @@ fn minsum_bound(
         cuts: Vec::new(),
         relax: false,
         total_cap: None,
+        edges: None,
     };
     let t_cuts = Instant::now();
     if settings.sec_rounds > 0 {
@@ -281,7 +335,9 @@ fn minsum_bound(
     let (pb, built) = build_flow_model(inst, Objective::MinSum, settings.formulation, &o);
     let start = if settings.warm_start == WarmStart::Heuristic {
         let t = Instant::now();
+        // a start for the bound solve only: a quarter of the iterations
         let mut p = heuristic_params(Objective::MinSum, settings);
+        p.iterations = settings.heuristic_iterations.div_ceil(4);
         p.time_limit_s = settings.heuristic_time_limit_s.min(HEURISTIC_SHARE * (share - cut_s).max(0.0));
         let hs = heuristic::run(inst, &p);
         res.heuristic_seconds += t.elapsed().as_secs_f64();
@@ -316,6 +372,7 @@ fn main_model(
     res: &mut SolveResult,
     lb: &LowerBounds,
     heur: Option<&HeuristicSolution>,
+    edges: Option<std::sync::Arc<milp::EdgeSet>>,
     clock: &Clock,
 ) -> Result<(highs::RowProblem, milp::Built)> {
     Ok(match settings.formulation {
@@ -331,15 +388,17 @@ fn main_model(
                 (Objective::MinMax, Some(h)) => d_max.min(h.objective * (1.0 + 1e-7)),
                 _ => d_max,
             };
-            let total_lb = lb.mst_m.max(lb.minsum_highs_bound.unwrap_or(0.0));
+            let total_lb =
+                lb.mst_m.max(lb.minsum_highs_bound.unwrap_or(0.0)).max(lb.lagrangian_m.unwrap_or(0.0));
             let mut o = milp::TwoIndexOpts {
                 route_bound,
                 min_routes: min_routes(total_lb, route_bound, inst.n()),
-                l_lower: lb.farthest_round_trip_m.max(lb.minsum_over_m.unwrap_or(0.0)),
+                l_lower: minmax_lower(lb, inst.fleet.uavs),
                 allow_empty: settings.allow_empty_routes,
                 cuts: Vec::new(),
                 relax: false,
                 total_cap: None,
+                edges,
             };
             if settings.sec_rounds > 0 {
                 let t = Instant::now();
@@ -437,18 +496,32 @@ struct Bisection {
     /// reported as `ResolutionLimit`, not `Optimal`.
     step: f64,
     model: ProbeModel,
+    /// A restricted model's edges: its probes steer the search (`lo`) but prove nothing, so the
+    /// reported bound stays `proven_lo`.
+    edges: Option<std::sync::Arc<milp::EdgeSet>>,
+    /// The valid lower bound on L* (equal to `lo` for the full model).
+    proven_lo: f64,
 }
 
 /// The finest relative step the bisection's probes resolve.
 const BISECTION_RESOLUTION: f64 = 1e-5;
 
 impl Bisection {
-    fn new(lb: &LowerBounds, heur: Option<&HeuristicSolution>, d_max: f64, settings: &SolverSettings) -> Self {
+    fn new(
+        lb: &LowerBounds,
+        heur: Option<&HeuristicSolution>,
+        d_max: f64,
+        m: usize,
+        settings: &SolverSettings,
+        edges: Option<std::sync::Arc<milp::EdgeSet>>,
+    ) -> Self {
         let best: Option<(f64, Vec<Vec<usize>>)> = heur.map(|h| (h.objective, h.routes.clone()));
         let hi = best.as_ref().map_or(d_max, |b| b.0);
         Bisection {
-            mst: lb.mst_m.max(lb.minsum_highs_bound.unwrap_or(0.0)),
-            lo: lb.farthest_round_trip_m.max(lb.minsum_over_m.unwrap_or(0.0)),
+            edges,
+            proven_lo: minmax_lower(lb, m),
+            mst: lb.mst_m.max(lb.minsum_highs_bound.unwrap_or(0.0)).max(lb.lagrangian_m.unwrap_or(0.0)),
+            lo: minmax_lower(lb, m),
             best,
             hi,
             ceiling: hi,
@@ -497,6 +570,7 @@ impl Bisection {
             cuts: Vec::new(),
             relax: false,
             total_cap: minsum.then(|| inst.fleet.uavs as f64 * v * (1.0 + tol::LENGTH_REL)),
+            edges: self.edges.clone(),
         };
         match (minsum, inst.is_symmetric()) {
             (true, true) => milp::build_two_commodity(inst, &o),
@@ -581,6 +655,9 @@ impl Bisection {
             }
         }
         self.lo = self.lo.min(self.hi);
+        if self.edges.is_none() {
+            self.proven_lo = self.lo;
+        }
         self.ceiling = if self.undecided { v } else { self.hi };
         Ok(probe)
     }
@@ -591,11 +668,14 @@ impl Bisection {
         res.highs_seconds = self.highs_s;
         res.nodes = Some(self.nodes);
         res.highs_status = res.bisection.last().map(|p| p.highs_status.clone());
-        res.bound = Some(self.lo);
-        res.bound_source = Some("bisection".into());
+        let restricted = self.edges.is_some();
+        res.bound = (!restricted).then_some(self.proven_lo);
+        res.bound_source = (!restricted).then(|| "bisection".into());
         let closed = self.closed();
         res.status = match (&self.best, self.infeasible_at_d) {
+            (None, true) if restricted => SolveStatus::RestrictedInfeasible,
             (None, true) => SolveStatus::Infeasible,
+            (Some(_), _) if (self.proven_optimal || closed) && restricted => SolveStatus::RestrictedOptimal,
             (Some(_), _) if self.proven_optimal || closed => SolveStatus::Optimal,
             (Some(_), _) => SolveStatus::TimeLimitWithIncumbent,
             (None, false) => SolveStatus::TimeLimitNoIncumbent,
@@ -603,7 +683,7 @@ impl Bisection {
         if let Some((v, routes)) = self.best {
             res.objective_value = Some(v);
             res.solver_objective = Some(v);
-            res.gap = Some(gap_of(v, self.lo).max(0.0));
+            res.gap = Some(gap_of(v, self.proven_lo).max(0.0));
             res.routes = to_routes(inst, &routes, false);
             if res.first_feasible_s.is_none() {
                 res.first_feasible_s = res.trajectory.iter().find(|p| p.incumbent.is_some()).map(|p| t_off + p.t_s);
@@ -632,12 +712,13 @@ fn bisection(
     res: &mut SolveResult,
     lb: &LowerBounds,
     heur: Option<&HeuristicSolution>,
+    edges: Option<std::sync::Arc<milp::EdgeSet>>,
     clock: &Clock,
 ) -> Result<()> {
     let d_max = inst.fleet.route_bound_m;
     // trajectory times here are cumulative HiGHS seconds over the probes
     let t_off = clock.elapsed();
-    let mut b = Bisection::new(lb, heur, d_max, settings);
+    let mut b = Bisection::new(lb, heur, d_max, inst.fleet.uavs, settings, edges);
     res.trajectory.push(b.point(0.0));
     loop {
         let left = clock.highs_limit(f64::INFINITY);
@@ -728,11 +809,19 @@ fn finish(inst: &Instance, mut res: SolveResult, mut lb: LowerBounds, t0: Instan
 fn best_bound(res: &mut SolveResult, lb: &mut LowerBounds) {
     let mut cands: Vec<(f64, &str)> = Vec::new();
     match res.objective {
-        Objective::MinSum => cands.push((lb.mst_m, "mst")),
+        Objective::MinSum => {
+            cands.push((lb.mst_m, "mst"));
+            if let Some(b) = lb.lagrangian_m {
+                cands.push((b, "lagrangian"));
+            }
+        }
         Objective::MinMax => {
             cands.push((lb.farthest_round_trip_m, "farthest_round_trip"));
             if let Some(b) = lb.minsum_over_m {
                 cands.push((b, "minsum_bound/m"));
+            }
+            if let Some(b) = lb.lagrangian_m {
+                cands.push((b / res.uavs.max(1) as f64, "lagrangian/m"));
             }
         }
     }
@@ -747,7 +836,10 @@ fn best_bound(res: &mut SolveResult, lb: &mut LowerBounds) {
         cands.push((z * (1.0 - res.settings.mip_rel_gap), solver_source));
     }
     let Some(&(mut best, src)) = cands.iter().max_by(|a, b| a.0.total_cmp(&b.0)) else { return };
-    if res.status == SolveStatus::Infeasible || res.status == SolveStatus::InfeasiblePrecheck {
+    if matches!(
+        res.status,
+        SolveStatus::Infeasible | SolveStatus::InfeasiblePrecheck | SolveStatus::RestrictedInfeasible
+    ) {
         lb.best = best;
         return;
     }
@@ -759,6 +851,14 @@ fn best_bound(res: &mut SolveResult, lb: &mut LowerBounds) {
         res.best_gap = Some(gap);
         if res.status == SolveStatus::Optimal && gap > res.settings.mip_rel_gap + tol::CLAIM_REL {
             res.status = SolveStatus::ResolutionLimit;
+        }
+        if res.status.has_solution()
+            && res.status != SolveStatus::Optimal
+            && res.status != SolveStatus::HeuristicOnly
+            && gap <= res.settings.mip_rel_gap
+        {
+            // a valid bound closes the gap: proven, whatever the model that found the routes
+            res.status = SolveStatus::Optimal;
         }
     }
     lb.best = best;
