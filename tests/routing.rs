@@ -609,3 +609,82 @@ fn lagrangian_bound_is_exact_on_a_circle() {
     let lag = lagrangian(&inst, true, Some(tour), 1000, far);
     assert!((lag.value - tour).abs() <= 1e-3 * tour, "{} vs the tour {tour}", lag.value);
 }
+
+/// Every solve's bound is valid and never above its objective, on 50 random small instances
+/// (5–8 waypoints, 1–3 UAVs, D binding or not), both objectives, the default formulation and the
+/// bisection with min-sum probes.
+#[test]
+fn reported_bounds_never_exceed_the_optimum() {
+    let mut compared = 0;
+    for seed in 0..50u64 {
+        let n = 5 + (seed % 4) as usize;
+        let m = 1 + (seed % 3) as usize;
+        let inst = tiny(n, m, 900 + seed, if seed % 2 == 0 { 0.75 } else { 1e3 });
+        for objective in [Objective::MinSum, Objective::MinMax] {
+            let Some(opt) = brute_force(&inst, objective, true) else { continue };
+            for f in [Formulation::TwoCommodity, Formulation::Bisection] {
+                let s = SolverSettings { time_limit_s: 5.0, heuristic_iterations: 50, ..exact(f, WarmStart::Heuristic) };
+                let r = solve(&inst, objective, &s).unwrap();
+                let b = r.bound.expect("a bound");
+                assert!(b <= opt * (1.0 + 1e-7), "seed {seed} {objective} {f}: bound {b} > optimum {opt}");
+                if let Some(v) = r.objective_value {
+                    assert!(b <= v, "seed {seed} {objective} {f}: bound {b} above the objective {v}");
+                    assert!(v >= opt * (1.0 - 1e-9), "seed {seed}: objective {v} below the optimum {opt}");
+                    assert!(r.checked, "{:?}", r.check.violations);
+                }
+                compared += 1;
+            }
+        }
+    }
+    assert!(compared >= 150, "{compared}");
+}
+
+/// Above `sparse_above` waypoints the model keeps nearest-neighbour edges only: its optimum is
+/// reported as restricted (not proven for the instance) unless a valid bound closes the gap, its
+/// infeasibility as restricted, and HiGHS's bound of it is never the reported bound.
+#[test]
+fn restricted_models_never_claim_proofs_for_the_instance() {
+    let inst = tiny(8, 2, 77, 1e3);
+    let opt = brute_force(&inst, Objective::MinSum, true).unwrap();
+    let s = SolverSettings { sparse_above: 5, neighbours: 3, ..exact(Formulation::TwoCommodity, WarmStart::Heuristic) };
+    let r = solve(&inst, Objective::MinSum, &s).unwrap();
+    assert!(r.restricted_edges.is_some());
+    assert!(matches!(r.status, SolveStatus::RestrictedOptimal | SolveStatus::Optimal), "{}", r.status);
+    assert!(r.checked);
+    assert_ne!(r.bound_source.as_deref(), Some("highs"));
+    assert!(r.bound.unwrap() <= opt * (1.0 + 1e-9));
+    if r.status == SolveStatus::Optimal {
+        assert!(r.gap.unwrap() <= s.mip_rel_gap + 1e-12);
+    }
+    // two clusters far apart and one UAV: the route must join them by an edge no waypoint's
+    // nearest neighbour gives, so the restricted model (without a start) is infeasible while the
+    // instance is not
+    let wps = vec![[0.0, 0.0, 0.0], [10.0, 0.0, 0.0], [1000.0, 0.0, 0.0], [1010.0, 0.0, 0.0]];
+    let fleet = Fleet { uavs: 1, route_bound_m: 1e6, speed_mps: 8.0 };
+    let inst = Instance::new("clusters", [500.0, 500.0, 0.0], wps, (0..4).collect(), fleet).unwrap();
+    let s = SolverSettings { sparse_above: 2, neighbours: 1, ..exact(Formulation::TwoCommodity, WarmStart::None) };
+    let r = solve(&inst, Objective::MinSum, &s).unwrap();
+    assert_eq!(r.status, SolveStatus::RestrictedInfeasible);
+    assert!(r.infeasibility.is_none() || !r.infeasibility.as_deref().unwrap().contains("proved"));
+    let full = solve(&inst, Objective::MinSum, &exact(Formulation::TwoCommodity, WarmStart::None)).unwrap();
+    assert_eq!(full.status, SolveStatus::Optimal);
+}
+
+/// `time_limit_s` is the wall clock of the whole solve (heuristics, bound solves, probes and
+/// HiGHS): a 3 s limit on 150 waypoints, both objectives, ends within 5 % + 2 s. A stage without a
+/// clock would run for its own limit (the heuristic's alone is 60 s).
+#[test]
+fn the_time_limit_holds_for_the_whole_solve() {
+    let inst = random_instance(150, 3000.0, 4, 1e9, 8).unwrap();
+    for (objective, f) in
+        [(Objective::MinSum, Formulation::TwoCommodity), (Objective::MinMax, Formulation::Bisection), (Objective::MinMax, Formulation::TwoIndex)]
+    {
+        let s = SolverSettings { time_limit_s: 3.0, heuristic_iterations: 1_000_000, ..SolverSettings::default() };
+        let s = SolverSettings { formulation: f, ..s };
+        let t = std::time::Instant::now();
+        let r = solve(&inst, objective, &s).unwrap();
+        let wall = t.elapsed().as_secs_f64();
+        assert!(wall <= 3.0 * 1.05 + 2.0, "{objective} {f}: {wall:.1} s on a 3 s limit");
+        assert!(r.seconds <= wall + 1e-6);
+    }
+}
