@@ -157,6 +157,38 @@ pub fn write_report(results: &Path, out: &Path) -> Result<PathBuf> {
         ));
     }
     let mut md = String::new();
+    header_section(&mut md, results);
+    fit_section(&mut md, results, &sd, &dv);
+    for (title, s, paper) in [
+        (
+            "San Diego — Table 3",
+            &sd,
+            PAPER_TABLE3_SURVIVING.iter().enumerate().map(|(k, r)| (k + 2, *r)).collect::<Vec<_>>(),
+        ),
+        ("Death Valley — Table 4", &dv, PAPER_TABLE4.iter().enumerate().map(|(k, r)| (k + 1, *r)).collect::<Vec<_>>()),
+    ] {
+        let _ = writeln!(md, "## {title}: scanning time per UAV, s\n");
+        let Ok(s) = s else {
+            let _ = writeln!(md, "No saved results.\n");
+            continue;
+        };
+        paper_scenario_section(&mut md, s, &paper);
+        plot_links(&mut md, results, s, out);
+    }
+    // Real terrain: the same pipeline on SRTM tiles (no paper figures to compare with).
+    for (title, name) in
+        [("Point Loma from SRTM 1″", "point_loma_srtm"), ("Death Valley from SRTM 6″", "death_valley_srtm")]
+    {
+        if let Ok(s) = load(name) {
+            real_terrain_section(&mut md, title, &s);
+        }
+    }
+    write_atomic(out, md.as_bytes())?;
+    Ok(out.to_path_buf())
+}
+
+/// The report's title, where its figures come from, and how to regenerate them.
+fn header_section(md: &mut String, results: &Path) {
     let _ = writeln!(md, "# Reproduction of Choi et al. (2019) with terraplan\n");
     let _ = writeln!(
         md,
@@ -169,15 +201,18 @@ pub fn write_report(results: &Path, out: &Path) -> Result<PathBuf> {
         md,
         "## Regenerate\n\n```sh\nbash scripts/reproduce.sh   # runs both scenarios, the fit example and this report\n```\n"
     );
+}
 
-    // The fit.
+/// The terrain fit of both paper scenarios beside the paper's MSE, the §2.1 example, and the
+/// claim that Death Valley fits better.
+fn fit_section(md: &mut String, results: &Path, sd: &Result<Summary>, dv: &Result<Summary>) {
     let _ = writeln!(md, "## Terrain fit (§2.1)\n");
     let _ = writeln!(
         md,
         "| scenario | points | control grid | degrees | tolerance E, m | MSE (inversion), m² ours | paper | vertical RMSE, m | RMSE vs truth, m | max error, m | fit time, s |"
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
-    for (k, (name, s)) in [("San Diego", &sd), ("Death Valley", &dv)].into_iter().enumerate() {
+    for (k, (name, s)) in [("San Diego", sd), ("Death Valley", dv)].into_iter().enumerate() {
         match s.as_ref().ok().and_then(|s| s.fit.as_ref().map(|f| (s, f))) {
             Some((s, f)) => {
                 let _ = writeln!(
@@ -217,7 +252,7 @@ pub fn write_report(results: &Path, out: &Path) -> Result<PathBuf> {
             "\nThe paper reports 23 × 21 control points (knot vectors 43 × 43 → 26 × 23) without stating the domain or degrees; PAPER-NOTES infers degrees 2 × 1 from the knot counts.\n"
         );
     }
-    if let (Ok(a), Ok(b)) = (&sd, &dv) {
+    if let (Ok(a), Ok(b)) = (sd, dv) {
         if let (Some(fa), Some(fb)) = (&a.fit, &b.fit) {
             let _ = writeln!(
                 md,
@@ -228,106 +263,94 @@ pub fn write_report(results: &Path, out: &Path) -> Result<PathBuf> {
             );
         }
     }
+}
 
-    for (title, s, paper) in [
-        (
-            "San Diego — Table 3",
-            &sd,
-            PAPER_TABLE3_SURVIVING.iter().enumerate().map(|(k, r)| (k + 2, *r)).collect::<Vec<_>>(),
-        ),
-        ("Death Valley — Table 4", &dv, PAPER_TABLE4.iter().enumerate().map(|(k, r)| (k + 1, *r)).collect::<Vec<_>>()),
-    ] {
-        let _ = writeln!(md, "## {title}: scanning time per UAV, s\n");
-        let Ok(s) = s else {
-            let _ = writeln!(md, "No saved results.\n");
-            continue;
-        };
+/// One paper scenario: what was run, our table beside the paper's, every variant's solve, and
+/// the paper's claims tested.
+fn paper_scenario_section(md: &mut String, s: &Summary, paper: &[(usize, [f64; 4])]) {
+    let _ = writeln!(
+        md,
+        "Scenario `{}`: {} terrain points ({}), {} waypoints ({} × {} cells of {:.1} m at {:.1} m), {} UAVs, D = {:.0} m; surface `{}`.\n",
+        s.scenario,
+        s.terrain_points,
+        s.terrain_source,
+        s.waypoints,
+        s.cells[0],
+        s.cells[1],
+        s.cell_size_m[0],
+        s.altitude_m,
+        s.uavs,
+        s.route_bound_m,
+        s.surface
+    );
+    scenario_table(md, s, paper);
+    let _ = writeln!(
+        md,
+        "\n| variant | formulation | status | objective | bound | gap | checked | solve time, s |\n|---|---|---|---|---|---|---|---|"
+    );
+    for v in &s.variants {
         let _ = writeln!(
             md,
-            "Scenario `{}`: {} terrain points ({}), {} waypoints ({} × {} cells of {:.1} m at {:.1} m), {} UAVs, D = {:.0} m; surface `{}`.\n",
-            s.scenario,
-            s.terrain_points,
-            s.terrain_source,
-            s.waypoints,
-            s.cells[0],
-            s.cells[1],
-            s.cell_size_m[0],
-            s.altitude_m,
-            s.uavs,
-            s.route_bound_m,
-            s.surface
+            "| {} | {} | {} | {} | {} | {} | {} | {:.1} |",
+            v.variant,
+            v.formulation,
+            v.status,
+            fmt_opt(v.objective_value, 2),
+            fmt_opt(v.bound, 2),
+            v.gap.map(|g| format!("{:.3} %", 100.0 * g)).unwrap_or_else(|| "—".into()),
+            v.checked,
+            v.seconds
         );
-        scenario_table(&mut md, s, &paper);
-        let _ = writeln!(
-            md,
-            "\n| variant | formulation | status | objective | bound | gap | checked | solve time, s |\n|---|---|---|---|---|---|---|---|"
-        );
-        for v in &s.variants {
-            let _ = writeln!(
-                md,
-                "| {} | {} | {} | {} | {} | {} | {} | {:.1} |",
-                v.variant,
-                v.formulation,
-                v.status,
-                fmt_opt(v.objective_value, 2),
-                fmt_opt(v.bound, 2),
-                v.gap.map(|g| format!("{:.3} %", 100.0 * g)).unwrap_or_else(|| "—".into()),
-                v.checked,
-                v.seconds
-            );
-        }
-        let _ = writeln!(md, "\n### The paper's claims, tested\n\n| claim | verdict | our figures |\n|---|---|---|");
-        for c in claims(s) {
-            let _ = writeln!(md, "| {} | **{}** | {} |", c.text, verdict(c.holds), c.figures);
-        }
-        let _ = writeln!(md);
-        let plots = results.join(&s.scenario).join("plots");
-        if let Ok(rd) = std::fs::read_dir(&plots) {
-            let mut pngs: Vec<String> = rd
-                .flatten()
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.ends_with(".png"))
-                .collect();
-            pngs.sort();
-            for p in pngs {
-                let rel = pathdiff(&plots.join(&p), out.parent().unwrap_or(Path::new(".")));
-                let _ = writeln!(md, "![{p}]({rel})");
-            }
-            let _ = writeln!(md);
-        }
     }
-    // Real terrain: the same pipeline on SRTM tiles (no paper figures to compare with).
-    for (title, name) in
-        [("Point Loma from SRTM 1″", "point_loma_srtm"), ("Death Valley from SRTM 6″", "death_valley_srtm")]
-    {
-        let Ok(s) = load(name) else { continue };
-        let _ = writeln!(md, "## Real terrain: {title}\n");
+    let _ = writeln!(md, "\n### The paper's claims, tested\n\n| claim | verdict | our figures |\n|---|---|---|");
+    claim_rows(md, s);
+}
+
+/// The claims of `s` as table rows, then a blank line.
+fn claim_rows(md: &mut String, s: &Summary) {
+    for c in claims(s) {
+        let _ = writeln!(md, "| {} | **{}** | {} |", c.text, verdict(c.holds), c.figures);
+    }
+    let _ = writeln!(md);
+}
+
+/// The scenario's PNG plots (sorted by name), linked relative to the report.
+fn plot_links(md: &mut String, results: &Path, s: &Summary, out: &Path) {
+    let plots = results.join(&s.scenario).join("plots");
+    let Ok(rd) = std::fs::read_dir(&plots) else { return };
+    let mut pngs: Vec<String> =
+        rd.flatten().map(|e| e.file_name().to_string_lossy().into_owned()).filter(|n| n.ends_with(".png")).collect();
+    pngs.sort();
+    for p in pngs {
+        let rel = pathdiff(&plots.join(&p), out.parent().unwrap_or(Path::new(".")));
+        let _ = writeln!(md, "![{p}]({rel})");
+    }
+    let _ = writeln!(md);
+}
+
+/// A real-terrain scenario: its terrain and fit in brief, its times table and the claims.
+fn real_terrain_section(md: &mut String, title: &str, s: &Summary) {
+    let _ = writeln!(md, "## Real terrain: {title}\n");
+    let _ = writeln!(
+        md,
+        "Scenario `{}`: {} ({} grid nodes, {} holes filled), {} waypoints, {} UAVs.",
+        s.scenario, s.terrain_source, s.terrain_points, s.terrain_filled_voids, s.waypoints, s.uavs
+    );
+    if let Some(f) = &s.fit {
         let _ = writeln!(
             md,
-            "Scenario `{}`: {} ({} grid nodes, {} holes filled), {} waypoints, {} UAVs.",
-            s.scenario, s.terrain_source, s.terrain_points, s.terrain_filled_voids, s.waypoints, s.uavs
+            "Fit: {} × {} control points at E = {} m, vertical RMSE {:.3} m, max {:.3} m, MSE (inversion) {:.3} m².",
+            f.control_points[0],
+            f.control_points[1],
+            f.tolerance_m,
+            f.rmse_vertical_m,
+            f.max_error_m,
+            f.mse_inversion_m2
         );
-        if let Some(f) = &s.fit {
-            let _ = writeln!(
-                md,
-                "Fit: {} × {} control points at E = {} m, vertical RMSE {:.3} m, max {:.3} m, MSE (inversion) {:.3} m².",
-                f.control_points[0],
-                f.control_points[1],
-                f.tolerance_m,
-                f.rmse_vertical_m,
-                f.max_error_m,
-                f.mse_inversion_m2
-            );
-        }
-        let _ = writeln!(md, "\n{}\n", super::tables::times_markdown(&s).trim());
-        let _ = writeln!(md, "| claim | verdict | our figures |\n|---|---|---|");
-        for c in claims(&s) {
-            let _ = writeln!(md, "| {} | **{}** | {} |", c.text, verdict(c.holds), c.figures);
-        }
-        let _ = writeln!(md);
     }
-    write_atomic(out, md.as_bytes())?;
-    Ok(out.to_path_buf())
+    let _ = writeln!(md, "\n{}\n", super::tables::times_markdown(s).trim());
+    let _ = writeln!(md, "| claim | verdict | our figures |\n|---|---|---|");
+    claim_rows(md, s);
 }
 
 /// `target` relative to `base` (both relative to the working directory).
