@@ -25,7 +25,7 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
-use super::results::{Summary, TerrainPreview, WaypointRow, load_waypoints};
+use super::results::{Summary, TerrainPreview, VariantResult, WaypointRow, load_waypoints};
 use super::tables::ordered_variants;
 use crate::io::write_atomic;
 use crate::{Error, Result};
@@ -435,6 +435,40 @@ fn mesh<DB: DrawingBackend>(chart: &mut Chart2d<DB>, x: &str, y: &str) -> DrawRe
         .draw()
 }
 
+/// The series legend at `pos`, on a translucent white box with a black border.
+fn series_legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart2d<'a, DB>,
+    pos: SeriesLabelPosition,
+    font_px: u32,
+) -> DrawResult<DB> {
+    chart
+        .configure_series_labels()
+        .position(pos)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font((FONT, font_px))
+        .draw()
+}
+
+/// A labelled line through `pts` in `colour`, `(width, radius)` in pixels, with a dot at each
+/// point; the first and last are left bare when `bare_ends` (the depot, marked apart).
+fn marked_line<'a, DB: DrawingBackend + 'a>(
+    chart: &mut Chart2d<'a, DB>,
+    pts: &[(f64, f64)],
+    colour: RGBColor,
+    (width, radius): (u32, i32),
+    label: &str,
+    bare_ends: bool,
+) -> DrawResult<DB> {
+    chart
+        .draw_series(LineSeries::new(pts.iter().copied(), colour.stroke_width(width)))?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], colour.stroke_width(width)));
+    let dots = if bare_ends { pts.get(1..pts.len().saturating_sub(1)).unwrap_or(&[]) } else { pts };
+    chart.draw_series(dots.iter().map(|q| Circle::new(*q, radius, colour.filled())))?;
+    Ok(())
+}
+
 /// A vertical colour bar of `lv` bands with `colours`, labelled `desc`.
 fn colour_bar<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
@@ -462,6 +496,83 @@ fn colour_bar<DB: DrawingBackend>(
     bar.draw_series(lv.windows(2).zip(colours).map(|(w, c)| Rectangle::new([(0.0, w[0]), (1.0, w[1])], c.filled())))?;
     bar.draw_series(std::iter::once(Rectangle::new([(0.0, lo), (1.0, hi)], BLACK.stroke_width(1))))?;
     Ok(())
+}
+
+impl MapFig<'_> {
+    /// Over the background: the cells (and those left out), the AOI polygon, the no-fly zones,
+    /// the knot lines and the AOI rectangle, with their legend entries.
+    fn draw_overlays<'a, DB: DrawingBackend + 'a>(&self, chart: &mut Chart2d<'a, DB>, p: &TerrainPreview) -> DrawResult<DB> {
+        if self.cells {
+            let grey = RGBColor(0x70, 0x70, 0x70);
+            chart.draw_series(
+                p.cells.iter().map(|c| Rectangle::new([(c[0], c[1]), (c[2], c[3])], grey.mix(0.8).stroke_width(1))),
+            )?;
+            let red = RGBColor(0xc0, 0x20, 0x20);
+            for c in p.dropped.iter().filter_map(|&k| p.cells.get(k)) {
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(c[0], c[1]), (c[2], c[3])],
+                    red.stroke_width(1),
+                )))?;
+                chart.draw_series(std::iter::once(PathElement::new(
+                    vec![(c[0], c[3]), (c[2], c[1])],
+                    red.stroke_width(1),
+                )))?;
+            }
+            if !p.dropped.is_empty() {
+                chart
+                    .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
+                    .label(format!("cells left out ({})", p.dropped.len()))
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y - 6), (x + 18, y + 6)], red.stroke_width(1)));
+            }
+        }
+        for ring in &p.polygon {
+            let mut pts: Vec<(f64, f64)> = ring.iter().map(|q| (q[0], q[1])).collect();
+            if let Some(f) = pts.first().copied() {
+                pts.push(f);
+            }
+            chart.draw_series(std::iter::once(PathElement::new(pts, BLUE.stroke_width(2))))?;
+        }
+        let red = RGBColor(0xd0, 0x10, 0x10);
+        for ring in &p.no_fly {
+            let pts: Vec<(f64, f64)> = ring.iter().map(|q| (q[0], q[1])).collect();
+            chart.draw_series(std::iter::once(Polygon::new(pts, red.mix(0.35).filled())))?;
+        }
+        if !p.no_fly.is_empty() {
+            chart
+                .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
+                .label(format!("no-fly zones ({})", p.no_fly.len()))
+                .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 18, y + 6)], red.mix(0.35).filled()));
+        }
+        if self.knots {
+            let e = Field { p, v: &p.z }.extent();
+            let style = BLACK.mix(0.75).stroke_width(1);
+            for &kx in p.knots_x.iter().flatten() {
+                chart.draw_series(std::iter::once(PathElement::new(vec![(kx, e[1]), (kx, e[3])], style)))?;
+            }
+            for &ky in p.knots_y.iter().flatten() {
+                chart.draw_series(std::iter::once(PathElement::new(vec![(e[0], ky), (e[2], ky)], style)))?;
+            }
+        }
+        let a = p.aoi;
+        chart
+            .draw_series(std::iter::once(Rectangle::new([(a[0], a[1]), (a[2], a[3])], BLACK.stroke_width(2))))?
+            .label("AOI")
+            .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 18, y + 6)], BLACK.stroke_width(2)));
+        if self.cells {
+            let grey = RGBColor(0x70, 0x70, 0x70);
+            chart
+                .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
+                .label(format!("cells ({})", p.cells.len()))
+                .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 18, y + 6)], grey.stroke_width(1)));
+        }
+        if self.knots {
+            chart
+                .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
+                .label("knot lines")
+                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(1)));
+        }
+        Ok(())
+    }
 }
 
 impl Figure for MapFig<'_> {
@@ -492,84 +603,11 @@ impl Figure for MapFig<'_> {
             colour_bar(&bar, &lv, &colours, desc)?;
         }
         if let Some(p) = self.preview {
-            if self.cells {
-                let grey = RGBColor(0x70, 0x70, 0x70);
-                chart.draw_series(
-                    p.cells.iter().map(|c| Rectangle::new([(c[0], c[1]), (c[2], c[3])], grey.mix(0.8).stroke_width(1))),
-                )?;
-                let red = RGBColor(0xc0, 0x20, 0x20);
-                for c in p.dropped.iter().filter_map(|&k| p.cells.get(k)) {
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(c[0], c[1]), (c[2], c[3])],
-                        red.stroke_width(1),
-                    )))?;
-                    chart.draw_series(std::iter::once(PathElement::new(
-                        vec![(c[0], c[3]), (c[2], c[1])],
-                        red.stroke_width(1),
-                    )))?;
-                }
-                if !p.dropped.is_empty() {
-                    chart
-                        .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
-                        .label(format!("cells left out ({})", p.dropped.len()))
-                        .legend(move |(x, y)| PathElement::new(vec![(x, y - 6), (x + 18, y + 6)], red.stroke_width(1)));
-                }
-            }
-            for ring in &p.polygon {
-                let mut pts: Vec<(f64, f64)> = ring.iter().map(|q| (q[0], q[1])).collect();
-                if let Some(f) = pts.first().copied() {
-                    pts.push(f);
-                }
-                chart.draw_series(std::iter::once(PathElement::new(pts, BLUE.stroke_width(2))))?;
-            }
-            let red = RGBColor(0xd0, 0x10, 0x10);
-            for ring in &p.no_fly {
-                let pts: Vec<(f64, f64)> = ring.iter().map(|q| (q[0], q[1])).collect();
-                chart.draw_series(std::iter::once(Polygon::new(pts, red.mix(0.35).filled())))?;
-            }
-            if !p.no_fly.is_empty() {
-                chart
-                    .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
-                    .label(format!("no-fly zones ({})", p.no_fly.len()))
-                    .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 18, y + 6)], red.mix(0.35).filled()));
-            }
-            if self.knots {
-                let e = Field { p, v: &p.z }.extent();
-                let style = BLACK.mix(0.75).stroke_width(1);
-                for &kx in p.knots_x.iter().flatten() {
-                    chart.draw_series(std::iter::once(PathElement::new(vec![(kx, e[1]), (kx, e[3])], style)))?;
-                }
-                for &ky in p.knots_y.iter().flatten() {
-                    chart.draw_series(std::iter::once(PathElement::new(vec![(e[0], ky), (e[2], ky)], style)))?;
-                }
-            }
-            let a = p.aoi;
-            chart
-                .draw_series(std::iter::once(Rectangle::new([(a[0], a[1]), (a[2], a[3])], BLACK.stroke_width(2))))?
-                .label("AOI")
-                .legend(|(x, y)| Rectangle::new([(x, y - 6), (x + 18, y + 6)], BLACK.stroke_width(2)));
-            if self.cells {
-                let grey = RGBColor(0x70, 0x70, 0x70);
-                chart
-                    .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
-                    .label(format!("cells ({})", p.cells.len()))
-                    .legend(move |(x, y)| Rectangle::new([(x, y - 6), (x + 18, y + 6)], grey.stroke_width(1)));
-            }
-            if self.knots {
-                chart
-                    .draw_series(std::iter::empty::<PathElement<(f64, f64)>>())?
-                    .label("knot lines")
-                    .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], BLACK.stroke_width(1)));
-            }
+            self.draw_overlays(&mut chart, p)?;
         }
         for r in &self.routes {
             let c = r.colour;
-            chart
-                .draw_series(LineSeries::new(r.xy.iter().copied(), c.stroke_width(3)))?
-                .label(&r.label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(3)));
-            let inner = r.xy.len().saturating_sub(1);
-            chart.draw_series(r.xy.iter().take(inner).skip(1).map(|q| Circle::new(*q, 4, c.filled())))?;
+            marked_line(&mut chart, &r.xy, c, (3, 4), &r.label, true)?;
         }
         if let Some(d) = self.depot {
             chart
@@ -577,13 +615,7 @@ impl Figure for MapFig<'_> {
                 .label("depot")
                 .legend(|(x, y)| TriangleMarker::new((x + 9, y), 6, BLACK.filled()));
         }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 14))
-            .draw()?;
+        series_legend(&mut chart, SeriesLabelPosition::UpperRight, 14)?;
         Ok(())
     }
 }
@@ -702,21 +734,10 @@ impl Figure for ProfileFig {
                     .label("minimum clearance")
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], red.stroke_width(1)));
             }
-            chart
-                .draw_series(LineSeries::new(panel.flight.iter().copied(), c.stroke_width(2)))?
-                .label(format!("UAV-{} altitude", panel.uav))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
-            let inner = panel.flight.len().saturating_sub(1);
-            chart.draw_series(panel.flight.iter().take(inner).skip(1).map(|q| Circle::new(*q, 3, c.filled())))?;
+            marked_line(&mut chart, &panel.flight, c, (2, 3), &format!("UAV-{} altitude", panel.uav), true)?;
             let ends = [panel.flight.first(), panel.flight.last()];
             chart.draw_series(ends.into_iter().flatten().map(|q| TriangleMarker::new(*q, 6, BLACK.filled())))?;
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::LowerRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font((FONT, 13))
-                .draw()?;
+            series_legend(&mut chart, SeriesLabelPosition::LowerRight, 13)?;
         }
         Ok(())
     }
@@ -817,13 +838,7 @@ impl Figure for TimesFig {
             })
         });
         chart.draw_series(values)?;
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font((FONT, 14))
-            .draw()?;
+        series_legend(&mut chart, SeriesLabelPosition::UpperRight, 14)?;
         Ok(())
     }
 }
@@ -915,20 +930,10 @@ impl Figure for LineFig<'_> {
             let mut p: Vec<(f64, f64)> =
                 points.iter().copied().filter(|p| p.0.is_finite() && p.1.is_finite()).collect();
             p.sort_by(|a, b| a.0.total_cmp(&b.0));
-            chart
-                .draw_series(LineSeries::new(p.iter().copied(), c.stroke_width(2)))?
-                .label(name)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
-            chart.draw_series(p.iter().map(|q| Circle::new(*q, 4, c.filled())))?;
+            marked_line(&mut chart, &p, c, (2, 4), name, false)?;
         }
         if self.series.iter().any(|s| !s.0.is_empty()) {
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::UpperRight)
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .label_font((FONT, 14))
-                .draw()?;
+            series_legend(&mut chart, SeriesLabelPosition::UpperRight, 14)?;
         }
         Ok(())
     }
@@ -976,60 +981,9 @@ pub fn render_all(dir: &Path) -> Result<Vec<PathBuf>> {
     let preview = load_preview(dir)?;
     let out = dir.join("plots");
     let mut files = Vec::new();
-    let depot = Some((summary.depot[0], summary.depot[1]));
-    let name = &summary.scenario;
-    let map = |title: String| MapFig {
-        title,
-        preview: preview.as_ref(),
-        field: MapField::Height,
-        lighten: 0.0,
-        cells: false,
-        knots: false,
-        routes: Vec::new(),
-        depot: None,
-    };
-
     if let Some(p) = &preview {
-        let title =
-            format!("{name}: terrain, AOI and {} cells ({} flown)", p.cells.len(), p.cells.len() - p.dropped.len());
-        let fig = MapFig { cells: true, depot, ..map(title) };
-        files.extend(save(&fig, &out.join("terrain"))?);
-        if p.dsm_above_dtm.is_some() {
-            let fig = MapFig {
-                field: MapField::Canopy,
-                ..map(format!("{name}: DSM above DTM (highest returns above the ground)"))
-            };
-            files.extend(save(&fig, &out.join("dsm_above_dtm"))?);
-        }
-        if p.fit_error.is_some() {
-            let fig = MapFig { field: MapField::Error, ..map(format!("{name}: fit error (surface − data)")) };
-            files.extend(save(&fig, &out.join("fit_error"))?);
-        }
-        if let Some(h) = &p.fit_error_histogram
-            && !h.is_empty()
-        {
-            let stats = summary
-                .fit
-                .as_ref()
-                .map(|f| format!(": RMSE {:.3} m, max {:.3} m", f.rmse_vertical_m, f.max_error_m))
-                .unwrap_or_default();
-            let fig = HistFig { title: format!("{name}: fit error histogram{stats}"), bins: h.clone() };
-            files.extend(save(&fig, &out.join("fit_error_hist"))?);
-        }
-        if p.knots_x.is_some() || p.knots_y.is_some() {
-            let n = |k: &Option<Vec<f64>>| k.as_ref().map(|k| k.len().to_string()).unwrap_or_else(|| "?".into());
-            let cp = summary
-                .fit
-                .as_ref()
-                .map(|f| format!(", {} × {} control points", f.control_points[0], f.control_points[1]))
-                .unwrap_or_default();
-            let title = format!("{name}: knot grid ({} × {} knots{cp})", n(&p.knots_x), n(&p.knots_y));
-            let fig = MapFig { knots: true, lighten: 0.2, ..map(title) };
-            files.extend(save(&fig, &out.join("knots"))?);
-        }
+        files.extend(terrain_figures(&summary, p, &out)?);
     }
-
-    let ground = preview.as_ref().map(|p| Field { p, v: &p.z });
     let mut waypoints: BTreeMap<String, BTreeMap<usize, WaypointRow>> = BTreeMap::new();
     for v in ordered_variants(&summary) {
         if v.routes.is_empty() {
@@ -1039,49 +993,129 @@ pub fn render_all(dir: &Path) -> Result<Vec<PathBuf>> {
             let rows = load_waypoints(dir, &v.view)?;
             waypoints.insert(v.view.clone(), rows.into_iter().map(|w| (w.id, w)).collect());
         }
-        let wps = &waypoints[&v.view];
-        let fp = dir.join(format!("flight_{}.json", v.variant));
-        let flights: Option<crate::experiment::run::FlightFile> =
-            if fp.is_file() { Some(crate::io::read_json(&fp)?) } else { None };
-        let mut routes = Vec::new();
-        let mut panels = Vec::new();
-        let mut sorted: Vec<_> = v.routes.iter().collect();
-        sorted.sort_by_key(|r| r.uav);
-        for r in sorted {
-            let mut pts = vec![summary.depot];
-            for id in &r.waypoint_ids {
-                let w = wps.get(id).ok_or_else(|| {
-                    Error::parse(
-                        dir.join(format!("waypoints_{}.csv", v.view)),
-                        format!("variant {} UAV-{} visits waypoint {id}, which is not in the file", v.variant, r.uav),
-                    )
-                })?;
-                pts.push([w.x, w.y, w.z]);
-            }
-            pts.push(summary.depot);
-            let label = format!("UAV-{}: {:.0} m, {:.1} s, {} wp", r.uav, r.length_m, r.time_s, r.waypoint_ids.len());
-            let flown = flights.as_ref().and_then(|f| f.routes.iter().find(|q| q.uav == r.uav));
-            let xy = match flown {
-                Some(f) => f.path.iter().map(|p| (p[0], p[1])).collect(),
-                None => pts.iter().map(|p| (p[0], p[1])).collect(),
-            };
-            routes.push(RouteLine { label: label.clone(), colour: uav_colour(r.uav), xy });
-            panels.push(match (flown, &summary.safety) {
-                (Some(f), Some(s)) => flown_profile(label, f, s.settings.min_clearance_m),
-                _ => profile(r.uav, label, &pts, ground.as_ref()),
-            });
-        }
-        let stem = file_stem(&v.variant);
-        let title = format!("{name}: {} routes ({}, gap {})", v.variant, v.status, gap_text(v.gap));
-        let fig = MapFig { routes, depot, cells: true, lighten: 0.55, ..map(title) };
-        files.extend(save(&fig, &out.join(format!("routes_{stem}")))?);
-        let fig = ProfileFig { title: format!("{name}: {} altitude profiles", v.variant), panels };
-        files.extend(save(&fig, &out.join(format!("profile_{stem}")))?);
+        files.extend(variant_figures(dir, &summary, preview.as_ref(), v, &waypoints[&v.view], &out)?);
     }
+    files.extend(times_figure(&summary, &out)?);
+    Ok(files)
+}
 
-    let vs = ordered_variants(&summary);
+/// A map of the preview's heights with nothing drawn over it.
+fn bare_map(title: String, preview: Option<&TerrainPreview>) -> MapFig<'_> {
+    MapFig {
+        title,
+        preview,
+        field: MapField::Height,
+        lighten: 0.0,
+        cells: false,
+        knots: false,
+        routes: Vec::new(),
+        depot: None,
+    }
+}
+
+/// The figures of the terrain preview: terrain with cells, DSM above DTM, fit error, its
+/// histogram and the knot grid (each when the preview holds it).
+fn terrain_figures(summary: &Summary, p: &TerrainPreview, out: &Path) -> Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    let name = &summary.scenario;
+    let map = |title: String| bare_map(title, Some(p));
+    let depot = Some((summary.depot[0], summary.depot[1]));
+    let title = format!("{name}: terrain, AOI and {} cells ({} flown)", p.cells.len(), p.cells.len() - p.dropped.len());
+    let fig = MapFig { cells: true, depot, ..map(title) };
+    files.extend(save(&fig, &out.join("terrain"))?);
+    if p.dsm_above_dtm.is_some() {
+        let fig =
+            MapFig { field: MapField::Canopy, ..map(format!("{name}: DSM above DTM (highest returns above the ground)")) };
+        files.extend(save(&fig, &out.join("dsm_above_dtm"))?);
+    }
+    if p.fit_error.is_some() {
+        let fig = MapFig { field: MapField::Error, ..map(format!("{name}: fit error (surface − data)")) };
+        files.extend(save(&fig, &out.join("fit_error"))?);
+    }
+    if let Some(h) = &p.fit_error_histogram
+        && !h.is_empty()
+    {
+        let stats = summary
+            .fit
+            .as_ref()
+            .map(|f| format!(": RMSE {:.3} m, max {:.3} m", f.rmse_vertical_m, f.max_error_m))
+            .unwrap_or_default();
+        let fig = HistFig { title: format!("{name}: fit error histogram{stats}"), bins: h.clone() };
+        files.extend(save(&fig, &out.join("fit_error_hist"))?);
+    }
+    if p.knots_x.is_some() || p.knots_y.is_some() {
+        let n = |k: &Option<Vec<f64>>| k.as_ref().map(|k| k.len().to_string()).unwrap_or_else(|| "?".into());
+        let cp = summary
+            .fit
+            .as_ref()
+            .map(|f| format!(", {} × {} control points", f.control_points[0], f.control_points[1]))
+            .unwrap_or_default();
+        let title = format!("{name}: knot grid ({} × {} knots{cp})", n(&p.knots_x), n(&p.knots_y));
+        let fig = MapFig { knots: true, lighten: 0.2, ..map(title) };
+        files.extend(save(&fig, &out.join("knots"))?);
+    }
+    Ok(files)
+}
+
+/// The route map and the altitude profiles of one variant with routes; `wps` are its view's
+/// waypoints by id.
+fn variant_figures(
+    dir: &Path,
+    summary: &Summary,
+    preview: Option<&TerrainPreview>,
+    v: &VariantResult,
+    wps: &BTreeMap<usize, WaypointRow>,
+    out: &Path,
+) -> Result<Vec<PathBuf>> {
+    let name = &summary.scenario;
+    let ground = preview.map(|p| Field { p, v: &p.z });
+    let fp = dir.join(format!("flight_{}.json", v.variant));
+    let flights: Option<crate::experiment::run::FlightFile> =
+        if fp.is_file() { Some(crate::io::read_json(&fp)?) } else { None };
+    let mut routes = Vec::new();
+    let mut panels = Vec::new();
+    let mut sorted: Vec<_> = v.routes.iter().collect();
+    sorted.sort_by_key(|r| r.uav);
+    for r in sorted {
+        let mut pts = vec![summary.depot];
+        for id in &r.waypoint_ids {
+            let w = wps.get(id).ok_or_else(|| {
+                Error::parse(
+                    dir.join(format!("waypoints_{}.csv", v.view)),
+                    format!("variant {} UAV-{} visits waypoint {id}, which is not in the file", v.variant, r.uav),
+                )
+            })?;
+            pts.push([w.x, w.y, w.z]);
+        }
+        pts.push(summary.depot);
+        let label = format!("UAV-{}: {:.0} m, {:.1} s, {} wp", r.uav, r.length_m, r.time_s, r.waypoint_ids.len());
+        let flown = flights.as_ref().and_then(|f| f.routes.iter().find(|q| q.uav == r.uav));
+        let xy = match flown {
+            Some(f) => f.path.iter().map(|p| (p[0], p[1])).collect(),
+            None => pts.iter().map(|p| (p[0], p[1])).collect(),
+        };
+        routes.push(RouteLine { label: label.clone(), colour: uav_colour(r.uav), xy });
+        panels.push(match (flown, &summary.safety) {
+            (Some(f), Some(s)) => flown_profile(label, f, s.settings.min_clearance_m),
+            _ => profile(r.uav, label, &pts, ground.as_ref()),
+        });
+    }
+    let mut files = Vec::new();
+    let stem = file_stem(&v.variant);
+    let title = format!("{name}: {} routes ({}, gap {})", v.variant, v.status, gap_text(v.gap));
+    let depot = Some((summary.depot[0], summary.depot[1]));
+    let fig = MapFig { routes, depot, cells: true, lighten: 0.55, ..bare_map(title, preview) };
+    files.extend(save(&fig, &out.join(format!("routes_{stem}")))?);
+    let fig = ProfileFig { title: format!("{name}: {} altitude profiles", v.variant), panels };
+    files.extend(save(&fig, &out.join(format!("profile_{stem}")))?);
+    Ok(files)
+}
+
+/// Per-UAV scanning time of every variant against the endurance line.
+fn times_figure(summary: &Summary, out: &Path) -> Result<Vec<PathBuf>> {
+    let vs = ordered_variants(summary);
     let fig = TimesFig {
-        title: format!("{name}: scanning time per UAV"),
+        title: format!("{}: scanning time per UAV", summary.scenario),
         variants: vs
             .iter()
             .map(|v| if v.routes.is_empty() { format!("{} (none)", v.variant) } else { v.variant.clone() })
@@ -1090,8 +1124,7 @@ pub fn render_all(dir: &Path) -> Result<Vec<PathBuf>> {
         uavs: vs.iter().flat_map(|v| v.routes.iter().map(|r| r.uav)).max().unwrap_or(0).max(summary.uavs),
         endurance_s: summary.endurance_s,
     };
-    files.extend(save(&fig, &out.join("times"))?);
-    Ok(files)
+    save(&fig, &out.join("times"))
 }
 
 fn gap_text(gap: Option<f64>) -> String {
