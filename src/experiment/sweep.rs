@@ -213,14 +213,7 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
     let points_dir = out.join("points");
     let cfg_dir = out.join("configs");
     std::fs::create_dir_all(&points_dir).map_err(|e| Error::io(&points_dir, e))?;
-    // Leftovers of a killed run: staging folders are never results.
-    if let Ok(rd) = std::fs::read_dir(&points_dir) {
-        for e in rd.flatten() {
-            if e.file_name().to_string_lossy().contains(".partial-") {
-                let _ = std::fs::remove_dir_all(e.path());
-            }
-        }
-    }
+    remove_staging_leftovers(&points_dir);
     let points = spec.points();
     let mut todo = Vec::new();
     for p in &points {
@@ -229,8 +222,33 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
             todo.push((p.clone(), cfg));
         }
     }
-    // A point can finish (its summary renamed into place) in a sweep killed before it logged the
-    // run: log it now, once, so the log still has one line per point run.
+    log_unlogged_points(&out, &points, &points_dir)?;
+    if let Some(m) = max_new {
+        todo.truncate(m);
+    }
+    eprintln!("sweep {}: {} points, {} to run", spec.name, points.len(), todo.len());
+    let errors = run_points(&spec, todo, exe, &out, &points_dir);
+    if !errors.is_empty() {
+        return Err(Error::Solver(format!("sweep {}: {}", spec.name, errors.join("; "))));
+    }
+    write_table(&spec, &points, &points_dir, &out)?;
+    Ok(out)
+}
+
+/// Removes the leftovers of a killed run: staging folders are never results.
+fn remove_staging_leftovers(points_dir: &Path) {
+    if let Ok(rd) = std::fs::read_dir(points_dir) {
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy().contains(".partial-") {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
+}
+
+/// A point can finish (its summary renamed into place) in a sweep killed before it logged the
+/// run: logs it now, once, so the log still has one line per point run.
+fn log_unlogged_points(out: &Path, points: &[Point], points_dir: &Path) -> Result<()> {
     let logged: std::collections::HashSet<String> = std::fs::read_to_string(out.join("runs.jsonl"))
         .unwrap_or_default()
         .lines()
@@ -253,10 +271,23 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
             writeln!(f, "{line}").map_err(|e| Error::io(out.join("runs.jsonl"), e))?;
         }
     }
-    if let Some(m) = max_new {
-        todo.truncate(m);
-    }
-    eprintln!("sweep {}: {} points, {} to run", spec.name, points.len(), todo.len());
+    Ok(())
+}
+
+/// What every point of a sweep runs with: the spec, the `terraplan` binary, the folders, the
+/// lock on `runs.jsonl` and the progress bar.
+struct PointRunner<'a> {
+    spec: &'a SweepSpec,
+    exe: &'a Path,
+    out: &'a Path,
+    points_dir: &'a Path,
+    log: Mutex<()>,
+    bar: indicatif::ProgressBar,
+}
+
+/// Runs the points `todo` (point, config file) on `spec.parallel` threads, each point as its own
+/// `exe run` process; returns what failed.
+fn run_points(spec: &SweepSpec, todo: Vec<(Point, PathBuf)>, exe: &Path, out: &Path, points_dir: &Path) -> Vec<String> {
     let bar = indicatif::ProgressBar::new(todo.len() as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -265,68 +296,57 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
         .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
     );
     bar.set_prefix(format!("sweep {}", spec.name));
+    let runner = PointRunner { spec, exe, out, points_dir, log: Mutex::new(()), bar };
     let queue = Mutex::new(todo.into_iter());
-    let log = Mutex::new(());
     let errors = Mutex::new(Vec::new());
     std::thread::scope(|s| {
         for _ in 0..spec.parallel {
             s.spawn(|| {
                 loop {
                     let Some((p, cfg)) = queue.lock().unwrap().next() else { break };
-                    let dir = points_dir.join(&p.id);
-                    let t = std::time::Instant::now();
-                    let log_path = out.join("logs").join(format!("{}.txt", p.id));
-                    let status = std::fs::create_dir_all(out.join("logs"))
-                        .and_then(|_| std::fs::File::create(&log_path))
-                        .and_then(|log| {
-                            let err = log.try_clone()?;
-                            Command::new(exe)
-                                .arg("run")
-                                .arg(&cfg)
-                                .arg("--out")
-                                .arg(&dir)
-                                .stdout(log)
-                                .stderr(err)
-                                .status()
-                        });
-                    match status {
-                        Ok(s) if s.success() => {
-                            let _g = log.lock().unwrap();
-                            let line = serde_json::json!({"point": p.id, "seconds": t.elapsed().as_secs_f64()});
-                            use std::io::Write;
-                            let mut f =
-                                std::fs::OpenOptions::new().create(true).append(true).open(out.join("runs.jsonl"));
-                            if let Ok(f) = f.as_mut() {
-                                let _ = writeln!(f, "{line}");
-                            }
-                            bar.println(format!(
-                                "sweep {}: {} done in {:.1} s",
-                                spec.name,
-                                p.id,
-                                t.elapsed().as_secs_f64()
-                            ));
-                            bar.inc(1);
-                        }
-                        Ok(s) => errors.lock().unwrap().push(format!(
-                            "point {} failed ({s}); see {}",
-                            p.id,
-                            log_path.display()
-                        )),
-                        Err(e) => {
-                            errors.lock().unwrap().push(format!("point {}: cannot start {}: {e}", p.id, exe.display()))
-                        }
+                    if let Err(e) = runner.run(&p, &cfg) {
+                        errors.lock().unwrap().push(e);
                     }
                 }
             });
         }
     });
-    bar.finish_and_clear();
-    let errors = errors.into_inner().unwrap();
-    if !errors.is_empty() {
-        return Err(Error::Solver(format!("sweep {}: {}", spec.name, errors.join("; "))));
+    runner.bar.finish_and_clear();
+    errors.into_inner().unwrap()
+}
+
+impl PointRunner<'_> {
+    /// Runs one point into `points_dir/<id>`, its output in `out/logs/<id>.txt`; on success
+    /// appends its line to `runs.jsonl` and advances the bar.
+    fn run(&self, p: &Point, cfg: &Path) -> std::result::Result<(), String> {
+        let (out, exe) = (self.out, self.exe);
+        let dir = self.points_dir.join(&p.id);
+        let t = std::time::Instant::now();
+        let log_path = out.join("logs").join(format!("{}.txt", p.id));
+        let status = std::fs::create_dir_all(out.join("logs"))
+            .and_then(|_| std::fs::File::create(&log_path))
+            .and_then(|log| {
+                let err = log.try_clone()?;
+                Command::new(exe).arg("run").arg(cfg).arg("--out").arg(&dir).stdout(log).stderr(err).status()
+            });
+        match status {
+            Ok(s) if s.success() => {
+                let _g = self.log.lock().unwrap();
+                let line = serde_json::json!({"point": p.id, "seconds": t.elapsed().as_secs_f64()});
+                use std::io::Write;
+                let mut f = std::fs::OpenOptions::new().create(true).append(true).open(out.join("runs.jsonl"));
+                if let Ok(f) = f.as_mut() {
+                    let _ = writeln!(f, "{line}");
+                }
+                let secs = t.elapsed().as_secs_f64();
+                self.bar.println(format!("sweep {}: {} done in {secs:.1} s", self.spec.name, p.id));
+                self.bar.inc(1);
+                Ok(())
+            }
+            Ok(s) => Err(format!("point {} failed ({s}); see {}", p.id, log_path.display())),
+            Err(e) => Err(format!("point {}: cannot start {}: {e}", p.id, exe.display())),
+        }
     }
-    write_table(&spec, &points, &points_dir, &out)?;
-    Ok(out)
 }
 
 /// Collects the finished points into `sweep.csv` and `sweep.json`, and plots the first
