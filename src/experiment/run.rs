@@ -641,17 +641,7 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
         let zones = resolve_no_fly(cfg, terrain.georef.as_ref())?;
         plan_stage(cfg, &res, fitted.surface.as_ref(), &area, &zones, &env)
     })?;
-    for (view, sw) in &planned.safe {
-        eprintln!(
-            "[{}] {view}: {} waypoints, {} repaired, {} cells dropped; legs: {} raised, {} with no direct path",
-            cfg.name,
-            sw.waypoints.len(),
-            sw.repairs.len(),
-            sw.dropped.len(),
-            planned.legs[view].raised.len(),
-            planned.legs[view].forbidden.len()
-        );
-    }
+    log_plan(cfg, &planned);
     std::fs::create_dir_all(dir.join("logs")).map_err(|e| Error::io(dir.join("logs"), e))?;
     let mut instances = BTreeMap::new();
     for view in View::ALL {
@@ -680,49 +670,10 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
         fewer_infeasible_because: sizing.proven.then(|| sizing.why_not_fewer.clone()),
     };
 
-    let mut variants = Vec::new();
-    for v in &cfg.variants {
-        let inst = &instances[&v.view()];
-        let settings = SolverSettings {
-            log_file: Some(dir.join("logs").join(format!("{}.log", v.as_str()))),
-            ..cfg.solver.clone()
-        };
-        eprintln!(
-            "[{}] {}: {} formulation, time limit {} s…",
-            cfg.name,
-            v.as_str(),
-            settings.formulation,
-            settings.time_limit_s
-        );
-        let mut r = timer.time(&format!("solve_{}", v.as_str()), || routing::solve(inst, v.objective(), &settings))?;
-        let flights = verify_flights(&raw, &planned, cfg, v.view(), inst, &mut r);
-        eprintln!(
-            "[{}] {}: {} objective {} bound {} gap {} checked {} ({:.1} s)",
-            cfg.name,
-            v.as_str(),
-            r.status,
-            r.objective_value.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
-            r.bound.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
-            r.gap.map(|g| format!("{:.3}%", 100.0 * g)).unwrap_or_else(|| "-".into()),
-            r.checked,
-            r.seconds
-        );
-        write_json(&dir.join(format!("routes_{}.json", v.as_str())), &r)?;
-        write_atomic(&dir.join(format!("routes_{}.csv", v.as_str())), routes_csv(inst, &r.routes).as_bytes())?;
-        write_json(
-            &dir.join(format!("flight_{}.json", v.as_str())),
-            &FlightFile { variant: v.as_str().to_string(), view: v.view(), routes: flights.clone() },
-        )?;
-        variants.push(variant_result(v, inst, &r, &flights, &planned));
-    }
+    let variants = solve_variants(cfg, &dir, &instances, &raw, &planned, &mut timer)?;
 
     // Outputs.
-    let resolved_cfg = toml::to_string_pretty(cfg).map_err(|e| Error::input("config", e.to_string()))?;
-    write_atomic(&dir.join("config.toml"), resolved_cfg.as_bytes())?;
-    for (view, sw) in &planned.safe {
-        write_atomic(&dir.join(format!("waypoints_{view}.csv")), waypoints_csv(&sw.waypoints).as_bytes())?;
-        instances[view].save_json(&dir.join(format!("instance_{view}.json")))?;
-    }
+    write_plan_files(cfg, &dir, &planned, &instances)?;
     let fp = res.camera.footprint(res.altitude_m);
     let cells = &planned.cells;
     let summary = Summary {
@@ -752,6 +703,107 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
         provenance: provenance(config_file, started),
         safety: Some(safety_summary(cfg, &planned, &raw, terrain.dsm.is_some())),
     };
+    write_mission(&dir, &terrain, &planned)?;
+    write_preview(&dir, &terrain, &planned, &area, fitted.errors.as_deref(), fitted.knots)?;
+    let summary = tables_plots_exports(cfg, &dir, summary, &mut timer)?;
+    staging.commit()?;
+    Ok(summary)
+}
+
+/// The resolved `config.toml`, and per view `waypoints_<view>.csv` and `instance_<view>.json`.
+fn write_plan_files(cfg: &Config, dir: &Path, planned: &Planned, instances: &BTreeMap<View, Instance>) -> Result<()> {
+    let resolved_cfg = toml::to_string_pretty(cfg).map_err(|e| Error::input("config", e.to_string()))?;
+    write_atomic(&dir.join("config.toml"), resolved_cfg.as_bytes())?;
+    for (view, sw) in &planned.safe {
+        write_atomic(&dir.join(format!("waypoints_{view}.csv")), waypoints_csv(&sw.waypoints).as_bytes())?;
+        instances[view].save_json(&dir.join(format!("instance_{view}.json")))?;
+    }
+    Ok(())
+}
+
+/// Saves `summary.json`, then the tables, plots and exports from the files just saved (not from
+/// memory), and saves the summary again with the plots' time.
+fn tables_plots_exports(cfg: &Config, dir: &Path, summary: Summary, timer: &mut Timer) -> Result<Summary> {
+    write_json(&dir.join("summary.json"), &summary)?;
+    timer.time("tables", || super::tables::write_tables(dir).map(|_| ()))?;
+    eprintln!("[{}] plots…", cfg.name);
+    let t = Instant::now();
+    super::plots::render_all(dir)?;
+    let mut summary = summary;
+    summary.timings_s.insert("plots".into(), t.elapsed().as_secs_f64());
+    for f in &cfg.export.formats {
+        export_results_with(dir, *f, None, None, &cfg.export.options)?;
+    }
+    write_json(&dir.join("summary.json"), &summary)?;
+    Ok(summary)
+}
+
+/// How the plan came out per view, on stderr.
+fn log_plan(cfg: &Config, planned: &Planned) {
+    for (view, sw) in &planned.safe {
+        eprintln!(
+            "[{}] {view}: {} waypoints, {} repaired, {} cells dropped; legs: {} raised, {} with no direct path",
+            cfg.name,
+            sw.waypoints.len(),
+            sw.repairs.len(),
+            sw.dropped.len(),
+            planned.legs[view].raised.len(),
+            planned.legs[view].forbidden.len()
+        );
+    }
+}
+
+/// Solves every variant of the config on its view's instance, checks each route set as flown,
+/// and writes its routes, flights and log into `dir`.
+fn solve_variants(
+    cfg: &Config,
+    dir: &Path,
+    instances: &BTreeMap<View, Instance>,
+    raw: &RawTerrain,
+    planned: &Planned,
+    timer: &mut Timer,
+) -> Result<Vec<VariantResult>> {
+    let mut variants = Vec::new();
+    for v in &cfg.variants {
+        let inst = &instances[&v.view()];
+        let settings = SolverSettings {
+            log_file: Some(dir.join("logs").join(format!("{}.log", v.as_str()))),
+            ..cfg.solver.clone()
+        };
+        eprintln!(
+            "[{}] {}: {} formulation, time limit {} s…",
+            cfg.name,
+            v.as_str(),
+            settings.formulation,
+            settings.time_limit_s
+        );
+        let mut r = timer.time(&format!("solve_{}", v.as_str()), || routing::solve(inst, v.objective(), &settings))?;
+        let flights = verify_flights(raw, planned, cfg, v.view(), inst, &mut r);
+        eprintln!(
+            "[{}] {}: {} objective {} bound {} gap {} checked {} ({:.1} s)",
+            cfg.name,
+            v.as_str(),
+            r.status,
+            r.objective_value.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
+            r.bound.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
+            r.gap.map(|g| format!("{:.3}%", 100.0 * g)).unwrap_or_else(|| "-".into()),
+            r.checked,
+            r.seconds
+        );
+        write_json(&dir.join(format!("routes_{}.json", v.as_str())), &r)?;
+        write_atomic(&dir.join(format!("routes_{}.csv", v.as_str())), routes_csv(inst, &r.routes).as_bytes())?;
+        write_json(
+            &dir.join(format!("flight_{}.json", v.as_str())),
+            &FlightFile { variant: v.as_str().to_string(), view: v.view(), routes: flights.clone() },
+        )?;
+        variants.push(variant_result(v, inst, &r, &flights, planned));
+    }
+    Ok(variants)
+}
+
+/// `mission.json`: what exports need of the run.
+fn write_mission(dir: &Path, terrain: &LoadedTerrain, planned: &Planned) -> Result<()> {
+    let cells = &planned.cells;
     let mission = MissionFile {
         georef: terrain.georef.clone(),
         depot: planned.depot,
@@ -765,7 +817,21 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     };
     let text = serde_json::to_string(&mission).map_err(|e| Error::input("mission", e.to_string()))?;
     write_atomic(&dir.join("mission.json"), text.as_bytes())?;
-    let mut preview = terrain_preview(grid, cells, fitted.errors.as_deref());
+    Ok(())
+}
+
+/// `terrain_preview.json` (with the dropped cells, AOI polygon, no-fly zones and knots) and, for
+/// point clouds, `dtm.tif` and `dsm.tif`.
+fn write_preview(
+    dir: &Path,
+    terrain: &LoadedTerrain,
+    planned: &Planned,
+    area: &Area,
+    fit_errors: Option<&[f64]>,
+    knots: Option<(Vec<f64>, Vec<f64>)>,
+) -> Result<()> {
+    let (grid, cells) = (&terrain.grid, &planned.cells);
+    let mut preview = terrain_preview(grid, cells, fit_errors);
     preview.dropped = planned.safe.values().flat_map(|s| s.dropped.iter().map(|d| d.id)).collect();
     preview.dropped.sort_unstable();
     preview.dropped.dedup();
@@ -783,26 +849,13 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
             (0..grid.len()).map(|k| if (dsm[k] - dtm[k]).is_finite() { dsm[k] - dtm[k] } else { 0.0 }).collect();
         preview.dsm_above_dtm = Some(downsample(grid, &above));
     }
-    if let Some((kx, ky)) = fitted.knots {
+    if let Some((kx, ky)) = knots {
         preview.knots_x = Some(kx);
         preview.knots_y = Some(ky);
     }
     let text = serde_json::to_string(&preview).map_err(|e| Error::input("preview", e.to_string()))?;
     write_atomic(&dir.join("terrain_preview.json"), text.as_bytes())?;
-    write_json(&dir.join("summary.json"), &summary)?;
-    // Tables and plots, from the files just saved (not from memory).
-    timer.time("tables", || super::tables::write_tables(&dir).map(|_| ()))?;
-    eprintln!("[{}] plots…", cfg.name);
-    let t = Instant::now();
-    super::plots::render_all(&dir)?;
-    let mut summary = summary;
-    summary.timings_s.insert("plots".into(), t.elapsed().as_secs_f64());
-    for f in &cfg.export.formats {
-        export_results_with(&dir, *f, None, None, &cfg.export.options)?;
-    }
-    write_json(&dir.join("summary.json"), &summary)?;
-    staging.commit()?;
-    Ok(summary)
+    Ok(())
 }
 
 /// A variant's entry in `summary.json`, with each route's clearance and endurance as flown.
