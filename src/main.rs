@@ -383,15 +383,15 @@ fn print_summary(s: &Summary, dir: &Path) {
         let clr = v.routes.iter().filter_map(|r| r.min_clearance_m).fold(f64::INFINITY, f64::min);
         let used = v.routes.iter().filter_map(|r| r.endurance_used).fold(f64::NEG_INFINITY, f64::max);
         println!(
-            "{:<16} {:<10} {:<26} {:>12} {:>12} {:>9} {:>7} {:>8.1} {:>10} {:>9}",
-            v.variant,
+            "{:<16} {:<10} {:<26} {:>12} {:>12} {:>9} {:>7} {:>8} {:>10} {:>9}",
+            v.row.variant,
             v.formulation,
-            v.status,
-            v.objective_value.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
-            v.bound.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
-            v.gap.map(|g| format!("{:.3}%", 100.0 * g)).unwrap_or_else(|| "-".into()),
-            if v.checked { "yes" } else { "NO" },
-            v.seconds,
+            v.row.status,
+            v.row.objective_value.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
+            v.row.bound.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
+            v.row.gap.map(|g| format!("{:.3}%", 100.0 * g)).unwrap_or_else(|| "-".into()),
+            if v.row.checked { "yes" } else { "NO" },
+            v.row.seconds.map(|t| format!("{t:.1}")).unwrap_or_else(|| "-".into()),
             if clr.is_finite() { format!("{clr:.1}") } else { "-".into() },
             if used.is_finite() { format!("{:.0}%", 100.0 * used) } else { "-".into() }
         );

@@ -222,7 +222,7 @@ fn a_no_fly_box_forces_a_detour() {
             assert!(!crosses_box(w[0], w[1], bx), "UAV {} crosses the zone: {:?} → {:?}", r.uav, w[0], w[1]);
         }
     }
-    assert!(s.variants[0].checked);
+    assert!(s.variants[0].row.checked);
     let prev = terraplan::experiment::results::TerrainPreview::load(&out).unwrap();
     assert_eq!(prev.no_fly.len(), 1);
 }

@@ -116,9 +116,9 @@ fn assert_clear(out: &Path) -> (usize, f64) {
     let mut checked = 0;
     let mut lowest = f64::INFINITY;
     for v in &summary.variants {
-        assert!(v.checked, "{}: checker failed", v.variant);
+        assert!(v.row.checked, "{}: checker failed", v.row.variant);
         let flight: FlightFile =
-            serde_json::from_str(&std::fs::read_to_string(out.join(format!("flight_{}.json", v.variant))).unwrap())
+            serde_json::from_str(&std::fs::read_to_string(out.join(format!("flight_{}.json", v.row.variant))).unwrap())
                 .unwrap();
         assert_eq!(flight.routes.len(), v.routes.len());
         for r in &flight.routes {
@@ -131,7 +131,7 @@ fn assert_clear(out: &Path) -> (usize, f64) {
                     let p = [a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1]), a[2] + f * (b[2] - a[2])];
                     let c = p[2] - highest(p[0], p[1]);
                     lowest = lowest.min(c);
-                    assert!(c >= CLEARANCE - 1e-6, "{} UAV {}: clearance {c:.2} m at {p:?}", v.variant, r.uav);
+                    assert!(c >= CLEARANCE - 1e-6, "{} UAV {}: clearance {c:.2} m at {p:?}", v.row.variant, r.uav);
                     checked += 1;
                 }
             }
@@ -230,7 +230,7 @@ fn cells_over_nodata_are_dropped_and_listed() {
     // no flown point has the void within its safety radius
     for v in &summary.variants {
         let flight: FlightFile =
-            serde_json::from_str(&std::fs::read_to_string(out.join(format!("flight_{}.json", v.variant))).unwrap())
+            serde_json::from_str(&std::fs::read_to_string(out.join(format!("flight_{}.json", v.row.variant))).unwrap())
                 .unwrap();
         for r in &flight.routes {
             for w in r.path.windows(2) {
@@ -242,7 +242,7 @@ fn cells_over_nodata_are_dropped_and_listed() {
                     assert!(
                         dx.hypot(dy) > RADIUS,
                         "{} UAV {} flies over the void at ({x:.1}, {y:.1})",
-                        v.variant,
+                        v.row.variant,
                         r.uav
                     );
                 }
@@ -327,9 +327,9 @@ threads = 1
     };
     let mut checked = 0;
     for v in &summary.variants {
-        assert!(v.checked, "{}", v.variant);
+        assert!(v.row.checked, "{}", v.row.variant);
         let flight: FlightFile =
-            serde_json::from_str(&std::fs::read_to_string(out.join(format!("flight_{}.json", v.variant))).unwrap())
+            serde_json::from_str(&std::fs::read_to_string(out.join(format!("flight_{}.json", v.row.variant))).unwrap())
                 .unwrap();
         for r in &flight.routes {
             let body = if r.takeoff_column { &r.path[1..r.path.len() - 1] } else { &r.path[..] };
@@ -352,7 +352,7 @@ threads = 1
                         assert!(
                             q[2] - hi >= CLEARANCE - 1e-3,
                             "{} UAV {}: {:.2} m over the DSM at {q:?}",
-                            v.variant,
+                            v.row.variant,
                             r.uav,
                             q[2] - hi
                         );

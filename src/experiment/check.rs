@@ -9,21 +9,9 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
-use super::results::Summary;
+use super::results::{ResultRow, Summary};
 use crate::Result;
 use crate::io::{read_json, write_json};
-
-/// Baseline figures of one variant.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct BaselineVariant {
-    pub variant: String,
-    pub status: String,
-    pub objective_value: Option<f64>,
-    pub bound: Option<f64>,
-    pub gap: Option<f64>,
-    pub checked: bool,
-}
 
 /// A committed baseline for one scenario.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -33,7 +21,8 @@ pub struct Baseline {
     /// Tolerances the check applies.
     pub gap_tol: f64,
     pub objective_rel_tol: f64,
-    pub variants: Vec<BaselineVariant>,
+    /// The reference rows, without their times.
+    pub variants: Vec<ResultRow>,
 }
 
 impl Baseline {
@@ -43,18 +32,7 @@ impl Baseline {
             scenario: s.scenario.clone(),
             gap_tol: 0.005,
             objective_rel_tol: 0.001,
-            variants: s
-                .variants
-                .iter()
-                .map(|v| BaselineVariant {
-                    variant: v.variant.clone(),
-                    status: v.status.clone(),
-                    objective_value: v.objective_value,
-                    bound: v.bound,
-                    gap: v.gap,
-                    checked: v.checked,
-                })
-                .collect(),
+            variants: s.rows().map(|r| ResultRow { seconds: None, ..r.clone() }).collect(),
         }
     }
     pub fn load(path: &Path) -> Result<Baseline> {
@@ -88,7 +66,7 @@ fn show(v: Option<f64>) -> String {
 pub fn compare(base: &Baseline, now: &Summary) -> Vec<Regression> {
     let mut out = Vec::new();
     for b in &base.variants {
-        let Some(v) = now.variants.iter().find(|v| v.variant == b.variant) else {
+        let Some(v) = now.rows().find(|v| v.variant == b.variant) else {
             out.push(Regression {
                 variant: b.variant.clone(),
                 what: "missing".into(),
@@ -132,4 +110,47 @@ pub fn compare(base: &Baseline, now: &Summary) -> Vec<Regression> {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The committed baseline reads, and a baseline written from a summary has the committed
+    /// layout: the six keys per variant, no time.
+    #[test]
+    fn baselines_keep_their_layout_without_times() {
+        let committed = Path::new(env!("CARGO_MANIFEST_DIR")).join("results/baselines/quick.json");
+        let b = Baseline::load(&committed).unwrap();
+        assert!(!b.variants.is_empty() && b.variants.iter().all(|r| r.seconds.is_none()));
+        let tmp = tempfile::tempdir().unwrap();
+        let s = crate::experiment::tables::tests::synthetic_results(tmp.path());
+        let fresh = serde_json::to_value(Baseline::from_summary(&s)).unwrap();
+        let keys: Vec<&str> = fresh["variants"][0].as_object().unwrap().keys().map(String::as_str).collect();
+        let mut want = vec!["variant", "status", "objective_value", "bound", "gap", "checked"];
+        let mut got = keys.clone();
+        want.sort_unstable();
+        got.sort_unstable();
+        assert_eq!(got, want);
+        let mut typo = fresh.clone();
+        typo["variants"][0]["chekced"] = serde_json::json!(true);
+        assert!(serde_json::from_value::<Baseline>(typo).is_err(), "a misspelt key is refused");
+    }
+
+    #[test]
+    fn a_worse_objective_or_a_wider_gap_is_a_regression() {
+        let tmp = tempfile::tempdir().unwrap();
+        let s = crate::experiment::tables::tests::synthetic_results(tmp.path());
+        let base = Baseline::from_summary(&s);
+        let clean: Vec<String> = compare(&base, &s).iter().map(|r| r.variant.clone()).collect();
+        // Only the variant that found no routes fails, on the checker.
+        assert_eq!(clean, ["minmax-normal"]);
+        let mut worse = s.clone();
+        let v = worse.variants.iter_mut().find(|v| v.row.variant == "minsum-vertical").unwrap();
+        v.row.objective_value = v.row.objective_value.map(|o| o * 1.01);
+        v.row.gap = Some(0.5);
+        let found: Vec<String> =
+            compare(&base, &worse).iter().filter(|r| r.variant == "minsum-vertical").map(|r| r.what.clone()).collect();
+        assert_eq!(found, ["objective", "gap"]);
+    }
 }

@@ -1069,7 +1069,7 @@ fn variant_figures(
 ) -> Result<Vec<PathBuf>> {
     let name = &summary.scenario;
     let ground = preview.map(|p| Field { p, v: &p.z });
-    let fp = dir.join(format!("flight_{}.json", v.variant));
+    let fp = dir.join(format!("flight_{}.json", v.row.variant));
     let flights: Option<crate::experiment::run::FlightFile> =
         if fp.is_file() { Some(crate::io::read_json(&fp)?) } else { None };
     let mut routes = Vec::new();
@@ -1082,7 +1082,7 @@ fn variant_figures(
             let w = wps.get(id).ok_or_else(|| {
                 Error::parse(
                     dir.join(format!("waypoints_{}.csv", v.view)),
-                    format!("variant {} UAV-{} visits waypoint {id}, which is not in the file", v.variant, r.uav),
+                    format!("variant {} UAV-{} visits waypoint {id}, which is not in the file", v.row.variant, r.uav),
                 )
             })?;
             pts.push([w.x, w.y, w.z]);
@@ -1101,12 +1101,12 @@ fn variant_figures(
         });
     }
     let mut files = Vec::new();
-    let stem = file_stem(&v.variant);
-    let title = format!("{name}: {} routes ({}, gap {})", v.variant, v.status, gap_text(v.gap));
+    let stem = file_stem(&v.row.variant);
+    let title = format!("{name}: {} routes ({}, gap {})", v.row.variant, v.row.status, gap_text(v.row.gap));
     let depot = Some((summary.depot[0], summary.depot[1]));
     let fig = MapFig { routes, depot, cells: true, lighten: 0.55, ..bare_map(title, preview) };
     files.extend(save(&fig, &out.join(format!("routes_{stem}")))?);
-    let fig = ProfileFig { title: format!("{name}: {} altitude profiles", v.variant), panels };
+    let fig = ProfileFig { title: format!("{name}: {} altitude profiles", v.row.variant), panels };
     files.extend(save(&fig, &out.join(format!("profile_{stem}")))?);
     Ok(files)
 }
@@ -1118,7 +1118,7 @@ fn times_figure(summary: &Summary, out: &Path) -> Result<Vec<PathBuf>> {
         title: format!("{}: scanning time per UAV", summary.scenario),
         variants: vs
             .iter()
-            .map(|v| if v.routes.is_empty() { format!("{} (none)", v.variant) } else { v.variant.clone() })
+            .map(|v| if v.routes.is_empty() { format!("{} (none)", v.row.variant) } else { v.row.variant.clone() })
             .collect(),
         times: vs.iter().map(|v| v.routes.iter().map(|r| (r.uav, r.time_s)).collect()).collect(),
         uavs: vs.iter().flat_map(|v| v.routes.iter().map(|r| r.uav)).max().unwrap_or(0).max(summary.uavs),

@@ -24,7 +24,7 @@ fn fmt_opt(v: Option<f64>, digits: usize) -> String {
 }
 
 fn variant<'a>(s: &'a Summary, name: &str) -> Option<&'a VariantResult> {
-    s.variants.iter().find(|v| v.variant == name && !v.routes.is_empty())
+    s.variant(name).filter(|v| !v.routes.is_empty())
 }
 
 fn total(v: &VariantResult) -> f64 {
@@ -65,10 +65,8 @@ fn scenario_table(out: &mut String, s: &Summary, paper: &[(usize, [f64; 4])]) {
     let mut row = String::from("| status, gap |");
     for name in VARIANT_ORDER {
         let cell = s
-            .variants
-            .iter()
-            .find(|v| v.variant == name)
-            .map(|v| format!("{} {}", v.status, v.gap.map(|g| format!("{:.2} %", 100.0 * g)).unwrap_or_default()))
+            .variant(name)
+            .map(|v| format!("{} {}", v.row.status, v.row.gap.map(|g| format!("{:.2} %", 100.0 * g)).unwrap_or_default()))
             .unwrap_or_else(|| "not run".into());
         let _ = write!(row, " {cell} | |");
     }
@@ -105,12 +103,12 @@ fn claims(s: &Summary) -> Vec<Claim> {
         let worst = all.iter().map(|v| longest(v)).fold(0.0, f64::max);
         out.push(Claim {
             text: "every route meets the endurance bound, and every route set passes the independent checker".into(),
-            holds: Some(worst <= s.endurance_s + 1e-6 && all.iter().all(|v| v.checked)),
+            holds: Some(worst <= s.endurance_s + 1e-6 && all.iter().all(|v| v.row.checked)),
             figures: format!(
                 "longest route {:.2} s against {:.0} s; checker passed {}/{}",
                 worst,
                 s.endurance_s,
-                all.iter().filter(|v| v.checked).count(),
+                all.iter().filter(|v| v.row.checked).count(),
                 all.len()
             ),
         });
@@ -291,15 +289,15 @@ fn paper_scenario_section(md: &mut String, s: &Summary, paper: &[(usize, [f64; 4
     for v in &s.variants {
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {} | {:.1} |",
-            v.variant,
+            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            v.row.variant,
             v.formulation,
-            v.status,
-            fmt_opt(v.objective_value, 2),
-            fmt_opt(v.bound, 2),
-            v.gap.map(|g| format!("{:.3} %", 100.0 * g)).unwrap_or_else(|| "—".into()),
-            v.checked,
-            v.seconds
+            v.row.status,
+            fmt_opt(v.row.objective_value, 2),
+            fmt_opt(v.row.bound, 2),
+            v.row.gap.map(|g| format!("{:.3} %", 100.0 * g)).unwrap_or_else(|| "—".into()),
+            v.row.checked,
+            fmt_opt(v.row.seconds, 1)
         );
     }
     let _ = writeln!(md, "\n### The paper's claims, tested\n\n| claim | verdict | our figures |\n|---|---|---|");
@@ -380,7 +378,7 @@ mod tests {
         std::fs::create_dir_all(&dv).unwrap();
         let mut s = crate::experiment::tables::tests::synthetic_results(&dv);
         s.scenario = "death_valley".into();
-        s.variants.retain(|v| VARIANT_ORDER.contains(&v.variant.as_str()));
+        s.variants.retain(|v| VARIANT_ORDER.contains(&v.row.variant.as_str()));
         std::fs::write(dv.join("summary.json"), serde_json::to_string(&s).unwrap()).unwrap();
         let out = tmp.path().join("paper/REPRODUCTION.md");
         write_report(&results, &out).unwrap();
@@ -390,8 +388,8 @@ mod tests {
         // Each claim is decided from the saved routes.
         let mut decided = 0;
         for view in ["vertical", "normal"] {
-            let sum = s.variants.iter().find(|v| v.variant == format!("minsum-{view}"));
-            let max = s.variants.iter().find(|v| v.variant == format!("minmax-{view}"));
+            let sum = s.variants.iter().find(|v| v.row.variant == format!("minsum-{view}"));
+            let max = s.variants.iter().find(|v| v.row.variant == format!("minmax-{view}"));
             if let (Some(a), Some(b)) = (sum, max) {
                 if a.routes.is_empty() || b.routes.is_empty() {
                     continue;

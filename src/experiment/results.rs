@@ -6,6 +6,7 @@ use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
+use crate::routing::SolveResult;
 use crate::{Error, Result};
 
 /// Provenance recorded beside every result.
@@ -50,24 +51,55 @@ pub struct RouteSummary {
     pub endurance_used_of_usable: Option<f64>,
 }
 
+/// How one variant's solve ended: the figures that `summary.json`, the baselines, the times
+/// tables and the sweep rows all carry, defined once. On disk it is flattened into its holder:
+/// each variant record of `summary.json`, each variant of a baseline (without `seconds`: a time
+/// is not a regression) and each row of `sweep.json`; the scenario is the holder's.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResultRow {
+    /// e.g. `minsum-vertical`.
+    pub variant: String,
+    /// The solver's status, never collapsed (e.g. `optimal`, `time_limit_with_incumbent`).
+    pub status: String,
+    /// Objective of the routes returned (HiGHS's, or the heuristic's); `None` without routes.
+    pub objective_value: Option<f64>,
+    /// The solver's bound, and its relative gap as the solver reported it (a fraction).
+    pub bound: Option<f64>,
+    pub gap: Option<f64>,
+    /// Whether the independent checker, and the clearance check as flown, accepted the routes.
+    pub checked: bool,
+    /// Wall time of the solve, seconds (absent from baselines).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seconds: Option<f64>,
+}
+
+impl ResultRow {
+    /// The row of a solve of `variant` (after the flown-route check has had its say on `checked`).
+    pub fn of_solve(variant: &str, r: &SolveResult) -> ResultRow {
+        ResultRow {
+            variant: variant.to_string(),
+            status: r.status.to_string(),
+            objective_value: r.objective_value,
+            bound: r.bound,
+            gap: r.gap,
+            checked: r.checked,
+            seconds: Some(r.seconds),
+        }
+    }
+}
+
 /// One solved variant (objective × view).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct VariantResult {
-    /// e.g. `minsum-vertical`.
-    pub variant: String,
+    /// Variant, status, objective, bound, gap, checker verdict and time.
+    #[serde(flatten)]
+    pub row: ResultRow,
     /// `minsum` or `minmax`.
     pub objective: String,
     /// `vertical` or `normal`.
     pub view: String,
     pub formulation: String,
-    /// The solver's status, never collapsed (e.g. `Optimal`, `TimeLimitWithIncumbent`).
-    pub status: String,
-    pub objective_value: Option<f64>,
-    pub bound: Option<f64>,
-    pub gap: Option<f64>,
-    /// Whether the independent checker accepted the routes.
-    pub checked: bool,
-    pub seconds: f64,
     pub routes: Vec<RouteSummary>,
 }
 
@@ -172,6 +204,14 @@ impl Summary {
     pub fn load(dir: &Path) -> Result<Summary> {
         crate::io::read_json(&dir.join("summary.json"))
     }
+    /// The result row of every variant, in summary order.
+    pub fn rows(&self) -> impl Iterator<Item = &ResultRow> {
+        self.variants.iter().map(|v| &v.row)
+    }
+    /// The variant named `name`, if it was run.
+    pub fn variant(&self, name: &str) -> Option<&VariantResult> {
+        self.variants.iter().find(|v| v.row.variant == name)
+    }
 }
 
 /// A down-sampled copy of the terrain (and, after a fit, of its error), saved as
@@ -262,4 +302,44 @@ pub fn load_waypoints(dir: &Path, view: &str) -> Result<Vec<WaypointRow>> {
         });
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every committed `summary.json` reads into the flattened row and writes back the same
+    /// document: no key lost, renamed or added.
+    #[test]
+    fn committed_summaries_round_trip_through_the_result_row() {
+        let results = Path::new(env!("CARGO_MANIFEST_DIR")).join("results");
+        let mut read = 0;
+        for e in std::fs::read_dir(&results).unwrap().flatten() {
+            let path = e.path().join("summary.json");
+            if !path.is_file() {
+                continue;
+            }
+            let text = std::fs::read_to_string(&path).unwrap();
+            let before: serde_json::Value = serde_json::from_str(&text).unwrap();
+            let s = Summary::load(&e.path()).unwrap();
+            assert!(s.rows().all(|r| r.seconds.is_some()), "{}: a variant without its time", path.display());
+            let after = serde_json::to_value(&s).unwrap();
+            assert_eq!(before, after, "{} changes on a round trip", path.display());
+            read += 1;
+        }
+        assert!(read >= 3, "only {read} committed summaries under {}", results.display());
+    }
+
+    #[test]
+    fn a_variant_record_with_an_unknown_key_still_reads_but_a_row_refuses_it() {
+        let record = r#"{"variant":"minsum-vertical","objective":"minsum","view":"vertical","formulation":"paper",
+            "status":"optimal","objective_value":10.0,"bound":9.5,"gap":0.05,"checked":true,"seconds":1.0,
+            "routes":[],"note":"from a later version"}"#;
+        let v: VariantResult = serde_json::from_str(record).unwrap();
+        assert_eq!(v.row.variant, "minsum-vertical");
+        assert_eq!((v.row.bound, v.row.gap, v.row.seconds), (Some(9.5), Some(0.05), Some(1.0)));
+        let row = r#"{"variant":"a","status":"optimal","objective_value":null,"bound":null,"gap":null,"checked":false,"note":1}"#;
+        let e = serde_json::from_str::<ResultRow>(row).unwrap_err().to_string();
+        assert!(e.contains("note"), "{e}");
+    }
 }

@@ -7,8 +7,8 @@ use std::time::Instant;
 
 use super::config::{Config, Resolved, SurfaceKind, TerrainConfig, UavCount, Variant};
 use super::results::{
-    FitSummary, FleetSizingSummary, Provenance, RouteSummary, SafetySummary, Summary, TerrainPreview, VariantResult,
-    ViewSafety,
+    FitSummary, FleetSizingSummary, Provenance, ResultRow, RouteSummary, SafetySummary, Summary, TerrainPreview,
+    VariantResult, ViewSafety,
 };
 use crate::export::geo::GeoRef;
 use crate::export::mission::{ExportFormat, ExportOptions};
@@ -863,16 +863,10 @@ fn variant_result(v: &Variant, inst: &Instance, r: &SolveResult, flights: &[Flow
     let climb = p.depot[2] - p.takeoff_ground[2];
     let e = &p.endurance;
     VariantResult {
-        variant: v.as_str().to_string(),
+        row: ResultRow::of_solve(v.as_str(), r),
         objective: r.objective.to_string(),
         view: v.view().to_string(),
         formulation: r.formulation.to_string(),
-        status: r.status.to_string(),
-        objective_value: r.objective_value,
-        bound: r.bound,
-        gap: r.gap,
-        checked: r.checked,
-        seconds: r.seconds,
         routes: r
             .routes
             .iter()

@@ -17,7 +17,7 @@ use std::sync::Mutex;
 use serde::{Deserialize, Serialize};
 
 use super::config::Config;
-use super::results::Summary;
+use super::results::{ResultRow, Summary};
 use crate::io::write_atomic;
 use crate::{Error, Result};
 
@@ -192,17 +192,13 @@ fn point_config(base: &Path, point: &Point, dir: &Path) -> Result<PathBuf> {
 pub struct SweepRow {
     pub point: String,
     pub values: Vec<String>,
-    pub variant: String,
-    pub status: String,
-    pub objective_value: Option<f64>,
-    pub bound: Option<f64>,
-    pub gap: Option<f64>,
-    pub checked: bool,
+    /// The point's result for one variant, as in its `summary.json`.
+    #[serde(flatten)]
+    pub row: ResultRow,
     pub total_time_s: f64,
     pub max_time_s: f64,
     pub uavs_used: usize,
     pub waypoints: usize,
-    pub seconds: f64,
 }
 
 /// Runs (or resumes) a sweep with `exe` as the `terraplan` binary. `max_new` stops after that
@@ -360,17 +356,11 @@ fn write_table(spec: &SweepSpec, points: &[Point], points_dir: &Path, out: &Path
             rows.push(SweepRow {
                 point: p.id.clone(),
                 values: p.values.iter().map(|(_, v)| value_label(v)).collect(),
-                variant: v.variant.clone(),
-                status: v.status.clone(),
-                objective_value: v.objective_value,
-                bound: v.bound,
-                gap: v.gap,
-                checked: v.checked,
+                row: v.row.clone(),
                 total_time_s: times.iter().sum(),
                 max_time_s: times.iter().cloned().fold(0.0, f64::max),
                 uavs_used: v.routes.iter().filter(|r| !r.waypoint_ids.is_empty()).count(),
                 waypoints: s.waypoints,
-                seconds: v.seconds,
             });
         }
     }
@@ -381,21 +371,22 @@ fn write_table(spec: &SweepSpec, points: &[Point], points_dir: &Path, out: &Path
     );
     let opt = |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_default();
     for r in &rows {
+        let v = &r.row;
         csv.push_str(&format!(
-            "\"{}\",{},{},{},{},{},{},{},{:.3},{:.3},{},{},{:.2}\n",
+            "\"{}\",{},{},{},{},{},{},{},{:.3},{:.3},{},{},{}\n",
             r.point,
             r.values.join(","),
-            r.variant,
-            r.status,
-            opt(r.objective_value),
-            opt(r.bound),
-            opt(r.gap),
-            r.checked,
+            v.variant,
+            v.status,
+            opt(v.objective_value),
+            opt(v.bound),
+            opt(v.gap),
+            v.checked,
             r.total_time_s,
             r.max_time_s,
             r.uavs_used,
             r.waypoints,
-            r.seconds
+            v.seconds.map(|t| format!("{t:.2}")).unwrap_or_default()
         ));
     }
     write_atomic(&out.join("sweep.csv"), csv.as_bytes())?;
@@ -409,10 +400,10 @@ fn sweep_plot(spec: &SweepSpec, rows: &[SweepRow], out: &Path) -> Result<()> {
     let mut series: std::collections::BTreeMap<String, Vec<(f64, f64)>> = Default::default();
     for r in rows {
         let Some(x) = r.values.first().and_then(|v| v.parse::<f64>().ok()) else { continue };
-        let label =
-            if spec.parameter.len() > 1 { format!("{} ({})", r.variant, r.values[1]) } else { r.variant.clone() };
-        let y = if r.variant.starts_with("minmax") { r.max_time_s } else { r.total_time_s };
-        if r.objective_value.is_some() {
+        let variant = &r.row.variant;
+        let label = if spec.parameter.len() > 1 { format!("{variant} ({})", r.values[1]) } else { variant.clone() };
+        let y = if variant.starts_with("minmax") { r.max_time_s } else { r.total_time_s };
+        if r.row.objective_value.is_some() {
             series.entry(label).or_default().push((x, y));
         }
     }

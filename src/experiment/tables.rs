@@ -16,7 +16,7 @@ use std::path::{Path, PathBuf};
 
 use polars::prelude::{Column, CsvWriter, DataFrame, SerWriter};
 
-use super::results::{Summary, VariantResult};
+use super::results::{ResultRow, Summary, VariantResult};
 use crate::io::write_atomic;
 use crate::{Error, Result};
 
@@ -39,16 +39,12 @@ pub fn ordered_variants(summary: &Summary) -> Vec<&VariantResult> {
 /// The table's content, one entry per column (variant).
 #[derive(Debug, Clone)]
 pub struct TimesTable {
-    pub variants: Vec<String>,
     /// `uav_times[k][c]`: scanning time of UAV k+1 in column c, `None` if it has no route there.
     pub uav_times: Vec<Vec<Option<f64>>>,
     pub total: Vec<Option<f64>>,
     pub max: Vec<Option<f64>>,
-    pub status: Vec<String>,
-    pub gap: Vec<Option<f64>>,
-    pub objective: Vec<Option<f64>>,
-    pub bound: Vec<Option<f64>>,
-    pub checked: Vec<bool>,
+    /// Column c's variant and how its solve ended.
+    pub results: Vec<ResultRow>,
 }
 
 impl TimesTable {
@@ -66,17 +62,12 @@ impl TimesTable {
         let col = |c: usize| uav_times.iter().filter_map(move |row| row[c]);
         let total = (0..vs.len()).map(|c| col(c).reduce(|a, b| a + b)).collect();
         let max = (0..vs.len()).map(|c| col(c).reduce(f64::max)).collect();
-        TimesTable {
-            variants: vs.iter().map(|v| v.variant.clone()).collect(),
-            total,
-            max,
-            uav_times,
-            status: vs.iter().map(|v| v.status.clone()).collect(),
-            gap: vs.iter().map(|v| v.gap).collect(),
-            objective: vs.iter().map(|v| v.objective_value).collect(),
-            bound: vs.iter().map(|v| v.bound).collect(),
-            checked: vs.iter().map(|v| v.checked).collect(),
-        }
+        TimesTable { total, max, uav_times, results: vs.iter().map(|v| v.row.clone()).collect() }
+    }
+
+    /// The column names: the variants.
+    pub fn variants(&self) -> Vec<&str> {
+        self.results.iter().map(|r| r.variant.as_str()).collect()
     }
 
     /// `(row label, cells)` with `fmt_num` for times, `fmt_gap` for gaps and `fmt_val` for
@@ -91,17 +82,19 @@ impl TimesTable {
         let nums = |v: &[Option<f64>], f: &dyn Fn(f64) -> String| -> Vec<String> {
             v.iter().map(|x| x.map(f).unwrap_or_else(|| missing.to_string())).collect()
         };
+        let of = |f: &dyn Fn(&ResultRow) -> Option<f64>| -> Vec<Option<f64>> { self.results.iter().map(f).collect() };
         let mut rows = Vec::new();
         for (k, t) in self.uav_times.iter().enumerate() {
             rows.push((format!("UAV-{}", k + 1), nums(t, fmt_num)));
         }
         rows.push(("total".into(), nums(&self.total, fmt_num)));
         rows.push(("max".into(), nums(&self.max, fmt_num)));
-        rows.push(("status".into(), self.status.clone()));
-        rows.push(("gap".into(), nums(&self.gap, fmt_gap)));
-        rows.push(("objective".into(), nums(&self.objective, fmt_val)));
-        rows.push(("bound".into(), nums(&self.bound, fmt_val)));
-        rows.push(("checked".into(), self.checked.iter().map(|c| if *c { "yes" } else { "no" }.to_string()).collect()));
+        rows.push(("status".into(), self.results.iter().map(|r| r.status.clone()).collect()));
+        rows.push(("gap".into(), nums(&of(&|r| r.gap), fmt_gap)));
+        rows.push(("objective".into(), nums(&of(&|r| r.objective_value), fmt_val)));
+        rows.push(("bound".into(), nums(&of(&|r| r.bound), fmt_val)));
+        let checked = self.results.iter().map(|r| if r.checked { "yes" } else { "no" }.to_string()).collect();
+        rows.push(("checked".into(), checked));
         rows
     }
 }
@@ -128,8 +121,9 @@ pub fn times_markdown(summary: &Summary) -> String {
     let esc = |s: &str| s.replace('|', "\\|");
     let mut out = String::new();
     let _ = writeln!(out, "_{}_\n", caption(summary));
-    let _ = writeln!(out, "| |{}|", t.variants.iter().map(|v| format!(" {} ", esc(v))).collect::<Vec<_>>().join("|"));
-    let _ = writeln!(out, "|---|{}|", vec!["---:"; t.variants.len()].join("|"));
+    let names = t.variants();
+    let _ = writeln!(out, "| |{}|", names.iter().map(|v| format!(" {} ", esc(v))).collect::<Vec<_>>().join("|"));
+    let _ = writeln!(out, "|---|{}|", vec!["---:"; names.len()].join("|"));
     for (label, cells) in rows {
         let label = if label == "total" || label == "max" { format!("**{label}**") } else { label };
         let _ = writeln!(
@@ -166,8 +160,9 @@ pub fn times_latex(summary: &Summary) -> String {
     let mut out = String::new();
     let _ = writeln!(out, "\\begin{{table}}[ht]\n\\centering");
     let _ = writeln!(out, "\\caption{{{}}}", tex_escape(&caption(summary)));
-    let _ = writeln!(out, "\\begin{{tabular}}{{l{}}}\n\\hline", "r".repeat(t.variants.len()));
-    let head: Vec<String> = t.variants.iter().map(|v| tex_escape(v)).collect();
+    let names = t.variants();
+    let _ = writeln!(out, "\\begin{{tabular}}{{l{}}}\n\\hline", "r".repeat(names.len()));
+    let head: Vec<String> = names.iter().map(|v| tex_escape(v)).collect();
     let _ = writeln!(out, " & {} \\\\\n\\hline", head.join(" & "));
     let m = t.uav_times.len();
     for (i, (label, cells)) in rows.into_iter().enumerate() {
@@ -189,13 +184,13 @@ pub fn times_frame(summary: &Summary) -> Result<DataFrame> {
     let full = |x: f64| format!("{x}");
     let rows = t.rows(&full, &full, &full, "");
     let mut cols = vec![Column::new("row".into(), rows.iter().map(|(l, _)| l.clone()).collect::<Vec<String>>())];
-    for (c, name) in t.variants.iter().enumerate() {
+    for (c, name) in t.variants().into_iter().enumerate() {
         let vals: Vec<Option<String>> = rows
             .iter()
             .map(|(label, cells)| {
                 let s = &cells[c];
                 if label == "checked" {
-                    Some(if t.checked[c] { "true" } else { "false" }.to_string())
+                    Some(if t.results[c].checked { "true" } else { "false" }.to_string())
                 } else if s.is_empty() {
                     None
                 } else {
@@ -206,7 +201,7 @@ pub fn times_frame(summary: &Summary) -> Result<DataFrame> {
         if cols.iter().any(|c| c.name().as_str() == name) {
             return Err(Error::input("summary.json", format!("variant name {name:?} is used twice or clashes")));
         }
-        cols.push(Column::new(name.as_str().into(), vals));
+        cols.push(Column::new(name.into(), vals));
     }
     DataFrame::new_infer_height(cols).map_err(|e| Error::input("times table", e.to_string()))
 }
@@ -245,6 +240,45 @@ pub(crate) mod tests {
     pub(crate) fn synthetic_results(dir: &Path) -> Summary {
         let (nx, ny) = (5usize, 4usize);
         let cell = 100.0;
+        write_synthetic_waypoints(dir, nx, ny, cell);
+        let summary = Summary {
+            scenario: "synthetic".into(),
+            terrain_source: "test".into(),
+            terrain_points: 400,
+            terrain_filled_voids: 0,
+            surface: "nurbs".into(),
+            fit: Some(FitSummary { control_points: [7, 6], degrees: [3, 3], ..Default::default() }),
+            altitude_m: 150.0,
+            gsd_m: 0.05,
+            footprint_m: [288.3, 216.7],
+            cell_size_m: [cell, cell],
+            cells: [nx, ny],
+            waypoints: nx * ny,
+            route_bound_m: 4800.0,
+            speed_mps: 8.0,
+            endurance_s: 600.0,
+            depot: [250.0, 200.0, ground(250.0, 200.0) + 150.0],
+            uavs: 3,
+            variants: synthetic_variants(),
+            fleet_sizing: None,
+            timings_s: BTreeMap::new(),
+            provenance: Provenance {
+                terraplan_version: "test".into(),
+                highs: "none".into(),
+                config_file: "none".into(),
+                started_unix_s: 0,
+                host_threads: 1,
+                git: None,
+            },
+            safety: None,
+        };
+        std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap()).unwrap();
+        write_synthetic_preview(dir, nx, ny, cell);
+        summary
+    }
+
+    /// `waypoints_vertical.csv` and `waypoints_normal.csv` of an `nx` × `ny` cell grid.
+    fn write_synthetic_waypoints(dir: &Path, nx: usize, ny: usize, cell: f64) {
         let mut wps: BTreeMap<&str, Vec<WaypointRow>> = BTreeMap::new();
         for (view, dz) in [("vertical", 0.0), ("normal", 5.0)] {
             let mut rows = Vec::new();
@@ -282,6 +316,10 @@ pub(crate) mod tests {
         for (view, s) in &csv_text {
             std::fs::write(dir.join(format!("waypoints_{view}.csv")), s).unwrap();
         }
+    }
+
+    /// Five variants in scrambled order; minmax-normal found no routes.
+    fn synthetic_variants() -> Vec<VariantResult> {
         let route = |uav: usize, ids: Vec<usize>, t: f64| RouteSummary {
             uav,
             waypoint_ids: ids,
@@ -290,80 +328,55 @@ pub(crate) mod tests {
             ..Default::default()
         };
         let variant = |objective: &str, view: &str, routes: Vec<RouteSummary>| VariantResult {
-            variant: format!("{objective}-{view}"),
+            row: ResultRow {
+                variant: format!("{objective}-{view}"),
+                status: if routes.is_empty() { "TimeLimitNoSolution".into() } else { "Optimal".into() },
+                objective_value: if routes.is_empty() { None } else { Some(routes.iter().map(|r| r.length_m).sum()) },
+                bound: Some(1000.0),
+                gap: if routes.is_empty() { None } else { Some(0.0123) },
+                checked: !routes.is_empty(),
+                seconds: Some(1.5),
+            },
             objective: objective.into(),
             view: view.into(),
             formulation: "flow".into(),
-            status: if routes.is_empty() { "TimeLimitNoSolution".into() } else { "Optimal".into() },
-            objective_value: if routes.is_empty() { None } else { Some(routes.iter().map(|r| r.length_m).sum()) },
-            bound: Some(1000.0),
-            gap: if routes.is_empty() { None } else { Some(0.0123) },
-            checked: !routes.is_empty(),
-            seconds: 1.5,
             routes,
         };
-        let summary = Summary {
-            scenario: "synthetic".into(),
-            terrain_source: "test".into(),
-            terrain_points: 400,
-            terrain_filled_voids: 0,
-            surface: "nurbs".into(),
-            fit: Some(FitSummary { control_points: [7, 6], degrees: [3, 3], ..Default::default() }),
-            altitude_m: 150.0,
-            gsd_m: 0.05,
-            footprint_m: [288.3, 216.7],
-            cell_size_m: [cell, cell],
-            cells: [nx, ny],
-            waypoints: nx * ny,
-            route_bound_m: 4800.0,
-            speed_mps: 8.0,
-            endurance_s: 600.0,
-            depot: [250.0, 200.0, ground(250.0, 200.0) + 150.0],
-            uavs: 3,
-            variants: vec![
-                variant("minmax-x", "vertical", vec![route(1, vec![0, 1, 2], 100.0)]),
-                variant("minmax", "normal", vec![]),
-                variant(
-                    "minsum",
-                    "normal",
-                    vec![
-                        route(1, vec![0, 1, 2, 3, 4], 450.5),
-                        route(2, (5..12).collect(), 512.25),
-                        route(3, (12..20).collect(), 599.0),
-                    ],
-                ),
-                variant(
-                    "minmax",
-                    "vertical",
-                    vec![
-                        route(3, vec![19, 18, 17, 16, 15, 14, 13], 556.15),
-                        route(1, (0..6).collect(), 554.64),
-                        route(2, (6..13).collect(), 542.08),
-                    ],
-                ),
-                variant(
-                    "minsum",
-                    "vertical",
-                    vec![
-                        route(1, (0..10).collect(), 572.53),
-                        route(2, (10..20).collect(), 593.36),
-                        route(3, vec![], 0.0),
-                    ],
-                ),
-            ],
-            fleet_sizing: None,
-            timings_s: BTreeMap::new(),
-            provenance: Provenance {
-                terraplan_version: "test".into(),
-                highs: "none".into(),
-                config_file: "none".into(),
-                started_unix_s: 0,
-                host_threads: 1,
-                git: None,
-            },
-            safety: None,
-        };
-        std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap()).unwrap();
+        vec![
+            variant("minmax-x", "vertical", vec![route(1, vec![0, 1, 2], 100.0)]),
+            variant("minmax", "normal", vec![]),
+            variant(
+                "minsum",
+                "normal",
+                vec![
+                    route(1, vec![0, 1, 2, 3, 4], 450.5),
+                    route(2, (5..12).collect(), 512.25),
+                    route(3, (12..20).collect(), 599.0),
+                ],
+            ),
+            variant(
+                "minmax",
+                "vertical",
+                vec![
+                    route(3, vec![19, 18, 17, 16, 15, 14, 13], 556.15),
+                    route(1, (0..6).collect(), 554.64),
+                    route(2, (6..13).collect(), 542.08),
+                ],
+            ),
+            variant(
+                "minsum",
+                "vertical",
+                vec![
+                    route(1, (0..10).collect(), 572.53),
+                    route(2, (10..20).collect(), 593.36),
+                    route(3, vec![], 0.0),
+                ],
+            ),
+        ]
+    }
+
+    /// A preview with fit error, histogram and knots over the `nx` × `ny` cells.
+    fn write_synthetic_preview(dir: &Path, nx: usize, ny: usize, cell: f64) {
         let (gx, gy) = (26usize, 21usize);
         let (dx, dy) = (20.0, 20.0);
         let mut z = Vec::new();
@@ -404,7 +417,6 @@ pub(crate) mod tests {
             no_fly: vec![],
         };
         std::fs::write(dir.join("terrain_preview.json"), serde_json::to_string(&preview).unwrap()).unwrap();
-        summary
     }
 
     pub(crate) fn ground(x: f64, y: f64) -> f64 {
@@ -444,7 +456,7 @@ pub(crate) mod tests {
         );
         assert_eq!(df.height(), 3 + 7);
         for v in &summary.variants {
-            let num = |row: &str| cell(&df, &v.variant, row).map(|s| s.parse::<f64>().unwrap());
+            let num = |row: &str| cell(&df, &v.row.variant, row).map(|s| s.parse::<f64>().unwrap());
             if v.routes.is_empty() {
                 assert_eq!(num("total"), None);
                 assert_eq!(num("max"), None);
@@ -452,16 +464,16 @@ pub(crate) mod tests {
             } else {
                 let sum: f64 = v.routes.iter().map(|r| r.time_s).sum();
                 let max = v.routes.iter().map(|r| r.time_s).fold(f64::MIN, f64::max);
-                assert!((num("total").unwrap() - sum).abs() < 1e-9, "{}: total", v.variant);
-                assert!((num("max").unwrap() - max).abs() < 1e-9, "{}: max", v.variant);
+                assert!((num("total").unwrap() - sum).abs() < 1e-9, "{}: total", v.row.variant);
+                assert!((num("max").unwrap() - max).abs() < 1e-9, "{}: max", v.row.variant);
                 for r in &v.routes {
                     assert_eq!(num(&format!("UAV-{}", r.uav)), Some(r.time_s));
                 }
             }
-            assert_eq!(cell(&df, &v.variant, "status").as_deref(), Some(v.status.as_str()));
-            assert_eq!(num("gap"), v.gap);
-            assert_eq!(num("bound"), v.bound);
-            assert_eq!(num("objective"), v.objective_value);
+            assert_eq!(cell(&df, &v.row.variant, "status").as_deref(), Some(v.row.status.as_str()));
+            assert_eq!(num("gap"), v.row.gap);
+            assert_eq!(num("bound"), v.row.bound);
+            assert_eq!(num("objective"), v.row.objective_value);
         }
         // The UAV that a variant does not use at all has an empty cell.
         assert_eq!(cell(&df, "minmax-x-vertical", "UAV-2"), None);
