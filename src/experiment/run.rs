@@ -11,7 +11,6 @@ use super::results::{
     VariantResult, ViewSafety,
 };
 use crate::export::geo::GeoRef;
-use crate::export::mission::{ExportFormat, ExportOptions};
 use crate::io::{Staging, write_atomic, write_json};
 use crate::mission::area::{Polygon, read_polygon_file};
 use crate::mission::clearance::{Envelope, OnViolation, RawTerrain, SafetySettings};
@@ -68,17 +67,8 @@ pub fn export_results(results: &Path, format: &str, variant: Option<&str>, out: 
 }
 
 /// [`export_results`] with explicit export options: reads the routes from
-/// `routes_<variant>.json` and validates them against `mission.json` before writing anything
-/// (see [`crate::export::mission::export_saved_run`]).
-pub fn export_results_with(
-    results: &Path,
-    fmt: ExportFormat,
-    variant: Option<&str>,
-    out: Option<&Path>,
-    opts: &ExportOptions,
-) -> Result<Vec<PathBuf>> {
-    crate::export::mission::export_saved_run(results, fmt, variant, out, opts)
-}
+/// `routes_<variant>.json` and validates them against `mission.json` before writing anything.
+pub use crate::export::mission::export_saved_run as export_results_with;
 
 /// Loads or generates the terrain grid of a config.
 pub fn load_terrain(cfg: &Config) -> Result<LoadedTerrain> {
