@@ -122,8 +122,9 @@ pub struct Lagrangian {
 /// F_k the lightest forest of n − k edges under d_ij + λ_i + λ_j (the minimum spanning tree less its
 /// k − 1 heaviest edges, a matroid basis even for negative weights) and C_2k the 2k smallest of
 /// d_0i + λ_i with each waypoint counted at most twice (a one-waypoint route uses its depot edge
-/// twice). Subgradient steps (Polyak's rule toward `upper`, a known total, with the step factor
-/// halved after 20 iterations without progress) raise it; the best value is kept. Distances are
+/// twice). Subgradient steps (Polyak's rule toward `upper`, a known total, along the subgradient
+/// deflected by half the previous direction, the step factor halved after 20 iterations without
+/// progress) raise it; the best value is kept. Distances are
 /// symmetrised by min(d_ij, d_ji), which keeps the bound valid for asymmetric matrices.
 /// Deterministic for its arguments; `deadline` is a safety net only. O(n²) per iteration.
 pub fn lagrangian(
@@ -145,16 +146,22 @@ pub fn lagrangian(
     let mut best = Lagrangian { value: f64::NEG_INFINITY, iterations: 0, degrees_met: false };
     let mut mu = 2.0;
     let mut since_best = 0;
+    // the previous direction, for Camerini–Fratta–Maffioli deflection (damps the zig-zag)
+    let mut dir = vec![0.0; n + 1];
     for it in 0..max_iters.max(1) {
         if it > 0 && std::time::Instant::now() >= deadline {
             break;
         }
         let (value, deg) = relaxed(n, k_lo, k_hi, &lambda, &w);
         best.iterations = it + 1;
-        let norm2: f64 = (1..=n).map(|i| (deg[i] as f64 - 2.0).powi(2)).sum();
+        let raw2: f64 = (1..=n).map(|i| (deg[i] as f64 - 2.0).powi(2)).sum();
+        for i in 1..=n {
+            dir[i] = (deg[i] as f64 - 2.0) + 0.5 * dir[i];
+        }
+        let norm2: f64 = if raw2 == 0.0 { 0.0 } else { dir[1..].iter().map(|g| g * g).sum() };
         if value > best.value + 1e-9 * value.abs().max(1.0) {
             best.value = value;
-            best.degrees_met = norm2 == 0.0;
+            best.degrees_met = raw2 == 0.0;
             since_best = 0;
         } else {
             since_best += 1;
@@ -169,7 +176,7 @@ pub fn lagrangian(
         let target = upper.filter(|u| *u > best.value).unwrap_or(best.value.abs().max(1.0) * 1.05);
         let t = mu * (target - value).max(1e-9 * target.abs()) / norm2;
         for i in 1..=n {
-            lambda[i] += t * (deg[i] as f64 - 2.0);
+            lambda[i] += t * dir[i];
         }
     }
     best.value = best.value.max(0.0);

@@ -83,7 +83,13 @@ struct Search<'a> {
     deadline: Instant,
     /// Set when the deadline cut a descent, a start or the iterations short.
     clock_stopped: bool,
+    /// Apply the first improving move found instead of the best (large instances, where one scan
+    /// of a neighbourhood is O(n²) and a descent from a construction needs thousands of moves).
+    first_improvement: bool,
 }
+
+/// Above this many waypoints the local search takes the first improving move.
+const FIRST_IMPROVEMENT_ABOVE: usize = 200;
 
 #[inline]
 fn at(r: &[usize], p: isize) -> usize {
@@ -173,7 +179,7 @@ impl<'a> Search<'a> {
     fn two_opt(&mut self) -> bool {
         let f0 = self.f();
         let mut best = (f0 - tol::MOVE_GAIN, usize::MAX, 0, 0);
-        for a in 0..self.routes.len() {
+        'scan: for a in 0..self.routes.len() {
             let r = &self.routes[a];
             let n = r.len();
             for i in 0..n {
@@ -184,6 +190,9 @@ impl<'a> Search<'a> {
                     let fv = self.f_with(a, nl, None);
                     if fv < best.0 {
                         best = (fv, a, i, j);
+                        if self.first_improvement {
+                            break 'scan;
+                        }
                     }
                 }
             }
@@ -202,7 +211,7 @@ impl<'a> Search<'a> {
         // (f, a, i, l, b, slot, rev)
         let mut best = (f0 - tol::MOVE_GAIN, usize::MAX, 0, 0, 0, 0, false);
         let m = self.routes.len();
-        for a in 0..m {
+        'scan: for a in 0..m {
             let ra = &self.routes[a];
             let la_n = ra.len();
             for l in 1..=3.min(la_n) {
@@ -246,6 +255,9 @@ impl<'a> Search<'a> {
                                 };
                                 if fv < best.0 {
                                     best = (fv, a, i, l, b, slot, rev);
+                                    if self.first_improvement {
+                                        break 'scan;
+                                    }
                                 }
                             }
                         }
@@ -286,7 +298,7 @@ impl<'a> Search<'a> {
         let m = self.routes.len();
         let mut best = (f0 - tol::MOVE_GAIN, usize::MAX, 0, 0, 0, 0, 0);
         let pres: Vec<Vec<f64>> = self.routes.iter().map(|r| self.prefix(r)).collect();
-        for a in 0..m {
+        'scan: for a in 0..m {
             for b in a + 1..m {
                 let (ra, rb) = (&self.routes[a], &self.routes[b]);
                 for la in 1..=3.min(ra.len()) {
@@ -308,6 +320,9 @@ impl<'a> Search<'a> {
                                 let fv = self.f_with(a, new_a, Some((b, new_b)));
                                 if fv < best.0 {
                                     best = (fv, a, b, i, la, j, lb);
+                                    if self.first_improvement {
+                                        break 'scan;
+                                    }
                                 }
                             }
                         }
@@ -348,7 +363,7 @@ impl<'a> Search<'a> {
                 (pre, suf)
             })
             .collect();
-        for a in 0..m {
+        'scan: for a in 0..m {
             for b in a + 1..m {
                 let (ra, rb) = (&self.routes[a], &self.routes[b]);
                 for i in 0..=ra.len() {
@@ -368,6 +383,9 @@ impl<'a> Search<'a> {
                         let fv = self.f_with(a, new_a, Some((b, new_b)));
                         if fv < best.0 {
                             best = (fv, a, b, i, j);
+                            if self.first_improvement {
+                                break 'scan;
+                            }
                         }
                     }
                 }
@@ -678,6 +696,7 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
         lens: vec![0.0; m],
         deadline: t0 + std::time::Duration::from_secs_f64(p.time_limit_s.clamp(0.0, 1e9)),
         clock_stopped: false,
+        first_improvement: n > FIRST_IMPROVEMENT_ABOVE,
     };
     let (mut f_cur, routes) = s.best_start(p.stop_when_feasible);
     s.set_routes(routes);

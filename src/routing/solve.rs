@@ -264,8 +264,9 @@ fn restricted_edges(
     })
 }
 
-/// Subgradient iterations of the Lagrangian bound (deterministic; O(n²) each).
-const LAGRANGIAN_ITERS: usize = 300;
+/// Subgradient iterations of the Lagrangian bound (deterministic; O(n²) each: about 1 ms at
+/// n = 1,000).
+const LAGRANGIAN_ITERS: usize = 3000;
 
 /// The Lagrangian forest bound on the total (and / m on the longest route) into `lb`, with at most
 /// 5 % of the time left (a safety net: its budget is its iterations).
