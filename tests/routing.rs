@@ -688,3 +688,21 @@ fn the_time_limit_holds_for_the_whole_solve() {
         assert!(r.seconds <= wall + 1e-6);
     }
 }
+
+/// An instance without waypoints is solved without HiGHS (whose bindings panic on an empty model):
+/// the empty route set, objective 0, for every formulation and start.
+#[test]
+fn zero_waypoints_is_the_empty_route_set() {
+    let fleet = Fleet { uavs: 2, route_bound_m: 1000.0, speed_mps: 8.0 };
+    let inst = Instance::new("empty", [0.0, 0.0, 0.0], Vec::new(), Vec::new(), fleet).unwrap();
+    for f in [Formulation::Paper, Formulation::TwoIndex, Formulation::TwoCommodity, Formulation::Bisection] {
+        for warm in [WarmStart::None, WarmStart::Heuristic] {
+            for objective in [Objective::MinSum, Objective::MinMax] {
+                let r = solve(&inst, objective, &exact(f, warm)).unwrap();
+                assert_eq!(r.status, SolveStatus::Optimal, "{f} {warm} {objective}");
+                assert_eq!(r.objective_value, Some(0.0));
+                assert!(r.routes.is_empty() && r.checked, "{:?}", r.check.violations);
+            }
+        }
+    }
+}

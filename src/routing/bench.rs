@@ -22,6 +22,7 @@ pub const COLUMNS: &[&str] = &[
     "highs_status",
     "objective_value",
     "bound",
+    "bound_source",
     "gap",
     "best_bound",
     "best_gap",
@@ -36,6 +37,8 @@ pub const COLUMNS: &[&str] = &[
     "checked",
     "cols",
     "rows",
+    "heuristic_iterations",
+    "heuristic_stopped_by_clock",
 ];
 
 /// The generated paper-scale instances used when no instance files are given: 10 × 10 waypoints
@@ -121,6 +124,7 @@ pub fn csv_row(r: &SolveResult) -> String {
         r.highs_status.clone().unwrap_or_default(),
         opt(r.objective_value),
         opt(r.bound),
+        r.bound_source.clone().unwrap_or_default(),
         opt(r.gap),
         format!("{:.6}", r.lower_bounds.best),
         opt(r.best_gap),
@@ -135,6 +139,8 @@ pub fn csv_row(r: &SolveResult) -> String {
         r.checked.to_string(),
         r.model.cols.to_string(),
         r.model.rows.to_string(),
+        r.heuristic_iterations.map_or(String::new(), |x| x.to_string()),
+        r.heuristic_stopped_by_clock.to_string(),
     ];
     fields.iter().map(|f| if f.contains(',') { format!("\"{f}\"") } else { f.clone() }).collect::<Vec<_>>().join(",")
 }
