@@ -88,7 +88,10 @@ struct Search<'a> {
     first_improvement: bool,
 }
 
-/// Above this many waypoints the local search takes the first improving move.
+/// Above this many waypoints the min-sum local search takes the first improving move. Measured on
+/// a 306-waypoint grid, 6 UAVs, 150 iterations (deterministic): min-sum 47,258 m first-improvement
+/// against 47,762 m best-improvement; min-max 8,131 m against 8,055 m and 3.4× slower, so min-max
+/// keeps best-improvement.
 const FIRST_IMPROVEMENT_ABOVE: usize = 200;
 
 #[inline]
@@ -696,7 +699,7 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
         lens: vec![0.0; m],
         deadline: t0 + std::time::Duration::from_secs_f64(p.time_limit_s.clamp(0.0, 1e9)),
         clock_stopped: false,
-        first_improvement: n > FIRST_IMPROVEMENT_ABOVE,
+        first_improvement: n > FIRST_IMPROVEMENT_ABOVE && p.objective == Objective::MinSum,
     };
     let (mut f_cur, routes) = s.best_start(p.stop_when_feasible);
     s.set_routes(routes);
