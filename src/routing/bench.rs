@@ -89,12 +89,12 @@ pub fn plan(quick: bool) -> Vec<BenchRun> {
         v.push(run(Formulation::Heuristic, WarmStart::Heuristic, 5.0, 0.0, 5.0));
         v.push(run(Formulation::Paper, WarmStart::None, paper_t, 0.0, 5.0));
         v.push(run(Formulation::TwoIndex, WarmStart::Heuristic, best_t, share, 5.0));
-        // terraplan's best method within 300 s in all: up to 20 s for each heuristic run (min-max
-        // runs two: its own and the min-sum bound's start), 260 s for HiGHS
-        let (tc_t, tc_h) = if quick { (best_t, 2.0) } else { (260.0, 20.0) };
-        v.push(run(Formulation::TwoCommodity, WarmStart::Heuristic, tc_t, share, tc_h));
+        // terraplan's best methods: the time limit is the whole solve (heuristic starts, bound
+        // solves, probes and HiGHS); the heuristic's safety net is the default's
+        let h = if quick { 2.0 } else { SolverSettings::default().heuristic_time_limit_s };
+        v.push(run(Formulation::TwoCommodity, WarmStart::Heuristic, best_t, share, h));
         if objective == Objective::MinMax {
-            v.push(run(Formulation::Bisection, WarmStart::Heuristic, best_t, share, 5.0));
+            v.push(run(Formulation::Bisection, WarmStart::Heuristic, best_t, share, h));
         }
     }
     v
