@@ -119,6 +119,8 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         && matches!(settings.formulation, Formulation::TwoIndex | Formulation::TwoCommodity | Formulation::Bisection)
         && settings.minsum_bound_share > 0.0
         && edges.is_none()
+        // min-sum probes bound the same way, each with its route cap: the solve would repeat them
+        && !(settings.formulation == Formulation::Bisection && settings.bisection_probe == ProbeModel::MinSum)
     {
         minsum_bound(inst, settings, &mut res, &mut lb, heur.as_ref(), &clock)?;
     }
