@@ -152,9 +152,104 @@ fn crs_from_wkt(wkt: &str, path: &Path) -> Result<Option<Crs>> {
     Crs::from_srs(&srs).map_err(|e| Error::parse(path, format!("unusable CRS in the WKT VLR: {e}")))
 }
 
+/// Checks the lengths and counts a LAS/LAZ header and its tables claim against the file's size,
+/// before the `las` and `laz` crates allocate for them whole: an extended VLR's 64-bit length or
+/// a LAZ chunk table's chunk count that is corrupt would otherwise be one allocation of up to
+/// exabytes, and the process aborted.
+fn check_sizes(path: &Path) -> Result<()> {
+    use std::io::{Read, Seek, SeekFrom};
+    let io = |e: std::io::Error| Error::io(path, e);
+    let mut f = std::io::BufReader::new(std::fs::File::open(path).map_err(io)?);
+    let len = f.get_ref().metadata().map_err(io)?.len();
+    let raw = las::raw::Header::read_from(&mut f)
+        .map_err(|e| Error::parse(path, format!("not a readable LAS/LAZ file: {e}")))?;
+    let bad = |what: String| Error::parse(path, format!("corrupt LAS header: {what}, past the end of the {len}-byte file"));
+    let start = u64::from(raw.offset_to_point_data);
+    if start > len {
+        return Err(bad(format!("the points start at byte {start}")));
+    }
+    if let Some(e) = &raw.evlr {
+        let mut at = e.start_of_first_evlr;
+        for k in 0..e.number_of_evlrs {
+            if at.checked_add(60).is_none_or(|end| end > len) {
+                return Err(bad(format!("extended VLR {k} starts at byte {at}")));
+            }
+            // reserved (2), user id (16), record id (2), then the u64 length
+            f.seek(SeekFrom::Start(at + 20)).map_err(io)?;
+            let mut b = [0u8; 8];
+            f.read_exact(&mut b).map_err(io)?;
+            let n = u64::from_le_bytes(b);
+            at = match (at + 60).checked_add(n) {
+                Some(end) if end <= len => end,
+                _ => return Err(bad(format!("extended VLR {k} holds {n} bytes"))),
+            };
+        }
+    }
+    if raw.point_data_record_format & 0xC0 != 0 && start + 8 <= len {
+        // LAZ: the chunk table's offset opens the point data (or closes the file when the writer
+        // could not seek back), as the `laz` crate reads it.
+        let mut read_i64 = |at: u64| -> Result<i64> {
+            f.seek(SeekFrom::Start(at)).map_err(io)?;
+            let mut b = [0u8; 8];
+            f.read_exact(&mut b).map_err(io)?;
+            Ok(i64::from_le_bytes(b))
+        };
+        let mut table = read_i64(start)?;
+        if table <= start as i64 {
+            table = read_i64(len - 8)?;
+        }
+        if table > start as i64 {
+            let table = table as u64;
+            if table.checked_add(8).is_none_or(|end| end > len) {
+                return Err(bad(format!("the LAZ chunk table starts at byte {table}")));
+            }
+            let chunks = (read_i64(table)? as u64) >> 32;
+            if chunks > len {
+                return Err(bad(format!("the LAZ chunk table lists {chunks} chunks")));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Bytes of point records read per batch: memory follows the points actually in the file,
+/// never the count a (possibly corrupt) header claims, which the `las` crate would allocate for
+/// in one piece.
+const BATCH_BYTES: u64 = 32 << 20;
+
+/// Reads every point in batches of [`BATCH_BYTES`], handing each to `each`; errors on a truncated or
+/// corrupt file (the LAZ decoder panics on some corrupt streams: that is an error too).
+fn read_points(reader: &mut las::Reader, path: &Path, mut each: impl FnMut(&las::PointData)) -> Result<()> {
+    let n_header = reader.header().number_of_points();
+    let mut pd = las::PointDataBuilder::new().for_header(reader.header()).build();
+    let per_batch = (BATCH_BYTES / pd.record_len().max(1) as u64).max(1);
+    let mut total = 0u64;
+    while total < n_header {
+        let batch = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| reader.fill_points(per_batch, &mut pd)))
+            .map_err(|payload| {
+                let why = payload
+                    .downcast_ref::<&str>()
+                    .map(|s| s.to_string())
+                    .or_else(|| payload.downcast_ref::<String>().cloned())
+                    .unwrap_or_else(|| "decoder failure".into());
+                Error::parse(path, format!("corrupt compressed point data (the LAZ decoder failed: {why})"))
+            })?
+            .map_err(|e| {
+                Error::parse(path, format!("corrupt or truncated point data after {total} of {n_header} points: {e}"))
+            })?;
+        if batch == 0 {
+            return Err(Error::parse(path, format!("truncated: header lists {n_header} points, {total} read")));
+        }
+        total += batch;
+        each(&pd);
+    }
+    Ok(())
+}
+
 /// Reads a LAS/LAZ file into a DTM (the grid) and a DSM.
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     crate::geo::crs::init_gdal();
+    check_sizes(path)?;
     let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
     let mut reader = las::Reader::new(std::io::BufReader::new(f))
         .map_err(|e| Error::parse(path, format!("not a readable LAS/LAZ file: {e}")))?;
@@ -199,21 +294,6 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             xy_u
         }
     };
-    // The LAZ decoder panics on some corrupt streams: turn that into an error too.
-    let data = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| reader.read_all()))
-        .map_err(|payload| {
-            let why = payload
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| payload.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "decoder failure".into());
-            Error::parse(path, format!("corrupt compressed point data (the LAZ decoder failed: {why})"))
-        })?
-        .map_err(|e| Error::parse(path, format!("corrupt or truncated point data: {e}")))?;
-    let n_header = header.number_of_points();
-    if (data.len() as u64) < n_header {
-        return Err(Error::parse(path, format!("truncated: header lists {n_header} points, {} read", data.len())));
-    }
     let vd = opts
         .vertical_datum
         .clone()
@@ -253,25 +333,21 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         }
         _ => None,
     };
-    let mut ground = Vec::new();
-    let mut surface = Vec::with_capacity(data.len());
+    let (mut ground, mut surface) = (Vec::new(), Vec::new());
     let mut read_n = 0u64;
-    for (((x, y), z), c) in data.x().zip(data.y()).zip(data.z()).zip(data.classification()) {
-        read_n += 1;
-        if let Some(bx) = window_box
-            && (x < bx[0] || x > bx[2] || y < bx[1] || y > bx[3])
-        {
-            continue;
+    let keep = |x: f64, y: f64| window_box.is_none_or(|bx| x >= bx[0] && x <= bx[2] && y >= bx[1] && y <= bx[3]);
+    read_points(&mut reader, path, |data| {
+        for (((x, y), z), c) in data.x().zip(data.y()).zip(data.z()).zip(data.classification()) {
+            read_n += 1;
+            if !keep(x, y) || !(x.is_finite() && y.is_finite() && z.is_finite()) || NOISE.contains(&c) {
+                continue;
+            }
+            surface.push([x, y, z]);
+            if opts.ground_classes.contains(&c) {
+                ground.push([x, y, z]);
+            }
         }
-        if !(x.is_finite() && y.is_finite() && z.is_finite()) || NOISE.contains(&c) {
-            continue;
-        }
-        surface.push([x, y, z]);
-        if opts.ground_classes.contains(&c) {
-            ground.push([x, y, z]);
-        }
-    }
-    drop(data);
+    })?;
     if ground.is_empty() {
         if opts.ground_only || surface.is_empty() {
             return Err(Error::parse(
