@@ -117,7 +117,9 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
     let crs: Option<Crs> = match &opts.crs {
         Some(s) => parse_user_crs(s)?,
         None => match ds.spatial_ref() {
-            Ok(srs) => match Crs::from_srs(&srs).map_err(|e| Error::parse(path, format!("unusable CRS: {e}")))? {
+            Ok(srs) => match check_authority(&srs, path).and_then(|()| {
+                Crs::from_srs(&srs).map_err(|e| Error::parse(path, format!("unusable CRS: {e}")))
+            })? {
                 Some(c) => Some(c),
                 // A GeoTIFF whose keys GDAL could only turn into a local CRS names a CRS it does
                 // not know: refuse rather than read degrees or feet as metres.
@@ -241,6 +243,31 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
             .into_terrain(path, opts, report, &read_block)
         }
     }
+}
+
+/// Refuses a CRS whose EPSG code names a CRS of another kind in the EPSG database (a corrupt
+/// GeoTIFF whose GeographicTypeGeoKey is 4342, a geocentric CRS, gives GDAL a geographic CRS
+/// carrying that code): PROJ 9.1 dereferences a null pointer (SIGSEGV) building a
+/// transformation to it, so it is refused before any is built.
+fn check_authority(srs: &gdal::spatial_ref::SpatialRef, path: &Path) -> Result<()> {
+    let (Some(auth), Ok(code)) = (srs.auth_name(), srs.auth_code()) else { return Ok(()) };
+    if !auth.eq_ignore_ascii_case("EPSG") || code <= 0 {
+        return Ok(());
+    }
+    let Ok(db) = gdal::spatial_ref::SpatialRef::from_epsg(code as u32) else { return Ok(()) };
+    let kind = |s: &gdal::spatial_ref::SpatialRef| (s.is_geocentric(), s.is_projected(), s.is_geographic());
+    if kind(&db) != kind(srs) {
+        return Err(Error::parse(
+            path,
+            format!(
+                "corrupt CRS: the file's {} CRS carries the code EPSG:{code}, which is `{}`, a CRS of another kind \
+                 (geocentric, projected or geographic); fix its GeoKeys or give read.crs",
+                if srs.is_projected() { "projected" } else if srs.is_geographic() { "geographic" } else { "" },
+                db.name().unwrap_or_default()
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// GDAL's last error or warning message, if any (e.g. why a CRS could not be built).
