@@ -127,10 +127,25 @@ impl Instance {
         if self.waypoint_ids.len() != n {
             return Err(Error::input(what, format!("{} waypoint ids for {n} waypoints", self.waypoint_ids.len())));
         }
-        if self.dist.size != n + 1 || self.dist.data.len() != (n + 1) * (n + 1) {
+        if self.dist.size != n + 1 {
             return Err(Error::input(
                 what,
-                format!("distance matrix is {0} × {0}, expected {1} × {1}", self.dist.size, n + 1),
+                format!(
+                    "dist.size = {0}: a distance matrix of {0} × {0}, expected {1} × {1} (the depot and {n} waypoints)",
+                    self.dist.size,
+                    n + 1
+                ),
+            ));
+        }
+        if self.dist.data.len() != (n + 1) * (n + 1) {
+            return Err(Error::input(
+                what,
+                format!(
+                    "dist.data holds {} entries; a {1} × {1} distance matrix (the depot and {n} waypoints) needs {2}",
+                    self.dist.data.len(),
+                    n + 1,
+                    (n + 1) * (n + 1)
+                ),
             ));
         }
         if let Some(v) = self.dist.data.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
