@@ -82,8 +82,12 @@ pub enum SurfaceKind {
 }
 
 /// Where the terrain comes from.
+///
+/// Read through [`TerrainToml`], a plain table with every key of either source, so that a bad
+/// value is reported by TOML with its key and line (an internally tagged enum buffers the table
+/// and reports only `[terrain]`), then checked to belong to its `source`.
 #[derive(Debug, Clone, Serialize, Deserialize)]
-#[serde(tag = "source", rename_all = "snake_case", deny_unknown_fields)]
+#[serde(try_from = "TerrainToml", into = "TerrainToml")]
 pub enum TerrainConfig {
     /// A deterministic synthetic terrain.
     Synthetic {
@@ -91,17 +95,113 @@ pub enum TerrainConfig {
         width_m: f64,
         height_m: f64,
         points_per_side: usize,
-        #[serde(default)]
         noise_sigma_m: f64,
-        #[serde(default)]
         seed: u64,
     },
     /// A terrain file (path relative to the config file), with how to read it.
-    File {
-        path: PathBuf,
-        #[serde(default)]
-        read: crate::terrain::readers::ReadOptions,
-    },
+    File { path: PathBuf, read: crate::terrain::readers::ReadOptions },
+}
+
+/// Which terrain source a `[terrain]` table names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TerrainSource {
+    Synthetic,
+    File,
+}
+
+/// The `[terrain]` table as written: every key of both sources.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TerrainToml {
+    source: TerrainSource,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    kind: Option<SyntheticKind>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    width_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    height_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    points_per_side: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    noise_sigma_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    seed: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    path: Option<PathBuf>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    read: Option<crate::terrain::readers::ReadOptions>,
+}
+
+impl TryFrom<TerrainToml> for TerrainConfig {
+    type Error = String;
+    fn try_from(t: TerrainToml) -> std::result::Result<Self, String> {
+        let synthetic_keys = [
+            ("kind", t.kind.is_some()),
+            ("width_m", t.width_m.is_some()),
+            ("height_m", t.height_m.is_some()),
+            ("points_per_side", t.points_per_side.is_some()),
+            ("noise_sigma_m", t.noise_sigma_m.is_some()),
+            ("seed", t.seed.is_some()),
+        ];
+        let file_keys = [("path", t.path.is_some()), ("read", t.read.is_some())];
+        let stray = |keys: &[(&str, bool)], source: &str, other: &str| -> std::result::Result<(), String> {
+            match keys.iter().find(|k| k.1) {
+                Some((k, _)) => Err(format!("terrain.{k} belongs to source = \"{other}\", not source = \"{source}\"")),
+                None => Ok(()),
+            }
+        };
+        let need = |k: &str, source: &str| format!("terrain.{k} is missing: source = \"{source}\" needs it");
+        match t.source {
+            TerrainSource::Synthetic => {
+                stray(&file_keys, "synthetic", "file")?;
+                Ok(TerrainConfig::Synthetic {
+                    kind: t.kind.ok_or_else(|| need("kind (coastal or desert)", "synthetic"))?,
+                    width_m: t.width_m.ok_or_else(|| need("width_m", "synthetic"))?,
+                    height_m: t.height_m.ok_or_else(|| need("height_m", "synthetic"))?,
+                    points_per_side: t.points_per_side.ok_or_else(|| need("points_per_side", "synthetic"))?,
+                    noise_sigma_m: t.noise_sigma_m.unwrap_or(0.0),
+                    seed: t.seed.unwrap_or(0),
+                })
+            }
+            TerrainSource::File => {
+                stray(&synthetic_keys, "file", "synthetic")?;
+                Ok(TerrainConfig::File {
+                    path: t.path.ok_or_else(|| need("path", "file"))?,
+                    read: t.read.unwrap_or_default(),
+                })
+            }
+        }
+    }
+}
+
+impl From<TerrainConfig> for TerrainToml {
+    fn from(t: TerrainConfig) -> Self {
+        let none = TerrainToml {
+            source: TerrainSource::File,
+            kind: None,
+            width_m: None,
+            height_m: None,
+            points_per_side: None,
+            noise_sigma_m: None,
+            seed: None,
+            path: None,
+            read: None,
+        };
+        match t {
+            TerrainConfig::Synthetic { kind, width_m, height_m, points_per_side, noise_sigma_m, seed } => TerrainToml {
+                source: TerrainSource::Synthetic,
+                kind: Some(kind),
+                width_m: Some(width_m),
+                height_m: Some(height_m),
+                points_per_side: Some(points_per_side),
+                noise_sigma_m: Some(noise_sigma_m),
+                seed: Some(seed),
+                ..none
+            },
+            TerrainConfig::File { path, read } => TerrainToml { path: Some(path), read: Some(read), ..none },
+        }
+    }
 }
 
 /// The area of interest: a rectangle in local metres, a latitude/longitude box (for
@@ -381,6 +481,64 @@ pub struct Resolved {
     pub route_bound_m: f64,
 }
 
+/// Largest synthetic terrain side, metres.
+const MAX_SYNTHETIC_M: f64 = 1e6;
+/// Largest synthetic noise, metres (the terrains' relief is a few hundred metres).
+const MAX_NOISE_M: f64 = 1000.0;
+/// Largest AOI coordinate in local metres (10,000 km from the frame's origin).
+const MAX_LOCAL_M: f64 = 1e7;
+
+/// The AOI's coordinates: finite and within [`MAX_LOCAL_M`] (local metres) or ±90° / ±180°
+/// (degrees), and each kind given whole (all of x_min…y_max or of lat_min…lon_max) or not at all.
+fn aoi_coordinates(file: &str, a: &AoiConfig) -> Result<()> {
+    let local = [("x_min", a.x_min), ("y_min", a.y_min), ("x_max", a.x_max), ("y_max", a.y_max)];
+    let geo = [("lat_min", a.lat_min), ("lat_max", a.lat_max), ("lon_min", a.lon_min), ("lon_max", a.lon_max)];
+    for (k, v) in local {
+        if let Some(v) = v
+            && !(v.abs() <= MAX_LOCAL_M)
+        {
+            return Err(bad(file, &format!("aoi.{k}"), num(v), &format!("must be local metres within ±{MAX_LOCAL_M:e}")));
+        }
+    }
+    for (k, v) in geo {
+        let lim = if k.starts_with("lat") { 90.0 } else { 180.0 };
+        if let Some(v) = v
+            && !(v.abs() <= lim)
+        {
+            return Err(bad(file, &format!("aoi.{k}"), num(v), &format!("must be degrees within ±{lim}")));
+        }
+    }
+    for (set, what) in [(&local, "x_min, y_min, x_max, y_max"), (&geo, "lat_min, lat_max, lon_min, lon_max")] {
+        let given: Vec<&str> = set.iter().filter(|(_, v)| v.is_some()).map(|(k, _)| *k).collect();
+        if !given.is_empty() && given.len() < 4 {
+            return Err(bad(
+                file,
+                &format!("aoi.{}", given.join(", aoi.")),
+                "given alone",
+                &format!("give all four of {what}, or none"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// A number as a user would write it: `1e300` and `1e-6` rather than 301 digits or `0.0`, and
+/// otherwise at most a few decimals.
+fn num(v: f64) -> String {
+    if v != 0.0 && v.is_finite() && (v.abs() >= 1e15 || v.abs() < 1e-3) {
+        format!("{v:e}")
+    } else if v.is_finite() {
+        format!("{:?}", (v * 1e6).round() / 1e6)
+    } else {
+        format!("{v}")
+    }
+}
+
+/// An altitude to a decimetre, or as given when below a metre (`1e-6`, not `0.0`).
+fn alt(h: f64) -> String {
+    if h.abs() >= 1.0 { format!("{h:.1}") } else { num(h) }
+}
+
 fn bad(file: &str, key: &str, value: impl std::fmt::Display, valid: &str) -> Error {
     Error::Config { file: file.to_string(), message: format!("{key} = {value}: {valid}") }
 }
@@ -446,15 +604,20 @@ impl Config {
         match &self.terrain {
             TerrainConfig::Synthetic { width_m, height_m, points_per_side, noise_sigma_m, .. } => {
                 for (k, v) in [("terrain.width_m", *width_m), ("terrain.height_m", *height_m)] {
-                    if !(v > 0.0 && v.is_finite()) {
-                        return Err(bad(file, k, v, "must be a positive number of metres"));
+                    if !(v > 0.0 && v <= MAX_SYNTHETIC_M) {
+                        return Err(bad(file, k, num(v), &format!("must be in (0, {MAX_SYNTHETIC_M:e}] metres")));
                     }
                 }
                 if *points_per_side < 4 || *points_per_side > 20_000 {
                     return Err(bad(file, "terrain.points_per_side", points_per_side, "must be in 4..=20000"));
                 }
-                if !(*noise_sigma_m >= 0.0 && noise_sigma_m.is_finite()) {
-                    return Err(bad(file, "terrain.noise_sigma_m", noise_sigma_m, "must be ≥ 0 metres"));
+                if !(*noise_sigma_m >= 0.0 && *noise_sigma_m <= MAX_NOISE_M) {
+                    return Err(bad(
+                        file,
+                        "terrain.noise_sigma_m",
+                        num(*noise_sigma_m),
+                        &format!("must be in [0, {MAX_NOISE_M}] metres"),
+                    ));
                 }
             }
             TerrainConfig::File { path, read } => {
@@ -484,9 +647,10 @@ impl Config {
                 if let Some(v) = v
                     && !(0.0..=1.0).contains(&v)
                 {
-                    return Err(bad(file, k, v, "must be a share in [0, 1]"));
+                    return Err(bad(file, k, num(v), "must be a share in [0, 1]"));
                 }
             }
+            aoi_coordinates(file, a)?;
             let kinds = [
                 a.local().is_some(),
                 a.geographic().is_some(),
@@ -614,10 +778,10 @@ impl Config {
             }
             (None, None) => return Err(bad(file, "mission", "{}", "give gsd_m or altitude_m")),
             (Some(g), None) if !(g > 0.0 && g.is_finite()) => {
-                return Err(bad(file, "mission.gsd_m", g, "must be a positive number of metres per pixel"));
+                return Err(bad(file, "mission.gsd_m", num(g), "must be a positive number of metres per pixel"));
             }
             (None, Some(h)) if !(h > 0.0 && h.is_finite()) => {
-                return Err(bad(file, "mission.altitude_m", h, "must be a positive number of metres"));
+                return Err(bad(file, "mission.altitude_m", num(h), "must be a positive number of metres"));
             }
             _ => {}
         }
@@ -628,7 +792,7 @@ impl Config {
         ] {
             if let Some(v) = v {
                 if !(0.0..1.0).contains(&v) {
-                    return Err(bad(file, k, v, "must be in [0, 1)"));
+                    return Err(bad(file, k, num(v), "must be in [0, 1)"));
                 }
             }
         }
@@ -637,10 +801,15 @@ impl Config {
         }
         let f = &self.fleet;
         if !(f.speed_mps > 0.0 && f.speed_mps <= 100.0) {
-            return Err(bad(file, "fleet.speed_mps", f.speed_mps, "must be a speed in (0, 100] m/s"));
+            return Err(bad(file, "fleet.speed_mps", num(f.speed_mps), "must be a speed in (0, 100] m/s"));
         }
         if !(f.endurance_s > 0.0 && f.endurance_s <= 86_400.0) {
-            return Err(bad(file, "fleet.endurance_s", f.endurance_s, "must be in (0, 86400] seconds (a day)"));
+            return Err(bad(file, "fleet.endurance_s", num(f.endurance_s), "must be in (0, 86400] seconds (a day)"));
+        }
+        for (k, v) in [("fleet.climb_rate_mps", f.climb_rate_mps), ("fleet.descent_rate_mps", f.descent_rate_mps)] {
+            if !(v > 0.0 && v <= 100.0) {
+                return Err(bad(file, k, num(v), "must be a vertical speed in (0, 100] m/s"));
+            }
         }
         if !(1..=MAX_CELLS_LIMIT).contains(&m.max_cells) {
             return Err(bad(file, "mission.max_cells", m.max_cells, &format!("must be in 1..={MAX_CELLS_LIMIT}")));
@@ -652,7 +821,7 @@ impl Config {
             return Err(bad(
                 file,
                 "mission.altitude_m",
-                format!("{h:.1}"),
+                alt(h),
                 &format!(
                     "is above safety.max_agl_m = {} m (the default 120 m is many countries' limit for small \
                      UAVs); fly lower, or raise safety.max_agl_m where your airspace allows it",
@@ -664,7 +833,7 @@ impl Config {
             return Err(bad(
                 file,
                 "mission.altitude_m",
-                format!("{h:.1}"),
+                alt(h),
                 &format!(
                     "is below safety.min_clearance_m = {} m: no waypoint could keep it",
                     self.safety.min_clearance_m
