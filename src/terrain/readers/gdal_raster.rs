@@ -24,6 +24,9 @@ use crate::{Error, Result};
 /// of it is allocated (a 3601² SRTM tile is 13 M; 400 M is a 20,000² DEM).
 pub const MAX_SAMPLES: u64 = 400_000_000;
 
+/// Samples read from GDAL at once (32 MB of `f64`).
+const STRIP_SAMPLES: usize = 4 << 20;
+
 /// Metres per unit of a band unit string (`m`, `metre`, `ft`, `US survey foot`, …), `None` when
 /// unknown or empty.
 pub fn unit_from_name(unit: &str) -> Option<f64> {
@@ -113,13 +116,103 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
     if int16_void {
         notes.push("no nodata value: int16 −32768 taken as void".into());
     }
-    // CRS: read.crs, else the file's.
-    let crs: Option<Crs> = match &opts.crs {
+    let crs = raster_crs(&ds, path, opts, format, &mut notes)?;
+    let z_u = match opts.z_unit_m {
+        Some(u) => u,
+        None => match unit_from_name(&band.unit()) {
+            Some(u) => u,
+            None => {
+                if !band.unit().trim().is_empty() {
+                    notes.push(format!("band unit `{}` not known: heights taken in metres", band.unit()));
+                }
+                1.0
+            }
+        },
+    };
+    let default_vd = if srtm_tile.is_some() { VerticalDatum::Egm96 } else { VerticalDatum::Unknown };
+    let vd = crs.as_ref().and_then(|c| c.vertical.clone()).unwrap_or(default_vd);
+    let read_block = |c0: usize, r0: usize, bw: usize, bh: usize| -> Result<Vec<f64>> {
+        if c0 + bw > w || r0 + bh > h {
+            return Err(Error::parse(
+                path,
+                format!("block {bw} × {bh} at ({c0}, {r0}) is outside the {w} × {h} raster"),
+            ));
+        }
+        // In strips of at most STRIP_SAMPLES: memory grows with the data GDAL actually decodes, so
+        // a header claiming a huge raster over a few bytes fails at its first strip instead of
+        // allocating the whole block first.
+        let rows = (STRIP_SAMPLES / bw.max(1)).max(1);
+        let mut out = Vec::new();
+        for r in (r0..r0 + bh).step_by(rows) {
+            let n = rows.min(r0 + bh - r);
+            let buf = band
+                .read_as::<f64>((c0 as isize, r as isize), (bw, n), (bw, n), None)
+                .map_err(|e| Error::parse(path, format!("corrupt or truncated raster data (GDAL: {e})")))?;
+            let (_, data) = buf.into_shape_and_vec();
+            out.extend(data.into_iter().map(|v| {
+                if !v.is_finite() || nodata.is_some_and(|nd| v == nd) || (int16_void && v == -32768.0) {
+                    f64::NAN
+                } else {
+                    v * z_u
+                }
+            }));
+        }
+        Ok(out)
+    };
+    let report = ReadReport { z_unit_m: z_u, notes, ..Default::default() };
+    match crs {
+        Some(c) if c.kind == CrsKind::Geographic => {
+            let name = match &srtm_tile {
+                Some((arcsec, name, _)) => format!("SRTM {arcsec}″ tile {name} ({} geographic)", c.name),
+                None => format!("{} {} (GDAL {driver})", kind_name(format), c.describe()),
+            };
+            let wgs84 = c.epsg == Some(4326) || srtm_tile.is_some();
+            GeoRaster {
+                ncols: w,
+                nrows: h,
+                lon_w: gt[0] + 0.5 * gt[1],
+                lat_n: gt[3] + 0.5 * gt[5],
+                dlon: gt[1],
+                dlat: -gt[5],
+                crs: name,
+                datum: if wgs84 { None } else { Some(c.definition.clone()) },
+                vertical_datum: opts.vertical_datum.clone().unwrap_or(vd),
+            }
+            .into_terrain(path, opts, ReadReport { xy_unit_m: 1.0, ..report }, &read_block)
+        }
+        crs => {
+            let u = opts.xy_unit_m.or(crs.as_ref().map(|c| c.unit_m)).unwrap_or(1.0);
+            ProjRaster {
+                ncols: w,
+                nrows: h,
+                e_w: gt[0] + 0.5 * gt[1],
+                n_n: gt[3] + 0.5 * gt[5],
+                de: gt[1],
+                dn: -gt[5],
+                unit_m: u,
+                crs,
+                vertical_datum: opts.vertical_datum.clone().unwrap_or(vd),
+            }
+            .into_terrain(path, opts, report, &read_block)
+        }
+    }
+}
+
+/// The raster's CRS: `read.crs`, else the file's (refused when a GeoTIFF or SRTM tile has one
+/// GDAL cannot resolve; other rasters without one are read as local metres, with a note).
+fn raster_crs(
+    ds: &Dataset,
+    path: &Path,
+    opts: &ReadOptions,
+    format: TerrainFormat,
+    notes: &mut Vec<String>,
+) -> Result<Option<Crs>> {
+    let crs = match &opts.crs {
         Some(s) => parse_user_crs(s)?,
         None => match ds.spatial_ref() {
-            Ok(srs) => match check_authority(&srs, path).and_then(|()| {
-                Crs::from_srs(&srs).map_err(|e| Error::parse(path, format!("unusable CRS: {e}")))
-            })? {
+            Ok(srs) => match check_authority(&srs, path)
+                .and_then(|()| Crs::from_srs(&srs).map_err(|e| Error::parse(path, format!("unusable CRS: {e}"))))?
+            {
                 Some(c) => Some(c),
                 // A GeoTIFF whose keys GDAL could only turn into a local CRS names a CRS it does
                 // not know: refuse rather than read degrees or feet as metres.
@@ -170,79 +263,7 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
             },
         },
     };
-    let z_u = match opts.z_unit_m {
-        Some(u) => u,
-        None => match unit_from_name(&band.unit()) {
-            Some(u) => u,
-            None => {
-                if !band.unit().trim().is_empty() {
-                    notes.push(format!("band unit `{}` not known: heights taken in metres", band.unit()));
-                }
-                1.0
-            }
-        },
-    };
-    let default_vd = if srtm_tile.is_some() { VerticalDatum::Egm96 } else { VerticalDatum::Unknown };
-    let vd = crs.as_ref().and_then(|c| c.vertical.clone()).unwrap_or(default_vd);
-    let read_block = |c0: usize, r0: usize, bw: usize, bh: usize| -> Result<Vec<f64>> {
-        if c0 + bw > w || r0 + bh > h {
-            return Err(Error::parse(
-                path,
-                format!("block {bw} × {bh} at ({c0}, {r0}) is outside the {w} × {h} raster"),
-            ));
-        }
-        let buf = band
-            .read_as::<f64>((c0 as isize, r0 as isize), (bw, bh), (bw, bh), None)
-            .map_err(|e| Error::parse(path, format!("corrupt or truncated raster data (GDAL: {e})")))?;
-        let (_, data) = buf.into_shape_and_vec();
-        Ok(data
-            .into_iter()
-            .map(|v| {
-                if !v.is_finite() || nodata.is_some_and(|nd| v == nd) || (int16_void && v == -32768.0) {
-                    f64::NAN
-                } else {
-                    v * z_u
-                }
-            })
-            .collect())
-    };
-    let report = ReadReport { z_unit_m: z_u, notes, ..Default::default() };
-    match crs {
-        Some(c) if c.kind == CrsKind::Geographic => {
-            let name = match &srtm_tile {
-                Some((arcsec, name, _)) => format!("SRTM {arcsec}″ tile {name} ({} geographic)", c.name),
-                None => format!("{} {} (GDAL {driver})", kind_name(format), c.describe()),
-            };
-            let wgs84 = c.epsg == Some(4326) || srtm_tile.is_some();
-            GeoRaster {
-                ncols: w,
-                nrows: h,
-                lon_w: gt[0] + 0.5 * gt[1],
-                lat_n: gt[3] + 0.5 * gt[5],
-                dlon: gt[1],
-                dlat: -gt[5],
-                crs: name,
-                datum: if wgs84 { None } else { Some(c.definition.clone()) },
-                vertical_datum: opts.vertical_datum.clone().unwrap_or(vd),
-            }
-            .into_terrain(path, opts, ReadReport { xy_unit_m: 1.0, ..report }, &read_block)
-        }
-        crs => {
-            let u = opts.xy_unit_m.or(crs.as_ref().map(|c| c.unit_m)).unwrap_or(1.0);
-            ProjRaster {
-                ncols: w,
-                nrows: h,
-                e_w: gt[0] + 0.5 * gt[1],
-                n_n: gt[3] + 0.5 * gt[5],
-                de: gt[1],
-                dn: -gt[5],
-                unit_m: u,
-                crs,
-                vertical_datum: opts.vertical_datum.clone().unwrap_or(vd),
-            }
-            .into_terrain(path, opts, report, &read_block)
-        }
-    }
+    Ok(crs)
 }
 
 /// Refuses a CRS whose EPSG code names a CRS of another kind in the EPSG database (a corrupt
@@ -262,7 +283,13 @@ fn check_authority(srs: &gdal::spatial_ref::SpatialRef, path: &Path) -> Result<(
             format!(
                 "corrupt CRS: the file's {} CRS carries the code EPSG:{code}, which is `{}`, a CRS of another kind \
                  (geocentric, projected or geographic); fix its GeoKeys or give read.crs",
-                if srs.is_projected() { "projected" } else if srs.is_geographic() { "geographic" } else { "" },
+                if srs.is_projected() {
+                    "projected"
+                } else if srs.is_geographic() {
+                    "geographic"
+                } else {
+                    ""
+                },
                 db.name().unwrap_or_default()
             ),
         ));
