@@ -163,7 +163,8 @@ fn check_sizes(path: &Path) -> Result<()> {
     let len = f.get_ref().metadata().map_err(io)?.len();
     let raw = las::raw::Header::read_from(&mut f)
         .map_err(|e| Error::parse(path, format!("not a readable LAS/LAZ file: {e}")))?;
-    let bad = |what: String| Error::parse(path, format!("corrupt LAS header: {what}, past the end of the {len}-byte file"));
+    let bad =
+        |what: String| Error::parse(path, format!("corrupt LAS header: {what}, past the end of the {len}-byte file"));
     let start = u64::from(raw.offset_to_point_data);
     if start > len {
         return Err(bad(format!("the points start at byte {start}")));
@@ -246,18 +247,12 @@ fn read_points(reader: &mut las::Reader, path: &Path, mut each: impl FnMut(&las:
     Ok(())
 }
 
-/// Reads a LAS/LAZ file into a DTM (the grid) and a DSM.
-pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
-    crate::geo::crs::init_gdal();
-    check_sizes(path)?;
-    let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let mut reader = las::Reader::new(std::io::BufReader::new(f))
-        .map_err(|e| Error::parse(path, format!("not a readable LAS/LAZ file: {e}")))?;
-    let header = reader.header().clone();
-    let mut notes = Vec::new();
+/// The cloud's CRS: `read.crs`, else the WKT VLR (when the header flags it), the GeoTIFF keys, an
+/// unflagged WKT, or none (local metres, with a note).
+fn cloud_crs(header: &las::Header, path: &Path, opts: &ReadOptions, notes: &mut Vec<String>) -> Result<Option<Crs>> {
     let wkt = header.get_wkt_crs_bytes().map(|b| String::from_utf8_lossy(b).trim_end_matches('\0').trim().to_string());
     // CRS: user > WKT (when flagged) > GeoTIFF keys > WKT > none.
-    let crs: Option<Crs> = match &opts.crs {
+    let crs = match &opts.crs {
         Some(s) => parse_user_crs(s)?,
         None => {
             let from_wkt = |w: &str| crs_from_wkt(w, path);
@@ -277,31 +272,22 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             c
         }
     };
-    if crs.as_ref().is_some_and(|c| c.kind == CrsKind::Geographic) {
-        return Err(Error::parse(
-            path,
-            "point clouds in geographic degrees are not supported; reproject to a projected CRS",
-        ));
-    }
-    let xy_u = opts.xy_unit_m.or(crs.as_ref().map(|c| c.unit_m)).unwrap_or(1.0);
-    let z_u = match (opts.z_unit_m, crs.as_ref().and_then(|c| c.vertical_unit_m)) {
-        (Some(u), _) => u,
-        (None, Some(u)) => u,
-        (None, None) => {
-            if (xy_u - 1.0).abs() > 1e-12 {
-                notes.push(format!("no vertical unit in the file: heights taken in the horizontal unit ({xy_u} m)"));
-            }
-            xy_u
-        }
-    };
-    let vd = opts
-        .vertical_datum
-        .clone()
-        .or_else(|| crs.as_ref().and_then(|c| c.vertical.clone()))
-        .unwrap_or(crate::geo::VerticalDatum::Unknown);
+    Ok(crs)
+}
+
+/// The `read.window` as a box `[e_min, n_min, e_max, n_max]` in the cloud's CRS units, through a
+/// provisional georeference at the data's corner; errors when it misses the data or there is no CRS.
+fn window_box(
+    header: &las::Header,
+    path: &Path,
+    opts: &ReadOptions,
+    crs: Option<&Crs>,
+    xy_u: f64,
+    vd: &crate::geo::VerticalDatum,
+) -> Result<Option<[f64; 4]>> {
     // Window: a box in CRS units through a provisional georeference at the data's corner.
     let b = header.bounds();
-    let window_box = match (&opts.window, &crs) {
+    let window_box = match (&opts.window, crs) {
         (Some(w), Some(c)) => {
             let g = GeoRef::projected(&c.definition, c.epsg, &c.name, b.min.x, b.min.y, vd.clone())
                 .map_err(|e| Error::parse(path, e.to_string()))?;
@@ -333,6 +319,70 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         }
         _ => None,
     };
+    Ok(window_box)
+}
+
+/// The DSM on the DTM's grid: the highest non-noise return per cell (cells `[i·c, (i + 1)·c)`),
+/// never below the DTM, `NaN` where no return fell; and how many returns were binned.
+fn dsm_over(surface: &[[f64; 3]], z: &[f64], grid: &NodeGrid, hi: [f64; 2]) -> (Vec<f64>, u64) {
+    let (nx, ny, c) = (grid.nx, grid.ny, grid.dx);
+    let [x_hi, y_hi] = hi;
+    let mut dsm = vec![f64::NAN; nx * ny];
+    let mut dsm_points = 0u64;
+    for p in surface {
+        // Cells are [i·c, (i + 1)·c); a return on the far edge of the ground box joins the last.
+        let (fi, fj) = (p[0] / c, p[1] / c);
+        if fi < 0.0 || fj < 0.0 || p[0] > x_hi || p[1] > y_hi {
+            continue;
+        }
+        let (i, j) = ((fi as usize).min(nx - 1), (fj as usize).min(ny - 1));
+        let k = j * nx + i;
+        dsm_points += 1;
+        if dsm[k].is_nan() || dsm[k] < p[2] {
+            dsm[k] = p[2];
+        }
+    }
+    for (d, g) in dsm.iter_mut().zip(z) {
+        if d.is_finite() && *d < *g {
+            *d = *g;
+        }
+    }
+    (dsm, dsm_points)
+}
+
+/// Reads a LAS/LAZ file into a DTM (the grid) and a DSM.
+pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
+    crate::geo::crs::init_gdal();
+    check_sizes(path)?;
+    let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut reader = las::Reader::new(std::io::BufReader::new(f))
+        .map_err(|e| Error::parse(path, format!("not a readable LAS/LAZ file: {e}")))?;
+    let header = reader.header().clone();
+    let mut notes = Vec::new();
+    let crs = cloud_crs(&header, path, opts, &mut notes)?;
+    if crs.as_ref().is_some_and(|c| c.kind == CrsKind::Geographic) {
+        return Err(Error::parse(
+            path,
+            "point clouds in geographic degrees are not supported; reproject to a projected CRS",
+        ));
+    }
+    let xy_u = opts.xy_unit_m.or(crs.as_ref().map(|c| c.unit_m)).unwrap_or(1.0);
+    let z_u = match (opts.z_unit_m, crs.as_ref().and_then(|c| c.vertical_unit_m)) {
+        (Some(u), _) => u,
+        (None, Some(u)) => u,
+        (None, None) => {
+            if (xy_u - 1.0).abs() > 1e-12 {
+                notes.push(format!("no vertical unit in the file: heights taken in the horizontal unit ({xy_u} m)"));
+            }
+            xy_u
+        }
+    };
+    let vd = opts
+        .vertical_datum
+        .clone()
+        .or_else(|| crs.as_ref().and_then(|c| c.vertical.clone()))
+        .unwrap_or(crate::geo::VerticalDatum::Unknown);
+    let window_box = window_box(&header, path, opts, crs.as_ref(), xy_u, &vd)?;
     let (mut ground, mut surface) = (Vec::new(), Vec::new());
     let mut read_n = 0u64;
     let keep = |x: f64, y: f64| window_box.is_none_or(|bx| x >= bx[0] && x <= bx[2] && y >= bx[1] && y <= bx[3]);
@@ -416,27 +466,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         &format!("grid nodes (outside the ground TIN or under a TIN edge longer than max_edge_m = {max_edge:.2} m)"),
     )?;
     fill_holes(&mut z, nx, ny).map_err(|e| Error::parse(path, e.to_string()))?;
-    // DSM: highest non-noise return per cell, never below the DTM.
-    let mut dsm = vec![f64::NAN; nx * ny];
-    let mut dsm_points = 0u64;
-    for p in &surface {
-        // Cells are [i·c, (i + 1)·c); a return on the far edge of the ground box joins the last.
-        let (fi, fj) = (p[0] / c, p[1] / c);
-        if fi < 0.0 || fj < 0.0 || p[0] > x_hi || p[1] > y_hi {
-            continue;
-        }
-        let (i, j) = ((fi as usize).min(nx - 1), (fj as usize).min(ny - 1));
-        let k = j * nx + i;
-        dsm_points += 1;
-        if dsm[k].is_nan() || dsm[k] < p[2] {
-            dsm[k] = p[2];
-        }
-    }
-    for (d, g) in dsm.iter_mut().zip(&z) {
-        if d.is_finite() && *d < *g {
-            *d = *g;
-        }
-    }
+    let (dsm, dsm_points) = dsm_over(&surface, &z, &grid, [x_hi, y_hi]);
     let mut report = ReadReport {
         points_read: read_n,
         points_kept: ground.len() as u64,
