@@ -497,7 +497,12 @@ fn aoi_coordinates(file: &str, a: &AoiConfig) -> Result<()> {
         if let Some(v) = v
             && !(v.abs() <= MAX_LOCAL_M)
         {
-            return Err(bad(file, &format!("aoi.{k}"), num(v), &format!("must be local metres within ±{MAX_LOCAL_M:e}")));
+            return Err(bad(
+                file,
+                &format!("aoi.{k}"),
+                num(v),
+                &format!("must be local metres within ±{MAX_LOCAL_M:e}"),
+            ));
         }
     }
     for (k, v) in geo {
@@ -601,6 +606,16 @@ impl Config {
         if self.name.trim().is_empty() || self.name.contains(['/', '\\']) || self.name == "." || self.name == ".." {
             return Err(bad(file, "name", format!("{:?}", self.name), "must be a non-empty name without slashes"));
         }
+        self.validate_terrain(file)?;
+        if let Some(a) = &self.aoi {
+            self.validate_aoi(file, a)?;
+        }
+        self.validate_no_fly(file)?;
+        self.validate_mission_and_fleet(file)
+    }
+
+    /// The `[terrain]` table: the synthetic spec in range, or a terrain file that is a file.
+    fn validate_terrain(&self, file: &str) -> Result<()> {
         match &self.terrain {
             TerrainConfig::Synthetic { width_m, height_m, points_per_side, noise_sigma_m, .. } => {
                 for (k, v) in [("terrain.width_m", *width_m), ("terrain.height_m", *height_m)] {
@@ -642,101 +657,104 @@ impl Config {
                 }
             }
         }
-        if let Some(a) = &self.aoi {
-            for (k, v) in [("aoi.min_cell_coverage", a.min_cell_coverage), ("aoi.max_cell_void", a.max_cell_void)] {
-                if let Some(v) = v
-                    && !(0.0..=1.0).contains(&v)
-                {
-                    return Err(bad(file, k, num(v), "must be a share in [0, 1]"));
-                }
+        Ok(())
+    }
+
+    /// The `[aoi]` table: one kind of area, whole, in range, and a polygon that is one.
+    fn validate_aoi(&self, file: &str, a: &AoiConfig) -> Result<()> {
+        for (k, v) in [("aoi.min_cell_coverage", a.min_cell_coverage), ("aoi.max_cell_void", a.max_cell_void)] {
+            if let Some(v) = v
+                && !(0.0..=1.0).contains(&v)
+            {
+                return Err(bad(file, k, num(v), "must be a share in [0, 1]"));
             }
-            aoi_coordinates(file, a)?;
-            let kinds = [
-                a.local().is_some(),
-                a.geographic().is_some(),
-                a.polygon.is_some(),
-                a.polygon_local.is_some(),
-                a.polygon_file.is_some(),
-            ];
-            if kinds.iter().filter(|k| **k).count() > 1 {
+        }
+        aoi_coordinates(file, a)?;
+        let kinds = [
+            a.local().is_some(),
+            a.geographic().is_some(),
+            a.polygon.is_some(),
+            a.polygon_local.is_some(),
+            a.polygon_file.is_some(),
+        ];
+        if kinds.iter().filter(|k| **k).count() > 1 {
+            return Err(bad(
+                file,
+                "aoi",
+                "more than one area",
+                "give one of: x_min…y_max, lat_min…lon_max, polygon, polygon_local or polygon_file",
+            ));
+        }
+        if a.holes.is_some() && !(a.polygon.is_some() || a.polygon_local.is_some()) {
+            return Err(bad(
+                file,
+                "aoi.holes",
+                "without a polygon",
+                "holes go with polygon or polygon_local (files carry their own)",
+            ));
+        }
+        let geographic_polygon = a.polygon.is_some() || a.polygon_file.is_some();
+        if geographic_polygon && matches!(self.terrain, TerrainConfig::Synthetic { .. }) {
+            return Err(bad(
+                file,
+                if a.polygon.is_some() { "aoi.polygon" } else { "aoi.polygon_file" },
+                "in latitude/longitude",
+                "a synthetic terrain has no georeference: give aoi.polygon_local in metres",
+            ));
+        }
+        if let Some(f) = &a.polygon_file {
+            let p = self.resolve_path(f);
+            if !p.is_file() {
                 return Err(bad(
                     file,
-                    "aoi",
-                    "more than one area",
-                    "give one of: x_min…y_max, lat_min…lon_max, polygon, polygon_local or polygon_file",
+                    "aoi.polygon_file",
+                    format!("{:?}", f.display().to_string()),
+                    &format!("file not found (looked for {}; paths are relative to the config file)", p.display()),
                 ));
             }
-            if a.holes.is_some() && !(a.polygon.is_some() || a.polygon_local.is_some()) {
-                return Err(bad(
-                    file,
-                    "aoi.holes",
-                    "without a polygon",
-                    "holes go with polygon or polygon_local (files carry their own)",
-                ));
-            }
-            let geographic_polygon = a.polygon.is_some() || a.polygon_file.is_some();
-            if geographic_polygon && matches!(self.terrain, TerrainConfig::Synthetic { .. }) {
-                return Err(bad(
-                    file,
-                    if a.polygon.is_some() { "aoi.polygon" } else { "aoi.polygon_file" },
-                    "in latitude/longitude",
-                    "a synthetic terrain has no georeference: give aoi.polygon_local in metres",
-                ));
-            }
-            if let Some(f) = &a.polygon_file {
-                let p = self.resolve_path(f);
-                if !p.is_file() {
-                    return Err(bad(
-                        file,
-                        "aoi.polygon_file",
-                        format!("{:?}", f.display().to_string()),
-                        &format!("file not found (looked for {}; paths are relative to the config file)", p.display()),
-                    ));
-                }
-            }
-            if let Some(v) = a.polygon_local.as_ref().or(a.polygon.as_ref()) {
-                let key = if a.polygon_local.is_some() { "aoi.polygon_local" } else { "aoi.polygon" };
-                crate::mission::area::Polygon::new(v.clone(), a.holes.clone().unwrap_or_default(), key)
-                    .map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
-            }
-            if a.has_polygon() {
-                // nothing more to check here: the polygon is placed on the terrain when it is loaded
-            } else {
-                match (a.local(), a.geographic()) {
-                    (Some(r), None) => {
-                        if Rect::new(r[0], r[1], r[2], r[3]).is_err() {
-                            return Err(bad(
-                                file,
-                                "aoi",
-                                format!("{r:?}"),
-                                "needs finite x_min < x_max and y_min < y_max",
-                            ));
-                        }
+        }
+        if let Some(v) = a.polygon_local.as_ref().or(a.polygon.as_ref()) {
+            let key = if a.polygon_local.is_some() { "aoi.polygon_local" } else { "aoi.polygon" };
+            crate::mission::area::Polygon::new(v.clone(), a.holes.clone().unwrap_or_default(), key)
+                .map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
+        }
+        if a.has_polygon() {
+            // nothing more to check here: the polygon is placed on the terrain when it is loaded
+        } else {
+            match (a.local(), a.geographic()) {
+                (Some(r), None) => {
+                    if Rect::new(r[0], r[1], r[2], r[3]).is_err() {
+                        return Err(bad(file, "aoi", format!("{r:?}"), "needs finite x_min < x_max and y_min < y_max"));
                     }
-                    (None, Some(w)) => {
-                        w.validate().map_err(|e| bad(file, "aoi", "lat/lon box", &e.to_string()))?;
-                        if matches!(self.terrain, TerrainConfig::Synthetic { .. }) {
-                            return Err(bad(
-                                file,
-                                "aoi",
-                                "lat/lon box",
-                                "a synthetic terrain has no georeference: give x_min, y_min, x_max, y_max in metres",
-                            ));
-                        }
-                    }
-                    (None, None) if a.min_cell_coverage.is_some() || a.max_cell_void.is_some() => {}
-                    _ => {
+                }
+                (None, Some(w)) => {
+                    w.validate().map_err(|e| bad(file, "aoi", "lat/lon box", &e.to_string()))?;
+                    if matches!(self.terrain, TerrainConfig::Synthetic { .. }) {
                         return Err(bad(
                             file,
                             "aoi",
-                            "incomplete",
-                            "give all of x_min, y_min, x_max, y_max (local metres), all of lat_min, lat_max, lon_min, \
-                         lon_max, or a polygon (polygon, polygon_local, polygon_file)",
+                            "lat/lon box",
+                            "a synthetic terrain has no georeference: give x_min, y_min, x_max, y_max in metres",
                         ));
                     }
                 }
+                (None, None) if a.min_cell_coverage.is_some() || a.max_cell_void.is_some() => {}
+                _ => {
+                    return Err(bad(
+                        file,
+                        "aoi",
+                        "incomplete",
+                        "give all of x_min, y_min, x_max, y_max (local metres), all of lat_min, lat_max, lon_min, \
+                     lon_max, or a polygon (polygon, polygon_local, polygon_file)",
+                    ));
+                }
             }
         }
+        Ok(())
+    }
+
+    /// The `[[no_fly]]` zones: one polygon each, and files that are there.
+    fn validate_no_fly(&self, file: &str) -> Result<()> {
         for (k, z) in self.no_fly.iter().enumerate() {
             let key = format!("no_fly[{k}]");
             let given = [z.polygon.is_some(), z.polygon_local.is_some(), z.file.is_some()];
@@ -768,6 +786,11 @@ impl Config {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// Exports, fit, camera, mission, fleet, safety, solver and variants.
+    fn validate_mission_and_fleet(&self, file: &str) -> Result<()> {
         self.export.options.validate().map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
         self.fit.validate().map_err(|e| Error::Config { file: file.to_string(), message: format!("fit: {e}") })?;
         self.camera(file)?;
