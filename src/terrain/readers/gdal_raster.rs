@@ -24,6 +24,10 @@ use crate::{Error, Result};
 /// of it is allocated (a 3601² SRTM tile is 13 M; 400 M is a 20,000² DEM).
 pub const MAX_SAMPLES: u64 = 400_000_000;
 
+/// Largest block (tile or strip, times the bands interleaved in it) GDAL may decode, in samples
+/// (one band of 10,000²; real tiles are 256² to 2048², strips a few rows).
+pub const MAX_BLOCK_SAMPLES: u64 = 100_000_000;
+
 /// Samples read from GDAL at once (32 MB of `f64`).
 const STRIP_SAMPLES: usize = 4 << 20;
 
@@ -111,6 +115,23 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
     }
     let band = ds.rasterband(1).map_err(|e| Error::parse(path, format!("band 1: {e}")))?;
     let band_type = band.band_type();
+    let (bx, by) = band.block_size();
+    let bands = ds.raster_count() as u64;
+    let block = (bx as u64).saturating_mul(by as u64).saturating_mul(bands);
+    if block > MAX_BLOCK_SAMPLES {
+        // GDAL allocates (and zeroes) a whole block, of every band when they are interleaved, to
+        // decode it: a corrupt TileWidth, RowsPerStrip or SamplesPerPixel would take gigabytes
+        // for a file of a few kB.
+        return Err(Error::parse(
+            path,
+            format!(
+                "the raster's blocks (tiles or strips) are {bx} × {by} samples × {bands} band(s) = {block} samples \
+                 ({} MB each), more than {MAX_BLOCK_SAMPLES}: a corrupt header, or re-tile it (gdal_translate -co \
+                 TILED=YES) or keep only the height band (-b 1)",
+                block.saturating_mul(u64::from(band_type.bytes())) >> 20
+            ),
+        ));
+    }
     let nodata = band.no_data_value();
     let int16_void = nodata.is_none() && band_type == GdalDataType::Int16;
     if int16_void {
