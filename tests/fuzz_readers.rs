@@ -66,6 +66,9 @@ static ALLOC: Counting = Counting;
 /// Largest single Rust allocation a case may make. The seeds need a few MB; a header that
 /// makes a reader ask for more than this was trusted before it was checked.
 const ALLOC_CAP: usize = 256 << 20;
+/// Largest resident-memory peak a case may reach (GDAL's and the decoders' own allocations
+/// included), measured per case through `/proc/self/clear_refs` and `VmHWM`.
+const RSS_CAP_KB: u64 = 1 << 20;
 /// The child's address-space limit (KiB) for what GDAL and the decoders allocate themselves.
 const ADDRESS_SPACE_KB: u64 = 4 << 20;
 /// A case slower than this is a hang.
@@ -93,6 +96,7 @@ struct Stats {
     hangs: usize,
     wrong: usize,
     largest_alloc: usize,
+    largest_rss_kb: u64,
     over_cap: usize,
     seconds: f64,
     notes: Vec<String>,
@@ -101,7 +105,7 @@ struct Stats {
 impl Stats {
     fn line(&self, reader: &str) -> String {
         format!(
-            "FUZZ {reader}: cases {} ok {} err {} panics {} hangs {} wrong {} over_cap {} largest_alloc_MiB {:.1} wall_s {:.1}",
+            "FUZZ {reader}: cases {} ok {} err {} panics {} hangs {} wrong {} over_cap {} largest_alloc_MiB {:.1} peak_rss_MiB {} wall_s {:.1}",
             self.cases,
             self.ok,
             self.err,
@@ -110,6 +114,7 @@ impl Stats {
             self.wrong,
             self.over_cap,
             self.largest_alloc as f64 / (1 << 20) as f64,
+            self.largest_rss_kb >> 10,
             self.seconds
         )
     }
@@ -125,6 +130,7 @@ impl Stats {
             wrong: num("wrong")? as usize,
             over_cap: num("over_cap")? as usize,
             largest_alloc: (num("largest_alloc_MiB")? * (1 << 20) as f64) as usize,
+            largest_rss_kb: num("peak_rss_MiB")? as u64 * 1024,
             seconds: num("wall_s")?,
             notes: Vec::new(),
         })
@@ -623,11 +629,18 @@ fn run_cases(reader: &str, from: usize, cases: usize) -> Stats {
         let mut rng = ChaCha8Rng::seed_from_u64(index << 32 | k as u64);
         eprintln!("CASE {reader} {k}");
         LARGEST.store(0, Ordering::Relaxed);
+        let _ = std::fs::write("/proc/self/clear_refs", "5"); // resets VmHWM to the current RSS
         let t = Instant::now();
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| runner(&mut rng, k)));
         let secs = t.elapsed().as_secs_f64();
         let big = LARGEST.load(Ordering::Relaxed);
         st.largest_alloc = st.largest_alloc.max(big);
+        let rss = peak_rss_kb();
+        st.largest_rss_kb = st.largest_rss_kb.max(rss);
+        if rss > RSS_CAP_KB {
+            st.over_cap += 1;
+            st.notes.push(format!("case {k}: resident memory peaked at {} MiB", rss >> 10));
+        }
         if big > ALLOC_CAP {
             st.over_cap += 1;
             st.notes.push(format!("case {k}: a {} MiB allocation", big >> 20));
@@ -658,6 +671,14 @@ fn run_cases(reader: &str, from: usize, cases: usize) -> Stats {
     let _ = std::panic::take_hook();
     st.seconds = t0.elapsed().as_secs_f64();
     st
+}
+
+/// This process's resident-memory peak (VmHWM), KiB; 0 where /proc is not there.
+fn peak_rss_kb() -> u64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|t| t.lines().find(|l| l.starts_with("VmHWM:"))?.split_whitespace().nth(1)?.parse().ok())
+        .unwrap_or(0)
 }
 
 /// Runs `reader`'s cases in a child process under the address-space limit.
