@@ -10,8 +10,7 @@
 //! aborts, non-metric instances, exports of broken results, the misleading messages, and every
 //! config key's bounds (a walk over the resolved `experiments/quick.toml`: each numeric key at
 //! −1e300, 1e300 and NaN, each key with a value of the wrong type, an unknown key in each table).
-//! Cases the lead is fixing in `src/routing/` are `pending` (reported, not failed; the ignored
-//! `pending_cases_pass` runs them strictly). The summary line counts inputs tried, clean errors,
+//! A case whose fix is in progress can be marked `pending` (reported, not failed). The summary line counts inputs tried, clean errors,
 //! panics, hangs and wrong answers.
 
 use std::collections::BTreeMap;
@@ -101,6 +100,7 @@ impl Case {
         self.results = true;
         self
     }
+    #[allow(dead_code)] // no case is pending today
     fn pending(mut self, why: &'static str) -> Self {
         self.pending = Some(why);
         self
@@ -486,10 +486,10 @@ fn instance_cases() -> Vec<Case> {
                 i["waypoint_ids"] = serde_json::json!([]);
                 i["dist"] = serde_json::json!({"size": 1, "data": [0.0]});
             }),
-            2,
-            &["i.json", "waypoint"],
+            // nothing to visit is a valid instance: the empty route set, optimal (HiGHS not run)
+            0,
+            &[],
         )
-        .pending("0-waypoint solve panics in the HiGHS bindings: lead fixing in src/routing/")
         .then_args(&["--warm-start", "none"]),
         case("a missing instance", &["solve", "nowhere.json"], 1, &["nowhere.json"]),
     ]
@@ -767,10 +767,3 @@ fn bad_inputs_are_refused_cleanly() {
     report(&results, false);
 }
 
-#[test]
-#[ignore = "cases the lead is fixing in src/routing/: cargo test --test bad_input -- --ignored"]
-fn pending_cases_pass() {
-    let cases: Vec<Case> = all_cases().into_iter().filter(|c| c.pending.is_some()).collect();
-    assert!(!cases.is_empty());
-    report(&run_all(&cases), true);
-}

@@ -72,7 +72,7 @@ pub fn explain_infeasibility_with(inst: &Instance, allow_empty_routes: bool) -> 
         .collect();
     for &(i, rt) in too_far.iter().take(5) {
         reasons.push(format!(
-            "waypoint {} (node {i}) needs a round trip of {rt:.1} m from the depot, over the route bound D = {d} m",
+            "waypoint {} (node {i}) needs a round trip of {rt:.1} m from the depot, over the route bound D = {d:.1} m",
             inst.waypoint_ids[i - 1]
         ));
     }
@@ -85,7 +85,7 @@ pub fn explain_infeasibility_with(inst: &Instance, allow_empty_routes: bool) -> 
         if k > m {
             reasons.push(format!(
                 "the waypoints need at least {k} UAVs: any routes covering them total at least the minimum \
-                 spanning tree, {mst:.1} m, and {m} UAV(s) fly at most {m} × {d} m = {:.1} m",
+                 spanning tree, {mst:.1} m, and {m} UAV(s) fly at most {m} × {d:.1} m = {:.1} m",
                 m as f64 * d
             ));
         }

@@ -62,7 +62,7 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
     let (far, frt) = bounds::farthest_round_trip(inst);
     if frt > d_max * (1.0 + tol::LENGTH_REL) {
         fs.why_not_fewer = format!(
-            "no fleet size can do: waypoint {} (node {far}) needs a round trip of {frt:.1} m, over D = {d_max} m",
+            "no fleet size can do: waypoint {} (node {far}) needs a round trip of {frt:.1} m, over D = {d_max:.1} m",
             inst.waypoint_ids[far - 1]
         );
         return Ok(fs);
@@ -75,7 +75,7 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
     }
     fs.why_not_fewer = if k0 > 1 {
         format!(
-            "{} UAV(s) fly at most {} × {d_max} m = {:.1} m, less than the minimum spanning tree over depot and \
+            "{} UAV(s) fly at most {} × {d_max:.1} m = {:.1} m, less than the minimum spanning tree over depot and \
              waypoints, {mst:.1} m, which any covering routes exceed",
             k0 - 1,
             k0 - 1,
@@ -124,7 +124,7 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
         }
         if r.status == SolveStatus::Infeasible {
             fs.attempts.push(FleetAttempt { uavs: k, outcome: "infeasible (HiGHS)".into() });
-            fs.why_not_fewer = format!("HiGHS proved {k} UAV(s) infeasible (two-index model, {d_max} m per route)");
+            fs.why_not_fewer = format!("HiGHS proved {k} UAV(s) infeasible (two-index model, {d_max:.1} m per route)");
         } else {
             fs.attempts.push(FleetAttempt { uavs: k, outcome: format!("undecided ({})", r.status) });
             fs.why_not_fewer = format!("{k} UAV(s) undecided within the time limit ({})", r.status);

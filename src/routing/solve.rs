@@ -146,7 +146,7 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         res.infeasibility = Some(match why {
             Some(w) => w,
             None => format!(
-                "HiGHS proved the {} model infeasible: no {m} routes from the depot, each at most D = {d_max} m, \
+                "HiGHS proved the {} model infeasible: no {m} routes from the depot, each at most D = {d_max:.1} m, \
                  cover all {n} waypoints",
                 settings.formulation
             ),
@@ -694,7 +694,7 @@ impl Bisection {
         }
         if res.status == SolveStatus::Infeasible {
             res.infeasibility = Some(format!(
-                "HiGHS proved that no {} routes of at most D = {} m cover all {} waypoints",
+                "HiGHS proved that no {} routes of at most D = {:.1} m cover all {} waypoints",
                 inst.fleet.uavs,
                 inst.fleet.route_bound_m,
                 inst.n()
