@@ -14,7 +14,12 @@ between the FITPACK rows that bracket it on FITPACK's Pareto front of coefficien
 "extrapolated" when none do), the ratio, and the wall times
 of terraplan and of the bracketing FITPACK fits (median and fastest of 7 each).
 
+Real scenes (results/bench/fit_real.csv, no noise-free surface): s = m·(f·r)² for f in REAL_FACTORS
+around every RMSE r of terraplan's rows, and the comparison is on the RMSE against the data; the
+compare file is then fit_real_compare.csv, with FITPACK's max error beside its coefficient count.
+
 Usage:  python3 scripts/fitpack_compare.py [results/bench/fit.csv]            # fit, then compare
+        python3 scripts/fitpack_compare.py results/bench/fit_real.csv
         python3 scripts/fitpack_compare.py --compare-only [results/bench/fit.csv]
 Needs:  pip install scipy numpy
 """
@@ -35,6 +40,8 @@ COLUMNS = [
     "seconds_min",
 ]
 FACTORS = [0.8, 0.9, 0.95, 1.0, 1.1, 1.25, 1.5, 2.0, 4.0, 8.0]
+# Real scenes: FITPACK's target RMSE as these multiples of each terraplan RMSE.
+REAL_FACTORS = [0.8, 0.9, 1.0, 1.1, 1.25]
 REPEATS = 7
 
 
@@ -50,12 +57,21 @@ def load(grid_dir: Path, scene: str):
     return h, x, y, z, truth
 
 
-def fit_rows(h, x, y, z, truth):
+def smoothings(h, z, truth, ours):
+    """(label, s) pairs: k·m·σ² for the synthetic scenes (noise σ known); for a real scene (no
+    truth), s = m·(f·r)² around every RMSE r of terraplan's rows, so that FITPACK's RMSE brackets it."""
+    m = z.size
+    if truth is not None:
+        return [(f"s={k:g}*m*sigma^2", k * m * h["sigma_m"] ** 2) for k in FACTORS]
+    rs = sorted({float(r["rmse_data"]) for r in ours if r["scene"] == h["scene"]})
+    ss = sorted({round(m * (f * r) ** 2, 3) for r in rs for f in REAL_FACTORS})
+    return [(f"s={s:g}", s) for s in ss if s > 0]
+
+
+def fit_rows(h, x, y, z, truth, ours):
     rows = []
     m = z.size
-    sigma = h["sigma_m"]
-    for k in FACTORS:
-        s = k * m * sigma**2
+    for label, s in smoothings(h, z, truth, ours):
         # RectBivariateSpline wants z[i, j] at (x[i], y[j]); our grid is z[j, i]. Median of REPEATS
         # runs, as on the Rust side (the machine is shared).
         zt = np.ascontiguousarray(z.T)
@@ -73,7 +89,7 @@ def fit_rows(h, x, y, z, truth):
         row = {
             "scene": h["scene"],
             "points": m,
-            "method": f"fitpack s={k:g}*m*sigma^2",
+            "method": f"fitpack {label}",
             "seconds": f"{secs:.4f}",
             "control_points": ncoef,
             "rmse_data": f"{np.sqrt(np.mean(err**2)):.6f}",
@@ -92,35 +108,39 @@ def fit_rows(h, x, y, z, truth):
             d = fit - truth
             row["rmse_truth"] = f"{np.sqrt(np.mean(d**2)):.6f}"
             row["max_error_truth"] = f"{np.max(np.abs(d)):.6f}"
-        print(f"{h['scene']:8} k={k:<4g} {secs:8.3f} s  coef {ncoef:7d}  rmse_data {row['rmse_data']}  "
+        print(f"{h['scene']:8} {label:<18} {secs:8.3f} s  coef {ncoef:7d}  rmse_data {row['rmse_data']}  "
               f"rmse_truth {row['rmse_truth']}  max {row['max_error']}", flush=True)
         rows.append(row)
     return rows
 
 
 def compare(out: Path):
-    """Writes fit_compare.csv beside `out` and prints it (see the module docs)."""
+    """Writes <out stem>_compare.csv beside `out` and prints it (see the module docs). Accuracy is the
+    RMSE against the noise-free surface where the scene has one, else against the data."""
     import math
 
     with out.open() as f:
         rows = list(csv.DictReader(f))
     lines = []
-    header = ("scene,method,control_points,rmse_truth,fitpack_control_points_at_equal_rmse,ratio,"
-              "seconds,seconds_min,fitpack_seconds,fitpack_seconds_min,fitpack_bracket,note")
+    header = ("scene,points,tolerance_m,method,control_points,rmse,rmse_against,max_error,seconds,seconds_min,"
+              "fitpack_control_points_at_equal_rmse,fitpack_max_error,fitpack_seconds,fitpack_seconds_min,ratio,"
+              "fitpack_bracket,note")
     for scene in sorted({r["scene"] for r in rows}):
+        here = [r for r in rows if r["scene"] == scene]
+        key = "rmse_truth" if all(r["rmse_truth"] for r in here) else "rmse_data"
         fp = sorted(
-            ((float(r["rmse_truth"]), float(r["control_points"]), float(r["seconds"]), float(r["seconds_min"] or "nan"),
-              r["method"]) for r in rows if r["scene"] == scene and r["method"].startswith("fitpack") and r["rmse_truth"]),
+            ((float(r[key]), float(r["control_points"]), float(r["seconds"]), float(r["seconds_min"] or "nan"),
+              r["method"], float(r["max_error"])) for r in here if r["method"].startswith("fitpack")),
         )
         # FITPACK's Pareto front: drop fits that another fit beats on both counts (with s < m·σ² it
         # starts fitting the noise: more coefficients and a worse RMSE against the truth).
         fp = [f for f in fp if not any(g[0] <= f[0] and g[1] < f[1] for g in fp)]
         if len(fp) < 2:
             continue
-        for r in rows:
-            if r["scene"] != scene or not r["method"].startswith("terraplan") or not r["rmse_truth"]:
+        for r in here:
+            if not r["method"].startswith("terraplan"):
                 continue
-            e, c = float(r["rmse_truth"]), int(r["control_points"])
+            e, c = float(r[key]), int(r["control_points"])
             # The FITPACK pair bracketing e (by RMSE), or the nearest pair when e is outside.
             i = next((k for k in range(len(fp) - 1) if fp[k][0] <= e <= fp[k + 1][0]), None)
             note = ""
@@ -130,17 +150,19 @@ def compare(out: Path):
                 i, note = 0, "more accurate than every FITPACK fit: ratio against its most accurate one (upper bound)"
             elif i is None:
                 i, note = len(fp) - 2, "extrapolated beyond FITPACK's least accurate fit"
-            (e0, c0, s0, m0, n0), (e1, c1, s1, m1, n1) = fp[i], fp[i + 1]
+            (e0, c0, s0, m0, n0, x0), (e1, c1, s1, m1, n1, x1) = fp[i], fp[i + 1]
             if e < e0:
                 cf = c0
             else:
                 t = (math.log(e) - math.log(e0)) / (math.log(e1) - math.log(e0))
                 cf = math.exp(math.log(c0) + t * (math.log(c1) - math.log(c0)))
+            against = "truth" if key == "rmse_truth" else "data"
             lines.append(
-                f"{scene},{r['method']},{c},{e:.6f},{cf:.0f},{c / cf:.3f},{r['seconds']},{r['seconds_min']},"
-                f"{s0:.4f}/{s1:.4f},{m0:.4f}/{m1:.4f},{n0.split()[1]}/{n1.split()[1]},{note}"
+                f"{scene},{r['points']},{r['tolerance_m']},{r['method']},{c},{e:.6f},{against},{r['max_error']},"
+                f"{r['seconds']},{r['seconds_min']},{cf:.0f},{x0:.3f}/{x1:.3f},{s0:.4f}/{s1:.4f},{m0:.4f}/{m1:.4f},"
+                f"{c / cf:.3f},{n0.split()[1]}/{n1.split()[1]},{note}"
             )
-    dst = out.with_name("fit_compare.csv")
+    dst = out.with_name(f"{out.stem}_compare.csv")
     tmp = dst.with_suffix(".csv.tmp")
     tmp.write_text(header + "\n" + "\n".join(lines) + "\n")
     tmp.replace(dst)
@@ -165,7 +187,9 @@ def main():
             kept = [r for r in csv.DictReader(f) if not r["method"].startswith("fitpack")]
     rows = []
     for scene in scenes:
-        rows += fit_rows(*load(grid_dir, scene))
+        if not any(r["scene"] == scene for r in kept):
+            continue  # a grid of the other bench (fit.csv and fit_real.csv share grids/)
+        rows += fit_rows(*load(grid_dir, scene), kept)
     tmp = out.with_suffix(".csv.tmp")
     with tmp.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=COLUMNS, lineterminator="\n")

@@ -10,6 +10,21 @@ fn bench_fit() {
     terraplan::nurbs::bench::run(Path::new("results/bench/fit.csv"), false).unwrap();
 }
 
+/// The real-data bench (`results/bench/fit_real.csv`; issue 17): the autzen ground DTM, the same
+/// ground TIN at 1 m and the Point Loma SRTM window, read from `../shared/data`. Run with
+/// `cargo test --test nurbs_bench -- --ignored bench_fit_real --nocapture`, then
+/// `python3 scripts/fitpack_compare.py results/bench/fit_real.csv`.
+#[test]
+#[ignore]
+fn bench_fit_real() {
+    let data = Path::new("../shared/data");
+    if !data.exists() {
+        eprintln!("skipped: {} is absent (the shared real-data folder)", data.display());
+        return;
+    }
+    terraplan::nurbs::bench::run_real(Path::new("results/bench/fit_real.csv"), data).unwrap();
+}
+
 /// The quick mode writes one row per scene and tolerance with every column, and dumps the grids.
 #[test]
 fn bench_quick_smoke() {
@@ -29,12 +44,12 @@ fn bench_quick_smoke() {
     let ncol = terraplan::nurbs::bench::COLUMNS.split(',').count();
     assert_eq!(lines[0], terraplan::nurbs::bench::COLUMNS);
     let ours: Vec<&&str> = lines.iter().filter(|l| l.contains(",terraplan E=")).collect();
-    assert_eq!(ours.len(), 8, "{text}"); // 2 scenes × (defaults, no guarantee, no placement, paper-literal)
+    assert_eq!(ours.len(), 10, "{text}"); // 2 scenes × (defaults, paper, no guarantee, no placement, paper-literal)
     assert!(lines.iter().all(|l| l.split(',').count() == ncol), "{text}");
     // Rows of other methods survive a re-run.
     assert!(text.contains("fitpack s=m*sigma^2"));
     // With the guarantee, no point is above E.
-    for l in ours.iter().filter(|l| !l.contains("no-guarantee") && !l.contains("paper-literal")) {
+    for l in ours.iter().filter(|l| !l.contains("no-guarantee") && !l.contains("paper")) {
         let f: Vec<&str> = l.split(',').collect();
         assert_eq!(f[12], "0", "{l}");
         assert!(f[7].parse::<f64>().unwrap() <= f[8].parse::<f64>().unwrap());

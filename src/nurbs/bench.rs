@@ -19,8 +19,9 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::{FitOptions, fit_grid};
+use super::{FitMethod, FitOptions, fit_grid};
 use crate::io::write_atomic;
+use crate::terrain::readers::{GeoWindow, ReadOptions, read_terrain};
 use crate::terrain::{GridCloud, SyntheticKind, SyntheticSpec};
 use crate::{Error, Result};
 
@@ -70,6 +71,127 @@ fn opt(v: Option<f64>) -> String {
     v.map(|x| format!("{x:.6}")).unwrap_or_default()
 }
 
+/// Fits `g` with `opts` `repeats` times and appends the CSV row (median time; the fits are
+/// deterministic, so the last report stands for all).
+fn bench_row(csv: &mut String, name: &str, g: &GridCloud, method: &str, opts: &FitOptions, repeats: usize) -> Result<()> {
+    let tol = opts.tolerance_m;
+    let mut times = Vec::new();
+    let mut last = None;
+    for _ in 0..repeats.max(1) {
+        let (_, rep) = fit_grid(g, opts)?;
+        times.push((rep.timings.fit, rep.timings.inversion));
+        last = Some(rep);
+    }
+    let mut rep = last.expect("at least one run");
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let fastest = times.iter().map(|t| t.0).fold(f64::INFINITY, f64::min);
+    rep.timings.fit = median(times.iter().map(|t| t.0).collect());
+    rep.timings.inversion = median(times.iter().map(|t| t.1).collect());
+    eprintln!("{name} {method}: {}", rep.to_text());
+    let notes = format!(
+        "ctrl {}x{}; knots {}x{}; insertion {:.3}s removal {:.3}s lsq {:.3}s placement {:.3}s qp {:.3}s; inversion not converged {}{}",
+        rep.control_grid[0],
+        rep.control_grid[1],
+        rep.knot_vector_sizes[0],
+        rep.knot_vector_sizes[1],
+        rep.timings.knot_insertion,
+        rep.timings.knot_removal,
+        rep.timings.least_squares,
+        rep.timings.knot_placement,
+        rep.timings.guarantee,
+        rep.inversion_not_converged,
+        if rep.unmet_count > 0 { "; E not met within the control cap" } else { "" }
+    );
+    let _ = writeln!(
+        csv,
+        "{name},{},{method},{:.4},{},{:.6},{},{:.6},{tol},{},{},{:.4},{},{notes},{fastest:.4}",
+        g.len(),
+        rep.timings.fit,
+        rep.control_points,
+        rep.rmse_vertical,
+        opt(rep.rmse_truth),
+        rep.max_error,
+        opt(rep.max_error_truth),
+        opt(rep.mse_inversion),
+        rep.timings.inversion,
+        rep.unmet_count,
+    );
+    Ok(())
+}
+
+/// The real scenes of [`run_real`]: `(name, file under the data folder, read options)`. The autzen
+/// ground DTM at the reader's default spacing (twice the mean ground-point spacing), the same ground
+/// TIN gridded at 1 m (real 1 m LiDAR), and the Point Loma SRTM window of
+/// `experiments/point_loma_srtm.toml`.
+pub fn real_scenes() -> Vec<(&'static str, &'static str, ReadOptions)> {
+    let tin = |cell: Option<f64>| ReadOptions { cell_m: cell, max_edge_m: Some(30.0), ..ReadOptions::default() };
+    vec![
+        ("autzen_dtm", "las/autzen_trim.laz", tin(None)),
+        ("autzen_1m", "las/autzen_trim.laz", tin(Some(1.0))),
+        (
+            "point_loma_srtm",
+            "srtm/N32W118.hgt.zip",
+            ReadOptions {
+                cell_m: Some(15.0),
+                window: Some(GeoWindow { lat_min: 32.67, lat_max: 32.71, lon_min: -117.262, lon_max: -117.225 }),
+                ..ReadOptions::default()
+            },
+        ),
+    ]
+}
+
+/// Tolerances of the real-data bench.
+pub const REAL_TOLERANCES: [f64; 4] = [0.5, 1.0, 2.0, 5.0];
+/// Runs per configuration of the real-data bench.
+pub const REAL_REPEATS: usize = 5;
+
+/// The real-data bench: every scene of [`real_scenes`] read from `data_dir` (the shared data folder),
+/// fitted at [`REAL_TOLERANCES`] with the default method and with `method = "paper"`, written to
+/// `out_csv` (same columns as [`run`]; the grids dumped to `grids/` beside it for
+/// `scripts/fitpack_compare.py`). Rows of other methods already in the file are kept.
+pub fn run_real(out_csv: &Path, data_dir: &Path) -> Result<()> {
+    let dir = match out_csv.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => Path::new(".").to_path_buf(),
+    };
+    let kept = other_rows(out_csv);
+    let mut csv = String::new();
+    csv.push_str(COLUMNS);
+    csv.push('\n');
+    for (name, file, ro) in real_scenes() {
+        let g = read_terrain(&data_dir.join(file), &ro)?.grid;
+        dump_grid(&dir.join("grids"), name, &g)?;
+        for tol in REAL_TOLERANCES {
+            for (label, method) in [("", FitMethod::Adaptive), (" paper", FitMethod::Paper)] {
+                let opts = FitOptions { tolerance_m: tol, method, ..FitOptions::default() };
+                bench_row(&mut csv, name, &g, &format!("terraplan E={tol}{label}"), &opts, REAL_REPEATS)?;
+            }
+        }
+    }
+    for line in kept {
+        csv.push_str(&line);
+        csv.push('\n');
+    }
+    write_atomic(out_csv, csv.as_bytes())
+}
+
+/// The rows of methods other than terraplan's already in `csv` (FITPACK's), to keep on a re-run.
+fn other_rows(csv: &Path) -> Vec<String> {
+    let mut kept = Vec::new();
+    if let Ok(old) = std::fs::read_to_string(csv) {
+        for line in old.lines().skip(1) {
+            let method = line.split(',').nth(2).unwrap_or("");
+            if !line.is_empty() && !method.starts_with("terraplan") {
+                kept.push(line.to_string());
+            }
+        }
+    }
+    kept
+}
+
 /// Runs the benchmark and writes `out_csv` (see the module docs); `quick` uses small grids.
 pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
     let dir = match out_csv.parent() {
@@ -82,15 +204,7 @@ pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
         write_atomic(&ignore, b"grids/\n")?;
     }
     // Keep the rows of other methods (FITPACK) already in the file.
-    let mut kept = Vec::new();
-    if let Ok(old) = std::fs::read_to_string(out_csv) {
-        for line in old.lines().skip(1) {
-            let method = line.split(',').nth(2).unwrap_or("");
-            if !line.is_empty() && !method.starts_with("terraplan") {
-                kept.push(line.to_string());
-            }
-        }
-    }
+    let kept = other_rows(out_csv);
     let mut csv = String::new();
     csv.push_str(COLUMNS);
     csv.push('\n');
@@ -113,11 +227,13 @@ pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
             .map(|t| (format!("terraplan E={t}"), FitOptions { tolerance_m: t, ..FitOptions::default() }))
             .collect();
         let one = FitOptions { tolerance_m: 1.0, ..FitOptions::default() };
+        configs.push(("terraplan E=1 paper".into(), FitOptions { method: FitMethod::Paper, ..one.clone() }));
         configs.push(("terraplan E=1 no-guarantee".into(), FitOptions { max_error_guarantee: false, ..one.clone() }));
         configs.push(("terraplan E=1 no-placement".into(), FitOptions { knot_placement_sweeps: 0, ..one.clone() }));
         configs.push((
             "terraplan E=1 paper-literal".into(),
             FitOptions {
+                method: FitMethod::Paper,
                 max_error_guarantee: false,
                 refresh_errors: false,
                 extra_final_passes: 0,
@@ -126,51 +242,7 @@ pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
             },
         ));
         for (method, opts) in configs {
-            let tol = opts.tolerance_m;
-            // The machine is shared: the fit is run REPEATS times and the median wall time kept (the
-            // results are deterministic, so the last report stands for all).
-            let mut times = Vec::new();
-            let mut last = None;
-            for _ in 0..REPEATS {
-                let (_, rep) = fit_grid(&g, &opts)?;
-                times.push((rep.timings.fit, rep.timings.inversion));
-                last = Some(rep);
-            }
-            let mut rep = last.expect("REPEATS >= 1");
-            let median = |mut v: Vec<f64>| {
-                v.sort_by(f64::total_cmp);
-                v[v.len() / 2]
-            };
-            let fastest = times.iter().map(|t| t.0).fold(f64::INFINITY, f64::min);
-            rep.timings.fit = median(times.iter().map(|t| t.0).collect());
-            rep.timings.inversion = median(times.iter().map(|t| t.1).collect());
-            eprintln!("{method}: {}", rep.to_text());
-            let notes = format!(
-                "ctrl {}x{}; knots {}x{}; removal {:.3}s lsq {:.3}s placement {:.3}s qp {:.3}s; inversion not converged {}",
-                rep.control_grid[0],
-                rep.control_grid[1],
-                rep.knot_vector_sizes[0],
-                rep.knot_vector_sizes[1],
-                rep.timings.knot_removal,
-                rep.timings.least_squares,
-                rep.timings.knot_placement,
-                rep.timings.guarantee,
-                rep.inversion_not_converged
-            );
-            let _ = writeln!(
-                csv,
-                "{name},{},{method},{:.4},{},{:.6},{},{:.6},{tol},{},{},{:.4},{},{notes},{fastest:.4}",
-                g.len(),
-                rep.timings.fit,
-                rep.control_points,
-                rep.rmse_vertical,
-                opt(rep.rmse_truth),
-                rep.max_error,
-                opt(rep.max_error_truth),
-                opt(rep.mse_inversion),
-                rep.timings.inversion,
-                rep.unmet_count,
-            );
+            bench_row(&mut csv, name, &g, &method, &opts, REPEATS)?;
         }
     }
     for line in kept {

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::report::{FitReport, HistogramBin, StageReport, Timings, histogram};
 use super::{Derivatives, GuaranteeReport, InversionSettings, KnotVector, MAX_DEGREE, NurbsSurface, PlacementStats};
-use super::{RemovalStats, UnmetPoint, elevate, guarantee, invert_grid, lsq, placement, removal};
+use super::{RemovalStats, UnmetPoint, elevate, guarantee, insertion, invert_grid, lsq, placement, removal};
 use crate::terrain::GridCloud;
 use crate::{Error, Result};
 
@@ -17,10 +17,30 @@ pub const PLACEMENT_MAX_DENSITY: usize = 8;
 /// At most this many unmet points are listed in a [`FitReport`] (all are counted).
 pub const MAX_LISTED_UNMET: usize = 1000;
 
+/// How [`fit_grid`] builds the net.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FitMethod {
+    /// The paper's Algorithm 3: degree-1 interpolation, knot removal and degree elevation up to the
+    /// target degree, then the final passes (with this crate's extras as the other options say).
+    /// On real terrain the elevated net can be larger than the data (kept as it is, for reference).
+    Paper,
+    /// Beyond the paper: the net grown by knot insertion at the target degree ([`insertion`]), then
+    /// the same final passes (Tiller removal on refreshed errors, knot placement) and the guarantee,
+    /// never with more than [`FitOptions::max_control_share`] of the data points as control points.
+    #[default]
+    Adaptive,
+}
+
 /// Settings of [`fit_grid`]. Every field has a default; unknown fields are refused.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct FitOptions {
+    /// How the net is built: `adaptive` (default) or `paper` (Algorithm 3).
+    pub method: FitMethod,
+    /// `adaptive` only: the net never has more control points than this share of the data points
+    /// (the guarantee's knot insertions included); if E cannot be met within it, the report says so.
+    pub max_control_share: f64,
     /// The error bound E = Γ in metres (vertical error of every data point).
     pub tolerance_m: f64,
     /// Final degree along x (u).
@@ -33,6 +53,9 @@ pub struct FitOptions {
     pub derivatives: Derivatives,
     /// Rounds of the active-set loop of the guarantee.
     pub guarantee_max_rounds: usize,
+    /// Wall-clock limit of the guarantee's QP rounds, seconds (2 by default; `None`: no limit). The
+    /// rounds stop at it and the points still above E are reported.
+    pub guarantee_time_limit_s: Option<f64>,
     /// Times the guarantee may insert knots at points it cannot meet and try again (0: knots fixed).
     pub guarantee_insertion_rounds: usize,
     /// Point-inversion tolerance ε₁ (eqs 23–24), metres.
@@ -62,12 +85,15 @@ pub struct FitOptions {
 impl Default for FitOptions {
     fn default() -> Self {
         FitOptions {
+            method: FitMethod::Adaptive,
+            max_control_share: 0.25,
             tolerance_m: 1.0,
             degree_u: 3,
             degree_v: 3,
             max_error_guarantee: true,
             derivatives: Derivatives::Exact,
             guarantee_max_rounds: 20,
+            guarantee_time_limit_s: Some(2.0),
             guarantee_insertion_rounds: 3,
             inversion_eps1_m: 1e-7,
             inversion_eps2: 1e-9,
@@ -90,10 +116,18 @@ impl FitOptions {
         if !(self.tolerance_m > 0.0 && self.tolerance_m.is_finite()) {
             return bad("tolerance_m", self.tolerance_m.to_string(), "must be > 0 and finite");
         }
+        if !(self.max_control_share > 0.0 && self.max_control_share <= 1.0) {
+            return bad("max_control_share", self.max_control_share.to_string(), "must be in (0, 1]");
+        }
         for (f, d) in [("degree_u", self.degree_u), ("degree_v", self.degree_v)] {
             if d == 0 || d > MAX_DEGREE {
                 return bad(f, d.to_string(), &format!("must be in 1..={MAX_DEGREE}"));
             }
+        }
+        if let Some(t) = self.guarantee_time_limit_s
+            && !(t > 0.0 && t.is_finite())
+        {
+            return bad("guarantee_time_limit_s", t.to_string(), "must be > 0 and finite");
         }
         if !(self.inversion_eps1_m > 0.0 && self.inversion_eps1_m.is_finite()) {
             return bad("inversion_eps1_m", self.inversion_eps1_m.to_string(), "must be > 0");
@@ -211,6 +245,8 @@ struct Fit<'a> {
     err: Vec<f64>,
     timings: Timings,
     stages: Vec<StageReport>,
+    insertion: Option<insertion::InsertionStats>,
+    notes: Vec<String>,
 }
 
 /// The point inversion of every data point, summarised for the report.
@@ -227,11 +263,49 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
     let t_all = Instant::now();
     check_inputs(grid, opts)?;
     let mut fit = Fit::new(grid, opts);
-    let net = fit.interpolate()?;
-    let initial_sizes = [net.ku.len(), net.kv.len()];
-    let (net, removed_last) = fit.remove_and_elevate(net)?;
-    let (mut net, placement) = fit.final_passes(net, removed_last)?;
-    let guarantee = fit.guarantee(&mut net)?;
+    let initial_sizes = [grid.nx + 2, grid.ny + 2];
+    let (net, removed_last) = match opts.method {
+        FitMethod::Paper => {
+            let net = fit.interpolate()?;
+            fit.remove_and_elevate(net)?
+        }
+        FitMethod::Adaptive => {
+            let net = fit.interpolate()?;
+            match fit.remove_and_elevate_strict(net)? {
+                Some(r) => r,
+                None => (fit.grow()?, 1),
+            }
+        }
+    };
+    let (mut net, mut placement) = fit.final_passes(net, removed_last)?;
+    let ctrl = net.n_u() * net.n_v();
+    if fit.insertion.is_none() && ctrl > fit.max_ctrl() {
+        fit.notes.push(format!(
+            "Algorithm 3 left {ctrl} control points, more than the cap of {}: the net was grown by insertion instead",
+            fit.max_ctrl()
+        ));
+        let grown = fit.grow()?;
+        (net, placement) = fit.final_passes(grown, 1)?;
+    }
+    let mut guarantee = fit.guarantee(&mut net)?;
+    let unmet = |g: &Option<GuaranteeReport>| g.as_ref().map_or(0, |g| g.unmet_count);
+    if opts.method == FitMethod::Adaptive && fit.insertion.is_none() && unmet(&guarantee) > 0 {
+        // Algorithm 3's net misses E somewhere (the cap kept the guarantee from inserting knots):
+        // try the grown net too and keep the one that misses E at fewer points.
+        let err = fit.err.clone();
+        let grown = fit.grow()?;
+        let (mut net2, placement2) = fit.final_passes(grown, 1)?;
+        let guarantee2 = fit.guarantee(&mut net2)?;
+        let (a, b) = (unmet(&guarantee), unmet(&guarantee2));
+        if b < a || (b == a && net2.n_u() * net2.n_v() < net.n_u() * net.n_v()) {
+            fit.notes.push(format!("Algorithm 3's net left {a} points above E, the grown one {b}: the grown one is kept"));
+            (net, placement, guarantee) = (net2, placement2, guarantee2);
+        } else {
+            fit.notes.push(format!("Algorithm 3's net left {a} points above E, the grown one {b}: Algorithm 3's is kept"));
+            fit.insertion = None;
+            fit.err = err;
+        }
+    }
     let surface =
         NurbsSurface::from_heights(net.du, net.dv, net.ku.clone(), net.kv.clone(), net.cz.clone(), grid.extent())?;
     fit.timings.fit = t_all.elapsed().as_secs_f64();
@@ -269,7 +343,41 @@ impl<'a> Fit<'a> {
             err: Vec::new(),
             timings: Timings::default(),
             stages: Vec::new(),
+            insertion: None,
+            notes: Vec::new(),
         }
+    }
+
+    /// The largest net the options allow (`usize::MAX` for the paper's method).
+    fn max_ctrl(&self) -> usize {
+        match self.opts.method {
+            FitMethod::Paper => usize::MAX,
+            FitMethod::Adaptive => ((self.opts.max_control_share * self.grid.len() as f64).floor() as usize).max(1),
+        }
+    }
+
+    /// `adaptive`, steps 1–2: the net grown by knot insertion at the target degree ([`insertion`]).
+    fn grow(&mut self) -> Result<Net> {
+        let grid = self.grid;
+        let (du, dv) = (self.opts.degree_u, self.opts.degree_v);
+        let t = Instant::now();
+        let max_ctrl = self.max_ctrl();
+        let eval = |ku: &[f64], kv: &[f64], cz: &[f64]| {
+            Net { du, ku: ku.to_vec(), dv, kv: kv.to_vec(), cz: cz.to_vec() }.vertical_abs(grid, &self.ubar, &self.vbar)
+        };
+        let g = insertion::grow(&grid.z, &self.ubar, &self.vbar, du, dv, self.opts.tolerance_m, max_ctrl, eval)?;
+        let net = Net { du, ku: g.ku, dv, kv: g.kv, cz: g.cz };
+        self.err = g.err;
+        let secs = t.elapsed().as_secs_f64();
+        self.timings.knot_insertion = secs;
+        let st = &g.stats;
+        let note = format!(
+            "{} rounds, {}/{} knots inserted, max error {:.3} m; stopped: {}",
+            st.rounds, st.inserted[0], st.inserted[1], st.max_error_m, st.stop
+        );
+        self.stages.push(net.stage("grow by insertion".into(), max_of(&self.err), secs, Some(note)));
+        self.insertion = Some(g.stats);
+        Ok(net)
     }
 
     /// Step 1: degree-1 interpolation, every data point a control point (eq. 10).
@@ -331,6 +439,31 @@ impl<'a> Fit<'a> {
         (Net { du, ku, dv, kv, cz }, st)
     }
 
+    /// `adaptive`: step 2 as in [`Self::remove_and_elevate`], but `None` as soon as a refit after
+    /// elevation is not determinable, neither on the elevated knots nor on simple knots (the net is
+    /// then grown by insertion instead: the elevated surface is never kept).
+    fn remove_and_elevate_strict(&mut self, mut net: Net) -> Result<Option<(Net, usize)>> {
+        let deg_max = self.opts.degree_u.max(self.opts.degree_v);
+        for deg in 1..=deg_max {
+            let st;
+            (net, st) = self.remove(net, format!("remove knots (deg {deg})"));
+            if deg == deg_max {
+                return Ok(Some((net, st.removed[0] + st.removed[1])));
+            }
+            net = self.elevate(net);
+            if !self.refit_elevated(&mut net, true)? {
+                let n = net.n_u() * net.n_v();
+                self.notes.push(format!(
+                    "the refit on elevated knots (degree {}×{}, {n} control points) is not determinable: \
+                     the net was grown by insertion instead",
+                    net.du, net.dv
+                ));
+                return Ok(None);
+            }
+        }
+        Ok(Some((net, 0)))
+    }
+
     /// Step 2: for each degree up to the target, knot removal, then degree elevation and a refit;
     /// ends with the removal at the final degree. Returns the net and the knots that removal removed.
     fn remove_and_elevate(&mut self, mut net: Net) -> Result<(Net, usize)> {
@@ -344,7 +477,7 @@ impl<'a> Fit<'a> {
                 break;
             }
             net = self.elevate(net);
-            self.refit_elevated(&mut net)?;
+            self.refit_elevated(&mut net, false)?;
         }
         Ok((net, removed_last))
     }
@@ -359,10 +492,14 @@ impl<'a> Fit<'a> {
         net
     }
 
-    /// Least-squares refit on the elevated knot vectors (eqs 15–17), then the errors.
-    fn refit_elevated(&mut self, net: &mut Net) -> Result<()> {
+    /// Least-squares refit on the elevated knot vectors (eqs 15–17), then the errors; when those are
+    /// not determinable, on the same breakpoints with simple knots. Returns whether either refit was
+    /// determinable; when neither was, the elevated surface is kept, unless `strict`, which leaves the
+    /// net as elevated for the caller to replace.
+    fn refit_elevated(&mut self, net: &mut Net, strict: bool) -> Result<bool> {
         let grid = self.grid;
         let t = Instant::now();
+        let mut determinable = true;
         let note = match lsq::fit_surface(&grid.z, &self.ubar, &self.vbar, net.du, &net.ku, net.dv, &net.kv) {
             Ok(cz) => {
                 net.cz = cz;
@@ -380,6 +517,10 @@ impl<'a> Fit<'a> {
                         self.err = net.vertical_abs(grid, &self.ubar, &self.vbar)?;
                         Some(format!("elevated knots not determinable ({e}); refit with simple knots"))
                     }
+                    Err(e2) if strict => {
+                        determinable = false;
+                        Some(format!("elevated knots not determinable: {e}; simple knots: {e2}"))
+                    }
                     Err(e2) => {
                         // Actual errors of the kept surface replace the accumulated bounds (the
                         // paper's "update the error" after every fit).
@@ -393,7 +534,7 @@ impl<'a> Fit<'a> {
         self.timings.least_squares += secs;
         let name = format!("elevate + fit (deg {}×{})", net.du, net.dv);
         self.stages.push(net.stage(name, max_of(&self.err), secs, note));
-        Ok(())
+        Ok(determinable)
     }
 
     /// Step 3: final fit with the reduced knot vectors, then a last removal (Algorithm 3's tail),
@@ -488,6 +629,7 @@ impl<'a> Fit<'a> {
             return Ok(None);
         }
         let t = Instant::now();
+        let before = (self.opts.method == FitMethod::Adaptive).then(|| net.clone());
         let g = guarantee::enforce(
             self.grid,
             net.du,
@@ -500,8 +642,22 @@ impl<'a> Fit<'a> {
             self.opts.tolerance_m,
             self.opts.guarantee_max_rounds,
             self.opts.guarantee_insertion_rounds,
+            self.max_ctrl(),
+            self.opts.guarantee_time_limit_s.map(|s| t + std::time::Duration::from_secs_f64(s)),
         )?;
-        self.timings.guarantee = t.elapsed().as_secs_f64();
+        self.timings.guarantee += t.elapsed().as_secs_f64();
+        if let Some(b) = before
+            && g.unmet_count > 0
+            && g.max_error_after_m > g.max_error_before_m
+        {
+            // Points it could not meet, and a larger max error than before: keep the net it started from.
+            self.notes.push(format!(
+                "the guarantee left {} points above E with max error {:.3} m, more than the {:.3} m before it: \
+                 the net before the guarantee is kept",
+                g.unmet_count, g.max_error_after_m, g.max_error_before_m
+            ));
+            *net = b;
+        }
         Ok(Some(g))
     }
 
@@ -524,6 +680,20 @@ impl<'a> Fit<'a> {
         let max_error = max_of(&abs);
         let (unmet_count, unmet_points) = unmet_points(grid, &abs, tol);
         let (rmse_truth, max_error_truth) = truth_errors(grid, &signed);
+        let cap = self.max_ctrl();
+        let control_cap = (cap != usize::MAX).then_some(cap);
+        let mut notes = std::mem::take(&mut self.notes);
+        if let Some(c) = control_cap
+            && unmet_count > 0
+            && self.opts.max_error_guarantee
+        {
+            notes.push(format!(
+                "E = {tol} m is not met at {unmet_count} points within the cap of {c} control points \
+                 ({} of {} data points): this is the best bounded fit",
+                self.opts.max_control_share,
+                grid.len()
+            ));
+        }
         let t = Instant::now();
         let inv = self.inversion_summary(surface);
         self.timings.inversion = t.elapsed().as_secs_f64();
@@ -557,6 +727,10 @@ impl<'a> Fit<'a> {
             inversion_histogram: inv.histogram,
             guarantee,
             placement,
+            method: self.opts.method,
+            insertion: self.insertion.take(),
+            control_cap,
+            notes,
             unmet_points,
             stages: self.stages,
             timings: self.timings,

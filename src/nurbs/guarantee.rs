@@ -98,8 +98,10 @@ pub(crate) fn enforce(
     tol: f64,
     max_rounds: usize,
     insertion_rounds: usize,
+    max_ctrl: usize,
+    deadline: Option<std::time::Instant>,
 ) -> Result<GuaranteeReport> {
-    let mut rep = enforce_fixed(grid, pu, ku, pv, kv, cz, ubar, vbar, tol, max_rounds)?;
+    let mut rep = enforce_fixed(grid, pu, ku, pv, kv, cz, ubar, vbar, tol, max_rounds, deadline)?;
     for _ in 0..insertion_rounds {
         if rep.unmet_count == 0 {
             break;
@@ -119,6 +121,10 @@ pub(crate) fn enforce(
                     continue;
                 }
                 let (nu, nv) = (ku.len() - pu - 1, kv.len() - pv - 1);
+                let grown = if dir == 0 { (nu + 1) * nv } else { nu * (nv + 1) };
+                if grown > max_ctrl {
+                    continue;
+                }
                 if dir == 0 {
                     let (k2, z2) = super::elevate::insert_knot_surface_u(pu, ku, cz, nu, nv, x);
                     (*ku, *cz) = (k2, z2);
@@ -132,7 +138,10 @@ pub(crate) fn enforce(
         if added == [0, 0] {
             break;
         }
-        let next = enforce_fixed(grid, pu, ku, pv, kv, cz, ubar, vbar, tol, max_rounds)?;
+        if deadline.is_some_and(|d| std::time::Instant::now() >= d) {
+            break;
+        }
+        let next = enforce_fixed(grid, pu, ku, pv, kv, cz, ubar, vbar, tol, max_rounds, deadline)?;
         rep = GuaranteeReport {
             violators_before: rep.violators_before,
             max_error_before_m: rep.max_error_before_m,
@@ -413,6 +422,7 @@ fn enforce_fixed(
     vbar: &[f64],
     tol: f64,
     max_rounds: usize,
+    deadline: Option<std::time::Instant>,
 ) -> Result<GuaranteeReport> {
     let (nx, ny) = (grid.nx, grid.ny);
     let (nu, nv) = (ku.len() - pu - 1, kv.len() - pv - 1);
@@ -448,6 +458,10 @@ fn enforce_fixed(
     // Rings of neighbours freed around the violators' control points; widened when a QP is infeasible.
     let mut ring = 1usize;
     for round in 1..=max_rounds {
+        if deadline.is_some_and(|d| std::time::Instant::now() >= d) {
+            rep.status.push_str("; time limit");
+            break;
+        }
         rep.rounds = round;
         let (var, nvar) = fx.free_vars(&active, &unmet, ring);
         if nvar == 0 {
@@ -565,7 +579,7 @@ mod tests {
         let g = grid(|i, j| i as f64 + 2.0 * j as f64);
         // The bilinear patch through the corners reproduces the plane.
         let mut cz = vec![0.0, 4.0, 8.0, 12.0];
-        let r = enforce_fixed(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 5).unwrap();
+        let r = enforce_fixed(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 5, None).unwrap();
         assert_eq!((r.violators_before, r.qp_solves, r.status.as_str()), (0, 0, "none needed"));
     }
 
@@ -574,12 +588,12 @@ mod tests {
         // A bump the flat patch misses: feasible with four free control values.
         let g = grid(|i, j| 0.05 * (i + j) as f64);
         let mut cz = vec![1.0; 4];
-        let r = enforce_fixed(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 5).unwrap();
+        let r = enforce_fixed(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 5, None).unwrap();
         assert!(r.violators_before == 25 && r.unmet.is_empty() && r.max_error_after_m <= 0.1, "{r:?}");
         // A checkerboard of ±1 cannot be met by a bilinear patch within 0.1: the points are named.
         let g = grid(|i, j| if (i + j) % 2 == 0 { 1.0 } else { -1.0 });
         let mut cz = vec![0.0; 4];
-        let r = enforce_fixed(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 8).unwrap();
+        let r = enforce_fixed(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 8, None).unwrap();
         assert!(!r.unmet.is_empty() && r.status.contains("Infeasible"), "{r:?}");
         assert!(r.unmet.iter().all(|u| u.error_m > 0.1));
     }

@@ -54,6 +54,7 @@ pub mod bench;
 pub mod elevate;
 pub mod fit;
 pub mod guarantee;
+pub mod insertion;
 pub mod inversion;
 pub mod knots;
 pub mod lsq;
@@ -63,7 +64,7 @@ pub mod report;
 pub mod surface;
 pub mod tol;
 
-pub use fit::{FitOptions, MAX_LISTED_UNMET, PLACEMENT_MAX_DENSITY, error_grid, fit_grid};
+pub use fit::{FitMethod, FitOptions, MAX_LISTED_UNMET, PLACEMENT_MAX_DENSITY, error_grid, fit_grid};
 pub use guarantee::{GuaranteeReport, UnmetPoint};
 pub use inversion::{Derivatives, InversionSettings, Projection, invert_grid, project};
 pub use knots::{KnotVector, MAX_DEGREE};

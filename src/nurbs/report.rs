@@ -79,6 +79,8 @@ pub struct Timings {
     pub degree_elevation: f64,
     pub least_squares: f64,
     pub knot_placement: f64,
+    /// Growth of the net by knot insertion (`adaptive` only).
+    pub knot_insertion: f64,
     pub guarantee: f64,
     /// Algorithm 3 and the guarantee: everything that produces the surface.
     pub fit: f64,
@@ -127,6 +129,15 @@ pub struct FitReport {
     pub guarantee: Option<GuaranteeReport>,
     /// What knot placement did, when it ran.
     pub placement: Option<PlacementStats>,
+    /// How the net was built (`paper` or `adaptive`).
+    pub method: super::FitMethod,
+    /// What knot insertion did (`adaptive` only).
+    pub insertion: Option<super::insertion::InsertionStats>,
+    /// The control-point cap of `adaptive` (`fit.max_control_share` of the data points), and whether
+    /// the guarantee met E within it; `None` for `paper`.
+    pub control_cap: Option<usize>,
+    /// What the reader should know about this fit (a cap that kept E from being met, …).
+    pub notes: Vec<String>,
     /// How many points' vertical error exceeds E in the result (0 when the guarantee holds).
     pub unmet_count: usize,
     /// Those points, worst first, at most [`super::MAX_LISTED_UNMET`] of them.
@@ -172,6 +183,10 @@ impl FitReport {
                 self.inversion_mean_iterations, self.inversion_not_converged
             );
         }
+        let _ = writeln!(s, "  method {}", serde_json::to_string(&self.method).unwrap_or_default().trim_matches('"'));
+        for n in &self.notes {
+            let _ = writeln!(s, "  note: {n}");
+        }
         if let Some(g) = &self.guarantee {
             let _ = writeln!(
                 s,
@@ -209,8 +224,9 @@ impl FitReport {
         let t = &self.timings;
         let _ = writeln!(
             s,
-            "  time: fit {:.3} s (removal {:.3}, elevation {:.3}, least squares {:.3}, knot placement {:.3}, guarantee {:.3}), inversion {:.3} s, total {:.3} s",
+            "  time: fit {:.3} s (insertion {:.3}, removal {:.3}, elevation {:.3}, least squares {:.3}, knot placement {:.3}, guarantee {:.3}), inversion {:.3} s, total {:.3} s",
             t.fit,
+            t.knot_insertion,
             t.knot_removal,
             t.degree_elevation,
             t.least_squares,

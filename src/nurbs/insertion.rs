@@ -1,0 +1,251 @@
+//! Beyond the paper: the net grown by knot insertion at the target degree (the default
+//! [`super::FitMethod::Adaptive`]).
+//!
+//! Algorithm 3 starts from the degree-1 interpolant and removes knots; on real terrain (integer SRTM
+//! heights, LiDAR with cliffs) the degree-1 removal keeps most knots, the elevated knot vectors then
+//! carry more control points than the data can determine, and the elevated net — larger than the data
+//! — is what is left. Here the net is grown instead, as FITPACK does, but driven by the error bound:
+//!
+//! 1. start with no interior knot (a single bicubic patch);
+//! 2. fit by least squares (eqs 15–17, [`super::lsq`]) and compute every point's vertical error;
+//! 3. stop when at most [`STOP_SHARE`] of the points are above E (the guarantee's QP meets those
+//!    locally), when no interval can be split, or when the next knots would take the net past its
+//!    cap (a quarter of the data points by default);
+//! 4. otherwise score each knot interval of each direction by `Σ r²` over the points above E that
+//!    fall in it, split the highest-scoring intervals (those holding [`SPLIT_SHARE`] of the total
+//!    score) at the score-weighted median of their data parameters — so knots gather at cliffs, where
+//!    the violators are — and go to 2.
+//!
+//! Every knot sits on a data parameter at least [`MIN_GAP`] data spacings from its neighbours, so
+//! each knot interval holds data and the least squares is always determinable (Schoenberg–Whitney):
+//! a net this stage builds is never larger than the data need.
+
+use serde::Serialize;
+
+use super::lsq;
+use crate::Result;
+
+/// Growth stops when at most this share of the data points is above E.
+pub const STOP_SHARE: f64 = 0.0005;
+/// Each round splits the highest-scoring intervals that together hold this share of the score.
+pub const SPLIT_SHARE: f64 = 0.9;
+/// A new knot keeps at least this many data spacings from its neighbours.
+pub const MIN_GAP: usize = 1;
+/// Rounds of growth at most (each at most doubles the knots of a direction).
+pub const MAX_ROUNDS: usize = 40;
+
+/// What growth did.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct InsertionStats {
+    pub rounds: usize,
+    /// Knots inserted `[u, v]`.
+    pub inserted: [usize; 2],
+    /// Points above E and the largest error after the last fit.
+    pub violators: usize,
+    pub max_error_m: f64,
+    /// Why growth stopped.
+    pub stop: String,
+}
+
+/// The grown net: simple knots `ku`, `kv` (degrees `pu`, `pv`), control heights `cz[j·n_u + i]` and the
+/// absolute vertical error of every point.
+pub(crate) struct Grown {
+    pub ku: Vec<f64>,
+    pub kv: Vec<f64>,
+    pub cz: Vec<f64>,
+    pub err: Vec<f64>,
+    pub stats: InsertionStats,
+}
+
+/// One direction: data index of each knot (interior knots only), in order.
+fn knot_vector(p: usize, at: &[usize], params: &[f64]) -> Vec<f64> {
+    let mut k = vec![0.0; p + 1];
+    k.extend(at.iter().map(|&i| params[i]));
+    k.extend(std::iter::repeat_n(1.0, p + 1));
+    k
+}
+
+/// A split candidate: direction, interval index, score, data index of the new knot.
+struct Split {
+    dir: usize,
+    at: usize,
+    score: f64,
+}
+
+/// The best split of each interval of one direction with a positive score. `knots` are the data
+/// indices of the interior knots, `w[k]` the score of data index `k` (summed across).
+fn splits(dir: usize, knots: &[usize], w: &[f64], min_gap: usize, out: &mut Vec<Split>) {
+    let n = w.len();
+    let mut bounds = Vec::with_capacity(knots.len() + 2);
+    bounds.push(0);
+    bounds.extend_from_slice(knots);
+    bounds.push(n - 1);
+    for b in bounds.windows(2) {
+        let (a, c) = (b[0], b[1]);
+        if c < a + 2 * min_gap {
+            continue;
+        }
+        let score: f64 = w[a..=c].iter().sum();
+        if score <= 0.0 {
+            continue;
+        }
+        // Weighted median of the data indices, kept MIN_GAP from both ends.
+        let mut acc = 0.0;
+        let mut m = a;
+        for (k, &x) in w.iter().enumerate().take(c + 1).skip(a) {
+            acc += x;
+            if acc >= 0.5 * score {
+                m = k;
+                break;
+            }
+        }
+        let at = m.clamp(a + min_gap, c - min_gap);
+        out.push(Split { dir, at, score });
+    }
+}
+
+/// Grows the net for the grid `z[l·nx + k]` at parameters `ubar × vbar` (see the module docs);
+/// `eval` gives the absolute vertical errors of a net `(ku, kv, cz)`. The net never has more than
+/// `max_ctrl` control points.
+pub(crate) fn grow(
+    z: &[f64],
+    ubar: &[f64],
+    vbar: &[f64],
+    pu: usize,
+    pv: usize,
+    tol: f64,
+    max_ctrl: usize,
+    eval: impl Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>,
+) -> Result<Grown> {
+    let (nx, ny) = (ubar.len(), vbar.len());
+    let (stop_share, split_share, min_gap) = (STOP_SHARE, SPLIT_SHARE, MIN_GAP);
+    let mut at: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+    let mut stats = InsertionStats::default();
+    let mut last: Vec<(usize, usize)> = Vec::new();
+    loop {
+        let (ku, kv) = (knot_vector(pu, &at[0], ubar), knot_vector(pv, &at[1], vbar));
+        let cz = match lsq::fit_surface(z, ubar, vbar, pu, &ku, pv, &kv) {
+            Ok(cz) => cz,
+            Err(e) if !last.is_empty() => {
+                // The last knots made the least squares not determinable: back to the net before them.
+                for (d, k) in last.iter() {
+                    at[*d].retain(|x| x != k);
+                    stats.inserted[*d] -= 1;
+                }
+                let g = grow_fixed(z, ubar, vbar, pu, pv, &at, &eval)?;
+                stats.stop = format!("the next knots made the least squares not determinable ({e})");
+                stats.violators = g.5.iter().filter(|&&e| e > tol).count();
+                stats.max_error_m = g.4;
+                return Ok(Grown { ku: g.0, kv: g.1, cz: g.2, err: g.5, stats });
+            }
+            Err(e) => return Err(e),
+        };
+        let err = eval(&ku, &kv, &cz)?;
+        stats.rounds += 1;
+        let violators = err.iter().filter(|&&e| e > tol).count();
+        stats.violators = violators;
+        stats.max_error_m = err.iter().cloned().fold(0.0, f64::max);
+        let stop = if violators as f64 <= stop_share * err.len() as f64 {
+            Some(format!("{violators} points above E (at most {STOP_SHARE} of the data)"))
+        } else if stats.rounds >= MAX_ROUNDS {
+            Some(format!("{MAX_ROUNDS} rounds"))
+        } else {
+            None
+        };
+        if let Some(s) = stop {
+            stats.stop = s;
+            return Ok(Grown { ku, kv, cz, err, stats });
+        }
+        // Scores per data column (u) and row (v).
+        let (mut wu, mut wv) = (vec![0.0; nx], vec![0.0; ny]);
+        for (idx, &e) in err.iter().enumerate() {
+            if e > tol {
+                wu[idx % nx] += e * e;
+                wv[idx / nx] += e * e;
+            }
+        }
+        let mut cands = Vec::new();
+        splits(0, &at[0], &wu, min_gap, &mut cands);
+        splits(1, &at[1], &wv, min_gap, &mut cands);
+        cands.sort_by(|a, b| b.score.total_cmp(&a.score));
+        let total: f64 = cands.iter().map(|c| c.score).sum();
+        let (mut nu, mut nv) = (ku.len() - pu - 1, kv.len() - pv - 1);
+        let mut acc = 0.0;
+        let mut added = [0usize; 2];
+        let mut capped = false;
+        last.clear();
+        for c in &cands {
+            if acc >= split_share * total {
+                break;
+            }
+            let (nu2, nv2) = if c.dir == 0 { (nu + 1, nv) } else { (nu, nv + 1) };
+            if nu2 * nv2 > max_ctrl {
+                capped = true;
+                continue;
+            }
+            (nu, nv) = (nu2, nv2);
+            at[c.dir].push(c.at);
+            last.push((c.dir, c.at));
+            added[c.dir] += 1;
+            acc += c.score;
+        }
+        if added == [0, 0] {
+            stats.stop = if capped {
+                format!("{violators} points above E; the next knot would pass the cap of {max_ctrl} control points")
+            } else {
+                format!("{violators} points above E; no knot interval left to split")
+            };
+            return Ok(Grown { ku, kv, cz, err, stats });
+        }
+        for d in 0..2 {
+            at[d].sort_unstable();
+            at[d].dedup();
+            stats.inserted[d] += added[d];
+        }
+    }
+}
+
+/// The fit on the knots at data indices `at`: knots `u`, `v`, net, (unused), max error, errors.
+type Fixed = (Vec<f64>, Vec<f64>, Vec<f64>, usize, f64, Vec<f64>);
+
+fn grow_fixed(
+    z: &[f64],
+    ubar: &[f64],
+    vbar: &[f64],
+    pu: usize,
+    pv: usize,
+    at: &[Vec<usize>; 2],
+    eval: &impl Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>,
+) -> Result<Fixed> {
+    let (ku, kv) = (knot_vector(pu, &at[0], ubar), knot_vector(pv, &at[1], vbar));
+    let cz = lsq::fit_surface(z, ubar, vbar, pu, &ku, pv, &kv)?;
+    let err = eval(&ku, &kv, &cz)?;
+    let max = err.iter().cloned().fold(0.0, f64::max);
+    Ok((ku, kv, cz, 0, max, err))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn splits_go_to_the_weighted_median_and_keep_their_gap() {
+        let mut w = vec![0.0; 40];
+        w[30] = 5.0;
+        w[31] = 1.0;
+        let mut out = Vec::new();
+        splits(0, &[10], &w, MIN_GAP, &mut out);
+        assert_eq!(out.len(), 1);
+        assert_eq!(out[0].at, 30);
+        // Weight at the end of an interval: the knot stays MIN_GAP inside.
+        let mut w = vec![0.0; 40];
+        w[39] = 1.0;
+        out.clear();
+        splits(0, &[], &w, MIN_GAP, &mut out);
+        assert_eq!(out[0].at, 39 - MIN_GAP);
+        // An interval too short to split is left alone.
+        out.clear();
+        splits(0, &[39 - 2 * MIN_GAP + 1], &w, MIN_GAP, &mut out);
+        assert!(out.is_empty());
+    }
+}

@@ -1,0 +1,92 @@
+//! Issue 17: the default fit never keeps a net larger than the data need; `method = "paper"` is
+//! Algorithm 3 as before.
+
+use terraplan::nurbs::{FitMethod, FitOptions, error_grid, fit_grid};
+use terraplan::terrain::{GridCloud, SyntheticKind, SyntheticSpec};
+
+/// The quick bench's scenes (2555 m square, σ = 0.1 m, seed 7) at `n × n` points.
+fn scene(kind: SyntheticKind, n: usize) -> GridCloud {
+    SyntheticSpec { kind, width_m: 2555.0, height_m: 2555.0, nx: n, ny: n, noise_sigma_m: 0.1, seed: 7 }
+        .generate()
+        .unwrap()
+}
+
+/// On a small coastal grid (64², 40 m spacing) with its sea cliff the refits on elevated knots are not
+/// determinable (Schoenberg–Whitney fails) and Algorithm 3 ends with more than a quarter of the data
+/// points as control points. The default method
+/// falls back to a determinable net: at most a quarter of the data points as control points, and
+/// every data point within E, checked by evaluating the surface at every node.
+#[test]
+fn fallback_keeps_the_net_determinable_and_small_on_a_cliff() {
+    let g = scene(SyntheticKind::Coastal, 64);
+    let tol = 2.0;
+    let paper = FitOptions { tolerance_m: tol, method: FitMethod::Paper, ..FitOptions::default() };
+    let (_, rp) = fit_grid(&g, &paper).unwrap();
+    let failed = rp.stages.iter().any(|s| s.note.as_deref().is_some_and(|n| n.contains("not determinable")));
+    assert!(failed && 4 * rp.control_points > g.len(), "the case is not reproduced:\n{}", rp.to_text());
+
+    let (s, r) = fit_grid(&g, &FitOptions { tolerance_m: tol, ..FitOptions::default() }).unwrap();
+    assert!(4 * r.control_points <= g.len(), "{} control points for {} data\n{}", r.control_points, g.len(), r.to_text());
+    assert_eq!(r.control_cap, Some(g.len() / 4));
+    assert_eq!(r.unmet_count, 0, "{}", r.to_text());
+    let worst = error_grid(&s, &g).iter().fold(0.0f64, |m, e| m.max(e.abs()));
+    assert!(worst <= tol, "max error {worst} > E = {tol}\n{}", r.to_text());
+    assert!(r.notes.iter().any(|n| n.contains("grown by insertion")), "{:?}", r.notes);
+}
+
+/// At E = 1 m on the same grid Algorithm 3 keeps the elevated surface, with more control points than
+/// data points; the default stays within a quarter of the data points, and where E cannot be met
+/// within that, the report says so and counts exactly the points above E.
+#[test]
+fn the_elevated_surface_is_never_kept_and_a_missed_e_is_reported() {
+    let g = scene(SyntheticKind::Coastal, 64);
+    let paper = FitOptions { tolerance_m: 1.0, method: FitMethod::Paper, ..FitOptions::default() };
+    let (_, rp) = fit_grid(&g, &paper).unwrap();
+    let kept = rp.stages.iter().any(|s| s.note.as_deref().is_some_and(|n| n.contains("elevated surface kept")));
+    assert!(kept && rp.control_points > g.len(), "the case is not reproduced:\n{}", rp.to_text());
+    let (s, r) = fit_grid(&g, &FitOptions { tolerance_m: 1.0, ..FitOptions::default() }).unwrap();
+    assert!(4 * r.control_points <= g.len(), "{}", r.to_text());
+    let above = error_grid(&s, &g).iter().filter(|e| e.abs() > 1.0).count();
+    assert_eq!(above, r.unmet_count);
+    assert!(above == 0 || r.notes.iter().any(|n| n.contains("not met")), "{:?}", r.notes);
+}
+
+/// A cap too small for E is reported, not exceeded.
+#[test]
+fn a_cap_too_small_for_e_is_reported_not_exceeded() {
+    let g = scene(SyntheticKind::Coastal, 48);
+    let opts = FitOptions { tolerance_m: 0.2, max_control_share: 0.05, ..FitOptions::default() };
+    let (s, r) = fit_grid(&g, &opts).unwrap();
+    assert!(r.control_points <= g.len() / 20, "{}", r.to_text());
+    let above = error_grid(&s, &g).iter().filter(|e| e.abs() > 0.2).count();
+    assert_eq!(above, r.unmet_count);
+    assert!(above > 0 && r.notes.iter().any(|n| n.contains("not met")), "{:?}\n{}", r.notes, r.to_text());
+}
+
+/// `method = "paper"` gives the control-point counts the fit gave before issue 17 (commit 7e386a7,
+/// `terraplan bench fit --quick`): desert 64² 1295 (1365 as printed in the paper), coastal 48² 5734.
+#[test]
+fn paper_method_is_unchanged() {
+    let paper = FitOptions { tolerance_m: 1.0, method: FitMethod::Paper, ..FitOptions::default() };
+    let literal = FitOptions {
+        max_error_guarantee: false,
+        refresh_errors: false,
+        extra_final_passes: 0,
+        knot_placement_sweeps: 0,
+        ..paper.clone()
+    };
+    let desert = scene(SyntheticKind::Desert, 64);
+    assert_eq!(fit_grid(&desert, &paper).unwrap().1.control_points, 1295);
+    assert_eq!(fit_grid(&desert, &literal).unwrap().1.control_points, 1365);
+    assert_eq!(fit_grid(&scene(SyntheticKind::Coastal, 48), &paper).unwrap().1.control_points, 5734);
+}
+
+/// `method` and `max_control_share` are read from a config's `[fit]` table and checked.
+#[test]
+fn method_and_cap_are_options() {
+    let o: FitOptions = toml::from_str("method = \"paper\"\nmax_control_share = 0.1").unwrap();
+    assert_eq!(o.method, FitMethod::Paper);
+    assert!(toml::from_str::<FitOptions>("method = \"simplest\"").is_err());
+    let bad = FitOptions { max_control_share: 0.0, ..FitOptions::default() };
+    assert!(bad.validate().unwrap_err().to_string().contains("max_control_share"));
+}
