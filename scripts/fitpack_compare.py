@@ -76,10 +76,15 @@ def fit_rows(h, x, y, z, truth, ours):
         # runs, as on the Rust side (the machine is shared).
         zt = np.ascontiguousarray(z.T)
         times = []
-        for _ in range(REPEATS):
-            t0 = time.perf_counter()
-            spl = RectBivariateSpline(x, y, zt, kx=3, ky=3, s=s)
-            times.append(time.perf_counter() - t0)
+        try:
+            for _ in range(REPEATS):
+                t0 = time.perf_counter()
+                spl = RectBivariateSpline(x, y, zt, kx=3, ky=3, s=s)
+                times.append(time.perf_counter() - t0)
+        except ValueError as e:
+            # FITPACK cannot reach fp = s (s too small for its iteration limit): no row.
+            print(f"{h['scene']:8} {label:<18} skipped: {str(e).strip().splitlines()[0]}", flush=True)
+            continue
         secs = sorted(times)[len(times) // 2]
         fastest = min(times)
         fit = spl(x, y).T  # back to [j, i]
