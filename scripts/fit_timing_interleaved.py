@@ -12,7 +12,11 @@ once as ESRI ASCII grids (full precision, so the heights are bit-identical).
 Writes results/bench/fit_timing.csv: scene, method, rounds, median and fastest seconds, control points,
 and for FITPACK rows the share of rounds in which terraplan was faster.
 
-Usage:  python3 scripts/fit_timing_interleaved.py [TERRAPLAN_BINARY] [--rounds N]
+With --real, the cases are the default-method rows of results/bench/fit_real_compare.csv (the real
+scenes, issue 17), each timed against the two FITPACK fits that bracket its RMSE there (s as in that
+file's fitpack_bracket column); writes results/bench/fit_real_timing.csv.
+
+Usage:  python3 scripts/fit_timing_interleaved.py [TERRAPLAN_BINARY] [--rounds N] [--real]
 Needs:  pip install scipy numpy; a built terraplan (default: $CARGO_TARGET_DIR/debug/terraplan)
 """
 
@@ -61,12 +65,28 @@ def terraplan_fit(binary, asc, tol):
     return secs, ctrl
 
 
-def fitpack_fit(h, z, k):
+def real_cases():
+    """(scene, E, [s, s]) for every default-method row of fit_real_compare.csv."""
+    import csv
+
+    with (GRIDS.parent / "fit_real_compare.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    out = []
+    for r in rows:
+        if r["method"].endswith("paper"):
+            continue
+        ss = [float(b.split("=")[1]) for b in r["fitpack_bracket"].split("/")]
+        out.append((r["scene"], float(r["tolerance_m"]), ss))
+    return out
+
+
+def fitpack_fit(h, z, k, absolute=False):
     x = h["x0"] + h["dx"] * np.arange(h["nx"])
     y = h["y0"] + h["dy"] * np.arange(h["ny"])
     zt = np.ascontiguousarray(z.T)
+    s = k if absolute else k * z.size * h["sigma_m"] ** 2
     t0 = time.perf_counter()
-    spl = RectBivariateSpline(x, y, zt, kx=3, ky=3, s=k * z.size * h["sigma_m"] ** 2)
+    spl = RectBivariateSpline(x, y, zt, kx=3, ky=3, s=s)
     secs = time.perf_counter() - t0
     return secs, len(spl.get_coeffs())
 
@@ -78,10 +98,14 @@ def main():
         i = args.index("--rounds")
         rounds = int(args[i + 1])
         del args[i : i + 2]
+    real = "--real" in args
+    args = [a for a in args if a != "--real"]
+    cases = real_cases() if real else CASES
+    out_path = OUT.with_name("fit_real_timing.csv") if real else OUT
     target = os.environ.get("CARGO_TARGET_DIR", "target")
     binary = args[0] if args else f"{target}/debug/terraplan"
     rows = []
-    for scene, tol, factors in CASES:
+    for scene, tol, factors in cases:
         h, z = load(scene)
         asc = GRIDS / f"{scene}.asc"
         write_asc(h, z, asc)
@@ -94,19 +118,20 @@ def main():
                     s, ctrl["t"] = terraplan_fit(binary, asc, tol)
                     ours.append(s)
                 else:
-                    s, ctrl[m] = fitpack_fit(h, z, m)
+                    s, ctrl[m] = fitpack_fit(h, z, m, absolute=real)
                     theirs[m].append(s)
         med = lambda v: sorted(v)[len(v) // 2]
         rows.append(f"{scene},terraplan E={tol:g},{rounds},{med(ours):.4f},{min(ours):.4f},{ctrl['t']},")
         for k in factors:
             faster = sum(a < b for a, b in zip(ours, theirs[k])) / rounds
-            rows.append(f"{scene},fitpack s={k:g}*m*sigma^2,{rounds},{med(theirs[k]):.4f},{min(theirs[k]):.4f},{ctrl[k]},{faster:.2f}")
+            label = f"s={k:g}" if real else f"s={k:g}*m*sigma^2"
+            rows.append(f"{scene},fitpack {label},{rounds},{med(theirs[k]):.4f},{min(theirs[k]):.4f},{ctrl[k]},{faster:.2f}")
         print("\n".join(rows[-1 - len(factors):]), flush=True)
     header = "scene,method,rounds,seconds_median,seconds_min,control_points,share_of_rounds_terraplan_faster"
-    tmp = OUT.with_suffix(".csv.tmp")
+    tmp = out_path.with_suffix(".csv.tmp")
     tmp.write_text(header + "\n" + "\n".join(rows) + "\n")
-    tmp.replace(OUT)
-    print(f"wrote {OUT}")
+    tmp.replace(out_path)
+    print(f"wrote {out_path}")
 
 
 if __name__ == "__main__":

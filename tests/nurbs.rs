@@ -122,8 +122,9 @@ fn cubic_polynomial_is_reproduced_to_1e_9() {
     assert_eq!(rep.control_grid, [4, 4], "{}", rep.to_text());
 }
 
-/// With a tolerance below any removable bound, the degree-1 start interpolates: the result passes
-/// through every data point (the refits cannot be determined and the exact elevations are kept).
+/// With a tolerance below any removable bound, Algorithm 3's degree-1 start interpolates: the result
+/// passes through every data point (the refits cannot be determined and the exact elevations are
+/// kept). The default method keeps no such net: at most a quarter of the data points, E reported missed.
 #[test]
 fn interpolation_passes_through_every_point() {
     let mut x = 12345u64;
@@ -132,13 +133,17 @@ fn interpolation_passes_through_every_point() {
         (x >> 11) as f64 / (1u64 << 53) as f64
     });
     let opts = FitOptions { tolerance_m: 1e-10, max_error_guarantee: false, ..FitOptions::default() };
-    let (s, rep) = fit_grid(&g, &opts).unwrap();
+    let (s, rep) = fit_grid(&g, &FitOptions { method: nurbs::FitMethod::Paper, ..opts.clone() }).unwrap();
     for j in 0..g.ny {
         for i in 0..g.nx {
             assert!((s.height(g.x(i), g.y(j)) - g.at(i, j)).abs() < 1e-10);
         }
     }
     assert_eq!(rep.unmet_count, 0);
+    assert!(rep.control_points > g.len());
+    let (_, ad) = fit_grid(&g, &opts).unwrap();
+    // 63 points: the cap is the single bicubic patch, 16 control points.
+    assert!(ad.control_cap == Some(16) && ad.control_points == 16 && ad.unmet_count > 0, "{}", ad.to_text());
 }
 
 /// After knot removal no data point's error exceeds E (nor its error before, where that was larger),

@@ -48,11 +48,17 @@ fn bench_quick_smoke() {
     assert!(lines.iter().all(|l| l.split(',').count() == ncol), "{text}");
     // Rows of other methods survive a re-run.
     assert!(text.contains("fitpack s=m*sigma^2"));
-    // With the guarantee, no point is above E.
+    // With the guarantee, no point is above E unless the cap kept it from meeting E.
     for l in ours.iter().filter(|l| !l.contains("no-guarantee") && !l.contains("paper")) {
         let f: Vec<&str> = l.split(',').collect();
-        assert_eq!(f[12], "0", "{l}");
-        assert!(f[7].parse::<f64>().unwrap() <= f[8].parse::<f64>().unwrap());
+        // E met at every point, or the row says it could not be within the control cap (coastal 48²
+        // at E = 1 m: the cliff needs more than a quarter of the 2304 points).
+        if f[12] == "0" {
+            assert!(f[7].parse::<f64>().unwrap() <= f[8].parse::<f64>().unwrap());
+        } else {
+            assert!(f[13].contains("E not met within the control cap"), "{l}");
+            assert!(f[4].parse::<usize>().unwrap() * 4 <= f[1].parse::<usize>().unwrap(), "{l}");
+        }
     }
     for g in ["desert.bin", "desert_truth.bin", "desert.json", "coastal.bin"] {
         assert!(dir.path().join("grids").join(g).exists(), "{g}");

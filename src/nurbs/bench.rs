@@ -52,7 +52,9 @@ pub fn tolerances(quick: bool) -> Vec<f64> {
     if quick { vec![1.0] } else { vec![0.5, 0.75, 1.0, 1.5, 2.0] }
 }
 
-fn dump_grid(dir: &Path, name: &str, g: &GridCloud) -> Result<()> {
+/// Dumps `g` as `<name>.bin` (+ `_truth.bin`) and `<name>.json`; `sigma_m` is the noise of a
+/// synthetic scene (`null` for real data).
+fn dump_grid(dir: &Path, name: &str, g: &GridCloud, sigma_m: Option<f64>) -> Result<()> {
     let bytes = |v: &[f64]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
     write_atomic(&dir.join(format!("{name}.bin")), &bytes(&g.z))?;
     if let Some(t) = &g.truth {
@@ -60,7 +62,7 @@ fn dump_grid(dir: &Path, name: &str, g: &GridCloud) -> Result<()> {
     }
     let header = serde_json::json!({
         "scene": name, "nx": g.nx, "ny": g.ny, "x0": g.x0, "y0": g.y0, "dx": g.dx, "dy": g.dy,
-        "sigma_m": SIGMA_M, "source": g.source, "dtype": "float64 little-endian, row-major, x fastest",
+        "sigma_m": sigma_m, "source": g.source, "dtype": "float64 little-endian, row-major, x fastest",
         "truth": g.truth.is_some(),
     });
     let s = serde_json::to_vec_pretty(&header).map_err(|e| Error::parse(dir, e.to_string()))?;
@@ -163,7 +165,7 @@ pub fn run_real(out_csv: &Path, data_dir: &Path) -> Result<()> {
     csv.push('\n');
     for (name, file, ro) in real_scenes() {
         let g = read_terrain(&data_dir.join(file), &ro)?.grid;
-        dump_grid(&dir.join("grids"), name, &g)?;
+        dump_grid(&dir.join("grids"), name, &g, None)?;
         for tol in REAL_TOLERANCES {
             for (label, method) in [("", FitMethod::Adaptive), (" paper", FitMethod::Paper)] {
                 let opts = FitOptions { tolerance_m: tol, method, ..FitOptions::default() };
@@ -219,7 +221,7 @@ pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
             seed: SEED,
         };
         let g = spec.generate()?;
-        dump_grid(&grids, name, &g)?;
+        dump_grid(&grids, name, &g, Some(SIGMA_M))?;
         // (label, options): the defaults at every E, and at E = 1 m without the guarantee and the
         // paper's Algorithm 3 literally.
         let mut configs: Vec<(String, FitOptions)> = tolerances(quick)

@@ -53,8 +53,9 @@ pub struct FitOptions {
     pub derivatives: Derivatives,
     /// Rounds of the active-set loop of the guarantee.
     pub guarantee_max_rounds: usize,
-    /// Wall-clock limit of the guarantee's QP rounds, seconds (2 by default; `None`: no limit). The
-    /// rounds stop at it and the points still above E are reported.
+    /// Wall-clock limit of the guarantee's QP rounds, seconds (10 by default, a safety net: thousands
+    /// of points above E make each round slow; `None`: no limit). The rounds stop at it and the points
+    /// still above E are reported.
     pub guarantee_time_limit_s: Option<f64>,
     /// Times the guarantee may insert knots at points it cannot meet and try again (0: knots fixed).
     pub guarantee_insertion_rounds: usize,
@@ -93,7 +94,7 @@ impl Default for FitOptions {
             max_error_guarantee: true,
             derivatives: Derivatives::Exact,
             guarantee_max_rounds: 20,
-            guarantee_time_limit_s: Some(2.0),
+            guarantee_time_limit_s: Some(10.0),
             guarantee_insertion_rounds: 3,
             inversion_eps1_m: 1e-7,
             inversion_eps2: 1e-9,
@@ -348,11 +349,14 @@ impl<'a> Fit<'a> {
         }
     }
 
-    /// The largest net the options allow (`usize::MAX` for the paper's method).
+    /// The largest net the options allow: `max_control_share` of the data points, but at least the
+    /// single patch of degree p × q (`usize::MAX` for the paper's method).
     fn max_ctrl(&self) -> usize {
         match self.opts.method {
             FitMethod::Paper => usize::MAX,
-            FitMethod::Adaptive => ((self.opts.max_control_share * self.grid.len() as f64).floor() as usize).max(1),
+            // Never below the single patch of degree p × q, the smallest net there is.
+            FitMethod::Adaptive => ((self.opts.max_control_share * self.grid.len() as f64).floor() as usize)
+                .max((self.opts.degree_u + 1) * (self.opts.degree_v + 1)),
         }
     }
 
@@ -648,13 +652,14 @@ impl<'a> Fit<'a> {
         self.timings.guarantee += t.elapsed().as_secs_f64();
         if let Some(b) = before
             && g.unmet_count > 0
-            && g.max_error_after_m > g.max_error_before_m
+            && (g.max_error_after_m > g.max_error_before_m || g.unmet_count > g.violators_before)
         {
-            // Points it could not meet, and a larger max error than before: keep the net it started from.
+            // Points it could not meet, and more of them or a larger max error than before: keep the
+            // net it started from.
             self.notes.push(format!(
-                "the guarantee left {} points above E with max error {:.3} m, more than the {:.3} m before it: \
+                "the guarantee left {} points above E (max error {:.3} m), against {} ({:.3} m) before it: \
                  the net before the guarantee is kept",
-                g.unmet_count, g.max_error_after_m, g.max_error_before_m
+                g.unmet_count, g.max_error_after_m, g.violators_before, g.max_error_before_m
             ));
             *net = b;
         }

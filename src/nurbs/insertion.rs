@@ -27,8 +27,10 @@ use crate::Result;
 
 /// Growth stops when at most this share of the data points is above E.
 pub const STOP_SHARE: f64 = 0.0005;
-/// Each round splits the highest-scoring intervals that together hold this share of the score.
-pub const SPLIT_SHARE: f64 = 0.9;
+/// Each round splits the highest-scoring intervals that together hold this share of the score
+/// (0.25 against 0.4, 0.6 and 0.9 on Point Loma at E = 1 m: 6 points left above E at the cap of a
+/// quarter of the data instead of 8, 79 and 506; more rounds, each a least-squares fit).
+pub const SPLIT_SHARE: f64 = 0.25;
 /// A new knot keeps at least this many data spacings from its neighbours.
 pub const MIN_GAP: usize = 1;
 /// Rounds of growth at most (each at most doubles the knots of a direction).

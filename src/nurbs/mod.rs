@@ -45,7 +45,18 @@
 //!   control points than the data can determine (Schoenberg–Whitney fails) — typical of noisy data,
 //!   where the degree-1 removal keeps more than half of the knots — the refit uses the same breakpoints
 //!   with simple knots; if that fails too the exactly elevated surface is kept. Either way the actual
-//!   errors replace the accumulated bounds, and the stage report says what happened.
+//!   errors replace the accumulated bounds, and the stage report says what happened. That is
+//!   [`FitMethod::Paper`], kept as it was.
+//! * **Never a net larger than it need be** ([`FitMethod::Adaptive`], the default; issue 17). On real
+//!   terrain the paper's path can end with more control points than data points (Point Loma SRTM at
+//!   E = 0.5 m: 51,480 for 68,672). The default runs the same stages but, when no refit after an
+//!   elevation is determinable (neither elevated nor simple knots), or when the net ends with more
+//!   than [`FitOptions::max_control_share`] (¼) of the data points, it grows the net instead by knot
+//!   insertion at the target degree ([`insertion`]: knots where the points above E are, always
+//!   determinable, never past the cap), then the same final passes and the guarantee, whose knot
+//!   insertions respect the cap too. Where Algorithm 3's net misses E, the grown one is tried and the
+//!   one missing E at fewer points kept; where E cannot be met within the cap, the report's `notes`
+//!   say so and the fit returned is the best bounded one found.
 
 // The numerical kernels follow the book's pseudocode index for index.
 #![allow(clippy::needless_range_loop, clippy::explicit_counter_loop, clippy::too_many_arguments)]
