@@ -26,7 +26,13 @@ fn fallback_keeps_the_net_determinable_and_small_on_a_cliff() {
     assert!(failed && 4 * rp.control_points > g.len(), "the case is not reproduced:\n{}", rp.to_text());
 
     let (s, r) = fit_grid(&g, &FitOptions { tolerance_m: tol, ..FitOptions::default() }).unwrap();
-    assert!(4 * r.control_points <= g.len(), "{} control points for {} data\n{}", r.control_points, g.len(), r.to_text());
+    assert!(
+        4 * r.control_points <= g.len(),
+        "{} control points for {} data\n{}",
+        r.control_points,
+        g.len(),
+        r.to_text()
+    );
     assert_eq!(r.control_cap, Some(g.len() / 4));
     assert_eq!(r.unmet_count, 0, "{}", r.to_text());
     let worst = error_grid(&s, &g).iter().fold(0.0f64, |m, e| m.max(e.abs()));

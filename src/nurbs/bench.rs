@@ -75,7 +75,14 @@ fn opt(v: Option<f64>) -> String {
 
 /// Fits `g` with `opts` `repeats` times and appends the CSV row (median time; the fits are
 /// deterministic, so the last report stands for all).
-fn bench_row(csv: &mut String, name: &str, g: &GridCloud, method: &str, opts: &FitOptions, repeats: usize) -> Result<()> {
+fn bench_row(
+    csv: &mut String,
+    name: &str,
+    g: &GridCloud,
+    method: &str,
+    opts: &FitOptions,
+    repeats: usize,
+) -> Result<()> {
     let tol = opts.tolerance_m;
     let mut times = Vec::new();
     let mut last = None;

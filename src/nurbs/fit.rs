@@ -299,10 +299,12 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         let guarantee2 = fit.guarantee(&mut net2)?;
         let (a, b) = (unmet(&guarantee), unmet(&guarantee2));
         if b < a || (b == a && net2.n_u() * net2.n_v() < net.n_u() * net.n_v()) {
-            fit.notes.push(format!("Algorithm 3's net left {a} points above E, the grown one {b}: the grown one is kept"));
+            fit.notes
+                .push(format!("Algorithm 3's net left {a} points above E, the grown one {b}: the grown one is kept"));
             (net, placement, guarantee) = (net2, placement2, guarantee2);
         } else {
-            fit.notes.push(format!("Algorithm 3's net left {a} points above E, the grown one {b}: Algorithm 3's is kept"));
+            fit.notes
+                .push(format!("Algorithm 3's net left {a} points above E, the grown one {b}: Algorithm 3's is kept"));
             fit.insertion = None;
             fit.err = err;
         }
