@@ -14,6 +14,10 @@ use crate::{Error, Result};
 /// Knot placement is skipped when the net has more than one control point per this many data points.
 pub const PLACEMENT_MAX_DENSITY: usize = 8;
 
+/// `adaptive`: the guarantee is skipped when the net is at its control cap (no knot can be inserted)
+/// and more than this many data points are above E.
+pub const GUARANTEE_MAX_POINTS_AT_CAP: usize = 500;
+
 /// At most this many unmet points are listed in a [`FitReport`] (all are counted).
 pub const MAX_LISTED_UNMET: usize = 1000;
 
@@ -634,6 +638,21 @@ impl<'a> Fit<'a> {
         if !self.opts.max_error_guarantee {
             return Ok(None);
         }
+        let above = self.err.iter().filter(|&&e| e > self.opts.tolerance_m).count();
+        let full = (net.n_u() + 1) * net.n_v() > self.max_ctrl() && net.n_u() * (net.n_v() + 1) > self.max_ctrl();
+        if self.opts.method == FitMethod::Adaptive
+            && full
+            && above > GUARANTEE_MAX_POINTS_AT_CAP
+        {
+            // The net is at the cap, so the guarantee could not insert knots, and its QP over this
+            // many points takes its whole time limit to change next to nothing (Point Loma at
+            // E = 0.5 m: 1077 points above E before and after, 13 s).
+            self.notes.push(format!(
+                "guarantee skipped: {above} points above E with the net at the cap, more than \
+                 {GUARANTEE_MAX_POINTS_AT_CAP}"
+            ));
+            return Ok(None);
+        }
         let t = Instant::now();
         let before = (self.opts.method == FitMethod::Adaptive).then(|| net.clone());
         let g = guarantee::enforce(
@@ -694,6 +713,7 @@ impl<'a> Fit<'a> {
             && unmet_count > 0
             && self.opts.max_error_guarantee
         {
+            // (also when the guarantee was skipped at the cap)
             notes.push(format!(
                 "E = {tol} m is not met at {unmet_count} points within the cap of {c} control points \
                  ({} of {} data points): this is the best bounded fit",
