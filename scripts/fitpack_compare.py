@@ -185,7 +185,7 @@ def main():
     grid_dir = out.parent / "grids"
     scenes = sorted(p.stem for p in grid_dir.glob("*.json"))
     if not scenes:
-        sys.exit(f"no grids in {grid_dir}: run the bench first (cargo test --test nurbs_bench -- --ignored)")
+        sys.exit(f"no grids in {grid_dir}: run the bench first (cargo test --test bench -- --ignored)")
     kept = []
     if out.exists():
         with out.open() as f:

@@ -9,6 +9,7 @@
 //! Frames: everything inside is a right-handed east-north-up (ENU) frame in metres, with
 //! heights in metres above the terrain source's vertical datum.
 
+pub mod bench;
 pub mod error;
 pub mod experiment;
 pub mod export;

@@ -269,13 +269,19 @@ fn run() -> anyhow::Result<ExitCode> {
         }
         Command::Bench { which } => match which {
             BenchCmd::Fit { out, quick } => {
-                terraplan::nurbs::bench::run(&out, quick)?;
+                terraplan::bench::fit::run(&out, quick)?;
                 println!("wrote {}", out.display());
             }
             BenchCmd::Routing { instances, out, quick, set, append, only } => {
                 let base = SolverSettings::default().with_overrides(&set)?;
-                let insts = routing::bench::load_or_generate(&instances)?;
-                routing::bench::run_plan(&insts, &out, &routing::bench::plan_only(quick, &only), append, &base)?;
+                let insts = terraplan::bench::routing::load_or_generate(&instances)?;
+                terraplan::bench::routing::run_plan(
+                    &insts,
+                    &out,
+                    &terraplan::bench::routing::plan_only(quick, &only),
+                    append,
+                    &base,
+                )?;
                 println!("wrote {}", out.display());
             }
         },

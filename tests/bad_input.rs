@@ -766,4 +766,3 @@ fn bad_inputs_are_refused_cleanly() {
     let results = run_all(&cases);
     report(&results, false);
 }
-

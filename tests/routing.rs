@@ -3,7 +3,8 @@
 
 use terraplan::routing::generate::{GridSpec, random_instance};
 use terraplan::routing::{
-    self, ProbeModel, Fleet, Formulation, Instance, Objective, Route, SolveStatus, SolverSettings, WarmStart, checker, solve,
+    self, Fleet, Formulation, Instance, Objective, ProbeModel, Route, SolveStatus, SolverSettings, WarmStart, checker,
+    solve,
 };
 
 /// Brute force: the optimal depot tour of every subset (Held–Karp), then the best split of all
@@ -461,10 +462,10 @@ fn bench_writes_its_csv() {
     let p = dir.path().join("i.json");
     inst.save_json(&p).unwrap();
     let out = dir.path().join("bench/routing.csv");
-    routing::bench::run(&[p], &out, true).unwrap();
+    terraplan::bench::routing::run(&[p], &out, true).unwrap();
     let text = std::fs::read_to_string(&out).unwrap();
     let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines.len(), 1 + routing::bench::plan(true).len());
+    assert_eq!(lines.len(), 1 + terraplan::bench::routing::plan(true).len());
     assert!(lines[0].starts_with("instance,waypoints,uavs,objective,formulation,warm_start"));
     assert!(lines[1..].iter().all(|l| l.contains(",true,")), "{text}");
 }
@@ -623,7 +624,8 @@ fn reported_bounds_never_exceed_the_optimum() {
         for objective in [Objective::MinSum, Objective::MinMax] {
             let Some(opt) = brute_force(&inst, objective, true) else { continue };
             for f in [Formulation::TwoCommodity, Formulation::Bisection] {
-                let s = SolverSettings { time_limit_s: 5.0, heuristic_iterations: 50, ..exact(f, WarmStart::Heuristic) };
+                let s =
+                    SolverSettings { time_limit_s: 5.0, heuristic_iterations: 50, ..exact(f, WarmStart::Heuristic) };
                 let r = solve(&inst, objective, &s).unwrap();
                 let b = r.bound.expect("a bound");
                 assert!(b <= opt * (1.0 + 1e-7), "seed {seed} {objective} {f}: bound {b} > optimum {opt}");
@@ -676,9 +678,11 @@ fn restricted_models_never_claim_proofs_for_the_instance() {
 #[test]
 fn the_time_limit_holds_for_the_whole_solve() {
     let inst = random_instance(150, 3000.0, 4, 1e9, 8).unwrap();
-    for (objective, f) in
-        [(Objective::MinSum, Formulation::TwoCommodity), (Objective::MinMax, Formulation::Bisection), (Objective::MinMax, Formulation::TwoIndex)]
-    {
+    for (objective, f) in [
+        (Objective::MinSum, Formulation::TwoCommodity),
+        (Objective::MinMax, Formulation::Bisection),
+        (Objective::MinMax, Formulation::TwoIndex),
+    ] {
         let s = SolverSettings { time_limit_s: 3.0, heuristic_iterations: 1_000_000, ..SolverSettings::default() };
         let s = SolverSettings { formulation: f, ..s };
         let t = std::time::Instant::now();

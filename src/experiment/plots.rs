@@ -501,7 +501,11 @@ fn colour_bar<DB: DrawingBackend>(
 impl MapFig<'_> {
     /// Over the background: the cells (and those left out), the AOI polygon, the no-fly zones,
     /// the knot lines and the AOI rectangle, with their legend entries.
-    fn draw_overlays<'a, DB: DrawingBackend + 'a>(&self, chart: &mut Chart2d<'a, DB>, p: &TerrainPreview) -> DrawResult<DB> {
+    fn draw_overlays<'a, DB: DrawingBackend + 'a>(
+        &self,
+        chart: &mut Chart2d<'a, DB>,
+        p: &TerrainPreview,
+    ) -> DrawResult<DB> {
         if self.cells {
             let grey = RGBColor(0x70, 0x70, 0x70);
             chart.draw_series(
@@ -1024,8 +1028,10 @@ fn terrain_figures(summary: &Summary, p: &TerrainPreview, out: &Path) -> Result<
     let fig = MapFig { cells: true, depot, ..map(title) };
     files.extend(save(&fig, &out.join("terrain"))?);
     if p.dsm_above_dtm.is_some() {
-        let fig =
-            MapFig { field: MapField::Canopy, ..map(format!("{name}: DSM above DTM (highest returns above the ground)")) };
+        let fig = MapFig {
+            field: MapField::Canopy,
+            ..map(format!("{name}: DSM above DTM (highest returns above the ground)"))
+        };
         files.extend(save(&fig, &out.join("dsm_above_dtm"))?);
     }
     if p.fit_error.is_some() {

@@ -66,7 +66,9 @@ fn scenario_table(out: &mut String, s: &Summary, paper: &[(usize, [f64; 4])]) {
     for name in VARIANT_ORDER {
         let cell = s
             .variant(name)
-            .map(|v| format!("{} {}", v.row.status, v.row.gap.map(|g| format!("{:.2} %", 100.0 * g)).unwrap_or_default()))
+            .map(|v| {
+                format!("{} {}", v.row.status, v.row.gap.map(|g| format!("{:.2} %", 100.0 * g)).unwrap_or_default())
+            })
             .unwrap_or_else(|| "not run".into());
         let _ = write!(row, " {cell} | |");
     }

@@ -319,9 +319,8 @@ impl PointRunner<'_> {
         let dir = self.points_dir.join(&p.id);
         let t = std::time::Instant::now();
         let log_path = out.join("logs").join(format!("{}.txt", p.id));
-        let status = std::fs::create_dir_all(out.join("logs"))
-            .and_then(|_| std::fs::File::create(&log_path))
-            .and_then(|log| {
+        let status =
+            std::fs::create_dir_all(out.join("logs")).and_then(|_| std::fs::File::create(&log_path)).and_then(|log| {
                 let err = log.try_clone()?;
                 Command::new(exe).arg("run").arg(cfg).arg("--out").arg(&dir).stdout(log).stderr(err).status()
             });

@@ -366,11 +366,7 @@ pub(crate) mod tests {
             variant(
                 "minsum",
                 "vertical",
-                vec![
-                    route(1, (0..10).collect(), 572.53),
-                    route(2, (10..20).collect(), 593.36),
-                    route(3, vec![], 0.0),
-                ],
+                vec![route(1, (0..10).collect(), 572.53), route(2, (10..20).collect(), 593.36), route(3, vec![], 0.0)],
             ),
         ]
     }

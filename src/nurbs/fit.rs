@@ -640,10 +640,7 @@ impl<'a> Fit<'a> {
         }
         let above = self.err.iter().filter(|&&e| e > self.opts.tolerance_m).count();
         let full = (net.n_u() + 1) * net.n_v() > self.max_ctrl() && net.n_u() * (net.n_v() + 1) > self.max_ctrl();
-        if self.opts.method == FitMethod::Adaptive
-            && full
-            && above > GUARANTEE_MAX_POINTS_AT_CAP
-        {
+        if self.opts.method == FitMethod::Adaptive && full && above > GUARANTEE_MAX_POINTS_AT_CAP {
             // The net is at the cap, so the guarantee could not insert knots, and its QP over this
             // many points takes its whole time limit to change next to nothing (Point Loma at
             // E = 0.5 m: 1077 points above E before and after, 13 s).

@@ -61,7 +61,6 @@
 // The numerical kernels follow the book's pseudocode index for index.
 #![allow(clippy::needless_range_loop, clippy::explicit_counter_loop, clippy::too_many_arguments)]
 
-pub mod bench;
 pub mod elevate;
 pub mod fit;
 pub mod guarantee;

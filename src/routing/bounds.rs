@@ -185,13 +185,7 @@ pub fn lagrangian(
 
 /// The relaxation at multipliers `lambda`: its value L(λ) and every waypoint's degree in its
 /// optimum (forest edges plus depot edge ends).
-fn relaxed(
-    n: usize,
-    k_lo: usize,
-    k_hi: usize,
-    lambda: &[f64],
-    w: &impl Fn(usize, usize) -> f64,
-) -> (f64, Vec<usize>) {
+fn relaxed(n: usize, k_lo: usize, k_hi: usize, lambda: &[f64], w: &impl Fn(usize, usize) -> f64) -> (f64, Vec<usize>) {
     // Prim over the waypoints 1..=n under d_ij + λ_i + λ_j
     let mut in_tree = vec![false; n + 1];
     let mut key = vec![f64::INFINITY; n + 1];

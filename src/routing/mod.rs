@@ -5,7 +5,6 @@
 //! alone), the chosen formulation in HiGHS, reads the routes back and always runs
 //! [`checker::check`] on them.
 
-pub mod bench;
 pub mod bounds;
 pub mod checker;
 pub mod fleet;

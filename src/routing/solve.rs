@@ -391,8 +391,7 @@ fn main_model(
                 (Objective::MinMax, Some(h)) => d_max.min(h.objective * (1.0 + 1e-7)),
                 _ => d_max,
             };
-            let total_lb =
-                lb.mst_m.max(lb.minsum_highs_bound.unwrap_or(0.0)).max(lb.lagrangian_m.unwrap_or(0.0));
+            let total_lb = lb.mst_m.max(lb.minsum_highs_bound.unwrap_or(0.0)).max(lb.lagrangian_m.unwrap_or(0.0));
             let mut o = milp::TwoIndexOpts {
                 route_bound,
                 min_routes: min_routes(total_lb, route_bound, inst.n()),

@@ -1,18 +1,27 @@
-//! The fit benchmark (`results/bench/fit.csv`): run with
-//! `cargo test --test nurbs_bench -- --ignored --nocapture` from the repository root.
+//! The benchmark drivers, in one place (`src/bench/`): none is a test, all are `#[ignore]`d and
+//! run from the repository root.
+//!
+//! * The fit benchmark (`results/bench/fit.csv`, `fit_real.csv`):
+//!   `cargo test --test bench -- --ignored bench_fit --nocapture`.
+//! * The routing benchmark (`results/bench/routing.csv`, tens of minutes):
+//!   `cargo test --test bench -- --ignored routing_bench --nocapture`. `TERRAPLAN_BENCH_QUICK=1`
+//!   runs the same plan with time limits of seconds; `TERRAPLAN_BENCH_INSTANCES=a.json,b.json`
+//!   replaces the generated paper-scale instances; `TERRAPLAN_BENCH_ONLY=bisection` runs only that
+//!   formulation's rows and appends them.
 
 use std::path::Path;
+use std::path::PathBuf;
 
 /// The full benchmark: desert 640 × 640 and coastal 512 × 512, σ = 0.1 m.
 #[test]
 #[ignore]
 fn bench_fit() {
-    terraplan::nurbs::bench::run(Path::new("results/bench/fit.csv"), false).unwrap();
+    terraplan::bench::fit::run(Path::new("results/bench/fit.csv"), false).unwrap();
 }
 
 /// The real-data bench (`results/bench/fit_real.csv`; issue 17): the autzen ground DTM, the same
 /// ground TIN at 1 m and the Point Loma SRTM window, read from `../shared/data`. Run with
-/// `cargo test --test nurbs_bench -- --ignored bench_fit_real --nocapture`, then
+/// `cargo test --test bench -- --ignored bench_fit_real --nocapture`, then
 /// `python3 scripts/fitpack_compare.py results/bench/fit_real.csv`.
 #[test]
 #[ignore]
@@ -22,7 +31,7 @@ fn bench_fit_real() {
         eprintln!("skipped: {} is absent (the shared real-data folder)", data.display());
         return;
     }
-    terraplan::nurbs::bench::run_real(Path::new("results/bench/fit_real.csv"), data).unwrap();
+    terraplan::bench::fit::run_real(Path::new("results/bench/fit_real.csv"), data).unwrap();
 }
 
 /// The quick mode writes one row per scene and tolerance with every column, and dumps the grids.
@@ -32,17 +41,14 @@ fn bench_quick_smoke() {
     let csv = dir.path().join("fit.csv");
     std::fs::write(
         &csv,
-        format!(
-            "{}\ndesert,4096,fitpack s=m*sigma^2,0.1,100,0.1,0.05,0.4,,,,,,,0.1\n",
-            terraplan::nurbs::bench::COLUMNS
-        ),
+        format!("{}\ndesert,4096,fitpack s=m*sigma^2,0.1,100,0.1,0.05,0.4,,,,,,,0.1\n", terraplan::bench::fit::COLUMNS),
     )
     .unwrap();
-    terraplan::nurbs::bench::run(&csv, true).unwrap();
+    terraplan::bench::fit::run(&csv, true).unwrap();
     let text = std::fs::read_to_string(&csv).unwrap();
     let lines: Vec<&str> = text.lines().collect();
-    let ncol = terraplan::nurbs::bench::COLUMNS.split(',').count();
-    assert_eq!(lines[0], terraplan::nurbs::bench::COLUMNS);
+    let ncol = terraplan::bench::fit::COLUMNS.split(',').count();
+    assert_eq!(lines[0], terraplan::bench::fit::COLUMNS);
     let ours: Vec<&&str> = lines.iter().filter(|l| l.contains(",terraplan E=")).collect();
     assert_eq!(ours.len(), 10, "{text}"); // 2 scenes × (defaults, paper, no guarantee, no placement, paper-literal)
     assert!(lines.iter().all(|l| l.split(',').count() == ncol), "{text}");
@@ -90,4 +96,36 @@ fn probe_desert_640() {
     )
     .unwrap();
     eprintln!("{}\nwall {:.3} s", rep.to_text(), t.elapsed().as_secs_f64());
+}
+
+#[test]
+#[ignore]
+fn routing_bench() {
+    let quick = std::env::var("TERRAPLAN_BENCH_QUICK").is_ok_and(|v| v == "1");
+    let instances: Vec<PathBuf> = std::env::var("TERRAPLAN_BENCH_INSTANCES")
+        .map(|v| v.split(',').filter(|s| !s.is_empty()).map(PathBuf::from).collect())
+        .unwrap_or_default();
+    let out = if quick {
+        std::env::temp_dir().join("terraplan-bench-quick/routing.csv")
+    } else {
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("results/bench/routing.csv")
+    };
+    // TERRAPLAN_BENCH_ONLY=bisection: only the plan's runs of that formulation, appended to the CSV
+    match std::env::var("TERRAPLAN_BENCH_ONLY") {
+        Ok(only) => {
+            let f: terraplan::routing::Formulation = only.parse().unwrap();
+            let plan = terraplan::bench::routing::plan_only(quick, &[f]);
+            let insts = terraplan::bench::routing::load_or_generate(&instances).unwrap();
+            terraplan::bench::routing::run_plan(
+                &insts,
+                &out,
+                &plan,
+                true,
+                &terraplan::routing::SolverSettings::default(),
+            )
+            .unwrap();
+        }
+        Err(_) => terraplan::bench::routing::run(&instances, &out, quick).unwrap(),
+    }
+    eprintln!("wrote {}", out.display());
 }

@@ -4,8 +4,8 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use super::generate::GridSpec;
-use super::{Formulation, Instance, Objective, SolveResult, SolverSettings, WarmStart, solve};
+use crate::routing::generate::GridSpec;
+use crate::routing::{Formulation, Instance, Objective, SolveResult, SolverSettings, WarmStart, solve};
 use crate::{Error, Result};
 
 /// CSV columns, in order.

@@ -19,8 +19,8 @@
 use std::fmt::Write as _;
 use std::path::Path;
 
-use super::{FitMethod, FitOptions, fit_grid};
 use crate::io::write_atomic;
+use crate::nurbs::{FitMethod, FitOptions, fit_grid};
 use crate::terrain::readers::{GeoWindow, ReadOptions, read_terrain};
 use crate::terrain::{GridCloud, SyntheticKind, SyntheticSpec};
 use crate::{Error, Result};
