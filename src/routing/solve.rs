@@ -240,7 +240,19 @@ fn run_heuristic(
         let alone = settings.formulation == Formulation::Heuristic;
         let mut p = heuristic_params(objective, settings);
         p.time_limit_s = clock.heuristic_cap(settings, if alone { 1.0 } else { HEURISTIC_SHARE });
-        let h = heuristic::run(inst, &p);
+        let mut h = heuristic::run(inst, &p);
+        if h.is_none() && objective == Objective::MinSum && inst.n() > 0 {
+            // the min-max search balances the routes, which finds routes within D where the
+            // min-sum search does not (seen at 729 waypoints with 12 UAVs, D binding); its first
+            // solution within D is the start
+            let mut q = heuristic_params(Objective::MinMax, settings);
+            q.stop_when_feasible = true;
+            q.time_limit_s = clock.heuristic_cap(settings, if alone { 1.0 } else { HEURISTIC_SHARE });
+            h = heuristic::run(inst, &q).map(|mut s| {
+                s.objective = s.lengths.iter().sum();
+                s
+            });
+        }
         res.heuristic_seconds = clock.elapsed();
         if let Some(h) = &h {
             res.heuristic_objective = Some(h.objective);
