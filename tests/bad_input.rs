@@ -590,12 +590,13 @@ fn misleading_messages() -> Vec<Case> {
 
 /// Keys for which 1e300 is a meaningful value ("no limit"), not refused; runs of them are not
 /// part of this suite (they would run the whole pipeline).
-const HUGE_IS_VALID: [(&str, &str); 5] = [
+const HUGE_IS_VALID: [(&str, &str); 6] = [
     ("fit.tolerance_m", "any fit error is accepted: the coarsest surface"),
     ("fit.inversion_eps1_m", "a point-inversion convergence tolerance: converged at once"),
     ("safety.max_agl_m", "no altitude limit, where the airspace allows it"),
     ("solver.time_limit_s", "no time limit (src/routing/settings.rs, the lead's)"),
     ("solver.heuristic_time_limit_s", "no heuristic time limit (src/routing/settings.rs, the lead's)"),
+    ("fit.guarantee_time_limit_s", "no time limit on the max-error guarantee (a safety net only)"),
 ];
 
 /// Every key of the resolved tiny config: numeric keys at −1e300, 1e300 and NaN, every key

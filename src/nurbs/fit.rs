@@ -665,7 +665,7 @@ impl<'a> Fit<'a> {
             self.opts.guarantee_max_rounds,
             self.opts.guarantee_insertion_rounds,
             self.max_ctrl(),
-            self.opts.guarantee_time_limit_s.map(|s| t + std::time::Duration::from_secs_f64(s)),
+            self.opts.guarantee_time_limit_s.map(|s| t + std::time::Duration::from_secs_f64(s.min(1e9))),
         )?;
         self.timings.guarantee += t.elapsed().as_secs_f64();
         if let Some(b) = before
