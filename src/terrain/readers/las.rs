@@ -350,24 +350,11 @@ fn dsm_over(surface: &[[f64; 3]], z: &[f64], grid: &NodeGrid, hi: [f64; 2]) -> (
     (dsm, dsm_points)
 }
 
-/// Reads a LAS/LAZ file into a DTM (the grid) and a DSM.
-pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
-    crate::geo::crs::init_gdal();
-    check_sizes(path)?;
-    let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
-    let mut reader = las::Reader::new(std::io::BufReader::new(f))
-        .map_err(|e| Error::parse(path, format!("not a readable LAS/LAZ file: {e}")))?;
-    let header = reader.header().clone();
-    let mut notes = Vec::new();
-    let crs = cloud_crs(&header, path, opts, &mut notes)?;
-    if crs.as_ref().is_some_and(|c| c.kind == CrsKind::Geographic) {
-        return Err(Error::parse(
-            path,
-            "point clouds in geographic degrees are not supported; reproject to a projected CRS",
-        ));
-    }
-    let xy_u = opts.xy_unit_m.or(crs.as_ref().map(|c| c.unit_m)).unwrap_or(1.0);
-    let z_u = match (opts.z_unit_m, crs.as_ref().and_then(|c| c.vertical_unit_m)) {
+/// Unit stage: metres per horizontal and per vertical unit (`read`, else the CRS's, the
+/// vertical falling back to the horizontal with a note).
+fn units(opts: &ReadOptions, crs: Option<&Crs>, notes: &mut Vec<String>) -> (f64, f64) {
+    let xy_u = opts.xy_unit_m.or(crs.map(|c| c.unit_m)).unwrap_or(1.0);
+    let z_u = match (opts.z_unit_m, crs.and_then(|c| c.vertical_unit_m)) {
         (Some(u), _) => u,
         (None, Some(u)) => u,
         (None, None) => {
@@ -377,16 +364,23 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             xy_u
         }
     };
-    let vd = opts
-        .vertical_datum
-        .clone()
-        .or_else(|| crs.as_ref().and_then(|c| c.vertical.clone()))
-        .unwrap_or(crate::geo::VerticalDatum::Unknown);
-    let window_box = window_box(&header, path, opts, crs.as_ref(), xy_u, &vd)?;
+    (xy_u, z_u)
+}
+
+/// Point stage: the finite non-noise returns in the window (`surface`) and the ground-class ones
+/// among them (all of them, with a note, when there is none and `read.ground_only` is off), and
+/// how many were read.
+fn collect_points(
+    reader: &mut las::Reader,
+    path: &Path,
+    opts: &ReadOptions,
+    window_box: Option<[f64; 4]>,
+    notes: &mut Vec<String>,
+) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>, u64)> {
     let (mut ground, mut surface) = (Vec::new(), Vec::new());
     let mut read_n = 0u64;
     let keep = |x: f64, y: f64| window_box.is_none_or(|bx| x >= bx[0] && x <= bx[2] && y >= bx[1] && y <= bx[3]);
-    read_points(&mut reader, path, |data| {
+    read_points(reader, path, |data| {
         for (((x, y), z), c) in data.x().zip(data.y()).zip(data.z()).zip(data.classification()) {
             read_n += 1;
             if !keep(x, y) || !(x.is_finite() && y.is_finite() && z.is_finite()) || NOISE.contains(&c) {
@@ -420,17 +414,32 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     if ground.len() < 3 {
         return Err(Error::parse(path, format!("{} ground points kept; at least 3 are needed", ground.len())));
     }
-    let e0 = ground.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
-    let n0 = ground.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
-    let to_local = |p: &[f64; 3]| [(p[0] - e0) * xy_u, (p[1] - n0) * xy_u, p[2] * z_u];
-    let ground: Vec<[f64; 3]> = ground.iter().map(to_local).collect();
-    let surface: Vec<[f64; 3]> = surface.iter().map(to_local).collect();
-    let (x_hi, y_hi) = ground.iter().fold((0.0f64, 0.0f64), |(a, b), p| (a.max(p[0]), b.max(p[1])));
+    Ok((ground, surface, read_n))
+}
+
+/// The grid a cloud is sampled on: cell size, ground-point spacing, longest TIN edge kept, nodes.
+struct Layout {
+    spacing: f64,
+    c: f64,
+    max_edge: f64,
+    nx: usize,
+    ny: usize,
+}
+
+/// Layout stage: the grid over the local ground box `[0, x_hi] × [0, y_hi]` (`read.cell_m`, else
+/// twice the mean ground-point spacing, with a note), refused when degenerate or too large.
+fn layout(
+    path: &Path,
+    opts: &ReadOptions,
+    ground: &[[f64; 3]],
+    hi: [f64; 2],
+    notes: &mut Vec<String>,
+) -> Result<Layout> {
+    let [x_hi, y_hi] = hi;
     let area = x_hi * y_hi;
     if !(area > 0.0 && area.is_finite()) {
         return Err(Error::parse(path, "the ground points are collinear or not finite: no area to grid"));
     }
-    let (lo, hi) = ground.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
     let spacing = (area / ground.len() as f64).sqrt();
     let c = match opts.cell_m {
         Some(c) => c,
@@ -453,6 +462,41 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             format!("cell_m {c} m gives a {nx} × {ny} grid, more than {MAX_NODES} nodes; make it larger"),
         ));
     }
+    Ok(Layout { spacing, c, max_edge, nx, ny })
+}
+
+/// Reads a LAS/LAZ file into a DTM (the grid) and a DSM.
+pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
+    crate::geo::crs::init_gdal();
+    check_sizes(path)?;
+    let f = std::fs::File::open(path).map_err(|e| Error::io(path, e))?;
+    let mut reader = las::Reader::new(std::io::BufReader::new(f))
+        .map_err(|e| Error::parse(path, format!("not a readable LAS/LAZ file: {e}")))?;
+    let header = reader.header().clone();
+    let mut notes = Vec::new();
+    let crs = cloud_crs(&header, path, opts, &mut notes)?;
+    if crs.as_ref().is_some_and(|c| c.kind == CrsKind::Geographic) {
+        return Err(Error::parse(
+            path,
+            "point clouds in geographic degrees are not supported; reproject to a projected CRS",
+        ));
+    }
+    let (xy_u, z_u) = units(opts, crs.as_ref(), &mut notes);
+    let vd = opts
+        .vertical_datum
+        .clone()
+        .or_else(|| crs.as_ref().and_then(|c| c.vertical.clone()))
+        .unwrap_or(crate::geo::VerticalDatum::Unknown);
+    let window_box = window_box(&header, path, opts, crs.as_ref(), xy_u, &vd)?;
+    let (ground, surface, read_n) = collect_points(&mut reader, path, opts, window_box, &mut notes)?;
+    let e0 = ground.iter().map(|p| p[0]).fold(f64::INFINITY, f64::min);
+    let n0 = ground.iter().map(|p| p[1]).fold(f64::INFINITY, f64::min);
+    let to_local = |p: &[f64; 3]| [(p[0] - e0) * xy_u, (p[1] - n0) * xy_u, p[2] * z_u];
+    let ground: Vec<[f64; 3]> = ground.iter().map(to_local).collect();
+    let surface: Vec<[f64; 3]> = surface.iter().map(to_local).collect();
+    let (x_hi, y_hi) = ground.iter().fold((0.0f64, 0.0f64), |(a, b), p| (a.max(p[0]), b.max(p[1])));
+    let (lo, hi) = ground.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
+    let Layout { spacing, c, max_edge, nx, ny } = layout(path, opts, &ground, [x_hi, y_hi], &mut notes)?;
     let grid = NodeGrid { nx, ny, x0: 0.5 * c, y0: 0.5 * c, dx: c, dy: c };
     let mut z =
         tin_to_grid(&ground, &grid, max_edge, opts.interpolation).map_err(|e| Error::parse(path, e.to_string()))?;

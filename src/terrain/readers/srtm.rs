@@ -103,94 +103,77 @@ fn xml_escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 
-/// Opens an SRTM tile (or the `.hgt` inside a `.hgt.zip`), checking the name against the
-/// contents and the size against the known tile sizes.
-pub(crate) fn open(path: &Path, opts: &ReadOptions) -> Result<Tile> {
-    crate::geo::crs::init_gdal();
-    let lower = path.to_string_lossy().to_ascii_lowercase();
-    let abs = std::path::absolute(path).map_err(|e| Error::io(path, e))?;
-    let abs_s = abs.to_string_lossy().to_string();
-    let file_name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
-    let (gdal_path, name, corner) = if lower.ends_with(".zip") {
-        let root = format!("/vsizip/{abs_s}");
-        let entries: Vec<String> = gdal::vsi::read_dir(&root, true)
-            .map_err(|e| Error::parse(path, format!("not a readable zip archive (GDAL /vsizip/: {e})")))?
-            .into_iter()
-            .map(|p| p.to_string_lossy().to_string())
-            .collect();
-        if entries.is_empty() {
-            return Err(Error::parse(
-                path,
-                "not a readable zip archive, or an empty one (GDAL /vsizip/ lists nothing)",
-            ));
-        }
-        let tiles: Vec<&String> = entries.iter().filter(|e| e.to_ascii_lowercase().ends_with(".hgt")).collect();
-        if tiles.is_empty() {
-            return Err(Error::parse(path, format!("the zip holds no .hgt file; it holds {}", entries.join(", "))));
-        }
-        let base = |e: &str| e.rsplit('/').next().unwrap_or(e).to_string();
-        let member = match &opts.archive_member {
-            Some(m) => tiles.iter().find(|t| t.as_str() == m || base(t) == *m).copied().ok_or_else(|| {
-                Error::parse(
-                    path,
-                    format!(
-                        "read.archive_member = \"{m}\" is not in the archive; it holds {}",
-                        tiles.iter().map(|t| t.as_str()).collect::<Vec<_>>().join(", ")
-                    ),
-                )
-            })?,
-            None if tiles.len() == 1 => tiles[0],
-            None => {
-                return Err(Error::parse(
-                    path,
-                    format!(
-                        "the archive holds {} tiles ({}); name the one to read with read.archive_member",
-                        tiles.len(),
-                        tiles.iter().map(|t| t.as_str()).collect::<Vec<_>>().join(", ")
-                    ),
-                ));
-            }
-        };
-        let member_name = base(member);
-        let corner = corner_of_name(&member_name).ok_or_else(|| {
+/// Open stage for an archive: the `.hgt` member to read (`read.archive_member` or the only one),
+/// checked against the archive's name and its CRC; gives its GDAL path, name and corner.
+fn zip_member(path: &Path, opts: &ReadOptions, abs_s: &str, file_name: &str) -> Result<(String, String, (i32, i32))> {
+    let root = format!("/vsizip/{abs_s}");
+    let entries: Vec<String> = gdal::vsi::read_dir(&root, true)
+        .map_err(|e| Error::parse(path, format!("not a readable zip archive (GDAL /vsizip/: {e})")))?
+        .into_iter()
+        .map(|p| p.to_string_lossy().to_string())
+        .collect();
+    if entries.is_empty() {
+        return Err(Error::parse(path, "not a readable zip archive, or an empty one (GDAL /vsizip/ lists nothing)"));
+    }
+    let tiles: Vec<&String> = entries.iter().filter(|e| e.to_ascii_lowercase().ends_with(".hgt")).collect();
+    if tiles.is_empty() {
+        return Err(Error::parse(path, format!("the zip holds no .hgt file; it holds {}", entries.join(", "))));
+    }
+    let base = |e: &str| e.rsplit('/').next().unwrap_or(e).to_string();
+    let member = match &opts.archive_member {
+        Some(m) => tiles.iter().find(|t| t.as_str() == m || base(t) == *m).copied().ok_or_else(|| {
             Error::parse(
                 path,
-                format!("the archive's tile {member_name} is not named [NS]dd[EW]ddd.hgt, so its corner is unknown"),
+                format!(
+                    "read.archive_member = \"{m}\" is not in the archive; it holds {}",
+                    tiles.iter().map(|t| t.as_str()).collect::<Vec<_>>().join(", ")
+                ),
             )
-        })?;
-        if let Some(zc) = corner_of_name(&file_name)
-            && zc != corner
-        {
+        })?,
+        None if tiles.len() == 1 => tiles[0],
+        None => {
             return Err(Error::parse(
                 path,
                 format!(
-                    "the file name says tile {} but the archive holds {member_name} (tile {}): name and contents \
-                     disagree; rename the archive to {}.hgt.zip if the contents are right",
-                    tile_name(zc.0, zc.1),
-                    tile_name(corner.0, corner.1),
-                    tile_name(corner.0, corner.1)
+                    "the archive holds {} tiles ({}); name the one to read with read.archive_member",
+                    tiles.len(),
+                    tiles.iter().map(|t| t.as_str()).collect::<Vec<_>>().join(", ")
                 ),
             ));
         }
-        verify_crc(path, member)?;
-        (format!("{root}/{member}"), member_name, corner)
-    } else {
-        (abs_s.clone(), file_name.clone(), tile_corner(path)?)
     };
-    let size = vsi_size(&gdal_path).ok_or_else(|| Error::parse(path, format!("GDAL cannot read {name}")))?;
-    let Some(&(n, arcsec)) = KNOWN_SIZES.iter().find(|(n, _)| (n * n * 2) as u64 == size) else {
+    let member_name = base(member);
+    let corner = corner_of_name(&member_name).ok_or_else(|| {
+        Error::parse(
+            path,
+            format!("the archive's tile {member_name} is not named [NS]dd[EW]ddd.hgt, so its corner is unknown"),
+        )
+    })?;
+    if let Some(zc) = corner_of_name(&file_name)
+        && zc != corner
+    {
         return Err(Error::parse(
             path,
             format!(
-                "{name}: {size} bytes is not a known SRTM tile size (3601² × 2 = 25934402 for 1″, 1201² × 2 = \
-                 2884802 for 3″, 601² × 2 = 722402 for 6″): truncated or not an SRTM tile"
+                "the file name says tile {} but the archive holds {member_name} (tile {}): name and contents \
+                 disagree; rename the archive to {}.hgt.zip if the contents are right",
+                tile_name(zc.0, zc.1),
+                tile_name(corner.0, corner.1),
+                tile_name(corner.0, corner.1)
             ),
         ));
-    };
+    }
+    verify_crc(path, member)?;
+    Ok((format!("{root}/{member}"), member_name, corner))
+}
+
+/// Dataset stage: GDAL's SRTMHGT driver, else a raw VRT band over the bytes, checked to sit
+/// where the tile's name places it.
+fn open_dataset(path: &Path, gdal_path: &str, name: &str, n: usize, corner: (i32, i32)) -> Result<Dataset> {
     let d = 1.0 / (n - 1) as f64;
     let (lat0, lon0) = corner;
     let srtm =
-        Dataset::open_ex(&gdal_path, DatasetOptions { allowed_drivers: Some(&["SRTMHGT"]), ..Default::default() });
+        Dataset::open_ex(gdal_path, DatasetOptions { allowed_drivers: Some(&["SRTMHGT"]), ..Default::default() });
     let dataset = match srtm {
         Ok(ds) => ds,
         Err(_) => {
@@ -205,7 +188,7 @@ pub(crate) fn open(path: &Path, opts: &ReadOptions) -> Result<Tile> {
                 lon0 as f64 - 0.5 * d,
                 lat0 as f64 + 1.0 + 0.5 * d,
                 -d,
-                xml_escape(&gdal_path),
+                xml_escape(gdal_path),
                 2 * n
             );
             Dataset::open(&vrt)
@@ -227,5 +210,32 @@ pub(crate) fn open(path: &Path, opts: &ReadOptions) -> Result<Tile> {
             ),
         ));
     }
+    Ok(dataset)
+}
+
+/// Opens an SRTM tile (or the `.hgt` inside a `.hgt.zip`), checking the name against the
+/// contents and the size against the known tile sizes.
+pub(crate) fn open(path: &Path, opts: &ReadOptions) -> Result<Tile> {
+    crate::geo::crs::init_gdal();
+    let lower = path.to_string_lossy().to_ascii_lowercase();
+    let abs = std::path::absolute(path).map_err(|e| Error::io(path, e))?;
+    let abs_s = abs.to_string_lossy().to_string();
+    let file_name = path.file_name().map(|n| n.to_string_lossy().to_string()).unwrap_or_default();
+    let (gdal_path, name, corner) = if lower.ends_with(".zip") {
+        zip_member(path, opts, &abs_s, &file_name)?
+    } else {
+        (abs_s.clone(), file_name.clone(), tile_corner(path)?)
+    };
+    let size = vsi_size(&gdal_path).ok_or_else(|| Error::parse(path, format!("GDAL cannot read {name}")))?;
+    let Some(&(n, arcsec)) = KNOWN_SIZES.iter().find(|(n, _)| (n * n * 2) as u64 == size) else {
+        return Err(Error::parse(
+            path,
+            format!(
+                "{name}: {size} bytes is not a known SRTM tile size (3601² × 2 = 25934402 for 1″, 1201² × 2 = \
+                 2884802 for 3″, 601² × 2 = 722402 for 6″): truncated or not an SRTM tile"
+            ),
+        ));
+    };
+    let dataset = open_dataset(path, &gdal_path, &name, n, corner)?;
     Ok(Tile { dataset, n, arcsec, name })
 }

@@ -86,24 +86,8 @@ enum XyzCrs {
     Projected(crate::geo::Crs),
 }
 
-/// Reads an XYZ/CSV file of points.
-pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
-    let (df, has_header) = frame(path)?;
-    let names: Vec<String> = df.get_column_names().iter().map(|s| s.to_string()).collect();
-    if names.len() < 3 {
-        return Err(Error::parse(path, format!("{} columns; x, y and z are needed", names.len())));
-    }
-    let pick = |cands: &[&str], fallback: usize| -> String {
-        if has_header && let Some(n) = names.iter().find(|n| cands.contains(&n.trim().to_ascii_lowercase().as_str())) {
-            return n.clone();
-        }
-        names[fallback].clone()
-    };
-    let (xn, yn, zn) = (pick(&X_NAMES, 0), pick(&Y_NAMES, 1), pick(&Z_NAMES, 2));
-    let lower = |s: &str| s.trim().to_ascii_lowercase();
-    let header_geographic = has_header && lower(&xn).starts_with("lon") && lower(&yn).starts_with("lat");
-    let (xs, ys, zs) = (column(&df, &xn, path)?, column(&df, &yn, path)?, column(&df, &zn, path)?);
-    let mut notes = Vec::new();
+/// CRS stage: how the coordinates are read (`read.crs`, else lon/lat header columns, else local).
+fn xyz_crs(opts: &ReadOptions, header_geographic: bool, notes: &mut Vec<String>) -> Result<XyzCrs> {
     let crs = match &opts.crs {
         Some(s) => match parse_user_crs(s)? {
             Some(c) => match c.kind {
@@ -126,24 +110,19 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             XyzCrs::Local
         }
     };
-    let z_u = opts.z_unit_m.unwrap_or(1.0);
-    let mut read_n = 0u64;
-    let mut raw = Vec::with_capacity(xs.len());
-    for ((x, y), z) in xs.iter().zip(&ys).zip(&zs) {
-        read_n += 1;
-        if let (Some(x), Some(y), Some(z)) = (x, y, z)
-            && x.is_finite()
-            && y.is_finite()
-            && z.is_finite()
-        {
-            raw.push([*x, *y, *z * z_u]);
-        }
-    }
-    if raw.is_empty() {
-        return Err(Error::parse(path, format!("no complete numeric x, y, z rows among {read_n}")));
-    }
-    let vd = opts.vertical_datum.clone().unwrap_or(VerticalDatum::Unknown);
-    let (local, georef, xy_u) = match crs {
+    Ok(crs)
+}
+
+/// Placement stage: the complete rows to local metres (cut to `read.window`), with the
+/// georeference and the horizontal unit.
+fn to_local(
+    path: &Path,
+    opts: &ReadOptions,
+    crs: XyzCrs,
+    raw: Vec<[f64; 3]>,
+    vd: &VerticalDatum,
+) -> Result<(Vec<[f64; 3]>, Option<GeoRef>, f64)> {
+    let placed = match crs {
         XyzCrs::Geographic { name } => {
             // x = lon, y = lat.
             let pts: Vec<[f64; 3]> = raw
@@ -200,6 +179,46 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             (raw.into_iter().map(|p| [p[0] * u, p[1] * u, p[2]]).collect(), None, u)
         }
     };
+    Ok(placed)
+}
+
+/// Reads an XYZ/CSV file of points.
+pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
+    let (df, has_header) = frame(path)?;
+    let names: Vec<String> = df.get_column_names().iter().map(|s| s.to_string()).collect();
+    if names.len() < 3 {
+        return Err(Error::parse(path, format!("{} columns; x, y and z are needed", names.len())));
+    }
+    let pick = |cands: &[&str], fallback: usize| -> String {
+        if has_header && let Some(n) = names.iter().find(|n| cands.contains(&n.trim().to_ascii_lowercase().as_str())) {
+            return n.clone();
+        }
+        names[fallback].clone()
+    };
+    let (xn, yn, zn) = (pick(&X_NAMES, 0), pick(&Y_NAMES, 1), pick(&Z_NAMES, 2));
+    let lower = |s: &str| s.trim().to_ascii_lowercase();
+    let header_geographic = has_header && lower(&xn).starts_with("lon") && lower(&yn).starts_with("lat");
+    let (xs, ys, zs) = (column(&df, &xn, path)?, column(&df, &yn, path)?, column(&df, &zn, path)?);
+    let mut notes = Vec::new();
+    let crs = xyz_crs(opts, header_geographic, &mut notes)?;
+    let z_u = opts.z_unit_m.unwrap_or(1.0);
+    let mut read_n = 0u64;
+    let mut raw = Vec::with_capacity(xs.len());
+    for ((x, y), z) in xs.iter().zip(&ys).zip(&zs) {
+        read_n += 1;
+        if let (Some(x), Some(y), Some(z)) = (x, y, z)
+            && x.is_finite()
+            && y.is_finite()
+            && z.is_finite()
+        {
+            raw.push([*x, *y, *z * z_u]);
+        }
+    }
+    if raw.is_empty() {
+        return Err(Error::parse(path, format!("no complete numeric x, y, z rows among {read_n}")));
+    }
+    let vd = opts.vertical_datum.clone().unwrap_or(VerticalDatum::Unknown);
+    let (local, georef, xy_u) = to_local(path, opts, crs, raw, &vd)?;
     let (lo, hi) = local.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| (a.min(p[2]), b.max(p[2])));
     let mut report = ReadReport {
         points_read: read_n,
