@@ -16,6 +16,7 @@ use std::path::Path;
 use super::{ReadOptions, ReadReport, TerrainData, check_holes, fill_holes};
 use crate::geo::{Crs, GeoRef, Transformer, VerticalDatum};
 use crate::terrain::GridCloud;
+use crate::terrain::tin::NodeGrid;
 use crate::{Error, Result};
 
 /// Largest output grid, nodes: a finer `cell_m` is refused before anything is allocated.
@@ -104,12 +105,65 @@ fn metres_per_degree(lat: f64) -> (f64, f64) {
     (m.to_radians(), (n * lat.to_radians().cos()).to_radians())
 }
 
+/// A block of source samples: `nx × ny` from column `c0`, row `r0` of the source grid.
+struct Block {
+    c0: usize,
+    r0: usize,
+    nx: usize,
+    ny: usize,
+}
+
+/// A block's samples (row-major, voids filled) with which of them are data.
+struct Samples {
+    block: Block,
+    z: Vec<f64>,
+    valid: Vec<bool>,
+}
+
+impl Samples {
+    /// The node at fractional block position `(fx, fy)` ([`sample_node`]).
+    fn at(&self, fx: f64, fy: f64) -> (f64, bool, f64) {
+        sample_node(&self.z, &self.valid, self.block.nx, self.block.ny, fx, fy)
+    }
+}
+
+/// Lowest and highest finite value of `v`.
+fn finite_range(v: impl Iterator<Item = f64>) -> [f64; 2] {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in v.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    [lo, hi]
+}
+
+/// Output stage: the node heights as a grid, the non-measured nodes counted as filled (in the
+/// report too).
+fn finish_grid(
+    path: &Path,
+    g: &NodeGrid,
+    z: Vec<f64>,
+    measured: &[bool],
+    report: &mut ReadReport,
+) -> Result<GridCloud> {
+    let filled = measured.iter().filter(|m| !**m).count();
+    let mut grid =
+        GridCloud::new(g.nx, g.ny, g.x0, g.y0, g.dx, g.dy, z).map_err(|e| Error::parse(path, e.to_string()))?;
+    grid.filled = filled;
+    report.holes_filled = filled as u64;
+    Ok(grid)
+}
+
 impl GeoRaster {
     fn lat_s(&self) -> f64 {
         self.lat_n - (self.nrows - 1) as f64 * self.dlat
     }
     fn lon_e(&self) -> f64 {
         self.lon_w + (self.ncols - 1) as f64 * self.dlon
+    }
+    /// Tolerances, degrees of latitude and longitude, for lying on the data's edge.
+    fn tols(&self) -> (f64, f64) {
+        (1e-9 + 1e-6 * self.dlat, 1e-9 + 1e-6 * self.dlon)
     }
 
     /// Cuts the window, fills voids, and resamples bilinearly onto a local transverse Mercator
@@ -121,8 +175,6 @@ impl GeoRaster {
         mut report: ReadReport,
         read: &BlockReader,
     ) -> Result<TerrainData> {
-        let (lat_s, lon_e) = (self.lat_s(), self.lon_e());
-        let data_box = format!("lat {:.5}..{:.5}, lon {:.5}..{:.5}", lat_s, self.lat_n, self.lon_w, lon_e);
         let to_source = match &self.datum {
             Some(d) => Some(Transformer::from_wgs84(d).map_err(|e| Error::parse(path, e))?),
             None => None,
@@ -131,8 +183,37 @@ impl GeoRaster {
             Some(d) => Some(Transformer::to_wgs84(d).map_err(|e| Error::parse(path, e))?),
             None => None,
         };
-        // The window in WGS 84 (`w`) and in the source's own degrees (`sw`).
-        let (w, sw) = match (opts.window, &to_source) {
+        let (w, sw) = self.windows(path, opts, &to_source, &from_source)?;
+        let block = self.block_for(path, &w, &sw)?;
+        let mut sub = self.read_samples(path, opts, &mut report, read, &block)?;
+        let valid: Vec<bool> = sub.iter().map(|v| v.is_finite()).collect();
+        report.source_z_range = self.z_range(&sub, &block, &sw);
+        fill_holes(&mut sub, block.nx, block.ny).map_err(|e| Error::parse(path, e.to_string()))?;
+        let samples = Samples { block, z: sub, valid };
+
+        let (lat_c, lon_c) = w.centre();
+        let vd = opts.vertical_datum.clone().unwrap_or(self.vertical_datum.clone());
+        let mut georef = GeoRef::local_tm(lat_c, lon_c, vd.clone()).map_err(|e| Error::parse(path, e.to_string()))?;
+        georef.crs = format!("{}; source {}", georef.crs, self.crs);
+        let g = self.node_grid(path, opts, &georef, &w, &mut report)?;
+        let (z, measured, top) = self.sample_nodes(path, &georef, &to_source, &g, &samples)?;
+        let grid = finish_grid(path, &g, z, &measured, &mut report)?;
+        report.crs = georef.crs.clone();
+        report.vertical_datum = vd.describe();
+        Ok(TerrainData { grid, georef: Some(georef), report, measured, dsm: Some(top) })
+    }
+
+    /// Window stage: the window in WGS 84 (`w`) and in the source's own degrees (`sw`); without
+    /// `read.window`, the whole data (shrunk to lie inside it when a datum shift moves it).
+    fn windows(
+        &self,
+        path: &Path,
+        opts: &ReadOptions,
+        to_source: &Option<Transformer>,
+        from_source: &Option<Transformer>,
+    ) -> Result<(super::GeoWindow, super::GeoWindow)> {
+        let (lat_s, lon_e) = (self.lat_s(), self.lon_e());
+        let windows = match (opts.window, to_source) {
             (Some(w), None) => (w, w),
             (Some(w), Some(t)) => (w, bbox_through(&w, t).map_err(|e| Error::parse(path, e))?),
             (None, None) => {
@@ -165,8 +246,15 @@ impl GeoRaster {
                 )
             }
         };
-        let tol_lat = 1e-9 + 1e-6 * self.dlat;
-        let tol_lon = 1e-9 + 1e-6 * self.dlon;
+        Ok(windows)
+    }
+
+    /// Range stage: refuses a window (`w` in WGS 84, `sw` in source degrees) that is not inside
+    /// the data, and gives the block of samples covering it (at least 2 × 2).
+    fn block_for(&self, path: &Path, w: &super::GeoWindow, sw: &super::GeoWindow) -> Result<Block> {
+        let (lat_s, lon_e) = (self.lat_s(), self.lon_e());
+        let data_box = format!("lat {:.5}..{:.5}, lon {:.5}..{:.5}", lat_s, self.lat_n, self.lon_w, lon_e);
+        let (tol_lat, tol_lon) = self.tols();
         if sw.lat_min < lat_s - tol_lat
             || sw.lat_max > self.lat_n + tol_lat
             || sw.lon_min < self.lon_w - tol_lon
@@ -188,42 +276,50 @@ impl GeoRaster {
         if c1 < c0 + 1 || r1 < r0 + 1 {
             return Err(Error::parse(path, "window is narrower than two samples"));
         }
-        let (sub_nx, sub_ny) = (c1 - c0 + 1, r1 - r0 + 1);
-        // Sub-raster, stored north row first like the source.
-        let mut sub = read(c0, r0, sub_nx, sub_ny)?;
+        Ok(Block { c0, r0, nx: c1 - c0 + 1, ny: r1 - r0 + 1 })
+    }
+
+    /// Read stage: the block's samples (north row first like the source), its voids counted into
+    /// the report and checked against the hole policy.
+    fn read_samples(
+        &self,
+        path: &Path,
+        opts: &ReadOptions,
+        report: &mut ReadReport,
+        read: &BlockReader,
+        b: &Block,
+    ) -> Result<Vec<f64>> {
+        let sub = read(b.c0, b.r0, b.nx, b.ny)?;
         let voids = sub.iter().filter(|v| !v.is_finite()).count() as u64;
         report.points_read = sub.len() as u64;
         report.points_kept = sub.len() as u64 - voids;
         report.voids_in_source = voids;
         check_holes(path, voids, sub.len() as u64, opts, "samples in the window")?;
-        let valid: Vec<bool> = sub.iter().map(|v| v.is_finite()).collect();
-        // Source range inside the window proper.
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for jr in 0..sub_ny {
-            let lat = self.lat_n - (r0 + jr) as f64 * self.dlat;
-            if lat < sw.lat_min - tol_lat || lat > sw.lat_max + tol_lat {
-                continue;
-            }
-            for ic in 0..sub_nx {
-                let lon = self.lon_w + (c0 + ic) as f64 * self.dlon;
-                if lon < sw.lon_min - tol_lon || lon > sw.lon_max + tol_lon {
-                    continue;
-                }
-                let v = sub[jr * sub_nx + ic];
-                if v.is_finite() {
-                    lo = lo.min(v);
-                    hi = hi.max(v);
-                }
-            }
-        }
-        report.source_z_range = [lo, hi];
-        fill_holes(&mut sub, sub_nx, sub_ny).map_err(|e| Error::parse(path, e.to_string()))?;
+        Ok(sub)
+    }
 
-        let (lat_c, lon_c) = w.centre();
-        let vd = opts.vertical_datum.clone().unwrap_or(self.vertical_datum.clone());
-        let mut georef = GeoRef::local_tm(lat_c, lon_c, vd.clone()).map_err(|e| Error::parse(path, e.to_string()))?;
-        georef.crs = format!("{}; source {}", georef.crs, self.crs);
-        // The largest local rectangle inside the window's projected outline.
+    /// Source range stage: the lowest and highest data sample inside the window proper (`sw`).
+    fn z_range(&self, sub: &[f64], b: &Block, sw: &super::GeoWindow) -> [f64; 2] {
+        let (tol_lat, tol_lon) = self.tols();
+        let inside = (0..b.ny).flat_map(|jr| (0..b.nx).map(move |ic| (jr, ic))).filter(|&(jr, ic)| {
+            let lat = self.lat_n - (b.r0 + jr) as f64 * self.dlat;
+            let lon = self.lon_w + (b.c0 + ic) as f64 * self.dlon;
+            !(lat < sw.lat_min - tol_lat || lat > sw.lat_max + tol_lat)
+                && !(lon < sw.lon_min - tol_lon || lon > sw.lon_max + tol_lon)
+        });
+        finite_range(inside.map(|(jr, ic)| sub[jr * b.nx + ic]))
+    }
+
+    /// Grid stage: the largest local rectangle inside the window's projected outline, at
+    /// `read.cell_m` or the native spacing (given to the report); refused when degenerate or too large.
+    fn node_grid(
+        &self,
+        path: &Path,
+        opts: &ReadOptions,
+        georef: &GeoRef,
+        w: &super::GeoWindow,
+        report: &mut ReadReport,
+    ) -> Result<NodeGrid> {
         let (mut x_min, mut x_max, mut y_min, mut y_max) =
             (f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY);
         for k in 0..=16 {
@@ -235,7 +331,7 @@ impl GeoRaster {
             y_min = y_min.max(georef.try_to_local(w.lat_min, lon)?.1);
             y_max = y_max.min(georef.try_to_local(w.lat_max, lon)?.1);
         }
-        let (m_lat, m_lon) = metres_per_degree(lat_c);
+        let (m_lat, m_lon) = metres_per_degree(w.centre().0);
         let native = [self.dlon * m_lon, self.dlat * m_lat];
         report.native_spacing_m = native;
         let (dx, dy) = match opts.cell_m {
@@ -253,15 +349,29 @@ impl GeoRaster {
         grid_too_big(path, nx, ny, dx, dy)?;
         let x0 = x_min + 0.5 * ((x_max - x_min) - (nx - 1) as f64 * dx);
         let y0 = y_min + 0.5 * ((y_max - y_min) - (ny - 1) as f64 * dy);
+        Ok(NodeGrid { nx, ny, x0, y0, dx, dy })
+    }
+
+    /// Node stage: every node to source degrees in one batch through GDAL/PROJ, then sampled
+    /// bilinearly in the block: heights, measured flags, surface model.
+    fn sample_nodes(
+        &self,
+        path: &Path,
+        georef: &GeoRef,
+        to_source: &Option<Transformer>,
+        g: &NodeGrid,
+        s: &Samples,
+    ) -> Result<(Vec<f64>, Vec<bool>, Vec<f64>)> {
+        let (nx, ny, x0, y0, dx, dy) = (g.nx, g.ny, g.x0, g.y0, g.dx, g.dy);
+        let b = &s.block;
         let mut z = Vec::with_capacity(nx * ny);
         let mut measured = Vec::with_capacity(nx * ny);
         let mut top = Vec::with_capacity(nx * ny);
-        // Every node to source degrees in one batch through GDAL/PROJ.
         let nodes: Vec<[f64; 2]> =
             (0..ny).flat_map(|j| (0..nx).map(move |i| [x0 + i as f64 * dx, y0 + j as f64 * dy])).collect();
         let mut geo = georef.try_to_geographic_many(&nodes)?;
         drop(nodes);
-        if let Some(t) = &to_source {
+        if let Some(t) = to_source {
             let (mut lons, mut lats): (Vec<f64>, Vec<f64>) = geo.iter().map(|&(la, lo)| (lo, la)).unzip();
             t.transform(&mut lons, &mut lats).map_err(|e| Error::parse(path, e))?;
             geo = lats.into_iter().zip(lons).collect();
@@ -269,25 +379,24 @@ impl GeoRaster {
         for j in 0..ny {
             for i in 0..nx {
                 let (lat, lon) = geo[j * nx + i];
-                let fc = ((lon - self.lon_w) / self.dlon - c0 as f64).clamp(0.0, (sub_nx - 1) as f64);
-                let fr = ((self.lat_n - lat) / self.dlat - r0 as f64).clamp(0.0, (sub_ny - 1) as f64);
-                let (v, ok, t) = sample_node(&sub, &valid, sub_nx, sub_ny, fc, fr);
+                let fc = ((lon - self.lon_w) / self.dlon - b.c0 as f64).clamp(0.0, (b.nx - 1) as f64);
+                let fr = ((self.lat_n - lat) / self.dlat - b.r0 as f64).clamp(0.0, (b.ny - 1) as f64);
+                let (v, ok, t) = s.at(fc, fr);
                 z.push(v);
                 measured.push(ok);
                 top.push(t);
             }
         }
-        let filled = measured.iter().filter(|m| !**m).count();
-        let mut grid = GridCloud::new(nx, ny, x0, y0, dx, dy, z).map_err(|e| Error::parse(path, e.to_string()))?;
-        grid.filled = filled;
-        report.holes_filled = filled as u64;
-        report.crs = georef.crs.clone();
-        report.vertical_datum = vd.describe();
-        Ok(TerrainData { grid, georef: Some(georef), report, measured, dsm: Some(top) })
+        Ok((z, measured, top))
     }
 }
 
 impl ProjRaster {
+    /// Source spacing in metres, east and north.
+    fn spacing_m(&self) -> (f64, f64) {
+        (self.de * self.unit_m, self.dn * self.unit_m)
+    }
+
     /// The raster on its own grid (or resampled to `cell_m`), local origin at the south-west
     /// sample; a lat/lon window is cut through the georeference.
     pub fn into_terrain(
@@ -309,12 +418,40 @@ impl ProjRaster {
             ),
             None => None,
         };
-        let (snx, sny) = (self.ncols, self.nrows);
-        let (sdx, sdy) = (self.de * u, self.dn * u);
-        let ext = [0.0, 0.0, (snx - 1) as f64 * sdx, (sny - 1) as f64 * sdy];
+        let bx = self.local_box(path, opts, georef.as_ref())?;
+        let g = self.node_grid(path, opts, bx, &mut report)?;
+        let s = self.read_samples(path, opts, &mut report, read, &g)?;
+        let (sdx, sdy) = self.spacing_m();
+        let (b, n) = (&s.block, g.nx * g.ny);
+        let (mut z, mut measured, mut top) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        for j in 0..g.ny {
+            for i in 0..g.nx {
+                let fx = ((g.x0 + i as f64 * g.dx) / sdx - b.c0 as f64).clamp(0.0, (b.nx - 1) as f64);
+                let fy = ((g.y0 + j as f64 * g.dy) / sdy - b.r0 as f64).clamp(0.0, (b.ny - 1) as f64);
+                let (v, ok, t) = s.at(fx, fy);
+                z.push(v);
+                measured.push(ok);
+                top.push(t);
+            }
+        }
+        let grid = finish_grid(path, &g, z, &measured, &mut report)?;
+        report.xy_unit_m = u;
+        report.crs = match &georef {
+            Some(g) => g.crs.clone(),
+            None => "none: local metres (no georeference)".into(),
+        };
+        report.vertical_datum = vd.describe();
+        Ok(TerrainData { grid, georef, report, measured, dsm: Some(top) })
+    }
+
+    /// Window stage: the local box `[x0, y0, x1, y1]` (metres from the south-west sample) to
+    /// grid, the whole data or `read.window` cut through the georeference (refused outside it).
+    fn local_box(&self, path: &Path, opts: &ReadOptions, georef: Option<&GeoRef>) -> Result<[f64; 4]> {
+        let (sdx, sdy) = self.spacing_m();
+        let ext = [0.0, 0.0, (self.ncols - 1) as f64 * sdx, (self.nrows - 1) as f64 * sdy];
         let (mut bx0, mut by0, mut bx1, mut by1) = (ext[0], ext[1], ext[2], ext[3]);
         if let Some(w) = &opts.window {
-            let Some(g) = &georef else {
+            let Some(g) = georef else {
                 return Err(Error::parse(
                     path,
                     "a lat/lon window needs a georeferenced source; this one has no CRS (set read.crs)",
@@ -335,6 +472,15 @@ impl ProjRaster {
             }
             (bx0, by0, bx1, by1) = (r.x_min, r.y_min, r.x_max, r.y_max);
         }
+        Ok([bx0, by0, bx1, by1])
+    }
+
+    /// Grid stage: the source nodes in the box, or with `read.cell_m` a fresh grid filling it;
+    /// the native spacing goes to the report; refused when degenerate or too large.
+    fn node_grid(&self, path: &Path, opts: &ReadOptions, bx: [f64; 4], report: &mut ReadReport) -> Result<NodeGrid> {
+        let [bx0, by0, bx1, by1] = bx;
+        let (snx, sny) = (self.ncols, self.nrows);
+        let (sdx, sdy) = self.spacing_m();
         report.native_spacing_m = [sdx, sdy];
         let (dx, dy) = match opts.cell_m {
             Some(c) => (c, c),
@@ -357,7 +503,23 @@ impl ProjRaster {
             return Err(Error::parse(path, format!("the window holds a {nx} × {ny} grid; at least 2 × 2 are needed")));
         }
         grid_too_big(path, nx, ny, dx, dy)?;
-        // The source samples used (south-up indices), at least 2 × 2.
+        Ok(NodeGrid { nx, ny, x0, y0, dx, dy })
+    }
+
+    /// Read stage: the source samples under the nodes (south-up block indices, at least 2 × 2),
+    /// read by GDAL and stored south row first, voids counted into the report, checked against
+    /// the hole policy, then filled.
+    fn read_samples(
+        &self,
+        path: &Path,
+        opts: &ReadOptions,
+        report: &mut ReadReport,
+        read: &BlockReader,
+        g: &NodeGrid,
+    ) -> Result<Samples> {
+        let (snx, sny) = (self.ncols, self.nrows);
+        let (sdx, sdy) = self.spacing_m();
+        let (x0, y0, nx, ny, dx, dy) = (g.x0, g.y0, g.nx, g.ny, g.dx, g.dy);
         let si0 = (((x0 / sdx) + 1e-9).floor().max(0.0) as usize).min(snx - 2);
         let sj0 = (((y0 / sdy) + 1e-9).floor().max(0.0) as usize).min(sny - 2);
         let si1 = ((((x0 + (nx - 1) as f64 * dx) / sdx - 1e-9).ceil().max(0.0) as usize).min(snx - 1)).max(si0 + 1);
@@ -371,52 +533,16 @@ impl ProjRaster {
             src[j * bw..(j + 1) * bw].copy_from_slice(&block[r * bw..(r + 1) * bw]);
         }
         drop(block);
-        let mut voids = 0u64;
-        let mut total = 0u64;
-        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-        for j in 0..bh {
-            for i in 0..bw {
-                total += 1;
-                let v = src[j * bw + i];
-                if v.is_finite() {
-                    lo = lo.min(v);
-                    hi = hi.max(v);
-                } else {
-                    voids += 1;
-                }
-            }
-        }
+        let total = (bw * bh) as u64;
+        let voids = src.iter().filter(|v| !v.is_finite()).count() as u64;
         report.points_read = total;
         report.points_kept = total - voids;
         report.voids_in_source = voids;
-        report.source_z_range = [lo, hi];
+        report.source_z_range = finite_range(src.iter().copied());
         check_holes(path, voids, total, opts, "samples in the window")?;
         let valid: Vec<bool> = src.iter().map(|v| v.is_finite()).collect();
         fill_holes(&mut src, bw, bh).map_err(|e| Error::parse(path, e.to_string()))?;
-        let mut z = Vec::with_capacity(nx * ny);
-        let mut measured = Vec::with_capacity(nx * ny);
-        let mut top = Vec::with_capacity(nx * ny);
-        for j in 0..ny {
-            for i in 0..nx {
-                let fx = ((x0 + i as f64 * dx) / sdx - si0 as f64).clamp(0.0, (bw - 1) as f64);
-                let fy = ((y0 + j as f64 * dy) / sdy - sj0 as f64).clamp(0.0, (bh - 1) as f64);
-                let (v, ok, t) = sample_node(&src, &valid, bw, bh, fx, fy);
-                z.push(v);
-                measured.push(ok);
-                top.push(t);
-            }
-        }
-        let filled = measured.iter().filter(|m| !**m).count();
-        let mut grid = GridCloud::new(nx, ny, x0, y0, dx, dy, z).map_err(|e| Error::parse(path, e.to_string()))?;
-        grid.filled = filled;
-        report.holes_filled = filled as u64;
-        report.xy_unit_m = u;
-        report.crs = match &georef {
-            Some(g) => g.crs.clone(),
-            None => "none: local metres (no georeference)".into(),
-        };
-        report.vertical_datum = vd.describe();
-        Ok(TerrainData { grid, georef, report, measured, dsm: Some(top) })
+        Ok(Samples { block: Block { c0: si0, r0: sj0, nx: bw, ny: bh }, z: src, valid })
     }
 }
 
