@@ -13,7 +13,7 @@
 use std::path::Path;
 
 use gdal::Dataset;
-use gdal::raster::GdalDataType;
+use gdal::raster::{GdalDataType, RasterBand};
 
 use super::resample::{GeoRaster, ProjRaster};
 use super::{ReadOptions, ReadReport, TerrainData, TerrainFormat, srtm};
@@ -54,11 +54,14 @@ fn kind_name(format: TerrainFormat) -> &'static str {
     }
 }
 
-/// Reads a raster DEM through GDAL.
-pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<TerrainData> {
-    crate::geo::crs::init_gdal();
-    let mut notes = Vec::new();
-    let (ds, srtm_tile) = if format == TerrainFormat::Srtm {
+/// Open stage: the file through GDAL (an SRTM tile through [`srtm::open`], with its spacing,
+/// name and size).
+fn open_dataset(
+    path: &Path,
+    opts: &ReadOptions,
+    format: TerrainFormat,
+) -> Result<(Dataset, Option<(u32, String, usize)>)> {
+    let opened = if format == TerrainFormat::Srtm {
         let t = srtm::open(path, opts)?;
         let info = (t.arcsec, t.name.clone(), t.n);
         (t.dataset, Some(info))
@@ -77,7 +80,12 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
         })?;
         (ds, None)
     };
-    let driver = ds.driver().short_name();
+    Ok(opened)
+}
+
+/// Shape stage: refuses a raster without a band, too large, smaller than 2 × 2, without a
+/// geotransform, rotated or not north-up; gives its size and geotransform.
+fn check_shape(ds: &Dataset, path: &Path, driver: &str, notes: &mut Vec<String>) -> Result<(usize, usize, [f64; 6])> {
     if ds.raster_count() < 1 {
         return Err(Error::parse(path, format!("the {driver} file has no raster band")));
     }
@@ -113,7 +121,12 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
             format!("the raster is not north-up with positive pixel sizes (geotransform {gt:?}); warp it (gdalwarp)"),
         ));
     }
-    let band = ds.rasterband(1).map_err(|e| Error::parse(path, format!("band 1: {e}")))?;
+    Ok((w, h, gt))
+}
+
+/// Band stage: refuses blocks too large to decode; gives the nodata value and whether int16
+/// −32768 is taken as void (no nodata value on an int16 band, with a note).
+fn check_band(ds: &Dataset, band: &RasterBand, path: &Path, notes: &mut Vec<String>) -> Result<(Option<f64>, bool)> {
     let band_type = band.band_type();
     let (bx, by) = band.block_size();
     let bands = ds.raster_count() as u64;
@@ -137,8 +150,13 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
     if int16_void {
         notes.push("no nodata value: int16 −32768 taken as void".into());
     }
-    let crs = raster_crs(&ds, path, opts, format, &mut notes)?;
-    let z_u = match opts.z_unit_m {
+    Ok((nodata, int16_void))
+}
+
+/// Unit stage: metres per height unit, `read.z_unit_m` else the band's unit (metres, with a
+/// note, when unknown).
+fn z_unit(opts: &ReadOptions, band: &RasterBand, notes: &mut Vec<String>) -> f64 {
+    match opts.z_unit_m {
         Some(u) => u,
         None => match unit_from_name(&band.unit()) {
             Some(u) => u,
@@ -149,10 +167,27 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
                 1.0
             }
         },
-    };
-    let default_vd = if srtm_tile.is_some() { VerticalDatum::Egm96 } else { VerticalDatum::Unknown };
-    let vd = crs.as_ref().and_then(|c| c.vertical.clone()).unwrap_or(default_vd);
-    let read_block = |c0: usize, r0: usize, bw: usize, bh: usize| -> Result<Vec<f64>> {
+    }
+}
+
+/// Band 1 as heights in metres, voids `NaN`.
+struct Heights<'a> {
+    band: RasterBand<'a>,
+    path: &'a Path,
+    /// Raster width and height, samples.
+    size: (usize, usize),
+    nodata: Option<f64>,
+    int16_void: bool,
+    /// Metres per band unit.
+    z_u: f64,
+}
+
+impl Heights<'_> {
+    /// Sample stage: the `bw × bh` block from column `c0`, row `r0`, in metres, `NaN` for voids
+    /// ([`super::resample::BlockReader`]).
+    fn block(&self, c0: usize, r0: usize, bw: usize, bh: usize) -> Result<Vec<f64>> {
+        let Heights { band, path, size: (w, h), nodata, int16_void, z_u } = self;
+        let (w, h, nodata, int16_void, z_u) = (*w, *h, *nodata, *int16_void, *z_u);
         if c0 + bw > w || r0 + bh > h {
             return Err(Error::parse(
                 path,
@@ -179,7 +214,24 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
             }));
         }
         Ok(out)
-    };
+    }
+}
+
+/// Reads a raster DEM through GDAL.
+pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<TerrainData> {
+    crate::geo::crs::init_gdal();
+    let mut notes = Vec::new();
+    let (ds, srtm_tile) = open_dataset(path, opts, format)?;
+    let driver = ds.driver().short_name();
+    let (w, h, gt) = check_shape(&ds, path, &driver, &mut notes)?;
+    let band = ds.rasterband(1).map_err(|e| Error::parse(path, format!("band 1: {e}")))?;
+    let (nodata, int16_void) = check_band(&ds, &band, path, &mut notes)?;
+    let crs = raster_crs(&ds, path, opts, format, &mut notes)?;
+    let z_u = z_unit(opts, &band, &mut notes);
+    let default_vd = if srtm_tile.is_some() { VerticalDatum::Egm96 } else { VerticalDatum::Unknown };
+    let vd = crs.as_ref().and_then(|c| c.vertical.clone()).unwrap_or(default_vd);
+    let heights = Heights { band, path, size: (w, h), nodata, int16_void, z_u };
+    let read_block = |c0: usize, r0: usize, bw: usize, bh: usize| heights.block(c0, r0, bw, bh);
     let report = ReadReport { z_unit_m: z_u, notes, ..Default::default() };
     match crs {
         Some(c) if c.kind == CrsKind::Geographic => {
