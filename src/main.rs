@@ -229,62 +229,12 @@ fn run() -> anyhow::Result<ExitCode> {
                 presolve: !no_presolve,
                 ..SolverSettings::default()
             };
-            let settings = settings.with_overrides(&set)?;
-            let r = routing::solve(&inst, objective, &settings)?;
-            println!("{}", serde_json::to_string_pretty(&r)?);
-            if !r.checked && r.status.has_solution() {
-                bail!("the routes failed the independent checker: {:?}", r.check);
-            }
+            solve(&inst, objective, settings, &set)?;
         }
         Command::Fit { input, tolerance, degree, out, example } => {
-            if example {
-                let dir = out.unwrap_or_else(|| PathBuf::from("results/fit_example"));
-                for f in experiment::fit_example::run(&dir)? {
-                    println!("wrote {}", f.display());
-                }
-                print!("{}", std::fs::read_to_string(dir.join("report.md"))?);
-                return Ok(ExitCode::SUCCESS);
-            }
-            let Some(input) = input else { bail!("give a terrain file or config to fit, or --example") };
-            let (grid, mut opts) = if input.extension().is_some_and(|e| e == "toml") {
-                let cfg = Config::load(&input)?;
-                (experiment::run::load_terrain(&cfg)?.grid, cfg.fit.clone())
-            } else {
-                let d = terraplan::terrain::readers::read_terrain(&input, &Default::default())?;
-                (d.grid, terraplan::nurbs::FitOptions::default())
-            };
-            if let Some(t) = tolerance {
-                opts.tolerance_m = t;
-            }
-            if let Some((p, q)) = degree {
-                opts.degree_u = p;
-                opts.degree_v = q;
-            }
-            let (surface, report) = terraplan::nurbs::fit_grid(&grid, &opts)?;
-            print!("{}", report.to_text());
-            if let Some(out) = out {
-                surface.save_json(&out)?;
-                println!("surface written to {}", out.display());
-            }
+            return fit(input, tolerance, degree, out, example);
         }
-        Command::Bench { which } => match which {
-            BenchCmd::Fit { out, quick } => {
-                terraplan::bench::fit::run(&out, quick)?;
-                println!("wrote {}", out.display());
-            }
-            BenchCmd::Routing { instances, out, quick, set, append, only } => {
-                let base = SolverSettings::default().with_overrides(&set)?;
-                let insts = terraplan::bench::routing::load_or_generate(&instances)?;
-                terraplan::bench::routing::run_plan(
-                    &insts,
-                    &out,
-                    &terraplan::bench::routing::plan_only(quick, &only),
-                    append,
-                    &base,
-                )?;
-                println!("wrote {}", out.display());
-            }
-        },
+        Command::Bench { which } => bench(which)?,
         Command::Report { results, out } => {
             let p = experiment::report::write_report(&results, &out)?;
             println!("wrote {}", p.display());
@@ -295,42 +245,7 @@ fn run() -> anyhow::Result<ExitCode> {
             println!("sweep results in {}", out.display());
         }
         Command::Check { configs, baselines, update } => {
-            let configs = if configs.is_empty() { vec![PathBuf::from("experiments/quick.toml")] } else { configs };
-            let mut failed = false;
-            for config in &configs {
-                let cfg = Config::load(config)?;
-                let tmp = tempfile::tempdir()?;
-                let out = tmp.path().join(&cfg.name);
-                let summary = experiment::run(&cfg, config, Some(&out))?;
-                let path = baselines.join(format!("{}.json", cfg.name));
-                if update {
-                    Baseline::from_summary(&summary).save(&path)?;
-                    println!("{}: baseline written to {}", cfg.name, path.display());
-                    continue;
-                }
-                let base = Baseline::load(&path).with_context(|| {
-                    format!("no baseline for {} (create it with `terraplan check --update`)", cfg.name)
-                })?;
-                let regressions = compare(&base, &summary);
-                if regressions.is_empty() {
-                    println!(
-                        "{}: ok — {} variants within tolerance (gap +{:.2} points, objective +{:.2} %)",
-                        cfg.name,
-                        base.variants.len(),
-                        100.0 * base.gap_tol,
-                        100.0 * base.objective_rel_tol
-                    );
-                } else {
-                    failed = true;
-                    println!("{}: {} regression(s) against {}:", cfg.name, regressions.len(), path.display());
-                    for r in &regressions {
-                        println!("  {r}");
-                    }
-                }
-            }
-            if failed {
-                return Ok(ExitCode::FAILURE);
-            }
+            return check(configs, &baselines, update);
         }
         Command::Export { results, format, variant, out } => {
             let files = experiment::run::export_results(&results, &format, variant.as_deref(), out.as_deref())?;
@@ -338,6 +253,123 @@ fn run() -> anyhow::Result<ExitCode> {
                 println!("{}", f.display());
             }
         }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `solve`: one instance solved with the given settings (and `--set` overrides), the result
+/// printed as JSON; an error when the routes fail the independent checker.
+fn solve(inst: &Instance, objective: Objective, settings: SolverSettings, set: &[String]) -> anyhow::Result<()> {
+    let settings = settings.with_overrides(set)?;
+    let r = routing::solve(inst, objective, &settings)?;
+    println!("{}", serde_json::to_string_pretty(&r)?);
+    if !r.checked && r.status.has_solution() {
+        bail!("the routes failed the independent checker: {:?}", r.check);
+    }
+    Ok(())
+}
+
+/// `fit`: the worked example, or one terrain file or config's grid fitted with a NURBS surface,
+/// the report printed (and the surface written with `--out`).
+fn fit(
+    input: Option<PathBuf>,
+    tolerance: Option<f64>,
+    degree: Option<(usize, usize)>,
+    out: Option<PathBuf>,
+    example: bool,
+) -> anyhow::Result<ExitCode> {
+    if example {
+        let dir = out.unwrap_or_else(|| PathBuf::from("results/fit_example"));
+        for f in experiment::fit_example::run(&dir)? {
+            println!("wrote {}", f.display());
+        }
+        print!("{}", std::fs::read_to_string(dir.join("report.md"))?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    let Some(input) = input else { bail!("give a terrain file or config to fit, or --example") };
+    let (grid, mut opts) = if input.extension().is_some_and(|e| e == "toml") {
+        let cfg = Config::load(&input)?;
+        (experiment::run::load_terrain(&cfg)?.grid, cfg.fit.clone())
+    } else {
+        let d = terraplan::terrain::readers::read_terrain(&input, &Default::default())?;
+        (d.grid, terraplan::nurbs::FitOptions::default())
+    };
+    if let Some(t) = tolerance {
+        opts.tolerance_m = t;
+    }
+    if let Some((p, q)) = degree {
+        opts.degree_u = p;
+        opts.degree_v = q;
+    }
+    let (surface, report) = terraplan::nurbs::fit_grid(&grid, &opts)?;
+    print!("{}", report.to_text());
+    if let Some(out) = out {
+        surface.save_json(&out)?;
+        println!("surface written to {}", out.display());
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `bench`: the terrain-fit or the routing benchmark, written to its CSV.
+fn bench(which: BenchCmd) -> anyhow::Result<()> {
+    match which {
+        BenchCmd::Fit { out, quick } => {
+            terraplan::bench::fit::run(&out, quick)?;
+            println!("wrote {}", out.display());
+        }
+        BenchCmd::Routing { instances, out, quick, set, append, only } => {
+            let base = SolverSettings::default().with_overrides(&set)?;
+            let insts = terraplan::bench::routing::load_or_generate(&instances)?;
+            terraplan::bench::routing::run_plan(
+                &insts,
+                &out,
+                &terraplan::bench::routing::plan_only(quick, &only),
+                append,
+                &base,
+            )?;
+            println!("wrote {}", out.display());
+        }
+    }
+    Ok(())
+}
+
+/// `check`: each config run and compared with its baseline (or, with `--update`, its baseline
+/// written); failure when any regressed.
+fn check(configs: Vec<PathBuf>, baselines: &Path, update: bool) -> anyhow::Result<ExitCode> {
+    let configs = if configs.is_empty() { vec![PathBuf::from("experiments/quick.toml")] } else { configs };
+    let mut failed = false;
+    for config in &configs {
+        let cfg = Config::load(config)?;
+        let tmp = tempfile::tempdir()?;
+        let out = tmp.path().join(&cfg.name);
+        let summary = experiment::run(&cfg, config, Some(&out))?;
+        let path = baselines.join(format!("{}.json", cfg.name));
+        if update {
+            Baseline::from_summary(&summary).save(&path)?;
+            println!("{}: baseline written to {}", cfg.name, path.display());
+            continue;
+        }
+        let base = Baseline::load(&path)
+            .with_context(|| format!("no baseline for {} (create it with `terraplan check --update`)", cfg.name))?;
+        let regressions = compare(&base, &summary);
+        if regressions.is_empty() {
+            println!(
+                "{}: ok — {} variants within tolerance (gap +{:.2} points, objective +{:.2} %)",
+                cfg.name,
+                base.variants.len(),
+                100.0 * base.gap_tol,
+                100.0 * base.objective_rel_tol
+            );
+        } else {
+            failed = true;
+            println!("{}: {} regression(s) against {}:", cfg.name, regressions.len(), path.display());
+            for r in &regressions {
+                println!("  {r}");
+            }
+        }
+    }
+    if failed {
+        return Ok(ExitCode::FAILURE);
     }
     Ok(ExitCode::SUCCESS)
 }
