@@ -54,13 +54,12 @@ fn kind_name(format: TerrainFormat) -> &'static str {
     }
 }
 
+/// An SRTM tile's spacing (arc-seconds), name and samples per side.
+type SrtmInfo = (u32, String, usize);
+
 /// Open stage: the file through GDAL (an SRTM tile through [`srtm::open`], with its spacing,
 /// name and size).
-fn open_dataset(
-    path: &Path,
-    opts: &ReadOptions,
-    format: TerrainFormat,
-) -> Result<(Dataset, Option<(u32, String, usize)>)> {
+fn open_dataset(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<(Dataset, Option<SrtmInfo>)> {
     let opened = if format == TerrainFormat::Srtm {
         let t = srtm::open(path, opts)?;
         let info = (t.arcsec, t.name.clone(), t.n);

@@ -367,6 +367,9 @@ fn units(opts: &ReadOptions, crs: Option<&Crs>, notes: &mut Vec<String>) -> (f64
     (xy_u, z_u)
 }
 
+/// Points `[x, y, z]`.
+type Points = Vec<[f64; 3]>;
+
 /// Point stage: the finite non-noise returns in the window (`surface`) and the ground-class ones
 /// among them (all of them, with a note, when there is none and `read.ground_only` is off), and
 /// how many were read.
@@ -376,7 +379,7 @@ fn collect_points(
     opts: &ReadOptions,
     window_box: Option<[f64; 4]>,
     notes: &mut Vec<String>,
-) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>, u64)> {
+) -> Result<(Points, Points, u64)> {
     let (mut ground, mut surface) = (Vec::new(), Vec::new());
     let mut read_n = 0u64;
     let keep = |x: f64, y: f64| window_box.is_none_or(|bx| x >= bx[0] && x <= bx[2] && y >= bx[1] && y <= bx[3]);

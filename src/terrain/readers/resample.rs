@@ -304,8 +304,10 @@ impl GeoRaster {
         let inside = (0..b.ny).flat_map(|jr| (0..b.nx).map(move |ic| (jr, ic))).filter(|&(jr, ic)| {
             let lat = self.lat_n - (b.r0 + jr) as f64 * self.dlat;
             let lon = self.lon_w + (b.c0 + ic) as f64 * self.dlon;
-            !(lat < sw.lat_min - tol_lat || lat > sw.lat_max + tol_lat)
-                && !(lon < sw.lon_min - tol_lon || lon > sw.lon_max + tol_lon)
+            !(lat < sw.lat_min - tol_lat
+                || lat > sw.lat_max + tol_lat
+                || lon < sw.lon_min - tol_lon
+                || lon > sw.lon_max + tol_lon)
         });
         finite_range(inside.map(|(jr, ic)| sub[jr * b.nx + ic]))
     }

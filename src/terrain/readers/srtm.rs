@@ -149,7 +149,7 @@ fn zip_member(path: &Path, opts: &ReadOptions, abs_s: &str, file_name: &str) -> 
             format!("the archive's tile {member_name} is not named [NS]dd[EW]ddd.hgt, so its corner is unknown"),
         )
     })?;
-    if let Some(zc) = corner_of_name(&file_name)
+    if let Some(zc) = corner_of_name(file_name)
         && zc != corner
     {
         return Err(Error::parse(
