@@ -13,7 +13,6 @@ solve. The solve JSON is kept beside the instances.
 """
 
 import argparse
-import csv
 import json
 import math
 import os
@@ -103,12 +102,9 @@ def main():
             }
             rows.append(row)
             print(", ".join(f"{k}={v}" for k, v in row.items()), flush=True)
-    tmp = a.out + ".tmp"
-    with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
-        w.writeheader()
-        w.writerows(rows)
-    os.replace(tmp, a.out)
+    sys.path.insert(0, HERE)
+    from pyvrp_compare import write_rows
+    write_rows(a.out, rows)
     return 0
 
 

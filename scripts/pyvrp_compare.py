@@ -103,14 +103,19 @@ def main():
             }
         )
         print(f"{inst['name']}: feasible={ok} total={total:.3f} m routes={[round(r['length_m'], 1) for r in routes]} {secs:.1f}s")
-    os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
-    tmp = a.out + ".tmp"
+    write_rows(a.out, rows)
+    return 0
+
+
+def write_rows(path, rows):
+    """Writes dict rows as CSV (the first row's keys as header) through a temporary file."""
+    os.makedirs(os.path.dirname(path) or ".", exist_ok=True)
+    tmp = path + ".tmp"
     with open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0].keys()))
         w.writeheader()
         w.writerows(rows)
-    os.replace(tmp, a.out)
-    return 0
+    os.replace(tmp, path)
 
 
 if __name__ == "__main__":
