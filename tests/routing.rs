@@ -484,6 +484,8 @@ fn bisection_matches_brute_force_for_min_max() {
                     let s = SolverSettings {
                         mip_rel_gap: gap,
                         bisection_probe: probe,
+                        // the bisection's own bound (the colgen stage has its own test)
+                        colgen_share: 0.0,
                         ..exact(Formulation::Bisection, warm)
                     };
                     let r = solve(&inst, Objective::MinMax, &s).unwrap();
@@ -709,4 +711,76 @@ fn zero_waypoints_is_the_empty_route_set() {
             }
         }
     }
+}
+
+/// The column-generation bound on the longest route is never above the brute-force optimum, on 50
+/// random small instances (D binding on most), started far above it (hi = 2 L*).
+#[test]
+fn colgen_bound_never_exceeds_the_optimum() {
+    use std::time::{Duration, Instant};
+    use terraplan::routing::colgen::{ColgenOpts, lower_bound};
+    let mut tight = 0;
+    let mut tried = 0;
+    let mut from_pool = 0;
+    for seed in 0..50u64 {
+        let n = 5 + (seed % 5) as usize;
+        let m = 2 + (seed % 2) as usize;
+        let frac = 0.6 + 0.05 * (seed % 7) as f64;
+        let inst = tiny(n, m, 900 + seed, frac);
+        let Some(opt) = brute_force(&inst, Objective::MinMax, true) else { continue };
+        tried += 1;
+        let lo = terraplan::routing::bounds::farthest_round_trip(&inst).1;
+        let out =
+            lower_bound(&inst, lo, 2.0 * opt, &[], &ColgenOpts::default(), Instant::now() + Duration::from_secs(20));
+        assert!(out.bound <= opt * (1.0 + 1e-9), "seed {seed}: colgen bound {} above the optimum {opt}", out.bound);
+        assert!(out.bound >= lo, "seed {seed}: the bound fell below its start");
+        if out.bound >= opt * (1.0 - 1e-4) {
+            tight += 1;
+        }
+        // the pool's incumbent: a partition into ≤ m routes, none under the optimum's longest
+        let deadline = Instant::now() + Duration::from_secs(10);
+        if let Some(routes) = terraplan::routing::colgen::pool_incumbent(&inst, &out.pool, 2.0 * opt, 1, 0, deadline) {
+            from_pool += 1;
+            assert!(routes.len() <= m, "seed {seed}: {} routes", routes.len());
+            let mut seen: Vec<usize> = routes.concat();
+            seen.sort();
+            assert_eq!(seen, (1..=n).collect::<Vec<_>>(), "seed {seed}: not a partition");
+            let longest = routes.iter().map(|r| terraplan::routing::result::route_length(&inst, r)).fold(0.0, f64::max);
+            assert!(longest >= opt * (1.0 - 1e-9) && longest < 2.0 * opt, "seed {seed}: {longest} vs {opt}");
+        }
+    }
+    assert!(tried >= 40, "only {tried} feasible instances");
+    assert!(from_pool * 2 >= tried, "the pool gave an incumbent on only {from_pool} of {tried}");
+    // the LP bound meets L* (to the bisection's 1e-5) on nearly all at this size; a regression to a
+    // weak bound shows here
+    assert!(tight * 10 >= tried * 9, "colgen within 0.01 % of L* on only {tight} of {tried}");
+}
+
+/// Min-max by bisection with the column-generation stage: the optimum is found and, when the
+/// colgen bound closes the gap, the status is optimal with `bound_source = "colgen"`; with
+/// `colgen_share = 0` the stage does not run.
+#[test]
+fn colgen_stage_status_paths() {
+    let mut by_colgen = 0;
+    for (seed, n, m, frac) in [(81, 7, 2, 0.7), (82, 8, 3, 0.6), (83, 9, 3, 0.5), (84, 8, 2, 0.6)] {
+        let inst = tiny(n, m, seed, frac);
+        let Some(opt) = brute_force(&inst, Objective::MinMax, true) else { continue };
+        // HiGHS's default gap: the colgen bisection resolves L* to 1e-4 and may close it alone
+        let s = SolverSettings { mip_rel_gap: 1e-4, ..exact(Formulation::Bisection, WarmStart::Heuristic) };
+        let r = solve(&inst, Objective::MinMax, &s).unwrap();
+        assert!(r.checked, "seed {seed}: {:?}", r.check);
+        assert!(!r.colgen.is_empty() && r.colgen_seconds.is_some(), "seed {seed}: the colgen stage did not run");
+        let b = r.lower_bounds.colgen_m.unwrap();
+        assert!(b <= opt * (1.0 + 1e-9), "seed {seed}: colgen {b} > optimum {opt}");
+        if r.bound_source.as_deref() == Some("colgen") {
+            by_colgen += 1;
+            assert_eq!(r.status, SolveStatus::Optimal, "seed {seed}");
+            assert!(close(r.objective_value.unwrap(), opt), "seed {seed}: {:?} vs {opt}", r.objective_value);
+        }
+        let off = SolverSettings { colgen_share: 0.0, ..s.clone() };
+        let r = solve(&inst, Objective::MinMax, &off).unwrap();
+        assert!(r.colgen.is_empty() && r.lower_bounds.colgen_m.is_none(), "seed {seed}: ran with share 0");
+        assert_ne!(r.bound_source.as_deref(), Some("colgen"));
+    }
+    assert!(by_colgen >= 1, "the colgen bound closed no gap on these instances");
 }

@@ -730,7 +730,7 @@ pub(crate) struct RunOpts<'a> {
     pub log_file: Option<&'a Path>,
 }
 
-static SOLVE_LOCK: Mutex<()> = Mutex::new(());
+pub(crate) static SOLVE_LOCK: Mutex<()> = Mutex::new(());
 static THREADS: OnceLock<usize> = OnceLock::new();
 
 /// Runs HiGHS on `built`, with `start` as a full starting solution if given. Solves are

@@ -7,6 +7,7 @@
 
 pub mod bounds;
 pub mod checker;
+pub mod colgen;
 pub mod fleet;
 pub mod generate;
 pub mod heuristic;

@@ -150,6 +150,9 @@ pub struct LowerBounds {
     /// The Lagrangian forest bound on the total ([`super::bounds::lagrangian`]), when computed.
     #[serde(default)]
     pub lagrangian_m: Option<f64>,
+    /// Min-max: the column-generation bound on the longest route ([`super::colgen`]), when run.
+    #[serde(default)]
+    pub colgen_m: Option<f64>,
     /// The best of these and HiGHS's bound, for the objective solved.
     pub best: f64,
 }
@@ -235,6 +238,15 @@ pub struct SolveResult {
     /// Min-max by bisection: every probe (route bound, HiGHS status, objective, bound, time).
     /// `bound` and `gap` are then the bisection's, built from these HiGHS results.
     pub bisection: Vec<BisectionProbe>,
+    /// Min-max: the column-generation bound's bisection on v (route bound, verdict, iterations,
+    /// pool size, seconds), when it ran; its time is included in `seconds`.
+    #[serde(default)]
+    pub colgen: Vec<super::colgen::ColgenStep>,
+    #[serde(default)]
+    pub colgen_seconds: Option<f64>,
+    /// The longest route of the column pool's incumbent, when it beat the heuristic's.
+    #[serde(default)]
+    pub colgen_incumbent: Option<f64>,
     /// Whether HiGHS accepted the heuristic start as feasible (when one was given).
     pub start_accepted: Option<bool>,
     pub routes: Vec<Route>,

@@ -153,6 +153,12 @@ pub struct SolverSettings {
     pub sparse_above: usize,
     /// Nearest neighbours per waypoint in a restricted model.
     pub neighbours: usize,
+    /// Min-max: at most this share of the time left goes to the column-generation bound on the
+    /// longest route ([`super::colgen`]: the set-covering LP over routes ≤ v, by bisection on v),
+    /// run before the bisection or the MILP (0 = skip). Its unused part returns to them.
+    pub colgen_share: f64,
+    /// The column-generation bound runs up to this many waypoints (its pricing table grows as n²).
+    pub colgen_max_waypoints: usize,
 }
 
 impl Default for SolverSettings {
@@ -176,6 +182,8 @@ impl Default for SolverSettings {
             bisection_probe: ProbeModel::MinSum,
             sparse_above: 250,
             neighbours: 12,
+            colgen_share: 0.6,
+            colgen_max_waypoints: 150,
         }
     }
 }
@@ -225,6 +233,12 @@ impl SolverSettings {
         }
         if !(0.0..1.0).contains(&self.minsum_bound_share) {
             return bad("minsum_bound_share", format!("{} must be in [0, 1)", self.minsum_bound_share));
+        }
+        if !(0.0..1.0).contains(&self.colgen_share) {
+            return bad("colgen_share", format!("{} must be in [0, 1)", self.colgen_share));
+        }
+        if self.colgen_max_waypoints > 2000 {
+            return bad("colgen_max_waypoints", format!("{} must be at most 2000", self.colgen_max_waypoints));
         }
         if self.neighbours == 0 || self.neighbours > 1000 {
             return bad("neighbours", format!("{} must be in 1..=1000", self.neighbours));

@@ -7,7 +7,7 @@ use std::time::Instant;
 use super::heuristic::{self, HeuristicSolution};
 use super::result::{self, BisectionProbe, LowerBounds, ModelSize, Route, SolveResult, SolveStatus, TrajectoryPoint};
 use super::settings::{Formulation, Objective, ProbeModel, SolverSettings, WarmStart};
-use super::{CheckReport, Instance, bounds, checker, milp, tol};
+use super::{CheckReport, Instance, bounds, checker, colgen, milp, tol};
 use crate::Result;
 
 pub(super) fn heuristic_params(objective: Objective, s: &SolverSettings) -> heuristic::HeuristicParams {
@@ -108,6 +108,12 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
     }
     let heur = run_heuristic(inst, objective, settings, &mut res, &clock);
     lagrangian_stage(inst, settings, heur.as_ref(), &mut lb, &clock);
+    let mut heur = heur;
+    if objective == Objective::MinMax && settings.formulation != Formulation::Heuristic {
+        if let Some(better) = colgen_stage(inst, settings, &mut res, heur.as_ref(), &mut lb, &clock) {
+            heur = Some(better);
+        }
+    }
     let edges = restricted_edges(inst, settings, heur.as_ref());
     res.restricted_edges = edges.as_ref().map(|e| e.count());
     if settings.formulation == Formulation::Heuristic {
@@ -178,6 +184,7 @@ fn initial_bounds(inst: &Instance, objective: Objective) -> LowerBounds {
         minsum_over_m: (objective == Objective::MinMax).then(|| mst / inst.fleet.uavs as f64),
         minsum_highs_bound: None,
         lagrangian_m: None,
+        colgen_m: None,
         best: 0.0,
     }
 }
@@ -216,6 +223,9 @@ fn empty_result(inst: &Instance, objective: Objective, settings: &SolverSettings
         sec_lp_bound: None,
         sec_seconds: 0.0,
         bisection: Vec::new(),
+        colgen: Vec::new(),
+        colgen_seconds: None,
+        colgen_incumbent: None,
         start_accepted: None,
         routes: Vec::new(),
         checked: false,
@@ -297,11 +307,65 @@ fn lagrangian_stage(
     lb.lagrangian_m = Some(lag.value);
 }
 
-/// The best combinatorial bound on the longest route: the farthest round trip, a min-sum bound / m
-/// and the Lagrangian bound / m.
+/// The best combinatorial bound on the longest route: the farthest round trip, a min-sum bound / m,
+/// the Lagrangian bound / m and the column-generation bound.
 fn minmax_lower(lb: &LowerBounds, m: usize) -> f64 {
     let per = |v: Option<f64>| v.unwrap_or(0.0) / m.max(1) as f64;
-    lb.farthest_round_trip_m.max(lb.minsum_over_m.unwrap_or(0.0)).max(per(lb.lagrangian_m))
+    lb.farthest_round_trip_m
+        .max(lb.minsum_over_m.unwrap_or(0.0))
+        .max(per(lb.lagrangian_m))
+        .max(lb.colgen_m.unwrap_or(0.0))
+}
+
+/// Min-max: the column-generation bound on the longest route ([`colgen::lower_bound`]) into `lb`,
+/// with at most `colgen_share` of the time left, from the best bound so far up to the heuristic's
+/// longest route (or D), its pool seeded with the heuristic's routes; then an incumbent from the
+/// pool ([`colgen::pool_incumbent`], a tenth of the time left), returned when it beats the heuristic.
+fn colgen_stage(
+    inst: &Instance,
+    settings: &SolverSettings,
+    res: &mut SolveResult,
+    heur: Option<&HeuristicSolution>,
+    lb: &mut LowerBounds,
+    clock: &Clock,
+) -> Option<HeuristicSolution> {
+    if settings.colgen_share <= 0.0 || inst.n() > settings.colgen_max_waypoints || inst.n() == 0 {
+        return None;
+    }
+    let t0 = Instant::now();
+    let lo = minmax_lower(lb, inst.fleet.uavs);
+    let hi = heur.map_or(inst.fleet.route_bound_m, |h| h.objective);
+    let start: Vec<Vec<usize>> =
+        heur.map(|h| h.routes.iter().filter(|r| !r.is_empty()).cloned().collect()).unwrap_or_default();
+    let opts = colgen::ColgenOpts {
+        threads: settings.threads,
+        resolution_rel: settings.mip_rel_gap.max(1e-5),
+        ..Default::default()
+    };
+    let deadline = t0 + std::time::Duration::from_secs_f64((settings.colgen_share * clock.left()).clamp(0.0, 1e6));
+    let out = colgen::lower_bound(inst, lo, hi, &start, &opts, deadline);
+    lb.colgen_m = Some(out.bound);
+    res.colgen = out.steps;
+    // the pool's routes may cover the waypoints with a shorter longest route than the heuristic's
+    let pool_deadline = Instant::now() + std::time::Duration::from_secs_f64((0.1 * clock.left()).clamp(0.0, 1e6));
+    let better = if gap_of(hi, out.bound) > settings.mip_rel_gap {
+        colgen::pool_incumbent(inst, &out.pool, hi, settings.threads, settings.seed, pool_deadline)
+    } else {
+        None
+    };
+    res.colgen_seconds = Some(t0.elapsed().as_secs_f64());
+    let routes = better?;
+    let lengths: Vec<f64> = routes.iter().map(|r| result::route_length(inst, r)).collect();
+    let objective = lengths.iter().copied().fold(0.0, f64::max);
+    res.colgen_incumbent = Some(objective);
+    let (mut routes, mut lengths) = (routes, lengths);
+    while routes.len() < inst.fleet.uavs {
+        routes.push(Vec::new());
+        lengths.push(0.0);
+    }
+    let (seconds, iterations, stopped_by_clock) =
+        heur.map_or((0.0, 0, false), |h| (h.seconds, h.iterations, h.stopped_by_clock));
+    Some(HeuristicSolution { routes, lengths, objective, seconds, iterations, stopped_by_clock })
 }
 
 /// The heuristic's solution as the result (formulation `heuristic`).
@@ -837,6 +901,9 @@ fn best_bound(res: &mut SolveResult, lb: &mut LowerBounds) {
             if let Some(b) = lb.lagrangian_m {
                 cands.push((b / res.uavs.max(1) as f64, "lagrangian/m"));
             }
+            if let Some(b) = lb.colgen_m {
+                cands.push((b, "colgen"));
+            }
         }
     }
     let solver_source = res.bound_source.clone().unwrap_or_else(|| "highs".into());
@@ -849,7 +916,14 @@ fn best_bound(res: &mut SolveResult, lb: &mut LowerBounds) {
         // HiGHS proved its value within mip_rel_gap without reporting a dual bound
         cands.push((z * (1.0 - res.settings.mip_rel_gap), solver_source));
     }
-    let Some(&(mut best, src)) = cands.iter().max_by(|a, b| a.0.total_cmp(&b.0)) else { return };
+    // the first of equal bounds names the source: a bisection that never rose above its start
+    // reports the bound it started from under that bound's own name
+    let Some(&(mut best, src)) = cands.iter().fold(None::<&(f64, &str)>, |acc, c| match acc {
+        Some(a) if c.0 <= a.0 => Some(a),
+        _ => Some(c),
+    }) else {
+        return;
+    };
     if matches!(
         res.status,
         SolveStatus::Infeasible | SolveStatus::InfeasiblePrecheck | SolveStatus::RestrictedInfeasible

@@ -1,0 +1,685 @@
+//! A lower bound on the longest route (min-max) by column generation on the set-covering LP.
+//!
+//! For a route bound v, let R(v) be the routes from the depot of length ≤ v. The LP
+//!
+//! ```text
+//!     z(v) = min Σ_r λ_r   s.t.  Σ_r a_ir λ_r ≥ 1  (every waypoint i),  λ ≥ 0,  r ∈ R(v)
+//! ```
+//!
+//! is a lower bound on the number of routes ≤ v that cover every waypoint, so z(v) > m proves
+//! L* > v. The LP is solved over ng-routes (routes that may revisit a waypoint only after leaving
+//! its ng-neighbourhood: a relaxation of elementary routes, so still a valid bound) by column
+//! generation: HiGHS solves the restricted master, and the pricing problem, max Σ_i a_ir π_i over
+//! R(v) for the master's duals π, is an orienteering problem solved exactly by ng-route labelling
+//! with a completion bound.
+//!
+//! The bound never needs the LP to converge: for any duals π ≥ 0 and any upper bound P on the
+//! pricing maximum, π / P is feasible for the dual of the full LP, so z(v) ≥ Σ π / P (Farley's
+//! bound). Labelling stopped early still gives a valid P (the best completed route, or the best
+//! completion bound over the labels left open), so a stopped run is a weaker bound, never a wrong one.
+//! Routes ≤ v are fewer as v falls, so the bound on L* is found by bisection on v.
+
+use std::cmp::Ordering;
+use std::collections::{BinaryHeap, HashSet};
+use std::time::Instant;
+
+use highs::{ColProblem, HighsModelStatus, Model, Row, Sense};
+
+use super::Instance;
+
+/// Knobs of the column-generation bound.
+#[derive(Debug, Clone, Copy)]
+pub struct ColgenOpts {
+    /// Size of each waypoint's ng-neighbourhood (itself included), at most 32.
+    pub ng_size: usize,
+    /// Labels kept per pricing call before it stops with the completion bound as its answer.
+    pub max_labels: usize,
+    /// Columns added per pricing call (the best ones with negative reduced cost).
+    pub columns_per_pricing: usize,
+    /// Stop the bisection when the bound is within this relative distance of the target.
+    pub resolution_rel: f64,
+    pub threads: usize,
+}
+
+impl Default for ColgenOpts {
+    fn default() -> Self {
+        ColgenOpts { ng_size: 12, max_labels: 2_000_000, columns_per_pricing: 200, resolution_rel: 1e-5, threads: 1 }
+    }
+}
+
+/// What a test at one route bound v found.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case", tag = "verdict")]
+pub enum Verdict {
+    /// z(v) > m: no m routes of length ≤ v cover every waypoint, so L* > v.
+    Exceeds { routes_lb: f64 },
+    /// The LP converged with z(v) ≤ m: this LP cannot show L* > v.
+    Fits { lp: f64 },
+    /// The clock ran out first; `routes_lb` is the best valid bound on z(v) so far.
+    Undecided { routes_lb: f64 },
+}
+
+/// One bisection step, for the record.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ColgenStep {
+    pub route_bound: f64,
+    pub verdict: Verdict,
+    pub iterations: usize,
+    pub columns: usize,
+    pub seconds: f64,
+}
+
+/// The outcome of [`lower_bound`].
+#[derive(Debug, Clone)]
+pub struct ColgenBound {
+    /// A valid lower bound on L* (at least the `lo` it started from).
+    pub bound: f64,
+    pub steps: Vec<ColgenStep>,
+    /// Routes in the column pool at the end (for an incumbent search).
+    pub pool: Vec<Vec<usize>>,
+}
+
+/// A route of the pool: its waypoint sequence and length.
+#[derive(Debug, Clone)]
+struct Column {
+    nodes: Vec<usize>,
+    length: f64,
+}
+
+/// Raises the lower bound `lo` on the longest route L* of `inst` toward `hi` (an incumbent's
+/// longest route, or D) by bisection on v with [`test`] at each v, until `deadline`. `start` routes
+/// (e.g. the heuristic's) seed the column pool.
+pub fn lower_bound(
+    inst: &Instance,
+    lo: f64,
+    hi: f64,
+    start: &[Vec<usize>],
+    o: &ColgenOpts,
+    deadline: Instant,
+) -> ColgenBound {
+    let mut cg = Colgen::new(inst, o);
+    for r in start {
+        cg.add_column(r.clone());
+    }
+    let mut lo = lo;
+    let mut ceiling = hi;
+    let mut steps = Vec::new();
+    let mut first = true;
+    let m = inst.fleet.uavs as f64;
+    while Instant::now() < deadline && (ceiling - lo) > o.resolution_rel * hi.abs().max(1.0) {
+        // first just below the incumbent (proving it optimal), then bisect
+        let v = if first { hi * (1.0 - o.resolution_rel) } else { 0.5 * (lo + ceiling) };
+        first = false;
+        // each test gets half the time left: an undecided test near the incumbent leaves time
+        // for the lower route bounds, where z(v) > m is easier to show
+        let t0 = Instant::now();
+        let test_deadline = t0 + deadline.saturating_duration_since(t0) / 2;
+        let (verdict, iterations) = cg.test(v, test_deadline);
+        steps.push(ColgenStep {
+            route_bound: v,
+            verdict,
+            iterations,
+            columns: cg.columns.len(),
+            seconds: t0.elapsed().as_secs_f64(),
+        });
+        match verdict {
+            Verdict::Exceeds { .. } => lo = lo.max(v),
+            Verdict::Fits { .. } | Verdict::Undecided { .. } => {
+                ceiling = v;
+                // the duals at v bound z at every smaller v too (Farley): bisect on them alone
+                let now = Instant::now();
+                let dual_deadline = now + deadline.saturating_duration_since(now) / 8;
+                lo = lo.max(cg.dual_bisection(lo, v, m, o.resolution_rel * hi.abs().max(1.0), dual_deadline));
+            }
+        }
+    }
+    ColgenBound { bound: lo, steps, pool: cg.columns.into_iter().map(|c| c.nodes).collect() }
+}
+
+/// An incumbent from the column pool: at most m elementary routes of the pool, each shorter than
+/// `below`, that partition the waypoints (a set-partitioning MILP in HiGHS, least total length
+/// first), then repeated below the new longest route while time is left. `None` when the pool
+/// holds no such cover (or HiGHS finds none in time).
+pub fn pool_incumbent(
+    inst: &Instance,
+    pool: &[Vec<usize>],
+    below: f64,
+    threads: usize,
+    seed: u64,
+    deadline: Instant,
+) -> Option<Vec<Vec<usize>>> {
+    let n = inst.n();
+    let m = inst.fleet.uavs as f64;
+    let mut best: Option<(f64, Vec<Vec<usize>>)> = None;
+    let mut cap = below;
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now()).as_secs_f64();
+        if left < 0.2 {
+            break;
+        }
+        let cols: Vec<(&Vec<usize>, f64)> = pool
+            .iter()
+            .filter(|r| is_elementary(r, n))
+            .map(|r| (r, super::result::route_length(inst, r)))
+            .filter(|&(_, l)| l < cap * (1.0 - 1e-7))
+            .collect();
+        let mut pb = highs::RowProblem::default();
+        let vars: Vec<highs::Col> = cols.iter().map(|&(_, l)| pb.add_integer_column(l, 0.0..=1.0)).collect();
+        let mut rows: Vec<Vec<(highs::Col, f64)>> = vec![Vec::new(); n];
+        for (k, (r, _)) in cols.iter().enumerate() {
+            for &i in r.iter() {
+                rows[i - 1].push((vars[k], 1.0));
+            }
+        }
+        if rows.iter().any(|r| r.is_empty()) {
+            break;
+        }
+        for r in rows {
+            pb.add_row(1.0..=1.0, r);
+        }
+        pb.add_row(..=m, vars.iter().map(|&c| (c, 1.0)));
+        let ro = super::milp::RunOpts {
+            time_limit_s: left,
+            mip_rel_gap: 1e-2,
+            threads,
+            seed,
+            presolve: true,
+            log_file: None,
+        };
+        let Ok(out) = super::milp::run(pb, None, &ro) else { break };
+        let Some(x) = out.cols else { break };
+        let routes: Vec<Vec<usize>> =
+            cols.iter().zip(&x).filter(|&(_, &v)| v > 0.5).map(|((r, _), _)| (*r).clone()).collect();
+        let longest = routes.iter().map(|r| super::result::route_length(inst, r)).fold(0.0, f64::max);
+        if longest >= cap {
+            break;
+        }
+        cap = longest;
+        best = Some((longest, routes));
+    }
+    best.map(|b| b.1)
+}
+
+/// Visits no waypoint twice (ng-routes may).
+fn is_elementary(r: &[usize], n: usize) -> bool {
+    let mut seen = vec![false; n + 1];
+    r.iter().all(|&i| !std::mem::replace(&mut seen[i], true))
+}
+
+/// The column pool and the pricing data of one instance.
+struct Colgen<'a> {
+    inst: &'a Instance,
+    o: ColgenOpts,
+    columns: Vec<Column>,
+    seen: HashSet<Vec<usize>>,
+    /// ng-neighbourhoods: `ng[i]` lists node i first, then its nearest waypoints.
+    ng: Vec<Vec<usize>>,
+    /// `ng_pos[j * size + k]`: position of k in ng[j], or −1.
+    ng_pos: Vec<i8>,
+    /// The duals of the last master solved.
+    last_pi: Option<Vec<f64>>,
+}
+
+impl<'a> Colgen<'a> {
+    fn new(inst: &'a Instance, o: &ColgenOpts) -> Self {
+        let n = inst.n();
+        let size = n + 1;
+        let ng_size = o.ng_size.clamp(1, 32).min(n.max(1));
+        let mut ng = vec![Vec::new(); size];
+        let mut ng_pos = vec![-1i8; size * size];
+        for i in 1..=n {
+            let mut others: Vec<usize> = (1..=n).filter(|&j| j != i).collect();
+            others.sort_by(|&a, &b| (inst.d(i, a) + inst.d(a, i)).total_cmp(&(inst.d(i, b) + inst.d(b, i))));
+            let mut list = vec![i];
+            list.extend(others.into_iter().take(ng_size - 1));
+            for (p, &k) in list.iter().enumerate() {
+                ng_pos[i * size + k] = p as i8;
+            }
+            ng[i] = list;
+        }
+        let mut cg = Colgen { inst, o: *o, columns: Vec::new(), seen: HashSet::new(), ng, ng_pos, last_pi: None };
+        for i in 1..=n {
+            cg.add_column(vec![i]);
+        }
+        cg
+    }
+
+    fn add_column(&mut self, nodes: Vec<usize>) -> bool {
+        if nodes.is_empty() || !self.seen.insert(nodes.clone()) {
+            return false;
+        }
+        let length = super::result::route_length(self.inst, &nodes);
+        self.columns.push(Column { nodes, length });
+        true
+    }
+
+    /// The largest v in [lo, hi] (to within `step`) at which the last master's duals show z(v) > m
+    /// by Farley's bound with exact pricing; `lo` if none.
+    fn dual_bisection(&self, lo: f64, hi: f64, m: f64, step: f64, deadline: Instant) -> f64 {
+        let Some(pi) = self.last_pi.clone() else { return lo };
+        let sum_pi: f64 = pi.iter().sum();
+        let (mut lo, mut hi) = (lo, hi);
+        while hi - lo > step && Instant::now() < deadline {
+            let v = 0.5 * (lo + hi);
+            let price = self.price(&pi, v, deadline, false);
+            let lb = if price.upper.is_finite() && price.upper > 0.0 { sum_pi / price.upper.max(1e-12) } else { 0.0 };
+            if lb > m * (1.0 + 1e-7) + 1e-7 {
+                lo = v;
+            } else {
+                hi = v;
+            }
+        }
+        lo
+    }
+
+    /// Column generation at route bound v: is z(v) > m?
+    fn test(&mut self, v: f64, deadline: Instant) -> (Verdict, usize) {
+        let n = self.inst.n();
+        let m = self.inst.fleet.uavs as f64;
+        if (1..=n).any(|i| self.inst.d(0, i) + self.inst.d(i, 0) > v) {
+            // a waypoint out of reach: no route set ≤ v covers it
+            return (Verdict::Exceeds { routes_lb: f64::INFINITY }, 0);
+        }
+        let mut pb = ColProblem::default();
+        let rows: Vec<Row> = (0..n).map(|_| pb.add_row(1.0..)).collect();
+        let mut model = pb.optimise(Sense::Minimise);
+        model.make_quiet();
+        model.set_option("threads", self.o.threads as i32);
+        let mut model = Some(model);
+        let mut in_model = 0usize;
+        let mut best_lb: f64 = 0.0;
+        let mut iterations = 0;
+        let mut sep: Option<Vec<f64>> = None;
+        loop {
+            // columns of the pool within v not yet in the model
+            for c in &self.columns[in_model..] {
+                let ub = if c.length <= v { f64::INFINITY } else { 0.0 };
+                let mut counts: Vec<(Row, f64)> = Vec::new();
+                for &i in &c.nodes {
+                    match counts.iter_mut().find(|(r, _)| *r == rows[i - 1]) {
+                        Some(e) => e.1 += 1.0,
+                        None => counts.push((rows[i - 1], 1.0)),
+                    }
+                }
+                if let Some(md) = model.as_mut() {
+                    md.add_col(1.0, 0.0..ub, counts);
+                }
+            }
+            in_model = self.columns.len();
+            let Some((z, pi)) = model.take().and_then(|md| solve_master(md, n, &mut model)) else {
+                return (Verdict::Undecided { routes_lb: best_lb }, iterations);
+            };
+            iterations += 1;
+            self.last_pi = Some(pi.clone());
+            // price on smoothed duals (fewer iterations), keeping the columns that price out on
+            // the master's own; on a mispricing the master's duals, then the exact labelling
+            let center = match sep.take() {
+                Some(c) => c.iter().zip(&pi).map(|(a, b)| SMOOTHING * a + (1.0 - SMOOTHING) * b).collect(),
+                None => pi.clone(),
+            };
+            let mut price = self.price(&center, v, deadline, true);
+            price.routes.retain(|r| r.iter().map(|&i| pi[i - 1]).sum::<f64>() > 1.0 + 1e-9);
+            sep = Some(center);
+            if price.routes.is_empty() {
+                sep = None;
+                price = self.price(&pi, v, deadline, true);
+            }
+            if price.routes.is_empty() {
+                price = self.price(&pi, v, deadline, false);
+            }
+            let sum_pi: f64 = pi.iter().sum();
+            if price.upper.is_finite() && price.upper > 0.0 {
+                best_lb = best_lb.max(sum_pi / price.upper.max(1.0));
+            }
+            if best_lb > m * (1.0 + 1e-7) + 1e-7 {
+                return (Verdict::Exceeds { routes_lb: best_lb }, iterations);
+            }
+            let mut added = 0;
+            for r in price.routes {
+                if self.add_column(r) {
+                    added += 1;
+                }
+            }
+            if price.exact && added == 0 {
+                // converged: no column prices out, z(v) = z
+                return (Verdict::Fits { lp: z }, iterations);
+            }
+            if Instant::now() >= deadline {
+                return (Verdict::Undecided { routes_lb: best_lb }, iterations);
+            }
+            if added == 0 {
+                // stopped pricing found nothing new: no progress is possible at this label cap
+                return (Verdict::Undecided { routes_lb: best_lb }, iterations);
+            }
+        }
+    }
+
+    /// Exact ng-route labelling for max Σ π over routes ≤ v (with a completion bound), returning
+    /// the best routes with Σ π > 1 (negative reduced cost) and an upper bound on the maximum.
+    fn price(&self, pi_rows: &[f64], v: f64, deadline: Instant, heuristic: bool) -> Pricing {
+        let inst = self.inst;
+        let n = inst.n();
+        let size = n + 1;
+        let mut pi = vec![0.0; size];
+        for i in 1..=n {
+            pi[i] = pi_rows[i - 1];
+        }
+        let comp = Completion::new(inst, &pi, v);
+        let mut arena: Vec<Label> = vec![Label { node: 0, parent: u32::MAX, len: 0.0, prize: 0.0, mem: 0 }];
+        let mut at: Vec<Vec<Group>> = (0..size).map(|_| Vec::new()).collect();
+        let mut dead: Vec<bool> = vec![false];
+        let mut heap = BinaryHeap::new();
+        // the pool's best route within v is a lower bound on the maximum: prune against it from
+        // the start (labels grow by length, so completed routes come late)
+        let mut best = self
+            .columns
+            .iter()
+            .filter(|c| c.length <= v)
+            .map(|c| c.nodes.iter().map(|&i| pi[i]).sum::<f64>())
+            .fold(0.0f64, f64::max);
+        let mut found: Vec<(f64, u32)> = Vec::new();
+        // first legs from the depot
+        for k in 1..=n {
+            let len = inst.d(0, k);
+            if len + inst.d(k, 0) <= v {
+                let mem = 1u32 << self.ng_pos[k * size + k];
+                let lab = Label { node: k as u16, parent: 0, len, prize: pi[k], mem };
+                self.insert(lab, heuristic, &mut arena, &mut at, &mut dead, &mut heap);
+            }
+        }
+        let mut stopped = false;
+        let mut popped = 0usize;
+        while let Some(HeapItem(_, id)) = heap.pop() {
+            if dead[id as usize] {
+                continue;
+            }
+            popped += 1;
+            if arena.len() > self.o.max_labels || (popped % 256 == 0 && Instant::now() >= deadline) {
+                heap.push(HeapItem(OrdF(arena[id as usize].len), id));
+                stopped = true;
+                break;
+            }
+            let lab = arena[id as usize];
+            let j = lab.node as usize;
+            if lab.prize + comp.bound(j, v - lab.len) <= best + 1e-12 {
+                continue;
+            }
+            // close the route here
+            if lab.prize > best {
+                best = lab.prize;
+            }
+            if lab.prize > 1.0 + 1e-9 {
+                found.push((lab.prize, id));
+            }
+            for k in 1..=n {
+                let p = self.ng_pos[j * size + k];
+                if p >= 0 && lab.mem & (1u32 << p) != 0 {
+                    continue;
+                }
+                let len = lab.len + inst.d(j, k);
+                if len + inst.d(k, 0) > v {
+                    continue;
+                }
+                let prize = lab.prize + pi[k];
+                if prize + comp.bound(k, v - len) <= best + 1e-12 {
+                    continue;
+                }
+                let mut mem = 1u32 << self.ng_pos[k * size + k];
+                let mut bits = lab.mem;
+                while bits != 0 {
+                    let b = bits.trailing_zeros();
+                    bits &= bits - 1;
+                    let q = self.ng_pos[k * size + self.ng[j][b as usize]];
+                    if q >= 0 {
+                        mem |= 1u32 << q;
+                    }
+                }
+                let new = Label { node: k as u16, parent: id, len, prize, mem };
+                self.insert(new, heuristic, &mut arena, &mut at, &mut dead, &mut heap);
+            }
+        }
+        let mut upper = best;
+        if stopped {
+            for HeapItem(_, id) in heap.iter() {
+                let l = &arena[*id as usize];
+                if !dead[*id as usize] {
+                    upper = upper.max(l.prize + comp.bound(l.node as usize, v - l.len));
+                }
+            }
+        }
+        if heuristic || (stopped && !comp.valid) {
+            // a relaxed dominance bounds nothing, nor a stopped search without a completion bound
+            upper = f64::INFINITY;
+        }
+        found.sort_by(|a, b| b.0.total_cmp(&a.0));
+        // the best ones, at most a few ending at each waypoint (the best routes are near copies)
+        let mut per_end = vec![0usize; size];
+        let mut picked = Vec::new();
+        for &(_, id) in &found {
+            let e = &mut per_end[arena[id as usize].node as usize];
+            if *e < PER_END && picked.len() < self.o.columns_per_pricing {
+                *e += 1;
+                picked.push(id);
+            }
+        }
+        let routes = picked
+            .into_iter()
+            .map(|id| {
+                let mut nodes = Vec::new();
+                let mut c = id;
+                while c != 0 {
+                    nodes.push(arena[c as usize].node as usize);
+                    c = arena[c as usize].parent;
+                }
+                nodes.reverse();
+                nodes
+            })
+            .collect();
+        Pricing { upper, exact: !stopped && !heuristic, routes }
+    }
+
+    /// Adds `lab` at its node unless a label there dominates it (no longer, no less prize, no
+    /// more ng-memory); marks the labels it dominates dead.
+    fn insert(
+        &self,
+        lab: Label,
+        heuristic: bool,
+        arena: &mut Vec<Label>,
+        at: &mut [Vec<Group>],
+        dead: &mut Vec<bool>,
+        heap: &mut BinaryHeap<HeapItem>,
+    ) {
+        // labels at a node are kept in groups of equal ng-memory (one group when the memory is
+        // ignored), each a Pareto front in (length ↑, prize ↑)
+        let key = if heuristic { 0 } else { lab.mem };
+        let groups = &mut at[lab.node as usize];
+        for g in groups.iter() {
+            if g.mem & !key == 0 {
+                let p = g.front.partition_point(|&o| arena[o as usize].len <= lab.len);
+                if p > 0 && arena[g.front[p - 1] as usize].prize >= lab.prize {
+                    return;
+                }
+            }
+        }
+        for g in groups.iter_mut() {
+            if key & !g.mem == 0 {
+                // the new label dominates the longer, poorer labels of every group it is a subset of
+                let p = g.front.partition_point(|&o| arena[o as usize].len < lab.len);
+                let mut q = p;
+                while q < g.front.len() && arena[g.front[q] as usize].prize <= lab.prize {
+                    dead[g.front[q] as usize] = true;
+                    q += 1;
+                }
+                g.front.drain(p..q);
+            }
+        }
+        let id = arena.len() as u32;
+        arena.push(lab);
+        dead.push(false);
+        match groups.iter_mut().find(|g| g.mem == key) {
+            Some(g) => {
+                let p = g.front.partition_point(|&o| arena[o as usize].len <= lab.len);
+                g.front.insert(p, id);
+            }
+            None => groups.push(Group { mem: key, front: vec![id] }),
+        }
+        heap.push(HeapItem(OrdF(lab.len), id));
+    }
+}
+
+/// Labels of one ng-memory at one node: a Pareto front, length ascending and prize ascending.
+struct Group {
+    mem: u32,
+    front: Vec<u32>,
+}
+
+/// Solves the restricted master; puts the model back for more columns; returns z and the duals
+/// (clipped at 0), or `None` when HiGHS does not reach an optimum.
+fn solve_master(model: Model, n: usize, slot: &mut Option<Model>) -> Option<(f64, Vec<f64>)> {
+    let solved = {
+        let _guard = super::milp::SOLVE_LOCK.lock().unwrap_or_else(|e| e.into_inner());
+        model.try_solve().ok()?
+    };
+    let ok = solved.status() == HighsModelStatus::Optimal;
+    let z = solved.objective_value();
+    let sol = solved.get_solution();
+    let pi: Vec<f64> = sol.dual_rows().iter().take(n).map(|&y| y.max(0.0)).collect();
+    *slot = Some(Model::from(solved));
+    ok.then_some((z, pi))
+}
+
+/// What one pricing call found.
+struct Pricing {
+    /// An upper bound on max Σ π over ng-routes ≤ v (the maximum itself when `exact`).
+    upper: f64,
+    exact: bool,
+    routes: Vec<Vec<usize>>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Label {
+    node: u16,
+    parent: u32,
+    len: f64,
+    prize: f64,
+    /// ng-memory, as positions in ng[node].
+    mem: u32,
+}
+
+/// A min-heap entry by label length.
+#[derive(Debug, PartialEq)]
+struct HeapItem(OrdF, u32);
+impl Eq for HeapItem {}
+impl PartialOrd for HeapItem {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for HeapItem {
+    fn cmp(&self, other: &Self) -> Ordering {
+        other.0.0.total_cmp(&self.0.0).then(other.1.cmp(&self.1))
+    }
+}
+#[derive(Debug, PartialEq, Clone, Copy)]
+struct OrdF(f64);
+
+/// Columns per pricing call that end at one waypoint.
+const PER_END: usize = 4;
+
+/// Weight of the previous pricing duals in the smoothed ones (Neame's dual smoothing).
+const SMOOTHING: f64 = 0.5;
+
+/// Operations allowed for one completion-bound table (n² · buckets).
+const COMPLETION_OPS: usize = 30_000_000;
+/// The most buckets of a completion-bound table.
+const COMPLETION_BUCKETS: usize = 4000;
+
+/// An upper bound on the prize a route can still collect: h[j][b] = the most Σ π over walks (not
+/// necessarily elementary) from j back to the depot whose arc lengths, each rounded down to a
+/// multiple of δ, sum to at most b·δ. Any real completion of length ≤ r has rounded length
+/// ≤ ⌊r/δ⌋, so h[j][⌊r/δ⌋] bounds it. δ is at most the shortest arc, so every arc costs ≥ 1 bucket.
+struct Completion {
+    valid: bool,
+    delta: f64,
+    buckets: usize,
+    h: Vec<f64>,
+}
+
+impl Completion {
+    fn new(inst: &Instance, pi: &[f64], v: f64) -> Self {
+        let n = inst.n();
+        let size = n + 1;
+        let mut min_arc = f64::INFINITY;
+        for i in 0..size {
+            for j in 0..size {
+                if i != j {
+                    min_arc = min_arc.min(inst.d(i, j));
+                }
+            }
+        }
+        let buckets = (COMPLETION_OPS / (size * size).max(1)).clamp(16, COMPLETION_BUCKETS);
+        let delta = (v / buckets as f64).min(min_arc);
+        if delta <= 0.0 || !delta.is_finite() || v / delta > (4 * COMPLETION_BUCKETS) as f64 {
+            return Completion { valid: false, delta: 1.0, buckets: 0, h: Vec::new() };
+        }
+        let nb = (v / delta).floor() as usize + 1;
+        let cost = |i: usize, j: usize| ((inst.d(i, j) / delta).floor() as usize).max(1);
+        let mut c = vec![0usize; size * size];
+        for i in 0..size {
+            for j in 0..size {
+                c[i * size + j] = cost(i, j);
+            }
+        }
+        let neg = f64::NEG_INFINITY;
+        let mut h = vec![neg; size * nb];
+        for b in 0..nb {
+            for j in 1..=n {
+                let mut best = if c[j * size] <= b { 0.0 } else { neg };
+                for k in 1..=n {
+                    let ck = c[j * size + k];
+                    if k != j && ck <= b {
+                        let val = pi[k] + h[k * nb + b - ck];
+                        if val > best {
+                            best = val;
+                        }
+                    }
+                }
+                h[j * nb + b] = best;
+            }
+        }
+        Completion { valid: true, delta, buckets: nb, h }
+    }
+
+    /// The bound at node j with `left` metres of route left (+∞ without a table).
+    fn bound(&self, j: usize, left: f64) -> f64 {
+        if !self.valid {
+            return f64::INFINITY;
+        }
+        if left < 0.0 {
+            return f64::NEG_INFINITY;
+        }
+        let b = ((left / self.delta).floor() as usize).min(self.buckets - 1);
+        self.h[j * self.buckets + b]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn farley_bound_is_valid_and_tight_on_a_line() {
+        // waypoints on a line at 100, 200, …: a route ≤ v reaches at most ⌊v/200⌋ of them
+        let pts: Vec<[f64; 3]> = (1..=6).map(|i| [100.0 * i as f64, 0.0, 0.0]).collect();
+        let fleet = crate::routing::Fleet { uavs: 3, route_bound_m: 10_000.0, speed_mps: 10.0 };
+        let inst = Instance::new("line", [0.0, 0.0, 0.0], pts, (1..=6).collect(), fleet).unwrap();
+        let deadline = Instant::now() + std::time::Duration::from_secs(20);
+        let mut cg = Colgen::new(&inst, &ColgenOpts::default());
+        // L* = 1200 with one UAV visiting all: with 3 UAVs, routes 0-6-0 (1200) … the longest
+        // route must reach 600: L* = 1200
+        let (v, _) = cg.test(1199.0, deadline);
+        assert!(matches!(v, Verdict::Exceeds { .. }), "{v:?}");
+        let (v, _) = cg.test(1200.0, deadline);
+        assert!(matches!(v, Verdict::Fits { .. }), "{v:?}");
+    }
+}
