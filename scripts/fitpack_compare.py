@@ -156,8 +156,9 @@ def compare(out: Path):
             elif i is None:
                 i, note = len(fp) - 2, "extrapolated beyond FITPACK's least accurate fit"
             (e0, c0, s0, m0, n0, x0), (e1, c1, s1, m1, n1, x1) = fp[i], fp[i + 1]
-            if e < e0:
-                cf = c0
+            if e < e0 or e1 <= e0:
+                # (e1 = e0: FITPACK fits of equal RMSE, as the single bicubic patch at every large s)
+                cf = c0 if e < e0 else min(c0, c1)
             else:
                 t = (math.log(e) - math.log(e0)) / (math.log(e1) - math.log(e0))
                 cf = math.exp(math.log(c0) + t * (math.log(c1) - math.log(c0)))

@@ -96,3 +96,100 @@ fn method_and_cap_are_options() {
     let bad = FitOptions { max_control_share: 0.0, ..FitOptions::default() };
     assert!(bad.validate().unwrap_err().to_string().contains("max_control_share"));
 }
+
+/// Every node's vertical error recomputed from the raw heights through the `Surface` trait (the
+/// height at the node's x, y), not from the fit's own error estimate: `(max error, points above E)`.
+fn raw_check(s: &terraplan::nurbs::NurbsSurface, g: &GridCloud, tol: f64) -> (f64, usize) {
+    use terraplan::terrain::Surface;
+    let mut worst = 0.0f64;
+    let mut above = 0;
+    for j in 0..g.ny {
+        for i in 0..g.nx {
+            let e = (s.height(g.x(i), g.y(j)) - g.z[j * g.nx + i]).abs();
+            worst = worst.max(e);
+            above += usize::from(e > tol);
+        }
+    }
+    (worst, above)
+}
+
+/// Removal that spends the bound (the default) against the same fit without it
+/// (`verified_removal_max_refits = 0`): never more control points when both meet E, every point
+/// within E against the raw heights (or, where E is not met within the cap, the report counts
+/// exactly the points above E and says so), and never past the cap.
+fn check_spend(name: &str, g: &GridCloud, tol: f64) {
+    let on = FitOptions { tolerance_m: tol, ..FitOptions::default() };
+    let off = FitOptions { verified_removal_max_refits: 0, ..on.clone() };
+    let (s1, r1) = fit_grid(g, &on).unwrap();
+    let (s0, r0) = fit_grid(g, &off).unwrap();
+    let ((m1, a1), (m0, a0)) = (raw_check(&s1, g, tol), raw_check(&s0, g, tol));
+    eprintln!(
+        "{name} E={tol}: {} → {} control points, max {m0:.3} → {m1:.3} m, above E {a0} → {a1}, RMSE {:.4} → {:.4} m, \
+         fit {:.3} → {:.3} s",
+        r0.control_points, r1.control_points, r0.rmse_vertical, r1.rmse_vertical, r0.timings.fit, r1.timings.fit
+    );
+    assert_eq!(a1, r1.unmet_count, "{name} E={tol}\n{}", r1.to_text());
+    assert!(4 * r1.control_points <= g.len().max(64), "{name} E={tol}\n{}", r1.to_text());
+    if a1 > 0 {
+        assert!(r1.notes.iter().any(|n| n.contains("not met")), "{name} E={tol}: {:?}", r1.notes);
+        assert!(a1 <= a0, "{name} E={tol}: {a1} points above E against {a0} without it\n{}", r1.to_text());
+    } else {
+        assert!(m1 <= tol, "{name} E={tol}: max error {m1}\n{}", r1.to_text());
+    }
+    if a0 == 0 && a1 == 0 {
+        assert!(
+            r1.control_points <= r0.control_points,
+            "{name} E={tol}: {} control points against {} without it\n{}",
+            r1.control_points,
+            r0.control_points,
+            r1.to_text()
+        );
+    }
+    let v = r1.verified_removal.as_ref().expect("the default runs it");
+    if v.inserted == [0, 0] {
+        assert!(v.control_after <= v.control_before, "{v:?}");
+        assert!(v.violators_after <= v.violators_before, "{v:?}");
+    }
+}
+
+/// On the synthetic scenes (cliff and dunes), at E = 0.5, 1 and 2 m.
+#[test]
+fn verified_removal_keeps_the_bound_on_synthetic_grids() {
+    for (name, kind, n) in [("desert", SyntheticKind::Desert, 64), ("coastal", SyntheticKind::Coastal, 48)] {
+        let g = scene(kind, n);
+        for tol in [0.5, 1.0, 2.0] {
+            check_spend(name, &g, tol);
+        }
+    }
+}
+
+/// On the real scenes of the bench (autzen ground DTM, autzen at 1 m, the Point Loma SRTM window;
+/// read in place from the shared data folder, skipped when it is absent), at E = 1 and 5 m.
+#[test]
+fn verified_removal_keeps_the_bound_on_real_grids() {
+    let data = std::path::Path::new("../shared/data");
+    if !data.exists() {
+        eprintln!("skipped: {} is absent (the shared real-data folder)", data.display());
+        return;
+    }
+    for (name, file, ro) in terraplan::bench::fit::real_scenes() {
+        let g = terraplan::terrain::readers::read_terrain(&data.join(file), &ro).unwrap().grid;
+        for tol in [1.0, 5.0] {
+            check_spend(name, &g, tol);
+        }
+    }
+}
+
+/// The fit, verified removal and exchange included, is deterministic: the same knots and control
+/// heights bit for bit on a second run.
+#[test]
+fn verified_removal_is_deterministic() {
+    let g = scene(SyntheticKind::Coastal, 48);
+    let opts = FitOptions { tolerance_m: 1.0, ..FitOptions::default() };
+    let (a, ra) = fit_grid(&g, &opts).unwrap();
+    let (b, _) = fit_grid(&g, &opts).unwrap();
+    assert!(ra.verified_removal.is_some());
+    assert_eq!(a.knots_u(), b.knots_u());
+    assert_eq!(a.knots_v(), b.knots_v());
+    assert_eq!(a.control_z(), b.control_z());
+}

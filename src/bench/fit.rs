@@ -101,13 +101,14 @@ fn bench_row(
     rep.timings.inversion = median(times.iter().map(|t| t.1).collect());
     eprintln!("{name} {method}: {}", rep.to_text());
     let notes = format!(
-        "ctrl {}x{}; knots {}x{}; insertion {:.3}s removal {:.3}s lsq {:.3}s placement {:.3}s qp {:.3}s; inversion not converged {}{}",
+        "ctrl {}x{}; knots {}x{}; insertion {:.3}s removal {:.3}s verified {:.3}s lsq {:.3}s placement {:.3}s qp {:.3}s; inversion not converged {}{}",
         rep.control_grid[0],
         rep.control_grid[1],
         rep.knot_vector_sizes[0],
         rep.knot_vector_sizes[1],
         rep.timings.knot_insertion,
         rep.timings.knot_removal,
+        rep.timings.verified_removal,
         rep.timings.least_squares,
         rep.timings.knot_placement,
         rep.timings.guarantee,

@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::report::{FitReport, HistogramBin, StageReport, Timings, histogram};
 use super::{Derivatives, GuaranteeReport, InversionSettings, KnotVector, MAX_DEGREE, NurbsSurface, PlacementStats};
-use super::{RemovalStats, UnmetPoint, elevate, guarantee, insertion, invert_grid, lsq, placement, removal};
+use super::{RemovalStats, UnmetPoint, elevate, guarantee, insertion, invert_grid, lsq, placement, removal, spend};
 use crate::terrain::GridCloud;
 use crate::{Error, Result};
 
@@ -85,6 +85,11 @@ pub struct FitOptions {
     /// removing knots; every distinct interior knot moves to where the least-squares residual is
     /// lowest, then the "fit, then remove" passes run again. 0 keeps the knots where removal left them.
     pub knot_placement_sweeps: usize,
+    /// `adaptive` only, beyond the paper: least-squares refits that removal which spends the bound
+    /// ([`spend`]: knot lines removed or merged, ranked by L2 error, each batch verified by a refit
+    /// against every data point) and the exchange of knot lines at the cap may use, per call. 0 turns
+    /// both off.
+    pub verified_removal_max_refits: usize,
 }
 
 impl Default for FitOptions {
@@ -108,6 +113,7 @@ impl Default for FitOptions {
             refresh_errors: true,
             extra_final_passes: 8,
             knot_placement_sweeps: 2,
+            verified_removal_max_refits: 48,
         }
     }
 }
@@ -251,6 +257,7 @@ struct Fit<'a> {
     timings: Timings,
     stages: Vec<StageReport>,
     insertion: Option<insertion::InsertionStats>,
+    verified: Option<spend::SpendStats>,
     notes: Vec<String>,
 }
 
@@ -292,6 +299,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         let grown = fit.grow()?;
         (net, placement) = fit.final_passes(grown, 1)?;
     }
+    fit.spend(&mut net)?;
     let mut guarantee = fit.guarantee(&mut net)?;
     let unmet = |g: &Option<GuaranteeReport>| g.as_ref().map_or(0, |g| g.unmet_count);
     if opts.method == FitMethod::Adaptive && fit.insertion.is_none() && unmet(&guarantee) > 0 {
@@ -300,6 +308,8 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         let err = fit.err.clone();
         let grown = fit.grow()?;
         let (mut net2, placement2) = fit.final_passes(grown, 1)?;
+        let verified = fit.verified.take();
+        fit.spend(&mut net2)?;
         let guarantee2 = fit.guarantee(&mut net2)?;
         let (a, b) = (unmet(&guarantee), unmet(&guarantee2));
         if b < a || (b == a && net2.n_u() * net2.n_v() < net.n_u() * net.n_v()) {
@@ -310,6 +320,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             fit.notes
                 .push(format!("Algorithm 3's net left {a} points above E, the grown one {b}: Algorithm 3's is kept"));
             fit.insertion = None;
+            fit.verified = verified;
             fit.err = err;
         }
     }
@@ -351,6 +362,7 @@ impl<'a> Fit<'a> {
             timings: Timings::default(),
             stages: Vec::new(),
             insertion: None,
+            verified: None,
             notes: Vec::new(),
         }
     }
@@ -633,6 +645,69 @@ impl<'a> Fit<'a> {
         Ok(ok)
     }
 
+    /// `adaptive`, beyond the paper: removal that spends the bound, and, when points are still above E,
+    /// knot lines moved to them ([`spend`]). The net is replaced only by a refit whose errors against
+    /// every data point keep the bound (see [`spend::spend`]); `self.err` becomes its actual errors.
+    fn spend(&mut self, net: &mut Net) -> Result<()> {
+        let refits = self.opts.verified_removal_max_refits;
+        if self.opts.method != FitMethod::Adaptive || refits == 0 {
+            return Ok(());
+        }
+        let t = Instant::now();
+        let (grid, tol, max_ctrl) = (self.grid, self.opts.tolerance_m, self.max_ctrl());
+        let (du, dv) = (net.du, net.dv);
+        let err = net.vertical_abs(grid, &self.ubar, &self.vbar)?;
+        let n0 = net.n_u() * net.n_v();
+        let mut st = spend::SpendStats {
+            control_before: n0,
+            violators_before: err.iter().filter(|&&e| e > tol).count(),
+            max_error_before_m: max_of(&err),
+            ..Default::default()
+        };
+        let mut lines = spend::Lines { ku: net.ku.clone(), kv: net.kv.clone(), cz: net.cz.clone(), err };
+        {
+            let (ubar, vbar) = (&self.ubar, &self.vbar);
+            let eval = |ku: &[f64], kv: &[f64], cz: &[f64]| {
+                Net { du, ku: ku.to_vec(), dv, kv: kv.to_vec(), cz: cz.to_vec() }.vertical_abs(grid, ubar, vbar)
+            };
+            let d = spend::Data { z: &grid.z, ubar, vbar, pu: du, pv: dv, tol, eval };
+            spend::spend(&d, &mut lines, refits, &mut st)?;
+            if lines.err.iter().any(|&e| e > tol) {
+                spend::exchange(&d, &mut lines, max_ctrl, refits, &mut st)?;
+            }
+        }
+        (net.ku, net.kv, net.cz) = (lines.ku, lines.kv, lines.cz);
+        self.err = lines.err;
+        st.control_after = net.n_u() * net.n_v();
+        st.violators_after = self.err.iter().filter(|&&e| e > tol).count();
+        st.max_error_after_m = max_of(&self.err);
+        let secs = t.elapsed().as_secs_f64();
+        self.timings.verified_removal += secs;
+        let note = format!(
+            "{} → {} control points: {}/{} lines removed, {}/{} merged, {}/{} inserted, {} refused, {} refits, \
+             {} scorings; above E {} → {}, max error {:.3} → {:.3} m; stopped: {}",
+            st.control_before,
+            st.control_after,
+            st.removed[0],
+            st.removed[1],
+            st.merged[0],
+            st.merged[1],
+            st.inserted[0],
+            st.inserted[1],
+            st.refused,
+            st.refits,
+            st.scorings,
+            st.violators_before,
+            st.violators_after,
+            st.max_error_before_m,
+            st.max_error_after_m,
+            st.stop
+        );
+        self.stages.push(net.stage("verified removal".into(), st.max_error_after_m, secs, Some(note)));
+        self.verified = Some(st);
+        Ok(())
+    }
+
     /// Step 4, beyond the paper: the max-error guarantee ([`guarantee`]), when the options ask for it.
     fn guarantee(&mut self, net: &mut Net) -> Result<Option<GuaranteeReport>> {
         if !self.opts.max_error_guarantee {
@@ -753,6 +828,7 @@ impl<'a> Fit<'a> {
             placement,
             method: self.opts.method,
             insertion: self.insertion.take(),
+            verified_removal: self.verified.take(),
             control_cap,
             notes,
             unmet_points,

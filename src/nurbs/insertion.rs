@@ -207,6 +207,73 @@ pub(crate) fn grow(
     }
 }
 
+/// One round of growth from any net (knots not necessarily on data parameters, as after knot
+/// placement or a merge): the knot intervals of each direction are scored and split as in [`grow`]
+/// (score `Σ r²` of the points above E, split at the weighted median data parameter, highest score
+/// first until [`SPLIT_SHARE`] of the score), never past `max_ctrl` control points. Each new knot is
+/// a data parameter strictly between its neighbours. Returns the new knot vectors and the knots
+/// inserted per direction, or `None` when no interval can be split within the cap.
+pub(crate) fn split_round(
+    pu: usize,
+    ku: &[f64],
+    pv: usize,
+    kv: &[f64],
+    ubar: &[f64],
+    vbar: &[f64],
+    err: &[f64],
+    tol: f64,
+    max_ctrl: usize,
+) -> Option<(Vec<f64>, Vec<f64>, [usize; 2])> {
+    let nx = ubar.len();
+    let (mut wu, mut wv) = (vec![0.0; nx], vec![0.0; vbar.len()]);
+    for (idx, &e) in err.iter().enumerate() {
+        if e > tol {
+            wu[idx % nx] += e * e;
+            wv[idx / nx] += e * e;
+        }
+    }
+    // Interval bounds as data indices: the last parameter at or below each knot, so that a split at
+    // an index strictly inside (a, c) lies strictly between the two knots.
+    let bounds = |k: &[f64], params: &[f64]| -> Vec<usize> {
+        let (a, b) = (k[0], k[k.len() - 1]);
+        let mut out: Vec<usize> = Vec::new();
+        for &x in k.iter().filter(|&&x| x > a && x < b) {
+            let i = params.partition_point(|&u| u <= x).saturating_sub(1);
+            if out.last() != Some(&i) {
+                out.push(i);
+            }
+        }
+        out
+    };
+    let mut cands = Vec::new();
+    let (bu, bv) = (bounds(ku, ubar), bounds(kv, vbar));
+    splits(0, &bu, &wu, MIN_GAP, &mut cands);
+    splits(1, &bv, &wv, MIN_GAP, &mut cands);
+    cands.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let total: f64 = cands.iter().map(|c| c.score).sum();
+    let (mut nu, mut nv) = (ku.len() - pu - 1, kv.len() - pv - 1);
+    let (mut ku2, mut kv2) = (ku.to_vec(), kv.to_vec());
+    let mut acc = 0.0;
+    let mut added = [0usize; 2];
+    for c in &cands {
+        if acc >= SPLIT_SHARE * total {
+            break;
+        }
+        let (nu2, nv2) = if c.dir == 0 { (nu + 1, nv) } else { (nu, nv + 1) };
+        let (k, params) = if c.dir == 0 { (&mut ku2, ubar) } else { (&mut kv2, vbar) };
+        let x = params[c.at];
+        if nu2 * nv2 > max_ctrl || k.contains(&x) {
+            continue;
+        }
+        (nu, nv) = (nu2, nv2);
+        let at = k.partition_point(|&y| y < x);
+        k.insert(at, x);
+        added[c.dir] += 1;
+        acc += c.score;
+    }
+    (added != [0, 0]).then_some((ku2, kv2, added))
+}
+
 /// The fit on the knots at data indices `at`: knots `u`, `v`, net, (unused), max error, errors.
 type Fixed = (Vec<f64>, Vec<f64>, Vec<f64>, usize, f64, Vec<f64>);
 

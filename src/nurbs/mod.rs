@@ -71,6 +71,7 @@ pub mod lsq;
 pub mod placement;
 pub mod removal;
 pub mod report;
+pub mod spend;
 pub mod surface;
 pub mod tol;
 
@@ -80,5 +81,6 @@ pub use inversion::{Derivatives, InversionSettings, Projection, invert_grid, pro
 pub use knots::{KnotVector, MAX_DEGREE};
 pub use placement::PlacementStats;
 pub use removal::RemovalStats;
+pub use spend::SpendStats;
 pub use report::{FitReport, HistogramBin, StageReport, Timings};
 pub use surface::{NurbsSurface, SurfaceDerivs};

@@ -397,6 +397,100 @@ pub(crate) fn optimise(
     Ok(stats)
 }
 
+/// An edit of one direction's knots that takes one knot line out: `Remove` one occurrence of the
+/// knot `a`, or `Merge` the neighbouring distinct knots `a < b` into one knot at `to` (one occurrence
+/// of each goes, `to` comes in). `rss` is the unconstrained least-squares residual (m²) after it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct LineEdit {
+    pub dir: usize,
+    pub a: f64,
+    pub merge: Option<(f64, f64)>,
+    pub rss: f64,
+}
+
+impl LineEdit {
+    /// The knot vector `k` with this edit applied; `None` if a knot it names is no longer in `k`.
+    pub(crate) fn apply(&self, k: &[f64]) -> Option<Vec<f64>> {
+        let mut out = k.to_vec();
+        let drop_one = |v: &mut Vec<f64>, x: f64| -> Option<()> {
+            let i = v.iter().rposition(|&y| y == x)?;
+            (i > 0 && i + 1 < v.len() && x > v[0] && x < v[v.len() - 1]).then(|| {
+                v.remove(i);
+            })
+        };
+        drop_one(&mut out, self.a)?;
+        if let Some((b, to)) = self.merge {
+            drop_one(&mut out, b)?;
+            if out.contains(&to) {
+                return None;
+            }
+            let at = out.partition_point(|&y| y < to);
+            out.insert(at, to);
+        }
+        Some(out)
+    }
+
+    /// The knot values this edit touches.
+    pub(crate) fn touches(&self, dir: usize, x: f64) -> bool {
+        dir == self.dir && (x == self.a || self.merge.is_some_and(|(b, to)| x == b || x == to))
+    }
+}
+
+/// Every line edit of both directions scored by the exact unconstrained least-squares residual after
+/// it, the other direction's knots fixed (the tensor projection of the module docs, with one function
+/// fewer): each distinct interior knot removed, and each pair of neighbouring distinct knots no
+/// farther apart than the direction's median gap merged at its midpoint. Returns the residual of the
+/// knots as they are and the edits, lowest residual first (edits that make `BᵀB` singular are left
+/// out).
+pub(crate) fn line_edits(
+    z: &[f64],
+    ubar: &[f64],
+    vbar: &[f64],
+    pu: usize,
+    ku: &[f64],
+    pv: usize,
+    kv: &[f64],
+) -> Result<(f64, Vec<LineEdit>)> {
+    let (nx, ny) = (ubar.len(), vbar.len());
+    let zt = transpose(z, ny, nx); // [i·ny + j]
+    let total: f64 = z.iter().map(|x| x * x).sum();
+    let mut out = Vec::new();
+    let mut rss_now = f64::NAN;
+    for dir in 0..2 {
+        let (p, params, po, ko, paro, data, other, k) =
+            if dir == 0 { (pu, ubar, pv, kv, vbar, z, nx, ku) } else { (pv, vbar, pu, ku, ubar, &zt[..], ny, kv) };
+        let go = Gram::new(po, ko, paro)?;
+        let yt = go.reduce(po, data, other);
+        let nb = go.n;
+        if dir == 0 {
+            rss_now = Mover::new(p, k.to_vec(), params, &yt, nb).map_or(f64::NAN, |m| total - m.score());
+        }
+        let gs = groups(k);
+        let mut gaps: Vec<f64> = gs.windows(2).map(|w| k[w[1].0] - k[w[0].0]).collect();
+        gaps.sort_by(f64::total_cmp);
+        let close = gaps.get(gaps.len() / 2).copied().unwrap_or(0.0);
+        let mut score = |e: LineEdit| {
+            if let Some(k2) = e.apply(k)
+                && let Some(m) = Mover::new(p, k2, params, &yt, nb)
+            {
+                out.push(LineEdit { rss: total - m.score(), ..e });
+            }
+        };
+        for (gi, &(start, _)) in gs.iter().enumerate() {
+            let a = k[start];
+            score(LineEdit { dir, a, merge: None, rss: 0.0 });
+            if let Some(&(next, _)) = gs.get(gi + 1)
+                && k[next] - a <= close
+            {
+                let b = k[next];
+                score(LineEdit { dir, a, merge: Some((b, 0.5 * (a + b))), rss: 0.0 });
+            }
+        }
+    }
+    out.sort_by(|a, b| a.rss.total_cmp(&b.rss));
+    Ok((rss_now, out))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -81,6 +81,8 @@ pub struct Timings {
     pub knot_placement: f64,
     /// Growth of the net by knot insertion (`adaptive` only).
     pub knot_insertion: f64,
+    /// Removal that spends the bound and the exchange of knot lines (`adaptive` only).
+    pub verified_removal: f64,
     pub guarantee: f64,
     /// Algorithm 3 and the guarantee: everything that produces the surface.
     pub fit: f64,
@@ -133,6 +135,8 @@ pub struct FitReport {
     pub method: super::FitMethod,
     /// What knot insertion did (`adaptive` only).
     pub insertion: Option<super::insertion::InsertionStats>,
+    /// What removal that spends the bound (and the exchange of lines) did (`adaptive` only).
+    pub verified_removal: Option<super::spend::SpendStats>,
     /// The control-point cap of `adaptive` (`fit.max_control_share` of the data points), and whether
     /// the guarantee met E within it; `None` for `paper`.
     pub control_cap: Option<usize>,
@@ -224,10 +228,11 @@ impl FitReport {
         let t = &self.timings;
         let _ = writeln!(
             s,
-            "  time: fit {:.3} s (insertion {:.3}, removal {:.3}, elevation {:.3}, least squares {:.3}, knot placement {:.3}, guarantee {:.3}), inversion {:.3} s, total {:.3} s",
+            "  time: fit {:.3} s (insertion {:.3}, removal {:.3}, verified removal {:.3}, elevation {:.3}, least squares {:.3}, knot placement {:.3}, guarantee {:.3}), inversion {:.3} s, total {:.3} s",
             t.fit,
             t.knot_insertion,
             t.knot_removal,
+            t.verified_removal,
             t.degree_elevation,
             t.least_squares,
             t.knot_placement,

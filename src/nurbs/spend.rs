@@ -1,0 +1,287 @@
+//! Beyond the paper (issue 17): knot removal that spends the bound, and knot lines moved to where
+//! the error is (the default [`super::FitMethod::Adaptive`] only).
+//!
+//! Tiller's bound (Algorithm 1, [`super::removal`]) adds the magnitude of every change and does not
+//! refit, so it stops while the bound still has room: on the autzen DTM at E = 5 m the net keeps
+//! 6 × 7 control points at a max error of 2.9 m. [`spend`] removes whole knot lines and verifies each
+//! removal by the real refit instead:
+//!
+//! 1. every distinct interior knot of either direction is a candidate to remove, and every pair of
+//!    neighbouring knots no farther apart than the direction's median gap a candidate to merge into
+//!    one knot at their midpoint; each is scored by the exact least-squares residual after it
+//!    ([`super::placement::line_edits`]), lowest first (ranked by L2 error);
+//! 2. a batch of the best candidates (no two touching the same knot) is applied, the surface refitted
+//!    (eqs 15–17) and every data point's vertical error recomputed against the raw heights; the batch
+//!    is kept if no point is above E — or, for a net that already misses E somewhere, if no more
+//!    points are above E than before and the max error is no larger — otherwise halved, down to a
+//!    single candidate, which is then refused;
+//! 3. the candidates are scored again when the list is used up after a kept batch; it stops when no
+//!    candidate is left, after [`MAX_REFUSED_IN_A_ROW`] single refusals in a row, or after the refit
+//!    budget ([`super::FitOptions::verified_removal_max_refits`]).
+//!
+//! So the count of control points never grows and the bound is never broken: the net returned is
+//! either the one given or a refit whose errors against the data are checked point by point.
+//!
+//! [`exchange`] moves knot lines for a net that misses E at its control cap: lines the error does not
+//! need are removed ([`spend`], which frees room without adding points above E), lines are inserted
+//! where the points above E are ([`super::insertion::split_round`], within the cap), and the exchange
+//! is kept while it lowers the number of points above E.
+
+use serde::Serialize;
+
+use super::lsq;
+use super::placement::{LineEdit, line_edits};
+use crate::Result;
+
+/// [`spend`] stops after this many single candidates refused in a row (those further down the list
+/// cost more residual and rarely pass).
+pub const MAX_REFUSED_IN_A_ROW: usize = 8;
+/// The first batch holds this share of the candidates.
+pub const FIRST_BATCH_SHARE: f64 = 0.25;
+/// Rounds of [`exchange`] at most.
+pub const MAX_EXCHANGE_ROUNDS: usize = 6;
+
+/// What [`spend`] and [`exchange`] did.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct SpendStats {
+    /// Knot lines removed `[u, v]`.
+    pub removed: [usize; 2],
+    /// Pairs of knot lines merged into one `[u, v]`.
+    pub merged: [usize; 2],
+    /// Knot lines inserted at points above E by [`exchange`] `[u, v]`.
+    pub inserted: [usize; 2],
+    /// Single candidates refused by their refit.
+    pub refused: usize,
+    /// Least-squares refits (each with the errors of every data point).
+    pub refits: usize,
+    /// Times every candidate was scored.
+    pub scorings: usize,
+    /// Control points, points above E and max error before and after.
+    pub control_before: usize,
+    pub control_after: usize,
+    pub violators_before: usize,
+    pub violators_after: usize,
+    pub max_error_before_m: f64,
+    pub max_error_after_m: f64,
+    /// Why the last removal stopped.
+    pub stop: String,
+}
+
+/// A net being edited: knots, control heights and every point's absolute vertical error.
+pub(crate) struct Lines {
+    pub ku: Vec<f64>,
+    pub kv: Vec<f64>,
+    pub cz: Vec<f64>,
+    pub err: Vec<f64>,
+}
+
+/// The data a refit needs: heights, node parameters, degrees, E, and the errors of a net.
+pub(crate) struct Data<'a, F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> {
+    pub z: &'a [f64],
+    pub ubar: &'a [f64],
+    pub vbar: &'a [f64],
+    pub pu: usize,
+    pub pv: usize,
+    pub tol: f64,
+    /// Absolute vertical errors of the net `(ku, kv, cz)` at every data point.
+    pub eval: F,
+}
+
+impl<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> Data<'_, F> {
+    fn level(&self, err: &[f64]) -> (usize, f64) {
+        (err.iter().filter(|&&e| e > self.tol).count(), err.iter().cloned().fold(0.0, f64::max))
+    }
+
+    /// The least-squares net on `ku`, `kv` and its errors; `None` when the fit is not determinable.
+    fn refit(&self, ku: Vec<f64>, kv: Vec<f64>) -> Result<Option<Lines>> {
+        match lsq::fit_surface(self.z, self.ubar, self.vbar, self.pu, &ku, self.pv, &kv) {
+            Ok(cz) => {
+                let err = (self.eval)(&ku, &kv, &cz)?;
+                Ok(Some(Lines { ku, kv, cz, err }))
+            }
+            Err(_) => Ok(None),
+        }
+    }
+
+    fn n_ctrl(&self, l: &Lines) -> usize {
+        (l.ku.len() - self.pu - 1) * (l.kv.len() - self.pv - 1)
+    }
+}
+
+/// Whether errors at level `new` keep the bound of a net at level `base` (points above E, max).
+fn keeps(new: (usize, f64), base: (usize, f64)) -> bool {
+    if base.0 == 0 { new.0 == 0 } else { new.0 <= base.0 && new.1 <= base.1 }
+}
+
+/// Removal that spends the bound (see the module docs): edits `net` in place, spending at most
+/// `max_refits` refits (adding to `stats.refits`).
+pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
+    d: &Data<'_, F>,
+    net: &mut Lines,
+    max_refits: usize,
+    stats: &mut SpendStats,
+) -> Result<()> {
+    let base = d.level(&net.err);
+    let budget_end = stats.refits + max_refits;
+    let mut list: Vec<LineEdit> = Vec::new();
+    let mut refused: Vec<LineEdit> = Vec::new();
+    let mut scored_since_kept = false;
+    let mut batch = 0usize;
+    let mut in_a_row = 0usize;
+    loop {
+        if stats.refits >= budget_end {
+            stats.stop = format!("refit budget of {max_refits} used");
+            break;
+        }
+        if in_a_row >= MAX_REFUSED_IN_A_ROW {
+            stats.stop = format!("{MAX_REFUSED_IN_A_ROW} candidates refused in a row");
+            break;
+        }
+        if list.is_empty() {
+            if scored_since_kept {
+                stats.stop = "no candidate left".into();
+                break;
+            }
+            let (_, edits) = line_edits(d.z, d.ubar, d.vbar, d.pu, &net.ku, d.pv, &net.kv)?;
+            stats.scorings += 1;
+            scored_since_kept = true;
+            list = edits.into_iter().filter(|e| !refused.iter().any(|r| same(r, e))).collect();
+            if list.is_empty() {
+                stats.stop = "no candidate left".into();
+                break;
+            }
+            if batch == 0 {
+                batch = ((list.len() as f64 * FIRST_BATCH_SHARE) as usize).max(1);
+            }
+        }
+        // The batch: the best candidates that still apply, no two touching the same knot.
+        let (mut ku, mut kv) = (net.ku.clone(), net.kv.clone());
+        let mut chosen: Vec<usize> = Vec::new();
+        let mut gone: Vec<usize> = Vec::new();
+        for (i, e) in list.iter().enumerate() {
+            if chosen.len() >= batch {
+                break;
+            }
+            let touched = chosen.iter().any(|&c| {
+                let o = &list[c];
+                o.touches(e.dir, e.a) || e.merge.is_some_and(|(b, _)| o.touches(e.dir, b))
+            });
+            if touched {
+                continue;
+            }
+            let k = if e.dir == 0 { &mut ku } else { &mut kv };
+            match e.apply(k) {
+                Some(k2) => {
+                    *k = k2;
+                    chosen.push(i);
+                }
+                None => gone.push(i),
+            }
+        }
+        if chosen.is_empty() {
+            list.clear();
+            continue;
+        }
+        let trial = d.refit(ku, kv)?;
+        stats.refits += 1;
+        let kept = trial.filter(|t| keeps(d.level(&t.err), base));
+        if let Some(t) = kept {
+            for &i in &chosen {
+                let e = &list[i];
+                let slot = if e.merge.is_some() { &mut stats.merged } else { &mut stats.removed };
+                slot[e.dir] += 1;
+            }
+            *net = t;
+            scored_since_kept = false;
+            in_a_row = 0;
+            gone.extend(&chosen);
+        } else if chosen.len() > 1 {
+            batch = chosen.len() / 2;
+        } else {
+            refused.push(list[chosen[0]]);
+            stats.refused += 1;
+            in_a_row += 1;
+            gone.push(chosen[0]);
+        }
+        gone.sort_unstable();
+        for &i in gone.iter().rev() {
+            list.remove(i);
+        }
+    }
+    Ok(())
+}
+
+/// The same edit (knot values compared exactly).
+fn same(a: &LineEdit, b: &LineEdit) -> bool {
+    a.dir == b.dir && a.a == b.a && a.merge == b.merge
+}
+
+/// Knot lines moved for a net that misses E (see the module docs), never past `max_ctrl` control
+/// points: [`spend`], then lines inserted at the points above E, kept while the points above E get
+/// fewer; at most [`MAX_EXCHANGE_ROUNDS`] rounds, each spend with `max_refits` refits.
+pub(crate) fn exchange<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
+    d: &Data<'_, F>,
+    net: &mut Lines,
+    max_ctrl: usize,
+    max_refits: usize,
+    stats: &mut SpendStats,
+) -> Result<()> {
+    for _ in 0..MAX_EXCHANGE_ROUNDS {
+        let (above, _) = d.level(&net.err);
+        if above == 0 {
+            break;
+        }
+        spend(d, net, max_refits, stats)?;
+        let (above, _) = d.level(&net.err);
+        if above == 0 {
+            break;
+        }
+        let Some((ku, kv, added)) =
+            super::insertion::split_round(d.pu, &net.ku, d.pv, &net.kv, d.ubar, d.vbar, &net.err, d.tol, max_ctrl)
+        else {
+            stats.stop = format!("{above} points above E; no knot line fits within the cap of {max_ctrl}");
+            break;
+        };
+        let trial = d.refit(ku, kv)?;
+        stats.refits += 1;
+        match trial {
+            Some(t) if d.level(&t.err).0 < above && d.n_ctrl(&t) <= max_ctrl => {
+                stats.inserted[0] += added[0];
+                stats.inserted[1] += added[1];
+                *net = t;
+            }
+            _ => {
+                stats.stop = format!("{above} points above E; inserting lines at them did not lower that");
+                break;
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bound_of_a_net_within_e_is_zero_points_above_it() {
+        assert!(keeps((0, 0.9), (0, 0.5)));
+        assert!(!keeps((1, 0.9), (0, 0.5)));
+        assert!(keeps((3, 2.0), (4, 2.5)));
+        assert!(!keeps((3, 2.6), (4, 2.5)));
+        assert!(!keeps((5, 2.0), (4, 2.5)));
+    }
+
+    #[test]
+    fn line_edits_apply_by_value() {
+        let k = vec![0.0, 0.0, 0.0, 0.0, 0.2, 0.4, 0.4, 0.7, 1.0, 1.0, 1.0, 1.0];
+        let e = LineEdit { dir: 0, a: 0.4, merge: None, rss: 0.0 };
+        assert_eq!(e.apply(&k).unwrap(), vec![0.0, 0.0, 0.0, 0.0, 0.2, 0.4, 0.7, 1.0, 1.0, 1.0, 1.0]);
+        let m = LineEdit { dir: 0, a: 0.2, merge: Some((0.4, 0.3)), rss: 0.0 };
+        assert_eq!(m.apply(&k).unwrap(), vec![0.0, 0.0, 0.0, 0.0, 0.3, 0.4, 0.7, 1.0, 1.0, 1.0, 1.0]);
+        // A knot that is not there, and the ends, are not edits.
+        assert!(LineEdit { dir: 0, a: 0.5, merge: None, rss: 0.0 }.apply(&k).is_none());
+        assert!(LineEdit { dir: 0, a: 1.0, merge: None, rss: 0.0 }.apply(&k).is_none());
+        assert!(m.touches(0, 0.3) && m.touches(0, 0.4) && !m.touches(1, 0.4) && !m.touches(0, 0.7));
+    }
+}
