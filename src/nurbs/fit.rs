@@ -18,6 +18,16 @@ pub const PLACEMENT_MAX_DENSITY: usize = 8;
 /// and more than this many data points are above E.
 pub const GUARANTEE_MAX_POINTS_AT_CAP: usize = 500;
 
+/// `adaptive`: removal that spends the bound runs only when its refit budget
+/// ([`FitOptions::verified_removal_max_refits`]) times the data points is at most this (each refit
+/// is a least-squares fit and an evaluation over the whole grid): with the default 48 refits, grids
+/// of up to 125,000 points. On the synthetic 512² and 640² scenes it is then skipped: there its refits
+/// cost more time than FITPACK's whole fit (desert at E = 1 m: 0.50 s against FITPACK's 0.24 s and
+/// 0.13 s without it) and the truth RMSE it gives up costs more than the control points it saves
+/// (0.75 × FITPACK at equal truth RMSE against 0.44). The exchange of knot lines for a net that
+/// misses E at its cap is not limited by it.
+pub const VERIFIED_REMOVAL_WORK_POINTS: usize = 6_000_000;
+
 /// At most this many unmet points are listed in a [`FitReport`] (all are counted).
 pub const MAX_LISTED_UNMET: usize = 1000;
 
@@ -258,6 +268,8 @@ struct Fit<'a> {
     stages: Vec<StageReport>,
     insertion: Option<insertion::InsertionStats>,
     verified: Option<spend::SpendStats>,
+    /// Whether knot lines were exchanged at the cap (the guarantee then counts as at the cap).
+    exchanged: bool,
     notes: Vec<String>,
 }
 
@@ -363,6 +375,7 @@ impl<'a> Fit<'a> {
             stages: Vec::new(),
             insertion: None,
             verified: None,
+            exchanged: false,
             notes: Vec::new(),
         }
     }
@@ -671,9 +684,25 @@ impl<'a> Fit<'a> {
                 Net { du, ku: ku.to_vec(), dv, kv: kv.to_vec(), cz: cz.to_vec() }.vertical_abs(grid, ubar, vbar)
             };
             let d = spend::Data { z: &grid.z, ubar, vbar, pu: du, pv: dv, tol, eval };
-            spend::spend(&d, &mut lines, refits, &mut st)?;
-            if lines.err.iter().any(|&e| e > tol) {
+            // At the cap (no room for a line either way) the guarantee cannot insert knots: move lines.
+            let full = (net.n_u() + 1) * net.n_v() > max_ctrl && net.n_u() * (net.n_v() + 1) > max_ctrl;
+            let budget = refits * grid.len() <= VERIFIED_REMOVAL_WORK_POINTS;
+            if budget {
+                spend::spend(&d, &mut lines, refits, &mut st)?;
+            } else {
+                st.stop = format!(
+                    "skipped: {refits} refits of {} points is more than {VERIFIED_REMOVAL_WORK_POINTS}",
+                    grid.len()
+                );
+            }
+            if full && lines.err.iter().any(|&e| e > tol) {
+                self.exchanged = true;
                 spend::exchange(&d, &mut lines, max_ctrl, refits, &mut st)?;
+            }
+            let sweeps = self.opts.knot_placement_sweeps;
+            let ctrl = (lines.ku.len() - du - 1) * (lines.kv.len() - dv - 1);
+            if budget && sweeps > 0 && ctrl * PLACEMENT_MAX_DENSITY <= grid.len() && ctrl < n0 {
+                spend::place_and_spend(&d, &mut lines, sweeps, refits, &mut st)?;
             }
         }
         (net.ku, net.kv, net.cz) = (lines.ku, lines.kv, lines.cz);
@@ -685,7 +714,7 @@ impl<'a> Fit<'a> {
         self.timings.verified_removal += secs;
         let note = format!(
             "{} → {} control points: {}/{} lines removed, {}/{} merged, {}/{} inserted, {} refused, {} refits, \
-             {} scorings; above E {} → {}, max error {:.3} → {:.3} m; stopped: {}",
+             {} scorings, knot placement {}; above E {} → {}, max error {:.3} → {:.3} m; stopped: {}",
             st.control_before,
             st.control_after,
             st.removed[0],
@@ -697,6 +726,7 @@ impl<'a> Fit<'a> {
             st.refused,
             st.refits,
             st.scorings,
+            if st.placed { "kept" } else { "not kept" },
             st.violators_before,
             st.violators_after,
             st.max_error_before_m,
@@ -715,7 +745,7 @@ impl<'a> Fit<'a> {
         }
         let above = self.err.iter().filter(|&&e| e > self.opts.tolerance_m).count();
         let full = (net.n_u() + 1) * net.n_v() > self.max_ctrl() && net.n_u() * (net.n_v() + 1) > self.max_ctrl();
-        if self.opts.method == FitMethod::Adaptive && full && above > GUARANTEE_MAX_POINTS_AT_CAP {
+        if self.opts.method == FitMethod::Adaptive && (full || self.exchanged) && above > GUARANTEE_MAX_POINTS_AT_CAP {
             // The net is at the cap, so the guarantee could not insert knots, and its QP over this
             // many points takes its whole time limit to change next to nothing (Point Loma at
             // E = 0.5 m: 1077 points above E before and after, 13 s).

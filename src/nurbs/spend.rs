@@ -63,6 +63,8 @@ pub struct SpendStats {
     pub violators_after: usize,
     pub max_error_before_m: f64,
     pub max_error_after_m: f64,
+    /// Whether knot placement on the spent net was kept ([`place_and_spend`]).
+    pub placed: bool,
     /// Why the last removal stopped.
     pub stop: String,
 }
@@ -209,6 +211,34 @@ pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
         }
     }
     Ok(())
+}
+
+/// Knot placement ([`super::placement::optimise`], `sweeps` sweeps) on the spent net, kept if its
+/// refit keeps the bound of the net (checked against every data point), then [`spend`] again: a lower
+/// residual at the same count, and often room for more removal. Returns whether placement was kept.
+pub(crate) fn place_and_spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
+    d: &Data<'_, F>,
+    net: &mut Lines,
+    sweeps: usize,
+    max_refits: usize,
+    stats: &mut SpendStats,
+) -> Result<bool> {
+    let (mut ku, mut kv) = (net.ku.clone(), net.kv.clone());
+    if super::placement::optimise(d.z, d.ubar, d.vbar, d.pu, &mut ku, d.pv, &mut kv, sweeps).is_err() {
+        return Ok(false);
+    }
+    let base = d.level(&net.err);
+    let trial = d.refit(ku, kv)?;
+    stats.refits += 1;
+    match trial {
+        Some(t) if keeps(d.level(&t.err), base) => {
+            *net = t;
+            stats.placed = true;
+            spend(d, net, max_refits, stats)?;
+            Ok(true)
+        }
+        _ => Ok(false),
+    }
 }
 
 /// The same edit (knot values compared exactly).
