@@ -18,15 +18,19 @@ pub const PLACEMENT_MAX_DENSITY: usize = 8;
 /// and more than this many data points are above E.
 pub const GUARANTEE_MAX_POINTS_AT_CAP: usize = 500;
 
-/// `adaptive`: removal that spends the bound runs only when its refit budget
-/// ([`FitOptions::verified_removal_max_refits`]) times the data points is at most this (each refit
-/// is a least-squares fit and an evaluation over the whole grid): with the default 48 refits, grids
-/// of up to 125,000 points. On the synthetic 512² and 640² scenes it is then skipped: there its refits
-/// cost more time than FITPACK's whole fit (desert at E = 1 m: 0.50 s against FITPACK's 0.24 s and
-/// 0.13 s without it) and the truth RMSE it gives up costs more than the control points it saves
-/// (0.75 × FITPACK at equal truth RMSE against 0.44). The exchange of knot lines for a net that
-/// misses E at its cap is not limited by it.
+/// `adaptive`: removal that spends the bound refits at most this many data points in all per call
+/// (each refit is a least-squares fit and an evaluation over the whole grid): its refits are
+/// [`FitOptions::verified_removal_max_refits`] but at most this over the data points, and it is
+/// skipped when that leaves fewer than [`VERIFIED_REMOVAL_MIN_REFITS`] (or than the option, if
+/// smaller). With the defaults it runs on grids of up to 125,000 points (up to 187,500 with fewer
+/// refits). On the synthetic 512² and 640² scenes it is then skipped: there its refits cost more
+/// time than FITPACK's whole fit (desert at E = 1 m: 0.50 s against FITPACK's 0.24 s and 0.13 s
+/// without it) and the truth RMSE it gives up costs more than the control points it saves (0.75 ×
+/// FITPACK at equal truth RMSE against 0.44). The exchange of knot lines for a net that misses E at
+/// its cap is not limited by it.
 pub const VERIFIED_REMOVAL_WORK_POINTS: usize = 6_000_000;
+/// See [`VERIFIED_REMOVAL_WORK_POINTS`].
+pub const VERIFIED_REMOVAL_MIN_REFITS: usize = 32;
 
 /// At most this many unmet points are listed in a [`FitReport`] (all are counted).
 pub const MAX_LISTED_UNMET: usize = 1000;
@@ -669,6 +673,20 @@ impl<'a> Fit<'a> {
         let t = Instant::now();
         let (grid, tol, max_ctrl) = (self.grid, self.opts.tolerance_m, self.max_ctrl());
         let (du, dv) = (net.du, net.dv);
+        // At the cap (no room for a line either way) the guarantee cannot insert knots: move lines.
+        let full = (net.n_u() + 1) * net.n_v() > max_ctrl && net.n_u() * (net.n_v() + 1) > max_ctrl;
+        let budget = refits.min(VERIFIED_REMOVAL_WORK_POINTS / grid.len());
+        let run = budget >= VERIFIED_REMOVAL_MIN_REFITS.min(refits);
+        let skipped = format!(
+            "skipped: {budget} refits of {} points within {VERIFIED_REMOVAL_WORK_POINTS} point evaluations, \
+             fewer than {}",
+            grid.len(),
+            VERIFIED_REMOVAL_MIN_REFITS.min(refits)
+        );
+        if !run && !full {
+            self.notes.push(format!("verified removal {skipped}"));
+            return Ok(());
+        }
         let err = net.vertical_abs(grid, &self.ubar, &self.vbar)?;
         let n0 = net.n_u() * net.n_v();
         let mut st = spend::SpendStats {
@@ -684,16 +702,10 @@ impl<'a> Fit<'a> {
                 Net { du, ku: ku.to_vec(), dv, kv: kv.to_vec(), cz: cz.to_vec() }.vertical_abs(grid, ubar, vbar)
             };
             let d = spend::Data { z: &grid.z, ubar, vbar, pu: du, pv: dv, tol, eval };
-            // At the cap (no room for a line either way) the guarantee cannot insert knots: move lines.
-            let full = (net.n_u() + 1) * net.n_v() > max_ctrl && net.n_u() * (net.n_v() + 1) > max_ctrl;
-            let budget = refits * grid.len() <= VERIFIED_REMOVAL_WORK_POINTS;
-            if budget {
-                spend::spend(&d, &mut lines, refits, &mut st)?;
+            if run {
+                spend::spend(&d, &mut lines, budget, &mut st)?;
             } else {
-                st.stop = format!(
-                    "skipped: {refits} refits of {} points is more than {VERIFIED_REMOVAL_WORK_POINTS}",
-                    grid.len()
-                );
+                st.stop = skipped;
             }
             if full && lines.err.iter().any(|&e| e > tol) {
                 self.exchanged = true;
@@ -701,8 +713,8 @@ impl<'a> Fit<'a> {
             }
             let sweeps = self.opts.knot_placement_sweeps;
             let ctrl = (lines.ku.len() - du - 1) * (lines.kv.len() - dv - 1);
-            if budget && sweeps > 0 && ctrl * PLACEMENT_MAX_DENSITY <= grid.len() && ctrl < n0 {
-                spend::place_and_spend(&d, &mut lines, sweeps, refits, &mut st)?;
+            if run && sweeps > 0 && ctrl * PLACEMENT_MAX_DENSITY <= grid.len() && ctrl < n0 {
+                spend::place_and_spend(&d, &mut lines, sweeps, budget, &mut st)?;
             }
         }
         (net.ku, net.kv, net.cz) = (lines.ku, lines.kv, lines.cz);

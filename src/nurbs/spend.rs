@@ -35,9 +35,11 @@ use crate::Result;
 
 /// [`spend`] stops after this many single candidates refused in a row (those further down the list
 /// cost more residual and rarely pass).
-pub const MAX_REFUSED_IN_A_ROW: usize = 8;
+pub const MAX_REFUSED_IN_A_ROW: usize = 4;
 /// The first batch holds this share of the candidates.
 pub const FIRST_BATCH_SHARE: f64 = 0.25;
+/// Shares of knot placement's move tried by [`place_and_spend`], in order.
+pub const PLACEMENT_STEPS: [f64; 3] = [1.0, 0.5, 0.25];
 /// Rounds of [`exchange`] at most.
 pub const MAX_EXCHANGE_ROUNDS: usize = 6;
 
@@ -228,17 +230,20 @@ pub(crate) fn place_and_spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>
         return Ok(false);
     }
     let base = d.level(&net.err);
-    let trial = d.refit(ku, kv)?;
-    stats.refits += 1;
-    match trial {
-        Some(t) if keeps(d.level(&t.err), base) => {
-            *net = t;
+    // The whole move first, then PLACEMENT_STEPS of it (a convex combination of two increasing knot
+    // vectors with equal ends is one too): the first whose refit keeps the bound is kept.
+    for t in PLACEMENT_STEPS {
+        let mix = |a: &[f64], b: &[f64]| -> Vec<f64> { a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect() };
+        let trial = d.refit(mix(&net.ku, &ku), mix(&net.kv, &kv))?;
+        stats.refits += 1;
+        if let Some(tr) = trial.filter(|tr| keeps(d.level(&tr.err), base)) {
+            *net = tr;
             stats.placed = true;
             spend(d, net, max_refits, stats)?;
-            Ok(true)
+            return Ok(true);
         }
-        _ => Ok(false),
     }
+    Ok(false)
 }
 
 /// The same edit (knot values compared exactly).
