@@ -165,8 +165,14 @@ fn knot_removal_respects_the_bound() {
         assert!(st.removed[0] > 0 && st.removed[1] > 0, "{st:?}");
         assert!(r.n_u() < 33 && r.n_v() < 29);
     }
-    // Degree 3: a fitted surface whose errors are not zero to begin with.
-    let opts = FitOptions { tolerance_m: 0.02, max_error_guarantee: false, ..FitOptions::default() };
+    // Degree 3: a fitted surface whose errors are not zero to begin with (without the removal that
+    // spends the bound, which would leave Tiller's removal at E = 0.05 little to remove).
+    let opts = FitOptions {
+        tolerance_m: 0.02,
+        max_error_guarantee: false,
+        verified_removal_max_refits: 0,
+        ..FitOptions::default()
+    };
     let (s3, _) = fit_grid(&g, &opts).unwrap();
     let before: Vec<f64> = error_grid(&s3, &g).iter().map(|v| v.abs()).collect();
     let tol = 0.05;

@@ -57,6 +57,18 @@
 //!   insertions respect the cap too. Where Algorithm 3's net misses E, the grown one is tried and the
 //!   one missing E at fewer points kept; where E cannot be met within the cap, the report's `notes`
 //!   say so and the fit returned is the best bounded one found.
+//! * **Removal that spends the bound** ([`FitOptions::verified_removal_max_refits`], `adaptive` only;
+//!   issue 17). Tiller's bound adds the magnitude of every change and does not refit, so it stops while
+//!   E still has room (autzen DTM at E = 5 m: 6 × 7 control points at a max error of 2.9 m). After the
+//!   final passes, whole knot lines are removed or merged with a neighbour, ranked by the exact L2
+//!   residual after each, in batches verified by a least-squares refit and the errors of every data
+//!   point ([`spend`]): the net is replaced only when no point goes above E (autzen DTM at E = 5 m:
+//!   16 control points, max error 3.4 m). Then knot placement, kept only if its refit keeps the bound,
+//!   and removal again. A net at its cap that misses E gets its lines exchanged: removed where the
+//!   error does not need them, inserted where the points above E are (Point Loma at E = 1 m: E met
+//!   with 16,616 control points, where growth alone left 6 points above E at the cap). Its refits are
+//!   limited to [`fit::VERIFIED_REMOVAL_WORK_POINTS`] point evaluations per call, so it is skipped on
+//!   grids of more than about 190,000 points (the exchange at the cap is not).
 
 // The numerical kernels follow the book's pseudocode index for index.
 #![allow(clippy::needless_range_loop, clippy::explicit_counter_loop, clippy::too_many_arguments)]
@@ -75,12 +87,15 @@ pub mod spend;
 pub mod surface;
 pub mod tol;
 
-pub use fit::{FitMethod, FitOptions, MAX_LISTED_UNMET, PLACEMENT_MAX_DENSITY, error_grid, fit_grid};
+pub use fit::{
+    FitMethod, FitOptions, MAX_LISTED_UNMET, PLACEMENT_MAX_DENSITY, VERIFIED_REMOVAL_MIN_REFITS,
+    VERIFIED_REMOVAL_WORK_POINTS, error_grid, fit_grid,
+};
 pub use guarantee::{GuaranteeReport, UnmetPoint};
 pub use inversion::{Derivatives, InversionSettings, Projection, invert_grid, project};
 pub use knots::{KnotVector, MAX_DEGREE};
 pub use placement::PlacementStats;
 pub use removal::RemovalStats;
-pub use spend::SpendStats;
 pub use report::{FitReport, HistogramBin, StageReport, Timings};
+pub use spend::SpendStats;
 pub use surface::{NurbsSurface, SurfaceDerivs};
