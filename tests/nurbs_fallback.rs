@@ -147,8 +147,11 @@ fn check_spend(name: &str, g: &GridCloud, tol: f64) {
     }
     let v = r1.verified_removal.as_ref().expect("the default runs it");
     if v.inserted == [0, 0] {
+        // Removal never adds control points, nor points above E, except those of a knot placement
+        // handed to the guarantee (checked above against the raw heights after it).
         assert!(v.control_after <= v.control_before, "{v:?}");
-        assert!(v.violators_after <= v.violators_before, "{v:?}");
+        assert!(v.violators_after <= v.violators_before + v.placed_for_guarantee, "{v:?}");
+        assert!(v.placed_for_guarantee <= terraplan::nurbs::spend::PLACEMENT_GUARANTEE_POINTS, "{v:?}");
     }
 }
 

@@ -274,6 +274,8 @@ struct Fit<'a> {
     verified: Option<spend::SpendStats>,
     /// Whether knot lines were exchanged at the cap (the guarantee then counts as at the cap).
     exchanged: bool,
+    /// The net (and its errors) before a knot placement handed to the guarantee with points above E.
+    pre_placement: Option<(Net, Vec<f64>)>,
     notes: Vec<String>,
 }
 
@@ -318,6 +320,18 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
     fit.spend(&mut net)?;
     let mut guarantee = fit.guarantee(&mut net)?;
     let unmet = |g: &Option<GuaranteeReport>| g.as_ref().map_or(0, |g| g.unmet_count);
+    if let Some((pre, err)) = fit.pre_placement.take()
+        && unmet(&guarantee) > 0
+    {
+        // The placed net was handed to the guarantee, which did not meet E: back to the net before
+        // placement, within E by its own refit.
+        fit.notes.push(format!(
+            "knot placement after verified removal left {} points above E: the net before it is kept",
+            unmet(&guarantee)
+        ));
+        (net, fit.err) = (pre, err);
+        guarantee = fit.guarantee(&mut net)?;
+    }
     if opts.method == FitMethod::Adaptive && fit.insertion.is_none() && unmet(&guarantee) > 0 {
         // Algorithm 3's net misses E somewhere (the cap kept the guarantee from inserting knots):
         // try the grown net too and keep the one that misses E at fewer points.
@@ -380,6 +394,7 @@ impl<'a> Fit<'a> {
             insertion: None,
             verified: None,
             exchanged: false,
+            pre_placement: None,
             notes: Vec::new(),
         }
     }
@@ -696,6 +711,7 @@ impl<'a> Fit<'a> {
             ..Default::default()
         };
         let mut lines = spend::Lines { ku: net.ku.clone(), kv: net.kv.clone(), cz: net.cz.clone(), err };
+        let mut pre_placement = None;
         {
             let (ubar, vbar) = (&self.ubar, &self.vbar);
             let eval = |ku: &[f64], kv: &[f64], cz: &[f64]| {
@@ -714,11 +730,17 @@ impl<'a> Fit<'a> {
             let sweeps = self.opts.knot_placement_sweeps;
             let ctrl = (lines.ku.len() - du - 1) * (lines.kv.len() - dv - 1);
             if run && sweeps > 0 && ctrl * PLACEMENT_MAX_DENSITY <= grid.len() && ctrl < n0 {
+                let pre = Net { du, ku: lines.ku.clone(), dv, kv: lines.kv.clone(), cz: lines.cz.clone() };
+                let pre_err = lines.err.clone();
                 spend::place_and_spend(&d, &mut lines, sweeps, budget, &mut st)?;
+                if st.placed_for_guarantee > 0 {
+                    pre_placement = Some((pre, pre_err));
+                }
             }
         }
         (net.ku, net.kv, net.cz) = (lines.ku, lines.kv, lines.cz);
         self.err = lines.err;
+        self.pre_placement = pre_placement;
         st.control_after = net.n_u() * net.n_v();
         st.violators_after = self.err.iter().filter(|&&e| e > tol).count();
         st.max_error_after_m = max_of(&self.err);
@@ -726,7 +748,7 @@ impl<'a> Fit<'a> {
         self.timings.verified_removal += secs;
         let note = format!(
             "{} → {} control points: {}/{} lines removed, {}/{} merged, {}/{} inserted, {} refused, {} refits, \
-             {} scorings, knot placement {}; above E {} → {}, max error {:.3} → {:.3} m; stopped: {}",
+             {} scorings ({:.3} s), knot placement {} ({} points above E left to the guarantee); above E {} → {}, max error {:.3} → {:.3} m; stopped: {}",
             st.control_before,
             st.control_after,
             st.removed[0],
@@ -738,7 +760,9 @@ impl<'a> Fit<'a> {
             st.refused,
             st.refits,
             st.scorings,
+            st.scoring_seconds,
             if st.placed { "kept" } else { "not kept" },
+            st.placed_for_guarantee,
             st.violators_before,
             st.violators_after,
             st.max_error_before_m,

@@ -469,23 +469,27 @@ pub(crate) fn line_edits(
         let mut gaps: Vec<f64> = gs.windows(2).map(|w| k[w[1].0] - k[w[0].0]).collect();
         gaps.sort_by(f64::total_cmp);
         let close = gaps.get(gaps.len() / 2).copied().unwrap_or(0.0);
-        let mut score = |e: LineEdit| {
-            if let Some(k2) = e.apply(k)
-                && let Some(m) = Mover::new(p, k2, params, &yt, nb)
-            {
-                out.push(LineEdit { rss: total - m.score(), ..e });
-            }
-        };
+        let mut cands = Vec::with_capacity(2 * gs.len());
         for (gi, &(start, _)) in gs.iter().enumerate() {
             let a = k[start];
-            score(LineEdit { dir, a, merge: None, rss: 0.0 });
+            cands.push(LineEdit { dir, a, merge: None, rss: 0.0 });
             if let Some(&(next, _)) = gs.get(gi + 1)
                 && k[next] - a <= close
             {
                 let b = k[next];
-                score(LineEdit { dir, a, merge: Some((b, 0.5 * (a + b))), rss: 0.0 });
+                cands.push(LineEdit { dir, a, merge: Some((b, 0.5 * (a + b))), rss: 0.0 });
             }
         }
+        // Each candidate is an independent solve: scored in parallel, collected in order.
+        use rayon::prelude::*;
+        let scored: Vec<LineEdit> = cands
+            .par_iter()
+            .filter_map(|e| {
+                let m = Mover::new(p, e.apply(k)?, params, &yt, nb)?;
+                Some(LineEdit { rss: total - m.score(), ..*e })
+            })
+            .collect();
+        out.extend(scored);
     }
     out.sort_by(|a, b| a.rss.total_cmp(&b.rss));
     Ok((rss_now, out))
