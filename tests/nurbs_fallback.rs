@@ -196,3 +196,19 @@ fn verified_removal_is_deterministic() {
     assert_eq!(a.knots_v(), b.knots_v());
     assert_eq!(a.control_z(), b.control_z());
 }
+
+/// Any refit budget is valid (the refits are bounded by the candidates, the refusals in a row and
+/// the work limit): the largest one fits like the default here and keeps the bound.
+#[test]
+fn a_huge_refit_budget_is_bounded() {
+    let g = scene(SyntheticKind::Coastal, 48);
+    let base = FitOptions { tolerance_m: 1.0, ..FitOptions::default() };
+    let huge = FitOptions { verified_removal_max_refits: usize::MAX, ..base.clone() };
+    let (s, r) = fit_grid(&g, &huge).unwrap();
+    let (_, above) = raw_check(&s, &g, 1.0);
+    assert_eq!(above, r.unmet_count, "{}", r.to_text());
+    assert!(4 * r.control_points <= g.len(), "{}", r.to_text());
+    let o: FitOptions = toml::from_str("verified_removal_max_refits = 0").unwrap();
+    assert_eq!(o.verified_removal_max_refits, 0);
+    assert!(toml::from_str::<FitOptions>("verified_removal_max_refits = -1").is_err());
+}

@@ -137,7 +137,7 @@ pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
     stats: &mut SpendStats,
 ) -> Result<()> {
     let base = d.level(&net.err);
-    let budget_end = stats.refits + max_refits;
+    let budget_end = stats.refits.saturating_add(max_refits);
     let mut list: Vec<LineEdit> = Vec::new();
     let mut refused: Vec<LineEdit> = Vec::new();
     let mut scored_since_kept = false;
