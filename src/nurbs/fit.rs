@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use super::report::{FitReport, HistogramBin, StageReport, Timings, histogram};
 use super::{Derivatives, GuaranteeReport, InversionSettings, KnotVector, MAX_DEGREE, NurbsSurface, PlacementStats};
-use super::{RemovalStats, UnmetPoint, elevate, guarantee, insertion, invert_grid, lsq, placement, removal};
+use super::{RemovalStats, UnmetPoint, elevate, guarantee, insertion, invert_grid, lsq, placement, removal, spend};
 use crate::terrain::GridCloud;
 use crate::{Error, Result};
 
@@ -17,6 +17,20 @@ pub const PLACEMENT_MAX_DENSITY: usize = 8;
 /// `adaptive`: the guarantee is skipped when the net is at its control cap (no knot can be inserted)
 /// and more than this many data points are above E.
 pub const GUARANTEE_MAX_POINTS_AT_CAP: usize = 500;
+
+/// `adaptive`: removal that spends the bound refits at most this many data points in all per call
+/// (each refit is a least-squares fit and an evaluation over the whole grid): its refits are
+/// [`FitOptions::verified_removal_max_refits`] but at most this over the data points, and it is
+/// skipped when that leaves fewer than [`VERIFIED_REMOVAL_MIN_REFITS`] (or than the option, if
+/// smaller). With the defaults it runs on grids of up to 125,000 points (up to 187,500 with fewer
+/// refits). On the synthetic 512² and 640² scenes it is then skipped: there its refits cost more
+/// time than FITPACK's whole fit (desert at E = 1 m: 0.50 s against FITPACK's 0.24 s and 0.13 s
+/// without it) and the truth RMSE it gives up costs more than the control points it saves (0.75 ×
+/// FITPACK at equal truth RMSE against 0.44). The exchange of knot lines for a net that misses E at
+/// its cap is not limited by it.
+pub const VERIFIED_REMOVAL_WORK_POINTS: usize = 6_000_000;
+/// See [`VERIFIED_REMOVAL_WORK_POINTS`].
+pub const VERIFIED_REMOVAL_MIN_REFITS: usize = 32;
 
 /// At most this many unmet points are listed in a [`FitReport`] (all are counted).
 pub const MAX_LISTED_UNMET: usize = 1000;
@@ -85,6 +99,11 @@ pub struct FitOptions {
     /// removing knots; every distinct interior knot moves to where the least-squares residual is
     /// lowest, then the "fit, then remove" passes run again. 0 keeps the knots where removal left them.
     pub knot_placement_sweeps: usize,
+    /// `adaptive` only, beyond the paper: least-squares refits that removal which spends the bound
+    /// ([`spend`]: knot lines removed or merged, ranked by L2 error, each batch verified by a refit
+    /// against every data point) and the exchange of knot lines at the cap may use, per call. 0 turns
+    /// both off.
+    pub verified_removal_max_refits: usize,
 }
 
 impl Default for FitOptions {
@@ -108,6 +127,7 @@ impl Default for FitOptions {
             refresh_errors: true,
             extra_final_passes: 8,
             knot_placement_sweeps: 2,
+            verified_removal_max_refits: 48,
         }
     }
 }
@@ -251,6 +271,11 @@ struct Fit<'a> {
     timings: Timings,
     stages: Vec<StageReport>,
     insertion: Option<insertion::InsertionStats>,
+    verified: Option<spend::SpendStats>,
+    /// Whether knot lines were exchanged at the cap (the guarantee then counts as at the cap).
+    exchanged: bool,
+    /// The net (and its errors) before a knot placement handed to the guarantee with points above E.
+    pre_placement: Option<(Net, Vec<f64>)>,
     notes: Vec<String>,
 }
 
@@ -292,14 +317,29 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         let grown = fit.grow()?;
         (net, placement) = fit.final_passes(grown, 1)?;
     }
+    fit.spend(&mut net)?;
     let mut guarantee = fit.guarantee(&mut net)?;
     let unmet = |g: &Option<GuaranteeReport>| g.as_ref().map_or(0, |g| g.unmet_count);
+    if let Some((pre, err)) = fit.pre_placement.take()
+        && unmet(&guarantee) > 0
+    {
+        // The placed net was handed to the guarantee, which did not meet E: back to the net before
+        // placement, within E by its own refit.
+        fit.notes.push(format!(
+            "knot placement after verified removal left {} points above E: the net before it is kept",
+            unmet(&guarantee)
+        ));
+        (net, fit.err) = (pre, err);
+        guarantee = fit.guarantee(&mut net)?;
+    }
     if opts.method == FitMethod::Adaptive && fit.insertion.is_none() && unmet(&guarantee) > 0 {
         // Algorithm 3's net misses E somewhere (the cap kept the guarantee from inserting knots):
         // try the grown net too and keep the one that misses E at fewer points.
         let err = fit.err.clone();
         let grown = fit.grow()?;
         let (mut net2, placement2) = fit.final_passes(grown, 1)?;
+        let verified = fit.verified.take();
+        fit.spend(&mut net2)?;
         let guarantee2 = fit.guarantee(&mut net2)?;
         let (a, b) = (unmet(&guarantee), unmet(&guarantee2));
         if b < a || (b == a && net2.n_u() * net2.n_v() < net.n_u() * net.n_v()) {
@@ -310,6 +350,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             fit.notes
                 .push(format!("Algorithm 3's net left {a} points above E, the grown one {b}: Algorithm 3's is kept"));
             fit.insertion = None;
+            fit.verified = verified;
             fit.err = err;
         }
     }
@@ -351,6 +392,9 @@ impl<'a> Fit<'a> {
             timings: Timings::default(),
             stages: Vec::new(),
             insertion: None,
+            verified: None,
+            exchanged: false,
+            pre_placement: None,
             notes: Vec::new(),
         }
     }
@@ -633,6 +677,103 @@ impl<'a> Fit<'a> {
         Ok(ok)
     }
 
+    /// `adaptive`, beyond the paper: removal that spends the bound, and, when points are still above E,
+    /// knot lines moved to them ([`spend`]). The net is replaced only by a refit whose errors against
+    /// every data point keep the bound (see [`spend::spend`]); `self.err` becomes its actual errors.
+    fn spend(&mut self, net: &mut Net) -> Result<()> {
+        let refits = self.opts.verified_removal_max_refits;
+        if self.opts.method != FitMethod::Adaptive || refits == 0 {
+            return Ok(());
+        }
+        let t = Instant::now();
+        let (grid, tol, max_ctrl) = (self.grid, self.opts.tolerance_m, self.max_ctrl());
+        let (du, dv) = (net.du, net.dv);
+        // At the cap (no room for a line either way) the guarantee cannot insert knots: move lines.
+        let full = (net.n_u() + 1) * net.n_v() > max_ctrl && net.n_u() * (net.n_v() + 1) > max_ctrl;
+        let budget = refits.min(VERIFIED_REMOVAL_WORK_POINTS / grid.len());
+        let run = budget >= VERIFIED_REMOVAL_MIN_REFITS.min(refits);
+        let skipped = format!(
+            "skipped: {budget} refits of {} points within {VERIFIED_REMOVAL_WORK_POINTS} point evaluations, \
+             fewer than {}",
+            grid.len(),
+            VERIFIED_REMOVAL_MIN_REFITS.min(refits)
+        );
+        if !run && !full {
+            self.notes.push(format!("verified removal {skipped}"));
+            return Ok(());
+        }
+        let err = net.vertical_abs(grid, &self.ubar, &self.vbar)?;
+        let n0 = net.n_u() * net.n_v();
+        let mut st = spend::SpendStats {
+            control_before: n0,
+            violators_before: err.iter().filter(|&&e| e > tol).count(),
+            max_error_before_m: max_of(&err),
+            ..Default::default()
+        };
+        let mut lines = spend::Lines { ku: net.ku.clone(), kv: net.kv.clone(), cz: net.cz.clone(), err };
+        let mut pre_placement = None;
+        {
+            let (ubar, vbar) = (&self.ubar, &self.vbar);
+            let eval = |ku: &[f64], kv: &[f64], cz: &[f64]| {
+                Net { du, ku: ku.to_vec(), dv, kv: kv.to_vec(), cz: cz.to_vec() }.vertical_abs(grid, ubar, vbar)
+            };
+            let d = spend::Data { z: &grid.z, ubar, vbar, pu: du, pv: dv, tol, eval };
+            if run {
+                spend::spend(&d, &mut lines, budget, &mut st)?;
+            } else {
+                st.stop = skipped;
+            }
+            if full && lines.err.iter().any(|&e| e > tol) {
+                self.exchanged = true;
+                spend::exchange(&d, &mut lines, max_ctrl, refits, &mut st)?;
+            }
+            let sweeps = self.opts.knot_placement_sweeps;
+            let ctrl = (lines.ku.len() - du - 1) * (lines.kv.len() - dv - 1);
+            if run && sweeps > 0 && ctrl * PLACEMENT_MAX_DENSITY <= grid.len() && ctrl < n0 {
+                let pre = Net { du, ku: lines.ku.clone(), dv, kv: lines.kv.clone(), cz: lines.cz.clone() };
+                let pre_err = lines.err.clone();
+                spend::place_and_spend(&d, &mut lines, sweeps, budget, &mut st)?;
+                if st.placed_for_guarantee > 0 {
+                    pre_placement = Some((pre, pre_err));
+                }
+            }
+        }
+        (net.ku, net.kv, net.cz) = (lines.ku, lines.kv, lines.cz);
+        self.err = lines.err;
+        self.pre_placement = pre_placement;
+        st.control_after = net.n_u() * net.n_v();
+        st.violators_after = self.err.iter().filter(|&&e| e > tol).count();
+        st.max_error_after_m = max_of(&self.err);
+        let secs = t.elapsed().as_secs_f64();
+        self.timings.verified_removal += secs;
+        let note = format!(
+            "{} → {} control points: {}/{} lines removed, {}/{} merged, {}/{} inserted, {} refused, {} refits, \
+             {} scorings ({:.3} s), knot placement {} ({} points above E left to the guarantee); above E {} → {}, max error {:.3} → {:.3} m; stopped: {}",
+            st.control_before,
+            st.control_after,
+            st.removed[0],
+            st.removed[1],
+            st.merged[0],
+            st.merged[1],
+            st.inserted[0],
+            st.inserted[1],
+            st.refused,
+            st.refits,
+            st.scorings,
+            st.scoring_seconds,
+            if st.placed { "kept" } else { "not kept" },
+            st.placed_for_guarantee,
+            st.violators_before,
+            st.violators_after,
+            st.max_error_before_m,
+            st.max_error_after_m,
+            st.stop
+        );
+        self.stages.push(net.stage("verified removal".into(), st.max_error_after_m, secs, Some(note)));
+        self.verified = Some(st);
+        Ok(())
+    }
+
     /// Step 4, beyond the paper: the max-error guarantee ([`guarantee`]), when the options ask for it.
     fn guarantee(&mut self, net: &mut Net) -> Result<Option<GuaranteeReport>> {
         if !self.opts.max_error_guarantee {
@@ -640,7 +781,7 @@ impl<'a> Fit<'a> {
         }
         let above = self.err.iter().filter(|&&e| e > self.opts.tolerance_m).count();
         let full = (net.n_u() + 1) * net.n_v() > self.max_ctrl() && net.n_u() * (net.n_v() + 1) > self.max_ctrl();
-        if self.opts.method == FitMethod::Adaptive && full && above > GUARANTEE_MAX_POINTS_AT_CAP {
+        if self.opts.method == FitMethod::Adaptive && (full || self.exchanged) && above > GUARANTEE_MAX_POINTS_AT_CAP {
             // The net is at the cap, so the guarantee could not insert knots, and its QP over this
             // many points takes its whole time limit to change next to nothing (Point Loma at
             // E = 0.5 m: 1077 points above E before and after, 13 s).
@@ -753,6 +894,7 @@ impl<'a> Fit<'a> {
             placement,
             method: self.opts.method,
             insertion: self.insertion.take(),
+            verified_removal: self.verified.take(),
             control_cap,
             notes,
             unmet_points,
