@@ -11,7 +11,7 @@
 
 use std::time::Instant;
 
-use super::{Instance, Objective, tol};
+use super::{Instance, Objective, progress, tol};
 
 /// Penalty per metre over D during the search.
 const PENALTY: f64 = 20.0;
@@ -83,9 +83,28 @@ struct Search<'a> {
     deadline: Instant,
     /// Set when the deadline cut a descent, a start or the iterations short.
     clock_stopped: bool,
-    /// Apply the first improving move found instead of the best (large instances, where one scan
-    /// of a neighbourhood is O(n²) and a descent from a construction needs thousands of moves).
+    /// Full search only: apply the first improving move found instead of the best (large
+    /// instances, where one scan of a neighbourhood is O(n²)).
     first_improvement: bool,
+    /// Granular search: each waypoint's `k` nearest waypoints (empty for the depot); moves are
+    /// only tried between a waypoint and these. Empty: the full O(n²) neighbourhoods.
+    near: Vec<Vec<usize>>,
+    /// Route caches, kept by [`Search::refresh`]: `pre[k][t]` = length depot → routes[k][0] → … →
+    /// routes[k][t-1] (`pre[k][0]` = 0), and each waypoint's (route, position) (`usize::MAX` as
+    /// route when it is out, during a ruin).
+    pre: Vec<Vec<f64>>,
+    pos: Vec<(usize, usize)>,
+    /// Granular search bookkeeping: a counter, when each route last changed and when each
+    /// waypoint's neighbourhood was last scanned (a pair whose routes did not change since is skipped).
+    clock: u64,
+    changed: Vec<u64>,
+    scanned: Vec<u64>,
+    /// Sum, summed excess over D and the three longest routes (length, route) of `lens`.
+    st_sum: f64,
+    st_pen: f64,
+    st_top: [(f64, usize); 3],
+    /// The order in which the granular search visits waypoints (shuffled per descent).
+    rng: SplitMix64,
 }
 
 /// Above this many waypoints the min-sum local search takes the first improving move. Measured on
@@ -99,14 +118,51 @@ fn at(r: &[usize], p: isize) -> usize {
     if p < 0 || p as usize >= r.len() { 0 } else { r[p as usize] }
 }
 
+/// A move of the granular search, on the routes as they are when it was evaluated.
+#[derive(Debug, Clone, Copy)]
+enum Move {
+    /// The segment routes[a][i..i+len] (reversed if `rev`) goes after position `after` of route
+    /// `b` (-1: after the depot); in the same route, `after` is a position of the route before the move.
+    Relocate { a: usize, i: usize, len: usize, b: usize, after: isize, rev: bool },
+    /// routes[a][i..i+la] and routes[b][j..j+lb] trade places (non-overlapping, not adjacent).
+    Swap { a: usize, i: usize, la: usize, b: usize, j: usize, lb: usize },
+    /// routes[a][lo..=hi] reversed.
+    TwoOpt { a: usize, lo: usize, hi: usize },
+    /// Tails: a = a[..=i] + b[j..], b = b[..j] + a[i+1..] (`rev`: a = a[..=i] + reversed b[..=j],
+    /// b = reversed a[i+1..] + b[j+1..]).
+    TwoOptStar { a: usize, i: usize, b: usize, j: usize, rev: bool },
+}
+
 impl<'a> Search<'a> {
+    fn new(inst: &'a Instance, p: &HeuristicParams, k: &HeuristicKnobs, deadline: Instant) -> Self {
+        let (n, m) = (inst.n(), inst.fleet.uavs);
+        let near = if k.neighbours == 0 { Vec::new() } else { neighbour_lists(inst, k.neighbours) };
+        Search {
+            inst,
+            obj: p.objective,
+            allow_empty: p.allow_empty_routes,
+            d_max: inst.fleet.route_bound_m,
+            routes: vec![Vec::new(); m],
+            lens: vec![0.0; m],
+            deadline,
+            clock_stopped: false,
+            first_improvement: n > FIRST_IMPROVEMENT_ABOVE && p.objective == Objective::MinSum,
+            near,
+            pre: vec![vec![0.0]; m],
+            pos: vec![(usize::MAX, 0); n + 1],
+            clock: 1,
+            changed: vec![1; m],
+            scanned: vec![0; n + 1],
+            st_sum: 0.0,
+            st_pen: 0.0,
+            st_top: [(0.0, usize::MAX); 3],
+            rng: SplitMix64::new(p.seed ^ 0x5EED_0F_6A1A),
+        }
+    }
+
     #[inline]
     fn d(&self, i: usize, j: usize) -> f64 {
         self.inst.d(i, j)
-    }
-
-    fn route_len(&self, r: &[usize]) -> f64 {
-        super::result::route_length(self.inst, r)
     }
 
     fn f_of(&self, lens: &[f64]) -> f64 {
@@ -118,28 +174,45 @@ impl<'a> Search<'a> {
         }
     }
 
-    /// f with route `a` at length `la` and route `b` (if any) at `lb`.
+    /// Recomputes the sum, the excess and the longest routes from `lens`.
+    fn restat(&mut self) {
+        self.st_sum = self.lens.iter().sum();
+        self.st_pen = self.lens.iter().map(|&l| (l - self.d_max).max(0.0)).sum();
+        let mut top = [(f64::NEG_INFINITY, usize::MAX); 3];
+        for (k, &l) in self.lens.iter().enumerate() {
+            if l > top[0].0 {
+                top = [(l, k), top[0], top[1]];
+            } else if l > top[1].0 {
+                top = [top[0], (l, k), top[1]];
+            } else if l > top[2].0 {
+                top[2] = (l, k);
+            }
+        }
+        self.st_top = top;
+    }
+
+    /// f with route `a` at length `la` and route `b` (if any) at `lb`: O(1) from the statistics.
     #[inline]
     fn f_with(&self, a: usize, la: f64, b: Option<(usize, f64)>) -> f64 {
-        let mut pen = 0.0;
-        let mut sum = 0.0;
-        let mut mx: f64 = 0.0;
-        for (k, &l0) in self.lens.iter().enumerate() {
-            let l = if k == a {
-                la
-            } else {
-                match b {
-                    Some((bk, lb)) if bk == k => lb,
-                    _ => l0,
-                }
-            };
-            pen += (l - self.d_max).max(0.0);
-            sum += l;
-            mx = mx.max(l);
-        }
+        let ex = |l: f64| (l - self.d_max).max(0.0);
+        let mut sum = self.st_sum - self.lens[a] + la;
+        let mut pen = self.st_pen - ex(self.lens[a]) + ex(la);
+        let mut mx = la;
+        let bk = match b {
+            Some((bk, lb)) if bk != a => {
+                sum += lb - self.lens[bk];
+                pen += ex(lb) - ex(self.lens[bk]);
+                mx = mx.max(lb);
+                bk
+            }
+            _ => a,
+        };
         match self.obj {
             Objective::MinSum => sum + PENALTY * pen,
-            Objective::MinMax => mx + MINMAX_SUM_WEIGHT * sum + PENALTY * pen,
+            Objective::MinMax => {
+                let rest = self.st_top.iter().find(|t| t.1 != a && t.1 != bk).map_or(0.0, |t| t.0.max(0.0));
+                mx.max(rest) + MINMAX_SUM_WEIGHT * sum + PENALTY * pen
+            }
         }
     }
 
@@ -159,8 +232,39 @@ impl<'a> Search<'a> {
         }
     }
 
+    /// Route `k` changed: its exact length, prefix lengths, its waypoints' positions, its change
+    /// time and the statistics.
     fn refresh(&mut self, k: usize) {
-        self.lens[k] = self.route_len(&self.routes[k]);
+        let r = &self.routes[k];
+        let pre = &mut self.pre[k];
+        pre.clear();
+        pre.push(0.0);
+        let mut prev = 0;
+        let mut acc = 0.0;
+        for (t, &v) in r.iter().enumerate() {
+            if t > 0 {
+                acc += self.inst.d(prev, v);
+            } else {
+                acc = self.inst.d(0, v);
+            }
+            pre.push(acc);
+            self.pos[v] = (k, t);
+            prev = v;
+        }
+        self.lens[k] = if r.is_empty() { 0.0 } else { acc + self.inst.d(prev, 0) };
+        self.clock += 1;
+        self.changed[k] = self.clock;
+        self.restat();
+    }
+
+    /// Puts `saved` routes back, refreshing only the routes that differ.
+    fn restore(&mut self, saved: Vec<Vec<usize>>) {
+        for (k, r) in saved.into_iter().enumerate() {
+            if self.routes[k] != r {
+                self.routes[k] = r;
+                self.refresh(k);
+            }
+        }
     }
 
     /// Applies `change` to routes; keeps it if f improved, otherwise restores. Returns whether kept.
@@ -176,6 +280,253 @@ impl<'a> Search<'a> {
                 self.refresh(k);
             }
             false
+        }
+    }
+
+    /// Length of the segment routes[a][i..i+len] (either direction: the matrix is symmetric).
+    #[inline]
+    fn seg_len(&self, a: usize, i: usize, len: usize) -> f64 {
+        if len <= 1 { 0.0 } else { self.pre[a][i + len] - self.pre[a][i + 1] }
+    }
+
+    /// Length from routes[a][t] to the depot (0 for t = the route's length).
+    #[inline]
+    fn suffix(&self, a: usize, t: usize) -> f64 {
+        if t >= self.routes[a].len() { 0.0 } else { self.lens[a] - self.pre[a][t + 1] }
+    }
+
+    /// The first improving move between waypoint `u` and its neighbour `v` (f below `f0`).
+    fn pair_move(&self, u: usize, v: usize, f0: f64) -> Option<Move> {
+        let (a, i) = self.pos[u];
+        let (b, j) = self.pos[v];
+        let (ra, rb) = (&self.routes[a], &self.routes[b]);
+        let (na, nb) = (ra.len(), rb.len());
+        let goal = f0 - tol::MOVE_GAIN;
+        let d = |x: usize, y: usize| self.inst.d(x, y);
+        // relocate: u's segment (u first) of 1–3, after v or before v, either direction
+        for len in 1..=3usize.min(na - i) {
+            if a == b && j >= i && j < i + len {
+                break;
+            }
+            if a != b && !self.allow_empty && len == na {
+                break;
+            }
+            let (s0, se) = (ra[i], ra[i + len - 1]);
+            let pa = at(ra, i as isize - 1);
+            let nx = at(ra, (i + len) as isize);
+            let int = self.seg_len(a, i, len);
+            let rem = d(pa, nx) - d(pa, s0) - d(se, nx) - int;
+            for after in [j as isize, j as isize - 1] {
+                if a == b && after >= i as isize - 1 && after <= (i + len - 1) as isize {
+                    continue;
+                }
+                let w = at(rb, after);
+                let w2 = at(rb, after + 1);
+                let base = -d(w, w2);
+                for rev in [false, true] {
+                    if rev && len == 1 {
+                        continue;
+                    }
+                    let (first, last) = if rev { (se, s0) } else { (s0, se) };
+                    let ins = base + d(w, first) + int + d(last, w2);
+                    let fv = if a == b {
+                        self.f_with(a, self.lens[a] + rem + ins, None)
+                    } else {
+                        self.f_with(a, self.lens[a] + rem, Some((b, self.lens[b] + ins)))
+                    };
+                    if fv < goal {
+                        return Some(Move::Relocate { a, i, len, b, after, rev });
+                    }
+                }
+            }
+        }
+        // swap: u's segment of 1–2 with v's segment of 1–2
+        for la in 1..=2usize.min(na - i) {
+            for lb in 1..=2usize.min(nb - j) {
+                if a == b && !(j >= i + la + 1 || i >= j + lb + 1) {
+                    continue;
+                }
+                let (a0, ae) = (ra[i], ra[i + la - 1]);
+                let (b0, be) = (rb[j], rb[j + lb - 1]);
+                let (pa, xa) = (at(ra, i as isize - 1), at(ra, (i + la) as isize));
+                let (pb, xb) = (at(rb, j as isize - 1), at(rb, (j + lb) as isize));
+                let (ia, ib) = (self.seg_len(a, i, la), self.seg_len(b, j, lb));
+                let da = -d(pa, a0) - d(ae, xa) - ia + d(pa, b0) + ib + d(be, xa);
+                let db = -d(pb, b0) - d(be, xb) - ib + d(pb, a0) + ia + d(ae, xb);
+                let fv = if a == b {
+                    self.f_with(a, self.lens[a] + da + db, None)
+                } else {
+                    self.f_with(a, self.lens[a] + da, Some((b, self.lens[b] + db)))
+                };
+                if fv < goal {
+                    return Some(Move::Swap { a, i, la, b, j, lb });
+                }
+            }
+        }
+        if a == b {
+            // 2-opt making the arc u–v: reverse (lo, hi] or [lo, hi)
+            let (lo, hi) = if i < j { (i, j) } else { (j, i) };
+            if hi >= lo + 2 {
+                let (x, y) = (ra[lo], ra[hi]);
+                let nh = at(ra, hi as isize + 1);
+                let pl = at(ra, lo as isize - 1);
+                let d1 = d(x, y) + d(ra[lo + 1], nh) - d(x, ra[lo + 1]) - d(y, nh);
+                if self.f_with(a, self.lens[a] + d1, None) < goal {
+                    return Some(Move::TwoOpt { a, lo: lo + 1, hi });
+                }
+                let d2 = d(pl, ra[hi - 1]) + d(x, y) - d(pl, x) - d(ra[hi - 1], y);
+                if self.f_with(a, self.lens[a] + d2, None) < goal {
+                    return Some(Move::TwoOpt { a, lo, hi: hi - 1 });
+                }
+            }
+        } else {
+            // 2-opt*: u then v's tail, v's head then u's tail
+            let new_a = self.pre[a][i + 1] + d(u, v) + self.suffix(b, j);
+            let new_b = self.pre[b][j] + d(at(rb, j as isize - 1), at(ra, i as isize + 1)) + self.suffix(a, i + 1);
+            let size_b = j + na - i - 1;
+            if (self.allow_empty || size_b > 0) && self.f_with(a, new_a, Some((b, new_b))) < goal {
+                return Some(Move::TwoOptStar { a, i, b, j, rev: false });
+            }
+            // u then v's head reversed, u's tail reversed then v's tail
+            let new_a = self.pre[a][i + 1] + d(u, v) + self.pre[b][j + 1];
+            let new_b = self.suffix(a, i + 1) + d(at(ra, i as isize + 1), at(rb, j as isize + 1)) + self.suffix(b, j + 1);
+            let size_b = (na - i - 1) + (nb - j - 1);
+            if (self.allow_empty || size_b > 0) && self.f_with(a, new_a, Some((b, new_b))) < goal {
+                return Some(Move::TwoOptStar { a, i, b, j, rev: true });
+            }
+        }
+        None
+    }
+
+    /// Moving `u` alone into an empty route, if one is empty and that improves f.
+    fn empty_route_move(&self, u: usize, f0: f64) -> Option<Move> {
+        let (a, i) = self.pos[u];
+        let na = self.routes[a].len();
+        if na < 2 {
+            return None;
+        }
+        let e = self.routes.iter().position(|r| r.is_empty())?;
+        let ra = &self.routes[a];
+        let (p, q) = (at(ra, i as isize - 1), at(ra, i as isize + 1));
+        let la = self.lens[a] + self.d(p, q) - self.d(p, u) - self.d(u, q);
+        let le = self.d(0, u) + self.d(u, 0);
+        (self.f_with(a, la, Some((e, le))) < f0 - tol::MOVE_GAIN)
+            .then_some(Move::Relocate { a, i, len: 1, b: e, after: -1, rev: false })
+    }
+
+    /// Applies `mv` (kept only if the exact f improved). Returns whether kept.
+    fn apply(&mut self, mv: Move, f0: f64) -> bool {
+        match mv {
+            Move::Relocate { a, i, len, b, after, rev } => {
+                let saved: Vec<Vec<usize>> =
+                    if a == b { vec![self.routes[a].clone()] } else { vec![self.routes[a].clone(), self.routes[b].clone()] };
+                let mut seg: Vec<usize> = self.routes[a].drain(i..i + len).collect();
+                if rev {
+                    seg.reverse();
+                }
+                let slot = if a == b && after >= i as isize { after as usize + 1 - len } else { (after + 1) as usize };
+                self.routes[b].splice(slot..slot, seg);
+                if a == b { self.commit(f0, &[a], saved) } else { self.commit(f0, &[a, b], saved) }
+            }
+            Move::Swap { a, i, la, b, j, lb } => {
+                if a == b {
+                    let saved = vec![self.routes[a].clone()];
+                    let r = &self.routes[a];
+                    // the earlier segment first
+                    let ((i1, l1), (i2, l2)) = if i < j { ((i, la), (j, lb)) } else { ((j, lb), (i, la)) };
+                    let mut out = Vec::with_capacity(r.len());
+                    out.extend_from_slice(&r[..i1]);
+                    out.extend_from_slice(&r[i2..i2 + l2]);
+                    out.extend_from_slice(&r[i1 + l1..i2]);
+                    out.extend_from_slice(&r[i1..i1 + l1]);
+                    out.extend_from_slice(&r[i2 + l2..]);
+                    self.routes[a] = out;
+                    self.commit(f0, &[a], saved)
+                } else {
+                    let saved = vec![self.routes[a].clone(), self.routes[b].clone()];
+                    let sa: Vec<usize> = self.routes[a][i..i + la].to_vec();
+                    let sb: Vec<usize> = self.routes[b][j..j + lb].to_vec();
+                    self.routes[a].splice(i..i + la, sb);
+                    self.routes[b].splice(j..j + lb, sa);
+                    self.commit(f0, &[a, b], saved)
+                }
+            }
+            Move::TwoOpt { a, lo, hi } => {
+                let saved = vec![self.routes[a].clone()];
+                self.routes[a][lo..=hi].reverse();
+                self.commit(f0, &[a], saved)
+            }
+            Move::TwoOptStar { a, i, b, j, rev } => {
+                let saved = vec![self.routes[a].clone(), self.routes[b].clone()];
+                if rev {
+                    let mut tail_a = self.routes[a].split_off(i + 1);
+                    let tail_b = self.routes[b].split_off(j + 1);
+                    let mut head_b = std::mem::take(&mut self.routes[b]);
+                    head_b.reverse();
+                    tail_a.reverse();
+                    self.routes[a].extend(head_b);
+                    tail_a.extend(tail_b);
+                    self.routes[b] = tail_a;
+                } else {
+                    let tail_a = self.routes[a].split_off(i + 1);
+                    let tail_b = self.routes[b].split_off(j);
+                    self.routes[a].extend(tail_b);
+                    self.routes[b].extend(tail_a);
+                }
+                self.commit(f0, &[a, b], saved)
+            }
+        }
+    }
+
+    /// Granular local search: every waypoint against its `k` nearest, first improvement, until no
+    /// pair whose routes changed since its last scan has an improving move. A pass is O(n·k).
+    fn granular_search(&mut self) {
+        let n = self.inst.n();
+        let mut order: Vec<usize> = (1..=n).collect();
+        for t in (1..order.len()).rev() {
+            let s = self.rng.range(0, t + 1);
+            order.swap(t, s);
+        }
+        let mut steps = 0usize;
+        loop {
+            let mut improved = false;
+            for &u in &order {
+                steps += 1;
+                if steps % 64 == 0 && Instant::now() >= self.deadline {
+                    self.clock_stopped = true;
+                    return;
+                }
+                if self.pos[u].0 == usize::MAX {
+                    continue;
+                }
+                let last = self.scanned[u];
+                self.scanned[u] = self.clock;
+                for t in 0..self.near[u].len() {
+                    let v = self.near[u][t];
+                    let (ru, rv) = (self.pos[u].0, self.pos[v].0);
+                    if rv == usize::MAX || self.changed[ru].max(self.changed[rv]) <= last {
+                        continue;
+                    }
+                    let f0 = self.f();
+                    if let Some(mv) = self.pair_move(u, v, f0)
+                        && self.apply(mv, f0)
+                    {
+                        improved = true;
+                    }
+                }
+                let ru = self.pos[u].0;
+                if self.routes.iter().enumerate().any(|(e, r)| r.is_empty() && self.changed[e].max(self.changed[ru]) > last) {
+                    let f0 = self.f();
+                    if let Some(mv) = self.empty_route_move(u, f0)
+                        && self.apply(mv, f0)
+                    {
+                        improved = true;
+                    }
+                }
+            }
+            if !improved {
+                return;
+            }
         }
     }
 
@@ -407,6 +758,10 @@ impl<'a> Search<'a> {
     }
 
     fn local_search(&mut self) {
+        if !self.near.is_empty() {
+            self.granular_search();
+            return;
+        }
         for _ in 0..10_000 {
             if Instant::now() >= self.deadline {
                 self.clock_stopped = true;
@@ -422,6 +777,31 @@ impl<'a> Search<'a> {
     /// Best insertion of `v` into the current routes by penalised f.
     fn insert_best(&mut self, v: usize) {
         let mut best = (f64::INFINITY, 0, 0);
+        if !self.near.is_empty() {
+            // granular: next to v's routed neighbours, and at both ends of every route
+            let try_slot = |s: &Self, b: usize, slot: usize, best: &mut (f64, usize, usize)| {
+                let r = &s.routes[b];
+                let (p, q) = (at(r, slot as isize - 1), at(r, slot as isize));
+                let fv = s.f_with(b, s.lens[b] - s.d(p, q) + s.d(p, v) + s.d(v, q), None);
+                if fv < best.0 {
+                    *best = (fv, b, slot);
+                }
+            };
+            for &w in &self.near[v] {
+                let (b, j) = self.pos[w];
+                if b != usize::MAX {
+                    try_slot(self, b, j, &mut best);
+                    try_slot(self, b, j + 1, &mut best);
+                }
+            }
+            for b in 0..self.routes.len() {
+                try_slot(self, b, 0, &mut best);
+                try_slot(self, b, self.routes[b].len(), &mut best);
+            }
+            self.routes[best.1].insert(best.2, v);
+            self.refresh(best.1);
+            return;
+        }
         for b in 0..self.routes.len() {
             let r = &self.routes[b];
             for slot in 0..=r.len() {
@@ -621,35 +1001,69 @@ impl Search<'_> {
         cur.unwrap()
     }
 
-    /// One ruin-and-recreate step: removes `q` waypoints (a seed waypoint and its nearest
-    /// neighbours `neigh`, or random ones), reinserts them (random order, or farthest from the depot
-    /// first) and improves the result by local search.
+    /// One ruin-and-recreate step: removes about `q` waypoints (strings of consecutive waypoints
+    /// from the routes nearest a seed waypoint, SISR-style; or a seed waypoint and its nearest
+    /// neighbours `neigh`; or random ones), reinserts them (random order, or farthest from the
+    /// depot first) and improves the result by local search.
     fn ruin_and_recreate(&mut self, rng: &mut SplitMix64, neigh: &[Vec<usize>], qmin: usize, qmax: usize) {
         let (inst, n, m) = (self.inst, self.inst.n(), self.inst.fleet.uavs);
-        // ruin: a seed waypoint and its nearest neighbours, or random waypoints
         let q = rng.range(qmin, qmax + 1);
         let seed_v = rng.range(1, n + 1);
-        let removed: Vec<usize> = if rng.next_f64() < 0.7 {
-            std::iter::once(seed_v).chain(neigh[seed_v].iter().copied().take(q - 1)).collect()
-        } else {
-            let mut v: Vec<usize> = Vec::with_capacity(q);
-            while v.len() < q {
-                let c = rng.range(1, n + 1);
-                if !v.contains(&c) {
-                    v.push(c);
+        let kind = rng.next_f64();
+        let mut removed: Vec<usize> = Vec::with_capacity(2 * q);
+        let mut ruined = vec![false; m];
+        if !self.near.is_empty() && kind < 0.5 {
+            // strings: from each route met along seed_v's neighbour list, a string of 1..=l_max
+            // consecutive waypoints through the neighbour met, until about q are out
+            let l_max = (n / m.max(1)).clamp(1, 10);
+            for &w in std::iter::once(&seed_v).chain(neigh[seed_v].iter()) {
+                if removed.len() >= q {
+                    break;
                 }
+                let (r, t) = self.pos[w];
+                if r == usize::MAX || ruined[r] {
+                    continue;
+                }
+                let len_r = self.routes[r].len();
+                let l = rng.range(1, l_max.min(len_r) + 1);
+                let lo = t.saturating_sub(rng.range(0, l)).min(len_r - l);
+                removed.extend(self.routes[r].drain(lo..lo + l));
+                ruined[r] = true;
             }
-            v
-        };
+        } else {
+            let chosen: Vec<usize> = if kind < 0.85 {
+                std::iter::once(seed_v).chain(neigh[seed_v].iter().copied()).take(q).collect()
+            } else {
+                let mut v: Vec<usize> = Vec::with_capacity(q);
+                while v.len() < q {
+                    let c = rng.range(1, n + 1);
+                    if !v.contains(&c) {
+                        v.push(c);
+                    }
+                }
+                v
+            };
+            let mut out = vec![false; n + 1];
+            for &v in &chosen {
+                out[v] = true;
+            }
+            for (k, r) in self.routes.iter_mut().enumerate() {
+                let before = r.len();
+                r.retain(|&v| !out[v]);
+                ruined[k] = r.len() != before;
+            }
+            removed = chosen;
+        }
+        for &v in &removed {
+            self.pos[v] = (usize::MAX, 0);
+        }
         for k in 0..m {
-            let before = self.routes[k].len();
-            self.routes[k].retain(|v| !removed.contains(v));
-            if self.routes[k].len() != before {
+            if ruined[k] {
                 self.refresh(k);
             }
         }
         // recreate: random order, or farthest from the depot first
-        let mut order = removed.clone();
+        let mut order = removed;
         if rng.next_f64() < 0.5 {
             order.sort_by(|&a, &b| inst.d(0, b).total_cmp(&inst.d(0, a)).then(a.cmp(&b)));
         } else {
@@ -666,23 +1080,67 @@ impl Search<'_> {
     }
 }
 
-/// Each waypoint's other waypoints, nearest first (empty for the depot), for the ruin step.
-fn neighbour_lists(inst: &Instance) -> Vec<Vec<usize>> {
+/// Each waypoint's `k` nearest other waypoints, nearest first (empty for the depot); ties by index.
+/// O(n² log k) time, O(n·k) memory.
+fn neighbour_lists(inst: &Instance, k: usize) -> Vec<Vec<usize>> {
     let n = inst.n();
+    let k = k.min(n.saturating_sub(1));
     (0..=n)
         .map(|i| {
-            if i == 0 {
+            if i == 0 || k == 0 {
                 return Vec::new();
             }
             let mut v: Vec<usize> = (1..=n).filter(|&j| j != i).collect();
-            v.sort_by(|&a, &b| inst.d(i, a).total_cmp(&inst.d(i, b)).then(a.cmp(&b)));
+            let key = |a: &usize, b: &usize| inst.d(i, *a).total_cmp(&inst.d(i, *b)).then(a.cmp(b));
+            if k < v.len() {
+                v.select_nth_unstable_by(k - 1, key);
+                v.truncate(k);
+            }
+            v.sort_by(key);
             v
         })
         .collect()
 }
 
-/// Runs the heuristic; `None` when no solution within D was found.
+/// Knobs of the search that [`HeuristicParams`] does not carry (yet): the granular
+/// neighbourhood's size and the progress bar.
+#[derive(Debug, Clone, Copy)]
+pub struct HeuristicKnobs {
+    /// Moves are tried between a waypoint and its `neighbours` nearest waypoints only (granular
+    /// neighbourhoods, O(n·k) per pass); 0: the full O(n²) neighbourhoods of every pair.
+    pub neighbours: usize,
+    /// Draw a progress bar of the iterations on stderr (only ever when stderr is a terminal).
+    pub progress: bool,
+}
+
+/// Neighbours per waypoint in the granular search (measured: see benches/README.md, "Routing at
+/// survey scale").
+pub const DEFAULT_NEIGHBOURS: usize = 40;
+
+impl Default for HeuristicKnobs {
+    fn default() -> Self {
+        HeuristicKnobs { neighbours: DEFAULT_NEIGHBOURS, progress: true }
+    }
+}
+
+impl HeuristicKnobs {
+    /// Rejects knobs that cannot work.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.neighbours == 1 {
+            return Err("neighbours = 1: the granular search needs at least 2 neighbours (or 0 for the full search)".into());
+        }
+        Ok(())
+    }
+}
+
+/// Runs the heuristic with the default [`HeuristicKnobs`]; `None` when no solution within D was
+/// found.
 pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
+    run_with(inst, p, &HeuristicKnobs::default())
+}
+
+/// Runs the heuristic; `None` when no solution within D was found.
+pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) -> Option<HeuristicSolution> {
     let t0 = Instant::now();
     let n = inst.n();
     let m = inst.fleet.uavs;
@@ -690,25 +1148,23 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
         return None;
     }
     let mut rng = SplitMix64::new(p.seed);
-    let mut s = Search {
-        inst,
-        obj: p.objective,
-        allow_empty: p.allow_empty_routes,
-        d_max: inst.fleet.route_bound_m,
-        routes: vec![Vec::new(); m],
-        lens: vec![0.0; m],
-        deadline: t0 + std::time::Duration::from_secs_f64(p.time_limit_s.clamp(0.0, 1e9)),
-        clock_stopped: false,
-        first_improvement: n > FIRST_IMPROVEMENT_ABOVE && p.objective == Objective::MinSum,
-    };
+    let deadline = t0 + std::time::Duration::from_secs_f64(p.time_limit_s.clamp(0.0, 1e9));
+    let knobs = HeuristicKnobs { neighbours: if knobs.neighbours == 1 { 2 } else { knobs.neighbours }, ..*knobs };
+    let mut s = Search::new(inst, p, &knobs, deadline);
     let (mut f_cur, routes) = s.best_start(p.stop_when_feasible);
     s.set_routes(routes);
     let mut best: Option<Scored> = None;
     s.note_best(&mut best);
-    let neigh = neighbour_lists(inst);
-    let qmax = (n / 5).clamp(1, 25);
+    // the ruin's neighbour lists: as long as the largest ruin, or the granular lists if longer
+    let neigh = neighbour_lists(inst, RUIN_MAX.max(knobs.neighbours));
+    let qmax = (n / 5).clamp(1, RUIN_MAX);
     let qmin = 2.min(qmax);
     let mut iters = 0;
+    let bar = progress::Progress::bar(
+        knobs.progress && !p.stop_when_feasible,
+        p.iterations as u64,
+        &format!("heuristic {} n={n} m={m}", p.objective),
+    );
     // record-to-record acceptance: within 0.5 % of the best, shrinking to 0 (measured on the paper-scale
     // grids: 2 % and 5 % wander off and occasionally end 1–2 % worse)
     let t_start = 0.005;
@@ -721,7 +1177,7 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
             break;
         }
         iters = it + 1;
-        let saved = (s.routes.clone(), s.lens.clone());
+        let saved = s.routes.clone();
         s.ruin_and_recreate(&mut rng, &neigh, qmin, qmax);
         let f_new = s.f();
         s.note_best(&mut best);
@@ -730,10 +1186,14 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
         if f_new < f_cur - tol::IMPROVEMENT || f_new <= f_ref * (1.0 + temp) {
             f_cur = f_new;
         } else {
-            s.routes = saved.0;
-            s.lens = saved.1;
+            s.restore(saved);
+        }
+        bar.inc(1);
+        if it % 100 == 0 {
+            bar.message(|| best.as_ref().map_or("no solution within D yet".into(), |b| format!("best f {:.1}", b.0)));
         }
     }
+    drop(bar);
     let (_, routes) = best?;
     s.set_routes(routes);
     Some(HeuristicSolution {
@@ -745,3 +1205,6 @@ pub fn run(inst: &Instance, p: &HeuristicParams) -> Option<HeuristicSolution> {
         stopped_by_clock: s.clock_stopped,
     })
 }
+
+/// The most waypoints one ruin removes.
+const RUIN_MAX: usize = 25;

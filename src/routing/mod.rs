@@ -12,6 +12,7 @@ pub mod generate;
 pub mod heuristic;
 pub mod instance;
 mod milp;
+pub mod progress;
 pub mod result;
 pub mod settings;
 mod solve;
