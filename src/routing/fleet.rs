@@ -4,7 +4,8 @@ use serde::Serialize;
 
 use super::solve::{Clock, heuristic_params, to_routes};
 use super::{
-    Formulation, Instance, Objective, Route, SolveStatus, SolverSettings, WarmStart, bounds, heuristic, solve, tol,
+    Formulation, Instance, Objective, Route, SolveStatus, SolverSettings, WarmStart, bounds, heuristic, progress, solve,
+    tol,
 };
 use crate::Result;
 
@@ -85,7 +86,11 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
         "one UAV is the fewest possible".into()
     };
     let mut proven = true;
+    // the sizes to try are not known in advance: a spinner, with the sizing's time left as the ETA
+    let bar = progress::Progress::spinner(true, "fleet sizing");
+    let left = |c: &Clock| if c.left().is_finite() { format!("; at most {:.0} s left", c.left()) } else { String::new() };
     for k in k0..=n {
+        bar.message(|| format!("{k} UAVs: heuristic{}", left(&clock)));
         if clock.left() < 0.1 {
             fs.attempts.push(FleetAttempt { uavs: k, outcome: "not tried (the sizing's time limit ran out)".into() });
             fs.why_not_fewer = format!("{k} UAV(s) not tried within the time limit");
@@ -106,6 +111,7 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
             fs.routes = to_routes(&ik, &h.routes, false);
             return Ok(fs);
         }
+        bar.message(|| format!("{k} UAVs: HiGHS two-index model{}", left(&clock)));
         let s = SolverSettings {
             formulation: Formulation::TwoIndex,
             warm_start: WarmStart::None,

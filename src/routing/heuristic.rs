@@ -44,6 +44,9 @@ pub struct HeuristicSolution {
     /// The safety net stopped the starts or the iterations before they were done: the result
     /// then depends on the machine's speed.
     pub stopped_by_clock: bool,
+    /// The best objective among the construction starts (savings, sweeps) within D, before any
+    /// local search (`None` when none was within D); the result is never worse.
+    pub construction_objective: Option<f64>,
 }
 
 /// A small deterministic generator (SplitMix64).
@@ -105,6 +108,8 @@ struct Search<'a> {
     st_top: [(f64, usize); 3],
     /// The order in which the granular search visits waypoints (shuffled per descent).
     rng: SplitMix64,
+    /// See [`HeuristicSolution::construction_objective`].
+    construction_objective: Option<f64>,
 }
 
 /// Above this many waypoints the min-sum local search takes the first improving move. Measured on
@@ -157,6 +162,7 @@ impl<'a> Search<'a> {
             st_pen: 0.0,
             st_top: [(0.0, usize::MAX); 3],
             rng: SplitMix64::new(p.seed ^ 0x5EED_0F_6A1A),
+            construction_objective: None,
         }
     }
 
@@ -974,7 +980,7 @@ impl Search<'_> {
     }
 
     /// Starts: savings and 8 sweep rotations, each improved by local search; the best of them.
-    fn best_start(&mut self, stop_when_feasible: bool) -> Scored {
+    fn best_start(&mut self, stop_when_feasible: bool, best: &mut Option<Scored>) -> Scored {
         let (inst, m) = (self.inst, self.inst.fleet.uavs);
         let mut starts = vec![savings_start(inst, m)];
         for r in 0..8 {
@@ -987,7 +993,14 @@ impl Search<'_> {
                 break;
             }
             self.set_routes(st);
+            if self.feasible() {
+                let c = self.true_objective();
+                self.construction_objective = Some(self.construction_objective.map_or(c, |b: f64| b.min(c)));
+            }
+            // a start within D is a candidate as it is (local search may trade D for length)
+            self.note_best(best);
             self.local_search();
+            self.note_best(best);
             let f = self.f();
             if cur.as_ref().is_none_or(|c| f < c.0) {
                 cur = Some((f, self.routes.clone()));
@@ -1151,10 +1164,9 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
     let deadline = t0 + std::time::Duration::from_secs_f64(p.time_limit_s.clamp(0.0, 1e9));
     let knobs = HeuristicKnobs { neighbours: if knobs.neighbours == 1 { 2 } else { knobs.neighbours }, ..*knobs };
     let mut s = Search::new(inst, p, &knobs, deadline);
-    let (mut f_cur, routes) = s.best_start(p.stop_when_feasible);
-    s.set_routes(routes);
     let mut best: Option<Scored> = None;
-    s.note_best(&mut best);
+    let (mut f_cur, routes) = s.best_start(p.stop_when_feasible, &mut best);
+    s.set_routes(routes);
     // the ruin's neighbour lists: as long as the largest ruin, or the granular lists if longer
     let neigh = neighbour_lists(inst, RUIN_MAX.max(knobs.neighbours));
     let qmax = (n / 5).clamp(1, RUIN_MAX);
@@ -1203,6 +1215,7 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
         seconds: t0.elapsed().as_secs_f64(),
         iterations: iters,
         stopped_by_clock: s.clock_stopped,
+        construction_objective: s.construction_objective,
     })
 }
 

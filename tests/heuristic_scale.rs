@@ -1,0 +1,132 @@
+//! The granular heuristic (issue 16): valid routes on random instances (each waypoint once,
+//! every route within D, re-checked by the independent checker), deterministic for a seed and an
+//! iteration budget, and never worse than its construction start. No timings here: speed is in
+//! results/bench/scale.csv.
+
+use terraplan::routing::generate::random_instance;
+use terraplan::routing::heuristic::{HeuristicKnobs, HeuristicParams, HeuristicSolution, run_with};
+use terraplan::routing::{Instance, Objective, Route, checker};
+
+fn params(objective: Objective, allow_empty: bool, iterations: usize, seed: u64) -> HeuristicParams {
+    HeuristicParams {
+        objective,
+        allow_empty_routes: allow_empty,
+        iterations,
+        // a safety net far away: every run here is bounded by its iterations (asserted)
+        time_limit_s: 3600.0,
+        seed,
+        stop_when_feasible: false,
+    }
+}
+
+fn knobs(neighbours: usize) -> HeuristicKnobs {
+    HeuristicKnobs { neighbours, progress: false }
+}
+
+/// The independent checker's verdict on a heuristic solution, plus the checks it leaves to us
+/// (empty routes when they are not allowed, the claimed lengths).
+fn assert_valid(inst: &Instance, sol: &HeuristicSolution, objective: Objective, allow_empty: bool, what: &str) {
+    assert_eq!(sol.routes.len(), inst.fleet.uavs, "{what}: one list per UAV");
+    let routes: Vec<Route> = sol
+        .routes
+        .iter()
+        .zip(&sol.lengths)
+        .enumerate()
+        .map(|(k, (r, &l))| Route { uav: k + 1, nodes: r.clone(), length_m: l })
+        .collect();
+    let rep = checker::check(inst, &routes, objective, sol.objective);
+    assert!(rep.passed, "{what}: {:?}", rep.violations);
+    if !allow_empty {
+        assert!(sol.routes.iter().all(|r| !r.is_empty()), "{what}: an empty route where none is allowed");
+    }
+    assert!(!sol.stopped_by_clock, "{what}: the clock, not the iterations, ended the run");
+}
+
+/// Random instances of 40–400 waypoints and 2–9 UAVs, D loose or binding, empty routes allowed
+/// or not, granular with 8 and 40 neighbours and the full search: every solution passes the checker.
+#[test]
+fn granular_search_gives_valid_routes_on_random_instances() {
+    let mut tight_checked = 0;
+    for seed in 0..6u64 {
+        let n = [40, 90, 150, 250, 400, 120][seed as usize];
+        let m = 2 + (seed as usize * 3) % 8;
+        let mut inst = random_instance(n, 4000.0, m, 1e9, 100 + seed).unwrap();
+        for objective in [Objective::MinSum, Objective::MinMax] {
+            for neighbours in [8, 40, 0] {
+                if neighbours == 0 && n > 150 {
+                    continue; // the full search is O(n²) per pass: kept to the small ones
+                }
+                let allow_empty = seed % 2 == 0;
+                let what = format!("n={n} m={m} {objective} k={neighbours} empty={allow_empty} loose D");
+                let sol = run_with(&inst, &params(objective, allow_empty, 60, seed), &knobs(neighbours))
+                    .unwrap_or_else(|| panic!("{what}: no solution with D = 1e9"));
+                assert_valid(&inst, &sol, objective, allow_empty, &what);
+            }
+        }
+        // D binding: 3 % above the longest route of a min-max solution
+        let mm = run_with(&inst, &params(Objective::MinMax, false, 60, seed), &knobs(40)).unwrap();
+        inst.fleet.route_bound_m = mm.objective * 1.03;
+        for objective in [Objective::MinSum, Objective::MinMax] {
+            let what = format!("n={n} m={m} {objective} D = {:.0} (binding)", inst.fleet.route_bound_m);
+            if let Some(sol) = run_with(&inst, &params(objective, false, 60, seed), &knobs(40)) {
+                assert_valid(&inst, &sol, objective, false, &what);
+                assert!(sol.lengths.iter().any(|&l| l > 0.9 * inst.fleet.route_bound_m), "{what}: D never close");
+                tight_checked += 1;
+            }
+        }
+    }
+    assert!(tight_checked >= 8, "only {tight_checked} of 12 runs with a binding D found routes within D");
+}
+
+/// The same seed and iteration budget give the same routes (twice, and with other runs between);
+/// another seed gives other routes on at least one instance.
+#[test]
+fn granular_search_is_deterministic_for_a_seed() {
+    let mut differs = false;
+    for (n, m) in [(200, 4), (500, 8)] {
+        let inst = random_instance(n, 6000.0, m, 1e9, n as u64).unwrap();
+        for objective in [Objective::MinSum, Objective::MinMax] {
+            let p = params(objective, true, 80, 7);
+            let a = run_with(&inst, &p, &knobs(30)).unwrap();
+            let _other = run_with(&inst, &params(objective, true, 10, 99), &knobs(30)).unwrap();
+            let b = run_with(&inst, &p, &knobs(30)).unwrap();
+            assert!(!a.stopped_by_clock && !b.stopped_by_clock);
+            assert_eq!(a.routes, b.routes, "n={n} {objective}: two runs of seed 7 differ");
+            assert_eq!(a.objective.to_bits(), b.objective.to_bits());
+            assert_eq!(a.iterations, 80);
+            let c = run_with(&inst, &params(objective, true, 80, 8), &knobs(30)).unwrap();
+            differs |= c.routes != a.routes;
+        }
+    }
+    assert!(differs, "the seed changes nothing: the search ignores it");
+}
+
+/// The result is never worse than the best construction start within D (min-sum exactly; min-max
+/// up to its tie-breaker, which trades at most 1e-3 × the total for the longest route), and on
+/// these instances the search improves on it by more than 1 %.
+#[test]
+fn granular_search_is_never_worse_than_its_construction() {
+    for seed in 0..5u64 {
+        let n = 80 + 100 * seed as usize;
+        let m = 3 + seed as usize;
+        let inst = random_instance(n, 5000.0, m, 1e9, 300 + seed).unwrap();
+        for objective in [Objective::MinSum, Objective::MinMax] {
+            let sol = run_with(&inst, &params(objective, seed % 2 == 1, 40, seed), &knobs(40)).unwrap();
+            let c = sol.construction_objective.expect("D = 1e9: every construction is within D");
+            let slack = match objective {
+                Objective::MinSum => 1e-9 * c,
+                Objective::MinMax => 1e-3 * sol.lengths.iter().sum::<f64>(),
+            };
+            assert!(sol.objective <= c + slack, "n={n} {objective}: {} worse than the construction {c}", sol.objective);
+            assert!(sol.objective < 0.99 * c, "n={n} {objective}: {} hardly below the construction {c}", sol.objective);
+        }
+    }
+}
+
+/// The knobs: one neighbour cannot work and is rejected; 0 (full search) and 2 are valid.
+#[test]
+fn knobs_validate() {
+    assert!(knobs(1).validate().is_err());
+    assert!(knobs(0).validate().is_ok() && knobs(2).validate().is_ok());
+    assert_eq!(HeuristicKnobs::default().neighbours, terraplan::routing::heuristic::DEFAULT_NEIGHBOURS);
+}
