@@ -97,11 +97,18 @@ struct Search<'a> {
     /// route when it is out, during a ruin).
     pre: Vec<Vec<f64>>,
     pos: Vec<(usize, usize)>,
-    /// Granular search bookkeeping: a counter, when each route last changed and when each
-    /// waypoint's neighbourhood was last scanned (a pair whose routes did not change since is skipped).
-    clock: u64,
-    changed: Vec<u64>,
-    scanned: Vec<u64>,
+    /// Granular search: the waypoints whose neighbourhoods are to be scanned (in order, once
+    /// each: `queued`), and each waypoint's (predecessor, successor) (0: the depot) as of the last
+    /// refresh of its route. A waypoint is queued when its arcs or those of the two after it
+    /// changed (a move at a pair reads only those arcs), or when its route is critical.
+    queue: std::collections::VecDeque<usize>,
+    queued: Vec<bool>,
+    adj: Vec<(usize, usize)>,
+    /// Routes whose length bears on moves elsewhere: within 10 % of D or over it, or (min-max)
+    /// within 3 % of the longest ([`CRITICAL_D`], [`CRITICAL_MAX`]). A change to a critical route
+    /// queues all its waypoints; to any other route, only those whose arcs changed (the gains of
+    /// moves there are local).
+    critical: Vec<bool>,
     /// Sum, summed excess over D and the three longest routes (length, route) of `lens`.
     st_sum: f64,
     st_pen: f64,
@@ -155,9 +162,10 @@ impl<'a> Search<'a> {
             near,
             pre: vec![vec![0.0]; m],
             pos: vec![(usize::MAX, 0); n + 1],
-            clock: 1,
-            changed: vec![1; m],
-            scanned: vec![0; n + 1],
+            queue: std::collections::VecDeque::with_capacity(n + 1),
+            queued: vec![false; n + 1],
+            adj: vec![(usize::MAX, usize::MAX); n + 1],
+            critical: vec![true; m],
             st_sum: 0.0,
             st_pen: 0.0,
             st_top: [(0.0, usize::MAX); 3],
@@ -195,6 +203,10 @@ impl<'a> Search<'a> {
             }
         }
         self.st_top = top;
+        let mx = top[0].0.max(0.0);
+        for (k, &l) in self.lens.iter().enumerate() {
+            self.critical[k] = l >= CRITICAL_D * self.d_max || (self.obj == Objective::MinMax && l >= CRITICAL_MAX * mx);
+        }
     }
 
     /// f with route `a` at length `la` and route `b` (if any) at `lb`: O(1) from the statistics.
@@ -258,9 +270,21 @@ impl<'a> Search<'a> {
             prev = v;
         }
         self.lens[k] = if r.is_empty() { 0.0 } else { acc + self.inst.d(prev, 0) };
-        self.clock += 1;
-        self.changed[k] = self.clock;
         self.restat();
+        let r = &self.routes[k];
+        let all = self.critical[k];
+        for t in 0..r.len() {
+            let a = (at(r, t as isize - 1), at(r, t as isize + 1));
+            if self.adj[r[t]] != a || all {
+                self.adj[r[t]] = a;
+                for x in if all { t..=t } else { t.saturating_sub(2)..=t } {
+                    if !self.queued[r[x]] {
+                        self.queued[r[x]] = true;
+                        self.queue.push_back(r[x]);
+                    }
+                }
+            }
+        }
     }
 
     /// Puts `saved` routes back, refreshing only the routes that differ.
@@ -484,54 +508,51 @@ impl<'a> Search<'a> {
         }
     }
 
-    /// Granular local search: every waypoint against its `k` nearest, first improvement, until no
-    /// pair whose routes changed since its last scan has an improving move. A pass is O(n·k).
-    fn granular_search(&mut self) {
-        let n = self.inst.n();
-        let mut order: Vec<usize> = (1..=n).collect();
-        for t in (1..order.len()).rev() {
-            let s = self.rng.range(0, t + 1);
-            order.swap(t, s);
+    /// f from the statistics (O(1); [`Search::f`] sums the lengths afresh).
+    #[inline]
+    fn f_fast(&self) -> f64 {
+        match self.obj {
+            Objective::MinSum => self.st_sum + PENALTY * self.st_pen,
+            Objective::MinMax => self.st_top[0].0.max(0.0) + MINMAX_SUM_WEIGHT * self.st_sum + PENALTY * self.st_pen,
         }
+    }
+
+    /// Granular local search: each queued waypoint against its `k` nearest, first improvement,
+    /// until the queue is empty (a move queues the waypoints whose arcs it changed). O(k) per
+    /// waypoint scanned, so a descent after a ruin costs O(k) per waypoint it touches, not O(n²).
+    fn granular_search(&mut self) {
+        let mut todo: Vec<usize> = self.queue.drain(..).collect();
+        for t in (1..todo.len()).rev() {
+            let s = self.rng.range(0, t + 1);
+            todo.swap(t, s);
+        }
+        self.queue.extend(todo);
         let mut steps = 0usize;
-        loop {
-            let mut improved = false;
-            for &u in &order {
-                steps += 1;
-                if steps % 64 == 0 && Instant::now() >= self.deadline {
-                    self.clock_stopped = true;
-                    return;
-                }
-                if self.pos[u].0 == usize::MAX {
+        while let Some(u) = self.queue.pop_front() {
+            self.queued[u] = false;
+            steps += 1;
+            if steps % 64 == 0 && Instant::now() >= self.deadline {
+                self.clock_stopped = true;
+                return;
+            }
+            if self.pos[u].0 == usize::MAX {
+                continue;
+            }
+            for t in 0..self.near[u].len() {
+                let v = self.near[u][t];
+                if self.pos[v].0 == usize::MAX {
                     continue;
                 }
-                let last = self.scanned[u];
-                self.scanned[u] = self.clock;
-                for t in 0..self.near[u].len() {
-                    let v = self.near[u][t];
-                    let (ru, rv) = (self.pos[u].0, self.pos[v].0);
-                    if rv == usize::MAX || self.changed[ru].max(self.changed[rv]) <= last {
-                        continue;
-                    }
-                    let f0 = self.f();
-                    if let Some(mv) = self.pair_move(u, v, f0)
-                        && self.apply(mv, f0)
-                    {
-                        improved = true;
-                    }
-                }
-                let ru = self.pos[u].0;
-                if self.routes.iter().enumerate().any(|(e, r)| r.is_empty() && self.changed[e].max(self.changed[ru]) > last) {
-                    let f0 = self.f();
-                    if let Some(mv) = self.empty_route_move(u, f0)
-                        && self.apply(mv, f0)
-                    {
-                        improved = true;
-                    }
+                let f0 = self.f_fast();
+                if let Some(mv) = self.pair_move(u, v, f0) {
+                    self.apply(mv, f0);
                 }
             }
-            if !improved {
-                return;
+            if self.routes.iter().any(|r| r.is_empty()) {
+                let f0 = self.f_fast();
+                if let Some(mv) = self.empty_route_move(u, f0) {
+                    self.apply(mv, f0);
+                }
             }
         }
     }
@@ -1069,6 +1090,7 @@ impl Search<'_> {
         }
         for &v in &removed {
             self.pos[v] = (usize::MAX, 0);
+            self.adj[v] = (usize::MAX, usize::MAX);
         }
         for k in 0..m {
             if ruined[k] {
@@ -1218,6 +1240,12 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
         construction_objective: s.construction_objective,
     })
 }
+
+/// A route at least this share of D is critical: a move elsewhere may cross D (the penalty makes
+/// the gains of every move on it depend on its length).
+const CRITICAL_D: f64 = 0.9;
+/// Min-max: a route at least this share of the longest is critical (a move may make it the longest).
+const CRITICAL_MAX: f64 = 0.97;
 
 /// The most waypoints one ruin removes.
 const RUIN_MAX: usize = 25;
