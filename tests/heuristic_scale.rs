@@ -19,8 +19,9 @@ fn params(objective: Objective, allow_empty: bool, iterations: usize, seed: u64)
     }
 }
 
+/// `neighbours` per waypoint, the granular search at every size (0: the full search).
 fn knobs(neighbours: usize) -> HeuristicKnobs {
-    HeuristicKnobs { neighbours, progress: false }
+    HeuristicKnobs { neighbours, granular_above: 0, progress: false }
 }
 
 /// The independent checker's verdict on a heuristic solution, plus the checks it leaves to us

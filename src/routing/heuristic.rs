@@ -148,7 +148,7 @@ enum Move {
 impl<'a> Search<'a> {
     fn new(inst: &'a Instance, p: &HeuristicParams, k: &HeuristicKnobs, deadline: Instant) -> Self {
         let (n, m) = (inst.n(), inst.fleet.uavs);
-        let near = if k.neighbours == 0 { Vec::new() } else { neighbour_lists(inst, k.neighbours) };
+        let near = if k.neighbours == 0 || n <= k.granular_above { Vec::new() } else { neighbour_lists(inst, k.neighbours) };
         Search {
             inst,
             obj: p.objective,
@@ -1065,7 +1065,9 @@ impl Search<'_> {
                 ruined[r] = true;
             }
         } else {
-            let chosen: Vec<usize> = if kind < 0.85 {
+            // radial 70 % of the time without strings (the full search's mix), 35 % of 50 % with
+            let radial = if self.near.is_empty() { 0.7 } else { 0.85 };
+            let chosen: Vec<usize> = if kind < radial {
                 std::iter::once(seed_v).chain(neigh[seed_v].iter().copied()).take(q).collect()
             } else {
                 let mut v: Vec<usize> = Vec::with_capacity(q);
@@ -1144,6 +1146,9 @@ pub struct HeuristicKnobs {
     /// Moves are tried between a waypoint and its `neighbours` nearest waypoints only (granular
     /// neighbourhoods, O(n·k) per pass); 0: the full O(n²) neighbourhoods of every pair.
     pub neighbours: usize,
+    /// The granular search only above this many waypoints; at or below, the full neighbourhoods
+    /// with best improvement (cheap there, and measured better for min-max at n = 90).
+    pub granular_above: usize,
     /// Draw a progress bar of the iterations on stderr (only ever when stderr is a terminal).
     pub progress: bool,
 }
@@ -1151,10 +1156,12 @@ pub struct HeuristicKnobs {
 /// Neighbours per waypoint in the granular search (measured: see benches/README.md, "Routing at
 /// survey scale").
 pub const DEFAULT_NEIGHBOURS: usize = 40;
+/// See [`HeuristicKnobs::granular_above`].
+pub const DEFAULT_GRANULAR_ABOVE: usize = 200;
 
 impl Default for HeuristicKnobs {
     fn default() -> Self {
-        HeuristicKnobs { neighbours: DEFAULT_NEIGHBOURS, progress: true }
+        HeuristicKnobs { neighbours: DEFAULT_NEIGHBOURS, granular_above: DEFAULT_GRANULAR_ABOVE, progress: true }
     }
 }
 
@@ -1224,7 +1231,12 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
         }
         bar.inc(1);
         if it % 100 == 0 {
-            bar.message(|| best.as_ref().map_or("no solution within D yet".into(), |b| format!("best f {:.1}", b.0)));
+            bar.message(|| {
+                // the iterations are the budget; the clock cap may end the run before the ETA
+                let cap = s.deadline.saturating_duration_since(Instant::now()).as_secs_f64();
+                let b = best.as_ref().map_or("no solution within D yet".into(), |b| format!("best f {:.1}", b.0));
+                if cap < 1e6 { format!("{b} (clock cap in {cap:.0} s)") } else { b }
+            });
         }
     }
     drop(bar);
