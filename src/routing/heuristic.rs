@@ -41,8 +41,9 @@ pub struct HeuristicSolution {
     pub objective: f64,
     pub seconds: f64,
     pub iterations: usize,
-    /// The safety net stopped the starts or the iterations before they were done: the result
-    /// then depends on the machine's speed.
+    /// The safety net stopped the starts or the iterations before they were done, or (when it
+    /// was clearly going to) paced the acceptance threshold: the result then depends on the
+    /// machine's speed.
     pub stopped_by_clock: bool,
     /// The best objective among the construction starts (savings, sweeps) within D, before any
     /// local search (`None` when none was within D); the result is never worse.
@@ -1209,6 +1210,13 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
     // record-to-record acceptance: within 0.5 % of the best, shrinking to 0 (measured on the paper-scale
     // grids: 2 % and 5 % wander off and occasionally end 1–2 % worse)
     let t_start = 0.005;
+    // The threshold shrinks with the iterations done. When the clock cap will clearly cut them
+    // (more than 5 % of the cap used and twice the share of the iterations), it shrinks with the
+    // time used instead, so a run the clock ends still cools down to plain descent; the result
+    // then depends on the machine's speed, and says so (`stopped_by_clock`).
+    let loop_t0 = Instant::now();
+    let cap_s = s.deadline.saturating_duration_since(loop_t0).as_secs_f64();
+    let mut paced_by_clock = false;
     for it in 0..p.iterations {
         if n < 2 || (p.stop_when_feasible && best.is_some()) {
             break;
@@ -1222,7 +1230,14 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
         s.ruin_and_recreate(&mut rng, &neigh, qmin, qmax);
         let f_new = s.f();
         s.note_best(&mut best);
-        let temp = t_start * (1.0 - it as f64 / p.iterations as f64);
+        let by_iterations = it as f64 / p.iterations as f64;
+        let by_clock = if cap_s > 0.0 { loop_t0.elapsed().as_secs_f64() / cap_s } else { 0.0 };
+        if !paced_by_clock && by_clock > 0.05 && by_clock > 2.0 * by_iterations {
+            paced_by_clock = true;
+            s.clock_stopped = true;
+        }
+        let progress = if paced_by_clock { by_clock.max(by_iterations) } else { by_iterations };
+        let temp = t_start * (1.0 - progress).max(0.0);
         let f_ref = best.as_ref().map_or(f_cur, |b| b.0);
         if f_new < f_cur - tol::IMPROVEMENT || f_new <= f_ref * (1.0 + temp) {
             f_cur = f_new;
