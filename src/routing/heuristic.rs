@@ -5,6 +5,11 @@
 //! instances can be crossed), and only solutions within D are kept as the best. Deterministic for a
 //! seed and an iteration count (unless the wall-clock cap is hit).
 //!
+//! Above [`HeuristicKnobs::granular_above`] waypoints the local search is granular: moves only
+//! between a waypoint and its k nearest ([`HeuristicKnobs::neighbours`]), priced in O(1) from
+//! per-route prefix lengths, driven by a queue of the waypoints whose arcs changed, so a descent
+//! costs O(k) per waypoint it touches instead of O(n²) per pass; the ruin adds SISR-style strings.
+//!
 //! Move deltas assume a symmetric distance matrix (true for the 3D Euclidean one); every applied
 //! move is re-measured exactly and undone if it did not improve, so an asymmetric matrix only makes
 //! the search weaker, never wrong.
