@@ -122,6 +122,13 @@ pub fn lower_bound(
             columns: cg.columns.len(),
             seconds: t0.elapsed().as_secs_f64(),
         });
+        if let (true, Verdict::Undecided { routes_lb }) = (steps.len() == 1, verdict)
+            && routes_lb < GIVE_UP_SHARE * m
+        {
+            // far from converged near the incumbent: the LP will not be solved in this time;
+            // leave the rest to the solve that follows
+            break;
+        }
         match verdict {
             Verdict::Exceeds { .. } => lo = lo.max(v),
             Verdict::Fits { .. } | Verdict::Undecided { .. } => {
@@ -582,6 +589,10 @@ impl Ord for HeapItem {
 }
 #[derive(Debug, PartialEq, Clone, Copy)]
 struct OrdF(f64);
+
+/// A first test (near the incumbent) that ends undecided with Farley's bound under this share of m
+/// ends the search: seen on the normal-view scenario instances, where no later test decided either.
+const GIVE_UP_SHARE: f64 = 0.9;
 
 /// Columns per pricing call that end at one waypoint.
 const PER_END: usize = 4;

@@ -4,8 +4,8 @@ use serde::Serialize;
 
 use super::solve::{Clock, heuristic_params, to_routes};
 use super::{
-    Formulation, Instance, Objective, Route, SolveStatus, SolverSettings, WarmStart, bounds, heuristic, progress, solve,
-    tol,
+    Formulation, Instance, Objective, Route, SolveStatus, SolverSettings, WarmStart, bounds, heuristic, progress,
+    solve, tol,
 };
 use crate::Result;
 
@@ -88,7 +88,8 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
     let mut proven = true;
     // the sizes to try are not known in advance: a spinner, with the sizing's time left as the ETA
     let bar = progress::Progress::spinner(true, "fleet sizing");
-    let left = |c: &Clock| if c.left().is_finite() { format!("; at most {:.0} s left", c.left()) } else { String::new() };
+    let left =
+        |c: &Clock| if c.left().is_finite() { format!("; at most {:.0} s left", c.left()) } else { String::new() };
     for k in k0..=n {
         bar.message(|| format!("{k} UAVs: heuristic{}", left(&clock)));
         if clock.left() < 0.1 {

@@ -154,7 +154,8 @@ enum Move {
 impl<'a> Search<'a> {
     fn new(inst: &'a Instance, p: &HeuristicParams, k: &HeuristicKnobs, deadline: Instant) -> Self {
         let (n, m) = (inst.n(), inst.fleet.uavs);
-        let near = if k.neighbours == 0 || n <= k.granular_above { Vec::new() } else { neighbour_lists(inst, k.neighbours) };
+        let near =
+            if k.neighbours == 0 || n <= k.granular_above { Vec::new() } else { neighbour_lists(inst, k.neighbours) };
         Search {
             inst,
             obj: p.objective,
@@ -211,7 +212,8 @@ impl<'a> Search<'a> {
         self.st_top = top;
         let mx = top[0].0.max(0.0);
         for (k, &l) in self.lens.iter().enumerate() {
-            self.critical[k] = l >= CRITICAL_D * self.d_max || (self.obj == Objective::MinMax && l >= CRITICAL_MAX * mx);
+            self.critical[k] =
+                l >= CRITICAL_D * self.d_max || (self.obj == Objective::MinMax && l >= CRITICAL_MAX * mx);
         }
     }
 
@@ -425,7 +427,8 @@ impl<'a> Search<'a> {
             }
             // u then v's head reversed, u's tail reversed then v's tail
             let new_a = self.pre[a][i + 1] + d(u, v) + self.pre[b][j + 1];
-            let new_b = self.suffix(a, i + 1) + d(at(ra, i as isize + 1), at(rb, j as isize + 1)) + self.suffix(b, j + 1);
+            let new_b =
+                self.suffix(a, i + 1) + d(at(ra, i as isize + 1), at(rb, j as isize + 1)) + self.suffix(b, j + 1);
             let size_b = (na - i - 1) + (nb - j - 1);
             if (self.allow_empty || size_b > 0) && self.f_with(a, new_a, Some((b, new_b))) < goal {
                 return Some(Move::TwoOptStar { a, i, b, j, rev: true });
@@ -446,16 +449,25 @@ impl<'a> Search<'a> {
         let (p, q) = (at(ra, i as isize - 1), at(ra, i as isize + 1));
         let la = self.lens[a] + self.d(p, q) - self.d(p, u) - self.d(u, q);
         let le = self.d(0, u) + self.d(u, 0);
-        (self.f_with(a, la, Some((e, le))) < f0 - tol::MOVE_GAIN)
-            .then_some(Move::Relocate { a, i, len: 1, b: e, after: -1, rev: false })
+        (self.f_with(a, la, Some((e, le))) < f0 - tol::MOVE_GAIN).then_some(Move::Relocate {
+            a,
+            i,
+            len: 1,
+            b: e,
+            after: -1,
+            rev: false,
+        })
     }
 
     /// Applies `mv` (kept only if the exact f improved). Returns whether kept.
     fn apply(&mut self, mv: Move, f0: f64) -> bool {
         match mv {
             Move::Relocate { a, i, len, b, after, rev } => {
-                let saved: Vec<Vec<usize>> =
-                    if a == b { vec![self.routes[a].clone()] } else { vec![self.routes[a].clone(), self.routes[b].clone()] };
+                let saved: Vec<Vec<usize>> = if a == b {
+                    vec![self.routes[a].clone()]
+                } else {
+                    vec![self.routes[a].clone(), self.routes[b].clone()]
+                };
                 let mut seg: Vec<usize> = self.routes[a].drain(i..i + len).collect();
                 if rev {
                     seg.reverse();
@@ -1175,7 +1187,9 @@ impl HeuristicKnobs {
     /// Rejects knobs that cannot work.
     pub fn validate(&self) -> Result<(), String> {
         if self.neighbours == 1 {
-            return Err("neighbours = 1: the granular search needs at least 2 neighbours (or 0 for the full search)".into());
+            return Err(
+                "neighbours = 1: the granular search needs at least 2 neighbours (or 0 for the full search)".into()
+            );
         }
         Ok(())
     }

@@ -24,6 +24,15 @@ pub(super) fn heuristic_params(objective: Objective, s: &SolverSettings) -> heur
 /// Share of the time left that a heuristic run used as a start may take (its budget is its
 /// iterations; this and `heuristic_time_limit_s` are safety nets only).
 const HEURISTIC_SHARE: f64 = 0.25;
+/// The heuristic's share above `sparse_above` waypoints, where HiGHS's restricted models rarely
+/// improve on the heuristic's routes in the time left (measured at n = 729 and 1,024: the solve
+/// was +2–3.6 % over the heuristic run alone for the same time, benches/README.md).
+const HEURISTIC_SHARE_LARGE: f64 = 0.6;
+
+/// The heuristic's share of the time left, for a start.
+fn heuristic_share(inst: &Instance, settings: &SolverSettings) -> f64 {
+    if inst.n() > settings.sparse_above { HEURISTIC_SHARE_LARGE } else { HEURISTIC_SHARE }
+}
 /// Seconds kept back from HiGHS's time limit for reading its solution and checking the routes.
 const FINISH_MARGIN_S: f64 = 0.25;
 
@@ -249,7 +258,7 @@ fn run_heuristic(
     if settings.warm_start == WarmStart::Heuristic || settings.formulation == Formulation::Heuristic {
         let alone = settings.formulation == Formulation::Heuristic;
         let mut p = heuristic_params(objective, settings);
-        p.time_limit_s = clock.heuristic_cap(settings, if alone { 1.0 } else { HEURISTIC_SHARE });
+        p.time_limit_s = clock.heuristic_cap(settings, if alone { 1.0 } else { heuristic_share(inst, settings) });
         let mut h = heuristic::run(inst, &p);
         if h.is_none() && objective == Objective::MinSum && inst.n() > 0 {
             // the min-max search balances the routes, which finds routes within D where the
@@ -257,7 +266,7 @@ fn run_heuristic(
             // solution within D is the start
             let mut q = heuristic_params(Objective::MinMax, settings);
             q.stop_when_feasible = true;
-            q.time_limit_s = clock.heuristic_cap(settings, if alone { 1.0 } else { HEURISTIC_SHARE });
+            q.time_limit_s = clock.heuristic_cap(settings, if alone { 1.0 } else { heuristic_share(inst, settings) });
             h = heuristic::run(inst, &q).map(|mut s| {
                 s.objective = s.lengths.iter().sum();
                 s
@@ -365,7 +374,16 @@ fn colgen_stage(
     }
     let (seconds, iterations, stopped_by_clock) =
         heur.map_or((0.0, 0, false), |h| (h.seconds, h.iterations, h.stopped_by_clock));
-    Some(HeuristicSolution { routes, lengths, objective, seconds, iterations, stopped_by_clock })
+    let construction_objective = heur.and_then(|h| h.construction_objective);
+    Some(HeuristicSolution {
+        routes,
+        lengths,
+        objective,
+        seconds,
+        iterations,
+        stopped_by_clock,
+        construction_objective,
+    })
 }
 
 /// The heuristic's solution as the result (formulation `heuristic`).
