@@ -144,8 +144,8 @@ pub fn lower_bound(
 }
 
 /// An incumbent from the column pool: at most m elementary routes of the pool, each shorter than
-/// `below`, that partition the waypoints (a set-partitioning MILP in HiGHS, least total length
-/// first), then repeated below the new longest route while time is left. `None` when the pool
+/// `below`, that cover the waypoints (a set-covering MILP in HiGHS, least total length first;
+/// repeats are then dropped), then repeated below the new longest route while time is left. `None` when the pool
 /// holds no such cover (or HiGHS finds none in time).
 pub fn pool_incumbent(
     inst: &Instance,
@@ -182,7 +182,7 @@ pub fn pool_incumbent(
             break;
         }
         for r in rows {
-            pb.add_row(1.0..=1.0, r);
+            pb.add_row(1.0.., r);
         }
         pb.add_row(..=m, vars.iter().map(|&c| (c, 1.0)));
         let ro = super::milp::RunOpts {
@@ -195,8 +195,9 @@ pub fn pool_incumbent(
         };
         let Ok(out) = super::milp::run(pb, None, &ro) else { break };
         let Some(x) = out.cols else { break };
-        let routes: Vec<Vec<usize>> =
+        let mut routes: Vec<Vec<usize>> =
             cols.iter().zip(&x).filter(|&(_, &v)| v > 0.5).map(|((r, _), _)| (*r).clone()).collect();
+        drop_repeats(inst, &mut routes);
         let longest = routes.iter().map(|r| super::result::route_length(inst, r)).fold(0.0, f64::max);
         if longest >= cap {
             break;
@@ -205,6 +206,28 @@ pub fn pool_incumbent(
         best = Some((longest, routes));
     }
     best.map(|b| b.1)
+}
+
+/// A cover into a partition: a waypoint in several routes stays only in the one that is shortest
+/// with it (it leaves the longer ones first; a shortcut never lengthens a route under the triangle
+/// inequality, and the caller measures the result anyway).
+fn drop_repeats(inst: &Instance, routes: &mut [Vec<usize>]) {
+    let n = inst.n();
+    loop {
+        let mut count = vec![0usize; n + 1];
+        for r in routes.iter() {
+            for &i in r {
+                count[i] += 1;
+            }
+        }
+        let Some(i) = (1..=n).find(|&i| count[i] > 1) else { return };
+        let longest = (0..routes.len()).filter(|&k| routes[k].contains(&i)).max_by(|&a, &b| {
+            super::result::route_length(inst, &routes[a]).total_cmp(&super::result::route_length(inst, &routes[b]))
+        });
+        if let Some(k) = longest {
+            routes[k].retain(|&j| j != i);
+        }
+    }
 }
 
 /// Visits no waypoint twice (ng-routes may).
