@@ -108,7 +108,11 @@ pub fn lower_bound(
     let m = inst.fleet.uavs as f64;
     while Instant::now() < deadline && (ceiling - lo) > o.resolution_rel * hi.abs().max(1.0) {
         // first just below the incumbent (proving it optimal), then bisect
-        let v = if first { hi * (1.0 - o.resolution_rel) } else { 0.5 * (lo + ceiling) };
+        let v = if first && (hi - lo) <= NEAR_REL * hi.abs() {
+            hi * (1.0 - o.resolution_rel)
+        } else {
+            0.5 * (lo + ceiling)
+        };
         first = false;
         // each test gets half the time left: an undecided test near the incumbent leaves time
         // for the lower route bounds, where z(v) > m is easier to show
@@ -612,6 +616,10 @@ impl Ord for HeapItem {
 }
 #[derive(Debug, PartialEq, Clone, Copy)]
 struct OrdF(f64);
+
+/// The first test is just below the incumbent only when the bound is already this close (relative);
+/// otherwise bisection starts at the midpoint, where z(v) > m is quicker to show.
+const NEAR_REL: f64 = 0.01;
 
 /// A first test (near the incumbent) that ends undecided with Farley's bound under this share of m
 /// ends the search: seen on the normal-view scenario instances, where no later test decided either.
