@@ -107,7 +107,7 @@ pub fn lower_bound(
     let mut first = true;
     let m = inst.fleet.uavs as f64;
     while Instant::now() < deadline && (ceiling - lo) > o.resolution_rel * hi.abs().max(1.0) {
-        // first just below the incumbent (proving it optimal), then bisect
+        // first just below the incumbent (proving it optimal) when the bound is near it, else bisect
         let v = if first && (hi - lo) <= NEAR_REL * hi.abs() {
             hi * (1.0 - o.resolution_rel)
         } else {
