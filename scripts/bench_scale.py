@@ -75,25 +75,8 @@ PYVRP_SCALE = 1000  # metres -> millimetres, as in scripts/pyvrp_compare.py
 
 def pyvrp_data(inst):
     """The PyVRP ProblemData of scripts/pyvrp_compare.py's model (distances rounded up to mm)."""
-    from pyvrp import Model
-    n = len(inst["waypoints"])
-    size = inst["dist"]["size"]
-    data = inst["dist"]["data"]
-    m = Model()
-    locs = [m.add_location(x=inst["depot"][0], y=inst["depot"][1], name="depot")]
-    locs += [m.add_location(x=w[0], y=w[1], name=f"wp{k + 1}") for k, w in enumerate(inst["waypoints"])]
-    depot = m.add_depot(locs[0])
-    for k in range(1, n + 1):
-        m.add_client(locs[k])
-    fleet = inst["fleet"]
-    m.add_vehicle_type(num_available=fleet["uavs"], max_distance=int(fleet["route_bound_m"] * PYVRP_SCALE),
-                       start_depot=depot, end_depot=depot)
-    for i in range(n + 1):
-        for j in range(n + 1):
-            if i != j:
-                dij = int(-(-data[i * size + j] * PYVRP_SCALE // 1))
-                m.add_edge(locs[i], locs[j], distance=dij, duration=dij)
-    return m.data()
+    from pyvrp_compare import build_model
+    return build_model(inst).data()
 
 
 def pyvrp_lengths(inst, best):

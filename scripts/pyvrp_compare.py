@@ -24,14 +24,14 @@ import time
 SCALE = 1000  # metres -> millimetres
 
 
-def solve(inst, time_limit, seed):
+def build_model(inst):
+    """The PyVRP model of `inst`: its float distances in mm, rounded up (an accepted route is within D
+    in metres too), and max_distance = D in mm, rounded down (never looser than D)."""
     from pyvrp import Model
-    from pyvrp.stop import MaxRuntime
 
     n = len(inst["waypoints"])
     size = inst["dist"]["size"]
     data = inst["dist"]["data"]
-    d = lambda i, j: data[i * size + j]
     fleet = inst["fleet"]
     m = Model()
     locs = [m.add_location(x=inst["depot"][0], y=inst["depot"][1], name="depot")]
@@ -41,16 +41,27 @@ def solve(inst, time_limit, seed):
         m.add_client(locs[k])
     m.add_vehicle_type(
         num_available=fleet["uavs"],
-        max_distance=int(fleet["route_bound_m"] * SCALE),  # floor: never looser than D
+        max_distance=int(fleet["route_bound_m"] * SCALE),
         start_depot=depot,
         end_depot=depot,
     )
     for i in range(n + 1):
         for j in range(n + 1):
             if i != j:
-                # round up so an accepted route is within D in metres too
-                dij = int(-(-d(i, j) * SCALE // 1))
+                dij = int(-(-data[i * size + j] * SCALE // 1))
                 m.add_edge(locs[i], locs[j], distance=dij, duration=dij)
+    return m
+
+
+def solve(inst, time_limit, seed):
+    from pyvrp.stop import MaxRuntime
+
+    n = len(inst["waypoints"])
+    size = inst["dist"]["size"]
+    data = inst["dist"]["data"]
+    d = lambda i, j: data[i * size + j]
+    fleet = inst["fleet"]
+    m = build_model(inst)
     t0 = time.time()
     res = m.solve(stop=MaxRuntime(time_limit), seed=seed, display=False)
     secs = time.time() - t0

@@ -219,6 +219,16 @@ impl<'a> Search<'a> {
 
     /// f with route `a` at length `la` and route `b` (if any) at `lb`: O(1) from the statistics.
     #[inline]
+    /// [`Self::f_with`] after route a's length changes by `da` and route b's by `db` (both on a
+    /// when a = b).
+    fn f_moved(&self, a: usize, da: f64, b: usize, db: f64) -> f64 {
+        if a == b {
+            self.f_with(a, self.lens[a] + da + db, None)
+        } else {
+            self.f_with(a, self.lens[a] + da, Some((b, self.lens[b] + db)))
+        }
+    }
+
     fn f_with(&self, a: usize, la: f64, b: Option<(usize, f64)>) -> f64 {
         let ex = |l: f64| (l - self.d_max).max(0.0);
         let mut sum = self.st_sum - self.lens[a] + la;
@@ -367,11 +377,7 @@ impl<'a> Search<'a> {
                     }
                     let (first, last) = if rev { (se, s0) } else { (s0, se) };
                     let ins = base + d(w, first) + int + d(last, w2);
-                    let fv = if a == b {
-                        self.f_with(a, self.lens[a] + rem + ins, None)
-                    } else {
-                        self.f_with(a, self.lens[a] + rem, Some((b, self.lens[b] + ins)))
-                    };
+                    let fv = self.f_moved(a, rem, b, ins);
                     if fv < goal {
                         return Some(Move::Relocate { a, i, len, b, after, rev });
                     }
@@ -391,11 +397,7 @@ impl<'a> Search<'a> {
                 let (ia, ib) = (self.seg_len(a, i, la), self.seg_len(b, j, lb));
                 let da = -d(pa, a0) - d(ae, xa) - ia + d(pa, b0) + ib + d(be, xa);
                 let db = -d(pb, b0) - d(be, xb) - ib + d(pb, a0) + ia + d(ae, xb);
-                let fv = if a == b {
-                    self.f_with(a, self.lens[a] + da + db, None)
-                } else {
-                    self.f_with(a, self.lens[a] + da, Some((b, self.lens[b] + db)))
-                };
+                let fv = self.f_moved(a, da, b, db);
                 if fv < goal {
                     return Some(Move::Swap { a, i, la, b, j, lb });
                 }
@@ -647,11 +649,7 @@ impl<'a> Search<'a> {
                                 }
                                 let (first, last, int) = if rev { (sl, s0, int_r) } else { (s0, sl, int_f) };
                                 let ins = base + self.d(p, first) + int + self.d(last, q);
-                                let fv = if b == a {
-                                    self.f_with(a, self.lens[a] + rem + ins, None)
-                                } else {
-                                    self.f_with(a, self.lens[a] + rem, Some((b, self.lens[b] + ins)))
-                                };
+                                let fv = self.f_moved(a, rem, b, ins);
                                 if fv < best.0 {
                                     best = (fv, a, i, l, b, slot, rev);
                                     if self.first_improvement {
