@@ -15,6 +15,7 @@ pub mod instance;
 mod milp;
 pub mod progress;
 pub mod result;
+pub mod scale_bound;
 pub mod settings;
 mod solve;
 pub mod tol;

@@ -153,6 +153,14 @@ pub struct LowerBounds {
     /// Min-max: the column-generation bound on the longest route ([`super::colgen`]), when run.
     #[serde(default)]
     pub colgen_m: Option<f64>,
+    /// Min-sum: the Lagrangian forest bound with nested depot cuts on the total
+    /// ([`super::scale_bound::radial_lagrangian`]), when computed.
+    #[serde(default)]
+    pub radial_total_m: Option<f64>,
+    /// Min-max: the bound on the longest route from it by bisection on the route bound
+    /// ([`super::scale_bound::minmax_bound`]), when computed.
+    #[serde(default)]
+    pub radial_longest_m: Option<f64>,
     /// The best of these and HiGHS's bound, for the objective solved.
     pub best: f64,
 }
@@ -247,6 +255,9 @@ pub struct SolveResult {
     /// The longest route of the column pool's incumbent, when it beat the heuristic's.
     #[serde(default)]
     pub colgen_incumbent: Option<f64>,
+    /// Seconds of the radial bound stage ([`super::scale_bound`]), when it ran.
+    #[serde(default)]
+    pub radial_seconds: Option<f64>,
     /// Whether HiGHS accepted the heuristic start as feasible (when one was given).
     pub start_accepted: Option<bool>,
     pub routes: Vec<Route>,

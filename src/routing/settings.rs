@@ -159,6 +159,11 @@ pub struct SolverSettings {
     pub colgen_share: f64,
     /// The column-generation bound runs up to this many waypoints (its pricing table grows as n²).
     pub colgen_max_waypoints: usize,
+    /// Above this many waypoints the radial bound stage runs ([`super::scale_bound`]: the forest
+    /// bound with nested depot cuts, which prices in the deadheading D forces), after the
+    /// heuristic, with at most `radial_share` of the time left (0 = skip).
+    pub radial_above: usize,
+    pub radial_share: f64,
 }
 
 impl Default for SolverSettings {
@@ -184,6 +189,8 @@ impl Default for SolverSettings {
             neighbours: 12,
             colgen_share: 0.6,
             colgen_max_waypoints: 150,
+            radial_above: 250,
+            radial_share: 0.3,
         }
     }
 }
@@ -236,6 +243,9 @@ impl SolverSettings {
         }
         if !(0.0..1.0).contains(&self.colgen_share) {
             return bad("colgen_share", format!("{} must be in [0, 1)", self.colgen_share));
+        }
+        if !(0.0..1.0).contains(&self.radial_share) {
+            return bad("radial_share", format!("{} must be in [0, 1)", self.radial_share));
         }
         if self.colgen_max_waypoints > 2000 {
             return bad("colgen_max_waypoints", format!("{} must be at most 2000", self.colgen_max_waypoints));

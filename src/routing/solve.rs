@@ -7,7 +7,7 @@ use std::time::Instant;
 use super::heuristic::{self, HeuristicSolution};
 use super::result::{self, BisectionProbe, LowerBounds, ModelSize, Route, SolveResult, SolveStatus, TrajectoryPoint};
 use super::settings::{Formulation, Objective, ProbeModel, SolverSettings, WarmStart};
-use super::{CheckReport, Instance, bounds, checker, colgen, milp, tol};
+use super::{CheckReport, Instance, bounds, checker, colgen, milp, scale_bound, tol};
 use crate::Result;
 
 pub(super) fn heuristic_params(objective: Objective, s: &SolverSettings) -> heuristic::HeuristicParams {
@@ -117,6 +117,7 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
     }
     let heur = run_heuristic(inst, objective, settings, &mut res, &clock);
     lagrangian_stage(inst, settings, heur.as_ref(), &mut lb, &clock);
+    radial_stage(inst, objective, settings, &mut res, heur.as_ref(), &mut lb, &clock);
     let mut heur = heur;
     if objective == Objective::MinMax && settings.formulation != Formulation::Heuristic {
         if let Some(better) = colgen_stage(inst, settings, &mut res, heur.as_ref(), &mut lb, &clock) {
@@ -194,6 +195,8 @@ fn initial_bounds(inst: &Instance, objective: Objective) -> LowerBounds {
         minsum_highs_bound: None,
         lagrangian_m: None,
         colgen_m: None,
+        radial_total_m: None,
+        radial_longest_m: None,
         best: 0.0,
     }
 }
@@ -235,6 +238,7 @@ fn empty_result(inst: &Instance, objective: Objective, settings: &SolverSettings
         colgen: Vec::new(),
         colgen_seconds: None,
         colgen_incumbent: None,
+        radial_seconds: None,
         start_accepted: None,
         routes: Vec::new(),
         checked: false,
@@ -317,13 +321,55 @@ fn lagrangian_stage(
 }
 
 /// The best combinatorial bound on the longest route: the farthest round trip, a min-sum bound / m,
-/// the Lagrangian bound / m and the column-generation bound.
+/// the Lagrangian bound / m, the column-generation bound and the radial bound.
 fn minmax_lower(lb: &LowerBounds, m: usize) -> f64 {
     let per = |v: Option<f64>| v.unwrap_or(0.0) / m.max(1) as f64;
     lb.farthest_round_trip_m
         .max(lb.minsum_over_m.unwrap_or(0.0))
         .max(per(lb.lagrangian_m))
         .max(lb.colgen_m.unwrap_or(0.0))
+        .max(lb.radial_longest_m.unwrap_or(0.0))
+}
+
+/// Subgradient iterations of the radial bound for min-sum, and per route bound probed for min-max
+/// (O(n²) each: about 4 ms at n = 1,024; measured in benches/README.md).
+const RADIAL_ITERS: usize = 1000;
+const RADIAL_PROBE_ITERS: usize = 300;
+
+/// Above `radial_above` waypoints: the radial bound ([`scale_bound`]) into `lb` with at most
+/// `radial_share` of the time left. Min-sum: the bound on the total at D (Polyak target the
+/// heuristic's total); min-max: the bisection on the route bound between the best bound so far and
+/// the heuristic's longest route (or D).
+fn radial_stage(
+    inst: &Instance,
+    objective: Objective,
+    settings: &SolverSettings,
+    res: &mut SolveResult,
+    heur: Option<&HeuristicSolution>,
+    lb: &mut LowerBounds,
+    clock: &Clock,
+) {
+    if settings.radial_share <= 0.0 || inst.n() <= settings.radial_above || inst.n() == 0 {
+        return;
+    }
+    let t0 = Instant::now();
+    let deadline = t0 + std::time::Duration::from_secs_f64((settings.radial_share * clock.left()).clamp(0.0, 1e6));
+    let allow_empty = settings.allow_empty_routes;
+    match objective {
+        Objective::MinSum => {
+            let upper = heur.map(|h| h.lengths.iter().sum::<f64>());
+            let d = inst.fleet.route_bound_m;
+            let r = scale_bound::radial_lagrangian(inst, allow_empty, d, upper, None, RADIAL_ITERS, deadline);
+            lb.radial_total_m = Some(r.value);
+        }
+        Objective::MinMax => {
+            let lo = minmax_lower(lb, inst.fleet.uavs);
+            let hi = heur.map_or(inst.fleet.route_bound_m, |h| h.objective);
+            let r = scale_bound::minmax_bound(inst, allow_empty, lo, hi, RADIAL_PROBE_ITERS, deadline);
+            lb.radial_longest_m = Some(r.value);
+        }
+    }
+    res.radial_seconds = Some(t0.elapsed().as_secs_f64());
 }
 
 /// Min-max: the column-generation bound on the longest route ([`colgen::lower_bound`]) into `lb`,
@@ -910,6 +956,9 @@ fn best_bound(res: &mut SolveResult, lb: &mut LowerBounds) {
             if let Some(b) = lb.lagrangian_m {
                 cands.push((b, "lagrangian"));
             }
+            if let Some(b) = lb.radial_total_m {
+                cands.push((b, "radial_lagrangian"));
+            }
         }
         Objective::MinMax => {
             cands.push((lb.farthest_round_trip_m, "farthest_round_trip"));
@@ -921,6 +970,9 @@ fn best_bound(res: &mut SolveResult, lb: &mut LowerBounds) {
             }
             if let Some(b) = lb.colgen_m {
                 cands.push((b, "colgen"));
+            }
+            if let Some(b) = lb.radial_longest_m {
+                cands.push((b, "radial_lagrangian_bisection"));
             }
         }
     }

@@ -1,0 +1,475 @@
+//! A Lagrangian bound for large instances that sees the route bound D: the forest bound of
+//! [`super::bounds::lagrangian`] with nested depot cuts ("radial" cuts) relaxed beside the degrees.
+//!
+//! Rank the waypoints by ρ_j = min(sp(0, j), sp(j, 0)), their shortest-path distance from the depot
+//! (Dijkstra on the matrix as given; no triangle inequality assumed), and let A_t be the depot with
+//! the t nearest waypoints, B_t the other n − t. Every route that visits B_t leaves and re-enters
+//! A_t, so the route set has at least 2 N_t edges across the cut (A_t, B_t), N_t any lower bound on
+//! the number of routes that visit B_t. A route visiting q waypoints of B_t is at least
+//! 2 s_t + (q − 1) δ_t long (s_t = min_{B_t} ρ, δ_t = the least length of an edge into a waypoint of
+//! B_t: the route reaches its first B_t waypoint from the depot, returns from its last, and enters
+//! every other one by an edge), so within D it visits at most q_t = ⌊(D − 2 s_t) / δ_t⌋ + 1 and
+//! N_t = ⌈|B_t| / q_t⌉.
+//!
+//! Relaxing the cut constraints x(δ(A_t)) ≥ 2 N_t with multipliers g_t ≥ 0 beside the degree
+//! multipliers λ turns every edge weight into w_ij + λ_i + λ_j − |φ_i − φ_j|, φ the potential
+//! φ_i = Σ_{t < rank i} g_t (φ_0 = 0), and adds 2 Σ_t g_t N_t: with g = 0 this is the forest bound
+//! exactly. The relaxed problem is the same forest plus 2k depot edge ends (valid for any weights,
+//! negative too), so every (λ, g ≥ 0) gives a valid bound on the total length of routes within D.
+//! Where D binds, the cuts near the depot are crossed by many routes while the forest attaches only
+//! its 2k depot ends there: the potential prices that deadheading in.
+
+use std::time::Instant;
+
+use super::{Instance, bounds, tol};
+
+/// The outcome of [`radial_lagrangian`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct RadialBound {
+    /// The best bound found on the total length, metres.
+    pub value: f64,
+    /// Subgradient iterations done.
+    pub iterations: usize,
+    /// The plain forest bound at the same iterations' start (g = 0 at the first iteration), metres.
+    pub first_value: f64,
+    /// The largest N_t: the most routes some cut must see.
+    pub max_routes_needed: usize,
+    pub seconds: f64,
+}
+
+/// The nested cuts of `inst` for route bound `route_bound`: the waypoints in rank order (nearest
+/// the depot first) and N_t for t = 0..n (N_t for the cut after the first t waypoints).
+pub(crate) fn radial_cuts(inst: &Instance, route_bound: f64) -> (Vec<usize>, Vec<f64>) {
+    let n = inst.n();
+    let from = dijkstra(inst, false);
+    let to = dijkstra(inst, true);
+    let rho: Vec<f64> = (0..=n).map(|j| from[j].min(to[j])).collect();
+    let mut order: Vec<usize> = (1..=n).collect();
+    order.sort_by(|&a, &b| rho[a].total_cmp(&rho[b]).then(a.cmp(&b)));
+    // least edge into each waypoint from another waypoint
+    let nn_in: Vec<f64> = (0..=n)
+        .map(|j| if j == 0 { 0.0 } else { (1..=n).filter(|&k| k != j).map(|k| inst.d(k, j)).fold(f64::INFINITY, f64::min) })
+        .collect();
+    let cap = route_bound * (1.0 + tol::LENGTH_REL);
+    let mut need = vec![0.0; n];
+    // suffix minima over ranks t..n-1 (B_t = order[t..])
+    let mut delta = f64::INFINITY;
+    for t in (0..n).rev() {
+        let j = order[t];
+        delta = delta.min(nn_in[j]);
+        let s = rho[j]; // order is by rho, so the least rho of B_t is at rank t
+        let size = (n - t) as f64;
+        let room = cap - 2.0 * s;
+        let q = if room < 0.0 {
+            1.0 // out of reach: the precheck reports it; one route at least
+        } else if delta.is_finite() && delta > 0.0 {
+            (room / delta * (1.0 + 1e-9)).floor() + 1.0
+        } else {
+            size
+        };
+        need[t] = ((size / q) * (1.0 - tol::CEIL_REL)).ceil().max(1.0);
+    }
+    (order, need)
+}
+
+/// Shortest-path distances from the depot (or, with `reverse`, to it) over the full matrix.
+fn dijkstra(inst: &Instance, reverse: bool) -> Vec<f64> {
+    let size = inst.n() + 1;
+    let mut dist = vec![f64::INFINITY; size];
+    let mut done = vec![false; size];
+    dist[0] = 0.0;
+    for _ in 0..size {
+        let mut u = usize::MAX;
+        let mut bu = f64::INFINITY;
+        for v in 0..size {
+            if !done[v] && dist[v] < bu {
+                bu = dist[v];
+                u = v;
+            }
+        }
+        if u == usize::MAX {
+            break;
+        }
+        done[u] = true;
+        for v in 0..size {
+            if !done[v] {
+                let c = bu + if reverse { inst.d(v, u) } else { inst.d(u, v) };
+                if c < dist[v] {
+                    dist[v] = c;
+                }
+            }
+        }
+    }
+    dist
+}
+
+/// The bound on the total length of at most m routes within `route_bound` from the depot (k between
+/// ⌈MST / D⌉, or m without empty routes, and m), by subgradient on (λ, g) as in
+/// [`bounds::lagrangian`]: Polyak steps toward `upper`, deflection, the step factor halved after 20
+/// iterations without progress. At most `max_iters` iterations and until `deadline`, or until the
+/// bound exceeds `stop_above`. O(n²) each.
+pub fn radial_lagrangian(
+    inst: &Instance,
+    allow_empty: bool,
+    route_bound: f64,
+    upper: Option<f64>,
+    stop_above: Option<f64>,
+    max_iters: usize,
+    deadline: Instant,
+) -> RadialBound {
+    let t0 = Instant::now();
+    let n = inst.n();
+    let m = inst.fleet.uavs.max(1);
+    if n == 0 {
+        return RadialBound { value: 0.0, iterations: 0, first_value: 0.0, max_routes_needed: 0, seconds: 0.0 };
+    }
+    let k_hi = m.min(n);
+    let k_lo = if allow_empty {
+        let mst = bounds::mst_length(inst);
+        (((mst / route_bound) * (1.0 - tol::CEIL_REL)).ceil() as usize).clamp(1, k_hi)
+    } else {
+        k_hi
+    };
+    let (order, need) = radial_cuts(inst, route_bound);
+    let mut rank = vec![0usize; n + 1];
+    for (t, &j) in order.iter().enumerate() {
+        rank[j] = t + 1;
+    }
+    let max_need = need.iter().fold(0.0f64, |a, &b| a.max(b)) as usize;
+    // waypoint indices in rank order make the weights' lookups local; w is symmetrised
+    let size = n + 1;
+    let mut w = vec![0.0f64; size * size];
+    let node = |r: usize| if r == 0 { 0 } else { order[r - 1] };
+    for a in 0..size {
+        for b in 0..size {
+            let (i, j) = (node(a), node(b));
+            w[a * size + b] = inst.d(i, j).min(inst.d(j, i));
+        }
+    }
+    // from here on nodes are ranks 0..=n (0 the depot)
+    let mut lambda = vec![0.0; size];
+    let mut g = vec![0.0; n]; // g_t for cut t (A_t = ranks 0..=t)
+    let mut dir_l = vec![0.0; size];
+    let mut dir_g = vec![0.0; n];
+    let mut best = f64::NEG_INFINITY;
+    let mut first_value = f64::NAN;
+    let mut mu = 2.0;
+    let mut since_best = 0;
+    let mut iterations = 0;
+    let mut phi = vec![0.0; size];
+    let mut cross = vec![0i64; n + 1];
+    for it in 0..max_iters.max(1) {
+        if it > 0 && Instant::now() >= deadline {
+            break;
+        }
+        iterations = it + 1;
+        for r in 1..=n {
+            phi[r] = phi[r - 1] + g[r - 1];
+        }
+        let (forest, deg, edges) = relaxed(n, k_lo, k_hi, &lambda, &phi, &w);
+        let cut_term: f64 = 2.0 * g.iter().zip(&need).map(|(a, b)| a * b).sum::<f64>();
+        let value = forest - 2.0 * lambda[1..].iter().sum::<f64>() + cut_term;
+        if it == 0 {
+            first_value = value;
+        }
+        // crossings of every cut by the relaxation's edges (depot ends included)
+        cross.iter_mut().for_each(|c| *c = 0);
+        for &(a, b) in &edges {
+            let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+            cross[lo] += 1;
+            cross[hi] -= 1;
+        }
+        let mut run = 0i64;
+        let mut sub_g = vec![0.0; n];
+        for t in 0..n {
+            run += cross[t];
+            sub_g[t] = 2.0 * need[t] - run as f64;
+        }
+        let raw_l: f64 = (1..=n).map(|i| (deg[i] as f64 - 2.0).powi(2)).sum();
+        for i in 1..=n {
+            dir_l[i] = (deg[i] as f64 - 2.0) + 0.5 * dir_l[i];
+        }
+        let mut raw_g = 0.0;
+        for t in 0..n {
+            // a multiplier at 0 with a negative subgradient stays at 0: no direction there
+            let s = if g[t] <= 0.0 && sub_g[t] < 0.0 { 0.0 } else { sub_g[t] };
+            raw_g += s * s;
+            dir_g[t] = s + 0.5 * dir_g[t];
+        }
+        if value > best + 1e-9 * value.abs().max(1.0) {
+            best = value;
+            since_best = 0;
+            if stop_above.is_some_and(|s| best > s) {
+                break;
+            }
+        } else {
+            since_best += 1;
+            if since_best >= 20 {
+                mu *= 0.5;
+                since_best = 0;
+            }
+        }
+        if raw_l + raw_g == 0.0 || mu < 1e-6 {
+            break;
+        }
+        let norm2: f64 = dir_l[1..].iter().map(|v| v * v).sum::<f64>() + dir_g.iter().map(|v| v * v).sum::<f64>();
+        let target = upper.filter(|u| *u > best).unwrap_or(best.abs().max(1.0) * 1.05);
+        let step = mu * (target - value).max(1e-9 * target.abs()) / norm2.max(1e-12);
+        for i in 1..=n {
+            lambda[i] += step * dir_l[i];
+        }
+        for t in 0..n {
+            g[t] = (g[t] + step * dir_g[t]).max(0.0);
+        }
+    }
+    RadialBound {
+        value: best.max(0.0),
+        iterations,
+        first_value,
+        max_routes_needed: max_need,
+        seconds: t0.elapsed().as_secs_f64(),
+    }
+}
+
+/// The relaxation at (λ, φ) over rank-ordered nodes: the forest of n − k edges plus 2k depot ends
+/// under w_ab + λ_a + λ_b − |φ_a − φ_b| (depot ends w_0a + λ_a − φ_a), the best k; its value
+/// (without the constants), every waypoint's degree and the chosen edges (depot ends as (0, a)).
+fn relaxed(
+    n: usize,
+    k_lo: usize,
+    k_hi: usize,
+    lambda: &[f64],
+    phi: &[f64],
+    w: &[f64],
+) -> (f64, Vec<usize>, Vec<(usize, usize)>) {
+    let size = n + 1;
+    let mut in_tree = vec![false; size];
+    let mut key = vec![f64::INFINITY; size];
+    let mut parent = vec![0usize; size];
+    key[1] = 0.0;
+    let mut tree_edges: Vec<(f64, usize, usize)> = Vec::with_capacity(n);
+    for _ in 0..n {
+        let mut u = 0;
+        let mut bu = f64::INFINITY;
+        for v in 1..=n {
+            if !in_tree[v] && key[v] < bu {
+                bu = key[v];
+                u = v;
+            }
+        }
+        if u == 0 {
+            break;
+        }
+        in_tree[u] = true;
+        if parent[u] != 0 {
+            tree_edges.push((bu, parent[u], u));
+        }
+        let row = &w[u * size..(u + 1) * size];
+        let (lu, pu) = (lambda[u], phi[u]);
+        for v in 1..=n {
+            if !in_tree[v] {
+                let c = row[v] + lu + lambda[v] - (pu - phi[v]).abs();
+                if c < key[v] {
+                    key[v] = c;
+                    parent[v] = u;
+                }
+            }
+        }
+    }
+    tree_edges.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    let tree: f64 = tree_edges.iter().map(|e| e.0).sum();
+    let mut depot: Vec<(f64, usize)> = (1..=n).map(|a| (w[a] + lambda[a] - phi[a], a)).collect();
+    depot.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    let mut best: Option<(f64, usize)> = None;
+    let mut dropped = 0.0;
+    for k in 1..=k_hi {
+        if k > 1 {
+            dropped += tree_edges.get(k - 2).map_or(0.0, |e| e.0);
+        }
+        if k < k_lo {
+            continue;
+        }
+        // the 2k cheapest depot ends, each waypoint twice: the k cheapest waypoints, doubled
+        let c: f64 = 2.0 * depot.iter().take(k).map(|e| e.0).sum::<f64>();
+        let v = tree - dropped + c;
+        if best.is_none_or(|b| v < b.0) {
+            best = Some((v, k));
+        }
+    }
+    let (v, k) = best.unwrap_or((0.0, k_lo));
+    let mut deg = vec![0usize; size];
+    let mut edges = Vec::with_capacity(n + k);
+    for &(_, a, b) in tree_edges.iter().skip(k - 1) {
+        deg[a] += 1;
+        deg[b] += 1;
+        edges.push((a, b));
+    }
+    for &(_, a) in depot.iter().take(k) {
+        deg[a] += 2;
+        edges.push((0, a));
+        edges.push((0, a));
+    }
+    (v, deg, edges)
+}
+
+/// The outcome of [`minmax_bound`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct MinmaxRadial {
+    /// A valid lower bound on the longest route L*.
+    pub value: f64,
+    /// The route bounds v tried, each with its bound on the total of routes ≤ v.
+    pub probes: Vec<(f64, f64)>,
+    pub seconds: f64,
+}
+
+/// A lower bound on the longest route from [`radial_lagrangian`] at route bounds v ≤ D: if every
+/// route were ≤ v, the total would be at most m·v and at least the bound B(v) on routes ≤ v, so
+/// L* ≥ min(v, B(v) / m) for every v. Bisection on v in [lo, hi] for the largest v with
+/// B(v) > m·v (each probe stops as soon as it shows that), `iters` iterations per probe, until
+/// `deadline`; `lo` (a bound already known) is returned when no probe beats it.
+pub fn minmax_bound(
+    inst: &Instance,
+    allow_empty: bool,
+    lo: f64,
+    hi: f64,
+    iters: usize,
+    deadline: Instant,
+) -> MinmaxRadial {
+    let t0 = Instant::now();
+    let m = inst.fleet.uavs.max(1) as f64;
+    let d_max = inst.fleet.route_bound_m;
+    let mut best = lo;
+    let (mut a, mut b) = (lo, hi.min(d_max));
+    let mut probes = Vec::new();
+    // the first probe at the top: B(D) / m is the min-sum bound divided
+    let mut v = b;
+    while Instant::now() < deadline && inst.n() > 0 && b > a {
+        let target = m * v;
+        let r = radial_lagrangian(inst, allow_empty, v, None, Some(target * (1.0 + 1e-9)), iters, deadline);
+        probes.push((v, r.value));
+        best = best.max(v.min(r.value / m));
+        if r.value > target * (1.0 + 1e-9) {
+            a = v;
+        } else {
+            b = v;
+        }
+        a = a.max(best);
+        if b - a <= 1e-3 * b {
+            break;
+        }
+        v = 0.5 * (a + b);
+    }
+    MinmaxRadial { value: best, probes, seconds: t0.elapsed().as_secs_f64() }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::path::Path;
+
+    /// Measurements on the scale bench's instances (results/bench/scale/, written by
+    /// scripts/bench_scale.py): `cargo test --lib scale_bound::tests::measure -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn measure() {
+        for (name, best) in [("scale306", 47106.0), ("scale729", 114609.8), ("scale1024", 162144.0)] {
+            let p = format!("results/bench/scale/{name}.instance.json");
+            if !Path::new(&p).exists() {
+                continue;
+            }
+            let inst = Instance::load_json(Path::new(&p)).unwrap();
+            let far = Instant::now() + std::time::Duration::from_secs(120);
+            let t = Instant::now();
+            let lag = bounds::lagrangian(&inst, true, Some(best), 3000, far);
+            let t_lag = t.elapsed().as_secs_f64();
+            for iters in [1000, 3000] {
+                let r = radial_lagrangian(&inst, true, inst.fleet.route_bound_m, Some(best), None, iters, far);
+                println!(
+                    "{name}: best {best} forest {:.1} ({t_lag:.1} s) radial[{iters}] {:.1} gap {:.4} (first {:.1}, {} its, {:.1} s, max N_t {})",
+                    lag.value, r.value, 1.0 - r.value / best, r.first_value, r.iterations, r.seconds, r.max_routes_needed
+                );
+            }
+        }
+    }
+
+    /// Min-max: the bisection on v at the scale instances.
+    #[test]
+    #[ignore]
+    fn measure_minmax() {
+        for (name, best) in [("scale306", 7940.7), ("scale729", 10506.3), ("scale1024", 12254.8)] {
+            let p = format!("results/bench/scale/{name}.instance.json");
+            if !Path::new(&p).exists() {
+                continue;
+            }
+            let inst = Instance::load_json(Path::new(&p)).unwrap();
+            let (_, frt) = bounds::farthest_round_trip(&inst);
+            for iters in [300, 1000] {
+                let far = Instant::now() + std::time::Duration::from_secs(30);
+                let r = minmax_bound(&inst, true, frt, best, iters, far);
+                println!(
+                    "{name}: best {best} frt {frt:.1} radial-minmax[{iters}] {:.1} gap {:.4} ({:.1} s) probes {:?}",
+                    r.value,
+                    1.0 - r.value / best,
+                    r.seconds,
+                    r.probes.iter().map(|p| (p.0.round(), p.1.round())).collect::<Vec<_>>()
+                );
+            }
+        }
+    }
+
+    /// Candidates (a) and (b) at n = 306: the two-commodity LP on all arcs (HiGHS IPM, crossover
+    /// off) and the column-generation bound of [`super::super::colgen`] for min-max.
+    #[test]
+    #[ignore]
+    fn measure_lp_colgen() {
+        let inst = Instance::load_json(Path::new("results/bench/scale/scale306.instance.json")).unwrap();
+        let lag = bounds::lagrangian(&inst, true, None, 3000, Instant::now() + std::time::Duration::from_secs(60));
+        let min_routes = ((lag.value / inst.fleet.route_bound_m) * (1.0 - tol::CEIL_REL)).ceil() as usize;
+        for k in [Some(12usize), None] {
+            let edges = k.map(|k| std::sync::Arc::new(super::super::milp::EdgeSet::nearest(&inst, k, &[])));
+            let o = super::super::milp::TwoIndexOpts {
+                route_bound: inst.fleet.route_bound_m,
+                min_routes,
+                l_lower: 0.0,
+                allow_empty: true,
+                cuts: Vec::new(),
+                relax: true,
+                total_cap: None,
+                edges,
+            };
+            let (pb, built) = super::super::milp::build_two_commodity(&inst, &o);
+            let t = Instant::now();
+            let mut model = pb.optimise(highs::Sense::Minimise);
+            model.set_option("output_flag", false);
+            model.set_option("solver", "ipm");
+            model.set_option("run_crossover", "off");
+            model.set_option("time_limit", 300.0);
+            model.set_option("threads", 1);
+            let solved = model.solve();
+            println!(
+                "scale306 two-commodity LP (kNN {k:?}): {:?} value {:.1} in {:.1} s, {} cols {} rows",
+                solved.status(),
+                solved.objective_value(),
+                t.elapsed().as_secs_f64(),
+                built.size.cols,
+                built.size.rows
+            );
+        }
+        let (_, frt) = bounds::farthest_round_trip(&inst);
+        let t = Instant::now();
+        let cg = super::super::colgen::lower_bound(
+            &inst,
+            frt.max(lag.value / inst.fleet.uavs as f64),
+            7940.7,
+            &[],
+            &super::super::colgen::ColgenOpts::default(),
+            Instant::now() + std::time::Duration::from_secs(60),
+        );
+        println!(
+            "scale306 colgen min-max bound {:.1} in {:.1} s, steps {:?}",
+            cg.bound,
+            t.elapsed().as_secs_f64(),
+            cg.steps.iter().map(|s| (s.route_bound.round(), s.verdict, s.iterations, s.columns)).collect::<Vec<_>>()
+        );
+    }
+}
