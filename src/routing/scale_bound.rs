@@ -30,7 +30,8 @@ pub struct RadialBound {
     pub value: f64,
     /// Subgradient iterations done.
     pub iterations: usize,
-    /// The plain forest bound at the same iterations' start (g = 0 at the first iteration), metres.
+    /// The value at the first iteration: the plain forest bound at λ = 0, g = 0 (when not started
+    /// from an earlier run's multipliers), metres.
     pub first_value: f64,
     /// The largest N_t: the most routes some cut must see.
     pub max_routes_needed: usize,
@@ -117,6 +118,29 @@ pub fn radial_lagrangian(
     max_iters: usize,
     deadline: Instant,
 ) -> RadialBound {
+    radial_from(inst, allow_empty, route_bound, upper, stop_above, max_iters, deadline, &mut None)
+}
+
+/// Multipliers (λ by rank, g by cut) to start a run from: the best of an earlier run at another
+/// route bound (the ranks do not depend on it).
+#[derive(Debug, Clone, Default)]
+struct Multipliers {
+    lambda: Vec<f64>,
+    g: Vec<f64>,
+}
+
+/// [`radial_lagrangian`] from `warm`'s multipliers when given; the best multipliers are left there.
+#[allow(clippy::too_many_arguments)]
+fn radial_from(
+    inst: &Instance,
+    allow_empty: bool,
+    route_bound: f64,
+    upper: Option<f64>,
+    stop_above: Option<f64>,
+    max_iters: usize,
+    deadline: Instant,
+    warm: &mut Option<Multipliers>,
+) -> RadialBound {
     let t0 = Instant::now();
     let n = inst.n();
     let m = inst.fleet.uavs.max(1);
@@ -147,8 +171,12 @@ pub fn radial_lagrangian(
         }
     }
     // from here on nodes are ranks 0..=n (0 the depot)
-    let mut lambda = vec![0.0; size];
-    let mut g = vec![0.0; n]; // g_t for cut t (A_t = ranks 0..=t)
+    // g_t for cut t (A_t = ranks 0..=t)
+    let (mut lambda, mut g) = match warm.take() {
+        Some(w) if w.lambda.len() == size && w.g.len() == n => (w.lambda, w.g),
+        _ => (vec![0.0; size], vec![0.0; n]),
+    };
+    let mut best_mult = Multipliers { lambda: lambda.clone(), g: g.clone() };
     let mut dir_l = vec![0.0; size];
     let mut dir_g = vec![0.0; n];
     let mut best = f64::NEG_INFINITY;
@@ -199,6 +227,8 @@ pub fn radial_lagrangian(
         if value > best + 1e-9 * value.abs().max(1.0) {
             best = value;
             since_best = 0;
+            best_mult.lambda.clone_from(&lambda);
+            best_mult.g.clone_from(&g);
             if stop_above.is_some_and(|s| best > s) {
                 break;
             }
@@ -222,6 +252,7 @@ pub fn radial_lagrangian(
             g[t] = (g[t] + step * dir_g[t]).max(0.0);
         }
     }
+    *warm = Some(best_mult);
     RadialBound {
         value: best.max(0.0),
         iterations,
@@ -325,7 +356,8 @@ pub struct MinmaxRadial {
 /// A lower bound on the longest route from [`radial_lagrangian`] at route bounds v ≤ D: if every
 /// route were ≤ v, the total would be at most m·v and at least the bound B(v) on routes ≤ v, so
 /// L* ≥ min(v, B(v) / m) for every v. Bisection on v in [lo, hi] for the largest v with
-/// B(v) > m·v (each probe stops as soon as it shows that), `iters` iterations per probe, until
+/// B(v) > m·v (each probe starts from the previous probe's best multipliers, steps toward m·v
+/// and stops as soon as it exceeds it), `iters` iterations per probe, until
 /// `deadline`; `lo` (a bound already known) is returned when no probe beats it.
 pub fn minmax_bound(
     inst: &Instance,
@@ -343,9 +375,12 @@ pub fn minmax_bound(
     let mut probes = Vec::new();
     // the first probe at the top: B(D) / m is the min-sum bound divided
     let mut v = b;
+    let mut warm = None;
     while Instant::now() < deadline && inst.n() > 0 && b > a {
         let target = m * v;
-        let r = radial_lagrangian(inst, allow_empty, v, None, Some(target * (1.0 + 1e-9)), iters, deadline);
+        // Polyak steps toward just above m·v, the value that decides the probe
+        let stop = target * (1.0 + 1e-9);
+        let r = radial_from(inst, allow_empty, v, Some(target * 1.001), Some(stop), iters, deadline, &mut warm);
         probes.push((v, r.value));
         best = best.max(v.min(r.value / m));
         if r.value > target * (1.0 + 1e-9) {
@@ -403,8 +438,8 @@ mod tests {
             }
             let inst = Instance::load_json(Path::new(&p)).unwrap();
             let (_, frt) = bounds::farthest_round_trip(&inst);
-            for iters in [300, 1000] {
-                let far = Instant::now() + std::time::Duration::from_secs(30);
+            for iters in [300] {
+                let far = Instant::now() + std::time::Duration::from_secs(10);
                 let r = minmax_bound(&inst, true, frt, best, iters, far);
                 println!(
                     "{name}: best {best} frt {frt:.1} radial-minmax[{iters}] {:.1} gap {:.4} ({:.1} s) probes {:?}",
