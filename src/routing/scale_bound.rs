@@ -7,8 +7,8 @@
 //! A_t, so the route set has at least 2 N_t edges across the cut (A_t, B_t), N_t any lower bound on
 //! the number of routes that visit B_t. A route visiting q waypoints of B_t is at least
 //! 2 s_t + (q − 1) δ_t long (s_t = min_{B_t} ρ, δ_t = the least length of an edge into a waypoint of
-//! B_t: the route reaches its first B_t waypoint from the depot, returns from its last, and enters
-//! every other one by an edge), so within D it visits at most q_t = ⌊(D − 2 s_t) / δ_t⌋ + 1 and
+//! B_t from another waypoint: the route reaches its first B_t waypoint from the depot, returns
+//! from its last, and enters every other one by an edge), so within D it visits at most q_t = ⌊(D − 2 s_t) / δ_t⌋ + 1 and
 //! N_t = ⌈|B_t| / q_t⌉.
 //!
 //! Relaxing the cut constraints x(δ(A_t)) ≥ 2 N_t with multipliers g_t ≥ 0 beside the degree
@@ -22,6 +22,9 @@
 use std::time::Instant;
 
 use super::{Instance, bounds, tol};
+
+/// Up to this many waypoints the weights are copied in rank order for the subgradient loop.
+const COPY_MAX: usize = 2048;
 
 /// The outcome of [`radial_lagrangian`].
 #[derive(Debug, Clone, PartialEq)]
@@ -118,7 +121,7 @@ pub fn radial_lagrangian(
     max_iters: usize,
     deadline: Instant,
 ) -> RadialBound {
-    radial_from(inst, allow_empty, route_bound, upper, stop_above, max_iters, deadline, &mut None)
+    radial_from(inst, allow_empty, route_bound, upper, stop_above, max_iters, deadline, &mut None, COPY_MAX)
 }
 
 /// Multipliers (λ by rank, g by cut) to start a run from: the best of an earlier run at another
@@ -130,6 +133,7 @@ struct Multipliers {
 }
 
 /// [`radial_lagrangian`] from `warm`'s multipliers when given; the best multipliers are left there.
+/// The weights are copied up to `copy_max` waypoints.
 #[allow(clippy::too_many_arguments)]
 fn radial_from(
     inst: &Instance,
@@ -140,6 +144,7 @@ fn radial_from(
     max_iters: usize,
     deadline: Instant,
     warm: &mut Option<Multipliers>,
+    copy_max: usize,
 ) -> RadialBound {
     let t0 = Instant::now();
     let n = inst.n();
@@ -160,16 +165,30 @@ fn radial_from(
         rank[j] = t + 1;
     }
     let max_need = need.iter().fold(0.0f64, |a, &b| a.max(b)) as usize;
-    // waypoint indices in rank order make the weights' lookups local; w is symmetrised
+    // nodes are ranks from here on (0 the depot); up to COPY_MAX waypoints the symmetrised weights
+    // are copied in rank order (local lookups, 34 MB at the cap), above it read from the instance
     let size = n + 1;
-    let mut w = vec![0.0f64; size * size];
-    let node = |r: usize| if r == 0 { 0 } else { order[r - 1] };
-    for a in 0..size {
-        for b in 0..size {
-            let (i, j) = (node(a), node(b));
-            w[a * size + b] = inst.d(i, j).min(inst.d(j, i));
+    let node: Vec<usize> = std::iter::once(0).chain(order.iter().copied()).collect();
+    let copy: Vec<f64> = if n <= copy_max {
+        let mut w = vec![0.0f64; size * size];
+        for a in 0..size {
+            for b in 0..size {
+                let (i, j) = (node[a], node[b]);
+                w[a * size + b] = inst.d(i, j).min(inst.d(j, i));
+            }
         }
-    }
+        w
+    } else {
+        Vec::new()
+    };
+    let w = |a: usize, b: usize| {
+        if copy.is_empty() {
+            let (i, j) = (node[a], node[b]);
+            inst.d(i, j).min(inst.d(j, i))
+        } else {
+            copy[a * size + b]
+        }
+    };
     // from here on nodes are ranks 0..=n (0 the depot)
     // g_t for cut t (A_t = ranks 0..=t)
     let (mut lambda, mut g) = match warm.take() {
@@ -271,7 +290,7 @@ fn relaxed(
     k_hi: usize,
     lambda: &[f64],
     phi: &[f64],
-    w: &[f64],
+    w: &impl Fn(usize, usize) -> f64,
 ) -> (f64, Vec<usize>, Vec<(usize, usize)>) {
     let size = n + 1;
     let mut in_tree = vec![false; size];
@@ -295,11 +314,10 @@ fn relaxed(
         if parent[u] != 0 {
             tree_edges.push((bu, parent[u], u));
         }
-        let row = &w[u * size..(u + 1) * size];
         let (lu, pu) = (lambda[u], phi[u]);
         for v in 1..=n {
             if !in_tree[v] {
-                let c = row[v] + lu + lambda[v] - (pu - phi[v]).abs();
+                let c = w(u, v) + lu + lambda[v] - (pu - phi[v]).abs();
                 if c < key[v] {
                     key[v] = c;
                     parent[v] = u;
@@ -309,7 +327,7 @@ fn relaxed(
     }
     tree_edges.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
     let tree: f64 = tree_edges.iter().map(|e| e.0).sum();
-    let mut depot: Vec<(f64, usize)> = (1..=n).map(|a| (w[a] + lambda[a] - phi[a], a)).collect();
+    let mut depot: Vec<(f64, usize)> = (1..=n).map(|a| (w(0, a) + lambda[a] - phi[a], a)).collect();
     depot.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
     let mut best: Option<(f64, usize)> = None;
     let mut dropped = 0.0;
@@ -380,7 +398,7 @@ pub fn minmax_bound(
         let target = m * v;
         // Polyak steps toward just above m·v, the value that decides the probe
         let stop = target * (1.0 + 1e-9);
-        let r = radial_from(inst, allow_empty, v, Some(target * 1.001), Some(stop), iters, deadline, &mut warm);
+        let r = radial_from(inst, allow_empty, v, Some(target * 1.001), Some(stop), iters, deadline, &mut warm, COPY_MAX);
         probes.push((v, r.value));
         best = best.max(v.min(r.value / m));
         if r.value > target * (1.0 + 1e-9) {
@@ -425,6 +443,19 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// The weights read from the instance (above COPY_MAX) give the same bound as the copy.
+    #[test]
+    fn copied_and_direct_weights_agree() {
+        let inst = super::super::generate::random_instance(40, 2000.0, 3, 1e9, 5).unwrap();
+        let (_, frt) = bounds::farthest_round_trip(&inst);
+        let d = 1.6 * frt;
+        let far = Instant::now() + std::time::Duration::from_secs(60);
+        let a = radial_from(&inst, true, d, None, None, 300, far, &mut None, COPY_MAX);
+        let b = radial_from(&inst, true, d, None, None, 300, far, &mut None, 0);
+        assert_eq!(a.value, b.value);
+        assert_eq!(a.iterations, b.iterations);
     }
 
     /// Min-max: the bisection on v at the scale instances.
