@@ -132,7 +132,7 @@ fn far() -> std::time::Instant {
 fn radial_bound_never_exceeds_brute_force_optimum() {
     let mut checked = [0usize; 3];
     let mut tight = 0;
-    for kind in 0..3 {
+    for (kind, count) in checked.iter_mut().enumerate() {
         for seed in 0..60 {
             let inst = instance(kind, seed);
             let d = inst.fleet.route_bound_m;
@@ -161,7 +161,7 @@ fn radial_bound_never_exceeds_brute_force_optimum() {
                     inst.name,
                     r.value
                 );
-                checked[kind] += 1;
+                *count += 1;
             }
         }
     }
