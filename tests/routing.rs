@@ -756,6 +756,63 @@ fn colgen_bound_never_exceeds_the_optimum() {
     assert!(tight * 10 >= tried * 9, "colgen within 0.01 % of L* on only {tight} of {tried}");
 }
 
+/// Branch-and-price below an incumbent 2 % above L*: the bound never exceeds L*, every route set
+/// it finds is a partition into at most m routes no shorter than L*, and on nearly all instances it
+/// ends with L* found and proven (the bound within `prove_rel` of its incumbent).
+#[test]
+fn branch_and_price_finds_and_proves_the_optimum() {
+    use std::time::{Duration, Instant};
+    use terraplan::routing::colgen::{ColgenOpts, Verdict, lower_bound};
+    let (mut tried, mut proven, mut improved, mut branched) = (0, 0, 0, 0);
+    for seed in 0..50u64 {
+        let n = 5 + (seed % 5) as usize;
+        let m = 2 + (seed % 2) as usize;
+        let frac = 0.6 + 0.05 * (seed % 7) as f64;
+        let inst = tiny(n, m, 1700 + seed, frac);
+        let Some(opt) = brute_force(&inst, Objective::MinMax, true) else { continue };
+        tried += 1;
+        let lo = terraplan::routing::bounds::farthest_round_trip(&inst).1;
+        let hi = 1.02 * opt;
+        let o = ColgenOpts::default();
+        let out = lower_bound(&inst, lo, hi, &[], &o, Instant::now() + Duration::from_secs(20));
+        assert!(out.bound <= opt * (1.0 + 1e-9), "seed {seed}: bound {} above the optimum {opt}", out.bound);
+        let mut best = hi;
+        if let Some(routes) = &out.incumbent {
+            improved += 1;
+            assert!(routes.len() <= m, "seed {seed}: {} routes", routes.len());
+            let mut seen: Vec<usize> = routes.concat();
+            seen.sort();
+            assert_eq!(seen, (1..=n).collect::<Vec<_>>(), "seed {seed}: not a partition");
+            best = routes.iter().map(|r| terraplan::routing::result::route_length(&inst, r)).fold(0.0, f64::max);
+            assert!(best >= opt * (1.0 - 1e-9) && best < hi, "seed {seed}: incumbent {best} vs {opt}");
+        }
+        branched += out.steps.iter().filter(|s| matches!(s.verdict, Verdict::Branched { .. })).count();
+        if out.bound >= best * (1.0 - o.prove_rel) * (1.0 - 1e-12) {
+            proven += 1;
+            assert!(best <= opt * (1.0 + o.prove_rel), "seed {seed}: proven {best} but L* = {opt}");
+        }
+    }
+    assert!(tried >= 40, "only {tried} feasible instances");
+    assert!(proven * 10 >= tried * 9, "proven on only {proven} of {tried}");
+    assert!(improved * 2 >= tried, "a better incumbent on only {improved} of {tried}");
+    // instances whose LP cannot show L* > v just below L* (found by a scan of 400): only the tree
+    // proves them, and a wrong tree (a child dropped, a node pruned wrongly) shows as a bound above L*
+    for (seed, n, m, frac) in [(16u64, 9, 3, 0.70), (236, 10, 4, 0.45), (284, 10, 4, 0.60)] {
+        let mut inst = random_instance(n, 800.0, m, 1e9, 5000 + seed).unwrap();
+        inst.fleet.route_bound_m = frac * brute_force(&inst, Objective::MinSum, true).unwrap();
+        let opt = brute_force(&inst, Objective::MinMax, true).unwrap();
+        let lo = terraplan::routing::bounds::farthest_round_trip(&inst).1;
+        let o = ColgenOpts::default();
+        let out = lower_bound(&inst, lo, 1.02 * opt, &[], &o, Instant::now() + Duration::from_secs(60));
+        assert!(out.bound <= opt * (1.0 + 1e-9), "seed {seed}: bound {} above the optimum {opt}", out.bound);
+        assert!(out.bound >= opt * (1.0 - 1e-4), "seed {seed}: bound {} not within 0.01 % of {opt}", out.bound);
+        let proof = out.steps.iter().rev().find(|s| matches!(s.verdict, Verdict::Branched { .. }));
+        assert!(proof.is_some_and(|s| s.nodes > 1), "seed {seed}: no proof by branching: {:?}", out.steps);
+        branched += 1;
+    }
+    eprintln!("tried {tried}, proven {proven}, improved {improved}, proofs by branching {branched}");
+}
+
 /// Min-max by bisection with the column-generation stage: the optimum is found and, when the
 /// colgen bound closes the gap, the status is optimal with `bound_source = "colgen"`; with
 /// `colgen_share = 0` the stage does not run.

@@ -18,9 +18,20 @@
 //! bound). Labelling stopped early still gives a valid P (the best completed route, or the best
 //! completion bound over the labels left open), so a stopped run is a weaker bound, never a wrong one.
 //! Routes ≤ v are fewer as v falls, so the bound on L* is found by bisection on v.
+//!
+//! Where the LP alone cannot show L* > v (its optimum z(v) ≤ m while no m routes ≤ v exist), a
+//! branch-and-price search decides it at the proof point v = L̄·(1 − ε) below the incumbent L̄
+//! ([`Colgen::branch_and_price`]): each node forbids a set of arcs, its LP is the same column
+//! generation over the ng-routes that use none of them, and a node is pruned when Farley's bound
+//! exceeds m. A node branches on an arc (a, b) whose flow Σ_r λ_r·(uses of (a, b) in r) is
+//! fractional: one child forbids (a, b), the other forbids every other arc out of a and into b. Every
+//! partition of the waypoints into routes either uses (a, b) or not, so every feasible route set lives
+//! in one child: a tree whose leaves are all pruned proves L* > v, and the gap ≤ ε. An integral node
+//! with at most m elementary routes ≤ v is a better incumbent. No triangle inequality is assumed:
+//! the length left to return to the depot is the shortest path, not the direct leg.
 
 use std::cmp::Ordering;
-use std::collections::{BinaryHeap, HashSet};
+use std::collections::{BinaryHeap, HashMap, HashSet};
 use std::time::Instant;
 
 use highs::{ColProblem, HighsModelStatus, Model, Row, Sense};
@@ -38,12 +49,25 @@ pub struct ColgenOpts {
     pub columns_per_pricing: usize,
     /// Stop the bisection when the bound is within this relative distance of the target.
     pub resolution_rel: f64,
+    /// Branch-and-price tries to prove L* > L̄·(1 − `prove_rel`) for the incumbent's L̄ (a gap of
+    /// `prove_rel`, below `mip_rel_gap`, is "optimal").
+    pub prove_rel: f64,
+    /// Whether to branch where the LP cannot decide (false: the LP bound alone, as before).
+    pub branch: bool,
     pub threads: usize,
 }
 
 impl Default for ColgenOpts {
     fn default() -> Self {
-        ColgenOpts { ng_size: 12, max_labels: 2_000_000, columns_per_pricing: 200, resolution_rel: 1e-5, threads: 1 }
+        ColgenOpts {
+            ng_size: 12,
+            max_labels: 2_000_000,
+            columns_per_pricing: 200,
+            resolution_rel: 1e-5,
+            prove_rel: 0.9e-4,
+            branch: true,
+            threads: 1,
+        }
     }
 }
 
@@ -57,6 +81,12 @@ pub enum Verdict {
     Fits { lp: f64 },
     /// The clock ran out first; `routes_lb` is the best valid bound on z(v) so far.
     Undecided { routes_lb: f64 },
+    /// Branch-and-price pruned every node: no m elementary routes ≤ v cover the waypoints, L* > v
+    /// (the root LP was `root_lp` ≤ m).
+    Branched { root_lp: f64 },
+    /// Branch-and-price found at most m routes ≤ v covering every waypoint: a better incumbent,
+    /// whose longest route is `longest`.
+    Improved { longest: f64 },
 }
 
 /// One bisection step, for the record.
@@ -66,7 +96,14 @@ pub struct ColgenStep {
     pub verdict: Verdict,
     pub iterations: usize,
     pub columns: usize,
+    /// Branch-and-price nodes solved (1: the LP alone).
+    #[serde(default = "one")]
+    pub nodes: usize,
     pub seconds: f64,
+}
+
+fn one() -> usize {
+    1
 }
 
 /// The outcome of [`lower_bound`].
@@ -77,6 +114,9 @@ pub struct ColgenBound {
     pub steps: Vec<ColgenStep>,
     /// Routes in the column pool at the end (for an incumbent search).
     pub pool: Vec<Vec<usize>>,
+    /// Routes that branch-and-price found with a longest route below `hi` (a partition of the
+    /// waypoints into at most m elementary routes), the best of them.
+    pub incumbent: Option<Vec<Vec<usize>>>,
 }
 
 /// A route of the pool: its waypoint sequence and length.
@@ -87,8 +127,10 @@ struct Column {
 }
 
 /// Raises the lower bound `lo` on the longest route L* of `inst` toward `hi` (an incumbent's
-/// longest route, or D) by bisection on v with [`test`] at each v, until `deadline`. `start` routes
-/// (e.g. the heuristic's) seed the column pool.
+/// longest route, or D) by bisection on v with [`Colgen::test`] at each v, until `deadline`.
+/// `start` routes (e.g. the heuristic's) seed the column pool. With `o.branch`, branch-and-price
+/// then tries to prove the incumbent within `o.prove_rel` (first, when the bound starts within
+/// [`NEAR_REL`] of `hi`; else after the bisection); the better incumbents it finds lower `hi`.
 pub fn lower_bound(
     inst: &Instance,
     lo: f64,
@@ -101,50 +143,110 @@ pub fn lower_bound(
     for r in start {
         cg.add_column(r.clone());
     }
-    let mut lo = lo;
-    let mut ceiling = hi;
-    let mut steps = Vec::new();
-    let mut first = true;
+    let mut s = Search { lo, hi, ceiling: hi, steps: Vec::new(), incumbent: None, proven: false };
     let m = inst.fleet.uavs as f64;
-    while Instant::now() < deadline && (ceiling - lo) > o.resolution_rel * hi.abs().max(1.0) {
-        // first just below the incumbent (proving it optimal) when the bound is near it, else bisect
-        let v = if first && (hi - lo) <= NEAR_REL * hi.abs() {
-            hi * (1.0 - o.resolution_rel)
+    let res = |hi: f64| o.resolution_rel * hi.abs().max(1.0);
+    if o.branch && (s.hi - s.lo) <= NEAR_REL * s.hi.abs() {
+        // near already: the proof first, with half the time
+        let now = Instant::now();
+        s.prove(&mut cg, o, now + deadline.saturating_duration_since(now) / 2);
+    }
+    let mut first = true;
+    while !s.proven && !s.gave_up(m) && Instant::now() < deadline && (s.ceiling - s.lo) > res(s.hi) {
+        // first just below the incumbent when the bound is near it (and no proof was tried), else bisect
+        let v = if first && !o.branch && (s.hi - s.lo) <= NEAR_REL * s.hi.abs() {
+            s.hi * (1.0 - o.resolution_rel)
         } else {
-            0.5 * (lo + ceiling)
+            0.5 * (s.lo + s.ceiling)
         };
-        first = false;
         // each test gets half the time left: an undecided test near the incumbent leaves time
         // for the lower route bounds, where z(v) > m is easier to show
         let t0 = Instant::now();
         let test_deadline = t0 + deadline.saturating_duration_since(t0) / 2;
         let (verdict, iterations) = cg.test(v, test_deadline);
-        steps.push(ColgenStep {
-            route_bound: v,
-            verdict,
-            iterations,
-            columns: cg.columns.len(),
-            seconds: t0.elapsed().as_secs_f64(),
-        });
-        if let (true, Verdict::Undecided { routes_lb }) = (steps.len() == 1, verdict)
-            && routes_lb < GIVE_UP_SHARE * m
-        {
-            // far from converged near the incumbent: the LP will not be solved in this time;
-            // leave the rest to the solve that follows
-            break;
-        }
+        s.record(v, verdict, iterations, cg.columns.len(), 1, t0);
+        first = false;
         match verdict {
-            Verdict::Exceeds { .. } => lo = lo.max(v),
-            Verdict::Fits { .. } | Verdict::Undecided { .. } => {
-                ceiling = v;
+            Verdict::Exceeds { .. } => s.lo = s.lo.max(v),
+            _ => {
+                s.ceiling = v;
                 // the duals at v bound z at every smaller v too (Farley): bisect on them alone
                 let now = Instant::now();
                 let dual_deadline = now + deadline.saturating_duration_since(now) / 8;
-                lo = lo.max(cg.dual_bisection(lo, v, m, o.resolution_rel * hi.abs().max(1.0), dual_deadline));
+                s.lo = s.lo.max(cg.dual_bisection(s.lo, v, m, res(s.hi), dual_deadline));
             }
         }
     }
-    ColgenBound { bound: lo, steps, pool: cg.columns.into_iter().map(|c| c.nodes).collect() }
+    if o.branch && !s.proven && !s.gave_up(m) && Instant::now() < deadline {
+        // the LP has said what it can: branch at the proof point with the time left (its integral
+        // nodes are better incumbents, which move the proof point down)
+        s.prove(&mut cg, o, deadline);
+    }
+    ColgenBound {
+        bound: s.lo,
+        steps: s.steps,
+        pool: cg.columns.into_iter().map(|c| c.nodes).collect(),
+        incumbent: s.incumbent,
+    }
+}
+
+/// The state of [`lower_bound`]'s search.
+struct Search {
+    lo: f64,
+    /// The incumbent's longest route.
+    hi: f64,
+    /// The smallest v at which the LP could not show z(v) > m.
+    ceiling: f64,
+    steps: Vec<ColgenStep>,
+    incumbent: Option<Vec<Vec<usize>>>,
+    /// Whether `lo` is within `prove_rel` of `hi`.
+    proven: bool,
+}
+
+impl Search {
+    /// The first test ended undecided far from converged (Farley's bound under
+    /// [`GIVE_UP_SHARE`]·m): the LP will not be solved in this time; the rest is left to the solve
+    /// that follows.
+    fn gave_up(&self, m: f64) -> bool {
+        matches!(self.steps.as_slice(), [ColgenStep { verdict: Verdict::Undecided { routes_lb }, .. }]
+            if *routes_lb < GIVE_UP_SHARE * m)
+    }
+
+    fn record(&mut self, v: f64, verdict: Verdict, iterations: usize, columns: usize, nodes: usize, t0: Instant) {
+        let seconds = t0.elapsed().as_secs_f64();
+        self.steps.push(ColgenStep { route_bound: v, verdict, iterations, columns, nodes, seconds });
+    }
+
+    /// Branch-and-price at the proof point below the incumbent until it is proven, undecided, or
+    /// `deadline`; each better incumbent found lowers the proof point and the search goes on there.
+    fn prove(&mut self, cg: &mut Colgen<'_>, o: &ColgenOpts, deadline: Instant) {
+        while Instant::now() < deadline {
+            let v = self.hi * (1.0 - o.prove_rel);
+            if self.lo >= v {
+                self.proven = true;
+                return;
+            }
+            let t0 = Instant::now();
+            let bp = cg.branch_and_price(v, deadline);
+            self.record(v, bp.verdict, bp.iterations, cg.columns.len(), bp.nodes, t0);
+            match bp.verdict {
+                Verdict::Exceeds { .. } | Verdict::Branched { .. } => {
+                    self.lo = self.lo.max(v);
+                    self.proven = true;
+                    return;
+                }
+                Verdict::Improved { longest } => {
+                    self.hi = longest;
+                    self.ceiling = self.ceiling.min(longest);
+                    self.incumbent = bp.routes;
+                }
+                Verdict::Fits { .. } | Verdict::Undecided { .. } => {
+                    self.ceiling = self.ceiling.min(v);
+                    return;
+                }
+            }
+        }
+    }
 }
 
 /// An incumbent from the column pool: at most m elementary routes of the pool, each shorter than
@@ -234,6 +336,30 @@ fn drop_repeats(inst: &Instance, routes: &mut [Vec<usize>]) {
     }
 }
 
+/// Routes made a partition: within a route a waypoint stays at its first visit, then
+/// [`drop_repeats`] across routes; empty routes are dropped.
+fn partition(inst: &Instance, routes: Vec<Vec<usize>>) -> Vec<Vec<usize>> {
+    let mut routes: Vec<Vec<usize>> = routes
+        .into_iter()
+        .map(|r| {
+            let mut seen = HashSet::new();
+            r.into_iter().filter(|&i| seen.insert(i)).collect()
+        })
+        .collect();
+    drop_repeats(inst, &mut routes);
+    routes.retain(|r| !r.is_empty());
+    routes
+}
+
+/// Every waypoint 1..=n is on a route.
+fn covers(routes: &[Vec<usize>], n: usize) -> bool {
+    let mut seen = vec![false; n + 1];
+    for &i in routes.iter().flatten() {
+        seen[i] = true;
+    }
+    seen[1..].iter().all(|&s| s)
+}
+
 /// Visits no waypoint twice (ng-routes may).
 fn is_elementary(r: &[usize], n: usize) -> bool {
     let mut seen = vec![false; n + 1];
@@ -252,6 +378,113 @@ struct Colgen<'a> {
     ng_pos: Vec<i8>,
     /// The duals of the last master solved.
     last_pi: Option<Vec<f64>>,
+    /// `ret[k]`: the shortest path from k back to the depot (the direct leg under the triangle
+    /// inequality); `reach[k]`: the shortest round trip through k.
+    ret: Vec<f64>,
+    reach: Vec<f64>,
+    /// `near[j]`: the [`HEURISTIC_SUCCESSORS`] waypoints nearest j (the heuristic pricing's
+    /// successors); `all`: every waypoint.
+    near: Vec<Vec<usize>>,
+    all: Vec<usize>,
+}
+
+/// Arcs a branch-and-price node forbids (i → j, depot 0), as a bitset.
+#[derive(Debug, Clone)]
+struct Forbidden {
+    size: usize,
+    bits: Vec<u64>,
+    any: bool,
+}
+
+impl Forbidden {
+    fn none(size: usize) -> Self {
+        Forbidden { size, bits: vec![0; (size * size).div_ceil(64)], any: false }
+    }
+    fn has(&self, i: usize, j: usize) -> bool {
+        let k = i * self.size + j;
+        self.any && (self.bits[k >> 6] >> (k & 63)) & 1 == 1
+    }
+    fn set(&mut self, i: usize, j: usize) {
+        let k = i * self.size + j;
+        self.bits[k >> 6] |= 1 << (k & 63);
+        self.any = true;
+    }
+    /// The route 0 → nodes → 0 uses no forbidden arc.
+    fn allows(&self, nodes: &[usize]) -> bool {
+        if !self.any {
+            return true;
+        }
+        let mut prev = 0;
+        for &i in nodes {
+            if self.has(prev, i) {
+                return false;
+            }
+            prev = i;
+        }
+        !self.has(prev, 0)
+    }
+    /// The child that uses arc a → b: every other arc out of a (a waypoint) and into b (a waypoint)
+    /// is forbidden.
+    fn using(&self, a: usize, b: usize) -> Self {
+        let mut f = self.clone();
+        for k in 0..self.size {
+            if a != 0 && k != b {
+                f.set(a, k);
+            }
+            if b != 0 && k != a {
+                f.set(k, b);
+            }
+        }
+        f
+    }
+    fn without(&self, a: usize, b: usize) -> Self {
+        let mut f = self.clone();
+        f.set(a, b);
+        f
+    }
+}
+
+/// The all-pairs shortest paths of the instance (Floyd–Warshall), row-major over 0..=n.
+fn shortest_paths(inst: &Instance) -> Vec<f64> {
+    let size = inst.n() + 1;
+    let mut d = vec![0.0; size * size];
+    for i in 0..size {
+        for j in 0..size {
+            if i != j {
+                d[i * size + j] = inst.d(i, j);
+            }
+        }
+    }
+    for k in 0..size {
+        for i in 0..size {
+            let dik = d[i * size + k];
+            for j in 0..size {
+                let via = dik + d[k * size + j];
+                if via < d[i * size + j] {
+                    d[i * size + j] = via;
+                }
+            }
+        }
+    }
+    d
+}
+
+/// What [`Colgen::node_lp`] found.
+struct NodeLp {
+    verdict: Verdict,
+    iterations: usize,
+    /// The master's nonzero columns at the end: (pool index, value).
+    x: Vec<(usize, f64)>,
+    /// The total value of the artificial columns.
+    artificial: f64,
+}
+
+/// What [`Colgen::branch_and_price`] decided.
+struct Bp {
+    verdict: Verdict,
+    iterations: usize,
+    nodes: usize,
+    routes: Option<Vec<Vec<usize>>>,
 }
 
 impl<'a> Colgen<'a> {
@@ -271,7 +504,31 @@ impl<'a> Colgen<'a> {
             }
             ng[i] = list;
         }
-        let mut cg = Colgen { inst, o: *o, columns: Vec::new(), seen: HashSet::new(), ng, ng_pos, last_pi: None };
+        let sp = shortest_paths(inst);
+        let ret: Vec<f64> = (0..size).map(|k| sp[k * size]).collect();
+        let reach: Vec<f64> = (0..size).map(|k| sp[k] + sp[k * size]).collect();
+        let all: Vec<usize> = (1..=n).collect();
+        let near: Vec<Vec<usize>> = (0..size)
+            .map(|j| {
+                let mut others: Vec<usize> = (1..=n).filter(|&k| k != j).collect();
+                others.sort_by(|&a, &b| inst.d(j, a).total_cmp(&inst.d(j, b)));
+                others.truncate(HEURISTIC_SUCCESSORS);
+                others
+            })
+            .collect();
+        let mut cg = Colgen {
+            inst,
+            o: *o,
+            columns: Vec::new(),
+            seen: HashSet::new(),
+            ng,
+            ng_pos,
+            last_pi: None,
+            ret,
+            reach,
+            near,
+            all,
+        };
         for i in 1..=n {
             cg.add_column(vec![i]);
         }
@@ -295,7 +552,7 @@ impl<'a> Colgen<'a> {
         let (mut lo, mut hi) = (lo, hi);
         while hi - lo > step && Instant::now() < deadline {
             let v = 0.5 * (lo + hi);
-            let price = self.price(&pi, v, deadline, false);
+            let price = self.price(&pi, v, deadline, false, &Forbidden::none(self.inst.n() + 1));
             let lb = if price.upper.is_finite() && price.upper > 0.0 { sum_pi / price.upper.max(1e-12) } else { 0.0 };
             if lb > m * (1.0 + 1e-7) + 1e-7 {
                 lo = v;
@@ -308,26 +565,144 @@ impl<'a> Colgen<'a> {
 
     /// Column generation at route bound v: is z(v) > m?
     fn test(&mut self, v: f64, deadline: Instant) -> (Verdict, usize) {
+        let lp = self.node_lp(v, &Forbidden::none(self.inst.n() + 1), deadline);
+        (lp.verdict, lp.iterations)
+    }
+
+    /// Branch-and-price at route bound v (depth first, the child that uses the arc first): are
+    /// there at most m elementary routes ≤ v that cover every waypoint? `Branched` when every node
+    /// is pruned (L* > v), `Improved` with the routes when a node's LP is integral, else the root's
+    /// verdict (`Fits` with the root LP when the tree was cut short by `deadline`).
+    fn branch_and_price(&mut self, v: f64, deadline: Instant) -> Bp {
+        let size = self.inst.n() + 1;
+        let m = self.inst.fleet.uavs;
+        let mut stack = vec![Forbidden::none(size)];
+        let (mut nodes, mut iterations) = (0usize, 0usize);
+        let mut root: Option<Verdict> = None;
+        let cut_short = |root: Option<Verdict>, nodes, iterations| Bp {
+            verdict: match root {
+                Some(Verdict::Fits { lp }) => Verdict::Fits { lp },
+                Some(r) => r,
+                None => Verdict::Undecided { routes_lb: 0.0 },
+            },
+            iterations,
+            nodes,
+            routes: None,
+        };
+        while let Some(fb) = stack.pop() {
+            if Instant::now() >= deadline {
+                return cut_short(root, nodes, iterations);
+            }
+            let lp = self.node_lp(v, &fb, deadline);
+            nodes += 1;
+            iterations += lp.iterations;
+            root.get_or_insert(lp.verdict);
+            match lp.verdict {
+                Verdict::Exceeds { .. } => continue,
+                Verdict::Fits { .. } => {}
+                _ => return cut_short(root, nodes, iterations),
+            }
+            if lp.artificial <= 1e-9 && lp.x.iter().all(|&(_, x)| (x - x.round()).abs() <= 1e-6) {
+                // integral: the routes, made elementary, are a route set ≤ v if they still fit
+                let mut routes: Vec<Vec<usize>> = Vec::new();
+                for &(k, x) in &lp.x {
+                    for _ in 0..x.round() as usize {
+                        routes.push(self.columns[k].nodes.clone());
+                    }
+                }
+                let routes = partition(self.inst, routes);
+                let fits = routes.len() <= m
+                    && routes.iter().all(|r| super::result::route_length(self.inst, r) <= v)
+                    && covers(&routes, self.inst.n());
+                if fits {
+                    let longest = routes.iter().map(|r| super::result::route_length(self.inst, r)).fold(0.0, f64::max);
+                    return Bp { verdict: Verdict::Improved { longest }, iterations, nodes, routes: Some(routes) };
+                }
+                // an integral cover that is no route set ≤ v (its repeats cost length): undecided
+                return cut_short(root, nodes, iterations);
+            }
+            let Some((a, b)) = self.branching_arc(&lp.x) else {
+                return cut_short(root, nodes, iterations);
+            };
+            stack.push(fb.without(a, b));
+            stack.push(fb.using(a, b));
+        }
+        let root_lp = match root {
+            Some(Verdict::Fits { lp }) => lp,
+            _ => f64::NAN,
+        };
+        if root_lp.is_nan() {
+            // the root itself exceeded: the LP alone decided
+            return Bp {
+                verdict: root.unwrap_or(Verdict::Undecided { routes_lb: 0.0 }),
+                iterations,
+                nodes,
+                routes: None,
+            };
+        }
+        Bp { verdict: Verdict::Branched { root_lp }, iterations, nodes, routes: None }
+    }
+
+    /// The arc whose flow in the master's solution `x` is nearest ½ among those strictly between 0
+    /// and 1, if any. Such an arc is cut off in both children: forbidding it removes its columns,
+    /// and using it removes the other arcs out of a (or into b, for a = 0), which carry the rest of
+    /// a's cover (a flow of 1.5 on one arc, by routes that cover a twice, would be left unchanged
+    /// by the child that uses it).
+    fn branching_arc(&self, x: &[(usize, f64)]) -> Option<(usize, usize)> {
+        let mut flow: HashMap<(usize, usize), f64> = HashMap::new();
+        for &(k, val) in x {
+            let mut prev = 0;
+            for &i in &self.columns[k].nodes {
+                *flow.entry((prev, i)).or_default() += val;
+                prev = i;
+            }
+            *flow.entry((prev, 0)).or_default() += val;
+        }
+        let mut best: Option<((usize, usize), f64)> = None;
+        for (&arc, &f) in &flow {
+            if f > 1e-6 && f < 1.0 - 1e-6 {
+                let score = (f - 0.5).abs();
+                // ties by arc, so the search is deterministic
+                if best.is_none_or(|(a, s)| score < s - 1e-12 || (score <= s + 1e-12 && arc < a)) {
+                    best = Some((arc, score));
+                }
+            }
+        }
+        best.map(|b| b.0)
+    }
+
+    /// Column generation at route bound v over the routes that use no arc of `fb`: is z(v) > m?
+    fn node_lp(&mut self, v: f64, fb: &Forbidden, deadline: Instant) -> NodeLp {
         let n = self.inst.n();
         let m = self.inst.fleet.uavs as f64;
-        if (1..=n).any(|i| self.inst.d(0, i) + self.inst.d(i, 0) > v) {
+        let end = |verdict, iterations| NodeLp { verdict, iterations, x: Vec::new(), artificial: 0.0 };
+        if (1..=n).any(|i| self.reach[i] > v) {
             // a waypoint out of reach: no route set ≤ v covers it
-            return (Verdict::Exceeds { routes_lb: f64::INFINITY }, 0);
+            return end(Verdict::Exceeds { routes_lb: f64::INFINITY }, 0);
         }
         let mut pb = ColProblem::default();
         let rows: Vec<Row> = (0..n).map(|_| pb.add_row(1.0..)).collect();
         let mut model = pb.optimise(Sense::Minimise);
         model.make_quiet();
         model.set_option("threads", self.o.threads as i32);
+        // artificial columns keep the master feasible where the node's arcs leave a waypoint no
+        // route of the pool (the bound is Farley's over real routes, so they cannot weaken it)
+        let mut map: Vec<usize> = Vec::new();
+        for r in &rows {
+            model.add_col(ARTIFICIAL_COST * (n as f64 + 1.0), 0.0..f64::INFINITY, [(*r, 1.0)]);
+            map.push(usize::MAX);
+        }
         let mut model = Some(model);
-        let mut in_model = 0usize;
+        let mut scanned = 0usize;
         let mut best_lb: f64 = 0.0;
         let mut iterations = 0;
         let mut sep: Option<Vec<f64>> = None;
         loop {
-            // columns of the pool within v not yet in the model
-            for c in &self.columns[in_model..] {
-                let ub = if c.length <= v { f64::INFINITY } else { 0.0 };
+            // columns of the pool within v, allowed at this node, not yet in the model
+            for (k, c) in self.columns.iter().enumerate().skip(scanned) {
+                if c.length > v || !fb.allows(&c.nodes) {
+                    continue;
+                }
                 let mut counts: Vec<(Row, f64)> = Vec::new();
                 for &i in &c.nodes {
                     match counts.iter_mut().find(|(r, _)| *r == rows[i - 1]) {
@@ -336,12 +711,13 @@ impl<'a> Colgen<'a> {
                     }
                 }
                 if let Some(md) = model.as_mut() {
-                    md.add_col(1.0, 0.0..ub, counts);
+                    md.add_col(1.0, 0.0..f64::INFINITY, counts);
+                    map.push(k);
                 }
             }
-            in_model = self.columns.len();
-            let Some((z, pi)) = model.take().and_then(|md| solve_master(md, n, &mut model)) else {
-                return (Verdict::Undecided { routes_lb: best_lb }, iterations);
+            scanned = self.columns.len();
+            let Some((z, pi, x)) = model.take().and_then(|md| solve_master(md, n, &mut model)) else {
+                return end(Verdict::Undecided { routes_lb: best_lb }, iterations);
             };
             iterations += 1;
             self.last_pi = Some(pi.clone());
@@ -351,22 +727,22 @@ impl<'a> Colgen<'a> {
                 Some(c) => c.iter().zip(&pi).map(|(a, b)| SMOOTHING * a + (1.0 - SMOOTHING) * b).collect(),
                 None => pi.clone(),
             };
-            let mut price = self.price(&center, v, deadline, true);
+            let mut price = self.price(&center, v, deadline, true, fb);
             price.routes.retain(|r| r.iter().map(|&i| pi[i - 1]).sum::<f64>() > 1.0 + 1e-9);
             sep = Some(center);
             if price.routes.is_empty() {
                 sep = None;
-                price = self.price(&pi, v, deadline, true);
+                price = self.price(&pi, v, deadline, true, fb);
             }
             if price.routes.is_empty() {
-                price = self.price(&pi, v, deadline, false);
+                price = self.price(&pi, v, deadline, false, fb);
             }
             let sum_pi: f64 = pi.iter().sum();
             if price.upper.is_finite() && price.upper > 0.0 {
                 best_lb = best_lb.max(sum_pi / price.upper.max(1.0));
             }
             if best_lb > m * (1.0 + 1e-7) + 1e-7 {
-                return (Verdict::Exceeds { routes_lb: best_lb }, iterations);
+                return end(Verdict::Exceeds { routes_lb: best_lb }, iterations);
             }
             let mut added = 0;
             for r in price.routes {
@@ -376,21 +752,26 @@ impl<'a> Colgen<'a> {
             }
             if price.exact && added == 0 {
                 // converged: no column prices out, z(v) = z
-                return (Verdict::Fits { lp: z }, iterations);
+                let artificial = x.iter().zip(&map).filter(|&(_, &k)| k == usize::MAX).map(|(v, _)| *v).sum();
+                let x = x
+                    .iter()
+                    .zip(&map)
+                    .filter(|&(&val, &k)| k != usize::MAX && val > 1e-9)
+                    .map(|(&val, &k)| (k, val))
+                    .collect();
+                return NodeLp { verdict: Verdict::Fits { lp: z }, iterations, x, artificial };
             }
-            if Instant::now() >= deadline {
-                return (Verdict::Undecided { routes_lb: best_lb }, iterations);
-            }
-            if added == 0 {
-                // stopped pricing found nothing new: no progress is possible at this label cap
-                return (Verdict::Undecided { routes_lb: best_lb }, iterations);
+            if Instant::now() >= deadline || added == 0 {
+                // out of time, or stopped pricing found nothing new (no progress at this label cap)
+                return end(Verdict::Undecided { routes_lb: best_lb }, iterations);
             }
         }
     }
 
     /// Exact ng-route labelling for max Σ π over routes ≤ v (with a completion bound), returning
     /// the best routes with Σ π > 1 (negative reduced cost) and an upper bound on the maximum.
-    fn price(&self, pi_rows: &[f64], v: f64, deadline: Instant, heuristic: bool) -> Pricing {
+    /// Routes using an arc of `fb` are left out.
+    fn price(&self, pi_rows: &[f64], v: f64, deadline: Instant, heuristic: bool, fb: &Forbidden) -> Pricing {
         let inst = self.inst;
         let n = inst.n();
         let size = n + 1;
@@ -398,7 +779,9 @@ impl<'a> Colgen<'a> {
         for i in 1..=n {
             pi[i] = pi_rows[i - 1];
         }
-        let comp = Completion::new(inst, &pi, v);
+        // the heuristic's table is coarser (it bounds nothing; it only prunes)
+        let comp =
+            Completion::new(inst, &pi, v, if heuristic { COMPLETION_OPS / 8 } else { COMPLETION_OPS }, &self.ng_pos);
         let mut arena: Vec<Label> = vec![Label { node: 0, parent: u32::MAX, len: 0.0, prize: 0.0, mem: 0 }];
         let mut at: Vec<Vec<Group>> = (0..size).map(|_| Vec::new()).collect();
         let mut dead: Vec<bool> = vec![false];
@@ -408,14 +791,14 @@ impl<'a> Colgen<'a> {
         let mut best = self
             .columns
             .iter()
-            .filter(|c| c.length <= v)
+            .filter(|c| c.length <= v && fb.allows(&c.nodes))
             .map(|c| c.nodes.iter().map(|&i| pi[i]).sum::<f64>())
             .fold(0.0f64, f64::max);
         let mut found: Vec<(f64, u32)> = Vec::new();
         // first legs from the depot
         for k in 1..=n {
             let len = inst.d(0, k);
-            if len + inst.d(k, 0) <= v {
+            if !fb.has(0, k) && len + self.ret[k] <= v {
                 let mem = 1u32 << self.ng_pos[k * size + k];
                 let lab = Label { node: k as u16, parent: 0, len, prize: pi[k], mem };
                 self.insert(lab, heuristic, &mut arena, &mut at, &mut dead, &mut heap);
@@ -439,19 +822,23 @@ impl<'a> Colgen<'a> {
                 continue;
             }
             // close the route here
-            if lab.prize > best {
-                best = lab.prize;
+            if !fb.has(j, 0) && lab.len + inst.d(j, 0) <= v {
+                if lab.prize > best {
+                    best = lab.prize;
+                }
+                if lab.prize > 1.0 + 1e-9 {
+                    found.push((lab.prize, id));
+                }
             }
-            if lab.prize > 1.0 + 1e-9 {
-                found.push((lab.prize, id));
-            }
-            for k in 1..=n {
+            // the heuristic extends to the nearest waypoints only; the exact labelling to all
+            let succ: &[usize] = if heuristic { &self.near[j] } else { &self.all };
+            for &k in succ {
                 let p = self.ng_pos[j * size + k];
-                if p >= 0 && lab.mem & (1u32 << p) != 0 {
+                if (p >= 0 && lab.mem & (1u32 << p) != 0) || fb.has(j, k) {
                     continue;
                 }
                 let len = lab.len + inst.d(j, k);
-                if len + inst.d(k, 0) > v {
+                if len + self.ret[k] > v {
                     continue;
                 }
                 let prize = lab.prize + pi[k];
@@ -567,9 +954,9 @@ struct Group {
     front: Vec<u32>,
 }
 
-/// Solves the restricted master; puts the model back for more columns; returns z and the duals
-/// (clipped at 0), or `None` when HiGHS does not reach an optimum.
-fn solve_master(model: Model, n: usize, slot: &mut Option<Model>) -> Option<(f64, Vec<f64>)> {
+/// Solves the restricted master; puts the model back for more columns; returns z, the duals
+/// (clipped at 0) and the columns' values, or `None` when HiGHS does not reach an optimum.
+fn solve_master(model: Model, n: usize, slot: &mut Option<Model>) -> Option<(f64, Vec<f64>, Vec<f64>)> {
     let solved = {
         let _guard = super::milp::SOLVE_LOCK.lock().unwrap_or_else(|e| e.into_inner());
         model.try_solve().ok()?
@@ -578,8 +965,9 @@ fn solve_master(model: Model, n: usize, slot: &mut Option<Model>) -> Option<(f64
     let z = solved.objective_value();
     let sol = solved.get_solution();
     let pi: Vec<f64> = sol.dual_rows().iter().take(n).map(|&y| y.max(0.0)).collect();
+    let x = sol.columns().to_vec();
     *slot = Some(Model::from(solved));
-    ok.then_some((z, pi))
+    ok.then_some((z, pi, x))
 }
 
 /// What one pricing call found.
@@ -625,6 +1013,12 @@ const NEAR_REL: f64 = 0.01;
 /// ends the search: seen on the normal-view scenario instances, where no later test decided either.
 const GIVE_UP_SHARE: f64 = 0.9;
 
+/// The cost of an artificial column, per waypoint of the instance (more than any real cover).
+const ARTIFICIAL_COST: f64 = 2.0;
+
+/// Successors per waypoint in the heuristic pricing (its nearest waypoints).
+const HEURISTIC_SUCCESSORS: usize = 24;
+
 /// Columns per pricing call that end at one waypoint.
 const PER_END: usize = 4;
 
@@ -638,8 +1032,12 @@ const COMPLETION_BUCKETS: usize = 4000;
 
 /// An upper bound on the prize a route can still collect: h[j][b] = the most Σ π over walks (not
 /// necessarily elementary) from j back to the depot whose arc lengths, each rounded down to a
-/// multiple of δ, sum to at most b·δ. Any real completion of length ≤ r has rounded length
-/// ≤ ⌊r/δ⌋, so h[j][⌊r/δ⌋] bounds it. δ is at most the shortest arc, so every arc costs ≥ 1 bucket.
+/// multiple of δ, sum to at most b·δ, and that never step i → k → i where i is in k's
+/// ng-neighbourhood (an ng-route cannot: i is in its memory at k). Any real completion of length ≤ r
+/// has rounded length ≤ ⌊r/δ⌋, so h[j][⌊r/δ⌋] bounds it. δ is at most the shortest arc, so every arc
+/// costs ≥ 1 bucket. The 2-cycles are kept out by the best value and the best with another next
+/// node (Christofides, Mingozzi & Toth's q-routes): bouncing between two waypoints of high π made the
+/// plain walk bound loose.
 struct Completion {
     valid: bool,
     delta: f64,
@@ -648,7 +1046,7 @@ struct Completion {
 }
 
 impl Completion {
-    fn new(inst: &Instance, pi: &[f64], v: f64) -> Self {
+    fn new(inst: &Instance, pi: &[f64], v: f64, ops: usize, ng_pos: &[i8]) -> Self {
         let n = inst.n();
         let size = n + 1;
         let mut min_arc = f64::INFINITY;
@@ -659,7 +1057,7 @@ impl Completion {
                 }
             }
         }
-        let buckets = (COMPLETION_OPS / (size * size).max(1)).clamp(16, COMPLETION_BUCKETS);
+        let buckets = (ops / (size * size).max(1)).clamp(16, COMPLETION_BUCKETS);
         let delta = (v / buckets as f64).min(min_arc);
         if delta <= 0.0 || !delta.is_finite() || v / delta > (4 * COMPLETION_BUCKETS) as f64 {
             return Completion { valid: false, delta: 1.0, buckets: 0, h: Vec::new() };
@@ -673,20 +1071,34 @@ impl Completion {
             }
         }
         let neg = f64::NEG_INFINITY;
+        // best value, its next node (0: the depot), and the best value with another next node
         let mut h = vec![neg; size * nb];
+        let mut next = vec![u32::MAX; size * nb];
+        let mut h2 = vec![neg; size * nb];
         for b in 0..nb {
             for j in 1..=n {
-                let mut best = if c[j * size] <= b { 0.0 } else { neg };
+                let (mut best, mut best_next, mut second) =
+                    if c[j * size] <= b { (0.0, 0u32, neg) } else { (neg, u32::MAX, neg) };
                 for k in 1..=n {
                     let ck = c[j * size + k];
-                    if k != j && ck <= b {
-                        let val = pi[k] + h[k * nb + b - ck];
-                        if val > best {
-                            best = val;
-                        }
+                    if k == j || ck > b {
+                        continue;
+                    }
+                    let at = k * nb + b - ck;
+                    // from k, not straight back to j when j is in k's ng-neighbourhood
+                    let cont = if next[at] == j as u32 && ng_pos[k * size + j] >= 0 { h2[at] } else { h[at] };
+                    let val = pi[k] + cont;
+                    if val > best {
+                        second = best;
+                        best = val;
+                        best_next = k as u32;
+                    } else if val > second {
+                        second = val;
                     }
                 }
                 h[j * nb + b] = best;
+                next[j * nb + b] = best_next;
+                h2[j * nb + b] = second;
             }
         }
         Completion { valid: true, delta, buckets: nb, h }
@@ -708,6 +1120,76 @@ impl Completion {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The most Σ π over elementary routes ≤ v, by enumerating every sequence (n ≤ 8).
+    fn brute_price(inst: &Instance, pi: &[f64], v: f64, fb: &Forbidden) -> f64 {
+        fn go(inst: &Instance, pi: &[f64], v: f64, fb: &Forbidden, path: &mut Vec<usize>, len: f64, best: &mut f64) {
+            let last = *path.last().unwrap_or(&0);
+            if !path.is_empty() && !fb.has(last, 0) && len + inst.d(last, 0) <= v {
+                *best = best.max(path.iter().map(|&i| pi[i]).sum());
+            }
+            for k in 1..=inst.n() {
+                let l = len + inst.d(last, k);
+                if !path.contains(&k) && !fb.has(last, k) && l <= v {
+                    path.push(k);
+                    go(inst, pi, v, fb, path, l, best);
+                    path.pop();
+                }
+            }
+        }
+        let mut best = 0.0;
+        go(inst, pi, v, fb, &mut Vec::new(), 0.0, &mut best);
+        best
+    }
+
+    /// Exact pricing (labelling pruned by the completion bound) finds the brute-force maximum, with
+    /// and without forbidden arcs: a completion bound that is too low would prune the best route
+    /// and make Farley's bound wrong.
+    #[test]
+    fn exact_pricing_matches_enumeration() {
+        let mut rng = 12345u64;
+        let mut next = || {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for case in 0..30 {
+            let n = 5 + case % 4;
+            let pts: Vec<[f64; 3]> = (0..n).map(|_| [800.0 * next(), 800.0 * next(), 50.0 * next()]).collect();
+            let fleet = crate::routing::Fleet { uavs: 2, route_bound_m: 1e9, speed_mps: 10.0 };
+            let inst = Instance::new("p", [0.0, 0.0, 0.0], pts, (1..=n).collect(), fleet).unwrap();
+            let o = ColgenOpts { ng_size: 3, ..Default::default() };
+            let cg = Colgen::new(&inst, &o);
+            let ng_full = Colgen::new(&inst, &ColgenOpts::default());
+            let pi: Vec<f64> = (0..n).map(|_| 0.1 + next()).collect();
+            let mut pis = vec![0.0];
+            pis.extend(&pi);
+            let mut fb = Forbidden::none(n + 1);
+            if case % 2 == 1 {
+                for _ in 0..n {
+                    fb.set((next() * (n + 1) as f64) as usize % (n + 1), 1 + (next() * n as f64) as usize % n);
+                }
+            }
+            let far = Instant::now() + std::time::Duration::from_secs(60);
+            for frac in [0.4, 0.7, 1.0, 1.6] {
+                let v = frac * 2.0 * (1..=n).map(|i| inst.d(0, i)).fold(0.0, f64::max);
+                let brute = brute_price(&inst, &pis, v, &fb);
+                // elementary routes are ng-routes for any neighbourhood: ng-pricing ≥ brute, and with
+                // neighbourhoods of every waypoint (ng = 12 ≥ n) equal to it
+                let full = ng_full.price(&pi, v, far, false, &fb);
+                assert!(
+                    full.exact && (full.upper - brute).abs() <= 1e-9,
+                    "case {case} v {v}: {} vs {brute}",
+                    full.upper
+                );
+                let small = cg.price(&pi, v, far, false, &fb);
+                assert!(small.exact && small.upper >= brute - 1e-9, "case {case} v {v}: {} < {brute}", small.upper);
+                for r in &full.routes {
+                    assert!(fb.allows(r), "case {case}: a priced route uses a forbidden arc");
+                    assert!(crate::routing::result::route_length(&inst, r) <= v * (1.0 + 1e-12));
+                }
+            }
+        }
+    }
 
     #[test]
     fn farley_bound_is_valid_and_tight_on_a_line() {

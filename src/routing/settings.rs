@@ -159,6 +159,9 @@ pub struct SolverSettings {
     pub colgen_share: f64,
     /// The column-generation bound runs up to this many waypoints (its pricing table grows as n²).
     pub colgen_max_waypoints: usize,
+    /// Min-max: where the column-generation LP cannot close the gap, branch-and-price tries to
+    /// prove the incumbent within `mip_rel_gap` (false: the LP bound alone).
+    pub colgen_branch: bool,
 }
 
 impl Default for SolverSettings {
@@ -184,6 +187,7 @@ impl Default for SolverSettings {
             neighbours: 12,
             colgen_share: 0.6,
             colgen_max_waypoints: 150,
+            colgen_branch: true,
         }
     }
 }

@@ -349,21 +349,27 @@ fn colgen_stage(
     let opts = colgen::ColgenOpts {
         threads: settings.threads,
         resolution_rel: settings.mip_rel_gap.max(1e-5),
+        // a proof point strictly inside mip_rel_gap, so its gap is "optimal"
+        prove_rel: (0.9 * settings.mip_rel_gap).max(1e-9),
+        branch: settings.colgen_branch,
         ..Default::default()
     };
     let deadline = t0 + std::time::Duration::from_secs_f64((settings.colgen_share * clock.left()).clamp(0.0, 1e6));
     let out = colgen::lower_bound(inst, lo, hi, &start, &opts, deadline);
     lb.colgen_m = Some(out.bound);
     res.colgen = out.steps;
-    // the pool's routes may cover the waypoints with a shorter longest route than the heuristic's
+    // branch-and-price's routes, then the pool's, may have a shorter longest route than the heuristic's
+    let longest = |r: &[Vec<usize>]| r.iter().map(|r| result::route_length(inst, r)).fold(0.0, f64::max);
+    let found = out.incumbent.filter(|r| longest(r) < hi);
+    let hi_now = found.as_deref().map_or(hi, longest);
     let pool_deadline = Instant::now() + std::time::Duration::from_secs_f64((0.1 * clock.left()).clamp(0.0, 1e6));
-    let better = if gap_of(hi, out.bound) > settings.mip_rel_gap {
-        colgen::pool_incumbent(inst, &out.pool, hi, settings.threads, settings.seed, pool_deadline)
+    let better = if gap_of(hi_now, out.bound) > settings.mip_rel_gap {
+        colgen::pool_incumbent(inst, &out.pool, hi_now, settings.threads, settings.seed, pool_deadline)
     } else {
         None
     };
     res.colgen_seconds = Some(t0.elapsed().as_secs_f64());
-    let routes = better?;
+    let routes = better.or(found)?;
     let lengths: Vec<f64> = routes.iter().map(|r| result::route_length(inst, r)).collect();
     let objective = lengths.iter().copied().fold(0.0, f64::max);
     res.colgen_incumbent = Some(objective);
