@@ -162,6 +162,11 @@ pub struct SolverSettings {
     /// Min-max: where the column-generation LP cannot close the gap, branch-and-price tries to
     /// prove the incumbent within `mip_rel_gap` (false: the LP bound alone).
     pub colgen_branch: bool,
+    /// Above this many waypoints the radial bound stage runs ([`super::scale_bound`]: the forest
+    /// bound with nested depot cuts, which prices in the deadheading D forces), after the
+    /// heuristic, with at most `radial_share` of the time left (0 = skip).
+    pub radial_above: usize,
+    pub radial_share: f64,
 }
 
 impl Default for SolverSettings {
@@ -188,6 +193,8 @@ impl Default for SolverSettings {
             colgen_share: 0.6,
             colgen_max_waypoints: 150,
             colgen_branch: true,
+            radial_above: 250,
+            radial_share: 0.3,
         }
     }
 }
@@ -240,6 +247,9 @@ impl SolverSettings {
         }
         if !(0.0..1.0).contains(&self.colgen_share) {
             return bad("colgen_share", format!("{} must be in [0, 1)", self.colgen_share));
+        }
+        if !(0.0..1.0).contains(&self.radial_share) {
+            return bad("radial_share", format!("{} must be in [0, 1)", self.radial_share));
         }
         if self.colgen_max_waypoints > 2000 {
             return bad("colgen_max_waypoints", format!("{} must be at most 2000", self.colgen_max_waypoints));
