@@ -2,6 +2,7 @@
 """Min-max on generated 45-60-waypoint rugged-terrain instances (issue 15's second target).
 
     python3 scripts/bench_minmax_small.py [--time-limit 60] [--exe PATH] [--out results/bench/minmax_small.csv]
+                                          [--no-pyvrp] [--reuse-pyvrp]
 
 Six instances, generated deterministically: irregular survey areas (a grid of 130 m cells cut to an
 ellipse with a seeded notch) over rugged terrain (three superposed sine ridges of 60, 35 and 15 m
@@ -10,7 +11,13 @@ plus a seeded cliff step of 40 m), waypoints 150 m above ground, the depot off t
 Each `terraplan solve --objective minmax --formulation bisection` runs as its own process; the CSV
 has one row per solve: wall time against the limit, max RSS, status, objective, bound and its
 source, gap, the column-generation stage's seconds and steps, and the checker's verdict. The
-instances and each solve's JSON go to <out stem>/ (not committed).
+instances and each solve's JSON go to <out stem>/ (not committed). Branch-and-price's share is in
+`bp_nodes` (nodes over all its steps) and `bp_proofs` (steps it decided by branching).
+
+PyVRP (`pip install pyvrp`) gets the same time limit for its min-max by bisection on
+`max_distance` (scripts/bench_scale.py's `pyvrp_minmax`), cached beside the instances
+(`<name>_pyvrp_minmax_<T>s.json`; `--reuse-pyvrp` reads them back): `pyvrp_same_time` and
+`vs_pyvrp` (our objective / PyVRP's − 1) say whether the incumbent or the bound holds the gap.
 """
 import argparse
 import csv
@@ -25,6 +32,7 @@ import time
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 from pyvrp_compare import write_rows  # noqa: E402  (atomic CSV writer shared by the bench scripts)
+from bench_scale import pyvrp_reference  # noqa: E402  (PyVRP's min-max by bisection, cached)
 
 # name, cols, rows, uavs, seed
 SCENES = [
@@ -76,6 +84,8 @@ def main():
     ap.add_argument("--time-limit", type=float, default=60.0)
     ap.add_argument("--exe", default=os.environ.get("TERRAPLAN", "terraplan"))
     ap.add_argument("--out", default="results/bench/minmax_small.csv")
+    ap.add_argument("--no-pyvrp", action="store_true")
+    ap.add_argument("--reuse-pyvrp", action="store_true")
     a = ap.parse_args()
     stem = os.path.splitext(a.out)[0]
     os.makedirs(stem, exist_ok=True)
@@ -105,10 +115,19 @@ def main():
             "gap": r.get("gap"), "heuristic_objective": r.get("heuristic_objective"),
             "colgen_incumbent": r.get("colgen_incumbent"), "colgen_seconds": r.get("colgen_seconds"),
             "colgen_steps": len(steps), "checked": r.get("checked"),
+            "bp_nodes": sum(st.get("nodes", 1) for st in steps if st.get("nodes", 1) > 1
+                            or st["verdict"]["verdict"] in ("branched", "improved")),
+            "bp_proofs": sum(1 for st in steps if st["verdict"]["verdict"] == "branched"),
         }
+        if not a.no_pyvrp:
+            cache = os.path.join(stem, f"{name}_pyvrp_minmax_{int(a.time_limit)}s.json")
+            pv = pyvrp_reference(inst, "minmax", a.time_limit, 0, cache, a.reuse_pyvrp)
+            row["pyvrp_same_time"] = pv
+            obj = row["objective"]
+            row["vs_pyvrp"] = round(obj / pv - 1.0, 5) if (pv and obj) else None
         rows.append(row)
         print(f"{name}: n={n} m={m} {row['status']} obj={row['objective']} bound={row['bound']} "
-              f"({row['bound_source']}) gap={row['gap']} wall={row['wall_s']}s", flush=True)
+              f"({row['bound_source']}) gap={row['gap']} wall={row['wall_s']}s pyvrp={row.get('pyvrp_same_time')}", flush=True)
     write_rows(a.out, rows)
 
 

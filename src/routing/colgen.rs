@@ -54,6 +54,8 @@ pub struct ColgenOpts {
     pub prove_rel: f64,
     /// Whether to branch where the LP cannot decide (false: the LP bound alone, as before).
     pub branch: bool,
+    /// Weight of the previous pricing duals in the smoothed ones (Wentges/Neame dual smoothing).
+    pub smoothing: f64,
     pub threads: usize,
 }
 
@@ -66,6 +68,7 @@ impl Default for ColgenOpts {
             resolution_rel: 1e-5,
             prove_rel: 0.9e-4,
             branch: true,
+            smoothing: SMOOTHING,
             threads: 1,
         }
     }
@@ -724,7 +727,7 @@ impl<'a> Colgen<'a> {
             // price on smoothed duals (fewer iterations), keeping the columns that price out on
             // the master's own; on a mispricing the master's duals, then the exact labelling
             let center = match sep.take() {
-                Some(c) => c.iter().zip(&pi).map(|(a, b)| SMOOTHING * a + (1.0 - SMOOTHING) * b).collect(),
+                Some(c) => c.iter().zip(&pi).map(|(a, b)| self.o.smoothing * a + (1.0 - self.o.smoothing) * b).collect(),
                 None => pi.clone(),
             };
             let mut price = self.price(&center, v, deadline, true, fb);
