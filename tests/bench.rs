@@ -98,6 +98,44 @@ fn probe_desert_640() {
     eprintln!("{}\nwall {:.3} s", rep.to_text(), t.elapsed().as_secs_f64());
 }
 
+/// The real scenes of the fit bench, each fit printed with its stages (a probe while tuning; not part
+/// of the bench CSV): `PROBE_SCENE` (one name, default all), `PROBE_E` (default 0.5, 1, 2, 5),
+/// `PROBE_ROUNDS` (default 3, the fastest printed).
+#[test]
+#[ignore]
+fn probe_real() {
+    let data = Path::new("../shared/data");
+    if !data.exists() {
+        eprintln!("skipped: {} is absent (the shared real-data folder)", data.display());
+        return;
+    }
+    let scene = std::env::var("PROBE_SCENE").ok();
+    let tols: Vec<f64> = std::env::var("PROBE_E")
+        .ok()
+        .map(|s| s.split(',').filter_map(|t| t.parse().ok()).collect())
+        .unwrap_or_else(|| terraplan::bench::fit::REAL_TOLERANCES.to_vec());
+    let rounds: usize = std::env::var("PROBE_ROUNDS").ok().and_then(|s| s.parse().ok()).unwrap_or(3);
+    for (name, file, ro) in terraplan::bench::fit::real_scenes() {
+        if scene.as_deref().is_some_and(|s| s != name) {
+            continue;
+        }
+        let g = terraplan::terrain::readers::read_terrain(&data.join(file), &ro).unwrap().grid;
+        for &tol in &tols {
+            let opts = terraplan::nurbs::FitOptions { tolerance_m: tol, ..Default::default() };
+            let mut best = f64::INFINITY;
+            let mut text = String::new();
+            for _ in 0..rounds.max(1) {
+                let (_, rep) = terraplan::nurbs::fit_grid(&g, &opts).unwrap();
+                if rep.timings.fit < best {
+                    best = rep.timings.fit;
+                    text = rep.to_text();
+                }
+            }
+            eprintln!("=== {name} E={tol}: fastest fit {best:.4} s of {rounds}\n{text}");
+        }
+    }
+}
+
 #[test]
 #[ignore]
 fn routing_bench() {

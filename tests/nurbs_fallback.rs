@@ -145,7 +145,12 @@ fn check_spend(name: &str, g: &GridCloud, tol: f64) {
             r1.to_text()
         );
     }
-    let v = r1.verified_removal.as_ref().expect("the default runs it");
+    let Some(v) = r1.verified_removal.as_ref() else {
+        // Not run only when the single patch met E: the smallest net there is.
+        assert!(r1.stages.iter().any(|st| st.name == "single patch"), "{name} E={tol}\n{}", r1.to_text());
+        assert_eq!(r1.control_points, 16, "{name} E={tol}");
+        return;
+    };
     if v.inserted == [0, 0] {
         // Removal never adds control points, nor points above E, except those of a knot placement
         // handed to the guarantee (checked above against the raw heights after it).
@@ -153,6 +158,35 @@ fn check_spend(name: &str, g: &GridCloud, tol: f64) {
         assert!(v.violators_after <= v.violators_before + v.placed_for_guarantee, "{v:?}");
         assert!(v.placed_for_guarantee <= terraplan::nurbs::spend::PLACEMENT_GUARANTEE_POINTS, "{v:?}");
     }
+}
+
+/// When the single bicubic patch meets E the default fit is that patch, its least-squares heights
+/// (nothing smaller exists; the removal that spends the bound ended there on autzen at E = 5 m); when
+/// it misses E at some point the fit goes on as before.
+#[test]
+fn the_single_patch_ends_the_fit_only_when_it_meets_e() {
+    let g = scene(SyntheticKind::Desert, 64);
+    let single = |tol: f64| {
+        let (s, r) = fit_grid(&g, &FitOptions { tolerance_m: tol, ..FitOptions::default() }).unwrap();
+        (s, r.stages.iter().any(|st| st.name == "single patch"), r)
+    };
+    let (s, taken, r) = single(1000.0);
+    assert!(taken && r.control_points == 16 && r.verified_removal.is_none(), "{}", r.to_text());
+    let (m, above) = raw_check(&s, &g, 1000.0);
+    assert_eq!(above, 0);
+    // Its own max error just above and just below E.
+    let (s_at, taken, r) = single(m * (1.0 + 1e-9));
+    assert!(taken && r.control_points == 16, "{}", r.to_text());
+    assert_eq!(s_at.control_z(), s.control_z());
+    let tol = m * 0.99;
+    let (s_below, taken, r) = single(tol);
+    assert!(!taken && r.verified_removal.is_some(), "{}", r.to_text());
+    let (m_below, above) = raw_check(&s_below, &g, tol);
+    assert!(above == r.unmet_count && (above > 0 || m_below <= tol), "{}", r.to_text());
+    // Without the removal that spends the bound (the fit as it was), the single patch is not tried.
+    let off = FitOptions { tolerance_m: 1000.0, verified_removal_max_refits: 0, ..FitOptions::default() };
+    let (_, r) = fit_grid(&g, &off).unwrap();
+    assert!(!r.stages.iter().any(|st| st.name == "single patch"));
 }
 
 /// On the synthetic scenes (cliff and dunes), at E = 0.5, 1 and 2 m.

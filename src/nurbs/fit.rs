@@ -294,30 +294,43 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
     check_inputs(grid, opts)?;
     let mut fit = Fit::new(grid, opts);
     let initial_sizes = [grid.nx + 2, grid.ny + 2];
-    let (net, removed_last) = match opts.method {
-        FitMethod::Paper => {
-            let net = fit.interpolate()?;
-            fit.remove_and_elevate(net)?
-        }
-        FitMethod::Adaptive => {
-            let net = fit.interpolate()?;
-            match fit.remove_and_elevate_strict(net)? {
-                Some(r) => r,
-                None => (fit.grow()?, 1),
+    // `adaptive`: the single patch first, when it meets E nothing smaller exists (one fit, stopped at
+    // the first point above E when it does not).
+    let single = if opts.method == FitMethod::Adaptive && opts.verified_removal_max_refits > 0 {
+        fit.single_patch()?
+    } else {
+        None
+    };
+    let (mut net, mut placement) = match single {
+        Some(net) => (net, None),
+        None => {
+            let (net, removed_last) = match opts.method {
+                FitMethod::Paper => {
+                    let net = fit.interpolate()?;
+                    fit.remove_and_elevate(net)?
+                }
+                FitMethod::Adaptive => {
+                    let net = fit.interpolate()?;
+                    match fit.remove_and_elevate_strict(net)? {
+                        Some(r) => r,
+                        None => (fit.grow()?, 1),
+                    }
+                }
+            };
+            let (mut net, mut placement) = fit.final_passes(net, removed_last)?;
+            let ctrl = net.n_u() * net.n_v();
+            if fit.insertion.is_none() && ctrl > fit.max_ctrl() {
+                fit.notes.push(format!(
+                    "Algorithm 3 left {ctrl} control points, more than the cap of {}: the net was grown by insertion instead",
+                    fit.max_ctrl()
+                ));
+                let grown = fit.grow()?;
+                (net, placement) = fit.final_passes(grown, 1)?;
             }
+            fit.spend(&mut net)?;
+            (net, placement)
         }
     };
-    let (mut net, mut placement) = fit.final_passes(net, removed_last)?;
-    let ctrl = net.n_u() * net.n_v();
-    if fit.insertion.is_none() && ctrl > fit.max_ctrl() {
-        fit.notes.push(format!(
-            "Algorithm 3 left {ctrl} control points, more than the cap of {}: the net was grown by insertion instead",
-            fit.max_ctrl()
-        ));
-        let grown = fit.grow()?;
-        (net, placement) = fit.final_passes(grown, 1)?;
-    }
-    fit.spend(&mut net)?;
     let mut guarantee = fit.guarantee(&mut net)?;
     let unmet = |g: &Option<GuaranteeReport>| g.as_ref().map_or(0, |g| g.unmet_count);
     if let Some((pre, err)) = fit.pre_placement.take()
@@ -408,6 +421,41 @@ impl<'a> Fit<'a> {
             FitMethod::Adaptive => ((self.opts.max_control_share * self.grid.len() as f64).floor() as usize)
                 .max((self.opts.degree_u + 1) * (self.opts.degree_v + 1)),
         }
+    }
+
+    /// `adaptive`, beyond the paper: the single patch of degree p × q (no interior knot, the smallest
+    /// net there is) when its least-squares fit is within E at every data point; `None` otherwise, after
+    /// one fit whose errors stop at the first point above E (autzen at E = 5 m ends there anyway, after
+    /// Algorithm 3 and the removal that spends the bound).
+    fn single_patch(&mut self) -> Result<Option<Net>> {
+        let grid = self.grid;
+        let (du, dv) = (self.opts.degree_u, self.opts.degree_v);
+        let t = Instant::now();
+        let ku = [vec![0.0; du + 1], vec![1.0; du + 1]].concat();
+        let kv = [vec![0.0; dv + 1], vec![1.0; dv + 1]].concat();
+        let Ok(cz) = lsq::fit_surface(&grid.z, &self.ubar, &self.vbar, du, &ku, dv, &kv) else {
+            return Ok(None);
+        };
+        let within = super::surface::grid_heights(
+            du,
+            &ku,
+            dv,
+            &kv,
+            &cz,
+            &self.ubar,
+            &self.vbar,
+            Some((&grid.z, self.opts.tolerance_m)),
+        );
+        let secs = t.elapsed().as_secs_f64();
+        self.timings.least_squares += secs;
+        let Some(s) = within else {
+            return Ok(None);
+        };
+        self.err = s.iter().zip(&grid.z).map(|(s, z)| (s - z).abs()).collect();
+        let net = Net { du, ku, dv, kv, cz };
+        let note = "within E at every data point: the smallest net there is".to_string();
+        self.stages.push(net.stage("single patch".into(), max_of(&self.err), secs, Some(note)));
+        Ok(Some(net))
     }
 
     /// `adaptive`, steps 1–2: the net grown by knot insertion at the target degree ([`insertion`]).
@@ -747,7 +795,7 @@ impl<'a> Fit<'a> {
         let secs = t.elapsed().as_secs_f64();
         self.timings.verified_removal += secs;
         let note = format!(
-            "{} → {} control points: {}/{} lines removed, {}/{} merged, {}/{} inserted, {} refused, {} refits, \
+            "{} → {} control points: {}/{} lines removed, {}/{} merged, {}/{} inserted, {} refused, {} refits ({:.3} s), \
              {} scorings ({:.3} s), knot placement {} ({} points above E left to the guarantee); above E {} → {}, max error {:.3} → {:.3} m; stopped: {}",
             st.control_before,
             st.control_after,
@@ -759,6 +807,7 @@ impl<'a> Fit<'a> {
             st.inserted[1],
             st.refused,
             st.refits,
+            st.refit_seconds,
             st.scorings,
             st.scoring_seconds,
             if st.placed { "kept" } else { "not kept" },

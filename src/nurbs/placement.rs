@@ -231,6 +231,213 @@ impl<'a> Mover<'a> {
     }
 }
 
+/// Exact scores of knot vectors that differ from a reference one only in a window (a knot line
+/// removed, two merged, one moved), without a solve over the whole direction.
+///
+/// With `A = BᵀB` and `G = Bᵀ Yᵀ` of the reference knots, the score is `Φ = tr(Gᵀ A⁻¹ G)` (= ‖X‖² of
+/// [`Mover`]). An edit replaces the basis functions whose knots it touches (the window `W`); the
+/// functions before it (`T`) are the reference's, those after it (`Bt`) the reference's shifted by the
+/// functions it takes away, and `A_T,Bt = 0` (more than `p` apart). Eliminating `T` and `Bt`,
+///
+/// ```text
+/// Φ = G_Tᵀ A_TT⁻¹ G_T + G_Btᵀ A_BtBt⁻¹ G_Bt + hᵀ S⁻¹ h,
+/// S = A_WW − A_WT A_TT⁻¹ A_TW − A_WBt A_BtBt⁻¹ A_BtW,   h = G_W − A_WT A_TT⁻¹ G_T − A_WBt A_BtBt⁻¹ G_Bt.
+/// ```
+///
+/// The first two terms are prefix sums of the forward (`A = L Lᵀ`, `X = L⁻¹ G`) and of the reversed
+/// factorisation (the same on the reversed order, whose leading blocks are the trailing blocks of
+/// `A`); `W` couples only to the last `p` functions of `T`, and the last `p × p` block of `A_TT⁻¹` is
+/// `L_q⁻ᵀ L_q⁻¹` with `L_q` the last `p × p` diagonal block of `L`'s leading part (so `A_WT A_TT⁻¹ A_TW =
+/// CᵀC`, `A_WT A_TT⁻¹ G_T = Cᵀ X_q` with `C = L_q⁻¹ A_qW`), the same for `Bt` with the reversed factor.
+/// A candidate then costs the data in its window and a `|W| × |W|` solve.
+pub(crate) struct LocalScorer<'a> {
+    p: usize,
+    k: Vec<f64>,
+    params: &'a [f64],
+    yt: &'a [f64],
+    nb: usize,
+    n: usize,
+    fwd_l: Vec<f64>,
+    fwd_x: Vec<f64>,
+    fwd_prefix: Vec<f64>,
+    rev_l: Vec<f64>,
+    rev_x: Vec<f64>,
+    rev_prefix: Vec<f64>,
+    max_diag: f64,
+}
+
+impl<'a> LocalScorer<'a> {
+    /// The reference knots `k`; `None` if `BᵀB` is (near) singular on them.
+    pub(crate) fn new(p: usize, k: Vec<f64>, params: &'a [f64], yt: &'a [f64], nb: usize) -> Option<Self> {
+        let mv = Mover::new(p, k, params, yt, nb)?;
+        let (n, w) = (mv.n, p + 1);
+        // Reversed order: row i is the reference's n − 1 − i; entry (i, i − d) is A(o + d, o), o = n − 1 − i.
+        let mut rl = vec![0.0; n * w];
+        for i in 0..n {
+            let o = n - 1 - i;
+            for d in 0..w.min(i + 1) {
+                rl[i * w + d] = mv.a[(o + d) * w + d];
+            }
+        }
+        factor_from(&mut rl, n, p, 0, mv.max_diag)?;
+        let mut rx = vec![0.0; n * nb];
+        for i in 0..n {
+            rx[i * nb..(i + 1) * nb].copy_from_slice(&mv.g[(n - 1 - i) * nb..(n - i) * nb]);
+        }
+        forward_from(&rl, n, p, nb, 0, &mut rx, &[]);
+        let prefix = |x: &[f64]| {
+            let mut out = vec![0.0; n + 1];
+            for i in 0..n {
+                out[i + 1] = out[i] + x[i * nb..(i + 1) * nb].iter().map(|v| v * v).sum::<f64>();
+            }
+            out
+        };
+        let rev_prefix = prefix(&rx);
+        Some(LocalScorer {
+            p,
+            params,
+            yt,
+            nb,
+            n,
+            fwd_prefix: mv.prefix,
+            fwd_l: mv.l,
+            fwd_x: mv.x,
+            k: mv.k,
+            rev_l: rl,
+            rev_x: rx,
+            rev_prefix,
+            max_diag: mv.max_diag,
+        })
+    }
+
+    /// The score of the reference knots.
+    pub(crate) fn score_now(&self) -> f64 {
+        self.fwd_prefix[self.n]
+    }
+
+    /// The score `Φ` of `k2` (same degree and ends, at most as many functions as the reference);
+    /// `None` if `BᵀB` would be (near) singular.
+    pub(crate) fn score(&self, k2: &[f64]) -> Option<f64> {
+        let (p, n, nb, w) = (self.p, self.n, self.nb, self.p + 1);
+        let n2 = k2.len().checked_sub(p + 1)?;
+        if n2 > n || n2 <= p {
+            return None;
+        }
+        let shift = n - n2;
+        let c_pre = self.k.iter().zip(k2).take_while(|(a, b)| a == b).count();
+        let c_suf = self.k.iter().rev().zip(k2.iter().rev()).take_while(|(a, b)| a == b).count();
+        let c_suf = c_suf.min(k2.len() - c_pre.min(k2.len()));
+        // Window [t0, b0) of new functions; at least p + 1 wide so that T and Bt do not touch.
+        let b0 = (k2.len() - c_suf).min(n2);
+        let mut t0 = c_pre.saturating_sub(p + 1).min(b0.saturating_sub(p + 1));
+        let b0 = b0.max((t0 + p + 1).min(n2));
+        if b0 < t0 + p + 1 {
+            t0 = b0.saturating_sub(p + 1);
+        }
+        let wn = b0 - t0;
+        let ob = b0 + shift; // the reference index of the first function after the window
+        let (qt, nbot) = (p.min(t0), n - ob);
+        let qb = p.min(nbot);
+        let mut aww = vec![0.0; wn * wn];
+        let mut kt = vec![0.0; qt * wn];
+        let mut kb = vec![0.0; qb * wn];
+        let mut h = vec![0.0; wn * nb];
+        let (lo, hi) = (k2[t0], k2[(b0 + p).min(k2.len() - 1)]);
+        let d0 = self.params.partition_point(|&u| u < lo);
+        let d1 = self.params.partition_point(|&u| u <= hi);
+        for kk in d0..d1 {
+            let u = self.params[kk];
+            let s = find_span(p, k2, u);
+            let mut b = [0.0; NB];
+            basis_funs(p, k2, s, u, &mut b);
+            let y = &self.yt[kk * nb..(kk + 1) * nb];
+            for r1 in 0..=p {
+                let i1 = s - p + r1;
+                if i1 < t0 || i1 >= b0 {
+                    continue;
+                }
+                let c = b[r1];
+                for (v, &yy) in h[(i1 - t0) * nb..(i1 - t0 + 1) * nb].iter_mut().zip(y) {
+                    *v += c * yy;
+                }
+                for r2 in 0..=p {
+                    let i2 = s - p + r2;
+                    let v = c * b[r2];
+                    if (t0..b0).contains(&i2) {
+                        aww[(i1 - t0) * wn + (i2 - t0)] += v;
+                    } else if i2 < t0 && i2 + qt >= t0 {
+                        kt[(i2 + qt - t0) * wn + (i1 - t0)] += v;
+                    } else if i2 >= b0 && i2 < b0 + qb {
+                        kb[(i2 - b0) * wn + (i1 - t0)] += v;
+                    }
+                }
+            }
+        }
+        // Top: C = L_q⁻¹ K over the rows t0 − qt..t0 of the forward factor; S −= CᵀC, h −= Cᵀ X_q.
+        // Bottom: the same with the reversed factor, whose rows nbot − qb..nbot are the reference's
+        // ob + qb − 1 down to ob.
+        let corr = |l: &[f64], x: &[f64], end: usize, q: usize, kmat: &[f64], aww: &mut [f64], h: &mut [f64]| {
+            let mut c = vec![0.0; q * wn];
+            for r in 0..q {
+                let i = end - q + r;
+                for col in 0..wn {
+                    let mut v = kmat[r * wn + col];
+                    for r2 in 0..r {
+                        v -= l[i * w + (r - r2)] * c[r2 * wn + col];
+                    }
+                    c[r * wn + col] = v / l[i * w];
+                }
+            }
+            for a in 0..wn {
+                for b in 0..wn {
+                    aww[a * wn + b] -= (0..q).map(|r| c[r * wn + a] * c[r * wn + b]).sum::<f64>();
+                }
+                for r in 0..q {
+                    let xr = &x[(end - q + r) * nb..(end - q + r + 1) * nb];
+                    let ca = c[r * wn + a];
+                    for (hv, &xv) in h[a * nb..(a + 1) * nb].iter_mut().zip(xr) {
+                        *hv -= ca * xv;
+                    }
+                }
+            }
+        };
+        corr(&self.fwd_l, &self.fwd_x, t0, qt, &kt, &mut aww, &mut h);
+        let kb_rev: Vec<f64> = (0..qb).rev().flat_map(|r| kb[r * wn..(r + 1) * wn].iter().copied()).collect();
+        corr(&self.rev_l, &self.rev_x, nbot, qb, &kb_rev, &mut aww, &mut h);
+        // ‖L_S⁻¹ h‖² by a dense Cholesky of S.
+        for i in 0..wn {
+            for j in 0..=i {
+                let mut v = aww[i * wn + j];
+                for m in 0..j {
+                    v -= aww[i * wn + m] * aww[j * wn + m];
+                }
+                if i == j {
+                    if v.is_nan() || v <= 1e-12 * self.max_diag {
+                        return None;
+                    }
+                    aww[i * wn + i] = v.sqrt();
+                } else {
+                    aww[i * wn + j] = v / aww[j * wn + j];
+                }
+            }
+        }
+        let mut win = 0.0;
+        for c in 0..nb {
+            let mut z = vec![0.0; wn];
+            for i in 0..wn {
+                let mut v = h[i * nb + c];
+                for m in 0..i {
+                    v -= aww[i * wn + m] * z[m];
+                }
+                z[i] = v / aww[i * wn + i];
+                win += z[i] * z[i];
+            }
+        }
+        let score = self.fwd_prefix[t0] + self.rev_prefix[nbot] + win;
+        score.is_finite().then_some(score)
+    }
+}
+
 /// Adds data point `y` (basis `b` on span `s`) to the rows `f0..f1` of `g` (stored from row `g0`) and
 /// to the band entries of `a` that touch a function in `a0..a1`.
 fn add_point(
@@ -462,8 +669,12 @@ pub(crate) fn line_edits(
         let go = Gram::new(po, ko, paro)?;
         let yt = go.reduce(po, data, other);
         let nb = go.n;
+        // One forward and one reversed factorisation of the knots as they are; each candidate is then
+        // scored from the data in its window ([`LocalScorer`], exact). Without them (singular knots),
+        // every candidate is scored by a solve of its own.
+        let local = LocalScorer::new(p, k.to_vec(), params, &yt, nb);
         if dir == 0 {
-            rss_now = Mover::new(p, k.to_vec(), params, &yt, nb).map_or(f64::NAN, |m| total - m.score());
+            rss_now = local.as_ref().map_or(f64::NAN, |m| total - m.score_now());
         }
         let gs = groups(k);
         let mut gaps: Vec<f64> = gs.windows(2).map(|w| k[w[1].0] - k[w[0].0]).collect();
@@ -485,8 +696,12 @@ pub(crate) fn line_edits(
         let scored: Vec<LineEdit> = cands
             .par_iter()
             .filter_map(|e| {
-                let m = Mover::new(p, e.apply(k)?, params, &yt, nb)?;
-                Some(LineEdit { rss: total - m.score(), ..*e })
+                let k2 = e.apply(k)?;
+                let score = match &local {
+                    Some(l) => l.score(&k2)?,
+                    None => Mover::new(p, k2, params, &yt, nb)?.score(),
+                };
+                Some(LineEdit { rss: total - score, ..*e })
             })
             .collect();
         out.extend(scored);
@@ -565,6 +780,65 @@ mod tests {
             }
             let dense = rss_dense(&z, &ubar, &vbar, 3, &k2, &kv);
             assert!(((total - mv.score()) - dense).abs() <= 1e-9 * total);
+        }
+    }
+
+    #[test]
+    fn local_scores_are_the_scores_of_a_full_solve() {
+        // Every removal, merge and move of a net with a double knot and knots next to the ends (empty
+        // or short blocks before and after the window), in both degrees used: the local score must be
+        // the score of a fresh solve on the edited knots, and line_edits must rank by it.
+        let (nx, ny) = (47, 31);
+        let (ubar, vbar, z) = data(nx, ny);
+        for p in [2usize, 3] {
+            let mut ku = vec![0.0; p + 1];
+            ku.extend([0.05, 0.2, 0.33, 0.45, 0.45, 0.52, 0.7, 0.81, 0.95]);
+            ku.extend(vec![1.0; p + 1]);
+            let kv: Vec<f64> = [vec![0.0; p + 1], vec![0.3, 0.6], vec![1.0; p + 1]].concat();
+            let gv = Gram::new(p, &kv, &vbar).unwrap();
+            let yt = gv.reduce(p, &z, nx);
+            let local = LocalScorer::new(p, ku.clone(), &ubar, &yt, gv.n).unwrap();
+            let fresh = |k: Vec<f64>| Mover::new(p, k, &ubar, &yt, gv.n).map(|m| m.score());
+            assert!((local.score_now() - fresh(ku.clone()).unwrap()).abs() <= 1e-12 * local.score_now());
+            let gs = groups(&ku);
+            let mut edits = Vec::new();
+            for (gi, &(start, _)) in gs.iter().enumerate() {
+                let a = ku[start];
+                edits.push(LineEdit { dir: 0, a, merge: None, rss: 0.0 });
+                if let Some(&(next, _)) = gs.get(gi + 1) {
+                    let b = ku[next];
+                    edits.push(LineEdit { dir: 0, a, merge: Some((b, 0.5 * (a + b))), rss: 0.0 });
+                }
+            }
+            let mut checked = 0;
+            for e in &edits {
+                let Some(k2) = e.apply(&ku) else { continue };
+                let (l, f) = (local.score(&k2), fresh(k2.clone()));
+                assert_eq!(l.is_some(), f.is_some(), "p {p} {e:?}");
+                if let (Some(l), Some(f)) = (l, f) {
+                    assert!((l - f).abs() <= 1e-10 * f, "p {p} {e:?}: local {l} full {f}");
+                    checked += 1;
+                }
+            }
+            assert!(checked >= 15, "{checked}");
+            // A moved knot (same count) and the reference itself.
+            let mut k2 = ku.clone();
+            k2[p + 3] = 0.29;
+            assert!((local.score(&k2).unwrap() - fresh(k2).unwrap()).abs() <= 1e-10 * local.score_now());
+            assert!((local.score(&ku).unwrap() - local.score_now()).abs() <= 1e-10 * local.score_now());
+        }
+        // line_edits: the rss it reports is the dense residual after each edit, lowest first.
+        let ku = vec![0.0, 0.0, 0.0, 0.0, 0.2, 0.45, 0.45, 0.7, 1.0, 1.0, 1.0, 1.0];
+        let kv = vec![0.0, 0.0, 0.0, 0.0, 0.3, 0.6, 1.0, 1.0, 1.0, 1.0];
+        let (now, edits) = line_edits(&z, &ubar, &vbar, 3, &ku, 3, &kv).unwrap();
+        let total: f64 = z.iter().map(|x| x * x).sum();
+        assert!((now - rss_dense(&z, &ubar, &vbar, 3, &ku, &kv)).abs() <= 1e-9 * total);
+        assert!(edits.len() >= 4 && edits.windows(2).all(|w| w[0].rss <= w[1].rss));
+        for e in &edits {
+            let (k2u, k2v) =
+                if e.dir == 0 { (e.apply(&ku).unwrap(), kv.clone()) } else { (ku.clone(), e.apply(&kv).unwrap()) };
+            let dense = rss_dense(&z, &ubar, &vbar, 3, &k2u, &k2v);
+            assert!((e.rss - dense).abs() <= 1e-9 * total, "{e:?}: {dense}");
         }
     }
 

@@ -62,8 +62,10 @@ pub struct SpendStats {
     pub inserted: [usize; 2],
     /// Single candidates refused by their refit.
     pub refused: usize,
-    /// Least-squares refits (each with the errors of every data point).
+    /// Least-squares refits (each with the errors of every data point, or of the points up to the first
+    /// one beyond the bound), and the seconds they took.
     pub refits: usize,
+    pub refit_seconds: f64,
     /// Times every candidate was scored, and the seconds that took.
     pub scorings: usize,
     pub scoring_seconds: f64,
@@ -116,6 +118,17 @@ impl<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> Data<'_, F> {
             }
             Err(_) => Ok(None),
         }
+    }
+
+    /// [`Self::refit`] for a net that is kept only if no point is more than `limit` from the data:
+    /// `None` as soon as one is (the errors of the rest are not computed), or when the fit is not
+    /// determinable. The errors it returns are those of [`Self::refit`]'s `eval` for a height net.
+    fn refit_within(&self, ku: Vec<f64>, kv: Vec<f64>, limit: f64) -> Option<Lines> {
+        let cz = lsq::fit_surface(self.z, self.ubar, self.vbar, self.pu, &ku, self.pv, &kv).ok()?;
+        let s =
+            super::surface::grid_heights(self.pu, &ku, self.pv, &kv, &cz, self.ubar, self.vbar, Some((self.z, limit)))?;
+        let err = s.iter().zip(self.z).map(|(s, z)| (s - z).abs()).collect();
+        Some(Lines { ku, kv, cz, err })
     }
 
     fn n_ctrl(&self, l: &Lines) -> usize {
@@ -199,8 +212,12 @@ pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
             list.clear();
             continue;
         }
-        let trial = d.refit(ku, kv)?;
+        // Refused as soon as one point is farther than the bound allows (E, or the max error of a net
+        // that already misses E).
+        let t = std::time::Instant::now();
+        let trial = d.refit_within(ku, kv, if base.0 == 0 { d.tol } else { base.1 });
         stats.refits += 1;
+        stats.refit_seconds += t.elapsed().as_secs_f64();
         let kept = trial.filter(|t| keeps(d.level(&t.err), base));
         if let Some(t) = kept {
             for &i in &chosen {
@@ -248,8 +265,10 @@ pub(crate) fn place_and_spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>
     let mut fewest: Option<Lines> = None;
     for t in PLACEMENT_STEPS {
         let mix = |a: &[f64], b: &[f64]| -> Vec<f64> { a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect() };
+        let t0 = std::time::Instant::now();
         let trial = d.refit(mix(&net.ku, &ku), mix(&net.kv, &kv))?;
         stats.refits += 1;
+        stats.refit_seconds += t0.elapsed().as_secs_f64();
         let Some(tr) = trial else { continue };
         if keeps(d.level(&tr.err), base) {
             *net = tr;
@@ -307,8 +326,10 @@ pub(crate) fn exchange<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
             stats.stop = format!("{above} points above E; no knot line fits within the cap of {max_ctrl}");
             break;
         };
+        let t = std::time::Instant::now();
         let trial = d.refit(ku, kv)?;
         stats.refits += 1;
+        stats.refit_seconds += t.elapsed().as_secs_f64();
         match trial {
             Some(t) if d.level(&t.err).0 < above && d.n_ctrl(&t) <= max_ctrl => {
                 stats.inserted[0] += added[0];
@@ -335,6 +356,39 @@ mod tests {
         assert!(keeps((3, 2.0), (4, 2.5)));
         assert!(!keeps((3, 2.6), (4, 2.5)));
         assert!(!keeps((5, 2.0), (4, 2.5)));
+    }
+
+    #[test]
+    fn a_refit_within_a_limit_is_the_refit_or_stops_beyond_it() {
+        let (nx, ny) = (70, 45);
+        let ubar: Vec<f64> = (0..nx).map(|k| k as f64 / (nx - 1) as f64).collect();
+        let vbar: Vec<f64> = (0..ny).map(|k| k as f64 / (ny - 1) as f64).collect();
+        let z: Vec<f64> = (0..nx * ny)
+            .map(|k| {
+                let (u, v) = (ubar[k % nx], vbar[k / nx]);
+                40.0 * (-((u - 0.6).powi(2) + (v - 0.4).powi(2)) / 0.01).exp() + 3.0 * (9.0 * u).sin()
+            })
+            .collect();
+        let rect = crate::terrain::Rect { x_min: 0.0, y_min: 0.0, x_max: 690.0, y_max: 440.0 };
+        let eval = |ku: &[f64], kv: &[f64], cz: &[f64]| -> Result<Vec<f64>> {
+            let s = crate::nurbs::NurbsSurface::from_heights(3, 3, ku.to_vec(), kv.to_vec(), cz.to_vec(), rect)?;
+            Ok(s.eval_grid_z(&ubar, &vbar).iter().zip(&z).map(|(s, z)| (s - z).abs()).collect())
+        };
+        let d = Data { z: &z, ubar: &ubar, vbar: &vbar, pu: 3, pv: 3, tol: 1.0, eval };
+        let ku = vec![0.0, 0.0, 0.0, 0.0, 0.3, 0.5, 0.62, 0.8, 1.0, 1.0, 1.0, 1.0];
+        let kv = vec![0.0, 0.0, 0.0, 0.0, 0.35, 0.5, 1.0, 1.0, 1.0, 1.0];
+        let full = d.refit(ku.clone(), kv.clone()).unwrap().unwrap();
+        let max = full.err.iter().cloned().fold(0.0, f64::max);
+        assert!(max > 0.5, "{max}");
+        // At or above its max error: the same net and the same errors, bit for bit.
+        let w = d.refit_within(ku.clone(), kv.clone(), max).unwrap();
+        assert_eq!((&w.cz, &w.err), (&full.cz, &full.err));
+        // Below it: stopped.
+        assert!(d.refit_within(ku.clone(), kv.clone(), max * (1.0 - 1e-9)).is_none());
+        // Not determinable: none either way.
+        let dense: Vec<f64> = [vec![0.0; 4], (1..80).map(|i| i as f64 / 80.0).collect(), vec![1.0; 4]].concat();
+        assert!(d.refit(dense.clone(), kv.clone()).unwrap().is_none());
+        assert!(d.refit_within(dense, kv, f64::INFINITY).is_none());
     }
 
     #[test]

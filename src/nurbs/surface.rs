@@ -322,7 +322,6 @@ impl NurbsSurface {
     /// `z` at every pair of `us × vs` (row-major, u fastest), for a graph surface: one pass of
     /// precomputed basis functions per parameter, then two small contractions.
     pub fn eval_grid_z(&self, us: &[f64], vs: &[f64]) -> Vec<f64> {
-        use rayon::prelude::*;
         if !self.graph || self.is_rational() {
             return vs
                 .iter()
@@ -331,37 +330,8 @@ impl NurbsSurface {
                 .collect();
         }
         let r = &self.raw;
-        let (p, q) = (r.degree_u, r.degree_v);
-        let bu: Vec<(usize, [f64; NB])> = us
-            .iter()
-            .map(|&u| {
-                let s = find_span(p, &r.knots_u, u);
-                let mut b = [0.0; NB];
-                basis_funs(p, &r.knots_u, s, u, &mut b);
-                (s, b)
-            })
-            .collect();
-        let mut out = vec![0.0; us.len() * vs.len()];
-        out.par_chunks_mut(us.len().max(1)).zip(vs.par_iter()).for_each_init(
-            || vec![0.0; r.n_u],
-            |tmp, (orow, &v)| {
-                let s = find_span(q, &r.knots_v, v);
-                let mut b = [0.0; NB];
-                basis_funs(q, &r.knots_v, s, v, &mut b);
-                tmp.fill(0.0);
-                for t in 0..=q {
-                    let crow = &self.cz[(s - q + t) * r.n_u..][..r.n_u];
-                    for (x, &c) in tmp.iter_mut().zip(crow) {
-                        *x += b[t] * c;
-                    }
-                }
-                for (o, (su, bb)) in orow.iter_mut().zip(&bu) {
-                    let seg = &tmp[su - p..=*su];
-                    *o = seg.iter().zip(bb).map(|(a, b)| a * b).sum();
-                }
-            },
-        );
-        out
+        grid_heights(r.degree_u, &r.knots_u, r.degree_v, &r.knots_v, &self.cz, us, vs, None)
+            .expect("without a limit the evaluation never stops early")
     }
 
     /// Parameters `(u, v)` whose surface point lies above `(x, y)`: the affine map for a graph, Newton's
@@ -445,4 +415,64 @@ impl Surface for NurbsSurface {
     fn extent(&self) -> Rect {
         self.raw.extent
     }
+}
+
+/// The heights of the non-rational height net `(ku, kv, cz)` (degrees `p`, `q`, `cz[j·n_u + i]`) at
+/// every pair of `us × vs` (row-major, u fastest): one pass of basis functions per parameter, then two
+/// small contractions per row ([`NurbsSurface::eval_grid_z`] is this). With `stop = Some((z, limit))`
+/// (`z` the data on the same grid) it gives `None` as soon as a row has a point with `|S − z| > limit`
+/// (rows run in parallel; whether it stops does not depend on which row is seen first).
+pub(crate) fn grid_heights(
+    p: usize,
+    ku: &[f64],
+    q: usize,
+    kv: &[f64],
+    cz: &[f64],
+    us: &[f64],
+    vs: &[f64],
+    stop: Option<(&[f64], f64)>,
+) -> Option<Vec<f64>> {
+    use rayon::prelude::*;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let n_u = ku.len() - p - 1;
+    let bu: Vec<(usize, [f64; NB])> = us
+        .iter()
+        .map(|&u| {
+            let s = find_span(p, ku, u);
+            let mut b = [0.0; NB];
+            basis_funs(p, ku, s, u, &mut b);
+            (s, b)
+        })
+        .collect();
+    let nx = us.len().max(1);
+    let mut out = vec![0.0; us.len() * vs.len()];
+    let over = AtomicBool::new(false);
+    out.par_chunks_mut(nx).zip(vs.par_iter()).enumerate().for_each_init(
+        || vec![0.0; n_u],
+        |tmp, (j, (orow, &v))| {
+            if stop.is_some() && over.load(Ordering::Relaxed) {
+                return;
+            }
+            let s = find_span(q, kv, v);
+            let mut b = [0.0; NB];
+            basis_funs(q, kv, s, v, &mut b);
+            tmp.fill(0.0);
+            for t in 0..=q {
+                let crow = &cz[(s - q + t) * n_u..][..n_u];
+                for (x, &c) in tmp.iter_mut().zip(crow) {
+                    *x += b[t] * c;
+                }
+            }
+            for (o, (su, bb)) in orow.iter_mut().zip(&bu) {
+                let seg = &tmp[su - p..=*su];
+                *o = seg.iter().zip(bb).map(|(a, b)| a * b).sum();
+            }
+            if let Some((z, limit)) = stop
+                && orow.iter().zip(&z[j * nx..(j + 1) * nx]).any(|(s, z)| (s - z).abs() > limit)
+            {
+                over.store(true, Ordering::Relaxed);
+            }
+        },
+    );
+    (!over.load(Ordering::Relaxed)).then_some(out)
 }
