@@ -132,6 +132,10 @@ fn probe_real() {
                 }
             }
             eprintln!("=== {name} E={tol}: fastest fit {best:.4} s of {rounds}\n{text}");
+            if std::env::var("PROBE_JSON").is_ok() {
+                let (_, rep) = terraplan::nurbs::fit_grid(&g, &opts).unwrap();
+                eprintln!("{}", serde_json::to_string(&rep.guarantee).unwrap());
+            }
         }
     }
 }

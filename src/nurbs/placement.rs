@@ -691,10 +691,9 @@ pub(crate) fn line_edits(
                 cands.push(LineEdit { dir, a, merge: Some((b, 0.5 * (a + b))), rss: 0.0 });
             }
         }
-        // Each candidate is an independent solve: scored in parallel, collected in order.
-        use rayon::prelude::*;
+        // Sequential: a candidate costs microseconds, less than handing it to a thread.
         let scored: Vec<LineEdit> = cands
-            .par_iter()
+            .iter()
             .filter_map(|e| {
                 let k2 = e.apply(k)?;
                 let score = match &local {
