@@ -766,14 +766,16 @@ impl<'a> Fit<'a> {
                 Net { du, ku: ku.to_vec(), dv, kv: kv.to_vec(), cz: cz.to_vec() }.vertical_abs(grid, ubar, vbar)
             };
             let d = spend::Data { z: &grid.z, ubar, vbar, pu: du, pv: dv, tol, eval };
+            // The exchange goes on with the batch size the removal ended with.
+            let mut batch = 0;
             if run {
-                spend::spend(&d, &mut lines, budget, &mut st)?;
+                spend::spend(&d, &mut lines, budget, &mut st, &mut batch)?;
             } else {
                 st.stop = skipped;
             }
             if full && lines.err.iter().any(|&e| e > tol) {
                 self.exchanged = true;
-                spend::exchange(&d, &mut lines, max_ctrl, refits, &mut st)?;
+                spend::exchange(&d, &mut lines, max_ctrl, refits, &mut st, &mut batch)?;
             }
             let sweeps = self.opts.knot_placement_sweeps;
             let ctrl = (lines.ku.len() - du - 1) * (lines.kv.len() - dv - 1);

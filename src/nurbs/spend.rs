@@ -142,19 +142,20 @@ fn keeps(new: (usize, f64), base: (usize, f64)) -> bool {
 }
 
 /// Removal that spends the bound (see the module docs): edits `net` in place, spending at most
-/// `max_refits` refits (adding to `stats.refits`).
+/// `max_refits` refits (adding to `stats.refits`). The first batch holds `*batch` candidates (0:
+/// [`FIRST_BATCH_SHARE`] of them); the batch size it ends with is left in `*batch`.
 pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
     d: &Data<'_, F>,
     net: &mut Lines,
     max_refits: usize,
     stats: &mut SpendStats,
+    batch: &mut usize,
 ) -> Result<()> {
     let base = d.level(&net.err);
     let budget_end = stats.refits.saturating_add(max_refits);
     let mut list: Vec<LineEdit> = Vec::new();
     let mut refused: Vec<LineEdit> = Vec::new();
     let mut scored_since_kept = false;
-    let mut batch = 0usize;
     let mut in_a_row = 0usize;
     loop {
         if stats.refits >= budget_end {
@@ -180,8 +181,8 @@ pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
                 stats.stop = "no candidate left".into();
                 break;
             }
-            if batch == 0 {
-                batch = ((list.len() as f64 * FIRST_BATCH_SHARE) as usize).max(1);
+            if *batch == 0 {
+                *batch = ((list.len() as f64 * FIRST_BATCH_SHARE) as usize).max(1);
             }
         }
         // The batch: the best candidates that still apply, no two touching the same knot.
@@ -189,7 +190,7 @@ pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
         let mut chosen: Vec<usize> = Vec::new();
         let mut gone: Vec<usize> = Vec::new();
         for (i, e) in list.iter().enumerate() {
-            if chosen.len() >= batch {
+            if chosen.len() >= *batch {
                 break;
             }
             let touched = chosen.iter().any(|&c| {
@@ -230,7 +231,7 @@ pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
             in_a_row = 0;
             gone.extend(&chosen);
         } else if chosen.len() > 1 {
-            batch = chosen.len() / 2;
+            *batch = chosen.len() / 2;
         } else {
             refused.push(list[chosen[0]]);
             stats.refused += 1;
@@ -273,7 +274,7 @@ pub(crate) fn place_and_spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>
         if keeps(d.level(&tr.err), base) {
             *net = tr;
             stats.placed = true;
-            spend(d, net, max_refits, stats)?;
+            spend(d, net, max_refits, stats, &mut 0)?;
             return Ok(true);
         }
         if fewest.as_ref().is_none_or(|f| d.level(&tr.err).0 < d.level(&f.err).0) {
@@ -302,20 +303,24 @@ fn same(a: &LineEdit, b: &LineEdit) -> bool {
 
 /// Knot lines moved for a net that misses E (see the module docs), never past `max_ctrl` control
 /// points: [`spend`], then lines inserted at the points above E, kept while the points above E get
-/// fewer; at most [`MAX_EXCHANGE_ROUNDS`] rounds, each spend with `max_refits` refits.
+/// fewer; at most [`MAX_EXCHANGE_ROUNDS`] rounds, each spend with `max_refits` refits. Each round's
+/// spend starts at the batch size the previous one ended with (`*batch`, 0 for the first share): a
+/// net at its cap that misses E keeps refusing the large batches (Point Loma at E = 1 m: every round
+/// halved from about 100 candidates to 1, all refused, 5–6 refits a round).
 pub(crate) fn exchange<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
     d: &Data<'_, F>,
     net: &mut Lines,
     max_ctrl: usize,
     max_refits: usize,
     stats: &mut SpendStats,
+    batch: &mut usize,
 ) -> Result<()> {
     for _ in 0..MAX_EXCHANGE_ROUNDS {
         let (above, _) = d.level(&net.err);
         if above == 0 {
             break;
         }
-        spend(d, net, max_refits, stats)?;
+        spend(d, net, max_refits, stats, batch)?;
         let (above, _) = d.level(&net.err);
         if above == 0 {
             break;
@@ -389,6 +394,48 @@ mod tests {
         let dense: Vec<f64> = [vec![0.0; 4], (1..80).map(|i| i as f64 / 80.0).collect(), vec![1.0; 4]].concat();
         assert!(d.refit(dense.clone(), kv.clone()).unwrap().is_none());
         assert!(d.refit_within(dense, kv, f64::INFINITY).is_none());
+    }
+
+    #[test]
+    fn spend_starts_at_the_batch_it_is_given_and_leaves_the_one_it_ended_with() {
+        let (nx, ny) = (60, 50);
+        let ubar: Vec<f64> = (0..nx).map(|k| k as f64 / (nx - 1) as f64).collect();
+        let vbar: Vec<f64> = (0..ny).map(|k| k as f64 / (ny - 1) as f64).collect();
+        let z: Vec<f64> = (0..nx * ny)
+            .map(|k| {
+                let (u, v) = (ubar[k % nx], vbar[k / nx]);
+                20.0 * (-((u - 0.3).powi(2) + (v - 0.6).powi(2)) / 0.02).exp() + 2.0 * (5.0 * v).sin()
+            })
+            .collect();
+        let rect = crate::terrain::Rect { x_min: 0.0, y_min: 0.0, x_max: 590.0, y_max: 490.0 };
+        let eval = |ku: &[f64], kv: &[f64], cz: &[f64]| -> Result<Vec<f64>> {
+            let s = crate::nurbs::NurbsSurface::from_heights(3, 3, ku.to_vec(), kv.to_vec(), cz.to_vec(), rect)?;
+            Ok(s.eval_grid_z(&ubar, &vbar).iter().zip(&z).map(|(s, z)| (s - z).abs()).collect())
+        };
+        let inner = |n: usize| -> Vec<f64> {
+            [vec![0.0; 4], (1..n).map(|i| i as f64 / n as f64).collect(), vec![1.0; 4]].concat()
+        };
+        let d0 = Data { z: &z, ubar: &ubar, vbar: &vbar, pu: 3, pv: 3, tol: 0.0, eval };
+        let start = d0.refit(inner(14), inner(12)).unwrap().unwrap();
+        let tol = 4.0 * start.err.iter().cloned().fold(0.0, f64::max);
+        let d = Data { tol, ..d0 };
+        let copy = |l: &Lines| Lines { ku: l.ku.clone(), kv: l.kv.clone(), cz: l.cz.clone(), err: l.err.clone() };
+        // From the first share: it ends with a batch of at least one.
+        let (mut net, mut st, mut batch) = (copy(&start), SpendStats::default(), 0);
+        spend(&d, &mut net, 48, &mut st, &mut batch).unwrap();
+        assert!(batch >= 1 && st.refits > 0, "{st:?}");
+        assert!(net.err.iter().all(|&e| e <= tol));
+        // From a batch of one: every refit takes exactly one line out or is a refused single, and
+        // the batch stays one.
+        let (mut net, mut st, mut batch) = (copy(&start), SpendStats::default(), 1);
+        spend(&d, &mut net, 48, &mut st, &mut batch).unwrap();
+        let gone = st.removed[0] + st.removed[1] + st.merged[0] + st.merged[1];
+        assert!(gone > 0, "{st:?}");
+        assert_eq!(gone + st.refused, st.refits, "{st:?}");
+        assert_eq!(batch, 1);
+        let (lu, lv) = (st.removed[0] + st.merged[0], st.removed[1] + st.merged[1]);
+        assert_eq!(d.n_ctrl(&net), (start.ku.len() - 4 - lu) * (start.kv.len() - 4 - lv));
+        assert!(net.err.iter().all(|&e| e <= tol));
     }
 
     #[test]
