@@ -9,12 +9,14 @@
 //! 1. every distinct interior knot of either direction is a candidate to remove, and every pair of
 //!    neighbouring knots no farther apart than the direction's median gap a candidate to merge into
 //!    one knot at their midpoint; each is scored by the exact least-squares residual after it
-//!    ([`super::placement::line_edits`]), lowest first (ranked by L2 error);
+//!    ([`super::placement::line_edits`], from the data in the knot spans it touches:
+//!    [`super::placement::LocalScorer`]), lowest first (ranked by L2 error);
 //! 2. a batch of the best candidates (no two touching the same knot) is applied, the surface refitted
 //!    (eqs 15–17) and every data point's vertical error recomputed against the raw heights; the batch
 //!    is kept if no point is above E — or, for a net that already misses E somewhere, if no more
 //!    points are above E than before and the max error is no larger — otherwise halved, down to a
-//!    single candidate, which is then refused;
+//!    single candidate, which is then refused (the errors stop at the first point beyond E, or beyond
+//!    the max error, so a refused batch costs its least squares and part of the grid);
 //! 3. the candidates are scored again when the list is used up after a kept batch; it stops when no
 //!    candidate is left, after [`MAX_REFUSED_IN_A_ROW`] single refusals in a row, or after the refit
 //!    budget ([`super::FitOptions::verified_removal_max_refits`]).
