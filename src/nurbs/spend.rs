@@ -9,12 +9,14 @@
 //! 1. every distinct interior knot of either direction is a candidate to remove, and every pair of
 //!    neighbouring knots no farther apart than the direction's median gap a candidate to merge into
 //!    one knot at their midpoint; each is scored by the exact least-squares residual after it
-//!    ([`super::placement::line_edits`]), lowest first (ranked by L2 error);
+//!    ([`super::placement::line_edits`], from the data in the knot spans it touches:
+//!    [`super::placement::LocalScorer`]), lowest first (ranked by L2 error);
 //! 2. a batch of the best candidates (no two touching the same knot) is applied, the surface refitted
 //!    (eqs 15–17) and every data point's vertical error recomputed against the raw heights; the batch
 //!    is kept if no point is above E — or, for a net that already misses E somewhere, if no more
 //!    points are above E than before and the max error is no larger — otherwise halved, down to a
-//!    single candidate, which is then refused;
+//!    single candidate, which is then refused (the errors stop at the first point beyond E, or beyond
+//!    the max error, so a refused batch costs its least squares and part of the grid);
 //! 3. the candidates are scored again when the list is used up after a kept batch; it stops when no
 //!    candidate is left, after [`MAX_REFUSED_IN_A_ROW`] single refusals in a row, or after the refit
 //!    budget ([`super::FitOptions::verified_removal_max_refits`]).
@@ -62,8 +64,10 @@ pub struct SpendStats {
     pub inserted: [usize; 2],
     /// Single candidates refused by their refit.
     pub refused: usize,
-    /// Least-squares refits (each with the errors of every data point).
+    /// Least-squares refits (each with the errors of every data point, or of the points up to the first
+    /// one beyond the bound), and the seconds they took.
     pub refits: usize,
+    pub refit_seconds: f64,
     /// Times every candidate was scored, and the seconds that took.
     pub scorings: usize,
     pub scoring_seconds: f64,
@@ -118,6 +122,17 @@ impl<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> Data<'_, F> {
         }
     }
 
+    /// [`Self::refit`] for a net that is kept only if no point is more than `limit` from the data:
+    /// `None` as soon as one is (the errors of the rest are not computed), or when the fit is not
+    /// determinable. The errors it returns are those of [`Self::refit`]'s `eval` for a height net.
+    fn refit_within(&self, ku: Vec<f64>, kv: Vec<f64>, limit: f64) -> Option<Lines> {
+        let cz = lsq::fit_surface(self.z, self.ubar, self.vbar, self.pu, &ku, self.pv, &kv).ok()?;
+        let s =
+            super::surface::grid_heights(self.pu, &ku, self.pv, &kv, &cz, self.ubar, self.vbar, Some((self.z, limit)))?;
+        let err = s.iter().zip(self.z).map(|(s, z)| (s - z).abs()).collect();
+        Some(Lines { ku, kv, cz, err })
+    }
+
     fn n_ctrl(&self, l: &Lines) -> usize {
         (l.ku.len() - self.pu - 1) * (l.kv.len() - self.pv - 1)
     }
@@ -129,19 +144,20 @@ fn keeps(new: (usize, f64), base: (usize, f64)) -> bool {
 }
 
 /// Removal that spends the bound (see the module docs): edits `net` in place, spending at most
-/// `max_refits` refits (adding to `stats.refits`).
+/// `max_refits` refits (adding to `stats.refits`). The first batch holds `*batch` candidates (0:
+/// [`FIRST_BATCH_SHARE`] of them); the batch size it ends with is left in `*batch`.
 pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
     d: &Data<'_, F>,
     net: &mut Lines,
     max_refits: usize,
     stats: &mut SpendStats,
+    batch: &mut usize,
 ) -> Result<()> {
     let base = d.level(&net.err);
     let budget_end = stats.refits.saturating_add(max_refits);
     let mut list: Vec<LineEdit> = Vec::new();
     let mut refused: Vec<LineEdit> = Vec::new();
     let mut scored_since_kept = false;
-    let mut batch = 0usize;
     let mut in_a_row = 0usize;
     loop {
         if stats.refits >= budget_end {
@@ -167,8 +183,8 @@ pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
                 stats.stop = "no candidate left".into();
                 break;
             }
-            if batch == 0 {
-                batch = ((list.len() as f64 * FIRST_BATCH_SHARE) as usize).max(1);
+            if *batch == 0 {
+                *batch = ((list.len() as f64 * FIRST_BATCH_SHARE) as usize).max(1);
             }
         }
         // The batch: the best candidates that still apply, no two touching the same knot.
@@ -176,7 +192,7 @@ pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
         let mut chosen: Vec<usize> = Vec::new();
         let mut gone: Vec<usize> = Vec::new();
         for (i, e) in list.iter().enumerate() {
-            if chosen.len() >= batch {
+            if chosen.len() >= *batch {
                 break;
             }
             let touched = chosen.iter().any(|&c| {
@@ -199,8 +215,12 @@ pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
             list.clear();
             continue;
         }
-        let trial = d.refit(ku, kv)?;
+        // Refused as soon as one point is farther than the bound allows (E, or the max error of a net
+        // that already misses E).
+        let t = std::time::Instant::now();
+        let trial = d.refit_within(ku, kv, if base.0 == 0 { d.tol } else { base.1 });
         stats.refits += 1;
+        stats.refit_seconds += t.elapsed().as_secs_f64();
         let kept = trial.filter(|t| keeps(d.level(&t.err), base));
         if let Some(t) = kept {
             for &i in &chosen {
@@ -213,7 +233,7 @@ pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
             in_a_row = 0;
             gone.extend(&chosen);
         } else if chosen.len() > 1 {
-            batch = chosen.len() / 2;
+            *batch = chosen.len() / 2;
         } else {
             refused.push(list[chosen[0]]);
             stats.refused += 1;
@@ -248,13 +268,15 @@ pub(crate) fn place_and_spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>
     let mut fewest: Option<Lines> = None;
     for t in PLACEMENT_STEPS {
         let mix = |a: &[f64], b: &[f64]| -> Vec<f64> { a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect() };
+        let t0 = std::time::Instant::now();
         let trial = d.refit(mix(&net.ku, &ku), mix(&net.kv, &kv))?;
         stats.refits += 1;
+        stats.refit_seconds += t0.elapsed().as_secs_f64();
         let Some(tr) = trial else { continue };
         if keeps(d.level(&tr.err), base) {
             *net = tr;
             stats.placed = true;
-            spend(d, net, max_refits, stats)?;
+            spend(d, net, max_refits, stats, &mut 0)?;
             return Ok(true);
         }
         if fewest.as_ref().is_none_or(|f| d.level(&tr.err).0 < d.level(&f.err).0) {
@@ -283,20 +305,24 @@ fn same(a: &LineEdit, b: &LineEdit) -> bool {
 
 /// Knot lines moved for a net that misses E (see the module docs), never past `max_ctrl` control
 /// points: [`spend`], then lines inserted at the points above E, kept while the points above E get
-/// fewer; at most [`MAX_EXCHANGE_ROUNDS`] rounds, each spend with `max_refits` refits.
+/// fewer; at most [`MAX_EXCHANGE_ROUNDS`] rounds, each spend with `max_refits` refits. Each round's
+/// spend starts at the batch size the previous one ended with (`*batch`, 0 for the first share): a
+/// net at its cap that misses E keeps refusing the large batches (Point Loma at E = 1 m: every round
+/// halved from about 100 candidates to 1, all refused, 5–6 refits a round).
 pub(crate) fn exchange<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
     d: &Data<'_, F>,
     net: &mut Lines,
     max_ctrl: usize,
     max_refits: usize,
     stats: &mut SpendStats,
+    batch: &mut usize,
 ) -> Result<()> {
     for _ in 0..MAX_EXCHANGE_ROUNDS {
         let (above, _) = d.level(&net.err);
         if above == 0 {
             break;
         }
-        spend(d, net, max_refits, stats)?;
+        spend(d, net, max_refits, stats, batch)?;
         let (above, _) = d.level(&net.err);
         if above == 0 {
             break;
@@ -307,8 +333,10 @@ pub(crate) fn exchange<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
             stats.stop = format!("{above} points above E; no knot line fits within the cap of {max_ctrl}");
             break;
         };
+        let t = std::time::Instant::now();
         let trial = d.refit(ku, kv)?;
         stats.refits += 1;
+        stats.refit_seconds += t.elapsed().as_secs_f64();
         match trial {
             Some(t) if d.level(&t.err).0 < above && d.n_ctrl(&t) <= max_ctrl => {
                 stats.inserted[0] += added[0];
@@ -335,6 +363,81 @@ mod tests {
         assert!(keeps((3, 2.0), (4, 2.5)));
         assert!(!keeps((3, 2.6), (4, 2.5)));
         assert!(!keeps((5, 2.0), (4, 2.5)));
+    }
+
+    #[test]
+    fn a_refit_within_a_limit_is_the_refit_or_stops_beyond_it() {
+        let (nx, ny) = (70, 45);
+        let ubar: Vec<f64> = (0..nx).map(|k| k as f64 / (nx - 1) as f64).collect();
+        let vbar: Vec<f64> = (0..ny).map(|k| k as f64 / (ny - 1) as f64).collect();
+        let z: Vec<f64> = (0..nx * ny)
+            .map(|k| {
+                let (u, v) = (ubar[k % nx], vbar[k / nx]);
+                40.0 * (-((u - 0.6).powi(2) + (v - 0.4).powi(2)) / 0.01).exp() + 3.0 * (9.0 * u).sin()
+            })
+            .collect();
+        let rect = crate::terrain::Rect { x_min: 0.0, y_min: 0.0, x_max: 690.0, y_max: 440.0 };
+        let eval = |ku: &[f64], kv: &[f64], cz: &[f64]| -> Result<Vec<f64>> {
+            let s = crate::nurbs::NurbsSurface::from_heights(3, 3, ku.to_vec(), kv.to_vec(), cz.to_vec(), rect)?;
+            Ok(s.eval_grid_z(&ubar, &vbar).iter().zip(&z).map(|(s, z)| (s - z).abs()).collect())
+        };
+        let d = Data { z: &z, ubar: &ubar, vbar: &vbar, pu: 3, pv: 3, tol: 1.0, eval };
+        let ku = vec![0.0, 0.0, 0.0, 0.0, 0.3, 0.5, 0.62, 0.8, 1.0, 1.0, 1.0, 1.0];
+        let kv = vec![0.0, 0.0, 0.0, 0.0, 0.35, 0.5, 1.0, 1.0, 1.0, 1.0];
+        let full = d.refit(ku.clone(), kv.clone()).unwrap().unwrap();
+        let max = full.err.iter().cloned().fold(0.0, f64::max);
+        assert!(max > 0.5, "{max}");
+        // At or above its max error: the same net and the same errors, bit for bit.
+        let w = d.refit_within(ku.clone(), kv.clone(), max).unwrap();
+        assert_eq!((&w.cz, &w.err), (&full.cz, &full.err));
+        // Below it: stopped.
+        assert!(d.refit_within(ku.clone(), kv.clone(), max * (1.0 - 1e-9)).is_none());
+        // Not determinable: none either way.
+        let dense: Vec<f64> = [vec![0.0; 4], (1..80).map(|i| i as f64 / 80.0).collect(), vec![1.0; 4]].concat();
+        assert!(d.refit(dense.clone(), kv.clone()).unwrap().is_none());
+        assert!(d.refit_within(dense, kv, f64::INFINITY).is_none());
+    }
+
+    #[test]
+    fn spend_starts_at_the_batch_it_is_given_and_leaves_the_one_it_ended_with() {
+        let (nx, ny) = (60, 50);
+        let ubar: Vec<f64> = (0..nx).map(|k| k as f64 / (nx - 1) as f64).collect();
+        let vbar: Vec<f64> = (0..ny).map(|k| k as f64 / (ny - 1) as f64).collect();
+        let z: Vec<f64> = (0..nx * ny)
+            .map(|k| {
+                let (u, v) = (ubar[k % nx], vbar[k / nx]);
+                20.0 * (-((u - 0.3).powi(2) + (v - 0.6).powi(2)) / 0.02).exp() + 2.0 * (5.0 * v).sin()
+            })
+            .collect();
+        let rect = crate::terrain::Rect { x_min: 0.0, y_min: 0.0, x_max: 590.0, y_max: 490.0 };
+        let eval = |ku: &[f64], kv: &[f64], cz: &[f64]| -> Result<Vec<f64>> {
+            let s = crate::nurbs::NurbsSurface::from_heights(3, 3, ku.to_vec(), kv.to_vec(), cz.to_vec(), rect)?;
+            Ok(s.eval_grid_z(&ubar, &vbar).iter().zip(&z).map(|(s, z)| (s - z).abs()).collect())
+        };
+        let inner = |n: usize| -> Vec<f64> {
+            [vec![0.0; 4], (1..n).map(|i| i as f64 / n as f64).collect(), vec![1.0; 4]].concat()
+        };
+        let d0 = Data { z: &z, ubar: &ubar, vbar: &vbar, pu: 3, pv: 3, tol: 0.0, eval };
+        let start = d0.refit(inner(14), inner(12)).unwrap().unwrap();
+        let tol = 4.0 * start.err.iter().cloned().fold(0.0, f64::max);
+        let d = Data { tol, ..d0 };
+        let copy = |l: &Lines| Lines { ku: l.ku.clone(), kv: l.kv.clone(), cz: l.cz.clone(), err: l.err.clone() };
+        // From the first share: it ends with a batch of at least one.
+        let (mut net, mut st, mut batch) = (copy(&start), SpendStats::default(), 0);
+        spend(&d, &mut net, 48, &mut st, &mut batch).unwrap();
+        assert!(batch >= 1 && st.refits > 0, "{st:?}");
+        assert!(net.err.iter().all(|&e| e <= tol));
+        // From a batch of one: every refit takes exactly one line out or is a refused single, and
+        // the batch stays one.
+        let (mut net, mut st, mut batch) = (copy(&start), SpendStats::default(), 1);
+        spend(&d, &mut net, 48, &mut st, &mut batch).unwrap();
+        let gone = st.removed[0] + st.removed[1] + st.merged[0] + st.merged[1];
+        assert!(gone > 0, "{st:?}");
+        assert_eq!(gone + st.refused, st.refits, "{st:?}");
+        assert_eq!(batch, 1);
+        let (lu, lv) = (st.removed[0] + st.merged[0], st.removed[1] + st.merged[1]);
+        assert_eq!(d.n_ctrl(&net), (start.ku.len() - 4 - lu) * (start.kv.len() - 4 - lv));
+        assert!(net.err.iter().all(|&e| e <= tol));
     }
 
     #[test]
