@@ -85,7 +85,6 @@ fn brute_force(inst: &Instance, objective: Objective, allow_empty: bool) -> Opti
     v.is_finite().then_some(v)
 }
 
-
 /// SplitMix64, for the instances' shapes (seeded, deterministic).
 struct Rng(u64);
 impl Rng {
@@ -120,8 +119,15 @@ fn instance(kind: usize, seed: u64) -> Instance {
     }
     let frt = (1..=n).map(|i| dist.data[i] + dist.data[i * dist.size]).fold(0.0, f64::max);
     let fleet = Fleet { uavs: m, route_bound_m: frt * (1.0 + 1.5 * rng.next()), speed_mps: 8.0 };
-    Instance::with_distances(format!("radial-{kind}-{seed}"), depot, base.waypoints.clone(), base.waypoint_ids.clone(), fleet, dist)
-        .unwrap()
+    Instance::with_distances(
+        format!("radial-{kind}-{seed}"),
+        depot,
+        base.waypoints.clone(),
+        base.waypoint_ids.clone(),
+        fleet,
+        dist,
+    )
+    .unwrap()
 }
 
 fn far() -> std::time::Instant {

@@ -727,7 +727,9 @@ impl<'a> Colgen<'a> {
             // price on smoothed duals (fewer iterations), keeping the columns that price out on
             // the master's own; on a mispricing the master's duals, then the exact labelling
             let center = match sep.take() {
-                Some(c) => c.iter().zip(&pi).map(|(a, b)| self.o.smoothing * a + (1.0 - self.o.smoothing) * b).collect(),
+                Some(c) => {
+                    c.iter().zip(&pi).map(|(a, b)| self.o.smoothing * a + (1.0 - self.o.smoothing) * b).collect()
+                }
                 None => pi.clone(),
             };
             let mut price = self.price(&center, v, deadline, true, fb);

@@ -51,9 +51,16 @@ pub(crate) fn radial_cuts(inst: &Instance, route_bound: f64) -> (Vec<usize>, Vec
     let mut order: Vec<usize> = (1..=n).collect();
     order.sort_by(|&a, &b| rho[a].total_cmp(&rho[b]).then(a.cmp(&b)));
     // least edge into each waypoint from another waypoint
-    let nn_in: Vec<f64> = (0..=n)
-        .map(|j| if j == 0 { 0.0 } else { (1..=n).filter(|&k| k != j).map(|k| inst.d(k, j)).fold(f64::INFINITY, f64::min) })
-        .collect();
+    let nn_in: Vec<f64> =
+        (0..=n)
+            .map(|j| {
+                if j == 0 {
+                    0.0
+                } else {
+                    (1..=n).filter(|&k| k != j).map(|k| inst.d(k, j)).fold(f64::INFINITY, f64::min)
+                }
+            })
+            .collect();
     let cap = route_bound * (1.0 + tol::LENGTH_REL);
     let mut need = vec![0.0; n];
     // suffix minima over ranks t..n-1 (B_t = order[t..])
@@ -398,7 +405,8 @@ pub fn minmax_bound(
         let target = m * v;
         // Polyak steps toward just above m·v, the value that decides the probe
         let stop = target * (1.0 + 1e-9);
-        let r = radial_from(inst, allow_empty, v, Some(target * 1.001), Some(stop), iters, deadline, &mut warm, COPY_MAX);
+        let r =
+            radial_from(inst, allow_empty, v, Some(target * 1.001), Some(stop), iters, deadline, &mut warm, COPY_MAX);
         probes.push((v, r.value));
         best = best.max(v.min(r.value / m));
         if r.value > target * (1.0 + 1e-9) {
@@ -439,7 +447,13 @@ mod tests {
                 let r = radial_lagrangian(&inst, true, inst.fleet.route_bound_m, Some(best), None, iters, far);
                 println!(
                     "{name}: best {best} forest {:.1} ({t_lag:.1} s) radial[{iters}] {:.1} gap {:.4} (first {:.1}, {} its, {:.1} s, max N_t {})",
-                    lag.value, r.value, 1.0 - r.value / best, r.first_value, r.iterations, r.seconds, r.max_routes_needed
+                    lag.value,
+                    r.value,
+                    1.0 - r.value / best,
+                    r.first_value,
+                    r.iterations,
+                    r.seconds,
+                    r.max_routes_needed
                 );
             }
         }

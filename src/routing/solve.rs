@@ -26,12 +26,21 @@ pub(super) fn heuristic_params(objective: Objective, s: &SolverSettings) -> heur
 const HEURISTIC_SHARE: f64 = 0.25;
 /// The heuristic's share above `sparse_above` waypoints, where HiGHS's restricted models rarely
 /// improve on the heuristic's routes in the time left (measured at n = 729 and 1,024: the solve
-/// was +2–3.6 % over the heuristic run alone for the same time, benches/README.md).
-const HEURISTIC_SHARE_LARGE: f64 = 0.6;
+/// was +2–3.6 % over the heuristic run alone for the same time, benches/README.md). Min-sum takes
+/// 0.8 (n = 1,024 at 60 s: 161,916.5 against 163,331.0 at 0.6; n = 729: 114,880.5 against
+/// 115,332.1); min-max keeps 0.6, where the bisection's probes still improved the routes (0.8 gave
+/// 10,553.0 against 10,519.2 at n = 729, one run each).
+const HEURISTIC_SHARE_LARGE: [f64; 2] = [0.8, 0.6];
 
 /// The heuristic's share of the time left, for a start.
-fn heuristic_share(inst: &Instance, settings: &SolverSettings) -> f64 {
-    if inst.n() > settings.sparse_above { HEURISTIC_SHARE_LARGE } else { HEURISTIC_SHARE }
+fn heuristic_share(inst: &Instance, objective: Objective, settings: &SolverSettings) -> f64 {
+    if inst.n() <= settings.sparse_above {
+        HEURISTIC_SHARE
+    } else if objective == Objective::MinSum {
+        HEURISTIC_SHARE_LARGE[0]
+    } else {
+        HEURISTIC_SHARE_LARGE[1]
+    }
 }
 /// Seconds kept back from HiGHS's time limit for reading its solution and checking the routes.
 const FINISH_MARGIN_S: f64 = 0.25;
@@ -262,7 +271,8 @@ fn run_heuristic(
     if settings.warm_start == WarmStart::Heuristic || settings.formulation == Formulation::Heuristic {
         let alone = settings.formulation == Formulation::Heuristic;
         let mut p = heuristic_params(objective, settings);
-        p.time_limit_s = clock.heuristic_cap(settings, if alone { 1.0 } else { heuristic_share(inst, settings) });
+        p.time_limit_s =
+            clock.heuristic_cap(settings, if alone { 1.0 } else { heuristic_share(inst, objective, settings) });
         let mut h = heuristic::run(inst, &p);
         if h.is_none() && objective == Objective::MinSum && inst.n() > 0 {
             // the min-max search balances the routes, which finds routes within D where the
@@ -270,7 +280,8 @@ fn run_heuristic(
             // solution within D is the start
             let mut q = heuristic_params(Objective::MinMax, settings);
             q.stop_when_feasible = true;
-            q.time_limit_s = clock.heuristic_cap(settings, if alone { 1.0 } else { heuristic_share(inst, settings) });
+            q.time_limit_s =
+                clock.heuristic_cap(settings, if alone { 1.0 } else { heuristic_share(inst, objective, settings) });
             h = heuristic::run(inst, &q).map(|mut s| {
                 s.objective = s.lengths.iter().sum();
                 s
@@ -868,8 +879,12 @@ fn bisection(
     let t_off = clock.elapsed();
     let mut b = Bisection::new(lb, heur, d_max, inst.fleet.uavs, settings, edges);
     res.trajectory.push(b.point(0.0));
+    // HiGHS runs past its time limit by seconds at times (san_diego normal: 3–9 s per probe, seen
+    // in its root node): the most any probe overran comes off the time of the next, and a probe
+    // that could not end in time is not started
+    let mut overrun: f64 = 0.0;
     loop {
-        let left = clock.highs_limit(f64::INFINITY);
+        let left = clock.highs_limit(f64::INFINITY) - overrun;
         if left < 0.05 || b.proven_optimal {
             break;
         }
@@ -882,6 +897,7 @@ fn bisection(
         }
         let probe_t = (left / 3.0).max(left.min(10.0));
         let probe = b.probe(inst, settings, res, v, probe_t)?;
+        overrun = overrun.max(probe.seconds - probe_t);
         res.bisection.push(probe);
         res.trajectory.push(b.point(b.highs_s));
         if b.infeasible_at_d {
