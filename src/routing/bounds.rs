@@ -183,14 +183,15 @@ pub fn lagrangian(
     best
 }
 
-/// The relaxation at multipliers `lambda`: its value L(λ) and every waypoint's degree in its
-/// optimum (forest edges plus depot edge ends).
-fn relaxed(n: usize, k_lo: usize, k_hi: usize, lambda: &[f64], w: &impl Fn(usize, usize) -> f64) -> (f64, Vec<usize>) {
-    // Prim over the waypoints 1..=n under d_ij + λ_i + λ_j
+/// The minimum spanning tree over the waypoints 1..=n under `cost` (Prim, O(n²), from waypoint 1),
+/// as edges (cost, parent, child) sorted heaviest first (ties by the nodes, so deterministic).
+pub(crate) fn spanning_tree_heaviest_first(n: usize, cost: impl Fn(usize, usize) -> f64) -> Vec<(f64, usize, usize)> {
     let mut in_tree = vec![false; n + 1];
     let mut key = vec![f64::INFINITY; n + 1];
     let mut parent = vec![0usize; n + 1];
-    key[1] = 0.0;
+    if n >= 1 {
+        key[1] = 0.0;
+    }
     let mut edges: Vec<(f64, usize, usize)> = Vec::with_capacity(n);
     for _ in 0..n {
         let mut u = 0;
@@ -210,7 +211,7 @@ fn relaxed(n: usize, k_lo: usize, k_hi: usize, lambda: &[f64], w: &impl Fn(usize
         }
         for v in 1..=n {
             if !in_tree[v] {
-                let c = w(u, v) + lambda[u] + lambda[v];
+                let c = cost(u, v);
                 if c < key[v] {
                     key[v] = c;
                     parent[v] = u;
@@ -218,8 +219,16 @@ fn relaxed(n: usize, k_lo: usize, k_hi: usize, lambda: &[f64], w: &impl Fn(usize
             }
         }
     }
-    // heaviest tree edges first: F_k drops the first k − 1
     edges.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    edges
+}
+
+/// The relaxation at multipliers `lambda`: its value L(λ) and every waypoint's degree in its
+/// optimum (forest edges plus depot edge ends).
+fn relaxed(n: usize, k_lo: usize, k_hi: usize, lambda: &[f64], w: &impl Fn(usize, usize) -> f64) -> (f64, Vec<usize>) {
+    // Prim over the waypoints 1..=n under d_ij + λ_i + λ_j; heaviest edges first: F_k drops the
+    // first k − 1
+    let edges = spanning_tree_heaviest_first(n, |u, v| w(u, v) + lambda[u] + lambda[v]);
     let tree: f64 = edges.iter().map(|e| e.0).sum();
     // depot edge ends, cheapest first, each waypoint twice
     let mut depot: Vec<(f64, usize)> = (1..=n).map(|i| (w(0, i) + lambda[i], i)).collect();

@@ -299,40 +299,8 @@ fn relaxed(
     phi: &[f64],
     w: &impl Fn(usize, usize) -> f64,
 ) -> (f64, Vec<usize>, Vec<(usize, usize)>) {
-    let size = n + 1;
-    let mut in_tree = vec![false; size];
-    let mut key = vec![f64::INFINITY; size];
-    let mut parent = vec![0usize; size];
-    key[1] = 0.0;
-    let mut tree_edges: Vec<(f64, usize, usize)> = Vec::with_capacity(n);
-    for _ in 0..n {
-        let mut u = 0;
-        let mut bu = f64::INFINITY;
-        for v in 1..=n {
-            if !in_tree[v] && key[v] < bu {
-                bu = key[v];
-                u = v;
-            }
-        }
-        if u == 0 {
-            break;
-        }
-        in_tree[u] = true;
-        if parent[u] != 0 {
-            tree_edges.push((bu, parent[u], u));
-        }
-        let (lu, pu) = (lambda[u], phi[u]);
-        for v in 1..=n {
-            if !in_tree[v] {
-                let c = w(u, v) + lu + lambda[v] - (pu - phi[v]).abs();
-                if c < key[v] {
-                    key[v] = c;
-                    parent[v] = u;
-                }
-            }
-        }
-    }
-    tree_edges.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+    let tree_edges =
+        bounds::spanning_tree_heaviest_first(n, |u, v| w(u, v) + lambda[u] + lambda[v] - (phi[u] - phi[v]).abs());
     let tree: f64 = tree_edges.iter().map(|e| e.0).sum();
     let mut depot: Vec<(f64, usize)> = (1..=n).map(|a| (w(0, a) + lambda[a] - phi[a], a)).collect();
     depot.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
@@ -353,7 +321,7 @@ fn relaxed(
         }
     }
     let (v, k) = best.unwrap_or((0.0, k_lo));
-    let mut deg = vec![0usize; size];
+    let mut deg = vec![0usize; n + 1];
     let mut edges = Vec::with_capacity(n + k);
     for &(_, a, b) in tree_edges.iter().skip(k - 1) {
         deg[a] += 1;
