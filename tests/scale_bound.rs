@@ -3,7 +3,7 @@
 //! status paths through `solve`.
 
 use terraplan::routing::generate::random_instance;
-use terraplan::routing::scale_bound::{minmax_bound, radial_lagrangian};
+use terraplan::routing::scale_bound::{StepRule, minmax_bound, minmax_bound_with, radial_lagrangian};
 use terraplan::routing::{
     DistanceMatrix, Fleet, Formulation, Instance, Objective, SolveStatus, SolverSettings, bounds, solve,
 };
@@ -102,6 +102,53 @@ fn radial_bound_never_exceeds_brute_force_optimum() {
     assert!(tight > 20, "the radial bound beat the forest bound only {tight} times");
 }
 
+/// The min-max bisection with the route credit (each route left empty credited v: the test
+/// min_k [R_k(v) − k·v] > 0) and the min-max step rule, and without them, is never above the
+/// brute-force longest route; the credit must raise the bound somewhere. Probes from 0 (the
+/// farthest round trip is no bound for the non-metric matrices), up to D and up to just above the
+/// optimum.
+#[test]
+fn minmax_route_credit_never_exceeds_brute_force_optimum() {
+    let mut checked = 0;
+    let mut raised = 0;
+    let mut above_frt = 0;
+    for kind in 0..3 {
+        for seed in 0..60 {
+            let inst = instance(kind, seed);
+            let d = inst.fleet.route_bound_m;
+            let (_, frt) = bounds::farthest_round_trip(&inst);
+            for allow_empty in [true, false] {
+                let Some(opt) = brute_force(&inst, Objective::MinMax, allow_empty) else { continue };
+                for hi in [d, (opt * 1.02).min(d)] {
+                    let with = minmax_bound_with(&inst, allow_empty, 0.0, hi, 300, far(), &StepRule::minmax(), true);
+                    let without =
+                        minmax_bound_with(&inst, allow_empty, 0.0, hi, 300, far(), &StepRule::default(), false);
+                    for (label, r) in [("credit", &with), ("no credit", &without)] {
+                        assert!(
+                            r.value <= opt * (1.0 + 1e-9) + 1e-9,
+                            "{} (allow_empty {allow_empty}, hi {hi}, {label}): bound {} above the optimum {opt}; probes {:?}",
+                            inst.name,
+                            r.value,
+                            r.probes
+                        );
+                    }
+                    if with.value > without.value * (1.0 + 1e-6) {
+                        raised += 1;
+                    }
+                    if with.value > frt.min(opt) * (1.0 + 1e-6) {
+                        above_frt += 1;
+                    }
+                    checked += 1;
+                }
+            }
+        }
+    }
+    assert!(checked >= 300, "{checked} instances checked");
+    // the credit and the bisection must do something, or this test tests only the round trip
+    println!("credit raised the bound on {raised}, above min(round trip, optimum) on {above_frt} of {checked}");
+    assert!(raised > 20 && above_frt > 50, "credit raised {raised}, above the round trip {above_frt} of {checked}");
+}
+
 /// A corner-depot grid where D binds: 18 × 18 cells of 130 m, depot 140 m off a corner, 4 UAVs.
 fn corner_grid() -> Instance {
     let mut wps = Vec::new();
@@ -186,4 +233,96 @@ fn radial_stage_keeps_the_time_limit() {
     let wall = t.elapsed().as_secs_f64();
     assert!(wall <= 1.05 + 2.0, "{wall} s on a 1 s limit");
     assert!(res.bound.is_some());
+}
+
+/// Step rules of the radial subgradient at one route bound, cold starts:
+/// `cargo test --test scale_bound measure_step_rules -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn measure_step_rules() {
+    use terraplan::routing::scale_bound::{StepRule, radial_lagrangian_rule};
+    let which = std::env::var("RULES_AT").unwrap_or("scale729:9981".into());
+    let (name, v) = which.split_once(':').unwrap();
+    let v: f64 = v.parse().unwrap();
+    let iters: usize = std::env::var("RULES_ITERS").ok().and_then(|s| s.parse().ok()).unwrap_or(1000);
+    let p = format!("results/bench/scale/{name}.instance.json");
+    let inst = Instance::load_json(std::path::Path::new(&p)).unwrap();
+    let m = inst.fleet.uavs as f64;
+    let d = StepRule::default();
+    let rules = [
+        d,
+        StepRule { g_weight: 0.1, deflection: 0.8, ..d },
+        StepRule { g_weight: 0.1, patience: 50, ..d },
+        StepRule { g_weight: 0.1, deflection: 0.8, patience: 50, ..d },
+        StepRule { g_weight: 0.3, deflection: 0.8, patience: 50, ..d },
+        StepRule { g_weight: 0.03, deflection: 0.8, patience: 50, ..d },
+        StepRule { g_weight: 0.1, deflection: 0.9, patience: 50, ..d },
+        StepRule { g_weight: 0.1, deflection: 0.8, patience: 100, ..d },
+    ];
+    for rule in rules {
+        let r = radial_lagrangian_rule(&inst, true, v, Some(m * v * 1.001), None, iters, far(), &rule);
+        println!(
+            "{name} v {v} {rule:?}: B(v) {:.1} ratio to m·v {:.5} ({} its, {:.1} s)",
+            r.value,
+            r.value / (m * v),
+            r.iterations,
+            r.seconds
+        );
+    }
+}
+
+/// Min-max probes at fixed route bounds, cold, with and without the route credit, default and
+/// min-max step rules: `cargo test --test scale_bound measure_minmax_probes -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn measure_minmax_probes() {
+    use terraplan::routing::scale_bound::{StepRule, minmax_probe};
+    let which = std::env::var("PROBES_AT").unwrap_or("scale729:9960,9981".into());
+    let (name, vs) = which.split_once(':').unwrap();
+    let iters: usize = std::env::var("PROBES_ITERS").ok().and_then(|s| s.parse().ok()).unwrap_or(1000);
+    let p = format!("results/bench/scale/{name}.instance.json");
+    let inst = Instance::load_json(std::path::Path::new(&p)).unwrap();
+    let km = inst.fleet.uavs.min(inst.n()) as f64;
+    for v in vs.split(',').map(|x| x.parse::<f64>().unwrap()) {
+        for (rn, rule) in [("default", StepRule::default()), ("minmax", StepRule::minmax())] {
+            for credit in [false, true] {
+                let r = minmax_probe(&inst, true, v, iters, far(), &rule, credit);
+                println!(
+                    "{name} v {v} rule {rn} credit {credit}: R(v) {:.1} / K·v {:.5} (k_lo {}, {} its, {:.1} s)",
+                    r.value,
+                    r.value / (km * v),
+                    r.min_routes,
+                    r.iterations,
+                    r.seconds
+                );
+            }
+        }
+    }
+}
+
+/// The min-max bisection as the solve's radial stage runs it (300 iterations per probe, from the
+/// farthest round trip up to the best known longest route), before (default rule, no credit) and
+/// after: `cargo test --test scale_bound measure_minmax_bisection -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn measure_minmax_bisection() {
+    use terraplan::routing::scale_bound::{StepRule, minmax_bound_with};
+    let secs: f64 = std::env::var("BISECTION_S").ok().and_then(|s| s.parse().ok()).unwrap_or(10.0);
+    for (name, best) in [("scale306", 7940.7), ("scale729", 10506.3), ("scale1024", 12241.3)] {
+        let p = format!("results/bench/scale/{name}.instance.json");
+        let Ok(inst) = Instance::load_json(std::path::Path::new(&p)) else { continue };
+        let (_, frt) = bounds::farthest_round_trip(&inst);
+        for (label, rule, credit) in [("before", StepRule::default(), false), ("after", StepRule::minmax(), true)] {
+            let deadline = std::time::Instant::now() + std::time::Duration::from_secs_f64(secs);
+            let r = minmax_bound_with(&inst, true, frt, best, 300, deadline, &rule, credit);
+            println!(
+                "{name} {label}: best known {best} frt {frt:.1} bound {:.1} gap {:.4} ({:.1} s, {} probes) {:?}",
+                r.value,
+                1.0 - r.value / best,
+                r.seconds,
+                r.probes.len(),
+                r.probes.iter().map(|p| (p.0.round(), p.1.round())).collect::<Vec<_>>()
+            );
+        }
+    }
 }

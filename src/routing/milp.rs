@@ -781,7 +781,10 @@ pub(crate) fn run(pb: RowProblem, start: Option<&[f64]>, o: &RunOpts) -> Result<
         model.try_set_solution(Some(s), None, None, None).map_err(|e| Error::Solver(format!("set_solution: {e:?}")))?;
     }
     let t0 = Instant::now();
+    // a spinner with the incumbent, bound and gap from the log, only on a terminal
+    let watch = super::progress::HighsWatch::start(true, &log_path, tl, "HiGHS");
     let solved = model.try_solve().map_err(|e| Error::Solver(format!("Highs_run: {e:?}")))?;
+    drop(watch);
     let seconds = t0.elapsed().as_secs_f64();
     let hs = solved.status();
     let has_sol = solved.primal_solution_status() == HighsSolutionStatus::Feasible;
@@ -840,19 +843,12 @@ fn opt<V: highs::HighsOptionValue>(model: &mut highs::Model, name: &str, v: V) -
     model.try_set_option(name, v).map_err(|_| Error::Solver(format!("HiGHS rejected option {name}")))
 }
 
-/// Reads the B&B table of a HiGHS log: each row's BestBound, BestSol and Time. Rows look like
-/// ` R   0  0  0   0.00%   7439.1   7612.3   2.27%   0  0  0   512   0.3s`: the first token
-/// ending in '%' is the explored share, followed by BestBound and BestSol; the last token is the
-/// time. Also reports whether a given start was accepted ("MIP start solution is feasible").
+/// Reads the B&B table of a HiGHS log: each row's BestBound, BestSol and Time (see
+/// [`parse_log_row`]). Also reports whether a given start was accepted ("MIP start solution is
+/// feasible").
 pub fn parse_log(log: &str, had_start: bool) -> (Vec<TrajectoryPoint>, Option<bool>) {
     let mut traj = Vec::new();
     let mut accepted = None;
-    let num = |s: &str| -> Option<f64> {
-        match s {
-            "inf" | "-inf" | "Large" => None,
-            _ => s.parse::<f64>().ok().filter(|v| v.is_finite()),
-        }
-    };
     for line in log.lines() {
         let l = line.trim();
         if had_start && l.to_ascii_lowercase().contains("start solution") {
@@ -863,24 +859,36 @@ pub fn parse_log(log: &str, had_start: bool) -> (Vec<TrajectoryPoint>, Option<bo
                 accepted = accepted.or(Some(true));
             }
         }
-        let toks: Vec<&str> = l.split_whitespace().collect();
-        if toks.len() < 8 {
-            continue;
+        if let Some(p) = parse_log_row(l) {
+            traj.push(p);
         }
-        let Some(last) = toks.last() else { continue };
-        let Some(t) = last.strip_suffix('s').and_then(|s| s.parse::<f64>().ok()) else { continue };
-        let Some(p) = toks.iter().position(|s| s.ends_with('%')) else { continue };
-        if p + 2 >= toks.len() || toks[p].trim_end_matches('%').parse::<f64>().is_err() {
-            continue;
-        }
-        // the tokens before the first % must be numbers (or a one-letter source)
-        if !toks[..p].iter().all(|s| s.parse::<f64>().is_ok() || (s.len() == 1 && s.chars().all(|c| c.is_alphabetic())))
-        {
-            continue;
-        }
-        let bound = num(toks[p + 1]);
-        let inc = num(toks[p + 2]);
-        traj.push(TrajectoryPoint { t_s: t, incumbent: inc, bound });
     }
     (traj, accepted)
+}
+
+/// One row of the B&B table of a HiGHS log, or `None` for any other line. Rows look like
+/// ` R   0  0  0   0.00%   7439.1   7612.3   2.27%   0  0  0   512   0.3s`: the first token
+/// ending in '%' is the explored share, followed by BestBound and BestSol; the last token is the
+/// time. `inf` and `Large` read as unknown.
+pub fn parse_log_row(line: &str) -> Option<TrajectoryPoint> {
+    let num = |s: &str| -> Option<f64> {
+        match s {
+            "inf" | "-inf" | "Large" => None,
+            _ => s.parse::<f64>().ok().filter(|v| v.is_finite()),
+        }
+    };
+    let toks: Vec<&str> = line.split_whitespace().collect();
+    if toks.len() < 8 {
+        return None;
+    }
+    let t = toks.last()?.strip_suffix('s').and_then(|s| s.parse::<f64>().ok())?;
+    let p = toks.iter().position(|s| s.ends_with('%'))?;
+    if p + 2 >= toks.len() || toks[p].trim_end_matches('%').parse::<f64>().is_err() {
+        return None;
+    }
+    // the tokens before the first % must be numbers (or a one-letter source)
+    if !toks[..p].iter().all(|s| s.parse::<f64>().is_ok() || (s.len() == 1 && s.chars().all(|c| c.is_alphabetic()))) {
+        return None;
+    }
+    Some(TrajectoryPoint { t_s: t, incumbent: num(toks[p + 2]), bound: num(toks[p + 1]) })
 }

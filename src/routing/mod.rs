@@ -24,7 +24,7 @@ pub use bounds::{explain_infeasibility, explain_infeasibility_with};
 pub use checker::CheckReport;
 pub use fleet::{FleetAttempt, FleetSizing, fleet_size};
 pub use instance::{DistanceMatrix, Fleet, Instance};
-pub use milp::parse_log;
+pub use milp::{parse_log, parse_log_row};
 pub use result::{BisectionProbe, LowerBounds, ModelSize, Route, SolveResult, SolveStatus, TrajectoryPoint};
 pub use settings::{Formulation, Objective, ProbeModel, SolverSettings, WarmStart};
 pub use solve::solve;

@@ -1,9 +1,15 @@
-//! Progress bars for the long routing stages (the heuristic's iterations, fleet sizing), drawn on
-//! stderr with an ETA, and only when stderr is a terminal: in tests, pipes and redirected runs a
-//! [`Progress`] is a no-op (nothing is drawn, nothing is written). The numerics never read it back.
+//! Progress bars for the long routing stages (the heuristic's iterations, fleet sizing, HiGHS
+//! solves), drawn on stderr with an ETA, and only when stderr is a terminal: in tests, pipes and
+//! redirected runs a [`Progress`] is a no-op (nothing is drawn, nothing is written, no thread is
+//! started). The numerics never read it back.
 
-use std::io::IsTerminal;
-use std::time::Duration;
+use std::io::{IsTerminal, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+use std::sync::mpsc::RecvTimeoutError;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use super::TrajectoryPoint;
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
@@ -75,6 +81,111 @@ impl Drop for Progress {
     }
 }
 
+/// A spinner for one long HiGHS solve that follows its log file: after [`HIGHS_QUIET_S`] seconds
+/// (short solves, like column generation's LPs, draw nothing), a thread reads the lines HiGHS
+/// appends (it flushes after every line) every 250 ms and shows the last branch-and-bound row's
+/// incumbent, bound and gap ([`highs_message`]), with the time left of the solve's limit. Nothing
+/// at all (no thread, no file read) unless stderr is a terminal and `enabled`. Stops when dropped,
+/// without waiting for the next poll.
+#[derive(Debug)]
+pub struct HighsWatch {
+    stop: Option<std::sync::mpsc::Sender<()>>,
+    handle: Option<JoinHandle<()>>,
+}
+
+/// Seconds a HiGHS solve runs before its spinner appears.
+pub const HIGHS_QUIET_S: f64 = 2.0;
+
+impl HighsWatch {
+    /// Starts following `log` (HiGHS's `log_file`, being written) for a solve of at most
+    /// `time_limit_s` seconds (infinite: no time left shown).
+    pub fn start(enabled: bool, log: &Path, time_limit_s: f64, prefix: &str) -> Self {
+        if !enabled || !std::io::stderr().is_terminal() {
+            return HighsWatch { stop: None, handle: None };
+        }
+        let (tx, rx) = std::sync::mpsc::channel::<()>();
+        let path: PathBuf = log.to_path_buf();
+        let prefix = prefix.to_string();
+        let t0 = Instant::now();
+        let handle = std::thread::spawn(move || {
+            // the sender is dropped when the solve ends: Disconnected, stop at once
+            let stopped = |wait: Duration| !matches!(rx.recv_timeout(wait), Err(RecvTimeoutError::Timeout));
+            if stopped(Duration::from_secs_f64(HIGHS_QUIET_S)) {
+                return;
+            }
+            let bar = Progress::spinner(true, &prefix);
+            let mut tail = LogTail::default();
+            let mut last: Option<TrajectoryPoint> = None;
+            loop {
+                for line in tail.new_lines(&path) {
+                    if let Some(p) = super::milp::parse_log_row(&line) {
+                        last = Some(p);
+                    }
+                }
+                let left = time_limit_s.is_finite().then(|| (time_limit_s - t0.elapsed().as_secs_f64()).max(0.0));
+                bar.message(|| highs_message(last.as_ref(), left));
+                if stopped(Duration::from_millis(250)) {
+                    break;
+                }
+            }
+        });
+        HighsWatch { stop: Some(tx), handle: Some(handle) }
+    }
+
+    /// Whether a thread follows the log (stderr is a terminal and the watch is enabled).
+    pub fn is_active(&self) -> bool {
+        self.handle.is_some()
+    }
+}
+
+impl Drop for HighsWatch {
+    fn drop(&mut self) {
+        drop(self.stop.take());
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// The complete lines appended to a file since the last call (a partial last line waits for the
+/// next call). Read errors read as no new lines: the file may not exist yet.
+#[derive(Debug, Default)]
+pub struct LogTail {
+    offset: u64,
+    pending: Vec<u8>,
+}
+
+impl LogTail {
+    pub fn new_lines(&mut self, path: &Path) -> Vec<String> {
+        let Ok(mut f) = std::fs::File::open(path) else { return Vec::new() };
+        if f.seek(SeekFrom::Start(self.offset)).is_err() {
+            return Vec::new();
+        }
+        let mut buf = Vec::new();
+        if let Ok(k) = f.read_to_end(&mut buf) {
+            self.offset += k as u64;
+        }
+        self.pending.extend_from_slice(&buf);
+        let Some(end) = self.pending.iter().rposition(|&b| b == b'\n') else { return Vec::new() };
+        let done: Vec<u8> = self.pending.drain(..=end).collect();
+        String::from_utf8_lossy(&done).lines().map(str::to_string).collect()
+    }
+}
+
+/// The spinner's message for the last branch-and-bound row seen (`None`: HiGHS is still in
+/// presolve or the root LP) and the seconds left of the limit: e.g. `incumbent 10506.3 m, bound
+/// 9959.6 m, gap 5.20 %, ≤ 23 s left`. The gap is |incumbent − bound| / |incumbent|, as HiGHS's.
+pub fn highs_message(last: Option<&TrajectoryPoint>, left_s: Option<f64>) -> String {
+    let left = left_s.map_or(String::new(), |s| format!(", ≤ {s:.0} s left"));
+    let Some(p) = last else { return format!("presolve / root LP{left}") };
+    let f = |v: Option<f64>| v.map_or("none".to_string(), |v| format!("{v:.1} m"));
+    let gap = match (p.incumbent, p.bound) {
+        (Some(i), Some(b)) if i.abs() > 0.0 => format!("{:.2} %", 100.0 * (i - b).abs() / i.abs()),
+        _ => "unknown".to_string(),
+    };
+    format!("incumbent {}, bound {}, gap {gap}{left}", f(p.incumbent), f(p.bound))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -86,5 +197,37 @@ mod tests {
         // under `cargo test` stderr is captured or piped, never this process's terminal
         let drawn = Progress::bar(true, 10, "x").is_drawn();
         assert_eq!(drawn, std::io::stderr().is_terminal());
+    }
+
+    #[test]
+    fn highs_watch_is_inactive_off_a_terminal() {
+        let dir = tempfile::tempdir().unwrap();
+        let w = HighsWatch::start(true, &dir.path().join("h.log"), 10.0, "HiGHS");
+        assert_eq!(w.is_active(), std::io::stderr().is_terminal());
+        assert!(!HighsWatch::start(false, &dir.path().join("h.log"), 10.0, "HiGHS").is_active());
+    }
+
+    #[test]
+    fn log_tail_returns_each_complete_line_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("h.log");
+        let mut tail = LogTail::default();
+        assert!(tail.new_lines(&p).is_empty(), "no file yet");
+        std::fs::write(&p, "first\nsec").unwrap();
+        assert_eq!(tail.new_lines(&p), vec!["first".to_string()]);
+        assert!(tail.new_lines(&p).is_empty(), "the partial line waits");
+        let mut f = std::fs::OpenOptions::new().append(true).open(&p).unwrap();
+        std::io::Write::write_all(&mut f, b"ond\nthird\n").unwrap();
+        assert_eq!(tail.new_lines(&p), vec!["second".to_string(), "third".to_string()]);
+        assert!(tail.new_lines(&p).is_empty());
+    }
+
+    #[test]
+    fn highs_message_shows_incumbent_bound_gap_and_time_left() {
+        let p = TrajectoryPoint { t_s: 3.0, incumbent: Some(10506.3), bound: Some(9959.6) };
+        assert_eq!(highs_message(Some(&p), Some(23.4)), "incumbent 10506.3 m, bound 9959.6 m, gap 5.20 %, ≤ 23 s left");
+        let none = TrajectoryPoint { t_s: 3.0, incumbent: None, bound: Some(9959.6) };
+        assert_eq!(highs_message(Some(&none), None), "incumbent none, bound 9959.6 m, gap unknown");
+        assert_eq!(highs_message(None, Some(5.0)), "presolve / root LP, ≤ 5 s left");
     }
 }

@@ -38,6 +38,9 @@ pub struct RadialBound {
     pub first_value: f64,
     /// The largest N_t: the most routes some cut must see.
     pub max_routes_needed: usize,
+    /// The fewest routes the relaxation considered (⌈MST / route bound⌉, or min(m, n) without
+    /// empty routes).
+    pub min_routes: usize,
     pub seconds: f64,
 }
 
@@ -128,7 +131,61 @@ pub fn radial_lagrangian(
     max_iters: usize,
     deadline: Instant,
 ) -> RadialBound {
-    radial_from(inst, allow_empty, route_bound, upper, stop_above, max_iters, deadline, &mut None, COPY_MAX)
+    radial_from(
+        inst,
+        allow_empty,
+        route_bound,
+        upper,
+        stop_above,
+        max_iters,
+        deadline,
+        &mut None,
+        COPY_MAX,
+        &StepRule::default(),
+        0.0,
+    )
+}
+
+/// The subgradient's step rule: Polyak steps μ (target − value) / ‖d‖² along the direction d (the
+/// subgradient plus `deflection` times the previous direction), μ from `mu0`, halved after
+/// `patience` iterations without a better value; the cut multipliers g move `g_weight` times as
+/// far as the degree multipliers λ per unit of their subgradient (‖d‖² weighs them alike).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepRule {
+    pub mu0: f64,
+    pub patience: usize,
+    pub deflection: f64,
+    pub g_weight: f64,
+}
+
+impl Default for StepRule {
+    /// The rule of the min-sum bound (and of the min-max probes before issue 16's item 1).
+    fn default() -> Self {
+        StepRule { mu0: 2.0, patience: 20, deflection: 0.5, g_weight: 1.0 }
+    }
+}
+
+impl StepRule {
+    /// The min-max probes' rule (measured at n = 729, benches/README.md): the cut multipliers at a
+    /// tenth of the degree multipliers' step, deflection 0.8, patience 50.
+    pub fn minmax() -> Self {
+        StepRule { mu0: 2.0, patience: 50, deflection: 0.8, g_weight: 0.1 }
+    }
+}
+
+/// [`radial_lagrangian`] with step rule `rule`.
+#[allow(clippy::too_many_arguments)]
+pub fn radial_lagrangian_rule(
+    inst: &Instance,
+    allow_empty: bool,
+    route_bound: f64,
+    upper: Option<f64>,
+    stop_above: Option<f64>,
+    max_iters: usize,
+    deadline: Instant,
+    rule: &StepRule,
+) -> RadialBound {
+    radial_from(inst, allow_empty, route_bound, upper, stop_above, max_iters, deadline, &mut None, COPY_MAX, rule, 0.0)
 }
 
 /// Multipliers (λ by rank, g by cut) to start a run from: the best of an earlier run at another
@@ -152,12 +209,21 @@ fn radial_from(
     deadline: Instant,
     warm: &mut Option<Multipliers>,
     copy_max: usize,
+    rule: &StepRule,
+    credit: f64,
 ) -> RadialBound {
     let t0 = Instant::now();
     let n = inst.n();
     let m = inst.fleet.uavs.max(1);
     if n == 0 {
-        return RadialBound { value: 0.0, iterations: 0, first_value: 0.0, max_routes_needed: 0, seconds: 0.0 };
+        return RadialBound {
+            value: 0.0,
+            iterations: 0,
+            first_value: 0.0,
+            max_routes_needed: 0,
+            min_routes: 0,
+            seconds: 0.0,
+        };
     }
     let k_hi = m.min(n);
     let k_lo = if allow_empty {
@@ -207,7 +273,7 @@ fn radial_from(
     let mut dir_g = vec![0.0; n];
     let mut best = f64::NEG_INFINITY;
     let mut first_value = f64::NAN;
-    let mut mu = 2.0;
+    let mut mu = rule.mu0;
     let mut since_best = 0;
     let mut iterations = 0;
     let mut phi = vec![0.0; size];
@@ -220,7 +286,7 @@ fn radial_from(
         for r in 1..=n {
             phi[r] = phi[r - 1] + g[r - 1];
         }
-        let (forest, deg, edges) = relaxed(n, k_lo, k_hi, &lambda, &phi, &w);
+        let (forest, deg, edges) = relaxed(n, k_lo, k_hi, &lambda, &phi, credit, &w);
         let cut_term: f64 = 2.0 * g.iter().zip(&need).map(|(a, b)| a * b).sum::<f64>();
         let value = forest - 2.0 * lambda[1..].iter().sum::<f64>() + cut_term;
         if it == 0 {
@@ -241,14 +307,14 @@ fn radial_from(
         }
         let raw_l: f64 = (1..=n).map(|i| (deg[i] as f64 - 2.0).powi(2)).sum();
         for i in 1..=n {
-            dir_l[i] = (deg[i] as f64 - 2.0) + 0.5 * dir_l[i];
+            dir_l[i] = (deg[i] as f64 - 2.0) + rule.deflection * dir_l[i];
         }
         let mut raw_g = 0.0;
         for t in 0..n {
             // a multiplier at 0 with a negative subgradient stays at 0: no direction there
             let s = if g[t] <= 0.0 && sub_g[t] < 0.0 { 0.0 } else { sub_g[t] };
             raw_g += s * s;
-            dir_g[t] = s + 0.5 * dir_g[t];
+            dir_g[t] = s + rule.deflection * dir_g[t];
         }
         if value > best + 1e-9 * value.abs().max(1.0) {
             best = value;
@@ -260,7 +326,7 @@ fn radial_from(
             }
         } else {
             since_best += 1;
-            if since_best >= 20 {
+            if since_best >= rule.patience {
                 mu *= 0.5;
                 since_best = 0;
             }
@@ -268,14 +334,15 @@ fn radial_from(
         if raw_l + raw_g == 0.0 || mu < 1e-6 {
             break;
         }
-        let norm2: f64 = dir_l[1..].iter().map(|v| v * v).sum::<f64>() + dir_g.iter().map(|v| v * v).sum::<f64>();
+        let norm2: f64 =
+            dir_l[1..].iter().map(|v| v * v).sum::<f64>() + rule.g_weight * dir_g.iter().map(|v| v * v).sum::<f64>();
         let target = upper.filter(|u| *u > best).unwrap_or(best.abs().max(1.0) * 1.05);
         let step = mu * (target - value).max(1e-9 * target.abs()) / norm2.max(1e-12);
         for i in 1..=n {
             lambda[i] += step * dir_l[i];
         }
         for t in 0..n {
-            g[t] = (g[t] + step * dir_g[t]).max(0.0);
+            g[t] = (g[t] + rule.g_weight * step * dir_g[t]).max(0.0);
         }
     }
     *warm = Some(best_mult);
@@ -284,6 +351,7 @@ fn radial_from(
         iterations,
         first_value,
         max_routes_needed: max_need,
+        min_routes: k_lo,
         seconds: t0.elapsed().as_secs_f64(),
     }
 }
@@ -297,6 +365,7 @@ fn relaxed(
     k_hi: usize,
     lambda: &[f64],
     phi: &[f64],
+    credit: f64,
     w: &impl Fn(usize, usize) -> f64,
 ) -> (f64, Vec<usize>, Vec<(usize, usize)>) {
     let tree_edges =
@@ -315,7 +384,7 @@ fn relaxed(
         }
         // the 2k cheapest depot ends, each waypoint twice: the k cheapest waypoints, doubled
         let c: f64 = 2.0 * depot.iter().take(k).map(|e| e.0).sum::<f64>();
-        let v = tree - dropped + c;
+        let v = tree - dropped + c + credit * (k_hi - k) as f64;
         if best.is_none_or(|b| v < b.0) {
             best = Some((v, k));
         }
@@ -346,12 +415,8 @@ pub struct MinmaxRadial {
     pub seconds: f64,
 }
 
-/// A lower bound on the longest route from [`radial_lagrangian`] at route bounds v ≤ D: if every
-/// route were ≤ v, the total would be at most m·v and at least the bound B(v) on routes ≤ v, so
-/// L* ≥ min(v, B(v) / m) for every v. Bisection on v in [lo, hi] for the largest v with
-/// B(v) > m·v (each probe starts from the previous probe's best multipliers, steps toward m·v
-/// and stops as soon as it exceeds it), `iters` iterations per probe, until
-/// `deadline`; `lo` (a bound already known) is returned when no probe beats it.
+/// A lower bound on the longest route from the radial relaxation at route bounds v ≤ D, by
+/// [`minmax_bound_with`] with the default step rule ([`StepRule::minmax`]) and the route credit.
 pub fn minmax_bound(
     inst: &Instance,
     allow_empty: bool,
@@ -360,8 +425,33 @@ pub fn minmax_bound(
     iters: usize,
     deadline: Instant,
 ) -> MinmaxRadial {
+    minmax_bound_with(inst, allow_empty, lo, hi, iters, deadline, &StepRule::minmax(), true)
+}
+
+/// A lower bound on the longest route L* from the radial relaxation at route bounds v ≤ D. If
+/// every route were ≤ v, a route set with k non-empty routes (k between ⌈MST / v⌉ and
+/// K = min(m, n)) would total at most k·v and at least R_k(v), the relaxation restricted to k
+/// routes. With `credit`, each probe raises R(v) = min_k [R_k(v) + (K − k)·v] (every route left
+/// empty credited v) and v is infeasible when R(v) > K·v: the test of min_k [R_k(v) − k·v] > 0,
+/// at least as strong as B(v) = min_k R_k(v) > K·v without it, since k·v ≤ K·v. When a probe
+/// fails, L* ≥ min over k of (R(v) − (K − k)·c) / k (c the credit, 0 or v) still holds if L* ≤ v,
+/// so L* ≥ min(v, that). Bisection on v in [lo, hi] for the largest v that fails (each probe
+/// starts from the previous probe's best multipliers, steps toward K·v and stops as soon as it
+/// exceeds it), `iters` iterations per probe, until `deadline`; `lo` (a bound already known) is
+/// returned when no probe beats it.
+#[allow(clippy::too_many_arguments)]
+pub fn minmax_bound_with(
+    inst: &Instance,
+    allow_empty: bool,
+    lo: f64,
+    hi: f64,
+    iters: usize,
+    deadline: Instant,
+    rule: &StepRule,
+    credit: bool,
+) -> MinmaxRadial {
     let t0 = Instant::now();
-    let m = inst.fleet.uavs.max(1) as f64;
+    let km = inst.fleet.uavs.max(1).min(inst.n().max(1)) as f64;
     let d_max = inst.fleet.route_bound_m;
     let mut best = lo;
     let (mut a, mut b) = (lo, hi.min(d_max));
@@ -370,13 +460,27 @@ pub fn minmax_bound(
     let mut v = b;
     let mut warm = None;
     while Instant::now() < deadline && inst.n() > 0 && b > a {
-        let target = m * v;
-        // Polyak steps toward just above m·v, the value that decides the probe
+        let target = km * v;
+        let c = if credit { v } else { 0.0 };
+        // Polyak steps toward just above K·v, the value that decides the probe
         let stop = target * (1.0 + 1e-9);
-        let r =
-            radial_from(inst, allow_empty, v, Some(target * 1.001), Some(stop), iters, deadline, &mut warm, COPY_MAX);
+        let r = radial_from(
+            inst,
+            allow_empty,
+            v,
+            Some(target * 1.001),
+            Some(stop),
+            iters,
+            deadline,
+            &mut warm,
+            COPY_MAX,
+            rule,
+            c,
+        );
         probes.push((v, r.value));
-        best = best.max(v.min(r.value / m));
+        let k_lo = r.min_routes.max(1) as f64;
+        let fallback = if r.value >= km * c { r.value / km } else { c + (r.value - km * c) / k_lo };
+        best = best.max(v.min(fallback));
         if r.value > target * (1.0 + 1e-9) {
             a = v;
         } else {
@@ -389,6 +493,23 @@ pub fn minmax_bound(
         v = 0.5 * (a + b);
     }
     MinmaxRadial { value: best, probes, seconds: t0.elapsed().as_secs_f64() }
+}
+
+/// One min-max probe at route bound `v` from cold multipliers (for measurements): R(v) as in
+/// [`minmax_bound_with`], with or without the route credit, stepping toward K·v.
+#[allow(clippy::too_many_arguments)]
+pub fn minmax_probe(
+    inst: &Instance,
+    allow_empty: bool,
+    v: f64,
+    iters: usize,
+    deadline: Instant,
+    rule: &StepRule,
+    credit: bool,
+) -> RadialBound {
+    let km = inst.fleet.uavs.max(1).min(inst.n().max(1)) as f64;
+    let c = if credit { v } else { 0.0 };
+    radial_from(inst, allow_empty, v, Some(km * v * 1.001), None, iters, deadline, &mut None, COPY_MAX, rule, c)
 }
 
 #[cfg(test)]
@@ -434,8 +555,8 @@ mod tests {
         let (_, frt) = bounds::farthest_round_trip(&inst);
         let d = 1.6 * frt;
         let far = Instant::now() + std::time::Duration::from_secs(60);
-        let a = radial_from(&inst, true, d, None, None, 300, far, &mut None, COPY_MAX);
-        let b = radial_from(&inst, true, d, None, None, 300, far, &mut None, 0);
+        let a = radial_from(&inst, true, d, None, None, 300, far, &mut None, COPY_MAX, &StepRule::default(), 0.0);
+        let b = radial_from(&inst, true, d, None, None, 300, far, &mut None, 0, &StepRule::default(), 0.0);
         assert_eq!(a.value, b.value);
         assert_eq!(a.iterations, b.iterations);
     }
