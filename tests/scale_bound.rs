@@ -326,3 +326,44 @@ fn measure_minmax_bisection() {
         }
     }
 }
+
+/// Issue 16, item 2: the forest Lagrangian (bounds::lagrangian) against the same subgradient with
+/// the cut multipliers frozen at 0 (`g_weight` 0: the forest bound exactly) under other step rules,
+/// at D on the scale instances: `cargo test --test scale_bound measure_forest_rules -- --ignored --nocapture`
+/// (`FOREST_ONLY=1`: bounds::lagrangian alone).
+#[test]
+#[ignore]
+fn measure_forest_rules() {
+    use terraplan::routing::scale_bound::{StepRule, radial_lagrangian_rule};
+    for name in ["scale306", "scale729", "scale1024"] {
+        let p = format!("results/bench/scale/{name}.instance.json");
+        let Ok(inst) = Instance::load_json(std::path::Path::new(&p)) else { continue };
+        let d = inst.fleet.route_bound_m;
+        let t = std::time::Instant::now();
+        let lag = bounds::lagrangian(&inst, true, None, 3000, far());
+        println!(
+            "{name}: bounds::lagrangian {:.2} ({} its, {:.1} s, degrees met {})",
+            lag.value,
+            lag.iterations,
+            t.elapsed().as_secs_f64(),
+            lag.degrees_met
+        );
+        if std::env::var("FOREST_ONLY").is_ok() {
+            continue;
+        }
+        let f = StepRule { g_weight: 0.0, ..StepRule::default() };
+        for rule in [
+            f,
+            StepRule { mu0: 0.1, ..f },
+            StepRule { mu0: 0.01, ..f },
+            StepRule { mu0: 0.01, patience: 100, ..f },
+            StepRule { mu0: 0.001, patience: 100, deflection: 0.0, ..f },
+        ] {
+            let r = radial_lagrangian_rule(&inst, true, d, None, None, 3000, far(), &rule);
+            println!(
+                "{name}: forest {rule:?}: {:.2} (first {:.2}, {} its, {:.1} s)",
+                r.value, r.first_value, r.iterations, r.seconds
+            );
+        }
+    }
+}

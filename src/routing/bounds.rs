@@ -124,7 +124,7 @@ pub struct Lagrangian {
 /// d_0i + λ_i with each waypoint counted at most twice (a one-waypoint route uses its depot edge
 /// twice). Subgradient steps (Polyak's rule toward `upper`, a known total, along the subgradient
 /// deflected by half the previous direction, the step factor halved after 20 iterations without
-/// progress) raise it; the best value is kept. Distances are
+/// progress, each halving back at the best multipliers so far) raise it; the best value is kept. Distances are
 /// symmetrised by min(d_ij, d_ji), which keeps the bound valid for asymmetric matrices.
 /// Deterministic for its arguments; `deadline` is a safety net only. O(n²) per iteration.
 pub fn lagrangian(
@@ -148,6 +148,7 @@ pub fn lagrangian(
     let mut since_best = 0;
     // the previous direction, for Camerini–Fratta–Maffioli deflection (damps the zig-zag)
     let mut dir = vec![0.0; n + 1];
+    let mut best_lambda = lambda.clone();
     for it in 0..max_iters.max(1) {
         if it > 0 && std::time::Instant::now() >= deadline {
             break;
@@ -163,11 +164,18 @@ pub fn lagrangian(
             best.value = value;
             best.degrees_met = raw2 == 0.0;
             since_best = 0;
+            best_lambda.clone_from(&lambda);
         } else {
             since_best += 1;
             if since_best >= 20 {
+                // the steps were too long: halve them and go back to the best multipliers (without
+                // this, the first steps from λ = 0 threw the multipliers far off and the halved steps
+                // never found their way back: the bound stayed at its λ = 0 value on the scale grids)
                 mu *= 0.5;
                 since_best = 0;
+                lambda.clone_from(&best_lambda);
+                dir.iter_mut().for_each(|d| *d = 0.0);
+                continue;
             }
         }
         if norm2 == 0.0 || mu < 1e-6 {
