@@ -66,34 +66,42 @@ fn radial_bound_never_exceeds_brute_force_optimum() {
     let mut tight = 0;
     for (kind, count) in checked.iter_mut().enumerate() {
         for seed in 0..60 {
-            let inst = instance(kind, seed);
-            let d = inst.fleet.route_bound_m;
-            for allow_empty in [true, false] {
-                let Some(opt) = brute_force(&inst, Objective::MinSum, allow_empty) else { continue };
-                // the Polyak target at the optimum itself pushes the multipliers hardest
-                for upper in [None, Some(opt)] {
-                    let r = radial_lagrangian(&inst, allow_empty, d, upper, None, 2000, far());
+            let base = instance(kind, seed);
+            let (_, frt) = bounds::farthest_round_trip(&base);
+            // the instance's D, and D at the farthest round trip and 10 % above it, where the cuts
+            // bind (with the forest bound's step rule returning to its best multipliers, the two
+            // bounds agree at most of the looser D)
+            for (variant, d) in [base.fleet.route_bound_m, frt, 1.1 * frt].into_iter().enumerate() {
+                let mut inst = base.clone();
+                inst.fleet.route_bound_m = d;
+                for allow_empty in [true, false] {
+                    let Some(opt) = brute_force(&inst, Objective::MinSum, allow_empty) else { continue };
+                    // the Polyak target at the optimum itself pushes the multipliers hardest
+                    for upper in [None, Some(opt)] {
+                        let r = radial_lagrangian(&inst, allow_empty, d, upper, None, 2000, far());
+                        assert!(
+                            r.value <= opt * (1.0 + 1e-9) + 1e-9,
+                            "{} (D {d}, allow_empty {allow_empty}): bound {} above the optimum {opt}",
+                            inst.name,
+                            r.value
+                        );
+                        let forest = bounds::lagrangian(&inst, allow_empty, upper, 2000, far()).value;
+                        if r.value > forest * (1.0 + 1e-6) {
+                            tight += 1;
+                        }
+                    }
+                    let opt_max = brute_force(&inst, Objective::MinMax, allow_empty).unwrap();
+                    let r = minmax_bound(&inst, allow_empty, frt.min(opt_max), d, 300, far());
                     assert!(
-                        r.value <= opt * (1.0 + 1e-9) + 1e-9,
-                        "{} (allow_empty {allow_empty}): bound {} above the optimum {opt}",
+                        r.value <= opt_max * (1.0 + 1e-9) + 1e-9,
+                        "{} (D {d}, allow_empty {allow_empty}): min-max bound {} above the optimum {opt_max}",
                         inst.name,
                         r.value
                     );
-                    let forest = bounds::lagrangian(&inst, allow_empty, upper, 2000, far()).value;
-                    if r.value > forest * (1.0 + 1e-6) {
-                        tight += 1;
+                    if variant == 0 {
+                        *count += 1;
                     }
                 }
-                let opt_max = brute_force(&inst, Objective::MinMax, allow_empty).unwrap();
-                let (_, frt) = bounds::farthest_round_trip(&inst);
-                let r = minmax_bound(&inst, allow_empty, frt.min(opt_max), d, 300, far());
-                assert!(
-                    r.value <= opt_max * (1.0 + 1e-9) + 1e-9,
-                    "{} (allow_empty {allow_empty}): min-max bound {} above the optimum {opt_max}",
-                    inst.name,
-                    r.value
-                );
-                *count += 1;
             }
         }
     }
@@ -312,7 +320,11 @@ fn measure_minmax_bisection() {
         let p = format!("results/bench/scale/{name}.instance.json");
         let Ok(inst) = Instance::load_json(std::path::Path::new(&p)) else { continue };
         let (_, frt) = bounds::farthest_round_trip(&inst);
-        for (label, rule, credit) in [("before", StepRule::default(), false), ("after", StepRule::minmax(), true)] {
+        for (label, rule, credit) in [
+            ("before", StepRule::default(), false),
+            ("after", StepRule::minmax(), true),
+            ("after, with reset", StepRule { reset: true, ..StepRule::minmax() }, true),
+        ] {
             let deadline = std::time::Instant::now() + std::time::Duration::from_secs_f64(secs);
             let r = minmax_bound_with(&inst, true, frt, best, 300, deadline, &rule, credit);
             println!(
@@ -363,6 +375,32 @@ fn measure_forest_rules() {
             println!(
                 "{name}: forest {rule:?}: {:.2} (first {:.2}, {} its, {:.1} s)",
                 r.value, r.first_value, r.iterations, r.seconds
+            );
+        }
+    }
+}
+
+/// The min-sum radial bound as the solve's radial stage runs it (1,000 iterations at D, Polyak
+/// target the best known total), with and without the return to the best multipliers at each
+/// halving: `cargo test --test scale_bound measure_minsum_reset -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn measure_minsum_reset() {
+    use terraplan::routing::scale_bound::{StepRule, radial_lagrangian_rule};
+    for (name, best) in [("scale306", 47106.0), ("scale729", 114609.8), ("scale1024", 161916.5)] {
+        let p = format!("results/bench/scale/{name}.instance.json");
+        let Ok(inst) = Instance::load_json(std::path::Path::new(&p)) else { continue };
+        let d = inst.fleet.route_bound_m;
+        for reset in [false, true] {
+            let rule = StepRule { reset, ..StepRule::default() };
+            // (reset false is the default rule)
+            let r = radial_lagrangian_rule(&inst, true, d, Some(best), None, 1000, far(), &rule);
+            println!(
+                "{name} reset {reset}: radial {:.1} gap to {best} {:.4} ({} its, {:.1} s)",
+                r.value,
+                1.0 - r.value / best,
+                r.iterations,
+                r.seconds
             );
         }
     }

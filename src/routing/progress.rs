@@ -230,4 +230,43 @@ mod tests {
         assert_eq!(highs_message(Some(&none), None), "incumbent none, bound 9959.6 m, gap unknown");
         assert_eq!(highs_message(None, Some(5.0)), "presolve / root LP, ≤ 5 s left");
     }
+
+    /// Lines of a real HiGHS 1.16.0 log (two-index min-sum, 28 random waypoints, no warm start,
+    /// `terraplan solve --formulation two-index --warm-start none --log …`), table rows and others.
+    const HIGHS_LOG: &str = "\
+Solving MIP model with:
+        Nodes      |    B&B Tree     |            Objective Bounds              |  Dynamic Constraints |       Work      
+Src  Proc. InQueue |  Leaves   Expl. | BestBound       BestSol              Gap |   Cuts   InLp Confl. | LpIters     Time
+
+         0       0         0   0.00%   0               inf                  inf        0      0      0         0     0.2s
+ R       0       0         0   0.00%   8746.863408     10132.162752      13.67%     1169     75    155      2933     4.0s
+81.5% inactive integer columns, restarting
+        40       0        20 100.00%   8901.399589     8902.018172        0.01%      244     28    933     27796    11.0s
+
+Solving report
+  Gap               0.00695% (tolerance: 0.01%)
+";
+
+    #[test]
+    fn real_highs_log_lines_give_the_spinner_message() {
+        let lines: Vec<&str> = HIGHS_LOG.lines().collect();
+        let rows: Vec<(usize, TrajectoryPoint)> = lines
+            .iter()
+            .enumerate()
+            .filter_map(|(i, l)| super::super::milp::parse_log_row(l).map(|p| (i, p)))
+            .collect();
+        assert_eq!(rows.iter().map(|r| r.0).collect::<Vec<_>>(), vec![4, 5, 7], "only the table rows parse");
+        let msg: Vec<String> = rows.iter().map(|(_, p)| highs_message(Some(p), None)).collect();
+        assert_eq!(msg[0], "incumbent none, bound 0.0 m, gap unknown");
+        assert_eq!(msg[1], "incumbent 10132.2 m, bound 8746.9 m, gap 13.67 %");
+        assert_eq!(msg[2], "incumbent 8902.0 m, bound 8901.4 m, gap 0.01 %");
+        assert_eq!(rows[2].1.t_s, 11.0);
+        // the same through the file follower, as the spinner's thread reads it
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("h.log");
+        std::fs::write(&path, HIGHS_LOG).unwrap();
+        let last =
+            LogTail::default().new_lines(&path).iter().filter_map(|l| super::super::milp::parse_log_row(l)).last();
+        assert_eq!(last, Some(rows[2].1));
+    }
 }

@@ -148,7 +148,8 @@ pub fn radial_lagrangian(
 
 /// The subgradient's step rule: Polyak steps μ (target − value) / ‖d‖² along the direction d (the
 /// subgradient plus `deflection` times the previous direction), μ from `mu0`, halved after
-/// `patience` iterations without a better value; the cut multipliers g move `g_weight` times as
+/// `patience` iterations without a better value (back at the best multipliers with `reset`); the
+/// cut multipliers g move `g_weight` times as
 /// far as the degree multipliers λ per unit of their subgradient (‖d‖² weighs them alike).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepRule {
@@ -156,12 +157,15 @@ pub struct StepRule {
     pub patience: usize,
     pub deflection: f64,
     pub g_weight: f64,
+    /// Each halving goes back to the best multipliers so far (as bounds::lagrangian does; off in
+    /// both rules here: measured no better for the radial bound, benches/README.md).
+    pub reset: bool,
 }
 
 impl Default for StepRule {
     /// The rule of the min-sum bound (and of the min-max probes before issue 16's item 1).
     fn default() -> Self {
-        StepRule { mu0: 2.0, patience: 20, deflection: 0.5, g_weight: 1.0 }
+        StepRule { mu0: 2.0, patience: 20, deflection: 0.5, g_weight: 1.0, reset: false }
     }
 }
 
@@ -169,7 +173,7 @@ impl StepRule {
     /// The min-max probes' rule (measured at n = 729, benches/README.md): the cut multipliers at a
     /// tenth of the degree multipliers' step, deflection 0.8, patience 50.
     pub fn minmax() -> Self {
-        StepRule { mu0: 2.0, patience: 50, deflection: 0.8, g_weight: 0.1 }
+        StepRule { mu0: 2.0, patience: 50, deflection: 0.8, g_weight: 0.1, reset: false }
     }
 }
 
@@ -329,6 +333,13 @@ fn radial_from(
             if since_best >= rule.patience {
                 mu *= 0.5;
                 since_best = 0;
+                if rule.reset {
+                    lambda.clone_from(&best_mult.lambda);
+                    g.clone_from(&best_mult.g);
+                    dir_l.iter_mut().for_each(|d| *d = 0.0);
+                    dir_g.iter_mut().for_each(|d| *d = 0.0);
+                    continue;
+                }
             }
         }
         if raw_l + raw_g == 0.0 || mu < 1e-6 {
