@@ -140,6 +140,60 @@ fn probe_real() {
     }
 }
 
+/// Every default-method fit of the fit benches (the 12 real rows, the synthetic desert 640² and
+/// coastal 512² at the bench's tolerances), one line each with the control grid, RMSE, max error,
+/// points above E and a hash of the surface's JSON (knots and control points bit for bit): a change
+/// meant to keep the nets prints the same lines before and after. `DIGEST_ONLY=real` or `synthetic`.
+#[test]
+#[ignore]
+fn digest_fits() {
+    use std::hash::{Hash, Hasher};
+    let only = std::env::var("DIGEST_ONLY").ok();
+    let line = |name: &str, g: &terraplan::terrain::GridCloud, tol: f64| {
+        let opts = terraplan::nurbs::FitOptions { tolerance_m: tol, ..Default::default() };
+        let (s, rep) = terraplan::nurbs::fit_grid(g, &opts).unwrap();
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        serde_json::to_string(&s).unwrap().hash(&mut h);
+        println!(
+            "{name} E={tol}: ctrl {}x{} = {}, rmse {:e}, max {:e}, above E {}, surface {:016x}",
+            rep.control_grid[0],
+            rep.control_grid[1],
+            rep.control_points,
+            rep.rmse_vertical,
+            rep.max_error,
+            rep.unmet_count,
+            h.finish()
+        );
+    };
+    let data = Path::new("../shared/data");
+    if only.as_deref() != Some("synthetic") && data.exists() {
+        for (name, file, ro) in terraplan::bench::fit::real_scenes() {
+            let g = terraplan::terrain::readers::read_terrain(&data.join(file), &ro).unwrap().grid;
+            for &tol in &terraplan::bench::fit::REAL_TOLERANCES {
+                line(name, &g, tol);
+            }
+        }
+    }
+    if only.as_deref() != Some("real") {
+        use terraplan::bench::fit::{EXTENT_M, SEED, SIGMA_M};
+        for (name, kind, n) in terraplan::bench::fit::scenes(false) {
+            let spec = terraplan::terrain::SyntheticSpec {
+                kind,
+                width_m: EXTENT_M,
+                height_m: EXTENT_M,
+                nx: n,
+                ny: n,
+                noise_sigma_m: SIGMA_M,
+                seed: SEED,
+            };
+            let g = spec.generate().unwrap();
+            for tol in terraplan::bench::fit::tolerances(false) {
+                line(name, &g, tol);
+            }
+        }
+    }
+}
+
 #[test]
 #[ignore]
 fn routing_bench() {
