@@ -552,6 +552,18 @@ impl<'a> Fit<'a> {
             if deg == deg_max {
                 return Ok(Some((net, st.removed[0] + st.removed[1])));
             }
+            let n = net.n_u() * net.n_v();
+            if deg == 1 && n > self.max_ctrl() {
+                // Elevation keeps or adds lines, and Tiller removal at degree 2 and 3 takes out
+                // only a few (real terrain: 0–11 knots), so the degree-3 net would end above the
+                // cap too and be replaced by the grown one: grow it now.
+                self.notes.push(format!(
+                    "the degree-1 removal left {n} control points, more than the cap of {}: \
+                     the net was grown by insertion instead",
+                    self.max_ctrl()
+                ));
+                return Ok(None);
+            }
             net = self.elevate(net);
             if !self.refit_elevated(&mut net, true)? {
                 let n = net.n_u() * net.n_v();
@@ -765,7 +777,7 @@ impl<'a> Fit<'a> {
             let eval = |ku: &[f64], kv: &[f64], cz: &[f64]| {
                 Net { du, ku: ku.to_vec(), dv, kv: kv.to_vec(), cz: cz.to_vec() }.vertical_abs(grid, ubar, vbar)
             };
-            let d = spend::Data { z: &grid.z, ubar, vbar, pu: du, pv: dv, tol, eval };
+            let d = spend::Data { z: &grid.z, ubar, vbar, pu: du, pv: dv, tol, eval, lsq: lsq::GridLsq::new(&grid.z, ubar, vbar) };
             // The exchange goes on with the batch size the removal ended with.
             let mut batch = 0;
             if run {
@@ -787,6 +799,7 @@ impl<'a> Fit<'a> {
                     pre_placement = Some((pre, pre_err));
                 }
             }
+            st.row_fits_kept = d.lsq.hits.get();
         }
         (net.ku, net.kv, net.cz) = (lines.ku, lines.kv, lines.cz);
         self.err = lines.err;
@@ -797,7 +810,7 @@ impl<'a> Fit<'a> {
         let secs = t.elapsed().as_secs_f64();
         self.timings.verified_removal += secs;
         let note = format!(
-            "{} → {} control points: {}/{} lines removed, {}/{} merged, {}/{} inserted, {} refused, {} refits ({:.3} s), \
+            "{} → {} control points: {}/{} lines removed, {}/{} merged, {}/{} inserted, {} refused, {} refits ({:.3} s, {} on kept row fits), \
              {} scorings ({:.3} s), knot placement {} ({} points above E left to the guarantee); above E {} → {}, max error {:.3} → {:.3} m; stopped: {}",
             st.control_before,
             st.control_after,
@@ -810,6 +823,7 @@ impl<'a> Fit<'a> {
             st.refused,
             st.refits,
             st.refit_seconds,
+            st.row_fits_kept,
             st.scorings,
             st.scoring_seconds,
             if st.placed { "kept" } else { "not kept" },

@@ -262,6 +262,76 @@ pub(crate) fn fit_surface(
     Ok(fv.fit(&tt, nu)) // [j·nu + i]
 }
 
+/// [`fit_surface`] on one grid, fitted many times on different knots (the refits of [`super::spend`]):
+/// the grid's row blocks are transposed once, and the row fits (along u) of the last few u knot
+/// vectors are kept, so a refit whose u knots did not change fits only the columns. Every step is
+/// the arithmetic of [`fit_surface`] on the same operands, so the net is the same bit for bit.
+pub(crate) struct GridLsq<'a> {
+    ubar: &'a [f64],
+    vbar: &'a [f64],
+    /// The row blocks of [`fit_surface`] (two halves from 64 rows on), each transposed `[k·h + l]`.
+    blocks: Vec<Vec<f64>>,
+    /// `(pu, ku, row fits [l·n_u + i])`, most recent last.
+    rows: std::cell::RefCell<Vec<(usize, Vec<f64>, std::rc::Rc<Vec<f64>>)>>,
+    /// Refits whose row fits were kept from an earlier one.
+    pub(crate) hits: std::cell::Cell<usize>,
+}
+
+/// Row fits [`GridLsq`] keeps.
+const ROW_FITS_KEPT: usize = 3;
+
+impl<'a> GridLsq<'a> {
+    pub(crate) fn new(z: &[f64], ubar: &'a [f64], vbar: &'a [f64]) -> Self {
+        let (nx, ny) = (ubar.len(), vbar.len());
+        let half = (ny / 2) * nx;
+        let blocks = if ny >= 64 {
+            vec![transpose(&z[..half], ny / 2, nx), transpose(&z[half..], ny - ny / 2, nx)]
+        } else {
+            vec![transpose(z, ny, nx)]
+        };
+        GridLsq { ubar, vbar, blocks, rows: Default::default(), hits: Default::default() }
+    }
+
+    /// [`fit_surface`] of the grid on these knots.
+    pub(crate) fn fit(&self, pu: usize, ku: &[f64], pv: usize, kv: &[f64]) -> Result<Vec<f64>> {
+        let nx = self.ubar.len();
+        let kept = self.rows.borrow().iter().find(|(p, k, _)| *p == pu && k == ku).map(|(_, _, t)| t.clone());
+        let (fu, tt) = match kept {
+            Some(tt) => {
+                self.hits.set(self.hits.get() + 1);
+                (None, Some(tt))
+            }
+            None => (Some(CurveFitter::new(pu, ku, self.ubar)?), None),
+        };
+        let fv = CurveFitter::new(pv, kv, self.vbar)?;
+        let tt = match (tt, fu) {
+            (Some(tt), _) => tt,
+            (None, Some(fu)) => {
+                let nu = fu.n_ctrl();
+                let rows_block = |zt: &[f64]| {
+                    let h = zt.len() / nx;
+                    transpose(&fu.fit(zt, h), nu, h)
+                };
+                let tt = std::rc::Rc::new(match &self.blocks[..] {
+                    [a, b] => {
+                        let (a, b) = rayon::join(|| rows_block(a), || rows_block(b));
+                        [a, b].concat()
+                    }
+                    blocks => rows_block(&blocks[0]),
+                });
+                let mut rows = self.rows.borrow_mut();
+                if rows.len() >= ROW_FITS_KEPT {
+                    rows.remove(0);
+                }
+                rows.push((pu, ku.to_vec(), tt.clone()));
+                tt
+            }
+            (None, None) => unreachable!("a fitter or kept row fits"),
+        };
+        Ok(fv.fit(&tt, tt.len() / self.vbar.len()))
+    }
+}
+
 /// Transposes a `rows × cols` row-major matrix.
 pub(crate) fn transpose(a: &[f64], rows: usize, cols: usize) -> Vec<f64> {
     let mut out = vec![0.0; a.len()];

@@ -68,6 +68,8 @@ pub struct SpendStats {
     /// one beyond the bound), and the seconds they took.
     pub refits: usize,
     pub refit_seconds: f64,
+    /// Refits whose row fits (along u) were those of an earlier refit on the same u knots.
+    pub row_fits_kept: usize,
     /// Times every candidate was scored, and the seconds that took.
     pub scorings: usize,
     pub scoring_seconds: f64,
@@ -104,6 +106,8 @@ pub(crate) struct Data<'a, F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> {
     pub tol: f64,
     /// Absolute vertical errors of the net `(ku, kv, cz)` at every data point.
     pub eval: F,
+    /// The least squares of `z` (row fits kept between refits).
+    pub lsq: lsq::GridLsq<'a>,
 }
 
 impl<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> Data<'_, F> {
@@ -113,7 +117,7 @@ impl<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> Data<'_, F> {
 
     /// The least-squares net on `ku`, `kv` and its errors; `None` when the fit is not determinable.
     fn refit(&self, ku: Vec<f64>, kv: Vec<f64>) -> Result<Option<Lines>> {
-        match lsq::fit_surface(self.z, self.ubar, self.vbar, self.pu, &ku, self.pv, &kv) {
+        match self.lsq.fit(self.pu, &ku, self.pv, &kv) {
             Ok(cz) => {
                 let err = (self.eval)(&ku, &kv, &cz)?;
                 Ok(Some(Lines { ku, kv, cz, err }))
@@ -126,7 +130,7 @@ impl<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> Data<'_, F> {
     /// `None` as soon as one is (the errors of the rest are not computed), or when the fit is not
     /// determinable. The errors it returns are those of [`Self::refit`]'s `eval` for a height net.
     fn refit_within(&self, ku: Vec<f64>, kv: Vec<f64>, limit: f64) -> Option<Lines> {
-        let cz = lsq::fit_surface(self.z, self.ubar, self.vbar, self.pu, &ku, self.pv, &kv).ok()?;
+        let cz = self.lsq.fit(self.pu, &ku, self.pv, &kv).ok()?;
         let s =
             super::surface::grid_heights(self.pu, &ku, self.pv, &kv, &cz, self.ubar, self.vbar, Some((self.z, limit)))?;
         let err = s.iter().zip(self.z).map(|(s, z)| (s - z).abs()).collect();
@@ -381,7 +385,7 @@ mod tests {
             let s = crate::nurbs::NurbsSurface::from_heights(3, 3, ku.to_vec(), kv.to_vec(), cz.to_vec(), rect)?;
             Ok(s.eval_grid_z(&ubar, &vbar).iter().zip(&z).map(|(s, z)| (s - z).abs()).collect())
         };
-        let d = Data { z: &z, ubar: &ubar, vbar: &vbar, pu: 3, pv: 3, tol: 1.0, eval };
+        let d = Data { z: &z, ubar: &ubar, vbar: &vbar, pu: 3, pv: 3, tol: 1.0, eval, lsq: lsq::GridLsq::new(&z, &ubar, &vbar) };
         let ku = vec![0.0, 0.0, 0.0, 0.0, 0.3, 0.5, 0.62, 0.8, 1.0, 1.0, 1.0, 1.0];
         let kv = vec![0.0, 0.0, 0.0, 0.0, 0.35, 0.5, 1.0, 1.0, 1.0, 1.0];
         let full = d.refit(ku.clone(), kv.clone()).unwrap().unwrap();
@@ -417,7 +421,7 @@ mod tests {
         let inner = |n: usize| -> Vec<f64> {
             [vec![0.0; 4], (1..n).map(|i| i as f64 / n as f64).collect(), vec![1.0; 4]].concat()
         };
-        let d0 = Data { z: &z, ubar: &ubar, vbar: &vbar, pu: 3, pv: 3, tol: 0.0, eval };
+        let d0 = Data { z: &z, ubar: &ubar, vbar: &vbar, pu: 3, pv: 3, tol: 0.0, eval, lsq: lsq::GridLsq::new(&z, &ubar, &vbar) };
         let start = d0.refit(inner(14), inner(12)).unwrap().unwrap();
         let tol = 4.0 * start.err.iter().cloned().fold(0.0, f64::max);
         let d = Data { tol, ..d0 };
