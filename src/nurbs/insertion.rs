@@ -124,9 +124,12 @@ pub(crate) fn grow(
     let mut at: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
     let mut stats = InsertionStats::default();
     let mut last: Vec<(usize, usize)> = Vec::new();
+    // The same least squares as `lsq::fit_surface`, the grid transposed once and the row fits of a
+    // round that inserted no u knot kept.
+    let fitter = lsq::GridLsq::new(z, ubar, vbar);
     loop {
         let (ku, kv) = (knot_vector(pu, &at[0], ubar), knot_vector(pv, &at[1], vbar));
-        let cz = match lsq::fit_surface(z, ubar, vbar, pu, &ku, pv, &kv) {
+        let cz = match fitter.fit(pu, &ku, pv, &kv) {
             Ok(cz) => cz,
             Err(e) if !last.is_empty() => {
                 // The last knots made the least squares not determinable: back to the net before them.

@@ -580,9 +580,14 @@ pub(crate) fn optimise(
                     .filter(|c| c - lo >= gap && hi - c >= gap)
                     .collect();
                 stats.evaluations += cands.len();
-                // Sequential: a candidate costs tens of microseconds, less than handing it to a thread.
-                let best_move =
-                    cands.iter().filter_map(|&c| mv.eval(start, mult, c)).max_by(|a, b| a.score.total_cmp(&b.score));
+                // The candidates of a knot are independent (tens of microseconds each): scored on both
+                // threads, collected in order, and the best taken as one after the other would.
+                let trials: Vec<Option<Moved>> = {
+                    use rayon::prelude::*;
+                    let mv = &mv;
+                    cands.par_iter().map(|&c| mv.eval(start, mult, c)).collect()
+                };
+                let best_move = trials.into_iter().flatten().max_by(|a, b| a.score.total_cmp(&b.score));
                 if let Some(m) = best_move
                     && m.score > cur * (1.0 + tol::ROUND_REL)
                 {
@@ -659,11 +664,12 @@ pub(crate) fn line_edits(
     kv: &[f64],
 ) -> Result<(f64, Vec<LineEdit>)> {
     let (nx, ny) = (ubar.len(), vbar.len());
-    let zt = transpose(z, ny, nx); // [i·ny + j]
     let total: f64 = z.iter().map(|x| x * x).sum();
-    let mut out = Vec::new();
-    let mut rss_now = f64::NAN;
-    for dir in 0..2 {
+    // The two directions are independent (each against the other's knots as they are): one thread
+    // each, joined in order, so the list is the same as one after the other.
+    let scored = |dir: usize| -> Result<(f64, Vec<LineEdit>)> {
+        let mut rss_now = f64::NAN;
+        let zt = if dir == 0 { Vec::new() } else { transpose(z, ny, nx) }; // [i·ny + j]
         let (p, params, po, ko, paro, data, other, k) =
             if dir == 0 { (pu, ubar, pv, kv, vbar, z, nx, ku) } else { (pv, vbar, pu, ku, ubar, &zt[..], ny, kv) };
         let go = Gram::new(po, ko, paro)?;
@@ -703,8 +709,11 @@ pub(crate) fn line_edits(
                 Some(LineEdit { rss: total - score, ..*e })
             })
             .collect();
-        out.extend(scored);
-    }
+        Ok((rss_now, scored))
+    };
+    let (a, b) = rayon::join(|| scored(0), || scored(1));
+    let ((rss_now, mut out), (_, b)) = (a?, b?);
+    out.extend(b);
     out.sort_by(|a, b| a.rss.total_cmp(&b.rss));
     Ok((rss_now, out))
 }
