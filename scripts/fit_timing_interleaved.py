@@ -16,7 +16,11 @@ With --real, the cases are the default-method rows of results/bench/fit_real_com
 scenes, issue 17), each timed against the two FITPACK fits that bracket its RMSE there (s as in that
 file's fitpack_bracket column); writes results/bench/fit_real_timing.csv.
 
-Usage:  python3 scripts/fit_timing_interleaved.py [TERRAPLAN_BINARY] [--rounds N] [--real]
+With --against OLD_BINARY (and --real), an older terraplan binary is timed in the same rounds too
+(order rotated every round) and the rows go to results/bench/fit_real_timing_ab.csv instead, with
+the share of rounds in which the new binary was faster than the old one and than each FITPACK fit.
+
+Usage:  python3 scripts/fit_timing_interleaved.py [TERRAPLAN_BINARY] [--rounds N] [--real] [--against OLD]
 Needs:  pip install scipy numpy; a built terraplan (default: $CARGO_TARGET_DIR/debug/terraplan)
 """
 
@@ -98,12 +102,19 @@ def main():
         i = args.index("--rounds")
         rounds = int(args[i + 1])
         del args[i : i + 2]
+    against = None
+    if "--against" in args:
+        i = args.index("--against")
+        against = args[i + 1]
+        del args[i : i + 2]
     real = "--real" in args
     args = [a for a in args if a != "--real"]
     cases = real_cases() if real else CASES
     out_path = OUT.with_name("fit_real_timing.csv") if real else OUT
     target = os.environ.get("CARGO_TARGET_DIR", "target")
     binary = args[0] if args else f"{target}/debug/terraplan"
+    if against:
+        return main_ab(binary, against, cases, rounds, real)
     rows = []
     for scene, tol, factors in cases:
         h, z = load(scene)
@@ -128,6 +139,41 @@ def main():
             rows.append(f"{scene},fitpack {label},{rounds},{med(theirs[k]):.4f},{min(theirs[k]):.4f},{ctrl[k]},{faster:.2f}")
         print("\n".join(rows[-1 - len(factors):]), flush=True)
     header = "scene,method,rounds,seconds_median,seconds_min,control_points,share_of_rounds_terraplan_faster"
+    tmp = out_path.with_suffix(".csv.tmp")
+    tmp.write_text(header + "\n" + "\n".join(rows) + "\n")
+    tmp.replace(out_path)
+    print(f"wrote {out_path}")
+
+
+def main_ab(binary, old, cases, rounds, real):
+    """New binary, old binary and FITPACK's bracketing fits in the same rounds (order rotated)."""
+    out_path = OUT.with_name("fit_real_timing_ab.csv" if real else "fit_timing_ab.csv")
+    med = lambda v: sorted(v)[len(v) // 2]
+    rows = []
+    for scene, tol, factors in cases:
+        h, z = load(scene)
+        asc = GRIDS / f"{scene}.asc"
+        write_asc(h, z, asc)
+        methods = ["new", "old"] + factors
+        times = {m: [] for m in methods}
+        ctrl = {}
+        for r in range(rounds):
+            order = methods[r % len(methods) :] + methods[: r % len(methods)]
+            for m in order:
+                if m in ("new", "old"):
+                    s, ctrl[m] = terraplan_fit(binary if m == "new" else old, asc, tol)
+                else:
+                    s, ctrl[m] = fitpack_fit(h, z, m, absolute=real)
+                times[m].append(s)
+        load1 = os.getloadavg()[0]
+        for m in methods:
+            faster = "" if m == "new" else f"{sum(a < b for a, b in zip(times['new'], times[m])) / rounds:.2f}"
+            label = f"terraplan E={tol:g} ({m})" if m in ("new", "old") else f"fitpack s={m:g}"
+            rows.append(
+                f"{scene},{label},{rounds},{med(times[m]):.4f},{min(times[m]):.4f},{ctrl[m]},{faster},{load1:.1f}"
+            )
+        print("\n".join(rows[-len(methods) :]), flush=True)
+    header = "scene,method,rounds,seconds_median,seconds_min,control_points,share_of_rounds_new_faster,load_avg_1min"
     tmp = out_path.with_suffix(".csv.tmp")
     tmp.write_text(header + "\n" + "\n".join(rows) + "\n")
     tmp.replace(out_path)

@@ -458,6 +458,14 @@ impl<'a> Fit<'a> {
         Ok(Some(net))
     }
 
+    /// Whether removal that spends the bound runs on this grid (see [`VERIFIED_REMOVAL_WORK_POINTS`]).
+    fn spend_runs(&self) -> bool {
+        let refits = self.opts.verified_removal_max_refits;
+        self.opts.method == FitMethod::Adaptive
+            && refits > 0
+            && refits.min(VERIFIED_REMOVAL_WORK_POINTS / self.grid.len()) >= VERIFIED_REMOVAL_MIN_REFITS.min(refits)
+    }
+
     /// `adaptive`, steps 1–2: the net grown by knot insertion at the target degree ([`insertion`]).
     fn grow(&mut self) -> Result<Net> {
         let grid = self.grid;
@@ -656,7 +664,7 @@ impl<'a> Fit<'a> {
     /// placement once and the passes again. Returns the net and what placement did.
     fn final_passes(&mut self, mut net: Net, mut removed_last: usize) -> Result<(Net, Option<PlacementStats>)> {
         let mut pass = 0;
-        let mut placed = self.opts.knot_placement_sweeps == 0;
+        let mut placed = self.opts.knot_placement_sweeps == 0 || (self.spend_runs() && std::env::var("FIT4_SKIP_PLACE").is_ok());
         let mut placement = None;
         loop {
             if removed_last == 0 || pass > self.opts.extra_final_passes {

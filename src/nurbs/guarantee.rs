@@ -216,6 +216,57 @@ impl Fixed<'_> {
         Ok(g.z.iter().zip(&e).map(|(z, s)| z - s).collect())
     }
 
+    /// The nodes whose surface value depends on a free control value (`var[c] != usize::MAX`),
+    /// ascending: the only ones a round's δ changes, and the only ones with a term in its objective.
+    fn touched(&self, var: &[usize]) -> Vec<usize> {
+        let (nx, ny, nu, pu, pv) = (self.grid.nx, self.grid.ny, self.nu, self.pu, self.pv);
+        let mut mask = vec![false; nx * ny];
+        for (c, &a) in var.iter().enumerate() {
+            if a == usize::MAX {
+                continue;
+            }
+            let (ci, cj) = (c % nu, c / nu);
+            // Node k depends on control point (ci, cj) iff span − p ≤ ci ≤ span in both directions;
+            // the spans do not decrease along the nodes, so those nodes form a rectangle.
+            let i0 = self.bu.spans.partition_point(|&s| s < ci);
+            let i1 = self.bu.spans.partition_point(|&s| s <= ci + pu);
+            let j0 = self.bv.spans.partition_point(|&s| s < cj);
+            let j1 = self.bv.spans.partition_point(|&s| s <= cj + pv);
+            for j in j0..j1 {
+                mask[j * nx + i0..j * nx + i1].fill(true);
+            }
+        }
+        (0..nx * ny).filter(|&k| mask[k]).collect()
+    }
+
+    /// [`Self::residuals`] after a change of the control values that influence only the nodes `pts`
+    /// ([`Self::touched`]): `r` holds the residuals before it and gets those of `pts` anew, by the
+    /// arithmetic of the grid evaluation (`surface::grid_heights`), so `r` is what
+    /// [`Self::residuals`] would return, bit for bit. A net that is not finite goes to
+    /// [`Self::residuals`] (and its error).
+    fn update_residuals(&self, cz: &[f64], r: &mut [f64], pts: &[usize]) -> Result<()> {
+        if cz.iter().any(|c| !c.is_finite()) {
+            r.copy_from_slice(&self.residuals(cz)?);
+            return Ok(());
+        }
+        let (nx, nu, pu, pv) = (self.grid.nx, self.nu, self.pu, self.pv);
+        for &k in pts {
+            let (su, bk) = (self.bu.spans[k % nx], &self.bu.vals[k % nx]);
+            let (sv, bl) = (self.bv.spans[k / nx], &self.bv.vals[k / nx]);
+            // grid_heights: tmp[i] = Σ_t N_t(v) c[s_v − q + t][i] (from 0, t ascending), then
+            // S = Σ_r tmp[s_u − p + r] N_r(u).
+            let mut tmp = [0.0; NB];
+            for (x, i) in tmp.iter_mut().zip(su - pu..=su) {
+                for t in 0..=pv {
+                    *x += bl[t] * cz[(sv - pv + t) * nu + i];
+                }
+            }
+            let s: f64 = tmp[..=pu].iter().zip(bk).map(|(a, b)| a * b).sum();
+            r[k] = self.grid.z[k] - s;
+        }
+        Ok(())
+    }
+
     /// The nodes whose |residual| exceeds E.
     fn violators(&self, r: &[f64]) -> Vec<usize> {
         (0..r.len()).filter(|&k| r[k].abs() > self.tol).collect()
@@ -256,8 +307,8 @@ impl Fixed<'_> {
 
     /// The QP of one round: objective over every node the free values touch, constraints for the
     /// active points `act` (within `emargin`) and the trust region `|δ| ≤ d_box`.
-    fn qp(&self, var: &[usize], nvar: usize, act: &[usize], r: &[f64], emargin: f64, d_box: f64) -> Qp {
-        let (hess, lin) = self.objective(var, nvar, r);
+    fn qp(&self, var: &[usize], nvar: usize, pts: &[usize], act: &[usize], r: &[f64], emargin: f64, d_box: f64) -> Qp {
+        let (hess, lin) = self.objective(var, nvar, pts, r);
         let (wu, wv) = (2 * self.pu + 1, 2 * self.pv + 1);
         let diag_max = (0..nvar).map(|a| hess[a * wu * wv + self.pv * wu + self.pu]).fold(0.0, f64::max);
         let p = self.hessian_triplets(var, &hess, 1e-7 * diag_max.max(1e-12));
@@ -266,9 +317,10 @@ impl Fixed<'_> {
     }
 
     /// Objective: Hessian BᵀB accumulated per variable over neighbour offsets (`(2p + 1)(2q + 1)`
-    /// entries per variable), linear term −Bᵀr.
-    fn objective(&self, var: &[usize], nvar: usize, r: &[f64]) -> (Vec<f64>, Vec<f64>) {
-        let (nx, ny, nu, pu, pv) = (self.grid.nx, self.grid.ny, self.nu, self.pu, self.pv);
+    /// entries per variable), linear term −Bᵀr; over the nodes `pts` ([`Self::touched`]: every
+    /// other node has no free value, so no term), in the order of the nodes.
+    fn objective(&self, var: &[usize], nvar: usize, pts: &[usize], r: &[f64]) -> (Vec<f64>, Vec<f64>) {
+        let (nx, nu, pu, pv) = (self.grid.nx, self.nu, self.pu, self.pv);
         let wu = 2 * pu + 1;
         let wv = 2 * pv + 1;
         let mut hess = vec![0.0; nvar * wu * wv];
@@ -276,7 +328,7 @@ impl Fixed<'_> {
         let mut ids = [0usize; NB * NB];
         let mut vals = [0.0; NB * NB];
         let mut cidx = [(0usize, 0usize); NB * NB];
-        for k in 0..nx * ny {
+        for &k in pts {
             let (i0, j0) = self.ctrl_of(k);
             let (bk, bl) = (&self.bu.vals[k % nx], &self.bv.vals[k / nx]);
             let mut m = 0;
@@ -468,7 +520,8 @@ fn enforce_fixed(
             break;
         }
         let act: Vec<usize> = (0..nx * ny).filter(|&k| active[k] && !unmet[k]).collect();
-        let qp = fx.qp(&var, nvar, &act, &r, emargin, 10.0 * (max_before + tol));
+        let pts = fx.touched(&var);
+        let qp = fx.qp(&var, nvar, &pts, &act, &r, emargin, 10.0 * (max_before + tol));
         rep.constrained_points = qp.na;
         rep.free_control_points = nvar;
         let (status, x, iters, secs) = qp.solve()?;
@@ -510,7 +563,8 @@ fn enforce_fixed(
                 cz[c] += delta[a];
             }
         }
-        let r_new = fx.residuals(cz)?;
+        let mut r_new = r.clone();
+        fx.update_residuals(cz, &mut r_new, &pts)?;
         // Safeguard against an inaccurate solve: points outside the active set may get worse (the next
         // round constrains them), but not by an order of magnitude; such a round is undone.
         let worst = |r: &[f64]| r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
@@ -596,5 +650,45 @@ mod tests {
         let r = enforce_fixed(&g, 1, &K, 1, &K, &mut cz, &P, &P, 0.1, 8, None).unwrap();
         assert!(!r.unmet.is_empty() && r.status.contains("Infeasible"), "{r:?}");
         assert!(r.unmet.iter().all(|u| u.error_m > 0.1));
+    }
+
+    /// The residuals of a round, updated at the nodes its free values touch, are those of a full
+    /// evaluation bit for bit; the objective over those nodes is the one over every node.
+    #[test]
+    fn residuals_updated_where_the_free_values_touch_are_a_full_evaluation() {
+        let (nx, ny) = (37, 29);
+        let ubar: Vec<f64> = (0..nx).map(|k| k as f64 / (nx - 1) as f64).collect();
+        let vbar: Vec<f64> = (0..ny).map(|k| k as f64 / (ny - 1) as f64).collect();
+        let z: Vec<f64> = (0..nx * ny).map(|k| ((k % nx) as f64 * 0.37).sin() * 3.0 + (k / nx) as f64 * 0.1).collect();
+        let g = GridCloud::new(nx, ny, 0.0, 0.0, 1.0, 1.0, z).unwrap();
+        for p in [2usize, 3] {
+            let ku = [vec![0.0; p + 1], vec![0.2, 0.35, 0.5, 0.5, 0.8], vec![1.0; p + 1]].concat();
+            let kv = [vec![0.0; p + 1], vec![0.3, 0.6], vec![1.0; p + 1]].concat();
+            let (nu, nv) = (ku.len() - p - 1, kv.len() - p - 1);
+            let (bu, bv) = (basis(p, &ku, &ubar), basis(p, &kv, &vbar));
+            let fx = Fixed { grid: &g, pu: p, ku: &ku, pv: p, kv: &kv, ubar: &ubar, vbar: &vbar, nu, nv, bu, bv, tol: 0.1 };
+            let mut cz: Vec<f64> = (0..nu * nv).map(|c| (c as f64 * 0.7).cos()).collect();
+            let mut r = fx.residuals(&cz).unwrap();
+            // Free values around two control points, one at a corner.
+            let mut var = vec![usize::MAX; nu * nv];
+            let mut nvar = 0;
+            for c in [0, 1, nu, 3 * nu + 4, 3 * nu + 5, 4 * nu + 4] {
+                var[c] = nvar;
+                nvar += 1;
+            }
+            let pts = fx.touched(&var);
+            assert!(!pts.is_empty() && pts.len() < nx * ny);
+            let all: Vec<usize> = (0..nx * ny).collect();
+            assert_eq!(fx.objective(&var, nvar, &pts, &r), fx.objective(&var, nvar, &all, &r));
+            for (c, &a) in var.iter().enumerate() {
+                if a != usize::MAX {
+                    cz[c] += 0.3 + a as f64 * 0.01;
+                }
+            }
+            let full = fx.residuals(&cz).unwrap();
+            assert_ne!(full, r);
+            fx.update_residuals(&cz, &mut r, &pts).unwrap();
+            assert_eq!(r.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), full.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+        }
     }
 }

@@ -580,14 +580,9 @@ pub(crate) fn optimise(
                     .filter(|c| c - lo >= gap && hi - c >= gap)
                     .collect();
                 stats.evaluations += cands.len();
-                // The candidates of a knot are independent (tens of microseconds each): scored on both
-                // threads, collected in order, and the best taken as one after the other would.
-                let trials: Vec<Option<Moved>> = {
-                    use rayon::prelude::*;
-                    let mv = &mv;
-                    cands.par_iter().map(|&c| mv.eval(start, mult, c)).collect()
-                };
-                let best_move = trials.into_iter().flatten().max_by(|a, b| a.score.total_cmp(&b.score));
+                // Sequential: a candidate costs tens of microseconds, less than handing it to a thread.
+                let best_move =
+                    cands.iter().filter_map(|&c| mv.eval(start, mult, c)).max_by(|a, b| a.score.total_cmp(&b.score));
                 if let Some(m) = best_move
                     && m.score > cur * (1.0 + tol::ROUND_REL)
                 {

@@ -228,7 +228,7 @@ impl FitReport {
         let t = &self.timings;
         let _ = writeln!(
             s,
-            "  time: fit {:.3} s (insertion {:.3}, removal {:.3}, verified removal {:.3}, elevation {:.3}, least squares {:.3}, knot placement {:.3}, guarantee {:.3}), inversion {:.3} s, total {:.3} s",
+            "  time: fit {:.4} s (insertion {:.3}, removal {:.3}, verified removal {:.3}, elevation {:.3}, least squares {:.3}, knot placement {:.3}, guarantee {:.3}), inversion {:.3} s, total {:.3} s",
             t.fit,
             t.knot_insertion,
             t.knot_removal,
