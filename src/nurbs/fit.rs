@@ -458,14 +458,6 @@ impl<'a> Fit<'a> {
         Ok(Some(net))
     }
 
-    /// Whether removal that spends the bound runs on this grid (see [`VERIFIED_REMOVAL_WORK_POINTS`]).
-    fn spend_runs(&self) -> bool {
-        let refits = self.opts.verified_removal_max_refits;
-        self.opts.method == FitMethod::Adaptive
-            && refits > 0
-            && refits.min(VERIFIED_REMOVAL_WORK_POINTS / self.grid.len()) >= VERIFIED_REMOVAL_MIN_REFITS.min(refits)
-    }
-
     /// `adaptive`, steps 1–2: the net grown by knot insertion at the target degree ([`insertion`]).
     fn grow(&mut self) -> Result<Net> {
         let grid = self.grid;
@@ -664,7 +656,7 @@ impl<'a> Fit<'a> {
     /// placement once and the passes again. Returns the net and what placement did.
     fn final_passes(&mut self, mut net: Net, mut removed_last: usize) -> Result<(Net, Option<PlacementStats>)> {
         let mut pass = 0;
-        let mut placed = self.opts.knot_placement_sweeps == 0 || (self.spend_runs() && std::env::var("FIT4_SKIP_PLACE").is_ok());
+        let mut placed = self.opts.knot_placement_sweeps == 0;
         let mut placement = None;
         loop {
             if removed_last == 0 || pass > self.opts.extra_final_passes {
@@ -785,7 +777,17 @@ impl<'a> Fit<'a> {
             let eval = |ku: &[f64], kv: &[f64], cz: &[f64]| {
                 Net { du, ku: ku.to_vec(), dv, kv: kv.to_vec(), cz: cz.to_vec() }.vertical_abs(grid, ubar, vbar)
             };
-            let d = spend::Data { z: &grid.z, ubar, vbar, pu: du, pv: dv, tol, eval, lsq: lsq::GridLsq::new(&grid.z, ubar, vbar) };
+            let d = spend::Data {
+                z: &grid.z,
+                ubar,
+                vbar,
+                pu: du,
+                pv: dv,
+                tol,
+                eval,
+                lsq: lsq::GridLsq::new(&grid.z, ubar, vbar),
+                hot_refusals: Default::default(),
+            };
             // The exchange goes on with the batch size the removal ended with.
             let mut batch = 0;
             if run {
@@ -808,6 +810,7 @@ impl<'a> Fit<'a> {
                 }
             }
             st.row_fits_kept = d.lsq.hits.get();
+            st.refused_at_hot_points = d.hot_refusals.get();
         }
         (net.ku, net.kv, net.cz) = (lines.ku, lines.kv, lines.cz);
         self.err = lines.err;
@@ -818,7 +821,7 @@ impl<'a> Fit<'a> {
         let secs = t.elapsed().as_secs_f64();
         self.timings.verified_removal += secs;
         let note = format!(
-            "{} → {} control points: {}/{} lines removed, {}/{} merged, {}/{} inserted, {} refused, {} refits ({:.3} s, {} on kept row fits), \
+            "{} → {} control points: {}/{} lines removed, {}/{} merged, {}/{} inserted, {} refused, {} refits ({:.3} s, {} on kept row fits, {} refused at the points nearest E), \
              {} scorings ({:.3} s), knot placement {} ({} points above E left to the guarantee); above E {} → {}, max error {:.3} → {:.3} m; stopped: {}",
             st.control_before,
             st.control_after,
@@ -832,6 +835,7 @@ impl<'a> Fit<'a> {
             st.refits,
             st.refit_seconds,
             st.row_fits_kept,
+            st.refused_at_hot_points,
             st.scorings,
             st.scoring_seconds,
             if st.placed { "kept" } else { "not kept" },

@@ -666,7 +666,8 @@ mod tests {
             let kv = [vec![0.0; p + 1], vec![0.3, 0.6], vec![1.0; p + 1]].concat();
             let (nu, nv) = (ku.len() - p - 1, kv.len() - p - 1);
             let (bu, bv) = (basis(p, &ku, &ubar), basis(p, &kv, &vbar));
-            let fx = Fixed { grid: &g, pu: p, ku: &ku, pv: p, kv: &kv, ubar: &ubar, vbar: &vbar, nu, nv, bu, bv, tol: 0.1 };
+            let fx =
+                Fixed { grid: &g, pu: p, ku: &ku, pv: p, kv: &kv, ubar: &ubar, vbar: &vbar, nu, nv, bu, bv, tol: 0.1 };
             let mut cz: Vec<f64> = (0..nu * nv).map(|c| (c as f64 * 0.7).cos()).collect();
             let mut r = fx.residuals(&cz).unwrap();
             // Free values around two control points, one at a corner.
@@ -688,7 +689,10 @@ mod tests {
             let full = fx.residuals(&cz).unwrap();
             assert_ne!(full, r);
             fx.update_residuals(&cz, &mut r, &pts).unwrap();
-            assert_eq!(r.iter().map(|x| x.to_bits()).collect::<Vec<_>>(), full.iter().map(|x| x.to_bits()).collect::<Vec<_>>());
+            assert_eq!(
+                r.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                full.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+            );
         }
     }
 }

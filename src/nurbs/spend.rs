@@ -70,6 +70,8 @@ pub struct SpendStats {
     pub refit_seconds: f64,
     /// Refits whose row fits (along u) were those of an earlier refit on the same u knots.
     pub row_fits_kept: usize,
+    /// Refits refused at the points nearest the bound, checked before the grid.
+    pub refused_at_hot_points: usize,
     /// Times every candidate was scored, and the seconds that took.
     pub scorings: usize,
     pub scoring_seconds: f64,
@@ -108,6 +110,38 @@ pub(crate) struct Data<'a, F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> {
     pub eval: F,
     /// The least squares of `z` (row fits kept between refits).
     pub lsq: lsq::GridLsq<'a>,
+    /// Refits refused at the points checked first ([`Self::refit_within`]).
+    pub hot_refusals: std::cell::Cell<usize>,
+}
+
+/// At most this many points of a net are checked first by [`Data::refit_within`]: those whose error
+/// is above [`HOT_SHARE`] of the limit, in grid order.
+pub const HOT_POINTS: usize = 256;
+/// See [`HOT_POINTS`].
+pub const HOT_SHARE: f64 = 0.8;
+
+/// The points of `err` checked first against `limit` (see [`HOT_POINTS`]).
+fn hot_points(err: &[f64], limit: f64) -> Vec<usize> {
+    err.iter().enumerate().filter(|(_, e)| **e > HOT_SHARE * limit).map(|(k, _)| k).take(HOT_POINTS).collect()
+}
+
+/// The height at `(u, v)` of the net `cz` on `ku × kv`, by the arithmetic of
+/// `surface::grid_heights` for a grid node (the same bits).
+fn point_height(p: usize, ku: &[f64], q: usize, kv: &[f64], cz: &[f64], u: f64, v: f64) -> f64 {
+    use super::knots::{NB, basis_funs, find_span};
+    let n_u = ku.len() - p - 1;
+    let (su, sv) = (find_span(p, ku, u), find_span(q, kv, v));
+    let (mut bu, mut bv) = ([0.0; NB], [0.0; NB]);
+    basis_funs(p, ku, su, u, &mut bu);
+    basis_funs(q, kv, sv, v, &mut bv);
+    // grid_heights: tmp[i] = Σ_t N_t(v) c[s_v − q + t][i] (from 0, t ascending), then Σ_r tmp N_r(u).
+    let mut tmp = [0.0; NB];
+    for (x, i) in tmp.iter_mut().zip(su - p..=su) {
+        for t in 0..=q {
+            *x += bv[t] * cz[(sv - q + t) * n_u + i];
+        }
+    }
+    tmp[..=p].iter().zip(&bu).map(|(a, b)| a * b).sum()
 }
 
 impl<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> Data<'_, F> {
@@ -129,8 +163,20 @@ impl<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> Data<'_, F> {
     /// [`Self::refit`] for a net that is kept only if no point is more than `limit` from the data:
     /// `None` as soon as one is (the errors of the rest are not computed), or when the fit is not
     /// determinable. The errors it returns are those of [`Self::refit`]'s `eval` for a height net.
-    fn refit_within(&self, ku: Vec<f64>, kv: Vec<f64>, limit: f64) -> Option<Lines> {
+    ///
+    /// The points `hot` (those nearest the bound in the net before, where a refused edit most often
+    /// breaks it) are checked first, each by the arithmetic of the grid evaluation, so a refit they
+    /// refuse stops before the grid; the answer is the same either way.
+    fn refit_within(&self, ku: Vec<f64>, kv: Vec<f64>, limit: f64, hot: &[usize]) -> Option<Lines> {
         let cz = self.lsq.fit(self.pu, &ku, self.pv, &kv).ok()?;
+        let nx = self.ubar.len();
+        if hot.iter().any(|&k| {
+            (point_height(self.pu, &ku, self.pv, &kv, &cz, self.ubar[k % nx], self.vbar[k / nx]) - self.z[k]).abs()
+                > limit
+        }) {
+            self.hot_refusals.set(self.hot_refusals.get() + 1);
+            return None;
+        }
         let s =
             super::surface::grid_heights(self.pu, &ku, self.pv, &kv, &cz, self.ubar, self.vbar, Some((self.z, limit)))?;
         let err = s.iter().zip(self.z).map(|(s, z)| (s - z).abs()).collect();
@@ -163,6 +209,8 @@ pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
     let mut refused: Vec<LineEdit> = Vec::new();
     let mut scored_since_kept = false;
     let mut in_a_row = 0usize;
+    // The points checked first by the refits of the net as it is (made again when it changes).
+    let mut hot: Option<Vec<usize>> = None;
     loop {
         if stats.refits >= budget_end {
             stats.stop = format!("refit budget of {max_refits} used");
@@ -222,7 +270,11 @@ pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
         // Refused as soon as one point is farther than the bound allows (E, or the max error of a net
         // that already misses E).
         let t = std::time::Instant::now();
-        let trial = d.refit_within(ku, kv, if base.0 == 0 { d.tol } else { base.1 });
+        let limit = if base.0 == 0 { d.tol } else { base.1 };
+        if hot.is_none() {
+            hot = Some(hot_points(&net.err, limit));
+        }
+        let trial = d.refit_within(ku, kv, limit, hot.as_deref().unwrap_or(&[]));
         stats.refits += 1;
         stats.refit_seconds += t.elapsed().as_secs_f64();
         let kept = trial.filter(|t| keeps(d.level(&t.err), base));
@@ -233,6 +285,7 @@ pub(crate) fn spend<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>>(
                 slot[e.dir] += 1;
             }
             *net = t;
+            hot = None;
             scored_since_kept = false;
             in_a_row = 0;
             gone.extend(&chosen);
@@ -385,21 +438,46 @@ mod tests {
             let s = crate::nurbs::NurbsSurface::from_heights(3, 3, ku.to_vec(), kv.to_vec(), cz.to_vec(), rect)?;
             Ok(s.eval_grid_z(&ubar, &vbar).iter().zip(&z).map(|(s, z)| (s - z).abs()).collect())
         };
-        let d = Data { z: &z, ubar: &ubar, vbar: &vbar, pu: 3, pv: 3, tol: 1.0, eval, lsq: lsq::GridLsq::new(&z, &ubar, &vbar) };
+        let d = Data {
+            z: &z,
+            ubar: &ubar,
+            vbar: &vbar,
+            pu: 3,
+            pv: 3,
+            tol: 1.0,
+            eval,
+            lsq: lsq::GridLsq::new(&z, &ubar, &vbar),
+            hot_refusals: Default::default(),
+        };
         let ku = vec![0.0, 0.0, 0.0, 0.0, 0.3, 0.5, 0.62, 0.8, 1.0, 1.0, 1.0, 1.0];
         let kv = vec![0.0, 0.0, 0.0, 0.0, 0.35, 0.5, 1.0, 1.0, 1.0, 1.0];
         let full = d.refit(ku.clone(), kv.clone()).unwrap().unwrap();
         let max = full.err.iter().cloned().fold(0.0, f64::max);
         assert!(max > 0.5, "{max}");
         // At or above its max error: the same net and the same errors, bit for bit.
-        let w = d.refit_within(ku.clone(), kv.clone(), max).unwrap();
+        let w = d.refit_within(ku.clone(), kv.clone(), max, &[]).unwrap();
         assert_eq!((&w.cz, &w.err), (&full.cz, &full.err));
         // Below it: stopped.
-        assert!(d.refit_within(ku.clone(), kv.clone(), max * (1.0 - 1e-9)).is_none());
+        assert!(d.refit_within(ku.clone(), kv.clone(), max * (1.0 - 1e-9), &[]).is_none());
+        assert_eq!(d.hot_refusals.get(), 0);
+        // Points checked first: the worst one refuses before the grid; at the max error they pass
+        // and the answer is the same net (each point's height is the grid evaluation's, bit for bit).
+        let worst = (0..full.err.len()).max_by(|&a, &b| full.err[a].total_cmp(&full.err[b])).unwrap();
+        let hot = hot_points(&full.err, max);
+        assert!(hot.contains(&worst) && hot.len() <= HOT_POINTS);
+        assert!(d.refit_within(ku.clone(), kv.clone(), max * (1.0 - 1e-9), &hot).is_none());
+        assert_eq!(d.hot_refusals.get(), 1);
+        let w = d.refit_within(ku.clone(), kv.clone(), max, &hot).unwrap();
+        assert_eq!((&w.cz, &w.err), (&full.cz, &full.err));
+        assert_eq!(d.hot_refusals.get(), 1);
+        let s = super::super::surface::grid_heights(3, &ku, 3, &kv, &full.cz, &ubar, &vbar, None).unwrap();
+        for k in (0..s.len()).step_by(7) {
+            assert_eq!(point_height(3, &ku, 3, &kv, &full.cz, ubar[k % nx], vbar[k / nx]).to_bits(), s[k].to_bits());
+        }
         // Not determinable: none either way.
         let dense: Vec<f64> = [vec![0.0; 4], (1..80).map(|i| i as f64 / 80.0).collect(), vec![1.0; 4]].concat();
         assert!(d.refit(dense.clone(), kv.clone()).unwrap().is_none());
-        assert!(d.refit_within(dense, kv, f64::INFINITY).is_none());
+        assert!(d.refit_within(dense, kv, f64::INFINITY, &[]).is_none());
     }
 
     #[test]
@@ -421,7 +499,17 @@ mod tests {
         let inner = |n: usize| -> Vec<f64> {
             [vec![0.0; 4], (1..n).map(|i| i as f64 / n as f64).collect(), vec![1.0; 4]].concat()
         };
-        let d0 = Data { z: &z, ubar: &ubar, vbar: &vbar, pu: 3, pv: 3, tol: 0.0, eval, lsq: lsq::GridLsq::new(&z, &ubar, &vbar) };
+        let d0 = Data {
+            z: &z,
+            ubar: &ubar,
+            vbar: &vbar,
+            pu: 3,
+            pv: 3,
+            tol: 0.0,
+            eval,
+            lsq: lsq::GridLsq::new(&z, &ubar, &vbar),
+            hot_refusals: Default::default(),
+        };
         let start = d0.refit(inner(14), inner(12)).unwrap().unwrap();
         let tol = 4.0 * start.err.iter().cloned().fold(0.0, f64::max);
         let d = Data { tol, ..d0 };
