@@ -659,11 +659,12 @@ pub(crate) fn line_edits(
     kv: &[f64],
 ) -> Result<(f64, Vec<LineEdit>)> {
     let (nx, ny) = (ubar.len(), vbar.len());
-    let zt = transpose(z, ny, nx); // [i·ny + j]
     let total: f64 = z.iter().map(|x| x * x).sum();
-    let mut out = Vec::new();
-    let mut rss_now = f64::NAN;
-    for dir in 0..2 {
+    // The two directions are independent (each against the other's knots as they are): one thread
+    // each, joined in order, so the list is the same as one after the other.
+    let scored = |dir: usize| -> Result<(f64, Vec<LineEdit>)> {
+        let mut rss_now = f64::NAN;
+        let zt = if dir == 0 { Vec::new() } else { transpose(z, ny, nx) }; // [i·ny + j]
         let (p, params, po, ko, paro, data, other, k) =
             if dir == 0 { (pu, ubar, pv, kv, vbar, z, nx, ku) } else { (pv, vbar, pu, ku, ubar, &zt[..], ny, kv) };
         let go = Gram::new(po, ko, paro)?;
@@ -703,8 +704,11 @@ pub(crate) fn line_edits(
                 Some(LineEdit { rss: total - score, ..*e })
             })
             .collect();
-        out.extend(scored);
-    }
+        Ok((rss_now, scored))
+    };
+    let (a, b) = rayon::join(|| scored(0), || scored(1));
+    let ((rss_now, mut out), (_, b)) = (a?, b?);
+    out.extend(b);
     out.sort_by(|a, b| a.rss.total_cmp(&b.rss));
     Ok((rss_now, out))
 }
