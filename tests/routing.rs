@@ -728,13 +728,22 @@ fn branch_and_price_finds_and_proves_the_optimum() {
         inst.fleet.route_bound_m = frac * brute_force(&inst, Objective::MinSum, true).unwrap();
         let opt = brute_force(&inst, Objective::MinMax, true).unwrap();
         let lo = terraplan::routing::bounds::farthest_round_trip(&inst).1;
-        let o = ColgenOpts::default();
+        // without cuts: the tree alone
+        let o = ColgenOpts { sr_cuts: 0, ..Default::default() };
         let out = lower_bound(&inst, lo, 1.02 * opt, &[], &o, Instant::now() + Duration::from_secs(60));
         assert!(out.bound <= opt * (1.0 + 1e-9), "seed {seed}: bound {} above the optimum {opt}", out.bound);
         assert!(out.bound >= opt * (1.0 - 1e-4), "seed {seed}: bound {} not within 0.01 % of {opt}", out.bound);
         let proof = out.steps.iter().rev().find(|s| matches!(s.verdict, Verdict::Branched { .. }));
         assert!(proof.is_some_and(|s| s.nodes > 1), "seed {seed}: no proof by branching: {:?}", out.steps);
+        let nodes_plain: usize = out.steps.iter().map(|s| s.nodes).sum();
         branched += 1;
+        // with subset-row cuts (the default): still never above L*, still proven
+        let o = ColgenOpts::default();
+        let out = lower_bound(&inst, lo, 1.02 * opt, &[], &o, Instant::now() + Duration::from_secs(60));
+        assert!(out.bound <= opt * (1.0 + 1e-9), "seed {seed}, cuts: bound {} above the optimum {opt}", out.bound);
+        assert!(out.bound >= opt * (1.0 - 1e-4), "seed {seed}, cuts: bound {} not within 0.01 % of {opt}", out.bound);
+        let nodes_cuts: usize = out.steps.iter().map(|s| s.nodes).sum();
+        eprintln!("seed {seed}: {nodes_plain} nodes without cuts, {nodes_cuts} with");
     }
     eprintln!("tried {tried}, proven {proven}, improved {improved}, proofs by branching {branched}");
 }

@@ -56,6 +56,9 @@ pub struct ColgenOpts {
     pub branch: bool,
     /// Weight of the previous pricing duals in the smoothed ones (Wentges/Neame dual smoothing).
     pub smoothing: f64,
+    /// The most subset-row cuts (over three waypoints) added to the master, at most [`MAX_CUTS`]; 0:
+    /// none (the plain set-covering LP, as before).
+    pub sr_cuts: usize,
     pub threads: usize,
 }
 
@@ -69,6 +72,7 @@ impl Default for ColgenOpts {
             prove_rel: 0.9e-4,
             branch: true,
             smoothing: SMOOTHING,
+            sr_cuts: MAX_CUTS,
             threads: 1,
         }
     }
@@ -102,6 +106,9 @@ pub struct ColgenStep {
     /// Branch-and-price nodes solved (1: the LP alone).
     #[serde(default = "one")]
     pub nodes: usize,
+    /// Subset-row cuts in the master by the end of the step.
+    #[serde(default)]
+    pub cuts: usize,
     pub seconds: f64,
 }
 
@@ -155,31 +162,46 @@ pub fn lower_bound(
         s.prove(&mut cg, o, now + deadline.saturating_duration_since(now) / 2);
     }
     let mut first = true;
-    while !s.proven && !s.gave_up(m) && Instant::now() < deadline && (s.ceiling - s.lo) > res(s.hi) {
-        // first just below the incumbent when the bound is near it (and no proof was tried), else bisect
-        let v = if first && !o.branch && (s.hi - s.lo) <= NEAR_REL * s.hi.abs() {
-            s.hi * (1.0 - o.resolution_rel)
-        } else {
-            0.5 * (s.lo + s.ceiling)
-        };
-        // each test gets half the time left: an undecided test near the incumbent leaves time
-        // for the lower route bounds, where z(v) > m is easier to show
-        let t0 = Instant::now();
-        let test_deadline = t0 + deadline.saturating_duration_since(t0) / 2;
-        let (verdict, iterations) = cg.test(v, test_deadline);
-        s.record(v, verdict, iterations, cg.columns.len(), 1, t0);
-        first = false;
-        match verdict {
-            Verdict::Exceeds { .. } => s.lo = s.lo.max(v),
-            _ => {
-                s.ceiling = v;
-                // the duals at v bound z at every smaller v too (Farley): bisect on them alone
-                let now = Instant::now();
-                let dual_deadline = now + deadline.saturating_duration_since(now) / 8;
-                s.lo = s.lo.max(cg.dual_bisection(s.lo, v, m, res(s.hi), dual_deadline));
+    // the plain LP first (its pricing is fastest), then, with cuts, again up from its bound
+    cg.cuts_on = false;
+    loop {
+        while !s.proven && !s.gave_up(m) && Instant::now() < deadline && (s.ceiling - s.lo) > res(s.hi) {
+            // first just below the incumbent when the bound is near it (and no proof was tried), else bisect
+            let v = if first && !o.branch && (s.hi - s.lo) <= NEAR_REL * s.hi.abs() {
+                s.hi * (1.0 - o.resolution_rel)
+            } else if cg.cuts_on {
+                // with cuts, a quarter of the way up from the plain LP's bound: the cut LP is
+                // slower to price, and most likely to exceed m just above where the plain one fits
+                s.lo + 0.25 * (s.ceiling - s.lo)
+            } else {
+                0.5 * (s.lo + s.ceiling)
+            };
+            // each test gets half the time left: an undecided test near the incumbent leaves time
+            // for the lower route bounds, where z(v) > m is easier to show
+            let t0 = Instant::now();
+            let test_deadline = t0 + deadline.saturating_duration_since(t0) / 2;
+            let (verdict, iterations) = cg.test(v, test_deadline);
+            s.record(v, verdict, iterations, &cg, 1, t0);
+            first = false;
+            match verdict {
+                Verdict::Exceeds { .. } => s.lo = s.lo.max(v),
+                _ => {
+                    s.ceiling = v;
+                    // the duals at v bound z at every smaller v too (Farley): bisect on them alone
+                    let now = Instant::now();
+                    let dual_deadline = now + deadline.saturating_duration_since(now) / 8;
+                    s.lo = s.lo.max(cg.dual_bisection(s.lo, v, m, res(s.hi), dual_deadline));
+                }
             }
         }
+        if cg.cuts_on || o.sr_cuts == 0 || s.proven || s.gave_up(m) || Instant::now() >= deadline {
+            break;
+        }
+        // the cuts hold at every v: where the plain LP fits, the LP with cuts may not
+        cg.cuts_on = true;
+        s.ceiling = s.hi;
     }
+    cg.cuts_on = o.sr_cuts > 0;
     if o.branch && !s.proven && !s.gave_up(m) && Instant::now() < deadline {
         // the LP has said what it can: branch at the proof point with the time left (its integral
         // nodes are better incumbents, which move the proof point down)
@@ -215,9 +237,10 @@ impl Search {
             if *routes_lb < GIVE_UP_SHARE * m)
     }
 
-    fn record(&mut self, v: f64, verdict: Verdict, iterations: usize, columns: usize, nodes: usize, t0: Instant) {
+    fn record(&mut self, v: f64, verdict: Verdict, iterations: usize, cg: &Colgen<'_>, nodes: usize, t0: Instant) {
         let seconds = t0.elapsed().as_secs_f64();
-        self.steps.push(ColgenStep { route_bound: v, verdict, iterations, columns, nodes, seconds });
+        let (columns, cuts) = (cg.columns.len(), cg.cuts.len());
+        self.steps.push(ColgenStep { route_bound: v, verdict, iterations, columns, nodes, cuts, seconds });
     }
 
     /// Branch-and-price at the proof point below the incumbent until it is proven, undecided, or
@@ -231,7 +254,7 @@ impl Search {
             }
             let t0 = Instant::now();
             let bp = cg.branch_and_price(v, deadline);
-            self.record(v, bp.verdict, bp.iterations, cg.columns.len(), bp.nodes, t0);
+            self.record(v, bp.verdict, bp.iterations, cg, bp.nodes, t0);
             match bp.verdict {
                 Verdict::Exceeds { .. } | Verdict::Branched { .. } => {
                     self.lo = self.lo.max(v);
@@ -379,8 +402,16 @@ struct Colgen<'a> {
     ng: Vec<Vec<usize>>,
     /// `ng_pos[j * size + k]`: position of k in ng[j], or −1.
     ng_pos: Vec<i8>,
-    /// The duals of the last master solved.
+    /// The duals of the last master solved: the rows' π (n of them), then the cuts' penalties.
     last_pi: Option<Vec<f64>>,
+    /// Limited-memory subset-row cuts, each over three waypoints: valid for every partition into
+    /// elementary routes, at every v and every node, so they are kept for the whole search.
+    cuts: Vec<Cut>,
+    /// Whether a converged LP is cut (up to `o.sr_cuts` cuts in all).
+    cuts_on: bool,
+    /// Set when a round of cuts raised the LP by less than [`CUT_MIN_GAIN`] of its distance to m:
+    /// no more cuts are separated (those held stay).
+    cuts_tailed: bool,
     /// `ret[k]`: the shortest path from k back to the depot (the direct leg under the triangle
     /// inequality); `reach[k]`: the shortest round trip through k.
     ret: Vec<f64>,
@@ -527,6 +558,9 @@ impl<'a> Colgen<'a> {
             ng,
             ng_pos,
             last_pi: None,
+            cuts: Vec::new(),
+            cuts_on: o.sr_cuts > 0,
+            cuts_tailed: false,
             ret,
             reach,
             near,
@@ -551,7 +585,8 @@ impl<'a> Colgen<'a> {
     /// by Farley's bound with exact pricing; `lo` if none.
     fn dual_bisection(&self, lo: f64, hi: f64, m: f64, step: f64, deadline: Instant) -> f64 {
         let Some(pi) = self.last_pi.clone() else { return lo };
-        let sum_pi: f64 = pi.iter().sum();
+        let n = self.inst.n();
+        let sum_pi: f64 = pi[..n].iter().sum::<f64>() - pi[n..].iter().sum::<f64>();
         let (mut lo, mut hi) = (lo, hi);
         while hi - lo > step && Instant::now() < deadline {
             let v = 0.5 * (lo + hi);
@@ -675,6 +710,8 @@ impl<'a> Colgen<'a> {
     }
 
     /// Column generation at route bound v over the routes that use no arc of `fb`: is z(v) > m?
+    /// Where the LP converges at z ≤ m, violated subset-row cuts are added (up to `o.sr_cuts` in
+    /// all) and the column generation goes on.
     fn node_lp(&mut self, v: f64, fb: &Forbidden, deadline: Instant) -> NodeLp {
         let n = self.inst.n();
         let m = self.inst.fleet.uavs as f64;
@@ -684,15 +721,20 @@ impl<'a> Colgen<'a> {
             return end(Verdict::Exceeds { routes_lb: f64::INFINITY }, 0);
         }
         let mut pb = ColProblem::default();
-        let rows: Vec<Row> = (0..n).map(|_| pb.add_row(1.0..)).collect();
+        let mut rows: Vec<Row> = (0..n).map(|_| pb.add_row(1.0..)).collect();
+        // the cuts so far, one row each (row n + c for cut c)
+        for _ in 0..self.cuts.len() {
+            rows.push(pb.add_row(..=1.0));
+        }
         let mut model = pb.optimise(Sense::Minimise);
         model.make_quiet();
         model.set_option("threads", self.o.threads as i32);
         // artificial columns keep the master feasible where the node's arcs leave a waypoint no
         // route of the pool (the bound is Farley's over real routes, so they cannot weaken it)
         let mut map: Vec<usize> = Vec::new();
-        for r in &rows {
-            model.add_col(ARTIFICIAL_COST * (n as f64 + 1.0), 0.0..f64::INFINITY, [(*r, 1.0)]);
+        let mut cols: Vec<highs::Col> = Vec::new();
+        for r in rows.iter().take(n) {
+            cols.push(model.add_col(ARTIFICIAL_COST * (n as f64 + 1.0), 0.0..f64::INFINITY, [(*r, 1.0)]));
             map.push(usize::MAX);
         }
         let mut model = Some(model);
@@ -700,6 +742,8 @@ impl<'a> Colgen<'a> {
         let mut best_lb: f64 = 0.0;
         let mut iterations = 0;
         let mut sep: Option<Vec<f64>> = None;
+        // the LP's value where the last cuts were added
+        let mut cut_at: Option<f64> = None;
         loop {
             // columns of the pool within v, allowed at this node, not yet in the model
             for (k, c) in self.columns.iter().enumerate().skip(scanned) {
@@ -713,38 +757,45 @@ impl<'a> Colgen<'a> {
                         None => counts.push((rows[i - 1], 1.0)),
                     }
                 }
+                for (ci, cut) in self.cuts.iter().enumerate() {
+                    let coef = cut_coefficient(cut, &c.nodes);
+                    if coef > 0.0 {
+                        counts.push((rows[n + ci], coef));
+                    }
+                }
                 if let Some(md) = model.as_mut() {
-                    md.add_col(1.0, 0.0..f64::INFINITY, counts);
+                    cols.push(md.add_col(1.0, 0.0..f64::INFINITY, counts));
                     map.push(k);
                 }
             }
             scanned = self.columns.len();
-            let Some((z, pi, x)) = model.take().and_then(|md| solve_master(md, n, &mut model)) else {
+            let Some((z, duals, x)) = model.take().and_then(|md| solve_master(md, n, &mut model)) else {
                 return end(Verdict::Undecided { routes_lb: best_lb }, iterations);
             };
             iterations += 1;
-            self.last_pi = Some(pi.clone());
+            self.last_pi = Some(duals.clone());
             // price on smoothed duals (fewer iterations), keeping the columns that price out on
             // the master's own; on a mispricing the master's duals, then the exact labelling
             let center = match sep.take() {
-                Some(c) => {
-                    c.iter().zip(&pi).map(|(a, b)| self.o.smoothing * a + (1.0 - self.o.smoothing) * b).collect()
+                Some(c) if c.len() == duals.len() => {
+                    c.iter().zip(&duals).map(|(a, b)| self.o.smoothing * a + (1.0 - self.o.smoothing) * b).collect()
                 }
-                None => pi.clone(),
+                _ => duals.clone(),
             };
             let mut price = self.price(&center, v, deadline, true, fb);
-            price.routes.retain(|r| r.iter().map(|&i| pi[i - 1]).sum::<f64>() > 1.0 + 1e-9);
+            price.routes.retain(|r| self.route_value(r, &duals) > 1.0 + 1e-9);
             sep = Some(center);
             if price.routes.is_empty() {
                 sep = None;
-                price = self.price(&pi, v, deadline, true, fb);
+                price = self.price(&duals, v, deadline, true, fb);
             }
             if price.routes.is_empty() {
-                price = self.price(&pi, v, deadline, false, fb);
+                price = self.price(&duals, v, deadline, false, fb);
             }
-            let sum_pi: f64 = pi.iter().sum();
+            // the dual objective: Σ π less the cuts' penalties (their rows' right-hand sides are 1)
+            let dual_obj: f64 = duals[..n].iter().sum::<f64>() - duals[n..].iter().sum::<f64>();
             if price.upper.is_finite() && price.upper > 0.0 {
-                best_lb = best_lb.max(sum_pi / price.upper.max(1.0));
+                best_lb = best_lb.max(dual_obj / price.upper.max(1.0));
             }
             if best_lb > m * (1.0 + 1e-7) + 1e-7 {
                 return end(Verdict::Exceeds { routes_lb: best_lb }, iterations);
@@ -756,15 +807,48 @@ impl<'a> Colgen<'a> {
                 }
             }
             if price.exact && added == 0 {
-                // converged: no column prices out, z(v) = z
-                let artificial = x.iter().zip(&map).filter(|&(_, &k)| k == usize::MAX).map(|(v, _)| *v).sum();
-                let x = x
+                // converged: no column prices out, z(v) = z; cuts, or the answer
+                let real: Vec<(usize, f64)> = x
                     .iter()
                     .zip(&map)
                     .filter(|&(&val, &k)| k != usize::MAX && val > 1e-9)
                     .map(|(&val, &k)| (k, val))
                     .collect();
-                return NodeLp { verdict: Verdict::Fits { lp: z }, iterations, x, artificial };
+                if let Some(z0) = cut_at.take() {
+                    if z - z0 < CUT_MIN_GAIN * (m - z0) {
+                        self.cuts_tailed = true;
+                    }
+                }
+                let found: Vec<Cut> = if self.cuts_on
+                    && !self.cuts_tailed
+                    && z <= m
+                    && self.cuts.len() < self.o.sr_cuts.min(MAX_CUTS)
+                    && Instant::now() < deadline
+                {
+                    self.separate(&real)
+                } else {
+                    Vec::new()
+                };
+                if !found.is_empty() {
+                    if let Some(md) = model.as_mut() {
+                        for cut in found {
+                            let factors: Vec<(highs::Col, f64)> = cols
+                                .iter()
+                                .zip(&map)
+                                .filter(|&(_, &k)| k != usize::MAX)
+                                .map(|(&c, &k)| (c, cut_coefficient(&cut, &self.columns[k].nodes)))
+                                .filter(|&(_, coef)| coef > 0.0)
+                                .collect();
+                            rows.push(md.add_row(..=1.0, factors));
+                            self.cuts.push(cut);
+                        }
+                    }
+                    sep = None;
+                    cut_at = Some(z);
+                    continue;
+                }
+                let artificial = x.iter().zip(&map).filter(|&(_, &k)| k == usize::MAX).map(|(v, _)| *v).sum();
+                return NodeLp { verdict: Verdict::Fits { lp: z }, iterations, x: real, artificial };
             }
             if Instant::now() >= deadline || added == 0 {
                 // out of time, or stopped pricing found nothing new (no progress at this label cap)
@@ -773,21 +857,138 @@ impl<'a> Colgen<'a> {
         }
     }
 
-    /// Exact ng-route labelling for max Σ π over routes ≤ v (with a completion bound), returning
-    /// the best routes with Σ π > 1 (negative reduced cost) and an upper bound on the maximum.
-    /// Routes using an arc of `fb` are left out.
-    fn price(&self, pi_rows: &[f64], v: f64, deadline: Instant, heuristic: bool, fb: &Forbidden) -> Pricing {
+    /// Subset-row cuts over three waypoints that the master's solution `x` (pool index, value)
+    /// violates by more than [`CUT_VIOLATION`], most violated first, each waypoint in at most
+    /// [`CUTS_PER_WAYPOINT`] of them and at most [`CUTS_PER_ROUND`] (nor more than the cap leaves).
+    fn separate(&self, x: &[(usize, f64)]) -> Vec<Cut> {
+        let n = self.inst.n();
+        // the waypoints of fractional columns; only their triples can be violated
+        let mut cand: Vec<usize> = x
+            .iter()
+            .filter(|&&(_, val)| val < 1.0 - 1e-6)
+            .flat_map(|&(k, _)| self.columns[k].nodes.iter().copied())
+            .collect();
+        cand.sort_unstable();
+        cand.dedup();
+        let mut pos = vec![usize::MAX; n + 1];
+        for (p, &i) in cand.iter().enumerate() {
+            pos[i] = p;
+        }
+        let c = cand.len();
+        // visits of each column to each candidate
+        let mut count = vec![0u8; x.len() * c];
+        for (r, &(k, _)) in x.iter().enumerate() {
+            for &i in &self.columns[k].nodes {
+                if pos[i] != usize::MAX {
+                    count[r * c + pos[i]] = count[r * c + pos[i]].saturating_add(1);
+                }
+            }
+        }
+        let have: HashSet<[usize; 3]> = self.cuts.iter().map(|c| c.set).collect();
+        let mut viol: Vec<(f64, [usize; 3])> = Vec::new();
+        for a in 0..c {
+            for b in a + 1..c {
+                for d in b + 1..c {
+                    let mut lhs = 0.0;
+                    for (r, &(_, val)) in x.iter().enumerate() {
+                        let t = count[r * c + a] as u32 + count[r * c + b] as u32 + count[r * c + d] as u32;
+                        if t >= 2 {
+                            lhs += val * (t / 2) as f64;
+                        }
+                    }
+                    let cut = [cand[a], cand[b], cand[d]];
+                    if lhs > 1.0 + CUT_VIOLATION && !have.contains(&cut) {
+                        viol.push((lhs, cut));
+                    }
+                }
+            }
+        }
+        viol.sort_by(|p, q| q.0.total_cmp(&p.0).then(p.1.cmp(&q.1)));
+        let room = self.o.sr_cuts.min(MAX_CUTS).saturating_sub(self.cuts.len()).min(CUTS_PER_ROUND);
+        let mut uses = vec![0usize; n + 1];
+        let mut picked = Vec::new();
+        for (_, set) in viol {
+            if picked.len() >= room {
+                break;
+            }
+            if set.iter().all(|&i| uses[i] < CUTS_PER_WAYPOINT) {
+                for &i in &set {
+                    uses[i] += 1;
+                }
+                picked.push(self.with_memory(set, x));
+            }
+        }
+        picked
+    }
+
+    /// The cut over `set` with the least memory that keeps its left-hand side at `x`: the waypoints
+    /// each route of `x` visits between its first and last visit to the set, where it visits two or
+    /// more of them (a route's count of the set is then never reset between those visits).
+    fn with_memory(&self, set: [usize; 3], x: &[(usize, f64)]) -> Cut {
+        let mut memory = vec![false; self.inst.n() + 1];
+        for &i in &set {
+            memory[i] = true;
+        }
+        for &(k, _) in x {
+            let r = &self.columns[k].nodes;
+            let at: Vec<usize> = (0..r.len()).filter(|&p| set.contains(&r[p])).collect();
+            if at.len() >= 2 {
+                for &i in &r[at[0]..=at[at.len() - 1]] {
+                    memory[i] = true;
+                }
+            }
+        }
+        Cut { set, memory }
+    }
+
+    /// The active cuts of `duals` (those with a positive penalty, at most 64): for each waypoint the
+    /// masks of the active cuts that hold it in their set and in their memory, and each active cut's
+    /// penalty.
+    fn active_cuts(&self, duals: &[f64]) -> Cuts {
+        let n = self.inst.n();
+        let mut cuts = Cuts { member: vec![0; n + 1], keep: vec![0; n + 1], pen: Vec::new() };
+        for (c, &p) in duals.iter().skip(n).enumerate() {
+            if p > 1e-9 && cuts.pen.len() < 64 && c < self.cuts.len() {
+                let bit = 1u64 << cuts.pen.len();
+                for &i in &self.cuts[c].set {
+                    cuts.member[i] |= bit;
+                }
+                for (i, &m) in self.cuts[c].memory.iter().enumerate() {
+                    if m {
+                        cuts.keep[i] |= bit;
+                    }
+                }
+                cuts.pen.push(p);
+            }
+        }
+        cuts
+    }
+
+    /// Σ π over the route's visits less its cuts' penalties (a cut's penalty once per second visit
+    /// to its set): the route's value against the duals, 1 − its reduced cost.
+    fn route_value(&self, nodes: &[usize], duals: &[f64]) -> f64 {
+        let cuts = self.active_cuts(duals);
+        route_value(nodes, &duals[..self.inst.n()], &cuts)
+    }
+
+    /// Exact ng-route labelling for max Σ π − cut penalties over routes ≤ v (with a completion
+    /// bound), returning the best routes with a value > 1 (negative reduced cost) and an upper bound
+    /// on the maximum. `duals` holds the rows' π, then the penalties of the first cuts (none when it
+    /// holds n values). Routes using an arc of `fb` are left out.
+    fn price(&self, duals: &[f64], v: f64, deadline: Instant, heuristic: bool, fb: &Forbidden) -> Pricing {
         let inst = self.inst;
         let n = inst.n();
         let size = n + 1;
         let mut pi = vec![0.0; size];
         for i in 1..=n {
-            pi[i] = pi_rows[i - 1];
+            pi[i] = duals[i - 1];
         }
-        // the heuristic's table is coarser (it bounds nothing; it only prunes)
+        let cuts = self.active_cuts(duals);
+        // the heuristic's table is coarser (it bounds nothing; it only prunes); the penalties only
+        // lower a route's value, so a bound on Σ π bounds it
         let comp =
             Completion::new(inst, &pi, v, if heuristic { COMPLETION_OPS / 8 } else { COMPLETION_OPS }, &self.ng_pos);
-        let mut arena: Vec<Label> = vec![Label { node: 0, parent: u32::MAX, len: 0.0, prize: 0.0, mem: 0 }];
+        let mut arena: Vec<Label> = vec![Label { node: 0, parent: u32::MAX, len: 0.0, prize: 0.0, mem: 0, cs: 0 }];
         let mut at: Vec<Vec<Group>> = (0..size).map(|_| Vec::new()).collect();
         let mut dead: Vec<bool> = vec![false];
         let mut heap = BinaryHeap::new();
@@ -797,7 +998,7 @@ impl<'a> Colgen<'a> {
             .columns
             .iter()
             .filter(|c| c.length <= v && fb.allows(&c.nodes))
-            .map(|c| c.nodes.iter().map(|&i| pi[i]).sum::<f64>())
+            .map(|c| route_value(&c.nodes, &duals[..n], &cuts))
             .fold(0.0f64, f64::max);
         let mut found: Vec<(f64, u32)> = Vec::new();
         // first legs from the depot
@@ -805,8 +1006,8 @@ impl<'a> Colgen<'a> {
             let len = inst.d(0, k);
             if !fb.has(0, k) && len + self.ret[k] <= v {
                 let mem = 1u32 << self.ng_pos[k * size + k];
-                let lab = Label { node: k as u16, parent: 0, len, prize: pi[k], mem };
-                self.insert(lab, heuristic, &mut arena, &mut at, &mut dead, &mut heap);
+                let lab = Label { node: k as u16, parent: 0, len, prize: pi[k], mem, cs: cuts.member[k] };
+                self.insert(lab, heuristic, &cuts, &mut arena, &mut at, &mut dead, &mut heap);
             }
         }
         let mut stopped = false;
@@ -846,7 +1047,11 @@ impl<'a> Colgen<'a> {
                 if len + self.ret[k] > v {
                     continue;
                 }
-                let prize = lab.prize + pi[k];
+                // a second visit to a cut's set pays its penalty (and starts its count again)
+                // a cut whose memory k is not in forgets the route's count; a second visit to a
+                // cut's set pays its penalty (and starts its count again)
+                let cs = lab.cs & cuts.keep[k];
+                let prize = lab.prize + pi[k] - cuts.sum(cs & cuts.member[k]);
                 if prize + comp.bound(k, v - len) <= best + 1e-12 {
                     continue;
                 }
@@ -860,8 +1065,8 @@ impl<'a> Colgen<'a> {
                         mem |= 1u32 << q;
                     }
                 }
-                let new = Label { node: k as u16, parent: id, len, prize, mem };
-                self.insert(new, heuristic, &mut arena, &mut at, &mut dead, &mut heap);
+                let new = Label { node: k as u16, parent: id, len, prize, mem, cs: cs ^ cuts.member[k] };
+                self.insert(new, heuristic, &cuts, &mut arena, &mut at, &mut dead, &mut heap);
             }
         }
         let mut upper = best;
@@ -904,25 +1109,28 @@ impl<'a> Colgen<'a> {
         Pricing { upper, exact: !stopped && !heuristic, routes }
     }
 
-    /// Adds `lab` at its node unless a label there dominates it (no longer, no less prize, no
-    /// more ng-memory); marks the labels it dominates dead.
+    /// Adds `lab` at its node unless a label there dominates it (no longer, no more ng-memory, and
+    /// no less prize after the penalties it may still pay that `lab` will not: those of the cuts
+    /// whose sets it has visited once where `lab` has not); marks the labels it dominates dead.
+    #[allow(clippy::too_many_arguments)]
     fn insert(
         &self,
         lab: Label,
         heuristic: bool,
+        cuts: &Cuts,
         arena: &mut Vec<Label>,
         at: &mut [Vec<Group>],
         dead: &mut Vec<bool>,
         heap: &mut BinaryHeap<HeapItem>,
     ) {
-        // labels at a node are kept in groups of equal ng-memory (one group when the memory is
-        // ignored), each a Pareto front in (length ↑, prize ↑)
-        let key = if heuristic { 0 } else { lab.mem };
+        // labels at a node are kept in groups of equal ng-memory and cut states (one group when
+        // both are ignored), each a Pareto front in (length ↑, prize ↑)
+        let (key, cs) = if heuristic { (0, 0) } else { (lab.mem, lab.cs) };
         let groups = &mut at[lab.node as usize];
         for g in groups.iter() {
             if g.mem & !key == 0 {
                 let p = g.front.partition_point(|&o| arena[o as usize].len <= lab.len);
-                if p > 0 && arena[g.front[p - 1] as usize].prize >= lab.prize {
+                if p > 0 && arena[g.front[p - 1] as usize].prize - cuts.sum(g.cs & !cs) >= lab.prize {
                     return;
                 }
             }
@@ -930,9 +1138,10 @@ impl<'a> Colgen<'a> {
         for g in groups.iter_mut() {
             if key & !g.mem == 0 {
                 // the new label dominates the longer, poorer labels of every group it is a subset of
+                let bar = lab.prize - cuts.sum(cs & !g.cs);
                 let p = g.front.partition_point(|&o| arena[o as usize].len < lab.len);
                 let mut q = p;
-                while q < g.front.len() && arena[g.front[q] as usize].prize <= lab.prize {
+                while q < g.front.len() && arena[g.front[q] as usize].prize <= bar {
                     dead[g.front[q] as usize] = true;
                     q += 1;
                 }
@@ -942,25 +1151,73 @@ impl<'a> Colgen<'a> {
         let id = arena.len() as u32;
         arena.push(lab);
         dead.push(false);
-        match groups.iter_mut().find(|g| g.mem == key) {
+        match groups.iter_mut().find(|g| g.mem == key && g.cs == cs) {
             Some(g) => {
                 let p = g.front.partition_point(|&o| arena[o as usize].len <= lab.len);
                 g.front.insert(p, id);
             }
-            None => groups.push(Group { mem: key, front: vec![id] }),
+            None => groups.push(Group { mem: key, cs, front: vec![id] }),
         }
         heap.push(HeapItem(OrdF(lab.len), id));
     }
 }
 
-/// Labels of one ng-memory at one node: a Pareto front, length ascending and prize ascending.
+/// A limited-memory subset-row cut (Pecin, Pessoa, Poggi & Uchoa): Σ_r α_r λ_r ≤ 1, where α_r
+/// counts the route's visits to `set` and adds 1 at every second, but forgets the count whenever
+/// the route visits a waypoint outside `memory` (which holds `set`). α_r ≤ ⌊|r ∩ set| / 2⌋, and in a
+/// partition into elementary routes at most one route visits two of the three, so the cut holds
+/// for every route set the bound is about; a smaller memory only weakens the cut where the LP's
+/// routes do not need it, and keeps more labels comparable in the pricing.
+#[derive(Debug, Clone)]
+struct Cut {
+    set: [usize; 3],
+    /// `memory[i]`: waypoint i (0..=n) keeps the count.
+    memory: Vec<bool>,
+}
+
+/// The active cuts of one pricing call: `member[i]`, the cuts whose set holds waypoint i (bits);
+/// `keep[i]`, those whose memory holds it; `pen[c]`, cut c's penalty (minus its dual, > 0).
+struct Cuts {
+    member: Vec<u64>,
+    keep: Vec<u64>,
+    pen: Vec<f64>,
+}
+
+impl Cuts {
+    /// The penalties of the cuts in `bits`.
+    fn sum(&self, mut bits: u64) -> f64 {
+        let mut s = 0.0;
+        while bits != 0 {
+            s += self.pen[bits.trailing_zeros() as usize];
+            bits &= bits - 1;
+        }
+        s
+    }
+}
+
+/// Σ π over a route's visits less the penalty of each cut once per second visit to its set.
+fn route_value(nodes: &[usize], pi_rows: &[f64], cuts: &Cuts) -> f64 {
+    let mut cs = 0u64;
+    let mut val = 0.0;
+    for &i in nodes {
+        cs &= cuts.keep[i];
+        val += pi_rows[i - 1] - cuts.sum(cs & cuts.member[i]);
+        cs ^= cuts.member[i];
+    }
+    val
+}
+
+/// Labels of one ng-memory and cut state at one node: a Pareto front, length ascending and prize
+/// ascending.
 struct Group {
     mem: u32,
+    cs: u64,
     front: Vec<u32>,
 }
 
-/// Solves the restricted master; puts the model back for more columns; returns z, the duals
-/// (clipped at 0) and the columns' values, or `None` when HiGHS does not reach an optimum.
+/// Solves the restricted master; puts the model back for more columns; returns z, the duals (the
+/// first n rows' clipped at 0, then each cut row's penalty: minus its dual, clipped at 0) and the
+/// columns' values, or `None` when HiGHS does not reach an optimum.
 fn solve_master(model: Model, n: usize, slot: &mut Option<Model>) -> Option<(f64, Vec<f64>, Vec<f64>)> {
     let solved = {
         let _guard = super::milp::SOLVE_LOCK.lock().unwrap_or_else(|e| e.into_inner());
@@ -969,10 +1226,27 @@ fn solve_master(model: Model, n: usize, slot: &mut Option<Model>) -> Option<(f64
     let ok = solved.status() == HighsModelStatus::Optimal;
     let z = solved.objective_value();
     let sol = solved.get_solution();
-    let pi: Vec<f64> = sol.dual_rows().iter().take(n).map(|&y| y.max(0.0)).collect();
+    let duals: Vec<f64> =
+        sol.dual_rows().iter().enumerate().map(|(r, &y)| if r < n { y.max(0.0) } else { (-y).max(0.0) }).collect();
     let x = sol.columns().to_vec();
     *slot = Some(Model::from(solved));
-    ok.then_some((z, pi, x))
+    ok.then_some((z, duals, x))
+}
+
+/// A route's coefficient in a limited-memory subset-row cut ([`Cut`]).
+fn cut_coefficient(cut: &Cut, nodes: &[usize]) -> f64 {
+    let (mut odd, mut alpha) = (false, 0usize);
+    for &i in nodes {
+        if !cut.memory[i] {
+            odd = false;
+        } else if cut.set.contains(&i) {
+            if odd {
+                alpha += 1;
+            }
+            odd = !odd;
+        }
+    }
+    alpha as f64
 }
 
 /// What one pricing call found.
@@ -991,6 +1265,8 @@ struct Label {
     prize: f64,
     /// ng-memory, as positions in ng[node].
     mem: u32,
+    /// The active cuts whose set the route has visited an odd number of times.
+    cs: u64,
 }
 
 /// A min-heap entry by label length.
@@ -1029,6 +1305,18 @@ const PER_END: usize = 4;
 
 /// Weight of the previous pricing duals in the smoothed ones (Neame's dual smoothing).
 const SMOOTHING: f64 = 0.5;
+
+/// The most subset-row cuts (the pricing's cut state is a 64-bit set).
+pub const MAX_CUTS: usize = 64;
+/// A subset-row cut is added when the master's solution exceeds its right-hand side by this much.
+const CUT_VIOLATION: f64 = 0.05;
+/// A round of cuts that raises the LP by less than this share of its distance to m ends the cutting
+/// (san_diego vertical: 8 cuts, none active, 2.98265 before and after, while 16 made the exact
+/// pricing 8 × slower; rugged45: 8–48 cuts raised it 4–19 % of the distance a round).
+const CUT_MIN_GAIN: f64 = 0.02;
+/// Cuts added per separation round, and the most of them that hold one waypoint.
+const CUTS_PER_ROUND: usize = 8;
+const CUTS_PER_WAYPOINT: usize = 2;
 
 /// Operations allowed for one completion-bound table (n² · buckets).
 const COMPLETION_OPS: usize = 30_000_000;
@@ -1193,6 +1481,171 @@ mod tests {
                     assert!(crate::routing::result::route_length(&inst, r) <= v * (1.0 + 1e-12));
                 }
             }
+        }
+    }
+
+    /// With subset-row cuts, the exact labelling (neighbourhoods of every waypoint, so ng-routes
+    /// are the elementary routes) finds the enumerated maximum of Σ π − Σ_c p_c ⌊|r ∩ S_c| / 2⌋: a
+    /// dominance that ignored the cut states would drop the best route (the pricing maximum would
+    /// be too low, and Farley's bound wrong), one that never merged them would still be right.
+    #[test]
+    fn pricing_with_cuts_matches_enumeration() {
+        let mut rng = 777u64;
+        let mut next = || {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut cut_bites = 0;
+        for case in 0..40 {
+            let n = 5 + case % 4;
+            let pts: Vec<[f64; 3]> = (0..n).map(|_| [800.0 * next(), 800.0 * next(), 50.0 * next()]).collect();
+            let fleet = crate::routing::Fleet { uavs: 2, route_bound_m: 1e9, speed_mps: 10.0 };
+            let inst = Instance::new("c", [0.0, 0.0, 0.0], pts, (1..=n).collect(), fleet).unwrap();
+            let mut cg = Colgen::new(&inst, &ColgenOpts::default());
+            let k = 1 + case % 6;
+            let mut pens = Vec::new();
+            for _ in 0..k {
+                let mut cut = [0usize; 3];
+                loop {
+                    for c in cut.iter_mut() {
+                        *c = 1 + (next() * n as f64) as usize % n;
+                    }
+                    cut.sort_unstable();
+                    if cut[0] < cut[1] && cut[1] < cut[2] {
+                        break;
+                    }
+                }
+                // full memory, or the set and a random part of the rest (a limited memory)
+                let full = next() < 0.3;
+                let memory: Vec<bool> = (0..=n).map(|i| cut.contains(&i) || full || next() < 0.4).collect();
+                cg.cuts.push(Cut { set: cut, memory });
+                // some cuts inactive (penalty 0), the others large enough to matter
+                pens.push(if next() < 0.2 { 0.0 } else { 1.5 * next() });
+            }
+            let pi: Vec<f64> = (0..n).map(|_| 0.2 + next()).collect();
+            let mut duals = pi.clone();
+            duals.extend(&pens);
+            let value = |r: &[usize]| {
+                let mut val: f64 = r.iter().map(|&i| pi[i - 1]).sum();
+                for (cut, &p) in cg.cuts.iter().zip(&pens) {
+                    val -= p * cut_coefficient(cut, r);
+                }
+                val
+            };
+            let far = Instant::now() + std::time::Duration::from_secs(60);
+            for frac in [0.5, 1.0, 1.6] {
+                let v = frac * 2.0 * (1..=n).map(|i| inst.d(0, i)).fold(0.0, f64::max);
+                // every elementary route ≤ v, by enumeration
+                let mut best = 0.0f64;
+                let mut best_plain = 0.0f64;
+                let mut stack: Vec<(Vec<usize>, f64)> = vec![(Vec::new(), 0.0)];
+                while let Some((path, len)) = stack.pop() {
+                    let last = *path.last().unwrap_or(&0);
+                    if !path.is_empty() && len + inst.d(last, 0) <= v {
+                        best = best.max(value(&path));
+                        best_plain = best_plain.max(path.iter().map(|&i| pi[i - 1]).sum());
+                    }
+                    for k in 1..=n {
+                        let l = len + inst.d(last, k);
+                        if !path.contains(&k) && l <= v {
+                            let mut p = path.clone();
+                            p.push(k);
+                            stack.push((p, l));
+                        }
+                    }
+                }
+                if best < best_plain - 1e-9 {
+                    cut_bites += 1;
+                }
+                let got = cg.price(&duals, v, far, false, &Forbidden::none(n + 1));
+                assert!(got.exact && (got.upper - best).abs() <= 1e-9, "case {case} v {v}: {} vs {best}", got.upper);
+                for r in &got.routes {
+                    assert!((cg.route_value(r, &duals) - value(r)).abs() <= 1e-9, "case {case}: route value");
+                }
+            }
+        }
+        // the cuts changed the maximum often enough for the test to mean something
+        assert!(cut_bites >= 20, "{cut_bites}");
+    }
+
+    /// Three routes over pairs of three waypoints at ½ each cover every one of them once, and
+    /// violate the subset-row cut over the three (lhs 1.5); integral routes violate none.
+    /// A limited memory only lowers a route's coefficient: α ≤ ⌊|r ∩ S| / 2⌋, with equality under
+    /// the full memory (the subset-row cut) and for routes whose visits to S are not separated by a
+    /// waypoint outside the memory; so every cut holds for every partition into elementary routes.
+    #[test]
+    fn limited_memory_coefficients_are_at_most_the_subset_row_ones() {
+        let mut rng = 99u64;
+        let mut next = |k: usize| {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((rng >> 33) as usize) % k
+        };
+        for _ in 0..2000 {
+            let n = 8;
+            let set = [1, 2, 3];
+            let memory: Vec<bool> = (0..=n).map(|i| set.contains(&i) || next(3) == 0).collect();
+            let full = Cut { set, memory: vec![true; n + 1] };
+            let lm = Cut { set, memory: memory.clone() };
+            // ng-routes may revisit: any sequence
+            let r: Vec<usize> = (0..1 + next(9)).map(|_| 1 + next(n)).collect();
+            let sr = (r.iter().filter(|i| set.contains(i)).count() / 2) as f64;
+            assert_eq!(cut_coefficient(&full, &r), sr, "{r:?}");
+            assert!(cut_coefficient(&lm, &r) <= sr, "{r:?} {memory:?}");
+            if r.iter().all(|&i| memory[i]) {
+                assert_eq!(cut_coefficient(&lm, &r), sr, "{r:?} {memory:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn separation_finds_the_violated_triple() {
+        let pts: Vec<[f64; 3]> = (0..5).map(|i| [100.0 * (i + 1) as f64, 50.0 * (i % 2) as f64, 0.0]).collect();
+        let fleet = crate::routing::Fleet { uavs: 2, route_bound_m: 1e9, speed_mps: 10.0 };
+        let inst = Instance::new("s", [0.0, 0.0, 0.0], pts, (1..=5).collect(), fleet).unwrap();
+        let mut cg = Colgen::new(&inst, &ColgenOpts::default());
+        for r in [vec![1, 2], vec![2, 3], vec![1, 3], vec![4, 5]] {
+            cg.add_column(r);
+        }
+        let k = |r: &[usize]| cg.columns.iter().position(|c| c.nodes == r).unwrap();
+        let x = vec![(k(&[1, 2]), 0.5), (k(&[2, 3]), 0.5), (k(&[1, 3]), 0.5), (k(&[4, 5]), 1.0)];
+        let found = cg.separate(&x);
+        assert_eq!(found.iter().map(|c| c.set).collect::<Vec<_>>(), vec![[1, 2, 3]]);
+        // the memory keeps every route's count between its visits to the set, so the cut is as
+        // violated with it as without: the three pair routes have α = 1 each
+        for r in [[1, 2], [2, 3], [1, 3]] {
+            assert_eq!(cut_coefficient(&found[0], &r), 1.0);
+        }
+        assert_eq!(cut_coefficient(&found[0], &[4, 5]), 0.0);
+        cg.cuts.push(found[0].clone());
+        assert!(cg.separate(&x).is_empty(), "a cut already held is not added again");
+        cg.cuts.clear();
+        let integral = vec![(k(&[1, 2]), 1.0), (k(&[4, 5]), 1.0)];
+        assert!(cg.separate(&integral).is_empty());
+    }
+
+    /// The root LP at one route bound of a saved instance, with and without subset-row cuts (a
+    /// measurement, not a check): `COLGEN_INSTANCE=results/san_diego/instance_vertical.json
+    /// COLGEN_V=4066.19 cargo test --lib measure_cuts -- --ignored --nocapture`.
+    #[test]
+    #[ignore]
+    fn measure_cuts() {
+        let path = std::env::var("COLGEN_INSTANCE").unwrap_or("results/san_diego/instance_vertical.json".into());
+        let inst = Instance::load_json(std::path::Path::new(&path)).unwrap();
+        let v: f64 = std::env::var("COLGEN_V").ok().and_then(|s| s.parse().ok()).unwrap_or(4066.19);
+        let secs: u64 = std::env::var("COLGEN_SECS").ok().and_then(|s| s.parse().ok()).unwrap_or(120);
+        for cuts in [0, MAX_CUTS] {
+            let o = ColgenOpts { sr_cuts: cuts, ..Default::default() };
+            let mut cg = Colgen::new(&inst, &o);
+            let t = Instant::now();
+            let lp = cg.node_lp(v, &Forbidden::none(inst.n() + 1), t + std::time::Duration::from_secs(secs));
+            eprintln!(
+                "sr_cuts {cuts}: {:?} after {} iterations, {:.1} s, {} columns, {} cuts",
+                lp.verdict,
+                lp.iterations,
+                t.elapsed().as_secs_f64(),
+                cg.columns.len(),
+                cg.cuts.len()
+            );
         }
     }
 

@@ -162,6 +162,9 @@ pub struct SolverSettings {
     /// Min-max: where the column-generation LP cannot close the gap, branch-and-price tries to
     /// prove the incumbent within `mip_rel_gap` (false: the LP bound alone).
     pub colgen_branch: bool,
+    /// Min-max: the most subset-row cuts (over three waypoints) the column-generation LP adds where
+    /// it converges at a fractional solution, at most 64 (0 = none: the plain set-covering LP).
+    pub colgen_sr_cuts: usize,
     /// Above this many waypoints the radial bound stage runs ([`super::scale_bound`]: the forest
     /// bound with nested depot cuts, which prices in the deadheading D forces), after the
     /// heuristic, with at most `radial_share` of the time left (0 = skip).
@@ -193,6 +196,7 @@ impl Default for SolverSettings {
             colgen_share: 0.6,
             colgen_max_waypoints: 150,
             colgen_branch: true,
+            colgen_sr_cuts: 64,
             radial_above: 250,
             radial_share: 0.3,
         }
@@ -250,6 +254,12 @@ impl SolverSettings {
         }
         if !(0.0..1.0).contains(&self.radial_share) {
             return bad("radial_share", format!("{} must be in [0, 1)", self.radial_share));
+        }
+        if self.colgen_sr_cuts > super::colgen::MAX_CUTS {
+            return bad(
+                "colgen_sr_cuts",
+                format!("{} must be at most {}", self.colgen_sr_cuts, super::colgen::MAX_CUTS),
+            );
         }
         if self.colgen_max_waypoints > 2000 {
             return bad("colgen_max_waypoints", format!("{} must be at most 2000", self.colgen_max_waypoints));

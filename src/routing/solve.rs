@@ -409,6 +409,7 @@ fn colgen_stage(
         // a proof point strictly inside mip_rel_gap, so its gap is "optimal"
         prove_rel: (0.9 * settings.mip_rel_gap).max(1e-9),
         branch: settings.colgen_branch,
+        sr_cuts: settings.colgen_sr_cuts,
         ..Default::default()
     };
     let deadline = t0 + std::time::Duration::from_secs_f64((settings.colgen_share * clock.left()).clamp(0.0, 1e6));
