@@ -175,18 +175,8 @@ fn digest_fits() {
         }
     }
     if only.as_deref() != Some("real") {
-        use terraplan::bench::fit::{EXTENT_M, SEED, SIGMA_M};
         for (name, kind, n) in terraplan::bench::fit::scenes(false) {
-            let spec = terraplan::terrain::SyntheticSpec {
-                kind,
-                width_m: EXTENT_M,
-                height_m: EXTENT_M,
-                nx: n,
-                ny: n,
-                noise_sigma_m: SIGMA_M,
-                seed: SEED,
-            };
-            let g = spec.generate().unwrap();
+            let g = terraplan::bench::fit::scene_spec(kind, n).generate().unwrap();
             for tol in terraplan::bench::fit::tolerances(false) {
                 line(name, &g, tol);
             }

@@ -47,6 +47,11 @@ pub fn scenes(quick: bool) -> Vec<(&'static str, SyntheticKind, usize)> {
     }
 }
 
+/// The synthetic scene `kind` with `n` points per side, as the bench generates it.
+pub fn scene_spec(kind: SyntheticKind, n: usize) -> SyntheticSpec {
+    SyntheticSpec { kind, width_m: EXTENT_M, height_m: EXTENT_M, nx: n, ny: n, noise_sigma_m: SIGMA_M, seed: SEED }
+}
+
 /// Tolerances E the bench fits with.
 pub fn tolerances(quick: bool) -> Vec<f64> {
     if quick { vec![1.0] } else { vec![0.5, 0.75, 1.0, 1.5, 2.0] }
@@ -219,16 +224,7 @@ pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
     csv.push_str(COLUMNS);
     csv.push('\n');
     for (name, kind, n) in scenes(quick) {
-        let spec = SyntheticSpec {
-            kind,
-            width_m: EXTENT_M,
-            height_m: EXTENT_M,
-            nx: n,
-            ny: n,
-            noise_sigma_m: SIGMA_M,
-            seed: SEED,
-        };
-        let g = spec.generate()?;
+        let g = scene_spec(kind, n).generate()?;
         dump_grid(&grids, name, &g, Some(SIGMA_M))?;
         // (label, options): the defaults at every E, and at E = 1 m without the guarantee and the
         // paper's Algorithm 3 literally.

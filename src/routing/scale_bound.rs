@@ -131,19 +131,7 @@ pub fn radial_lagrangian(
     max_iters: usize,
     deadline: Instant,
 ) -> RadialBound {
-    radial_from(
-        inst,
-        allow_empty,
-        route_bound,
-        upper,
-        stop_above,
-        max_iters,
-        deadline,
-        &mut None,
-        COPY_MAX,
-        &StepRule::default(),
-        0.0,
-    )
+    radial_lagrangian_rule(inst, allow_empty, route_bound, upper, stop_above, max_iters, deadline, &StepRule::default())
 }
 
 /// The subgradient's step rule: Polyak steps μ (target − value) / ‖d‖² along the direction d (the
