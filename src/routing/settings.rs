@@ -193,7 +193,7 @@ impl Default for SolverSettings {
             bisection_probe: ProbeModel::MinSum,
             sparse_above: 250,
             neighbours: 12,
-            colgen_share: 0.6,
+            colgen_share: 0.9,
             colgen_max_waypoints: 150,
             colgen_branch: true,
             colgen_sr_cuts: 64,
