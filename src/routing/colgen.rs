@@ -1127,10 +1127,20 @@ impl<'a> Colgen<'a> {
         // both are ignored), each a Pareto front in (length ↑, prize ↑)
         let (key, cs) = if heuristic { (0, 0) } else { (lab.mem, lab.cs) };
         let groups = &mut at[lab.node as usize];
-        for g in groups.iter() {
+        let mut own: Option<usize> = None;
+        for (gi, g) in groups.iter().enumerate() {
             if g.mem & !key == 0 {
-                let p = g.front.partition_point(|&o| arena[o as usize].len <= lab.len);
-                if p > 0 && arena[g.front[p - 1] as usize].prize - cuts.sum(g.cs & !cs) >= lab.prize {
+                if g.mem == key && g.cs == cs {
+                    own = Some(gi);
+                }
+                // the front's prizes rise with its lengths: its best label no longer than `lab`
+                // is the last of those; the ends of the front decide most groups at once
+                let (Some(first), Some(last)) = (g.front.first(), g.front.last()) else { continue };
+                if first.len > lab.len || last.prize < lab.prize {
+                    continue;
+                }
+                let p = g.front.partition_point(|e| e.len <= lab.len);
+                if g.front[p - 1].prize - cuts.sum(g.cs & !cs) >= lab.prize {
                     return;
                 }
             }
@@ -1138,25 +1148,33 @@ impl<'a> Colgen<'a> {
         for g in groups.iter_mut() {
             if key & !g.mem == 0 {
                 // the new label dominates the longer, poorer labels of every group it is a subset of
+                let (Some(first), Some(last)) = (g.front.first(), g.front.last()) else { continue };
+                if last.len < lab.len || first.prize > lab.prize {
+                    continue;
+                }
                 let bar = lab.prize - cuts.sum(cs & !g.cs);
-                let p = g.front.partition_point(|&o| arena[o as usize].len < lab.len);
+                let p = g.front.partition_point(|e| e.len < lab.len);
                 let mut q = p;
-                while q < g.front.len() && arena[g.front[q] as usize].prize <= bar {
-                    dead[g.front[q] as usize] = true;
+                while q < g.front.len() && g.front[q].prize <= bar {
+                    dead[g.front[q].id as usize] = true;
                     q += 1;
                 }
-                g.front.drain(p..q);
+                if q > p {
+                    g.front.drain(p..q);
+                }
             }
         }
         let id = arena.len() as u32;
         arena.push(lab);
         dead.push(false);
-        match groups.iter_mut().find(|g| g.mem == key && g.cs == cs) {
-            Some(g) => {
-                let p = g.front.partition_point(|&o| arena[o as usize].len <= lab.len);
-                g.front.insert(p, id);
+        let entry = Entry { len: lab.len, prize: lab.prize, id };
+        match own {
+            Some(gi) => {
+                let g = &mut groups[gi];
+                let p = g.front.partition_point(|e| e.len <= lab.len);
+                g.front.insert(p, entry);
             }
-            None => groups.push(Group { mem: key, cs, front: vec![id] }),
+            None => groups.push(Group { mem: key, cs, front: vec![entry] }),
         }
         heap.push(HeapItem(OrdF(lab.len), id));
     }
@@ -1212,7 +1230,16 @@ fn route_value(nodes: &[usize], pi_rows: &[f64], cuts: &Cuts) -> f64 {
 struct Group {
     mem: u32,
     cs: u64,
-    front: Vec<u32>,
+    front: Vec<Entry>,
+}
+
+/// A label of a [`Group`]'s front, with its length and prize beside its arena index (the
+/// dominance tests read them without a look-up in the arena).
+#[derive(Debug, Clone, Copy)]
+struct Entry {
+    len: f64,
+    prize: f64,
+    id: u32,
 }
 
 /// Solves the restricted master; puts the model back for more columns; returns z, the duals (the
@@ -1625,7 +1652,9 @@ mod tests {
 
     /// The root LP at one route bound of a saved instance, with and without subset-row cuts (a
     /// measurement, not a check): `COLGEN_INSTANCE=results/san_diego/instance_vertical.json
-    /// COLGEN_V=4066.19 cargo test --lib measure_cuts -- --ignored --nocapture`.
+    /// COLGEN_V=4066.19 cargo test --lib measure_cuts -- --ignored --nocapture`; `COLGEN_CUTS=64`
+    /// (or 0) runs only that cut cap, `COLGEN_NG` sets the ng-neighbourhood (12), `COLGEN_SECS` the
+    /// time limit (120).
     #[test]
     #[ignore]
     fn measure_cuts() {
@@ -1633,8 +1662,13 @@ mod tests {
         let inst = Instance::load_json(std::path::Path::new(&path)).unwrap();
         let v: f64 = std::env::var("COLGEN_V").ok().and_then(|s| s.parse().ok()).unwrap_or(4066.19);
         let secs: u64 = std::env::var("COLGEN_SECS").ok().and_then(|s| s.parse().ok()).unwrap_or(120);
-        for cuts in [0, MAX_CUTS] {
-            let o = ColgenOpts { sr_cuts: cuts, ..Default::default() };
+        let which: Vec<usize> = match std::env::var("COLGEN_CUTS") {
+            Ok(c) => vec![c.parse().unwrap()],
+            Err(_) => vec![0, MAX_CUTS],
+        };
+        for cuts in which {
+            let ng: usize = std::env::var("COLGEN_NG").ok().and_then(|s| s.parse().ok()).unwrap_or(12);
+            let o = ColgenOpts { sr_cuts: cuts, ng_size: ng, ..Default::default() };
             let mut cg = Colgen::new(&inst, &o);
             let t = Instant::now();
             let lp = cg.node_lp(v, &Forbidden::none(inst.n() + 1), t + std::time::Duration::from_secs(secs));
