@@ -27,6 +27,13 @@ pub fn write_json<T: serde::Serialize + ?Sized>(path: &Path, value: &T) -> Resul
     write_atomic(path, text.as_bytes())
 }
 
+/// Writes `value` as one line of JSON, atomically: for the large arrays of numbers (the flown
+/// paths), which pretty-printing writes one number per line at three times the size.
+pub fn write_json_compact<T: serde::Serialize + ?Sized>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_string(value).map_err(|e| Error::parse(path, e.to_string()))?;
+    write_atomic(path, text.as_bytes())
+}
+
 /// Reads JSON from `path`; errors name the file.
 pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;

@@ -11,7 +11,7 @@ use super::results::{
     VariantResult, ViewSafety,
 };
 use crate::export::geo::GeoRef;
-use crate::io::{Staging, write_atomic, write_json};
+use crate::io::{Staging, write_atomic, write_json, write_json_compact};
 use crate::mission::area::{Polygon, read_polygon_file};
 use crate::mission::clearance::{Envelope, OnViolation, RawTerrain, SafetySettings};
 use crate::mission::endurance::Endurance;
@@ -797,7 +797,7 @@ fn solve_variants(
         );
         write_json(&dir.join(format!("routes_{}.json", v.as_str())), &r)?;
         write_atomic(&dir.join(format!("routes_{}.csv", v.as_str())), routes_csv(inst, &r.routes).as_bytes())?;
-        write_json(
+        write_json_compact(
             &dir.join(format!("flight_{}.json", v.as_str())),
             &FlightFile { variant: v.as_str().to_string(), view: v.view(), routes: flights.clone() },
         )?;

@@ -113,10 +113,8 @@ pub struct SolverSettings {
     pub seed: u64,
     /// HiGHS presolve on/off.
     pub presolve: bool,
-    /// Presolve for the min-max model (and its bisection probes), overriding `presolve` there.
-    /// On the two-index min-max model of some instances HiGHS's presolve runs for the whole time
-    /// limit and never reaches the root LP (seen on point_loma_srtm, normal view: no bound after
-    /// 120 s with presolve, a 2.97 % gap in 90 s without).
+    /// Presolve for the min-max model (and its min-max bisection probes); off unless set (see
+    /// [`SolverSettings::minmax_presolve`]).
     pub presolve_minmax: Option<bool>,
     pub formulation: Formulation,
     pub warm_start: WarmStart,
@@ -204,6 +202,15 @@ impl Default for SolverSettings {
 }
 
 impl SolverSettings {
+    /// Whether HiGHS presolves the two-index min-max model: `presolve_minmax`, off when unset. On
+    /// that model HiGHS's presolve can run far past its time limit without reaching the root LP,
+    /// and the time limit is a promise: on san_diego, normal view, it took 92 s where 15 s were
+    /// left (a 300 s run ended at 376.6 s), and on point_loma_srtm, normal view, the whole 120 s
+    /// (no bound; a 2.97 % gap in 90 s without it).
+    pub fn minmax_presolve(&self) -> bool {
+        self.presolve_minmax.unwrap_or(false)
+    }
+
     /// These settings with `KEY=VALUE` overrides applied (VALUE a TOML value; a bare word is read
     /// as a string), validated. Unknown keys and wrongly typed values are refused by name.
     pub fn with_overrides(&self, pairs: &[String]) -> Result<Self> {
@@ -308,5 +315,15 @@ mod tests {
         let e = base.with_overrides(&["threads=0".into()]).unwrap_err().to_string();
         assert!(e.contains("threads"), "{e}");
         assert!(base.with_overrides(&["threads".into()]).is_err());
+    }
+
+    #[test]
+    fn minmax_presolve_is_off_unless_set() {
+        let base = SolverSettings::default();
+        assert!(base.presolve);
+        assert!(!base.minmax_presolve());
+        for (set, want) in [("presolve_minmax=true", true), ("presolve_minmax=false", false)] {
+            assert_eq!(base.with_overrides(&[set.into()]).unwrap().minmax_presolve(), want, "{set}");
+        }
     }
 }

@@ -600,7 +600,7 @@ fn run_main(
     let t_highs = clock.elapsed();
     let mut main_opts = run_opts(settings, clock.highs_limit(f64::INFINITY));
     if objective == Objective::MinMax {
-        main_opts.presolve = settings.presolve_minmax.unwrap_or(settings.presolve);
+        main_opts.presolve = settings.minmax_presolve();
     }
     let out = milp::run(pb, start.as_deref(), &main_opts)?;
     res.status = out.status;
@@ -762,7 +762,7 @@ impl Bisection {
             seed: settings.seed,
             presolve: match self.model {
                 ProbeModel::MinSum => settings.presolve,
-                ProbeModel::MinMax => settings.presolve_minmax.unwrap_or(settings.presolve),
+                ProbeModel::MinMax => settings.minmax_presolve(),
             },
             log_file: None,
         };
