@@ -1159,9 +1159,7 @@ impl<'a> Colgen<'a> {
                     dead[g.front[q].id as usize] = true;
                     q += 1;
                 }
-                if q > p {
-                    g.front.drain(p..q);
-                }
+                g.front.drain(p..q);
             }
         }
         let id = arena.len() as u32;
@@ -1441,6 +1439,16 @@ impl Completion {
 mod tests {
     use super::*;
 
+    /// The tests' random stream: Knuth's 64-bit linear congruential generator from `seed`, each
+    /// call the next state.
+    fn lcg(seed: u64) -> impl FnMut() -> u64 {
+        let mut rng = seed;
+        move || {
+            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            rng
+        }
+    }
+
     /// The most Σ π over elementary routes ≤ v, by enumerating every sequence (n ≤ 8).
     fn brute_price(inst: &Instance, pi: &[f64], v: f64, fb: &Forbidden) -> f64 {
         fn go(inst: &Instance, pi: &[f64], v: f64, fb: &Forbidden, path: &mut Vec<usize>, len: f64, best: &mut f64) {
@@ -1467,11 +1475,8 @@ mod tests {
     /// and make Farley's bound wrong.
     #[test]
     fn exact_pricing_matches_enumeration() {
-        let mut rng = 12345u64;
-        let mut next = || {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (rng >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut step = lcg(12345u64);
+        let mut next = || (step() >> 11) as f64 / (1u64 << 53) as f64;
         for case in 0..30 {
             let n = 5 + case % 4;
             let pts: Vec<[f64; 3]> = (0..n).map(|_| [800.0 * next(), 800.0 * next(), 50.0 * next()]).collect();
@@ -1517,11 +1522,8 @@ mod tests {
     /// be too low, and Farley's bound wrong), one that never merged them would still be right.
     #[test]
     fn pricing_with_cuts_matches_enumeration() {
-        let mut rng = 777u64;
-        let mut next = || {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (rng >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut step = lcg(777u64);
+        let mut next = || (step() >> 11) as f64 / (1u64 << 53) as f64;
         let mut cut_bites = 0;
         for case in 0..40 {
             let n = 5 + case % 4;
@@ -1602,11 +1604,8 @@ mod tests {
     /// waypoint outside the memory; so every cut holds for every partition into elementary routes.
     #[test]
     fn limited_memory_coefficients_are_at_most_the_subset_row_ones() {
-        let mut rng = 99u64;
-        let mut next = |k: usize| {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            ((rng >> 33) as usize) % k
-        };
+        let mut step = lcg(99);
+        let mut next = |k: usize| ((step() >> 33) as usize) % k;
         for _ in 0..2000 {
             let n = 8;
             let set = [1, 2, 3];
@@ -1666,8 +1665,8 @@ mod tests {
             Ok(c) => vec![c.parse().unwrap()],
             Err(_) => vec![0, MAX_CUTS],
         };
+        let ng: usize = std::env::var("COLGEN_NG").ok().and_then(|s| s.parse().ok()).unwrap_or(12);
         for cuts in which {
-            let ng: usize = std::env::var("COLGEN_NG").ok().and_then(|s| s.parse().ok()).unwrap_or(12);
             let o = ColgenOpts { sr_cuts: cuts, ng_size: ng, ..Default::default() };
             let mut cg = Colgen::new(&inst, &o);
             let t = Instant::now();
