@@ -571,7 +571,8 @@ fn reported_bounds_never_exceed_the_optimum() {
 
 /// Above `sparse_above` waypoints the model keeps nearest-neighbour edges only: its optimum is
 /// reported as restricted (not proven for the instance) unless a valid bound closes the gap, its
-/// infeasibility as restricted, and HiGHS's bound of it is never the reported bound.
+/// infeasibility as restricted, and HiGHS's bound of it is never the reported bound unless the
+/// edge pricing's certificate caps it.
 #[test]
 fn restricted_models_never_claim_proofs_for_the_instance() {
     let inst = tiny(8, 2, 77, 1e3);
@@ -598,6 +599,67 @@ fn restricted_models_never_claim_proofs_for_the_instance() {
     assert!(r.infeasibility.is_none() || !r.infeasibility.as_deref().unwrap().contains("proved"));
     let full = solve(&inst, Objective::MinSum, &exact(Formulation::TwoCommodity, WarmStart::None)).unwrap();
     assert_eq!(full.status, SolveStatus::Optimal);
+}
+
+/// The edge pricing (src/routing/edge_pricing.rs) makes a restricted min-sum model's bound a bound
+/// of the instance: on 50 random instances (n = 6–9, 1–3 UAVs, D binding or loose) kept to their
+/// 2 nearest edges per waypoint, the reported bound is never above the brute-force optimum, the
+/// LP bound from the duals is below it too, "optimal" is claimed only at the optimum, and the
+/// certificate proves at least half of them; with and without the heuristic's start (whose edges
+/// the restricted model keeps), the latter with 1 or 2 nearest edges.
+#[test]
+fn edge_pricing_certifies_restricted_bounds_against_brute_force() {
+    for warm in [WarmStart::Heuristic, WarmStart::None] {
+        let (mut certified, mut proven, mut restricted_worse, mut feasible) = (0, 0, 0, 0);
+        for seed in 0..50u64 {
+            let n = 6 + (seed % 4) as usize;
+            let m = 1 + (seed % 3) as usize;
+            let frac = [1e3, 0.7, 0.55][(seed / 3 % 3) as usize];
+            let inst = tiny(n, m, 500 + seed, frac);
+            let Some(opt) = brute_force(&inst, Objective::MinSum, true) else {
+                continue;
+            };
+            let k = if warm == WarmStart::Heuristic { 2 } else { 1 + (seed % 2) as usize };
+            let s = SolverSettings { sparse_above: 3, neighbours: k, ..exact(Formulation::TwoCommodity, warm) };
+            let r = solve(&inst, Objective::MinSum, &s).unwrap();
+            assert!(r.restricted_edges.is_some());
+            let what = format!(
+                "{warm} seed {seed} (n {n}, m {m}, D ×{frac}): opt {opt:.3}, {} {:?} {:?}",
+                r.status, r.bound, r.edge_pricing
+            );
+            if let Some(b) = r.bound {
+                assert!(b <= opt * (1.0 + 1e-9), "{what}");
+            }
+            if let Some(lp) = r.lower_bounds.edge_lp_m {
+                assert!(lp <= opt * (1.0 + 1e-9), "{what}");
+            }
+            if r.status == SolveStatus::Optimal {
+                assert!(r.objective_value.unwrap() <= opt * (1.0 + 1e-6), "{what}");
+                proven += 1;
+            }
+            if r.status.has_solution() {
+                assert!(r.checked, "{what}");
+                if r.objective_value.unwrap() > opt * (1.0 + 1e-6) {
+                    restricted_worse += 1;
+                    assert_ne!(r.status, SolveStatus::Optimal, "{what}");
+                }
+            }
+            certified += r.edge_pricing.is_some() as usize;
+            feasible += 1;
+        }
+        println!(
+            "{warm}: {feasible} feasible, certified {certified}, proven {proven}, restricted above the optimum {restricted_worse}"
+        );
+        assert!(feasible >= 30, "{feasible}");
+        if warm == WarmStart::Heuristic {
+            // the heuristic's edges keep the restricted LP feasible
+            assert_eq!(certified, feasible);
+        } else {
+            // one nearest edge leaves some restricted LPs infeasible: no certificate there
+            assert!(certified >= feasible / 2, "{certified} of {feasible}");
+        }
+        assert!(2 * proven >= feasible, "{proven} of {feasible}");
+    }
 }
 
 /// `time_limit_s` is the wall clock of the whole solve (heuristics, bound solves, probes and

@@ -38,14 +38,36 @@ struct Rows {
     size: ModelSize,
     /// LP relaxation: "binary" columns become continuous in [0, 1].
     relax: bool,
+    /// The model's data as handed to HiGHS, when kept (for a dual bound from any duals).
+    record: Option<LpData>,
+}
+
+/// A model's costs, bounds and matrix, column j and row r numbered as HiGHS numbers them.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct LpData {
+    pub cost: Vec<f64>,
+    pub col_lo: Vec<f64>,
+    pub col_hi: Vec<f64>,
+    pub row_lo: Vec<f64>,
+    pub row_hi: Vec<f64>,
+    /// (row, column, coefficient)
+    pub entries: Vec<(u32, u32, f64)>,
 }
 
 impl Rows {
     fn new() -> Self {
-        Rows { pb: RowProblem::new(), size: ModelSize::default(), relax: false }
+        Rows { pb: RowProblem::new(), size: ModelSize::default(), relax: false, record: None }
+    }
+    fn note_col(&mut self, cost: f64, lo: f64, hi: f64) {
+        if let Some(d) = self.record.as_mut() {
+            d.cost.push(cost);
+            d.col_lo.push(lo);
+            d.col_hi.push(hi);
+        }
     }
     fn binary(&mut self, cost: f64) -> Col {
         self.size.cols += 1;
+        self.note_col(cost, 0.0, 1.0);
         if self.relax {
             return self.pb.add_column(cost, 0.0..=1.0);
         }
@@ -54,12 +76,21 @@ impl Rows {
     }
     fn cont(&mut self, cost: f64, lo: f64, hi: f64) -> Col {
         self.size.cols += 1;
+        self.note_col(cost, lo, hi);
         self.pb.add_column(cost, lo..=hi)
     }
-    fn row(&mut self, lo: f64, hi: f64, terms: &[(Col, f64)]) {
+    /// Adds a row and returns its index.
+    fn row(&mut self, lo: f64, hi: f64, terms: &[(Col, f64)]) -> usize {
+        let r = self.size.rows;
+        if let Some(d) = self.record.as_mut() {
+            d.row_lo.push(lo);
+            d.row_hi.push(hi);
+            d.entries.extend(terms.iter().map(|&(c, a)| (r as u32, c.index() as u32, a)));
+        }
         self.size.rows += 1;
         self.size.nonzeros += terms.len();
         self.pb.add_row(lo..=hi, terms);
+        r
     }
 }
 
@@ -179,6 +210,7 @@ pub(crate) fn build_paper(inst: &Instance, obj: Objective, allow_empty: bool, sy
 }
 
 /// Options of the two-index model.
+#[derive(Clone)]
 pub(crate) struct TwoIndexOpts {
     /// Route bound used for arc elimination and the flow bounds: D, or for min-max the smaller of
     /// D and a known solution's longest route (no better solution has a longer route).
@@ -238,6 +270,11 @@ impl EdgeSet {
     /// Whether edge {i, j} is in the model (always for the depot, 0, and the end copy ≥ size).
     pub(crate) fn has(&self, i: usize, j: usize) -> bool {
         i == 0 || j == 0 || i >= self.size || j >= self.size || self.keep[i * self.size + j]
+    }
+    /// Keeps edge {i, j} too.
+    pub(crate) fn insert(&mut self, i: usize, j: usize) {
+        self.keep[i * self.size + j] = true;
+        self.keep[j * self.size + i] = true;
     }
     /// Number of waypoint–waypoint edges kept.
     pub(crate) fn count(&self) -> usize {
@@ -379,6 +416,36 @@ pub(crate) fn build_two_index(inst: &Instance, obj: Objective, o: &TwoIndexOpts)
 /// through the depot, each ≤ R (a route may run 0 → … → 0 only with length exactly R, or
 /// n+1 → … → n+1; both are valid routes and are read back as such).
 pub(crate) fn build_two_commodity(inst: &Instance, o: &TwoIndexOpts) -> (RowProblem, Built) {
+    let (r, built, _) = two_commodity_rows(inst, o, false);
+    (r.pb, built)
+}
+
+/// Where the rows that a waypoint–waypoint edge {i, j} of the two-commodity model enters, beyond
+/// its own five, are (row indices of [`LpData`]): what pricing an edge left out of a restricted
+/// model needs.
+#[derive(Debug, Clone)]
+pub(crate) struct EdgeRows {
+    /// x(δ(j)) = 2, per node (`usize::MAX` for the depots).
+    pub degree: Vec<usize>,
+    /// Σ_h (f_jh − f_hj) − Σ_h d_jh x_jh = 0, per node (`usize::MAX` for the depots).
+    pub conservation: Vec<usize>,
+    /// Σ d x ≤ cap, when the model has it.
+    pub total_cap: Option<usize>,
+    /// x(δ(S)) ≥ 2: the row and the membership of S, per cut.
+    pub cuts: Vec<(usize, Vec<bool>)>,
+}
+
+/// The two-commodity LP relaxation with its data kept, and its edge rows (for
+/// [`super::edge_pricing`]).
+pub(crate) fn two_commodity_lp(inst: &Instance, o: &TwoIndexOpts) -> (RowProblem, Built, LpData, EdgeRows) {
+    let mut o = o.clone();
+    o.relax = true;
+    let (mut r, built, rows) = two_commodity_rows(inst, &o, true);
+    let data = r.record.take().unwrap_or_default();
+    (r.pb, built, data, rows)
+}
+
+fn two_commodity_rows(inst: &Instance, o: &TwoIndexOpts, record: bool) -> (Rows, Built, EdgeRows) {
     let n = inst.n();
     let m = inst.fleet.uavs;
     let end = n + 1;
@@ -386,6 +453,15 @@ pub(crate) fn build_two_commodity(inst: &Instance, o: &TwoIndexOpts) -> (RowProb
     let d = |i: usize, j: usize| inst.d(if i == end { 0 } else { i }, if j == end { 0 } else { j });
     let mut r = Rows::new();
     r.relax = o.relax;
+    if record {
+        r.record = Some(LpData::default());
+    }
+    let mut er = EdgeRows {
+        degree: vec![usize::MAX; end + 1],
+        conservation: vec![usize::MAX; end + 1],
+        total_cap: None,
+        cuts: Vec::new(),
+    };
     let mut arcs = Vec::new();
     // edges {i, j}, i < j, over 0..=n+1 without {0, n+1}
     let mut edges: Vec<(usize, usize, Col)> = Vec::new();
@@ -427,14 +503,14 @@ pub(crate) fn build_two_commodity(inst: &Instance, o: &TwoIndexOpts) -> (RowProb
     }
     for j in 1..=n {
         let t: Vec<(Col, f64)> = incident[j].iter().map(|&(e, _)| (edges[e].2, 1.0)).collect();
-        r.row(2.0, 2.0, &t);
+        er.degree[j] = r.row(2.0, 2.0, &t);
         let mut t: Vec<(Col, f64)> = Vec::new();
         for &(e, h) in &incident[j] {
             t.push((flow(e, j), 1.0));
             t.push((flow(e, h), -1.0));
             t.push((edges[e].2, -d(j, h)));
         }
-        r.row(0.0, 0.0, &t);
+        er.conservation[j] = r.row(0.0, 0.0, &t);
     }
     let lo = if o.allow_empty { o.min_routes.min(m) as f64 } else { m as f64 };
     let start: Vec<(Col, f64)> = incident[0].iter().map(|&(e, _)| (edges[e].2, 1.0)).collect();
@@ -444,7 +520,7 @@ pub(crate) fn build_two_commodity(inst: &Instance, o: &TwoIndexOpts) -> (RowProb
     r.row(0.0, 0.0, &t);
     if let Some(cap) = o.total_cap {
         let t: Vec<(Col, f64)> = edges.iter().map(|&(i, j, x)| (x, d(i, j))).collect();
-        r.row(-INF, cap, &t);
+        er.total_cap = Some(r.row(-INF, cap, &t));
     }
     // subtour elimination x(δ(S)) ≥ 2 for the given waypoint sets
     let mut in_s = vec![false; end + 1];
@@ -458,12 +534,14 @@ pub(crate) fn build_two_commodity(inst: &Instance, o: &TwoIndexOpts) -> (RowProb
             .filter(|&(_, h)| !in_s[h])
             .map(|(e, _)| (edges[e].2, 1.0))
             .collect();
-        r.row(2.0, INF, &t);
+        let row = r.row(2.0, INF, &t);
+        er.cuts.push((row, in_s.clone()));
         for &v in set {
             in_s[v] = false;
         }
     }
-    (r.pb, Built { size: r.size, arcs, z: None, end, vehicles: 1, undirected: Some(big_r) })
+    let size = r.size;
+    (r, Built { size, arcs, z: None, end, vehicles: 1, undirected: Some(big_r) }, er)
 }
 
 /// Separates subtour elimination cuts x(δ⁺(S)) ≥ 1 (S a set of waypoints) at the root: solve the

@@ -8,6 +8,7 @@
 pub mod bounds;
 pub mod checker;
 pub mod colgen;
+pub mod edge_pricing;
 pub mod fleet;
 pub mod generate;
 pub mod heuristic;

@@ -161,6 +161,10 @@ pub struct LowerBounds {
     /// ([`super::scale_bound::minmax_bound`]), when computed.
     #[serde(default)]
     pub radial_longest_m: Option<f64>,
+    /// Min-sum: the LP bound of the full two-commodity model from the restricted model's duals
+    /// ([`super::edge_pricing`]), when computed.
+    #[serde(default)]
+    pub edge_lp_m: Option<f64>,
     /// The best of these and HiGHS's bound, for the objective solved.
     pub best: f64,
 }
@@ -258,6 +262,10 @@ pub struct SolveResult {
     /// Seconds of the radial bound stage ([`super::scale_bound`]), when it ran.
     #[serde(default)]
     pub radial_seconds: Option<f64>,
+    /// The restricted min-sum model's edge pricing and its certificate
+    /// ([`super::edge_pricing`]), when run.
+    #[serde(default)]
+    pub edge_pricing: Option<super::edge_pricing::EdgePricing>,
     /// Whether HiGHS accepted the heuristic start as feasible (when one was given).
     pub start_accepted: Option<bool>,
     pub routes: Vec<Route>,

@@ -42,6 +42,10 @@ fn heuristic_share(inst: &Instance, objective: Objective, settings: &SolverSetti
         HEURISTIC_SHARE_LARGE[1]
     }
 }
+/// The share of the time left that the restricted min-sum model's edge pricing may take, and its
+/// most LP solves.
+const EDGE_PRICING_SHARE: f64 = 0.6;
+const EDGE_PRICING_ROUNDS: usize = 6;
 /// Seconds kept back from HiGHS's time limit for reading its solution and checking the routes.
 const FINISH_MARGIN_S: f64 = 0.25;
 
@@ -157,8 +161,15 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
     res.model = built.size;
     run_main(inst, objective, settings, &mut res, (pb, built), heur.as_ref(), &clock)?;
     if res.restricted_edges.is_some() {
-        // the restricted model's proofs are not proofs for the instance
-        res.bound = None;
+        // the restricted model's proofs are not proofs for the instance, unless the edge pricing's
+        // certificate makes them so: every route set using an edge left out costs at least
+        // `outside_bound`, every other one is the restricted model's
+        let certified = res.edge_pricing.as_ref().and_then(|p| {
+            lb.edge_lp_m = Some(p.lp_bound);
+            res.bound.filter(|b| b.is_finite()).map(|b| b.min(p.outside_bound).max(p.lp_bound))
+        });
+        res.bound = certified;
+        res.bound_source = certified.map(|_| "restricted_highs+edge_pricing".into());
         res.gap = None;
         res.status = match res.status {
             SolveStatus::Optimal => SolveStatus::RestrictedOptimal,
@@ -206,6 +217,7 @@ fn initial_bounds(inst: &Instance, objective: Objective) -> LowerBounds {
         colgen_m: None,
         radial_total_m: None,
         radial_longest_m: None,
+        edge_lp_m: None,
         best: 0.0,
     }
 }
@@ -248,6 +260,7 @@ fn empty_result(inst: &Instance, objective: Objective, settings: &SolverSettings
         colgen_seconds: None,
         colgen_incumbent: None,
         radial_seconds: None,
+        edge_pricing: None,
         start_accepted: None,
         routes: Vec::new(),
         checked: false,
@@ -569,6 +582,19 @@ fn main_model(
                 res.sec_lp_bound = lp;
                 o.cuts = cuts;
                 res.sec_seconds = t.elapsed().as_secs_f64();
+            }
+            if objective == Objective::MinSum && settings.formulation == Formulation::TwoCommodity && o.edges.is_some()
+            {
+                // the restricted model's bound becomes the instance's through the LP's duals
+                let want = clock.highs_limit(EDGE_PRICING_SHARE * clock.left());
+                let deadline = Instant::now() + std::time::Duration::from_secs_f64(want);
+                if let Some((grown, p)) =
+                    super::edge_pricing::price_edges(inst, &o, settings.threads, deadline, EDGE_PRICING_ROUNDS)
+                {
+                    res.restricted_edges = Some(grown.count());
+                    o.edges = Some(grown);
+                    res.edge_pricing = Some(p);
+                }
             }
             build_flow_model(inst, objective, settings.formulation, &o)
         }
@@ -981,6 +1007,9 @@ fn best_bound(res: &mut SolveResult, lb: &mut LowerBounds) {
             }
             if let Some(b) = lb.radial_total_m {
                 cands.push((b, "radial_lagrangian"));
+            }
+            if let Some(b) = lb.edge_lp_m {
+                cands.push((b, "edge_priced_lp"));
             }
         }
         Objective::MinMax => {
