@@ -662,6 +662,27 @@ fn edge_pricing_certifies_restricted_bounds_against_brute_force() {
     }
 }
 
+/// Min-max bisection after the column-generation bound: with less than 30 s left no HiGHS probe
+/// starts (HiGHS overran such probes' limits by up to 19 s and they found nothing), so the column
+/// generation takes that time too; without the column generation the probes run as before.
+#[test]
+fn no_bisection_probe_starts_short_of_time_after_column_generation() {
+    let inst = random_instance(40, 2500.0, 3, 1e9, 31).unwrap();
+    let base = SolverSettings { time_limit_s: 8.0, formulation: Formulation::Bisection, ..SolverSettings::default() };
+    let t = std::time::Instant::now();
+    let r = solve(&inst, Objective::MinMax, &base).unwrap();
+    let wall = t.elapsed().as_secs_f64();
+    assert!(!r.colgen.is_empty());
+    assert!(r.bisection.is_empty(), "{:?}", r.bisection);
+    assert!(r.checked && r.status.has_solution(), "{}", r.status);
+    assert!(wall <= 8.0 * 1.05 + 2.0, "{wall:.1} s");
+    let s = SolverSettings { colgen_share: 0.0, ..base };
+    let r = solve(&inst, Objective::MinMax, &s).unwrap();
+    assert!(r.colgen.is_empty());
+    assert!(!r.bisection.is_empty() || r.status == SolveStatus::Optimal, "{}", r.status);
+    assert!(r.checked);
+}
+
 /// `time_limit_s` is the wall clock of the whole solve (heuristics, bound solves, probes and
 /// HiGHS): a 3 s limit on 150 waypoints, both objectives, ends within 5 % + 2 s. A stage without a
 /// clock would run for its own limit (the heuristic's alone is 60 s).

@@ -404,6 +404,9 @@ struct Colgen<'a> {
     ng_pos: Vec<i8>,
     /// The duals of the last master solved: the rows' π (n of them), then the cuts' penalties.
     last_pi: Option<Vec<f64>>,
+    /// The last master duals of a root LP (no forbidden arc): the first stability centre of the
+    /// next root LP, at a nearby v.
+    root_pi: Option<Vec<f64>>,
     /// Limited-memory subset-row cuts, each over three waypoints: valid for every partition into
     /// elementary routes, at every v and every node, so they are kept for the whole search.
     cuts: Vec<Cut>,
@@ -558,6 +561,7 @@ impl<'a> Colgen<'a> {
             ng,
             ng_pos,
             last_pi: None,
+            root_pi: None,
             cuts: Vec::new(),
             cuts_on: o.sr_cuts > 0,
             cuts_tailed: false,
@@ -741,7 +745,9 @@ impl<'a> Colgen<'a> {
         let mut scanned = 0usize;
         let mut best_lb: f64 = 0.0;
         let mut iterations = 0;
-        let mut sep: Option<Vec<f64>> = None;
+        // a root LP starts its smoothing from the last root LP's duals (a nearby v: near its optimum)
+        let mut sep: Option<Vec<f64>> =
+            if fb.any { None } else { self.root_pi.clone().filter(|p| p.len() == n + self.cuts.len()) };
         // the LP's value where the last cuts were added
         let mut cut_at: Option<f64> = None;
         loop {
@@ -774,6 +780,9 @@ impl<'a> Colgen<'a> {
             };
             iterations += 1;
             self.last_pi = Some(duals.clone());
+            if !fb.any {
+                self.root_pi = Some(duals.clone());
+            }
             // price on smoothed duals (fewer iterations), keeping the columns that price out on
             // the master's own; on a mispricing the master's duals, then the exact labelling
             let center = match sep.take() {

@@ -269,7 +269,9 @@ fn solve_lp(pb: highs::RowProblem, threads: usize, time_limit_s: f64) -> Option<
     let status = solved.status();
     let sol = solved.get_solution();
     let y = sol.dual_rows().to_vec();
-    if y.is_empty() || !matches!(status, HighsModelStatus::Optimal | HighsModelStatus::ReachedTimeLimit) {
+    // the certificate holds for any finite duals, so any status that leaves some will do (an
+    // infeasible restricted LP leaves none worth having)
+    if y.is_empty() || y.iter().any(|v| !v.is_finite()) || status == HighsModelStatus::Infeasible {
         return None;
     }
     Some((format!("{status:?}"), solved.objective_value(), y))

@@ -42,6 +42,8 @@ fn heuristic_share(inst: &Instance, objective: Objective, settings: &SolverSetti
         HEURISTIC_SHARE_LARGE[1]
     }
 }
+/// The least time left for the bisection's HiGHS probes after the column-generation bound.
+const MIN_PROBES_S: f64 = 30.0;
 /// The share of the time left that the restricted min-sum model's edge pricing may take, and its
 /// most LP solves.
 const EDGE_PRICING_SHARE: f64 = 0.6;
@@ -425,7 +427,14 @@ fn colgen_stage(
         sr_cuts: settings.colgen_sr_cuts,
         ..Default::default()
     };
-    let deadline = t0 + std::time::Duration::from_secs_f64((settings.colgen_share * clock.left()).clamp(0.0, 1e6));
+    let left = clock.left();
+    let mut share_s = settings.colgen_share * left;
+    if settings.formulation == Formulation::Bisection && left - share_s < MIN_PROBES_S {
+        // the HiGHS probes would not run after it (see `bisection`): its time goes to the column
+        // generation too, less a twentieth for the pool's incumbent
+        share_s = share_s.max(0.95 * left);
+    }
+    let deadline = t0 + std::time::Duration::from_secs_f64(share_s.clamp(0.0, 1e6));
     let out = colgen::lower_bound(inst, lo, hi, &start, &opts, deadline);
     lb.colgen_m = Some(out.bound);
     res.colgen = out.steps;
@@ -910,9 +919,13 @@ fn bisection(
     // in its root node): the most any probe overran comes off the time of the next, and a probe
     // that could not end in time is not started
     let mut overrun: f64 = 0.0;
+    // after the column generation, probes with less than MIN_PROBES_S left are not started: none
+    // raised its bound or found routes in the scenario runs, and HiGHS overran such a probe's limit
+    // by up to 19 s (death_valley_srtm normal: 27.6 s on 8.5 s, the solve 315.8 s on 300 s)
+    let least = if res.colgen.is_empty() { 0.05 } else { MIN_PROBES_S };
     loop {
         let left = clock.highs_limit(f64::INFINITY) - overrun;
-        if left < 0.05 || b.proven_optimal {
+        if left < least || b.proven_optimal {
             break;
         }
         if b.best.is_some() && b.closed() {
