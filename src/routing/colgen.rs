@@ -596,7 +596,7 @@ impl<'a> Colgen<'a> {
             let v = 0.5 * (lo + hi);
             let price = self.price(&pi, v, deadline, false, &Forbidden::none(self.inst.n() + 1));
             let lb = if price.upper.is_finite() && price.upper > 0.0 { sum_pi / price.upper.max(1e-12) } else { 0.0 };
-            if lb > m * (1.0 + 1e-7) + 1e-7 {
+            if above(lb, m) {
                 lo = v;
             } else {
                 hi = v;
@@ -806,7 +806,7 @@ impl<'a> Colgen<'a> {
             if price.upper.is_finite() && price.upper > 0.0 {
                 best_lb = best_lb.max(dual_obj / price.upper.max(1.0));
             }
-            if best_lb > m * (1.0 + 1e-7) + 1e-7 {
+            if above(best_lb, m) {
                 return end(Verdict::Exceeds { routes_lb: best_lb }, iterations);
             }
             let mut added = 0;
@@ -830,7 +830,8 @@ impl<'a> Colgen<'a> {
                 }
                 let found: Vec<Cut> = if self.cuts_on
                     && !self.cuts_tailed
-                    && z <= m
+                    // not shown above m (a converged z of m + 4e-16 is m: cuts may raise it)
+                    && !above(z, m)
                     && self.cuts.len() < self.o.sr_cuts.min(MAX_CUTS)
                     && Instant::now() < deadline
                 {
@@ -1327,6 +1328,14 @@ const NEAR_REL: f64 = 0.01;
 /// A first test (near the incumbent) that ends undecided with Farley's bound under this share of m
 /// ends the search: seen on the normal-view scenario instances, where no later test decided either.
 const GIVE_UP_SHARE: f64 = 0.9;
+
+/// Whether a bound on the routes needed shows more than m: beyond the LP's rounding. The one test
+/// for Farley's bound, the dual bisection and whether cuts are worth separating (an exact `z <= m`
+/// there once skipped the cuts at z = 2.0000000000000004 with m = 2, and point_loma_cliffs lost its
+/// proof).
+fn above(z: f64, m: f64) -> bool {
+    z > m * (1.0 + 1e-7) + 1e-7
+}
 
 /// The cost of an artificial column, per waypoint of the instance (more than any real cover).
 const ARTIFICIAL_COST: f64 = 2.0;
