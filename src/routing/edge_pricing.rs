@@ -299,16 +299,12 @@ mod tests {
     }
 
     fn opts(inst: &Instance, edges: Option<EdgeSet>, cap: Option<f64>) -> TwoIndexOpts {
-        TwoIndexOpts {
-            route_bound: inst.fleet.route_bound_m,
-            min_routes: 1,
-            l_lower: 0.0,
-            allow_empty: true,
-            cuts: if inst.n() >= 4 { vec![vec![1, 2], vec![2, 3, 4]] } else { Vec::new() },
-            relax: true,
-            total_cap: cap,
-            edges: edges.map(Arc::new),
+        let mut o = TwoIndexOpts::lp(inst.fleet.route_bound_m, 1, edges.map(Arc::new));
+        if inst.n() >= 4 {
+            o.cuts = vec![vec![1, 2], vec![2, 3, 4]];
         }
+        o.total_cap = cap;
+        o
     }
 
     /// HiGHS's LP value of the model built with `o` (simplex, to optimality).
@@ -414,16 +410,8 @@ mod measure {
                 Instant::now() + std::time::Duration::from_secs(60),
             );
             let min_routes = ((lag.value / inst.fleet.route_bound_m) * (1.0 - tol::CEIL_REL)).ceil() as usize;
-            let o = TwoIndexOpts {
-                route_bound: inst.fleet.route_bound_m,
-                min_routes,
-                l_lower: 0.0,
-                allow_empty: true,
-                cuts: Vec::new(),
-                relax: true,
-                total_cap: None,
-                edges: Some(Arc::new(EdgeSet::nearest(&inst, 12, &[]))),
-            };
+            let edges = Some(Arc::new(EdgeSet::nearest(&inst, 12, &[])));
+            let o = TwoIndexOpts::lp(inst.fleet.route_bound_m, min_routes, edges);
             let t = Instant::now();
             let (pb, _, data, rows) = milp::two_commodity_lp(&inst, &o);
             let tb = t.elapsed().as_secs_f64();

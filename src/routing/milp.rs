@@ -231,6 +231,23 @@ pub(crate) struct TwoIndexOpts {
     pub edges: Option<std::sync::Arc<EdgeSet>>,
 }
 
+impl TwoIndexOpts {
+    /// The LP relaxation's options at route bound R, with empty routes allowed and nothing else
+    /// added (no cuts, no total cap, no l_lower).
+    pub(crate) fn lp(route_bound: f64, min_routes: usize, edges: Option<std::sync::Arc<EdgeSet>>) -> Self {
+        TwoIndexOpts {
+            route_bound,
+            min_routes,
+            l_lower: 0.0,
+            allow_empty: true,
+            cuts: Vec::new(),
+            relax: true,
+            total_cap: None,
+            edges,
+        }
+    }
+}
+
 /// A symmetric set of waypoint–waypoint edges over nodes 0..=n.
 #[derive(Debug, Clone)]
 pub(crate) struct EdgeSet {

@@ -595,16 +595,7 @@ mod tests {
         let min_routes = ((lag.value / inst.fleet.route_bound_m) * (1.0 - tol::CEIL_REL)).ceil() as usize;
         for k in [Some(12usize), None] {
             let edges = k.map(|k| std::sync::Arc::new(super::super::milp::EdgeSet::nearest(&inst, k, &[])));
-            let o = super::super::milp::TwoIndexOpts {
-                route_bound: inst.fleet.route_bound_m,
-                min_routes,
-                l_lower: 0.0,
-                allow_empty: true,
-                cuts: Vec::new(),
-                relax: true,
-                total_cap: None,
-                edges,
-            };
+            let o = super::super::milp::TwoIndexOpts::lp(inst.fleet.route_bound_m, min_routes, edges);
             let (pb, built) = super::super::milp::build_two_commodity(&inst, &o);
             let t = Instant::now();
             let mut model = pb.optimise(highs::Sense::Minimise);
