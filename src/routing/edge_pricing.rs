@@ -53,6 +53,9 @@ pub struct EdgePricing {
     pub outside_bound: f64,
     /// Edges outside the certified set with a negative reduced cost (0 when the LP converged).
     pub negative_left: usize,
+    /// Usable edges (in some route ≤ R) outside the certified set.
+    #[serde(default)]
+    pub left_out: usize,
     /// Waypoint–waypoint edges in the certified set, and how many the pricing added to it.
     pub edges: usize,
     pub added: usize,
@@ -95,14 +98,14 @@ pub(crate) fn price_edges(
         let Some((status, value, y)) = solve_lp(pb, threads, left) else {
             break;
         };
-        let cert = certificate(inst, &oe, &edges, &data, &rows, &y);
-        let mut neg: Vec<(f64, usize, usize)> =
-            cert.outside.iter().copied().filter(|&(c, _, _)| c < -NEG_TOL).collect();
+        let margin = (MARGIN_SHARE * edges.count() as f64).ceil() as usize;
+        let cert = certificate(inst, &oe, &edges, &data, &rows, &y, ADD_PER_ROUND.max(margin));
         let p = EdgePricing {
             lp_bound: cert.lp_bound,
             restricted_lp: value,
             outside_bound: cert.outside_bound,
-            negative_left: neg.len(),
+            negative_left: cert.negative,
+            left_out: cert.outside,
             edges: edges.count(),
             added,
             rounds: round,
@@ -118,28 +121,24 @@ pub(crate) fn price_edges(
             b.rounds = round;
             b.seconds = t0.elapsed().as_secs_f64();
         }
-        if neg.is_empty() {
+        if cert.negative == 0 {
             if margin_done {
                 break;
             }
             // converged: the cheapest edges left out next, so that the restricted MILP's bound is
             // the instance's up to their c̄ (outside_bound rises to the LP plus the next one's)
             margin_done = true;
-            let mut pos: Vec<(f64, usize, usize)> = cert.outside.clone();
-            let k = (MARGIN_SHARE * edges.count() as f64).ceil() as usize;
-            if k == 0 || pos.is_empty() {
+            if margin == 0 || cert.cheapest.is_empty() {
                 break;
             }
-            let k = k.min(pos.len());
-            pos.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0).then((a.1, a.2).cmp(&(b.1, b.2))));
-            for &(_, i, j) in &pos[..k] {
+            for &(_, i, j) in cert.cheapest.iter().take(margin) {
                 edges.insert(i, j);
                 added += 1;
             }
             continue;
         }
-        neg.sort_by(|a, b| a.0.total_cmp(&b.0).then((a.1, a.2).cmp(&(b.1, b.2))));
-        for &(_, i, j) in neg.iter().take(ADD_PER_ROUND) {
+        // the most negative first (`cheapest` is ascending)
+        for &(_, i, j) in cert.cheapest.iter().filter(|e| e.0 < -NEG_TOL).take(ADD_PER_ROUND) {
             edges.insert(i, j);
             added += 1;
         }
@@ -154,12 +153,17 @@ const NEG_TOL: f64 = 1e-6;
 pub(crate) struct Certificate {
     pub lp_bound: f64,
     pub outside_bound: f64,
-    /// (c̄_e, i, j) for every usable edge {i, j}, i < j, left out of the model.
-    pub outside: Vec<(f64, usize, usize)>,
+    /// The `keep` usable edges left out with the least c̄ (the negative ones first), as (c̄_e, i,
+    /// j), i < j, ascending: all that the pricing adds from, in memory O(keep) at any n.
+    pub cheapest: Vec<(f64, usize, usize)>,
+    /// Usable edges left out, and how many of them have c̄_e < 0.
+    pub outside: usize,
+    pub negative: usize,
 }
 
 /// The bound of the module docs from duals `y` (any values; those of the wrong sign for a row's
-/// infinite side count as 0) of the LP `data` built with `o` (whose edges are `edges`).
+/// infinite side count as 0) of the LP `data` built with `o` (whose edges are `edges`), keeping
+/// the `keep` edges left out with the least c̄.
 pub(crate) fn certificate(
     inst: &Instance,
     o: &TwoIndexOpts,
@@ -167,6 +171,7 @@ pub(crate) fn certificate(
     data: &LpData,
     rows: &EdgeRows,
     y: &[f64],
+    keep: usize,
 ) -> Certificate {
     let nr = data.row_lo.len();
     let y: Vec<f64> = (0..nr)
@@ -202,7 +207,10 @@ pub(crate) fn certificate(
     let big_r = o.route_bound;
     let yr = |r: usize| if r == usize::MAX { 0.0 } else { y[r] };
     let cap = o.total_cap.map(|_| rows.total_cap.map_or(0.0, yr)).unwrap_or(0.0);
-    let mut outside = Vec::new();
+    let mut cheapest: Vec<(f64, usize, usize)> = Vec::new();
+    let by_cost =
+        |a: &(f64, usize, usize), b: &(f64, usize, usize)| a.0.total_cmp(&b.0).then((a.1, a.2).cmp(&(b.1, b.2)));
+    let (mut outside, mut negative) = (0usize, 0usize);
     let (mut neg, mut least_pos) = (0.0, f64::INFINITY);
     for i in 1..=n {
         for j in i + 1..=n {
@@ -234,7 +242,15 @@ pub(crate) fn certificate(
             } else {
                 least_pos = least_pos.min(c);
             }
-            outside.push((c, i, j));
+            outside += 1;
+            negative += (c < -NEG_TOL) as usize;
+            if keep > 0 {
+                cheapest.push((c, i, j));
+                if cheapest.len() >= keep.saturating_mul(4).max(1024) {
+                    cheapest.select_nth_unstable_by(keep - 1, by_cost);
+                    cheapest.truncate(keep);
+                }
+            }
         }
     }
     // rounding in sums of this many terms
@@ -242,7 +258,9 @@ pub(crate) fn certificate(
     let lp_bound = base + neg - slack;
     // a solution using an edge left out pays its c̄ on top of the negative ones (or nothing more
     // when that edge's c̄ is itself negative)
-    let least = if outside.is_empty() {
+    cheapest.sort_by(by_cost);
+    cheapest.truncate(keep);
+    let least = if outside == 0 {
         f64::INFINITY
     } else if neg < 0.0 {
         0.0
@@ -250,7 +268,7 @@ pub(crate) fn certificate(
         least_pos
     };
     let outside_bound = lp_bound + least;
-    Certificate { lp_bound, outside_bound, outside }
+    Certificate { lp_bound, outside_bound, cheapest, outside, negative }
 }
 
 /// HiGHS's interior point on the LP (no crossover: its duals are all the bound needs), within
@@ -331,8 +349,8 @@ mod tests {
             let value = lp_value(&inst, &o);
             let (pb, _, data, rows) = milp::two_commodity_lp(&inst, &o);
             let (_, _, y) = solve_lp(pb, 1, 60.0).unwrap();
-            let c = certificate(&inst, &o, &all, &data, &rows, &y);
-            assert!(c.outside.is_empty());
+            let c = certificate(&inst, &o, &all, &data, &rows, &y, 10);
+            assert!(c.outside == 0 && c.cheapest.is_empty());
             assert!(c.lp_bound <= value + 1e-6 * value, "seed {seed}: {} > LP {value}", c.lp_bound);
             assert!(c.lp_bound >= value * (1.0 - 1e-5), "seed {seed}: {} far below LP {value}", c.lp_bound);
             assert_eq!(c.outside_bound, f64::INFINITY);
@@ -360,7 +378,7 @@ mod tests {
             let oe = opts(&inst, Some(EdgeSet::nearest(&inst, 2, &[])), cap);
             let (_, _, data, rows) = milp::two_commodity_lp(&inst, &oe);
             let zero = vec![0.0; data.row_lo.len()];
-            let c = certificate(&inst, &oe, oe.edges.as_ref().unwrap(), &data, &rows, &zero);
+            let c = certificate(&inst, &oe, oe.edges.as_ref().unwrap(), &data, &rows, &zero, 0);
             assert!(c.lp_bound <= full + 1e-6, "seed {seed}: zero duals {} > {full}", c.lp_bound);
         }
     }
@@ -378,7 +396,9 @@ mod tests {
             let (_, _, y) = solve_lp(pb, 1, 60.0).unwrap();
             for _ in 0..20 {
                 let yp: Vec<f64> = y.iter().map(|v| v + 200.0 * (next() - 0.5)).collect();
-                let c = certificate(&inst, &o, o.edges.as_ref().unwrap(), &data, &rows, &yp);
+                let c = certificate(&inst, &o, o.edges.as_ref().unwrap(), &data, &rows, &yp, 3);
+                assert!(c.cheapest.len() <= 3 && c.cheapest.windows(2).all(|w| w[0].0 <= w[1].0));
+                assert!(c.negative <= c.outside);
                 assert!(c.lp_bound <= full * (1.0 + 1e-7), "seed {seed}: {} > {full}", c.lp_bound);
             }
         }
@@ -417,17 +437,17 @@ mod measure {
             let tb = t.elapsed().as_secs_f64();
             let (st, val, y) = solve_lp(pb, 1, 300.0).unwrap();
             let tl = t.elapsed().as_secs_f64() - tb;
-            let c = certificate(&inst, &o, o.edges.as_ref().unwrap(), &data, &rows, &y);
+            let c = certificate(&inst, &o, o.edges.as_ref().unwrap(), &data, &rows, &y, usize::MAX);
             let tc = t.elapsed().as_secs_f64() - tb - tl;
             let counts: Vec<String> = [0.0, 5.0, 10.0, 20.0, 50.0, 100.0, 200.0, 500.0]
                 .iter()
-                .map(|&th| format!("<{th}: {}", c.outside.iter().filter(|e| e.0 < th).count()))
+                .map(|&th| format!("<{th}: {}", c.cheapest.iter().filter(|e| e.0 < th).count()))
                 .collect();
             println!(
                 "{name}: build {tb:.2} s, LP {st} {val:.1} in {tl:.2} s, certificate {tc:.2} s: lp_bound {:.1}, outside {:.1}, {} outside edges; {}",
                 c.lp_bound,
                 c.outside_bound,
-                c.outside.len(),
+                c.outside,
                 counts.join(", ")
             );
             let t = Instant::now();

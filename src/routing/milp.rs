@@ -231,6 +231,7 @@ pub(crate) struct TwoIndexOpts {
     pub edges: Option<std::sync::Arc<EdgeSet>>,
 }
 
+#[cfg(test)]
 impl TwoIndexOpts {
     /// The LP relaxation's options at route bound R, with empty routes allowed and nothing else
     /// added (no cuts, no total cap, no l_lower).
