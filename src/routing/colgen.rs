@@ -1454,12 +1454,12 @@ impl Completion {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     /// The tests' random stream: Knuth's 64-bit linear congruential generator from `seed`, each
     /// call the next state.
-    fn lcg(seed: u64) -> impl FnMut() -> u64 {
+    pub(crate) fn lcg(seed: u64) -> impl FnMut() -> u64 {
         let mut rng = seed;
         move || {
             rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);

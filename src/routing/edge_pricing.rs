@@ -73,8 +73,8 @@ const MARGIN_SHARE: f64 = 0.05;
 
 /// Prices the edges of `inst` left out of `o.edges` on the restricted LP's duals, adding those that
 /// price out, for at most `max_rounds` LP solves or until `deadline`. Returns the edge set (a
-/// superset of `o.edges`) and the certificate of the last LP solved; `None` when `o.edges` is
-/// `None` or no LP could be solved in time.
+/// superset of `o.edges`) and the certificate kept (the last round's, unless its LP bound fell);
+/// `None` when `o.edges` is `None` or no LP could be solved in time.
 pub(crate) fn price_edges(
     inst: &Instance,
     o: &TwoIndexOpts,
@@ -300,12 +300,10 @@ mod tests {
     use super::*;
     use crate::routing::Fleet;
 
+    /// Uniform in [0, 1) from the colgen tests' random stream.
     fn lcg(seed: u64) -> impl FnMut() -> f64 {
-        let mut rng = seed;
-        move || {
-            rng = rng.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (rng >> 11) as f64 / (1u64 << 53) as f64
-        }
+        let mut step = crate::routing::colgen::tests::lcg(seed);
+        move || (step() >> 11) as f64 / (1u64 << 53) as f64
     }
 
     fn random(n: usize, seed: u64, d_frac: f64) -> Instance {

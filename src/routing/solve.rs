@@ -166,10 +166,11 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         // the restricted model's proofs are not proofs for the instance, unless the edge pricing's
         // certificate makes them so: every route set using an edge left out costs at least
         // `outside_bound`, every other one is the restricted model's
-        let certified = res.edge_pricing.as_ref().and_then(|p| {
-            lb.edge_lp_m = Some(p.lp_bound);
-            res.bound.filter(|b| b.is_finite()).map(|b| b.min(p.outside_bound).max(p.lp_bound))
-        });
+        lb.edge_lp_m = res.edge_pricing.as_ref().map(|p| p.lp_bound);
+        let certified = res
+            .edge_pricing
+            .as_ref()
+            .and_then(|p| res.bound.filter(|b| b.is_finite()).map(|b| b.min(p.outside_bound).max(p.lp_bound)));
         res.bound = certified;
         res.bound_source = certified.map(|_| "restricted_highs+edge_pricing".into());
         res.gap = None;
