@@ -11,7 +11,11 @@
 //! its ng-neighbourhood: a relaxation of elementary routes, so still a valid bound) by column
 //! generation: HiGHS solves the restricted master, and the pricing problem, max Σ_i a_ir π_i over
 //! R(v) for the master's duals π, is an orienteering problem solved exactly by ng-route labelling
-//! with a completion bound.
+//! with a completion bound. Where the distances are symmetric bit for bit and no arc is forbidden
+//! the labelling is bidirectional ([`Colgen::join`]): labels are extended only below v/2, and the
+//! routes are joined from a label and another read backwards, over the arc across the route's
+//! midpoint. Labels multiply with their length, so the two halves are far fewer than one whole
+//! (on san_diego vertical at v = 4,066, 116,000 labels in an exact pricing against 295,000).
 //!
 //! The bound never needs the LP to converge: for any duals π ≥ 0 and any upper bound P on the
 //! pricing maximum, π / P is feasible for the dual of the full LP, so z(v) ≥ Σ π / P (Farley's
@@ -59,6 +63,10 @@ pub struct ColgenOpts {
     /// The most subset-row cuts (over three waypoints) added to the master, at most [`MAX_CUTS`]; 0:
     /// none (the plain set-covering LP, as before).
     pub sr_cuts: usize,
+    /// Bidirectional labelling where the distances are exactly symmetric and no arc is forbidden:
+    /// labels are extended only up to v/2 and routes are joined from two of them (false: every
+    /// label is extended up to v, as before).
+    pub bidirectional: bool,
     pub threads: usize,
 }
 
@@ -73,6 +81,7 @@ impl Default for ColgenOpts {
             branch: true,
             smoothing: SMOOTHING,
             sr_cuts: MAX_CUTS,
+            bidirectional: true,
             threads: 1,
         }
     }
@@ -423,6 +432,9 @@ struct Colgen<'a> {
     /// successors); `all`: every waypoint.
     near: Vec<Vec<usize>>,
     all: Vec<usize>,
+    /// d(i, j) = d(j, i) bit for bit: a label read backwards is a path of the same length, so the
+    /// pricing may join two labels ([`ColgenOpts::bidirectional`]).
+    symmetric: bool,
 }
 
 /// Arcs a branch-and-price node forbids (i → j, depot 0), as a bitset.
@@ -569,6 +581,7 @@ impl<'a> Colgen<'a> {
             reach,
             near,
             all,
+            symmetric: (0..size).all(|i| (i + 1..size).all(|j| inst.d(i, j).to_bits() == inst.d(j, i).to_bits())),
         };
         for i in 1..=n {
             cg.add_column(vec![i]);
@@ -984,8 +997,13 @@ impl<'a> Colgen<'a> {
     /// Exact ng-route labelling for max Σ π − cut penalties over routes ≤ v (with a completion
     /// bound), returning the best routes with a value > 1 (negative reduced cost) and an upper bound
     /// on the maximum. `duals` holds the rows' π, then the penalties of the first cuts (none when it
-    /// holds n values). Routes using an arc of `fb` are left out.
+    /// holds n values). Routes using an arc of `fb` are left out. Bidirectional
+    /// ([`ColgenOpts::bidirectional`], [`Colgen::join`]) where the distances are symmetric and no arc
+    /// is forbidden.
     fn price(&self, duals: &[f64], v: f64, deadline: Instant, heuristic: bool, fb: &Forbidden) -> Pricing {
+        let bidir = self.o.bidirectional && self.symmetric && !fb.any;
+        // labels are extended only below half (the joins make the routes)
+        let half = if bidir { 0.5 * v } else { f64::INFINITY };
         let inst = self.inst;
         let n = inst.n();
         let size = n + 1;
@@ -1046,6 +1064,9 @@ impl<'a> Colgen<'a> {
                     found.push((lab.prize, id));
                 }
             }
+            if lab.len >= half {
+                continue;
+            }
             // the heuristic extends to the nearest waypoints only; the exact labelling to all
             let succ: &[usize] = if heuristic { &self.near[j] } else { &self.all };
             for &k in succ {
@@ -1079,8 +1100,19 @@ impl<'a> Colgen<'a> {
                 self.insert(new, heuristic, &cuts, &mut arena, &mut at, &mut dead, &mut heap);
             }
         }
+        let mut joined: Vec<(f64, u32, u32)> = Vec::new();
+        if bidir && !stopped {
+            stopped = self.join(v, heuristic, &cuts, &comp, &arena, &at, &dead, &mut best, &mut joined, deadline);
+        }
         let mut upper = best;
-        if stopped {
+        if stopped && bidir {
+            // every route's first half (or a label dominating it) is alive: it bounds the route
+            for (id, l) in arena.iter().enumerate().skip(1) {
+                if !dead[id] {
+                    upper = upper.max(l.prize + comp.bound(l.node as usize, v - l.len));
+                }
+            }
+        } else if stopped {
             for HeapItem(_, id) in heap.iter() {
                 let l = &arena[*id as usize];
                 if !dead[*id as usize] {
@@ -1093,30 +1125,211 @@ impl<'a> Colgen<'a> {
             upper = f64::INFINITY;
         }
         found.sort_by(|a, b| b.0.total_cmp(&a.0));
-        // the best ones, at most a few ending at each waypoint (the best routes are near copies)
+        joined.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        let path = |id: u32| {
+            let mut nodes = Vec::new();
+            let mut c = id;
+            while c != 0 {
+                nodes.push(arena[c as usize].node as usize);
+                c = arena[c as usize].parent;
+            }
+            nodes.reverse();
+            nodes
+        };
+        // the best ones of both lists, at most a few ending at each waypoint (the best routes are
+        // near copies); a joined route once (two splits may give it) and within v as summed
         let mut per_end = vec![0usize; size];
-        let mut picked = Vec::new();
-        for &(_, id) in &found {
-            let e = &mut per_end[arena[id as usize].node as usize];
-            if *e < PER_END && picked.len() < self.o.columns_per_pricing {
+        let mut routes: Vec<Vec<usize>> = Vec::new();
+        let mut taken: HashSet<Vec<usize>> = HashSet::new();
+        let (mut a, mut b) = (0, 0);
+        let mut from_joins = 0;
+        while routes.len() < self.o.columns_per_pricing && (a < found.len() || b < joined.len()) {
+            let from_join = !(b >= joined.len() || (a < found.len() && found[a].0 >= joined[b].0));
+            let nodes = if from_join {
+                b += 1;
+                let (_, x, y) = joined[b - 1];
+                let mut nodes = path(x);
+                nodes.extend(path(y).into_iter().rev());
+                if super::result::route_length(inst, &nodes) > v {
+                    continue;
+                }
+                nodes
+            } else {
+                a += 1;
+                path(found[a - 1].1)
+            };
+            let e = &mut per_end[*nodes.last().unwrap_or(&0)];
+            if *e < PER_END && taken.insert(nodes.clone()) {
                 *e += 1;
-                picked.push(id);
+                routes.push(nodes);
+                from_joins += usize::from(from_join);
             }
         }
-        let routes = picked
-            .into_iter()
-            .map(|id| {
-                let mut nodes = Vec::new();
-                let mut c = id;
-                while c != 0 {
-                    nodes.push(arena[c as usize].node as usize);
-                    c = arena[c as usize].parent;
-                }
-                nodes.reverse();
-                nodes
+        Pricing { upper, exact: !stopped && !heuristic, routes, joined: from_joins }
+    }
+
+    /// The joins of the bidirectional pricing (distances symmetric bit for bit, no arc forbidden).
+    /// A route 0 → … → i → j → … → 0 within v has an arc (i, j) over its midpoint: the part up to
+    /// i and the part from j, read backwards from the depot, are both at most v/2, so each is a label
+    /// of the labelling (which extends labels below v/2), or is dominated by one. The routes joined
+    /// from a label a at i and a label b at j, read backwards, with len a + d(i, j) + len b ≤ v,
+    /// len b ≤ len a ≤ v/2 and disjoint ng-memories, therefore hold every elementary route or its
+    /// reverse, the same column (with the two halves' dominating labels, one of the two orders has
+    /// the shorter half second); each is an ng-route (a waypoint it revisits too soon would be in
+    /// both memories). A join pays the
+    /// penalty of every cut whose set both ends have visited an odd number of times: the count
+    /// runs on across the arc. The best join's value into `best` (joins worth no more than it, or
+    /// than 1, are cut off: `best` is exact); those worth a column (value > 1, at most
+    /// `columns_per_pricing` of the best kept track of) into `joined` as (value, a, b). Whether the
+    /// deadline stopped it.
+    #[allow(clippy::too_many_arguments)]
+    fn join(
+        &self,
+        v: f64,
+        heuristic: bool,
+        cuts: &Cuts,
+        comp: &Completion,
+        arena: &[Label],
+        at: &[Vec<Group>],
+        dead: &[bool],
+        best: &mut f64,
+        joined: &mut Vec<(f64, u32, u32)>,
+        deadline: Instant,
+    ) -> bool {
+        let inst = self.inst;
+        let half = 0.5 * v;
+        // each node's groups by their best prize within v/2, best first (a front's prizes rise
+        // with its lengths): (prize, group, labels within v/2)
+        let by_prize: Vec<Vec<(f64, usize, usize)>> = at
+            .iter()
+            .map(|groups| {
+                let mut g: Vec<(f64, usize, usize)> = groups
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(gi, g)| {
+                        let p = g.front.partition_point(|e| e.len <= half);
+                        (p > 0).then(|| (g.front[p - 1].prize, gi, p))
+                    })
+                    .collect();
+                g.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+                g
             })
             .collect();
-        Pricing { upper, exact: !stopped && !heuristic, routes }
+        // each node's labels within v/2 by length, with the best prize up to each: (len, prize)
+        let reach_best: Vec<Vec<(f64, f64)>> = at
+            .iter()
+            .map(|groups| {
+                let mut e: Vec<(f64, f64)> = groups
+                    .iter()
+                    .flat_map(|g| g.front.iter().filter(|e| e.len <= half).map(|e| (e.len, e.prize)))
+                    .collect();
+                e.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let mut run = f64::NEG_INFINITY;
+                for x in e.iter_mut() {
+                    run = run.max(x.1);
+                    x.1 = run;
+                }
+                e
+            })
+            .collect();
+        // first halves, the most promising first
+        let mut firsts: Vec<(f64, u32)> = (1..arena.len())
+            .filter(|&id| !dead[id] && arena[id].len <= half)
+            .map(|id| {
+                let l = &arena[id];
+                (l.prize + comp.bound(l.node as usize, v - l.len), id as u32)
+            })
+            .collect();
+        firsts.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        let keep = JOIN_KEEP * self.o.columns_per_pricing.max(1);
+        // the values of the best `keep` columns so far (a min-heap)
+        let mut top: BinaryHeap<std::cmp::Reverse<OrdF>> = BinaryHeap::new();
+        for (count, &(ub, id)) in firsts.iter().enumerate() {
+            if count % 256 == 255 && Instant::now() >= deadline {
+                return true;
+            }
+            // below it a join can neither raise `best` nor make a column among the best kept
+            let cutoff = join_cutoff(&top, keep, *best);
+            if ub <= cutoff + 1e-12 {
+                break;
+            }
+            let a = &arena[id as usize];
+            let i = a.node as usize;
+            let succ: &[usize] = if heuristic { &self.near[i] } else { &self.all };
+            for &j in succ {
+                // a route and its reverse are the same column (length, Σ π and cut coefficients):
+                // the second half is the shorter one
+                let room = (v - a.len - inst.d(i, j)).min(a.len);
+                if room < 0.0 {
+                    continue;
+                }
+                let rb = &reach_best[j];
+                let r = rb.partition_point(|e| e.0 <= room);
+                if r == 0 {
+                    continue;
+                }
+                let mut cutoff = join_cutoff(&top, keep, *best);
+                if a.prize + rb[r - 1].1 <= cutoff + 1e-12 {
+                    continue;
+                }
+                // a's memory as positions in ng[j]: a label b at j shares no waypoint with it iff
+                // b.mem & mask = 0
+                let mask = self.memory_at(i, a.mem, j);
+                for &(gp, gi, p) in &by_prize[j] {
+                    if a.prize + gp <= cutoff + 1e-12 {
+                        break;
+                    }
+                    let g = &at[j][gi];
+                    // exact: one memory and cut state per group; the heuristic's one group holds
+                    // every memory, so its best few labels are tried
+                    if !heuristic && g.mem & mask != 0 {
+                        continue;
+                    }
+                    let q = g.front[..p].partition_point(|e| e.len <= room);
+                    if q == 0 {
+                        continue;
+                    }
+                    let tries = if heuristic { q.min(HEURISTIC_JOIN_TRIES) } else { 1 };
+                    for e in g.front[q - tries..q].iter().rev() {
+                        let b = &arena[e.id as usize];
+                        if b.mem & mask != 0 {
+                            continue;
+                        }
+                        let value = a.prize + e.prize - cuts.sum(a.cs & b.cs);
+                        if value > *best {
+                            *best = value;
+                        }
+                        if value > WORTH {
+                            joined.push((value, id, e.id));
+                            top.push(std::cmp::Reverse(OrdF(value)));
+                            if top.len() > keep {
+                                top.pop();
+                            }
+                        }
+                        cutoff = join_cutoff(&top, keep, *best);
+                        break;
+                    }
+                }
+            }
+        }
+        false
+    }
+
+    /// The ng-memory `mem_i` (positions in ng[i]) as positions in ng[j]: its waypoints that ng[j]
+    /// holds (a memory at j holds only those).
+    fn memory_at(&self, i: usize, mem_i: u32, j: usize) -> u32 {
+        let size = self.inst.n() + 1;
+        let mut mask = 0u32;
+        let mut bits = mem_i;
+        while bits != 0 {
+            let b = bits.trailing_zeros();
+            bits &= bits - 1;
+            let q = self.ng_pos[j * size + self.ng[i][b as usize]];
+            if q >= 0 {
+                mask |= 1u32 << q;
+            }
+        }
+        mask
     }
 
     /// Adds `lab` at its node unless a label there dominates it (no longer, no more ng-memory, and
@@ -1290,6 +1503,9 @@ struct Pricing {
     upper: f64,
     exact: bool,
     routes: Vec<Vec<usize>>,
+    /// How many of `routes` the bidirectional joins made (read by the tests).
+    #[cfg_attr(not(test), allow(dead_code))]
+    joined: usize,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -1320,6 +1536,17 @@ impl Ord for HeapItem {
 }
 #[derive(Debug, PartialEq, Clone, Copy)]
 struct OrdF(f64);
+impl Eq for OrdF {}
+impl PartialOrd for OrdF {
+    fn partial_cmp(&self, other: &Self) -> Option<Ordering> {
+        Some(self.cmp(other))
+    }
+}
+impl Ord for OrdF {
+    fn cmp(&self, other: &Self) -> Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
 
 /// The first test is just below the incumbent only when the bound is already this close (relative);
 /// otherwise bisection starts at the midpoint, where z(v) > m is quicker to show.
@@ -1342,6 +1569,27 @@ const ARTIFICIAL_COST: f64 = 2.0;
 
 /// Successors per waypoint in the heuristic pricing (its nearest waypoints).
 const HEURISTIC_SUCCESSORS: usize = 24;
+
+/// The heuristic pricing's joins try this many of the best labels within reach at a node (its
+/// dominance ignores memories, so the best may share a waypoint with the first half).
+const HEURISTIC_JOIN_TRIES: usize = 4;
+
+/// The least value of a column that prices out (reduced cost 1 − value < 0).
+const WORTH: f64 = 1.0 + 1e-9;
+
+/// Below this value a join can neither raise `best` (the maximum so far) nor make a column among
+/// the best `keep` (the values of those found so far in `top`): their least value once there are
+/// `keep`, [`WORTH`] before, and never above `best`, so the maximum stays exact.
+fn join_cutoff(top: &BinaryHeap<std::cmp::Reverse<OrdF>>, keep: usize, best: f64) -> f64 {
+    match top.peek() {
+        Some(std::cmp::Reverse(OrdF(k))) if top.len() >= keep => k.min(best),
+        _ => best.min(WORTH),
+    }
+}
+
+/// The joins keep track of this many times `columns_per_pricing` of their best routes (several
+/// end at one waypoint, or are one route from two splits, and only a few of each are taken).
+const JOIN_KEEP: usize = 4;
 
 /// Columns per pricing call that end at one waypoint.
 const PER_END: usize = 4;
@@ -1583,24 +1831,8 @@ pub(crate) mod tests {
             for frac in [0.5, 1.0, 1.6] {
                 let v = frac * 2.0 * (1..=n).map(|i| inst.d(0, i)).fold(0.0, f64::max);
                 // every elementary route ≤ v, by enumeration
-                let mut best = 0.0f64;
-                let mut best_plain = 0.0f64;
-                let mut stack: Vec<(Vec<usize>, f64)> = vec![(Vec::new(), 0.0)];
-                while let Some((path, len)) = stack.pop() {
-                    let last = *path.last().unwrap_or(&0);
-                    if !path.is_empty() && len + inst.d(last, 0) <= v {
-                        best = best.max(value(&path));
-                        best_plain = best_plain.max(path.iter().map(|&i| pi[i - 1]).sum());
-                    }
-                    for k in 1..=n {
-                        let l = len + inst.d(last, k);
-                        if !path.contains(&k) && l <= v {
-                            let mut p = path.clone();
-                            p.push(k);
-                            stack.push((p, l));
-                        }
-                    }
-                }
+                let best = best_elementary(&inst, v, &value);
+                let best_plain = best_elementary(&inst, v, |r: &[usize]| r.iter().map(|&i| pi[i - 1]).sum());
                 if best < best_plain - 1e-9 {
                     cut_bites += 1;
                 }
@@ -1613,6 +1845,104 @@ pub(crate) mod tests {
         }
         // the cuts changed the maximum often enough for the test to mean something
         assert!(cut_bites >= 20, "{cut_bites}");
+    }
+
+    /// The most `value` over the elementary routes ≤ v (0 for none), by enumeration.
+    fn best_elementary(inst: &Instance, v: f64, value: impl Fn(&[usize]) -> f64) -> f64 {
+        let mut best = 0.0f64;
+        let mut stack: Vec<(Vec<usize>, f64)> = vec![(Vec::new(), 0.0)];
+        while let Some((path, len)) = stack.pop() {
+            let last = *path.last().unwrap_or(&0);
+            if !path.is_empty() && len + inst.d(last, 0) <= v {
+                best = best.max(value(&path));
+            }
+            for k in 1..=inst.n() {
+                let l = len + inst.d(last, k);
+                if !path.contains(&k) && l <= v {
+                    let mut p = path.clone();
+                    p.push(k);
+                    stack.push((p, l));
+                }
+            }
+        }
+        best
+    }
+
+    /// The bidirectional pricing (labels to v/2, routes joined from two) against enumeration and
+    /// against the one-way labelling, with limited-memory cuts: never below the elementary maximum
+    /// (Farley's bound stays valid), never above the one-way ng-route maximum (its joins are
+    /// ng-routes), equal to the enumeration when the neighbourhoods hold every waypoint; every route
+    /// it returns is within v and prices out at its recomputed value. Dropping the cut penalty of a
+    /// join, or the length of its arc, fails it.
+    #[test]
+    fn bidirectional_pricing_matches_enumeration_and_the_one_way_labelling() {
+        let mut step = lcg(4242u64);
+        let mut next = || (step() >> 11) as f64 / (1u64 << 53) as f64;
+        let mut joined = 0;
+        for case in 0..40 {
+            let n = 6 + case % 3;
+            let pts: Vec<[f64; 3]> = (0..n).map(|_| [800.0 * next(), 800.0 * next(), 50.0 * next()]).collect();
+            let fleet = crate::routing::Fleet { uavs: 2, route_bound_m: 1e9, speed_mps: 10.0 };
+            let inst = Instance::new("b", [0.0, 0.0, 0.0], pts, (1..=n).collect(), fleet).unwrap();
+            let mut cuts = Vec::new();
+            let mut pens = Vec::new();
+            for _ in 0..case % 5 {
+                let mut set = [0usize; 3];
+                loop {
+                    for c in set.iter_mut() {
+                        *c = 1 + (next() * n as f64) as usize % n;
+                    }
+                    set.sort_unstable();
+                    if set[0] < set[1] && set[1] < set[2] {
+                        break;
+                    }
+                }
+                let full = next() < 0.3;
+                let memory: Vec<bool> = (0..=n).map(|i| set.contains(&i) || full || next() < 0.4).collect();
+                cuts.push(Cut { set, memory });
+                pens.push(1.5 * next());
+            }
+            let pi: Vec<f64> = (0..n).map(|_| 0.2 + next()).collect();
+            let mut duals = pi.clone();
+            duals.extend(&pens);
+            let value = |r: &[usize]| {
+                let mut val: f64 = r.iter().map(|&i| pi[i - 1]).sum();
+                for (cut, &p) in cuts.iter().zip(&pens) {
+                    val -= p * cut_coefficient(cut, r);
+                }
+                val
+            };
+            let far = Instant::now() + std::time::Duration::from_secs(60);
+            let none = Forbidden::none(n + 1);
+            for ng_size in [3, 12] {
+                let make = |bidirectional| {
+                    let mut cg = Colgen::new(&inst, &ColgenOpts { ng_size, bidirectional, ..Default::default() });
+                    cg.cuts = cuts.clone();
+                    cg
+                };
+                let (bi, one) = (make(true), make(false));
+                assert!(bi.symmetric);
+                for frac in [0.5, 1.0, 1.6] {
+                    let v = frac * 2.0 * (1..=n).map(|i| inst.d(0, i)).fold(0.0, f64::max);
+                    let best = best_elementary(&inst, v, value);
+                    let b = bi.price(&duals, v, far, false, &none);
+                    let o = one.price(&duals, v, far, false, &none);
+                    let what = format!("case {case} ng {ng_size} v {v:.1}: {} / {} / {best}", b.upper, o.upper);
+                    assert!(b.exact && o.exact, "{what}");
+                    assert!(b.upper >= best - 1e-9 && b.upper <= o.upper + 1e-9, "{what}");
+                    if ng_size >= n {
+                        assert!((b.upper - best).abs() <= 1e-9, "{what}");
+                    }
+                    for r in &b.routes {
+                        assert!(crate::routing::result::route_length(&inst, r) <= v, "{what}: {r:?} too long");
+                        assert!(value(r) > 1.0 + 1e-9 - 1e-12, "{what}: {r:?} does not price out");
+                    }
+                    joined += b.joined;
+                }
+            }
+        }
+        // the joins made routes often enough for the test to mean something
+        assert!(joined >= 100, "{joined}");
     }
 
     /// Three routes over pairs of three waypoints at ½ each cover every one of them once, and
@@ -1671,7 +2001,7 @@ pub(crate) mod tests {
     /// measurement, not a check): `COLGEN_INSTANCE=results/san_diego/instance_vertical.json
     /// COLGEN_V=4066.19 cargo test --lib measure_cuts -- --ignored --nocapture`; `COLGEN_CUTS=64`
     /// (or 0) runs only that cut cap, `COLGEN_NG` sets the ng-neighbourhood (12), `COLGEN_SECS` the
-    /// time limit (120).
+    /// time limit (120), `COLGEN_BIDIR=0` turns the bidirectional pricing off.
     #[test]
     #[ignore]
     fn measure_cuts() {
@@ -1684,8 +2014,9 @@ pub(crate) mod tests {
             Err(_) => vec![0, MAX_CUTS],
         };
         let ng: usize = std::env::var("COLGEN_NG").ok().and_then(|s| s.parse().ok()).unwrap_or(12);
+        let bidirectional = std::env::var("COLGEN_BIDIR").map_or(true, |s| s != "0");
         for cuts in which {
-            let o = ColgenOpts { sr_cuts: cuts, ng_size: ng, ..Default::default() };
+            let o = ColgenOpts { sr_cuts: cuts, ng_size: ng, bidirectional, ..Default::default() };
             let mut cg = Colgen::new(&inst, &o);
             let t = Instant::now();
             let lp = cg.node_lp(v, &Forbidden::none(inst.n() + 1), t + std::time::Duration::from_secs(secs));

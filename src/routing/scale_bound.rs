@@ -571,8 +571,11 @@ mod tests {
             }
             let inst = Instance::load_json(Path::new(&p)).unwrap();
             let (_, frt) = bounds::farthest_round_trip(&inst);
-            for iters in [300] {
-                let far = Instant::now() + std::time::Duration::from_secs(10);
+            let iters_env: Vec<usize> = std::env::var("MM_ITERS")
+                .map(|s| s.split(',').filter_map(|x| x.parse().ok()).collect())
+                .unwrap_or_else(|_| vec![300]);
+            for iters in iters_env {
+                let far = Instant::now() + std::time::Duration::from_secs(120);
                 let r = minmax_bound(&inst, true, frt, best, iters, far);
                 println!(
                     "{name}: best {best} frt {frt:.1} radial-minmax[{iters}] {:.1} gap {:.4} ({:.1} s) probes {:?}",

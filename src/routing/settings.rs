@@ -163,6 +163,9 @@ pub struct SolverSettings {
     /// Min-max: the most subset-row cuts (over three waypoints) the column-generation LP adds where
     /// it converges at a fractional solution, at most 64 (0 = none: the plain set-covering LP).
     pub colgen_sr_cuts: usize,
+    /// Min-max: the column generation's pricing joins two labels of length ≤ v/2 where the
+    /// distances are exactly symmetric and no arc is forbidden (false: labels run to v, as before).
+    pub colgen_bidirectional: bool,
     /// Above this many waypoints the radial bound stage runs ([`super::scale_bound`]: the forest
     /// bound with nested depot cuts, which prices in the deadheading D forces), after the
     /// heuristic, with at most `radial_share` of the time left (0 = skip).
@@ -195,6 +198,7 @@ impl Default for SolverSettings {
             colgen_max_waypoints: 150,
             colgen_branch: true,
             colgen_sr_cuts: 64,
+            colgen_bidirectional: true,
             radial_above: 250,
             radial_share: 0.3,
         }

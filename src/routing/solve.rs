@@ -426,6 +426,7 @@ fn colgen_stage(
         prove_rel: (0.9 * settings.mip_rel_gap).max(1e-9),
         branch: settings.colgen_branch,
         sr_cuts: settings.colgen_sr_cuts,
+        bidirectional: settings.colgen_bidirectional,
         ..Default::default()
     };
     let left = clock.left();
