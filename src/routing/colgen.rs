@@ -11,11 +11,12 @@
 //! its ng-neighbourhood: a relaxation of elementary routes, so still a valid bound) by column
 //! generation: HiGHS solves the restricted master, and the pricing problem, max Σ_i a_ir π_i over
 //! R(v) for the master's duals π, is an orienteering problem solved exactly by ng-route labelling
-//! with a completion bound. Where the distances are symmetric bit for bit and no arc is forbidden
-//! the labelling is bidirectional ([`Colgen::join`]): labels are extended only below v/2, and the
-//! routes are joined from a label and another read backwards, over the arc across the route's
-//! midpoint. Labels multiply with their length, so the two halves are far fewer than one whole
-//! (on san_diego vertical at v = 4,066, 116,000 labels in an exact pricing against 295,000).
+//! with a completion bound. Where the distances are symmetric bit for bit the labelling is
+//! bidirectional ([`Colgen::join`]): labels are extended only below v/2, and the routes are joined
+//! from a label and another read backwards (of a second labelling on the reversed arcs where
+//! branch-and-price forbids arcs), over the arc across the route's midpoint. Labels multiply with
+//! their length, so the two halves are far fewer than one whole (on san_diego vertical at
+//! v = 4,066, 116,000 labels in an exact pricing against 295,000).
 //!
 //! The bound never needs the LP to converge: for any duals π ≥ 0 and any upper bound P on the
 //! pricing maximum, π / P is feasible for the dual of the full LP, so z(v) ≥ Σ π / P (Farley's
@@ -63,9 +64,9 @@ pub struct ColgenOpts {
     /// The most subset-row cuts (over three waypoints) added to the master, at most [`MAX_CUTS`]; 0:
     /// none (the plain set-covering LP, as before).
     pub sr_cuts: usize,
-    /// Bidirectional labelling where the distances are exactly symmetric and no arc is forbidden:
-    /// labels are extended only up to v/2 and routes are joined from two of them (false: every
-    /// label is extended up to v, as before).
+    /// Bidirectional labelling where the distances are exactly symmetric: labels are extended only
+    /// up to v/2 and routes are joined from two of them (false: every label is extended up to v,
+    /// as before).
     pub bidirectional: bool,
     pub threads: usize,
 }
@@ -428,6 +429,8 @@ struct Colgen<'a> {
     /// inequality); `reach[k]`: the shortest round trip through k.
     ret: Vec<f64>,
     reach: Vec<f64>,
+    /// `lead[k]`: the shortest path from the depot to k (the backward labelling's `ret`).
+    lead: Vec<f64>,
     /// `near[j]`: the [`HEURISTIC_SUCCESSORS`] waypoints nearest j (the heuristic pricing's
     /// successors); `all`: every waypoint.
     near: Vec<Vec<usize>>,
@@ -556,6 +559,7 @@ impl<'a> Colgen<'a> {
         let sp = shortest_paths(inst);
         let ret: Vec<f64> = (0..size).map(|k| sp[k * size]).collect();
         let reach: Vec<f64> = (0..size).map(|k| sp[k] + sp[k * size]).collect();
+        let lead: Vec<f64> = (0..size).map(|k| sp[k]).collect();
         let all: Vec<usize> = (1..=n).collect();
         let near: Vec<Vec<usize>> = (0..size)
             .map(|j| {
@@ -579,6 +583,7 @@ impl<'a> Colgen<'a> {
             cuts_tailed: false,
             ret,
             reach,
+            lead,
             near,
             all,
             symmetric: (0..size).all(|i| (i + 1..size).all(|j| inst.d(i, j).to_bits() == inst.d(j, i).to_bits())),
@@ -998,10 +1003,11 @@ impl<'a> Colgen<'a> {
     /// bound), returning the best routes with a value > 1 (negative reduced cost) and an upper bound
     /// on the maximum. `duals` holds the rows' π, then the penalties of the first cuts (none when it
     /// holds n values). Routes using an arc of `fb` are left out. Bidirectional
-    /// ([`ColgenOpts::bidirectional`], [`Colgen::join`]) where the distances are symmetric and no arc
-    /// is forbidden.
+    /// ([`ColgenOpts::bidirectional`], [`Colgen::join`]) where the distances are symmetric: with no
+    /// arc forbidden one labelling serves both halves, otherwise a second one runs on the reversed
+    /// arcs.
     fn price(&self, duals: &[f64], v: f64, deadline: Instant, heuristic: bool, fb: &Forbidden) -> Pricing {
-        let bidir = self.o.bidirectional && self.symmetric && !fb.any;
+        let bidir = self.o.bidirectional && self.symmetric;
         // labels are extended only below half (the joins make the routes)
         let half = if bidir { 0.5 * v } else { f64::INFINITY };
         let inst = self.inst;
@@ -1016,10 +1022,6 @@ impl<'a> Colgen<'a> {
         // lower a route's value, so a bound on Σ π bounds it
         let comp =
             Completion::new(inst, &pi, v, if heuristic { COMPLETION_OPS / 8 } else { COMPLETION_OPS }, &self.ng_pos);
-        let mut arena: Vec<Label> = vec![Label { node: 0, parent: u32::MAX, len: 0.0, prize: 0.0, mem: 0, cs: 0 }];
-        let mut at: Vec<Vec<Group>> = (0..size).map(|_| Vec::new()).collect();
-        let mut dead: Vec<bool> = vec![false];
-        let mut heap = BinaryHeap::new();
         // the pool's best route within v is a lower bound on the maximum: prune against it from
         // the start (labels grow by length, so completed routes come late)
         let mut best = self
@@ -1028,14 +1030,122 @@ impl<'a> Colgen<'a> {
             .filter(|c| c.length <= v && fb.allows(&c.nodes))
             .map(|c| route_value(&c.nodes, &duals[..n], &cuts))
             .fold(0.0f64, f64::max);
+        let run = |backward: bool, best: &mut f64| {
+            self.label(&pi, &cuts, &comp, v, half, heuristic, fb, backward, best, deadline)
+        };
+        let fwd = run(false, &mut best);
+        let bwd = (bidir && fb.any && !fwd.stopped).then(|| run(true, &mut best));
+        let mut stopped = fwd.stopped || bwd.as_ref().is_some_and(|b| b.stopped);
+        let mut joined: Vec<(f64, u32, u32)> = Vec::new();
+        if bidir && !stopped {
+            let second = bwd.as_ref().unwrap_or(&fwd);
+            stopped = self.join(v, heuristic, &cuts, &comp, &fwd, second, fb, &mut best, &mut joined, deadline);
+        }
+        let mut upper = best;
+        if stopped && bidir {
+            // every route's two halves (or labels dominating them) are alive: either bounds it
+            for side in std::iter::once(&fwd).chain(bwd.as_ref()) {
+                for (id, l) in side.arena.iter().enumerate().skip(1) {
+                    if !side.dead[id] {
+                        upper = upper.max(l.prize + comp.bound(l.node as usize, v - l.len));
+                    }
+                }
+            }
+        } else if stopped {
+            for HeapItem(_, id) in fwd.heap.iter() {
+                let l = &fwd.arena[*id as usize];
+                if !fwd.dead[*id as usize] {
+                    upper = upper.max(l.prize + comp.bound(l.node as usize, v - l.len));
+                }
+            }
+        }
+        if heuristic || (stopped && !comp.valid) {
+            // a relaxed dominance bounds nothing, nor a stopped search without a completion bound
+            upper = f64::INFINITY;
+        }
+        // every candidate by value: a forward label closed, a backward one closed (its path read
+        // backwards), or a join
+        #[derive(Clone, Copy)]
+        enum Cand {
+            Closed(u32),
+            ClosedBack(u32),
+            Joined(u32, u32),
+        }
+        let mut cands: Vec<(f64, Cand)> = fwd.found.iter().map(|&(val, id)| (val, Cand::Closed(id))).collect();
+        if let Some(b) = &bwd {
+            cands.extend(b.found.iter().map(|&(val, id)| (val, Cand::ClosedBack(id))));
+        }
+        cands.extend(joined.iter().map(|&(val, x, y)| (val, Cand::Joined(x, y))));
+        cands.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let second = bwd.as_ref().unwrap_or(&fwd);
+        // the best ones, at most a few ending at each waypoint (the best routes are near copies);
+        // a joined route once (two splits may give it) and within v as summed
+        let mut per_end = vec![0usize; size];
+        let mut routes: Vec<Vec<usize>> = Vec::new();
+        let mut taken: HashSet<Vec<usize>> = HashSet::new();
+        let mut from_joins = 0;
+        for &(_, cand) in &cands {
+            if routes.len() >= self.o.columns_per_pricing {
+                break;
+            }
+            let nodes = match cand {
+                Cand::Closed(id) => fwd.path(id),
+                Cand::ClosedBack(id) => second.path(id).into_iter().rev().collect(),
+                Cand::Joined(x, y) => {
+                    let mut nodes = fwd.path(x);
+                    nodes.extend(second.path(y).into_iter().rev());
+                    if super::result::route_length(inst, &nodes) > v {
+                        continue;
+                    }
+                    nodes
+                }
+            };
+            let e = &mut per_end[*nodes.last().unwrap_or(&0)];
+            if *e < PER_END && taken.insert(nodes.clone()) {
+                *e += 1;
+                routes.push(nodes);
+                from_joins += usize::from(matches!(cand, Cand::Joined(..)));
+            }
+        }
+        Pricing { upper, exact: !stopped && !heuristic, routes, joined: from_joins }
+    }
+
+    /// One labelling of [`Colgen::price`], from the depot, extending labels below `half` (to v
+    /// without the joins). `backward`: on the reversed arcs (a label's path, read backwards, ends at
+    /// the depot), for the second halves when arcs are forbidden. The best closed route's value
+    /// into `best`.
+    #[allow(clippy::too_many_arguments)]
+    fn label(
+        &self,
+        pi: &[f64],
+        cuts: &Cuts,
+        comp: &Completion,
+        v: f64,
+        half: f64,
+        heuristic: bool,
+        fb: &Forbidden,
+        backward: bool,
+        best: &mut f64,
+        deadline: Instant,
+    ) -> Side {
+        let inst = self.inst;
+        let n = inst.n();
+        let size = n + 1;
+        // the arc a → b as the route uses it, and the shortest way on from k to the route's end
+        let forbidden = |a: usize, b: usize| if backward { fb.has(b, a) } else { fb.has(a, b) };
+        let ret = if backward { &self.lead } else { &self.ret };
+        let mut arena: Vec<Label> = vec![Label { node: 0, parent: u32::MAX, len: 0.0, prize: 0.0, mem: 0, cs: 0 }];
+        let mut at: Vec<Vec<Group>> = (0..size).map(|_| Vec::new()).collect();
+        let mut dead: Vec<bool> = vec![false];
+        let mut heap = BinaryHeap::new();
         let mut found: Vec<(f64, u32)> = Vec::new();
         // first legs from the depot
         for k in 1..=n {
             let len = inst.d(0, k);
-            if !fb.has(0, k) && len + self.ret[k] <= v {
+            if !forbidden(0, k) && len + ret[k] <= v {
                 let mem = 1u32 << self.ng_pos[k * size + k];
                 let lab = Label { node: k as u16, parent: 0, len, prize: pi[k], mem, cs: cuts.member[k] };
-                self.insert(lab, heuristic, &cuts, &mut arena, &mut at, &mut dead, &mut heap);
+                self.insert(lab, heuristic, cuts, &mut arena, &mut at, &mut dead, &mut heap);
             }
         }
         let mut stopped = false;
@@ -1052,15 +1162,15 @@ impl<'a> Colgen<'a> {
             }
             let lab = arena[id as usize];
             let j = lab.node as usize;
-            if lab.prize + comp.bound(j, v - lab.len) <= best + 1e-12 {
+            if lab.prize + comp.bound(j, v - lab.len) <= *best + 1e-12 {
                 continue;
             }
             // close the route here
-            if !fb.has(j, 0) && lab.len + inst.d(j, 0) <= v {
-                if lab.prize > best {
-                    best = lab.prize;
+            if !forbidden(j, 0) && lab.len + inst.d(j, 0) <= v {
+                if lab.prize > *best {
+                    *best = lab.prize;
                 }
-                if lab.prize > 1.0 + 1e-9 {
+                if lab.prize > WORTH {
                     found.push((lab.prize, id));
                 }
             }
@@ -1071,19 +1181,18 @@ impl<'a> Colgen<'a> {
             let succ: &[usize] = if heuristic { &self.near[j] } else { &self.all };
             for &k in succ {
                 let p = self.ng_pos[j * size + k];
-                if (p >= 0 && lab.mem & (1u32 << p) != 0) || fb.has(j, k) {
+                if (p >= 0 && lab.mem & (1u32 << p) != 0) || forbidden(j, k) {
                     continue;
                 }
                 let len = lab.len + inst.d(j, k);
-                if len + self.ret[k] > v {
+                if len + ret[k] > v {
                     continue;
                 }
-                // a second visit to a cut's set pays its penalty (and starts its count again)
                 // a cut whose memory k is not in forgets the route's count; a second visit to a
                 // cut's set pays its penalty (and starts its count again)
                 let cs = lab.cs & cuts.keep[k];
                 let prize = lab.prize + pi[k] - cuts.sum(cs & cuts.member[k]);
-                if prize + comp.bound(k, v - len) <= best + 1e-12 {
+                if prize + comp.bound(k, v - len) <= *best + 1e-12 {
                     continue;
                 }
                 let mut mem = 1u32 << self.ng_pos[k * size + k];
@@ -1097,91 +1206,27 @@ impl<'a> Colgen<'a> {
                     }
                 }
                 let new = Label { node: k as u16, parent: id, len, prize, mem, cs: cs ^ cuts.member[k] };
-                self.insert(new, heuristic, &cuts, &mut arena, &mut at, &mut dead, &mut heap);
+                self.insert(new, heuristic, cuts, &mut arena, &mut at, &mut dead, &mut heap);
             }
         }
-        let mut joined: Vec<(f64, u32, u32)> = Vec::new();
-        if bidir && !stopped {
-            stopped = self.join(v, heuristic, &cuts, &comp, &arena, &at, &dead, &mut best, &mut joined, deadline);
-        }
-        let mut upper = best;
-        if stopped && bidir {
-            // every route's first half (or a label dominating it) is alive: it bounds the route
-            for (id, l) in arena.iter().enumerate().skip(1) {
-                if !dead[id] {
-                    upper = upper.max(l.prize + comp.bound(l.node as usize, v - l.len));
-                }
-            }
-        } else if stopped {
-            for HeapItem(_, id) in heap.iter() {
-                let l = &arena[*id as usize];
-                if !dead[*id as usize] {
-                    upper = upper.max(l.prize + comp.bound(l.node as usize, v - l.len));
-                }
-            }
-        }
-        if heuristic || (stopped && !comp.valid) {
-            // a relaxed dominance bounds nothing, nor a stopped search without a completion bound
-            upper = f64::INFINITY;
-        }
-        found.sort_by(|a, b| b.0.total_cmp(&a.0));
-        joined.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
-        let path = |id: u32| {
-            let mut nodes = Vec::new();
-            let mut c = id;
-            while c != 0 {
-                nodes.push(arena[c as usize].node as usize);
-                c = arena[c as usize].parent;
-            }
-            nodes.reverse();
-            nodes
-        };
-        // the best ones of both lists, at most a few ending at each waypoint (the best routes are
-        // near copies); a joined route once (two splits may give it) and within v as summed
-        let mut per_end = vec![0usize; size];
-        let mut routes: Vec<Vec<usize>> = Vec::new();
-        let mut taken: HashSet<Vec<usize>> = HashSet::new();
-        let (mut a, mut b) = (0, 0);
-        let mut from_joins = 0;
-        while routes.len() < self.o.columns_per_pricing && (a < found.len() || b < joined.len()) {
-            let from_join = !(b >= joined.len() || (a < found.len() && found[a].0 >= joined[b].0));
-            let nodes = if from_join {
-                b += 1;
-                let (_, x, y) = joined[b - 1];
-                let mut nodes = path(x);
-                nodes.extend(path(y).into_iter().rev());
-                if super::result::route_length(inst, &nodes) > v {
-                    continue;
-                }
-                nodes
-            } else {
-                a += 1;
-                path(found[a - 1].1)
-            };
-            let e = &mut per_end[*nodes.last().unwrap_or(&0)];
-            if *e < PER_END && taken.insert(nodes.clone()) {
-                *e += 1;
-                routes.push(nodes);
-                from_joins += usize::from(from_join);
-            }
-        }
-        Pricing { upper, exact: !stopped && !heuristic, routes, joined: from_joins }
+        Side { arena, at, dead, found, heap, stopped }
     }
 
-    /// The joins of the bidirectional pricing (distances symmetric bit for bit, no arc forbidden).
-    /// A route 0 → … → i → j → … → 0 within v has an arc (i, j) over its midpoint: the part up to
-    /// i and the part from j, read backwards from the depot, are both at most v/2, so each is a label
-    /// of the labelling (which extends labels below v/2), or is dominated by one. The routes joined
-    /// from a label a at i and a label b at j, read backwards, with len a + d(i, j) + len b ≤ v,
-    /// len b ≤ len a ≤ v/2 and disjoint ng-memories, therefore hold every elementary route or its
-    /// reverse, the same column (with the two halves' dominating labels, one of the two orders has
-    /// the shorter half second); each is an ng-route (a waypoint it revisits too soon would be in
-    /// both memories). A join pays the
-    /// penalty of every cut whose set both ends have visited an odd number of times: the count
-    /// runs on across the arc. The best join's value into `best` (joins worth no more than it, or
-    /// than 1, are cut off: `best` is exact); those worth a column (value > 1, at most
-    /// `columns_per_pricing` of the best kept track of) into `joined` as (value, a, b). Whether the
-    /// deadline stopped it.
+    /// The joins of the bidirectional pricing (distances symmetric bit for bit). A route
+    /// 0 → … → i → j → … → 0 within v has an arc (i, j) over its midpoint: the part up to i and the
+    /// part from j, read backwards from the depot, are both at most v/2, so the first is a label of
+    /// `first` and the second one of `second` (labellings that extend labels below v/2), or each is
+    /// dominated by one; a route whose first or last arc is over its midpoint is a label closed. The
+    /// routes joined from a label a at i and a label b at j, read backwards, with
+    /// len a + d(i, j) + len b ≤ v, both ≤ v/2, (i, j) not in `fb` and disjoint ng-memories,
+    /// therefore hold every elementary route; each is an ng-route (a waypoint it revisits too soon
+    /// would be in both memories). With no arc forbidden one labelling is both sides, and a route
+    /// and its reverse are the same column, so only len b ≤ len a is joined (of the two halves'
+    /// dominating labels, one order has the shorter second). A join pays the penalty of every cut
+    /// whose set both ends have visited an odd number of times: the count runs on across the arc.
+    /// The best join's value into `best` (joins worth no more than it, or than 1, are cut off:
+    /// `best` is exact); those worth a column (value > 1, at most `columns_per_pricing` of the best
+    /// kept track of) into `joined` as (value, a, b). Whether the deadline stopped it.
     #[allow(clippy::too_many_arguments)]
     fn join(
         &self,
@@ -1189,15 +1234,20 @@ impl<'a> Colgen<'a> {
         heuristic: bool,
         cuts: &Cuts,
         comp: &Completion,
-        arena: &[Label],
-        at: &[Vec<Group>],
-        dead: &[bool],
+        first: &Side,
+        second: &Side,
+        fb: &Forbidden,
         best: &mut f64,
         joined: &mut Vec<(f64, u32, u32)>,
         deadline: Instant,
     ) -> bool {
         let inst = self.inst;
         let half = 0.5 * v;
+        // one labelling for both halves: a route and its reverse are the same column (length, Σ π
+        // and cut coefficients), so the second half is the shorter one
+        let same = std::ptr::eq(first, second);
+        let (arena, dead) = (&first.arena, &first.dead);
+        let at = &second.at;
         // each node's groups by their best prize within v/2, best first (a front's prizes rise
         // with its lengths): (prize, group, labels within v/2)
         let by_prize: Vec<Vec<(f64, usize, usize)>> = at
@@ -1257,9 +1307,10 @@ impl<'a> Colgen<'a> {
             let i = a.node as usize;
             let succ: &[usize] = if heuristic { &self.near[i] } else { &self.all };
             for &j in succ {
-                // a route and its reverse are the same column (length, Σ π and cut coefficients):
-                // the second half is the shorter one
-                let room = (v - a.len - inst.d(i, j)).min(a.len);
+                if fb.has(i, j) {
+                    continue;
+                }
+                let room = (v - a.len - inst.d(i, j)).min(if same { a.len } else { half });
                 if room < 0.0 {
                     continue;
                 }
@@ -1291,7 +1342,7 @@ impl<'a> Colgen<'a> {
                     }
                     let tries = if heuristic { q.min(HEURISTIC_JOIN_TRIES) } else { 1 };
                     for e in g.front[q - tries..q].iter().rev() {
-                        let b = &arena[e.id as usize];
+                        let b = &second.arena[e.id as usize];
                         if b.mem & mask != 0 {
                             continue;
                         }
@@ -1495,6 +1546,32 @@ fn cut_coefficient(cut: &Cut, nodes: &[usize]) -> f64 {
         }
     }
     alpha as f64
+}
+
+/// One labelling of a pricing call: its labels (index 0 the depot), each node's groups, which
+/// labels are dominated, the routes closed with a value > 1, the labels left unextended and
+/// whether the clock or the label cap stopped it.
+struct Side {
+    arena: Vec<Label>,
+    at: Vec<Vec<Group>>,
+    dead: Vec<bool>,
+    found: Vec<(f64, u32)>,
+    heap: BinaryHeap<HeapItem>,
+    stopped: bool,
+}
+
+impl Side {
+    /// The waypoints of label `id`'s path from the depot.
+    fn path(&self, id: u32) -> Vec<usize> {
+        let mut nodes = Vec::new();
+        let mut c = id;
+        while c != 0 {
+            nodes.push(self.arena[c as usize].node as usize);
+            c = self.arena[c as usize].parent;
+        }
+        nodes.reverse();
+        nodes
+    }
 }
 
 /// What one pricing call found.
@@ -1831,8 +1908,9 @@ pub(crate) mod tests {
             for frac in [0.5, 1.0, 1.6] {
                 let v = frac * 2.0 * (1..=n).map(|i| inst.d(0, i)).fold(0.0, f64::max);
                 // every elementary route ≤ v, by enumeration
-                let best = best_elementary(&inst, v, &value);
-                let best_plain = best_elementary(&inst, v, |r: &[usize]| r.iter().map(|&i| pi[i - 1]).sum());
+                let none = Forbidden::none(n + 1);
+                let best = best_elementary(&inst, v, &none, &value);
+                let best_plain = best_elementary(&inst, v, &none, |r: &[usize]| r.iter().map(|&i| pi[i - 1]).sum());
                 if best < best_plain - 1e-9 {
                     cut_bites += 1;
                 }
@@ -1847,18 +1925,19 @@ pub(crate) mod tests {
         assert!(cut_bites >= 20, "{cut_bites}");
     }
 
-    /// The most `value` over the elementary routes ≤ v (0 for none), by enumeration.
-    fn best_elementary(inst: &Instance, v: f64, value: impl Fn(&[usize]) -> f64) -> f64 {
+    /// The most `value` over the elementary routes ≤ v that use no arc of `fb` (0 for none), by
+    /// enumeration.
+    fn best_elementary(inst: &Instance, v: f64, fb: &Forbidden, value: impl Fn(&[usize]) -> f64) -> f64 {
         let mut best = 0.0f64;
         let mut stack: Vec<(Vec<usize>, f64)> = vec![(Vec::new(), 0.0)];
         while let Some((path, len)) = stack.pop() {
             let last = *path.last().unwrap_or(&0);
-            if !path.is_empty() && len + inst.d(last, 0) <= v {
+            if !path.is_empty() && !fb.has(last, 0) && len + inst.d(last, 0) <= v {
                 best = best.max(value(&path));
             }
             for k in 1..=inst.n() {
                 let l = len + inst.d(last, k);
-                if !path.contains(&k) && l <= v {
+                if !path.contains(&k) && !fb.has(last, k) && l <= v {
                     let mut p = path.clone();
                     p.push(k);
                     stack.push((p, l));
@@ -1869,16 +1948,18 @@ pub(crate) mod tests {
     }
 
     /// The bidirectional pricing (labels to v/2, routes joined from two) against enumeration and
-    /// against the one-way labelling, with limited-memory cuts: never below the elementary maximum
+    /// against the one-way labelling, with limited-memory cuts, and in every other case with
+    /// forbidden arcs (a second labelling on the reversed arcs): never below the elementary maximum
     /// (Farley's bound stays valid), never above the one-way ng-route maximum (its joins are
     /// ng-routes), equal to the enumeration when the neighbourhoods hold every waypoint; every route
-    /// it returns is within v and prices out at its recomputed value. Dropping the cut penalty of a
-    /// join, or the length of its arc, fails it.
+    /// it returns is within v, uses no forbidden arc and prices out at its recomputed value.
+    /// Dropping the cut penalty of a join, the length of its arc, or the reversal of the second
+    /// labelling's arcs fails it.
     #[test]
     fn bidirectional_pricing_matches_enumeration_and_the_one_way_labelling() {
         let mut step = lcg(4242u64);
         let mut next = || (step() >> 11) as f64 / (1u64 << 53) as f64;
-        let mut joined = 0;
+        let mut joined = [0, 0];
         for case in 0..40 {
             let n = 6 + case % 3;
             let pts: Vec<[f64; 3]> = (0..n).map(|_| [800.0 * next(), 800.0 * next(), 50.0 * next()]).collect();
@@ -1913,7 +1994,12 @@ pub(crate) mod tests {
                 val
             };
             let far = Instant::now() + std::time::Duration::from_secs(60);
-            let none = Forbidden::none(n + 1);
+            let mut fb = Forbidden::none(n + 1);
+            if case % 2 == 1 {
+                for _ in 0..n {
+                    fb.set((next() * (n + 1) as f64) as usize % (n + 1), 1 + (next() * n as f64) as usize % n);
+                }
+            }
             for ng_size in [3, 12] {
                 let make = |bidirectional| {
                     let mut cg = Colgen::new(&inst, &ColgenOpts { ng_size, bidirectional, ..Default::default() });
@@ -1924,9 +2010,9 @@ pub(crate) mod tests {
                 assert!(bi.symmetric);
                 for frac in [0.5, 1.0, 1.6] {
                     let v = frac * 2.0 * (1..=n).map(|i| inst.d(0, i)).fold(0.0, f64::max);
-                    let best = best_elementary(&inst, v, value);
-                    let b = bi.price(&duals, v, far, false, &none);
-                    let o = one.price(&duals, v, far, false, &none);
+                    let best = best_elementary(&inst, v, &fb, value);
+                    let b = bi.price(&duals, v, far, false, &fb);
+                    let o = one.price(&duals, v, far, false, &fb);
                     let what = format!("case {case} ng {ng_size} v {v:.1}: {} / {} / {best}", b.upper, o.upper);
                     assert!(b.exact && o.exact, "{what}");
                     assert!(b.upper >= best - 1e-9 && b.upper <= o.upper + 1e-9, "{what}");
@@ -1935,14 +2021,16 @@ pub(crate) mod tests {
                     }
                     for r in &b.routes {
                         assert!(crate::routing::result::route_length(&inst, r) <= v, "{what}: {r:?} too long");
+                        assert!(fb.allows(r), "{what}: {r:?} uses a forbidden arc");
                         assert!(value(r) > 1.0 + 1e-9 - 1e-12, "{what}: {r:?} does not price out");
                     }
-                    joined += b.joined;
+                    joined[usize::from(fb.any)] += b.joined;
                 }
             }
         }
-        // the joins made routes often enough for the test to mean something
-        assert!(joined >= 100, "{joined}");
+        // the joins made routes often enough, with and without forbidden arcs, for the test to mean
+        // something
+        assert!(joined[0] >= 100 && joined[1] >= 100, "{joined:?}");
     }
 
     /// Three routes over pairs of three waypoints at ½ each cover every one of them once, and
@@ -2001,7 +2089,8 @@ pub(crate) mod tests {
     /// measurement, not a check): `COLGEN_INSTANCE=results/san_diego/instance_vertical.json
     /// COLGEN_V=4066.19 cargo test --lib measure_cuts -- --ignored --nocapture`; `COLGEN_CUTS=64`
     /// (or 0) runs only that cut cap, `COLGEN_NG` sets the ng-neighbourhood (12), `COLGEN_SECS` the
-    /// time limit (120), `COLGEN_BIDIR=0` turns the bidirectional pricing off.
+    /// time limit (120), `COLGEN_BIDIR=0` turns the bidirectional pricing off, `COLGEN_BP=1` runs
+    /// branch-and-price at v instead of the root LP alone.
     #[test]
     #[ignore]
     fn measure_cuts() {
@@ -2015,10 +2104,24 @@ pub(crate) mod tests {
         };
         let ng: usize = std::env::var("COLGEN_NG").ok().and_then(|s| s.parse().ok()).unwrap_or(12);
         let bidirectional = std::env::var("COLGEN_BIDIR").map_or(true, |s| s != "0");
+        let bp = std::env::var("COLGEN_BP").is_ok_and(|s| s == "1");
         for cuts in which {
             let o = ColgenOpts { sr_cuts: cuts, ng_size: ng, bidirectional, ..Default::default() };
             let mut cg = Colgen::new(&inst, &o);
             let t = Instant::now();
+            if bp {
+                let r = cg.branch_and_price(v, t + std::time::Duration::from_secs(secs));
+                eprintln!(
+                    "branch-and-price, sr_cuts {cuts}: {:?} after {} nodes, {} iterations, {:.1} s, {} columns, {} cuts",
+                    r.verdict,
+                    r.nodes,
+                    r.iterations,
+                    t.elapsed().as_secs_f64(),
+                    cg.columns.len(),
+                    cg.cuts.len()
+                );
+                continue;
+            }
             let lp = cg.node_lp(v, &Forbidden::none(inst.n() + 1), t + std::time::Duration::from_secs(secs));
             eprintln!(
                 "sr_cuts {cuts}: {:?} after {} iterations, {:.1} s, {} columns, {} cuts",

@@ -560,7 +560,8 @@ mod tests {
         assert_eq!(a.iterations, b.iterations);
     }
 
-    /// Min-max: the bisection on v at the scale instances.
+    /// Min-max: the bisection on v at the scale instances, `MM_ITERS` (a comma-separated list,
+    /// 300 by default) subgradient iterations per probe, 120 s each at most.
     #[test]
     #[ignore]
     fn measure_minmax() {

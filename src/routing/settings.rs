@@ -164,7 +164,7 @@ pub struct SolverSettings {
     /// it converges at a fractional solution, at most 64 (0 = none: the plain set-covering LP).
     pub colgen_sr_cuts: usize,
     /// Min-max: the column generation's pricing joins two labels of length ≤ v/2 where the
-    /// distances are exactly symmetric and no arc is forbidden (false: labels run to v, as before).
+    /// distances are exactly symmetric (false: labels run to v, as before).
     pub colgen_bidirectional: bool,
     /// Above this many waypoints the radial bound stage runs ([`super::scale_bound`]: the forest
     /// bound with nested depot cuts, which prices in the deadheading D forces), after the
