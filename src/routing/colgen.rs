@@ -149,8 +149,11 @@ struct Column {
 /// Raises the lower bound `lo` on the longest route L* of `inst` toward `hi` (an incumbent's
 /// longest route, or D) by bisection on v with [`Colgen::test`] at each v, until `deadline`.
 /// `start` routes (e.g. the heuristic's) seed the column pool. With `o.branch`, branch-and-price
-/// then tries to prove the incumbent within `o.prove_rel` (first, when the bound starts within
-/// [`NEAR_REL`] of `hi`; else after the bisection); the better incumbents it finds lower `hi`.
+/// then tries to prove the incumbent within `o.prove_rel`, with half the time left: first, when
+/// the bound starts within [`NEAR_REL`] of `hi`, or else once the plain LP's bisection has brought
+/// it there (its root the LP with cuts at the proof point: on rugged60 of the bench it exceeds m
+/// there, where the climb with cuts from below would not reach it); then after the bisection with
+/// what is left. The better incumbents it finds lower `hi`.
 pub fn lower_bound(
     inst: &Instance,
     lo: f64,
@@ -166,10 +169,13 @@ pub fn lower_bound(
     let mut s = Search { lo, hi, ceiling: hi, steps: Vec::new(), incumbent: None, proven: false };
     let m = inst.fleet.uavs as f64;
     let res = |hi: f64| o.resolution_rel * hi.abs().max(1.0);
-    if o.branch && (s.hi - s.lo) <= NEAR_REL * s.hi.abs() {
+    let near = |s: &Search| (s.hi - s.lo) <= NEAR_REL * s.hi.abs();
+    let mut proof_tried = false;
+    if o.branch && near(&s) {
         // near already: the proof first, with half the time
         let now = Instant::now();
         s.prove(&mut cg, o, now + deadline.saturating_duration_since(now) / 2);
+        proof_tried = true;
     }
     let mut first = true;
     // the plain LP first (its pricing is fastest), then, with cuts, again up from its bound
@@ -210,6 +216,16 @@ pub fn lower_bound(
         // the cuts hold at every v: where the plain LP fits, the LP with cuts may not
         cg.cuts_on = true;
         s.ceiling = s.hi;
+        if o.branch && !proof_tried && near(&s) {
+            // the plain LP's bound is near the incumbent: the proof point with cuts (the root of
+            // its tree) first, with half the time left, then the climb with cuts below it
+            let now = Instant::now();
+            s.prove(&mut cg, o, now + deadline.saturating_duration_since(now) / 2);
+            proof_tried = true;
+            if s.proven {
+                break;
+            }
+        }
     }
     cg.cuts_on = o.sr_cuts > 0;
     if o.branch && !s.proven && !s.gave_up(m) && Instant::now() < deadline {
@@ -1625,8 +1641,9 @@ impl Ord for OrdF {
     }
 }
 
-/// The first test is just below the incumbent only when the bound is already this close (relative);
-/// otherwise bisection starts at the midpoint, where z(v) > m is quicker to show.
+/// Within this of the incumbent (relative) the bound is near it: the proof is tried first (at the
+/// start, or once the plain LP's bisection gets there); farther, bisection starts at the
+/// midpoint, where z(v) > m is quicker to show.
 const NEAR_REL: f64 = 0.01;
 
 /// A first test (near the incumbent) that ends undecided with Farley's bound under this share of m
