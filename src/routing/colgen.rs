@@ -119,6 +119,12 @@ pub struct ColgenStep {
     /// Subset-row cuts in the master by the end of the step.
     #[serde(default)]
     pub cuts: usize,
+    /// The exact labelling's label cap by the end of the step, and how many exact pricings of the
+    /// search had stopped at it so far (each one with nothing priced out doubles the cap).
+    #[serde(default)]
+    pub label_cap: usize,
+    #[serde(default)]
+    pub cap_stops: usize,
     pub seconds: f64,
 }
 
@@ -265,8 +271,18 @@ impl Search {
 
     fn record(&mut self, v: f64, verdict: Verdict, iterations: usize, cg: &Colgen<'_>, nodes: usize, t0: Instant) {
         let seconds = t0.elapsed().as_secs_f64();
-        let (columns, cuts) = (cg.columns.len(), cg.cuts.len());
-        self.steps.push(ColgenStep { route_bound: v, verdict, iterations, columns, nodes, cuts, seconds });
+        let (columns, cuts, label_cap, cap_stops) = (cg.columns.len(), cg.cuts.len(), cg.label_cap, cg.cap_stops);
+        self.steps.push(ColgenStep {
+            route_bound: v,
+            verdict,
+            iterations,
+            columns,
+            nodes,
+            cuts,
+            label_cap,
+            cap_stops,
+            seconds,
+        });
     }
 
     /// Branch-and-price at the proof point below the incumbent until it is proven, undecided, or
@@ -454,7 +470,19 @@ struct Colgen<'a> {
     /// d(i, j) = d(j, i) bit for bit: a label read backwards is a path of the same length, so the
     /// pricing may join two labels ([`ColgenOpts::bidirectional`]).
     symmetric: bool,
+    /// The exact labelling's label cap: `o.max_labels`, doubled (up to [`CAP_GROWTH`] times it)
+    /// each time an exact pricing stopped at it with no route priced out, so the LP goes on
+    /// instead of ending undecided.
+    label_cap: usize,
+    /// Exact pricing calls that stopped at the label cap (for the record).
+    cap_stops: usize,
+    /// The master's dual feasibility tolerance, HiGHS's 1e-7 when `None` (a test loosens it).
+    dual_tol: Option<f64>,
 }
+
+/// How far [`Colgen::label_cap`] may grow over `max_labels` (about 80 bytes a label with its front
+/// entry and heap item: 8 × the default 2,000,000 is about 1.3 GB at the most).
+const CAP_GROWTH: usize = 8;
 
 /// Arcs a branch-and-price node forbids (i → j, depot 0), as a bitset.
 #[derive(Debug, Clone)]
@@ -603,6 +631,9 @@ impl<'a> Colgen<'a> {
             near,
             all,
             symmetric: (0..size).all(|i| (i + 1..size).all(|j| inst.d(i, j).to_bits() == inst.d(j, i).to_bits())),
+            label_cap: o.max_labels,
+            cap_stops: 0,
+            dual_tol: None,
         };
         for i in 1..=n {
             cg.add_column(vec![i]);
@@ -767,6 +798,9 @@ impl<'a> Colgen<'a> {
         let mut model = pb.optimise(Sense::Minimise);
         model.make_quiet();
         model.set_option("threads", self.o.threads as i32);
+        if let Some(t) = self.dual_tol {
+            model.set_option("dual_feasibility_tolerance", t);
+        }
         // artificial columns keep the master feasible where the node's arcs leave a waypoint no
         // route of the pool (the bound is Farley's over real routes, so they cannot weaken it)
         let mut map: Vec<usize> = Vec::new();
@@ -825,15 +859,31 @@ impl<'a> Colgen<'a> {
                 }
                 _ => duals.clone(),
             };
+            // only routes not in the pool count: one in the master may still price out by up to
+            // HiGHS's dual feasibility tolerance (1e-7), and a heuristic pricing that found only
+            // such routes would add nothing and end the test undecided before any exact pricing
             let mut price = self.price(&center, v, deadline, true, fb);
-            price.routes.retain(|r| self.route_value(r, &duals) > 1.0 + 1e-9);
+            price.routes.retain(|r| self.route_value(r, &duals) > 1.0 + 1e-9 && !self.seen.contains(r));
             sep = Some(center);
             if price.routes.is_empty() {
                 sep = None;
                 price = self.price(&duals, v, deadline, true, fb);
+                price.routes.retain(|r| !self.seen.contains(r));
             }
             if price.routes.is_empty() {
                 price = self.price(&duals, v, deadline, false, fb);
+                price.routes.retain(|r| !self.seen.contains(r));
+                // stopped at the label cap with nothing priced out: a larger cap, while the clock
+                // allows (the labels it did not reach may hold the routes that price out)
+                while price.routes.is_empty() && price.capped {
+                    self.cap_stops += 1;
+                    if self.label_cap >= self.o.max_labels.saturating_mul(CAP_GROWTH) || Instant::now() >= deadline {
+                        break;
+                    }
+                    self.label_cap = self.label_cap.saturating_mul(2);
+                    price = self.price(&duals, v, deadline, false, fb);
+                    price.routes.retain(|r| !self.seen.contains(r));
+                }
             }
             // the dual objective: Σ π less the cuts' penalties (their rows' right-hand sides are 1)
             let dual_obj: f64 = duals[..n].iter().sum::<f64>() - duals[n..].iter().sum::<f64>();
@@ -1052,6 +1102,7 @@ impl<'a> Colgen<'a> {
         let fwd = run(false, &mut best);
         let bwd = (bidir && fb.any && !fwd.stopped).then(|| run(true, &mut best));
         let mut stopped = fwd.stopped || bwd.as_ref().is_some_and(|b| b.stopped);
+        let capped = fwd.capped || bwd.as_ref().is_some_and(|b| b.capped);
         let mut joined: Vec<(f64, u32, u32)> = Vec::new();
         if bidir && !stopped {
             let second = bwd.as_ref().unwrap_or(&fwd);
@@ -1123,7 +1174,7 @@ impl<'a> Colgen<'a> {
                 from_joins += usize::from(matches!(cand, Cand::Joined(..)));
             }
         }
-        Pricing { upper, exact: !stopped && !heuristic, routes, joined: from_joins }
+        Pricing { upper, exact: !stopped && !heuristic, capped: capped && !heuristic, routes, joined: from_joins }
     }
 
     /// One labelling of [`Colgen::price`], from the depot, extending labels below `half` (to v
@@ -1165,13 +1216,16 @@ impl<'a> Colgen<'a> {
             }
         }
         let mut stopped = false;
+        let mut capped = false;
         let mut popped = 0usize;
+        let cap = if heuristic { self.o.max_labels } else { self.label_cap };
         while let Some(HeapItem(_, id)) = heap.pop() {
             if dead[id as usize] {
                 continue;
             }
             popped += 1;
-            if arena.len() > self.o.max_labels || (popped % 256 == 0 && Instant::now() >= deadline) {
+            capped = arena.len() > cap;
+            if capped || (popped % 256 == 0 && Instant::now() >= deadline) {
                 heap.push(HeapItem(OrdF(arena[id as usize].len), id));
                 stopped = true;
                 break;
@@ -1225,7 +1279,7 @@ impl<'a> Colgen<'a> {
                 self.insert(new, heuristic, cuts, &mut arena, &mut at, &mut dead, &mut heap);
             }
         }
-        Side { arena, at, dead, found, heap, stopped }
+        Side { arena, at, dead, found, heap, stopped, capped }
     }
 
     /// The joins of the bidirectional pricing (distances symmetric bit for bit). A route
@@ -1574,6 +1628,8 @@ struct Side {
     found: Vec<(f64, u32)>,
     heap: BinaryHeap<HeapItem>,
     stopped: bool,
+    /// Stopped by the label cap (not the clock).
+    capped: bool,
 }
 
 impl Side {
@@ -1595,6 +1651,8 @@ struct Pricing {
     /// An upper bound on max Σ π over ng-routes ≤ v (the maximum itself when `exact`).
     upper: f64,
     exact: bool,
+    /// The exact labelling stopped at the label cap (not the clock).
+    capped: bool,
     routes: Vec<Vec<usize>>,
     /// How many of `routes` the bidirectional joins made (read by the tests).
     #[cfg_attr(not(test), allow(dead_code))]
@@ -1809,6 +1867,20 @@ pub(crate) mod tests {
         }
     }
 
+    /// Uniform draws in [0, 1) from [`lcg`]`(seed)` (its top 53 bits).
+    pub(crate) fn uniform(seed: u64) -> impl FnMut() -> f64 {
+        let mut step = lcg(seed);
+        move || (step() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// `n` waypoints drawn uniformly from `next` in a `side` × `side` × `height` box, the depot at
+    /// its corner, `uavs` UAVs and no route bound.
+    fn scattered(next: &mut impl FnMut() -> f64, n: usize, side: f64, height: f64, uavs: usize) -> Instance {
+        let pts: Vec<[f64; 3]> = (0..n).map(|_| [side * next(), side * next(), height * next()]).collect();
+        let fleet = crate::routing::Fleet { uavs, route_bound_m: 1e9, speed_mps: 10.0 };
+        Instance::new("scattered", [0.0, 0.0, 0.0], pts, (1..=n).collect(), fleet).unwrap()
+    }
+
     /// The most Σ π over elementary routes ≤ v, by enumerating every sequence (n ≤ 8).
     fn brute_price(inst: &Instance, pi: &[f64], v: f64, fb: &Forbidden) -> f64 {
         fn go(inst: &Instance, pi: &[f64], v: f64, fb: &Forbidden, path: &mut Vec<usize>, len: f64, best: &mut f64) {
@@ -1835,13 +1907,10 @@ pub(crate) mod tests {
     /// and make Farley's bound wrong.
     #[test]
     fn exact_pricing_matches_enumeration() {
-        let mut step = lcg(12345u64);
-        let mut next = || (step() >> 11) as f64 / (1u64 << 53) as f64;
+        let mut next = uniform(12345);
         for case in 0..30 {
             let n = 5 + case % 4;
-            let pts: Vec<[f64; 3]> = (0..n).map(|_| [800.0 * next(), 800.0 * next(), 50.0 * next()]).collect();
-            let fleet = crate::routing::Fleet { uavs: 2, route_bound_m: 1e9, speed_mps: 10.0 };
-            let inst = Instance::new("p", [0.0, 0.0, 0.0], pts, (1..=n).collect(), fleet).unwrap();
+            let inst = scattered(&mut next, n, 800.0, 50.0, 2);
             let o = ColgenOpts { ng_size: 3, ..Default::default() };
             let cg = Colgen::new(&inst, &o);
             let ng_full = Colgen::new(&inst, &ColgenOpts::default());
@@ -1882,14 +1951,11 @@ pub(crate) mod tests {
     /// be too low, and Farley's bound wrong), one that never merged them would still be right.
     #[test]
     fn pricing_with_cuts_matches_enumeration() {
-        let mut step = lcg(777u64);
-        let mut next = || (step() >> 11) as f64 / (1u64 << 53) as f64;
+        let mut next = uniform(777);
         let mut cut_bites = 0;
         for case in 0..40 {
             let n = 5 + case % 4;
-            let pts: Vec<[f64; 3]> = (0..n).map(|_| [800.0 * next(), 800.0 * next(), 50.0 * next()]).collect();
-            let fleet = crate::routing::Fleet { uavs: 2, route_bound_m: 1e9, speed_mps: 10.0 };
-            let inst = Instance::new("c", [0.0, 0.0, 0.0], pts, (1..=n).collect(), fleet).unwrap();
+            let inst = scattered(&mut next, n, 800.0, 50.0, 2);
             let mut cg = Colgen::new(&inst, &ColgenOpts::default());
             let k = 1 + case % 6;
             let mut pens = Vec::new();
@@ -1974,14 +2040,11 @@ pub(crate) mod tests {
     /// labelling's arcs fails it.
     #[test]
     fn bidirectional_pricing_matches_enumeration_and_the_one_way_labelling() {
-        let mut step = lcg(4242u64);
-        let mut next = || (step() >> 11) as f64 / (1u64 << 53) as f64;
+        let mut next = uniform(4242);
         let mut joined = [0, 0];
         for case in 0..40 {
             let n = 6 + case % 3;
-            let pts: Vec<[f64; 3]> = (0..n).map(|_| [800.0 * next(), 800.0 * next(), 50.0 * next()]).collect();
-            let fleet = crate::routing::Fleet { uavs: 2, route_bound_m: 1e9, speed_mps: 10.0 };
-            let inst = Instance::new("b", [0.0, 0.0, 0.0], pts, (1..=n).collect(), fleet).unwrap();
+            let inst = scattered(&mut next, n, 800.0, 50.0, 2);
             let mut cuts = Vec::new();
             let mut pens = Vec::new();
             for _ in 0..case % 5 {
@@ -2129,26 +2192,90 @@ pub(crate) mod tests {
             if bp {
                 let r = cg.branch_and_price(v, t + std::time::Duration::from_secs(secs));
                 eprintln!(
-                    "branch-and-price, sr_cuts {cuts}: {:?} after {} nodes, {} iterations, {:.1} s, {} columns, {} cuts",
+                    "branch-and-price, sr_cuts {cuts}: {:?} after {} nodes, {} iterations, {:.1} s, {} columns, {} cuts, {} cap stops (cap {})",
                     r.verdict,
                     r.nodes,
                     r.iterations,
                     t.elapsed().as_secs_f64(),
                     cg.columns.len(),
-                    cg.cuts.len()
+                    cg.cuts.len(),
+                    cg.cap_stops,
+                    cg.label_cap
                 );
                 continue;
             }
             let lp = cg.node_lp(v, &Forbidden::none(inst.n() + 1), t + std::time::Duration::from_secs(secs));
             eprintln!(
-                "sr_cuts {cuts}: {:?} after {} iterations, {:.1} s, {} columns, {} cuts",
+                "sr_cuts {cuts}: {:?} after {} iterations, {:.1} s, {} columns, {} cuts, {} cap stops (cap {})",
                 lp.verdict,
                 lp.iterations,
                 t.elapsed().as_secs_f64(),
                 cg.columns.len(),
-                cg.cuts.len()
+                cg.cuts.len(),
+                cg.cap_stops,
+                cg.label_cap
             );
         }
+    }
+
+    /// An exact pricing that stops at the label cap with nothing priced out doubles the cap and the
+    /// LP goes on: with a cap well below what the labelling needs, the root LP ends as it does with
+    /// the default cap (the same verdict and value), not undecided.
+    #[test]
+    fn a_pricing_stopped_at_the_label_cap_raises_it() {
+        let mut next = uniform(4242);
+        let n = 16;
+        let inst = scattered(&mut next, n, 1000.0, 30.0, 3);
+        let far = Instant::now() + std::time::Duration::from_secs(60);
+        let fb = Forbidden::none(n + 1);
+        let v = 2.5 * (1..=n).map(|i| inst.d(0, i)).fold(0.0, f64::max);
+        let plain = ColgenOpts { sr_cuts: 0, bidirectional: false, ..Default::default() };
+        let mut reference = Colgen::new(&inst, &plain);
+        let want = reference.node_lp(v, &fb, far).verdict;
+        assert_eq!(reference.cap_stops, 0, "the default cap is ample here");
+        // the reference's exact labellings keep up to about 4,900 labels: 1,000 stops, 8,000 does not
+        let cap = 1000;
+        let mut cg = Colgen::new(&inst, &ColgenOpts { max_labels: cap, ..plain });
+        let got = cg.node_lp(v, &fb, far).verdict;
+        assert!(cg.cap_stops > 0 && cg.label_cap > cap, "{} stops, cap {}", cg.cap_stops, cg.label_cap);
+        match (want, got) {
+            (Verdict::Fits { lp: a }, Verdict::Fits { lp: b }) => assert!((a - b).abs() <= 1e-6 * a, "{a} vs {b}"),
+            (Verdict::Exceeds { .. }, Verdict::Exceeds { .. }) => {}
+            (a, b) => panic!("default cap {a:?}, raised cap {b:?}"),
+        }
+    }
+
+    /// A column already in the master may price out by up to HiGHS's dual feasibility tolerance; a
+    /// heuristic pricing that finds only such columns must fall through to the exact one, not end
+    /// the LP undecided with nothing added (on san_diego vertical at v = 4,064.16 that happened
+    /// after 13 iterations). With the tolerance loosened to 5e-2 (so such columns are common) the
+    /// LP still ends as it does with HiGHS's own: the same verdict, its value within the tolerance;
+    /// without the filter case 3 ends undecided with a bound of 0.
+    #[test]
+    fn columns_in_the_master_do_not_stop_the_pricing() {
+        let mut next = uniform(9001);
+        let mut loose_cases = 0;
+        for case in 0..12 {
+            let n = 12 + case % 5;
+            let inst = scattered(&mut next, n, 1000.0, 30.0, 3);
+            let far = Instant::now() + std::time::Duration::from_secs(60);
+            let fb = Forbidden::none(n + 1);
+            let v = (2.0 + 0.2 * (case % 4) as f64) * (1..=n).map(|i| inst.d(0, i)).fold(0.0, f64::max);
+            let o = ColgenOpts { sr_cuts: 0, ..Default::default() };
+            let want = Colgen::new(&inst, &o).node_lp(v, &fb, far).verdict;
+            let mut cg = Colgen::new(&inst, &o);
+            cg.dual_tol = Some(5e-2);
+            let got = cg.node_lp(v, &fb, far).verdict;
+            match (want, got) {
+                (Verdict::Fits { lp: a }, Verdict::Fits { lp: b }) => {
+                    assert!((a - b).abs() <= 5e-2 * a, "case {case}: {a} vs {b}");
+                    loose_cases += 1;
+                }
+                (Verdict::Exceeds { .. }, Verdict::Exceeds { .. }) => loose_cases += 1,
+                (a, b) => panic!("case {case}: HiGHS's tolerance {a:?}, loosened {b:?}"),
+            }
+        }
+        assert_eq!(loose_cases, 12);
     }
 
     #[test]

@@ -302,8 +302,7 @@ mod tests {
 
     /// Uniform in [0, 1) from the colgen tests' random stream.
     fn lcg(seed: u64) -> impl FnMut() -> f64 {
-        let mut step = crate::routing::colgen::tests::lcg(seed);
-        move || (step() >> 11) as f64 / (1u64 << 53) as f64
+        crate::routing::colgen::tests::uniform(seed)
     }
 
     fn random(n: usize, seed: u64, d_frac: f64) -> Instance {
