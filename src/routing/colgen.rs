@@ -478,11 +478,16 @@ struct Colgen<'a> {
     cap_stops: usize,
     /// The master's dual feasibility tolerance, HiGHS's 1e-7 when `None` (a test loosens it).
     dual_tol: Option<f64>,
+    /// Routes the node LPs' pricings found pricing out that were in the pool already (read by the
+    /// tests).
+    #[cfg_attr(not(test), allow(dead_code))]
+    repeats: usize,
 }
 
-/// How far [`Colgen::label_cap`] may grow over `max_labels` (about 80 bytes a label with its front
-/// entry and heap item: 8 × the default 2,000,000 is about 1.3 GB at the most).
-const CAP_GROWTH: usize = 8;
+/// How far [`Colgen::label_cap`] may grow over `max_labels`: about 80 bytes a label with its front
+/// entry and heap item, so 4 × the default 2,000,000 is about 0.65 GB a labelling, 1.3 GB at a
+/// branch-and-price node (two labellings) at the most. The cap stays raised for the search.
+const CAP_GROWTH: usize = 4;
 
 /// Arcs a branch-and-price node forbids (i → j, depot 0), as a bitset.
 #[derive(Debug, Clone)]
@@ -634,6 +639,7 @@ impl<'a> Colgen<'a> {
             label_cap: o.max_labels,
             cap_stops: 0,
             dual_tol: None,
+            repeats: 0,
         };
         for i in 1..=n {
             cg.add_column(vec![i]);
@@ -859,20 +865,19 @@ impl<'a> Colgen<'a> {
                 }
                 _ => duals.clone(),
             };
-            // only routes not in the pool count: one in the master may still price out by up to
-            // HiGHS's dual feasibility tolerance (1e-7), and a heuristic pricing that found only
-            // such routes would add nothing and end the test undecided before any exact pricing
+            // (each pricing returns only routes not in the pool: see `Colgen::price`)
             let mut price = self.price(&center, v, deadline, true, fb);
-            price.routes.retain(|r| self.route_value(r, &duals) > 1.0 + 1e-9 && !self.seen.contains(r));
+            self.repeats += price.repeats;
+            price.routes.retain(|r| self.route_value(r, &duals) > 1.0 + 1e-9);
             sep = Some(center);
             if price.routes.is_empty() {
                 sep = None;
                 price = self.price(&duals, v, deadline, true, fb);
-                price.routes.retain(|r| !self.seen.contains(r));
+                self.repeats += price.repeats;
             }
             if price.routes.is_empty() {
                 price = self.price(&duals, v, deadline, false, fb);
-                price.routes.retain(|r| !self.seen.contains(r));
+                self.repeats += price.repeats;
                 // stopped at the label cap with nothing priced out: a larger cap, while the clock
                 // allows (the labels it did not reach may hold the routes that price out)
                 while price.routes.is_empty() && price.capped {
@@ -882,7 +887,7 @@ impl<'a> Colgen<'a> {
                     }
                     self.label_cap = self.label_cap.saturating_mul(2);
                     price = self.price(&duals, v, deadline, false, fb);
-                    price.routes.retain(|r| !self.seen.contains(r));
+                    self.repeats += price.repeats;
                 }
             }
             // the dual objective: Σ π less the cuts' penalties (their rows' right-hand sides are 1)
@@ -1151,6 +1156,7 @@ impl<'a> Colgen<'a> {
         let mut routes: Vec<Vec<usize>> = Vec::new();
         let mut taken: HashSet<Vec<usize>> = HashSet::new();
         let mut from_joins = 0;
+        let mut repeats = 0;
         for &(_, cand) in &cands {
             if routes.len() >= self.o.columns_per_pricing {
                 break;
@@ -1161,12 +1167,20 @@ impl<'a> Colgen<'a> {
                 Cand::Joined(x, y) => {
                     let mut nodes = fwd.path(x);
                     nodes.extend(second.path(y).into_iter().rev());
-                    if super::result::route_length(inst, &nodes) > v {
-                        continue;
-                    }
                     nodes
                 }
             };
+            // within v as the pool sums it (a path read backwards or joined is summed in another
+            // order), and not in the pool: a column of the master may still price out by HiGHS's
+            // dual feasibility tolerance (1e-7, against `WORTH`), and such repeats would take the
+            // places of new routes and, alone, end the LP with nothing added
+            if !matches!(cand, Cand::Closed(_)) && super::result::route_length(inst, &nodes) > v {
+                continue;
+            }
+            if self.seen.contains(&nodes) {
+                repeats += 1;
+                continue;
+            }
             let e = &mut per_end[*nodes.last().unwrap_or(&0)];
             if *e < PER_END && taken.insert(nodes.clone()) {
                 *e += 1;
@@ -1174,7 +1188,14 @@ impl<'a> Colgen<'a> {
                 from_joins += usize::from(matches!(cand, Cand::Joined(..)));
             }
         }
-        Pricing { upper, exact: !stopped && !heuristic, capped: capped && !heuristic, routes, joined: from_joins }
+        Pricing {
+            upper,
+            exact: !stopped && !heuristic,
+            capped: capped && !heuristic,
+            routes,
+            joined: from_joins,
+            repeats,
+        }
     }
 
     /// One labelling of [`Colgen::price`], from the depot, extending labels below `half` (to v
@@ -1653,6 +1674,8 @@ struct Pricing {
     exact: bool,
     /// The exact labelling stopped at the label cap (not the clock).
     capped: bool,
+    /// Routes that priced out but are in the pool already (left out of `routes`).
+    repeats: usize,
     routes: Vec<Vec<usize>>,
     /// How many of `routes` the bidirectional joins made (read by the tests).
     #[cfg_attr(not(test), allow(dead_code))]
@@ -2233,8 +2256,8 @@ pub(crate) mod tests {
         let mut reference = Colgen::new(&inst, &plain);
         let want = reference.node_lp(v, &fb, far).verdict;
         assert_eq!(reference.cap_stops, 0, "the default cap is ample here");
-        // the reference's exact labellings keep up to about 4,900 labels: 1,000 stops, 8,000 does not
-        let cap = 1000;
+        // the reference's exact labellings keep up to about 4,900 labels: 3,000 stops, 12,000 does not
+        let cap = 3000;
         let mut cg = Colgen::new(&inst, &ColgenOpts { max_labels: cap, ..plain });
         let got = cg.node_lp(v, &fb, far).verdict;
         assert!(cg.cap_stops > 0 && cg.label_cap > cap, "{} stops, cap {}", cg.cap_stops, cg.label_cap);
@@ -2254,7 +2277,7 @@ pub(crate) mod tests {
     #[test]
     fn columns_in_the_master_do_not_stop_the_pricing() {
         let mut next = uniform(9001);
-        let mut loose_cases = 0;
+        let (mut loose_cases, mut repeats) = (0, 0);
         for case in 0..12 {
             let n = 12 + case % 5;
             let inst = scattered(&mut next, n, 1000.0, 30.0, 3);
@@ -2266,6 +2289,7 @@ pub(crate) mod tests {
             let mut cg = Colgen::new(&inst, &o);
             cg.dual_tol = Some(5e-2);
             let got = cg.node_lp(v, &fb, far).verdict;
+            repeats += cg.repeats;
             match (want, got) {
                 (Verdict::Fits { lp: a }, Verdict::Fits { lp: b }) => {
                     assert!((a - b).abs() <= 5e-2 * a, "case {case}: {a} vs {b}");
@@ -2276,6 +2300,8 @@ pub(crate) mod tests {
             }
         }
         assert_eq!(loose_cases, 12);
+        // the loosened tolerance left columns of the master pricing out, which the pricing dropped
+        assert!(repeats > 0, "no pricing found a column of the master: the test shows nothing");
     }
 
     #[test]
