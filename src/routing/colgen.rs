@@ -2212,26 +2212,17 @@ pub(crate) mod tests {
             let o = ColgenOpts { sr_cuts: cuts, ng_size: ng, bidirectional, ..Default::default() };
             let mut cg = Colgen::new(&inst, &o);
             let t = Instant::now();
-            if bp {
-                let r = cg.branch_and_price(v, t + std::time::Duration::from_secs(secs));
-                eprintln!(
-                    "branch-and-price, sr_cuts {cuts}: {:?} after {} nodes, {} iterations, {:.1} s, {} columns, {} cuts, {} cap stops (cap {})",
-                    r.verdict,
-                    r.nodes,
-                    r.iterations,
-                    t.elapsed().as_secs_f64(),
-                    cg.columns.len(),
-                    cg.cuts.len(),
-                    cg.cap_stops,
-                    cg.label_cap
-                );
-                continue;
-            }
-            let lp = cg.node_lp(v, &Forbidden::none(inst.n() + 1), t + std::time::Duration::from_secs(secs));
+            let deadline = t + std::time::Duration::from_secs(secs);
+            // branch-and-price, or the root LP alone (one node)
+            let (what, verdict, nodes, iterations) = if bp {
+                let r = cg.branch_and_price(v, deadline);
+                ("branch-and-price, ", r.verdict, r.nodes, r.iterations)
+            } else {
+                let lp = cg.node_lp(v, &Forbidden::none(inst.n() + 1), deadline);
+                ("", lp.verdict, 1, lp.iterations)
+            };
             eprintln!(
-                "sr_cuts {cuts}: {:?} after {} iterations, {:.1} s, {} columns, {} cuts, {} cap stops (cap {})",
-                lp.verdict,
-                lp.iterations,
+                "{what}sr_cuts {cuts}: {verdict:?} after {nodes} nodes, {iterations} iterations, {:.1} s, {} columns, {} cuts, {} cap stops (cap {})",
                 t.elapsed().as_secs_f64(),
                 cg.columns.len(),
                 cg.cuts.len(),
