@@ -199,6 +199,9 @@ def main():
                     "heuristic_objective": "" if r.get("heuristic_objective") is None else f"{r['heuristic_objective']:.1f}",
                     "heuristic_iterations": r.get("heuristic_iterations") or "",
                     "heuristic_seconds": "" if r.get("heuristic_seconds") is None else f"{r['heuristic_seconds']:.1f}",
+                    "heuristic_work": r.get("heuristic_work") or "",
+                    "heuristic_stopped_by": ("clock" if r.get("heuristic_stopped_by_clock")
+                                             else "work" if r.get("heuristic_stopped_by_work") else "iterations"),
                     "checked": str(r.get("checked", False)).lower(),
                     "pyvrp_same_time": "" if ref is None else f"{ref:.1f}",
                     "vs_pyvrp": "" if (ref is None or obj is None) else f"{obj / ref - 1:.4f}",

@@ -14,6 +14,7 @@ fn params(objective: Objective, allow_empty: bool, iterations: usize, seed: u64)
         iterations,
         // a safety net far away: every run here is bounded by its iterations (asserted)
         time_limit_s: 3600.0,
+        work_limit: None,
         seed,
         stop_when_feasible: false,
     }
@@ -130,4 +131,54 @@ fn knobs_validate() {
     assert!(knobs(1).validate().is_err());
     assert!(knobs(0).validate().is_ok() && knobs(2).validate().is_ok());
     assert_eq!(HeuristicKnobs::default().neighbours, terraplan::routing::heuristic::DEFAULT_NEIGHBOURS);
+}
+
+/// A work budget ends the iterations at the same point whatever the machine's speed: a run alone
+/// and a run while two threads keep both cores busy give the same routes, work and iterations,
+/// stopped by the work (not the iterations, not the clock); a budget twice as large does more
+/// iterations. Both search modes (granular and full).
+#[test]
+fn a_work_budget_ends_the_run_at_the_same_point_on_a_busy_machine() {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    for (n, m, neighbours) in [(300, 5, 40), (60, 3, 0)] {
+        let inst = random_instance(n, 6000.0, m, 1e9, 11 + n as u64).unwrap();
+        for objective in [Objective::MinSum, Objective::MinMax] {
+            let what = format!("n={n} {objective} k={neighbours}");
+            // the work of 40 iterations, then a budget that ends about halfway through them
+            let full = run_with(&inst, &params(objective, true, 40, 3), &knobs(neighbours)).unwrap();
+            assert_eq!(full.iterations, 40, "{what}");
+            let starts = run_with(&inst, &params(objective, true, 0, 3), &knobs(neighbours)).unwrap().work;
+            assert!(starts > 0 && full.work > starts, "{what}: work {starts} / {}", full.work);
+            let budget = starts + (full.work - starts) / 2;
+            let p = HeuristicParams { work_limit: Some(budget), ..params(objective, true, 200, 3) };
+            let alone = run_with(&inst, &p, &knobs(neighbours)).unwrap();
+            let stop = AtomicBool::new(false);
+            let busy = std::thread::scope(|sc| {
+                for _ in 0..2 {
+                    sc.spawn(|| {
+                        let mut x = 1u64;
+                        while !stop.load(Ordering::Relaxed) {
+                            x = x.wrapping_mul(6364136223846793005).wrapping_add(1);
+                            std::hint::black_box(x);
+                        }
+                    });
+                }
+                let r = run_with(&inst, &p, &knobs(neighbours)).unwrap();
+                stop.store(true, Ordering::Relaxed);
+                r
+            });
+            for (sol, how) in [(&alone, "alone"), (&busy, "busy")] {
+                assert!(sol.stopped_by_work && !sol.stopped_by_clock, "{what} {how}: not ended by its work");
+                assert!(sol.iterations > 0 && sol.iterations < 40, "{what} {how}: {} iterations", sol.iterations);
+                assert!(sol.work >= budget, "{what} {how}: stopped at {} of {budget}", sol.work);
+                assert_valid(&inst, sol, objective, true, &format!("{what} {how}"));
+            }
+            assert_eq!(alone.routes, busy.routes, "{what}: the busy machine's run differs");
+            assert_eq!((alone.work, alone.iterations), (busy.work, busy.iterations), "{what}");
+            // a budget twice as large goes on further
+            let more = HeuristicParams { work_limit: Some(2 * budget), ..p };
+            let more = run_with(&inst, &more, &knobs(neighbours)).unwrap();
+            assert!(more.iterations > alone.iterations, "{what}: {} vs {}", more.iterations, alone.iterations);
+        }
+    }
 }

@@ -133,6 +133,7 @@ fn all_formulations_agree_on_small_instances() {
             allow_empty_routes: true,
             iterations: 100,
             time_limit_s: 2.0,
+            work_limit: None,
             seed: 0,
             stop_when_feasible: false,
         },
@@ -480,6 +481,7 @@ fn the_heuristic_keeps_its_time_limit_on_a_large_instance() {
         allow_empty_routes: true,
         iterations: 1_000_000,
         time_limit_s: 0.5,
+        work_limit: None,
         seed: 1,
         stop_when_feasible: false,
     };

@@ -100,6 +100,10 @@ pub struct VariantResult {
     /// `vertical` or `normal`.
     pub view: String,
     pub formulation: String,
+    /// Where `bound` comes from (the solve's `bound_source`: HiGHS, the bisection, the
+    /// column-generation or radial bound, …); absent in summaries written before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bound_source: Option<String>,
     pub routes: Vec<RouteSummary>,
 }
 

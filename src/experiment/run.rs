@@ -785,12 +785,13 @@ fn solve_variants(
         let mut r = timer.time(&format!("solve_{}", v.as_str()), || routing::solve(inst, v.objective(), &settings))?;
         let flights = verify_flights(raw, planned, cfg, v.view(), inst, &mut r);
         eprintln!(
-            "[{}] {}: {} objective {} bound {} gap {} checked {} ({:.1} s)",
+            "[{}] {}: {} objective {} bound {}{} gap {} checked {} ({:.1} s)",
             cfg.name,
             v.as_str(),
             r.status,
             r.objective_value.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
             r.bound.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into()),
+            r.bound_source.as_deref().map(|b| format!(" ({b})")).unwrap_or_default(),
             r.gap.map(|g| format!("{:.3}%", 100.0 * g)).unwrap_or_else(|| "-".into()),
             r.checked,
             r.seconds
@@ -872,6 +873,7 @@ fn variant_result(v: &Variant, inst: &Instance, r: &SolveResult, flights: &[Flow
         objective: r.objective.to_string(),
         view: v.view().to_string(),
         formulation: r.formulation.to_string(),
+        bound_source: r.bound_source.clone(),
         routes: r
             .routes
             .iter()

@@ -340,6 +340,7 @@ pub(crate) mod tests {
             objective: objective.into(),
             view: view.into(),
             formulation: "flow".into(),
+            bound_source: None,
             routes,
         };
         vec![

@@ -3,7 +3,7 @@
 //! direction, within and between routes), swap and cross-exchange (segments of 1–3 between two
 //! routes) and 2-opt* (tail exchange). The route bound D is a penalty during the search (so tight
 //! instances can be crossed), and only solutions within D are kept as the best. Deterministic for a
-//! seed and an iteration count (unless the wall-clock cap is hit).
+//! seed, an iteration count and a work budget (unless the wall-clock cap, a safety net, is hit).
 //!
 //! Above [`HeuristicKnobs::granular_above`] waypoints the local search is granular: moves only
 //! between a waypoint and its k nearest ([`HeuristicKnobs::neighbours`]), priced in O(1) from
@@ -29,8 +29,13 @@ pub struct HeuristicParams {
     pub objective: Objective,
     pub allow_empty_routes: bool,
     pub iterations: usize,
-    /// The wall-clock safety net, seconds (the budget is `iterations`).
+    /// The wall-clock safety net, seconds (the budget is `iterations` and `work_limit`).
     pub time_limit_s: f64,
+    /// A budget of work units (move and insertion evaluations, waypoints re-measured: see
+    /// [`HeuristicSolution::work`]), counted the same on every machine: the iterations stop, and the
+    /// acceptance threshold cools, by whichever of `iterations` and this is used up first, so a run
+    /// that a time share would have cut is cut at the same point everywhere. `None`: iterations only.
+    pub work_limit: Option<u64>,
     pub seed: u64,
     /// Return the first solution within D (fleet sizing needs feasibility only).
     pub stop_when_feasible: bool,
@@ -46,6 +51,12 @@ pub struct HeuristicSolution {
     pub objective: f64,
     pub seconds: f64,
     pub iterations: usize,
+    /// Work units spent, starts included: pair moves evaluated by the granular search, insertion
+    /// slots priced, waypoints re-measured after a change, and for the full search the pairs of
+    /// each neighbourhood scan. A function of the instance, the seed and the budgets only.
+    pub work: u64,
+    /// The work budget ended the iterations (deterministic, unlike `stopped_by_clock`).
+    pub stopped_by_work: bool,
     /// The safety net stopped the starts or the iterations before they were done, or (when it
     /// was clearly going to) paced the acceptance threshold: the result then depends on the
     /// machine's speed.
@@ -92,6 +103,8 @@ struct Search<'a> {
     deadline: Instant,
     /// Set when the deadline cut a descent, a start or the iterations short.
     clock_stopped: bool,
+    /// See [`HeuristicSolution::work`].
+    work: u64,
     /// Full search only: apply the first improving move found instead of the best (large
     /// instances, where one scan of a neighbourhood is O(n²)).
     first_improvement: bool,
@@ -165,6 +178,7 @@ impl<'a> Search<'a> {
             lens: vec![0.0; m],
             deadline,
             clock_stopped: false,
+            work: 0,
             first_improvement: n > FIRST_IMPROVEMENT_ABOVE && p.objective == Objective::MinSum,
             near,
             pre: vec![vec![0.0]; m],
@@ -271,6 +285,7 @@ impl<'a> Search<'a> {
     /// Route `k` changed: its exact length, prefix lengths, its waypoints' positions, its change
     /// time and the statistics.
     fn refresh(&mut self, k: usize) {
+        self.work += (self.routes[k].len() + self.routes.len()) as u64;
         let r = &self.routes[k];
         let pre = &mut self.pre[k];
         pre.clear();
@@ -558,6 +573,7 @@ impl<'a> Search<'a> {
             if self.pos[u].0 == usize::MAX {
                 continue;
             }
+            self.work += self.near[u].len() as u64 + 1;
             for t in 0..self.near[u].len() {
                 let v = self.near[u][t];
                 if self.pos[v].0 == usize::MAX {
@@ -810,6 +826,10 @@ impl<'a> Search<'a> {
                 self.clock_stopped = true;
                 break;
             }
+            // one pass of the scans below is O(n²): n²/4 units keeps a unit about as long as
+            // one of the granular search (measured: benches/README.md, "The heuristic's work budget")
+            let n = self.inst.n() as u64;
+            self.work += n * n / 4;
             if self.two_opt() || self.relocate() || self.cross_exchange() || self.two_opt_star() {
                 continue;
             }
@@ -841,10 +861,12 @@ impl<'a> Search<'a> {
                 try_slot(self, b, 0, &mut best);
                 try_slot(self, b, self.routes[b].len(), &mut best);
             }
+            self.work += 2 * (self.near[v].len() + self.routes.len()) as u64;
             self.routes[best.1].insert(best.2, v);
             self.refresh(best.1);
             return;
         }
+        self.work += (self.inst.n() + 2 * self.routes.len()) as u64;
         for b in 0..self.routes.len() {
             let r = &self.routes[b];
             for slot in 0..=r.len() {
@@ -1017,7 +1039,7 @@ impl Search<'_> {
     }
 
     /// Starts: savings and 8 sweep rotations, each improved by local search; the best of them.
-    fn best_start(&mut self, stop_when_feasible: bool, best: &mut Option<Scored>) -> Scored {
+    fn best_start(&mut self, stop_when_feasible: bool, work_limit: Option<u64>, best: &mut Option<Scored>) -> Scored {
         let (inst, m) = (self.inst, self.inst.fleet.uavs);
         let mut starts = vec![savings_start(inst, m)];
         for r in 0..8 {
@@ -1025,6 +1047,9 @@ impl Search<'_> {
         }
         let mut cur: Option<Scored> = None;
         for (k, st) in starts.into_iter().enumerate() {
+            if k > 0 && work_limit.is_some_and(|w| self.work >= w) {
+                break;
+            }
             if k > 0 && Instant::now() >= self.deadline {
                 self.clock_stopped = true;
                 break;
@@ -1212,7 +1237,7 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
     let knobs = HeuristicKnobs { neighbours: if knobs.neighbours == 1 { 2 } else { knobs.neighbours }, ..*knobs };
     let mut s = Search::new(inst, p, &knobs, deadline);
     let mut best: Option<Scored> = None;
-    let (mut f_cur, routes) = s.best_start(p.stop_when_feasible, &mut best);
+    let (mut f_cur, routes) = s.best_start(p.stop_when_feasible, p.work_limit, &mut best);
     s.set_routes(routes);
     // the ruin's neighbour lists: as long as the largest ruin, or the granular lists if longer
     let neigh = neighbour_lists(inst, RUIN_MAX.max(knobs.neighbours));
@@ -1227,15 +1252,24 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
     // record-to-record acceptance: within 0.5 % of the best, shrinking to 0 (measured on the paper-scale
     // grids: 2 % and 5 % wander off and occasionally end 1–2 % worse)
     let t_start = 0.005;
-    // The threshold shrinks with the iterations done. When the clock cap will clearly cut them
-    // (more than 5 % of the cap used and twice the share of the iterations), it shrinks with the
-    // time used instead, so a run the clock ends still cools down to plain descent; the result
-    // then depends on the machine's speed, and says so (`stopped_by_clock`).
+    // The threshold shrinks with the share of the budget used: the iterations done or the work
+    // spent since the starts, whichever is further (both the same on every machine). When the
+    // clock cap will clearly cut them (more than 5 % of the cap used and twice that share), it
+    // shrinks with the time used instead, so a run the clock ends still cools down to plain
+    // descent; the result then depends on the machine's speed, and says so (`stopped_by_clock`).
     let loop_t0 = Instant::now();
     let cap_s = s.deadline.saturating_duration_since(loop_t0).as_secs_f64();
     let mut paced_by_clock = false;
+    let mut stopped_by_work = false;
+    // the starts' work counts against the budget; the loop's share is what is left of it
+    let work0 = s.work;
+    let loop_work = p.work_limit.map(|w| w.saturating_sub(work0));
     for it in 0..p.iterations {
         if n < 2 || (p.stop_when_feasible && best.is_some()) {
+            break;
+        }
+        if loop_work.is_some_and(|w| s.work - work0 >= w) {
+            stopped_by_work = true;
             break;
         }
         if Instant::now() >= s.deadline {
@@ -1247,7 +1281,8 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
         s.ruin_and_recreate(&mut rng, &neigh, qmin, qmax);
         let f_new = s.f();
         s.note_best(&mut best);
-        let by_iterations = it as f64 / p.iterations as f64;
+        let by_work = loop_work.map_or(0.0, |w| (s.work - work0) as f64 / w.max(1) as f64);
+        let by_iterations = (it as f64 / p.iterations as f64).max(by_work);
         let by_clock = if cap_s > 0.0 { loop_t0.elapsed().as_secs_f64() / cap_s } else { 0.0 };
         if !paced_by_clock && by_clock > 0.05 && by_clock > 2.0 * by_iterations {
             paced_by_clock = true;
@@ -1280,10 +1315,17 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
         routes: s.routes,
         seconds: t0.elapsed().as_secs_f64(),
         iterations: iters,
+        work: s.work,
+        stopped_by_work,
         stopped_by_clock: s.clock_stopped,
         construction_objective: s.construction_objective,
     })
 }
+
+/// Work units per second of a heuristic's time share, the default of
+/// `SolverSettings::heuristic_work_per_s` (calibrated: benches/README.md, "The heuristic's work
+/// budget").
+pub const DEFAULT_WORK_PER_S: f64 = 5.5e6;
 
 /// A route at least this share of D is critical: a move elsewhere may cross D (the penalty makes
 /// the gains of every move on it depend on its length).

@@ -239,6 +239,10 @@ pub struct SolveResult {
     /// Whether a heuristic run was stopped by its wall-clock safety net before its iterations were
     /// done (its result then depends on the machine's speed).
     pub heuristic_stopped_by_clock: bool,
+    /// The heuristic's work units spent (its budget is `heuristic_work_per_s` times its share of
+    /// `time_limit_s`), and whether that budget ended its iterations: both machine-independent.
+    pub heuristic_work: Option<u64>,
+    pub heuristic_stopped_by_work: bool,
     /// Min-max with `minsum_bound_share > 0`: seconds spent on the min-sum bound solve (included in
     /// `seconds`, not in `highs_seconds`).
     pub minsum_bound_seconds: Option<f64>,

@@ -132,6 +132,15 @@ pub struct SolverSettings {
     /// result depends on the iterations and the seed only, the same on every machine; a result
     /// records its iterations and whether the cap stopped it (`heuristic_stopped_by_clock`).
     pub heuristic_time_limit_s: f64,
+    /// The heuristic's work budget per second of its nominal time share (its share of
+    /// `time_limit_s`, at most `heuristic_time_limit_s`): a run stops at whichever of
+    /// `heuristic_iterations` and this many work units times its share it reaches first. Work is
+    /// counted (moves and insertions priced, waypoints re-measured), not timed, so the result is the
+    /// same on every machine that does the work within the share. The default is calibrated to end
+    /// at about three quarters of the share on a reference machine (benches/README.md, "The
+    /// heuristic's work budget"); a machine too slow for it hits the clock cap instead and the
+    /// result says `heuristic_stopped_by_clock`. 0: iterations only.
+    pub heuristic_work_per_s: f64,
     /// Run the quick infeasibility arguments (round trip > D, fleet bound) before HiGHS; when one
     /// holds, HiGHS is not run and the status is `InfeasiblePrecheck`.
     pub precheck: bool,
@@ -188,6 +197,7 @@ impl Default for SolverSettings {
             log_file: None,
             heuristic_iterations: 20000,
             heuristic_time_limit_s: 60.0,
+            heuristic_work_per_s: super::heuristic::DEFAULT_WORK_PER_S,
             precheck: true,
             minsum_bound_share: 0.3,
             sec_rounds: 0,
@@ -254,6 +264,15 @@ impl SolverSettings {
         if self.threads == 0 || self.threads > 256 {
             return bad("threads", format!("{} must be in 1..=256", self.threads));
         }
+        if !(0.0..=1e12).contains(&self.heuristic_work_per_s) {
+            return bad(
+                "heuristic_work_per_s",
+                format!(
+                    "{} must be in [0, 1e12] work units per second (default 5.5e6; 0: iterations only)",
+                    self.heuristic_work_per_s
+                ),
+            );
+        }
         if self.heuristic_time_limit_s.is_nan() || self.heuristic_time_limit_s <= 0.0 {
             return bad("heuristic_time_limit_s", format!("{} must be > 0", self.heuristic_time_limit_s));
         }
@@ -306,6 +325,11 @@ mod tests {
         assert!("max".parse::<Objective>().is_err());
         let s = SolverSettings { mip_rel_gap: 2.0, ..Default::default() };
         assert!(s.validate().unwrap_err().to_string().contains("mip_rel_gap"));
+        for bad in [-1.0, f64::NAN, f64::INFINITY, 1e300] {
+            let s = SolverSettings { heuristic_work_per_s: bad, ..Default::default() };
+            assert!(s.validate().unwrap_err().to_string().contains("heuristic_work_per_s"), "{bad}");
+        }
+        assert!(SolverSettings { heuristic_work_per_s: 0.0, ..Default::default() }.validate().is_ok());
         let s: SolverSettings = serde_json::from_str(r#"{"time_limit_s": 5, "formulation": "paper"}"#).unwrap();
         assert_eq!(s.formulation, Formulation::Paper);
         assert!(serde_json::from_str::<SolverSettings>(r#"{"time_limit": 5}"#).is_err());

@@ -16,6 +16,7 @@ pub(super) fn heuristic_params(objective: Objective, s: &SolverSettings) -> heur
         allow_empty_routes: s.allow_empty_routes,
         iterations: s.heuristic_iterations,
         time_limit_s: s.heuristic_time_limit_s,
+        work_limit: None,
         seed: s.seed,
         stop_when_feasible: false,
     }
@@ -31,6 +32,15 @@ const HEURISTIC_SHARE: f64 = 0.25;
 /// 115,332.1); min-max keeps 0.6, where the bisection's probes still improved the routes (0.8 gave
 /// 10,553.0 against 10,519.2 at n = 729, one run each).
 const HEURISTIC_SHARE_LARGE: [f64; 2] = [0.8, 0.6];
+
+/// The work budget of a heuristic run that may take `share` of the solve's time: from the nominal
+/// share of `time_limit_s` (not of the time left, which varies by milliseconds from run to run), so
+/// that it is the same number on every run and machine.
+pub(super) fn work_budget(settings: &SolverSettings, share: f64) -> Option<u64> {
+    let secs = settings.heuristic_time_limit_s.min(share * settings.time_limit_s);
+    let w = settings.heuristic_work_per_s * secs;
+    (settings.heuristic_work_per_s > 0.0 && w.is_finite()).then(|| w.max(1.0) as u64)
+}
 
 /// The heuristic's share of the time left, for a start.
 fn heuristic_share(inst: &Instance, objective: Objective, settings: &SolverSettings) -> f64 {
@@ -253,6 +263,8 @@ fn empty_result(inst: &Instance, objective: Objective, settings: &SolverSettings
         heuristic_objective: None,
         restricted_edges: None,
         heuristic_iterations: None,
+        heuristic_work: None,
+        heuristic_stopped_by_work: false,
         heuristic_stopped_by_clock: false,
         minsum_bound_seconds: None,
         sec_cuts: 0,
@@ -287,8 +299,9 @@ fn run_heuristic(
     if settings.warm_start == WarmStart::Heuristic || settings.formulation == Formulation::Heuristic {
         let alone = settings.formulation == Formulation::Heuristic;
         let mut p = heuristic_params(objective, settings);
-        p.time_limit_s =
-            clock.heuristic_cap(settings, if alone { 1.0 } else { heuristic_share(inst, objective, settings) });
+        let share = if alone { 1.0 } else { heuristic_share(inst, objective, settings) };
+        p.time_limit_s = clock.heuristic_cap(settings, share);
+        p.work_limit = work_budget(settings, share);
         let mut h = heuristic::run(inst, &p);
         if h.is_none() && objective == Objective::MinSum && inst.n() > 0 {
             // the min-max search balances the routes, which finds routes within D where the
@@ -308,6 +321,8 @@ fn run_heuristic(
             res.heuristic_objective = Some(h.objective);
             res.first_feasible_s = Some(res.heuristic_seconds);
             res.heuristic_iterations = Some(h.iterations);
+            res.heuristic_work = Some(h.work);
+            res.heuristic_stopped_by_work = h.stopped_by_work;
             res.heuristic_stopped_by_clock = h.stopped_by_clock;
         }
         h
@@ -460,8 +475,9 @@ fn colgen_stage(
         routes.push(Vec::new());
         lengths.push(0.0);
     }
-    let (seconds, iterations, stopped_by_clock) =
-        heur.map_or((0.0, 0, false), |h| (h.seconds, h.iterations, h.stopped_by_clock));
+    let (seconds, iterations, work, stopped_by_work, stopped_by_clock) = heur.map_or((0.0, 0, 0, false, false), |h| {
+        (h.seconds, h.iterations, h.work, h.stopped_by_work, h.stopped_by_clock)
+    });
     let construction_objective = heur.and_then(|h| h.construction_objective);
     Some(HeuristicSolution {
         routes,
@@ -469,6 +485,8 @@ fn colgen_stage(
         objective,
         seconds,
         iterations,
+        work,
+        stopped_by_work,
         stopped_by_clock,
         construction_objective,
     })
@@ -524,6 +542,7 @@ fn minsum_bound(
         let mut p = heuristic_params(Objective::MinSum, settings);
         p.iterations = settings.heuristic_iterations.div_ceil(4);
         p.time_limit_s = settings.heuristic_time_limit_s.min(HEURISTIC_SHARE * (share - cut_s).max(0.0));
+        p.work_limit = work_budget(settings, HEURISTIC_SHARE * settings.minsum_bound_share);
         let hs = heuristic::run(inst, &p);
         res.heuristic_seconds += t.elapsed().as_secs_f64();
         res.heuristic_stopped_by_clock |= hs.as_ref().is_some_and(|h| h.stopped_by_clock);
@@ -1089,4 +1108,22 @@ fn best_bound(res: &mut SolveResult, lb: &mut LowerBounds) {
     lb.best = best;
     res.bound = Some(best);
     res.bound_source = Some(src.to_string());
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The work budget is the rate times the nominal share of `time_limit_s` (capped by
+    /// `heuristic_time_limit_s`), the same number for every run; rate 0 means no budget.
+    #[test]
+    fn the_work_budget_is_the_rate_times_the_nominal_share() {
+        let s = SolverSettings { time_limit_s: 60.0, heuristic_time_limit_s: 60.0, ..Default::default() };
+        assert_eq!(work_budget(&s, 0.6), Some((s.heuristic_work_per_s * 36.0) as u64));
+        let capped = SolverSettings { heuristic_time_limit_s: 20.0, ..s.clone() };
+        assert_eq!(work_budget(&capped, 0.6), Some((s.heuristic_work_per_s * 20.0) as u64));
+        assert_eq!(work_budget(&SolverSettings { heuristic_work_per_s: 0.0, ..s.clone() }, 0.6), None);
+        let endless = SolverSettings { time_limit_s: f64::INFINITY, heuristic_time_limit_s: f64::INFINITY, ..s };
+        assert_eq!(work_budget(&endless, 0.25), None);
+    }
 }
