@@ -22,7 +22,7 @@ fn params(objective: Objective, allow_empty: bool, iterations: usize, seed: u64)
 
 /// `neighbours` per waypoint, the granular search at every size (0: the full search).
 fn knobs(neighbours: usize) -> HeuristicKnobs {
-    HeuristicKnobs { neighbours, granular_above: 0, progress: false }
+    HeuristicKnobs { neighbours, granular_above: 0, progress: false, route_elimination: true }
 }
 
 /// The independent checker's verdict on a heuristic solution, plus the checks it leaves to us
@@ -181,4 +181,36 @@ fn a_work_budget_ends_the_run_at_the_same_point_on_a_busy_machine() {
             assert!(more.iterations > alone.iterations, "{what}: {} vs {}", more.iterations, alone.iterations);
         }
     }
+}
+
+/// Route elimination: on instances where D forces several routes but each costs its deadhead, the
+/// search with it ends with no more routes than without (summed over the seeds, strictly fewer),
+/// and its routes pass the checker.
+#[test]
+fn route_elimination_drops_routes_the_search_was_stuck_with() {
+    let (mut with, mut without) = (0usize, 0usize);
+    let (mut f_with, mut f_without) = (0.0, 0.0);
+    for seed in 0..4u64 {
+        let mut inst = random_instance(300, 4000.0, 10, 1e9, 500 + seed).unwrap();
+        let mm = run_with(&inst, &params(Objective::MinMax, true, 30, seed), &knobs(40)).unwrap();
+        inst.fleet.route_bound_m = mm.objective * 1.5;
+        let used = |s: &HeuristicSolution| s.routes.iter().filter(|r| !r.is_empty()).count();
+        let a = run_with(&inst, &params(Objective::MinSum, true, 150, seed), &knobs(40)).unwrap();
+        let off = HeuristicKnobs { route_elimination: false, ..knobs(40) };
+        let b = run_with(&inst, &params(Objective::MinSum, true, 150, seed), &off).unwrap();
+        assert_valid(&inst, &a, Objective::MinSum, true, &format!("seed {seed} with elimination"));
+        println!(
+            "seed {seed}: with {} routes {:.1}, without {} routes {:.1}",
+            used(&a),
+            a.objective,
+            used(&b),
+            b.objective
+        );
+        with += used(&a);
+        without += used(&b);
+        f_with += a.objective;
+        f_without += b.objective;
+    }
+    assert!(with < without, "{with} routes with elimination, {without} without");
+    assert!(f_with < f_without, "{f_with} with elimination, {f_without} without");
 }

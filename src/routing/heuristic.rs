@@ -105,6 +105,8 @@ struct Search<'a> {
     clock_stopped: bool,
     /// See [`HeuristicSolution::work`].
     work: u64,
+    /// See [`HeuristicKnobs::route_elimination`].
+    eliminate: bool,
     /// Full search only: apply the first improving move found instead of the best (large
     /// instances, where one scan of a neighbourhood is O(n²)).
     first_improvement: bool,
@@ -179,6 +181,7 @@ impl<'a> Search<'a> {
             deadline,
             clock_stopped: false,
             work: 0,
+            eliminate: k.route_elimination,
             first_improvement: n > FIRST_IMPROVEMENT_ABOVE && p.objective == Objective::MinSum,
             near,
             pre: vec![vec![0.0]; m],
@@ -1087,10 +1090,30 @@ impl Search<'_> {
         let kind = rng.next_f64();
         let mut removed: Vec<usize> = Vec::with_capacity(2 * q);
         let mut ruined = vec![false; m];
-        if !self.near.is_empty() && kind < 0.5 {
+        // route elimination (granular min-sum with empty routes allowed): every waypoint of the
+        // shortest route, plus a string ruin around its first one, so that a search stuck with
+        // one route too many (each costs its deadhead from the depot) can try without it
+        let elim = self.eliminate
+            && !self.near.is_empty()
+            && self.obj == Objective::MinSum
+            && self.allow_empty
+            && self.routes.iter().filter(|r| !r.is_empty()).count() >= 2
+            && rng.next_f64() < ELIMINATE_SHARE;
+        let mut seed_v = seed_v;
+        if elim {
+            let k =
+                (0..m).filter(|&k| !self.routes[k].is_empty()).min_by(|&a, &b| self.lens[a].total_cmp(&self.lens[b]));
+            if let Some(k) = k {
+                seed_v = self.routes[k][0];
+                removed.extend(self.routes[k].drain(..));
+                ruined[k] = true;
+            }
+        }
+        if elim || (!self.near.is_empty() && kind < 0.5) {
             // strings: from each route met along seed_v's neighbour list, a string of 1..=l_max
             // consecutive waypoints through the neighbour met, until about q are out
             let l_max = (n / m.max(1)).clamp(1, 10);
+            let q = q + removed.len();
             for &w in std::iter::once(&seed_v).chain(neigh[seed_v].iter()) {
                 if removed.len() >= q {
                     break;
@@ -1192,6 +1215,9 @@ pub struct HeuristicKnobs {
     pub granular_above: usize,
     /// Draw a progress bar of the iterations on stderr (only ever when stderr is a terminal).
     pub progress: bool,
+    /// Granular min-sum with empty routes allowed: 5 % of the ruins remove the shortest route
+    /// whole (measured at n = 1,024: benches/README.md, "Route elimination").
+    pub route_elimination: bool,
 }
 
 /// Neighbours per waypoint in the granular search (measured: see benches/README.md, "Routing at
@@ -1202,7 +1228,12 @@ pub const DEFAULT_GRANULAR_ABOVE: usize = 200;
 
 impl Default for HeuristicKnobs {
     fn default() -> Self {
-        HeuristicKnobs { neighbours: DEFAULT_NEIGHBOURS, granular_above: DEFAULT_GRANULAR_ABOVE, progress: true }
+        HeuristicKnobs {
+            neighbours: DEFAULT_NEIGHBOURS,
+            granular_above: DEFAULT_GRANULAR_ABOVE,
+            progress: true,
+            route_elimination: true,
+        }
     }
 }
 
@@ -1332,6 +1363,9 @@ pub const DEFAULT_WORK_PER_S: f64 = 5.5e6;
 const CRITICAL_D: f64 = 0.9;
 /// Min-max: a route at least this share of the longest is critical (a move may make it the longest).
 const CRITICAL_MAX: f64 = 0.97;
+
+/// The share of the granular min-sum ruins that eliminate the shortest route.
+const ELIMINATE_SHARE: f64 = 0.05;
 
 /// The most waypoints one ruin removes.
 const RUIN_MAX: usize = 25;
