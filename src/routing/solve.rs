@@ -22,8 +22,8 @@ pub(super) fn heuristic_params(objective: Objective, s: &SolverSettings) -> heur
     }
 }
 
-/// Share of the time left that a heuristic run used as a start may take (its budget is its
-/// iterations; this and `heuristic_time_limit_s` are safety nets only).
+/// Share of the time left that a heuristic run used as a start may take (its budgets are its
+/// iterations and its work, [`work_budget`]; this and `heuristic_time_limit_s` are safety nets).
 const HEURISTIC_SHARE: f64 = 0.25;
 /// The heuristic's share above `sparse_above` waypoints, where HiGHS's restricted models rarely
 /// improve on the heuristic's routes in the time left (measured at n = 729 and 1,024: the solve
