@@ -136,7 +136,8 @@ fn knobs_validate() {
 /// A work budget ends the iterations at the same point whatever the machine's speed: a run alone
 /// and a run while two threads keep both cores busy give the same routes, work and iterations,
 /// stopped by the work (not the iterations, not the clock); a budget twice as large does more
-/// iterations. Both search modes (granular and full).
+/// iterations. Both search modes (granular and full). The clock cap stays far away (no timed test):
+/// what this shows is that the work counted and the stop do not depend on the machine's speed.
 #[test]
 fn a_work_budget_ends_the_run_at_the_same_point_on_a_busy_machine() {
     use std::sync::atomic::{AtomicBool, Ordering};
@@ -153,6 +154,14 @@ fn a_work_budget_ends_the_run_at_the_same_point_on_a_busy_machine() {
             let p = HeuristicParams { work_limit: Some(budget), ..params(objective, true, 200, 3) };
             let alone = run_with(&inst, &p, &knobs(neighbours)).unwrap();
             let stop = AtomicBool::new(false);
+            // stops the spinners however the run below ends (a panic too: the scope would
+            // otherwise wait for them for ever)
+            struct Stop<'a>(&'a AtomicBool);
+            impl Drop for Stop<'_> {
+                fn drop(&mut self) {
+                    self.0.store(true, Ordering::Relaxed);
+                }
+            }
             let busy = std::thread::scope(|sc| {
                 for _ in 0..2 {
                     sc.spawn(|| {
@@ -163,9 +172,8 @@ fn a_work_budget_ends_the_run_at_the_same_point_on_a_busy_machine() {
                         }
                     });
                 }
-                let r = run_with(&inst, &p, &knobs(neighbours)).unwrap();
-                stop.store(true, Ordering::Relaxed);
-                r
+                let _stop = Stop(&stop);
+                run_with(&inst, &p, &knobs(neighbours)).unwrap()
             });
             for (sol, how) in [(&alone, "alone"), (&busy, "busy")] {
                 assert!(sol.stopped_by_work && !sol.stopped_by_clock, "{what} {how}: not ended by its work");

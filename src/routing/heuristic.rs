@@ -1204,7 +1204,7 @@ fn neighbour_lists(inst: &Instance, k: usize) -> Vec<Vec<usize>> {
 }
 
 /// Knobs of the search that [`HeuristicParams`] does not carry (yet): the granular
-/// neighbourhood's size and the progress bar.
+/// neighbourhood's size, route elimination and the progress bar.
 #[derive(Debug, Clone, Copy)]
 pub struct HeuristicKnobs {
     /// Moves are tried between a waypoint and its `neighbours` nearest waypoints only (granular
@@ -1275,11 +1275,13 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
     let qmax = (n / 5).clamp(1, RUIN_MAX);
     let qmin = 2.min(qmax);
     let mut iters = 0;
+    // the bar shows the budget used, in permille: the iterations or the work, whichever is further
     let bar = progress::Progress::bar(
         knobs.progress && !p.stop_when_feasible,
-        p.iterations as u64,
+        1000,
         &format!("heuristic {} n={n} m={m}", p.objective),
     );
+    let mut shown = 0u64;
     // record-to-record acceptance: within 0.5 % of the best, shrinking to 0 (measured on the paper-scale
     // grids: 2 % and 5 % wander off and occasionally end 1–2 % worse)
     let t_start = 0.005;
@@ -1315,7 +1317,10 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
         let by_work = loop_work.map_or(0.0, |w| (s.work - work0) as f64 / w.max(1) as f64);
         let by_iterations = (it as f64 / p.iterations as f64).max(by_work);
         let by_clock = if cap_s > 0.0 { loop_t0.elapsed().as_secs_f64() / cap_s } else { 0.0 };
-        if !paced_by_clock && by_clock > 0.05 && by_clock > 2.0 * by_iterations {
+        // with a work budget, only a clock that is clearly ahead of it (a fifth of the cap used, twice
+        // the budget's share) paces the threshold: an early slow iteration must not latch it
+        let early = if loop_work.is_some() { 0.2 } else { 0.05 };
+        if !paced_by_clock && by_clock > early && by_clock > 2.0 * by_iterations {
             paced_by_clock = true;
             s.clock_stopped = true;
         }
@@ -1327,10 +1332,15 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
         } else {
             s.restore(saved);
         }
-        bar.inc(1);
+        let used = ((it + 1) as f64 / p.iterations as f64).max(by_work);
+        let pos = ((used * 1000.0) as u64).min(1000);
+        if pos > shown {
+            bar.inc(pos - shown);
+            shown = pos;
+        }
         if it % 100 == 0 {
             bar.message(|| {
-                // the iterations are the budget; the clock cap may end the run before the ETA
+                // the iterations and the work are the budget; the clock cap may end the run first
                 let cap = s.deadline.saturating_duration_since(Instant::now()).as_secs_f64();
                 let b = best.as_ref().map_or("no solution within D yet".into(), |b| format!("best f {:.1}", b.0));
                 if cap < 1e6 { format!("{b} (clock cap in {cap:.0} s)") } else { b }

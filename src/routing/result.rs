@@ -234,7 +234,8 @@ pub struct SolveResult {
     /// The number of waypoint–waypoint edges of a restricted model (`None`: the full model). A
     /// restricted model's HiGHS bound is not a bound of the instance and is not used as one.
     pub restricted_edges: Option<usize>,
-    /// The heuristic's ruin-and-recreate iterations done (its budget is `heuristic_iterations`).
+    /// The heuristic's ruin-and-recreate iterations done (its budgets are `heuristic_iterations` and
+    /// `heuristic_work_per_s`).
     pub heuristic_iterations: Option<usize>,
     /// Whether a heuristic run was stopped by its wall-clock safety net before its iterations were
     /// done (its result then depends on the machine's speed).

@@ -127,10 +127,14 @@ pub struct SolverSettings {
     pub log_file: Option<PathBuf>,
     /// Local-search iterations (ruin-and-recreate rounds) of the heuristic; deterministic.
     pub heuristic_iterations: usize,
-    /// Wall-clock safety net of the heuristic, seconds (a run used as a start also stops at a
-    /// quarter of the solve's time left). Its budget is `heuristic_iterations`: below the cap the
-    /// result depends on the iterations and the seed only, the same on every machine; a result
-    /// records its iterations and whether the cap stopped it (`heuristic_stopped_by_clock`).
+    /// Wall-clock safety net of the heuristic, seconds (a run used as a start also stops at its
+    /// share of the solve's time left: a quarter, or above `sparse_above` 0.8 for min-sum and 0.6
+    /// for min-max). Its budgets are `heuristic_iterations` and `heuristic_work_per_s`: below the
+    /// cap the result depends on them and the seed only, the same on every machine; a result
+    /// records its iterations, its work and whether the cap stopped it (`heuristic_stopped_by_clock`).
+    /// Not budgeted by work: fleet sizing's runs (they stop at their first routes within D) and
+    /// the start of the min-sum bound solve of min-max (a quarter of the iterations, capped by a
+    /// quarter of that solve's time; its clock stop is OR-ed into `heuristic_stopped_by_clock`).
     pub heuristic_time_limit_s: f64,
     /// The heuristic's work budget per second of its nominal time share (its share of
     /// `time_limit_s`, at most `heuristic_time_limit_s`): a run stops at whichever of

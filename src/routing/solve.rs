@@ -542,7 +542,6 @@ fn minsum_bound(
         let mut p = heuristic_params(Objective::MinSum, settings);
         p.iterations = settings.heuristic_iterations.div_ceil(4);
         p.time_limit_s = settings.heuristic_time_limit_s.min(HEURISTIC_SHARE * (share - cut_s).max(0.0));
-        p.work_limit = work_budget(settings, HEURISTIC_SHARE * settings.minsum_bound_share);
         let hs = heuristic::run(inst, &p);
         res.heuristic_seconds += t.elapsed().as_secs_f64();
         res.heuristic_stopped_by_clock |= hs.as_ref().is_some_and(|h| h.stopped_by_clock);
