@@ -1287,7 +1287,8 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
     let t_start = 0.005;
     // The threshold shrinks with the share of the budget used: the iterations done or the work
     // spent since the starts, whichever is further (both the same on every machine). When the
-    // clock cap will clearly cut them (more than 5 % of the cap used and twice that share), it
+    // clock cap will clearly cut them (more than 5 % of the cap used, 20 % under a work budget, and
+    // twice that share), it
     // shrinks with the time used instead, so a run the clock ends still cools down to plain
     // descent; the result then depends on the machine's speed, and says so (`stopped_by_clock`).
     let loop_t0 = Instant::now();
@@ -1315,16 +1316,16 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
         let f_new = s.f();
         s.note_best(&mut best);
         let by_work = loop_work.map_or(0.0, |w| (s.work - work0) as f64 / w.max(1) as f64);
-        let by_iterations = (it as f64 / p.iterations as f64).max(by_work);
+        let by_budget = (it as f64 / p.iterations as f64).max(by_work);
         let by_clock = if cap_s > 0.0 { loop_t0.elapsed().as_secs_f64() / cap_s } else { 0.0 };
         // with a work budget, only a clock that is clearly ahead of it (a fifth of the cap used, twice
         // the budget's share) paces the threshold: an early slow iteration must not latch it
         let early = if loop_work.is_some() { 0.2 } else { 0.05 };
-        if !paced_by_clock && by_clock > early && by_clock > 2.0 * by_iterations {
+        if !paced_by_clock && by_clock > early && by_clock > 2.0 * by_budget {
             paced_by_clock = true;
             s.clock_stopped = true;
         }
-        let progress = if paced_by_clock { by_clock.max(by_iterations) } else { by_iterations };
+        let progress = if paced_by_clock { by_clock.max(by_budget) } else { by_budget };
         let temp = t_start * (1.0 - progress).max(0.0);
         let f_ref = best.as_ref().map_or(f_cur, |b| b.0);
         if f_new < f_cur - tol::IMPROVEMENT || f_new <= f_ref * (1.0 + temp) {
@@ -1332,8 +1333,7 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
         } else {
             s.restore(saved);
         }
-        let used = ((it + 1) as f64 / p.iterations as f64).max(by_work);
-        let pos = ((used * 1000.0) as u64).min(1000);
+        let pos = ((by_budget * 1000.0) as u64).min(1000);
         if pos > shown {
             bar.inc(pos - shown);
             shown = pos;

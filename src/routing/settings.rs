@@ -272,8 +272,9 @@ impl SolverSettings {
             return bad(
                 "heuristic_work_per_s",
                 format!(
-                    "{} must be in [0, 1e12] work units per second (default 5.5e6; 0: iterations only)",
-                    self.heuristic_work_per_s
+                    "{} must be in [0, 1e12] work units per second (default {:e}; 0: iterations only)",
+                    self.heuristic_work_per_s,
+                    super::heuristic::DEFAULT_WORK_PER_S
                 ),
             );
         }
