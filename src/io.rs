@@ -8,7 +8,7 @@
 //! - an existing folder is replaced only when it is a terraplan result: it holds the marker
 //!   [`MARKER`] that lists every file terraplan wrote into it (or, for results written before the
 //!   marker existed, a `summary.json` and only names terraplan writes), and nothing else; any
-//!   other file in it is named in the refusal;
+//!   other file in it, and any empty folder the marker does not list, is named in the refusal;
 //! - an existing empty folder is filled in place;
 //! - two runs into one folder exclude each other with a lock file (`.NAME.lock`, flock,
 //!   removed when the run ends);
@@ -105,17 +105,48 @@ fn list_files(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(out)
 }
 
-/// Why `dir` may not be replaced: the files in it terraplan did not write (empty when it may).
+/// Every empty folder under `dir` (not `dir` itself), relative, each with a trailing `/` (how
+/// the marker lists them), sorted.
+fn list_empty_dirs(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    let mut stack = vec![PathBuf::new()];
+    while let Some(rel) = stack.pop() {
+        let abs = dir.join(&rel);
+        let mut entries = 0usize;
+        for e in std::fs::read_dir(&abs).map_err(|e| Error::io(&abs, e))? {
+            let e = e.map_err(|e| Error::io(&abs, e))?;
+            entries += 1;
+            if e.file_type().map_err(|err| Error::io(e.path(), err))?.is_dir() {
+                stack.push(rel.join(e.file_name()));
+            }
+        }
+        if entries == 0 && !rel.as_os_str().is_empty() {
+            out.push(PathBuf::from(format!("{}/", rel.display())));
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// Why `dir` may not be replaced: the files and empty folders in it terraplan did not write
+/// (none when it may). An empty folder is the user's unless the marker lists it: replacing the
+/// result would delete it too.
 fn foreign_files(dir: &Path) -> Result<Vec<PathBuf>> {
     let files = list_files(dir)?;
+    let empty = list_empty_dirs(dir)?;
     let marker = dir.join(MARKER);
     if marker.is_file() {
         let text = std::fs::read_to_string(&marker).map_err(|e| Error::io(&marker, e))?;
         let ours: std::collections::BTreeSet<PathBuf> = text.lines().map(PathBuf::from).collect();
-        return Ok(files.into_iter().filter(|f| f.as_os_str() != MARKER && !ours.contains(f)).collect());
+        return Ok(files
+            .into_iter()
+            .filter(|f| f.as_os_str() != MARKER)
+            .chain(empty)
+            .filter(|f| !ours.contains(f))
+            .collect());
     }
     if !dir.join("summary.json").is_file() {
-        return Ok(if files.is_empty() { Vec::new() } else { files });
+        return Ok(files.into_iter().chain(empty).collect());
     }
     Ok(files
         .into_iter()
@@ -123,6 +154,7 @@ fn foreign_files(dir: &Path) -> Result<Vec<PathBuf>> {
             let top = f.components().next().map(|c| c.as_os_str().to_string_lossy().into_owned()).unwrap_or_default();
             !legacy_name(&top)
         })
+        .chain(empty)
         .collect())
 }
 
@@ -208,6 +240,16 @@ impl Staging {
     /// Errors unless `target` is absent, an empty folder, or a terraplan result with nothing else in it.
     fn refuse_unless_replaceable(target: &Path) -> Result<()> {
         let Ok(meta) = std::fs::symlink_metadata(target) else { return Ok(()) };
+        if meta.file_type().is_symlink() {
+            return Err(Error::input(
+                "--out",
+                format!(
+                    "{} is a symbolic link: terraplan will not replace it or what it points to; give the path of \
+                     a new folder, or of an earlier result itself",
+                    target.display()
+                ),
+            ));
+        }
         if !meta.is_dir() {
             return Err(Error::input(
                 "--out",
@@ -223,8 +265,8 @@ impl Staging {
             return Err(Error::input(
                 "--out",
                 format!(
-                    "{} holds {} file(s) terraplan did not write ({}{}): it replaces only its own result folders; \
-                     choose a new or empty folder",
+                    "{} holds {} file(s) or empty folder(s) terraplan did not write ({}{}): it replaces only its own \
+                     result folders; choose a new or empty folder",
                     target.display(),
                     foreign.len(),
                     shown.join(", "),
@@ -271,10 +313,13 @@ impl Staging {
     pub fn commit(mut self) -> Result<()> {
         std::fs::remove_file(self.tmp.join(STAGING_MARKER)).map_err(|e| Error::io(&self.tmp, e))?;
         let files = list_files(&self.tmp)?;
-        let list: String = files.iter().map(|f| format!("{}\n", f.display())).collect();
+        let list: String =
+            files.iter().chain(&list_empty_dirs(&self.tmp)?).map(|f| format!("{}\n", f.display())).collect();
         std::fs::write(self.tmp.join(MARKER), list).map_err(|e| Error::io(self.tmp.join(MARKER), e))?;
         Self::refuse_unless_replaceable(&self.target)?;
-        if self.target.is_dir() && list_files(&self.target)?.is_empty() {
+        if self.target.is_dir()
+            && std::fs::read_dir(&self.target).map_err(|e| Error::io(&self.target, e))?.next().is_none()
+        {
             std::fs::remove_dir(&self.target).map_err(|e| Error::io(&self.target, e))?;
         }
         if self.target.exists() {
@@ -354,6 +399,31 @@ mod tests {
         let e = stage(&out, &["summary.json"]).unwrap_err().to_string();
         assert!(e.contains("notes.txt"), "{e}");
         assert!(out.join("notes.txt").is_file() && out.join("routes_x.json").is_file());
+        // an empty folder a user made in a result (top level, or inside one of terraplan's
+        // folders, in a result with the marker or one from before it) is theirs: refused, kept
+        let res2 = dir.path().join("res2");
+        stage(&res2, &["summary.json", "plots/a.png"]).unwrap();
+        for sub in ["photos/raw", "plots/mine", ".git/objects"] {
+            std::fs::create_dir_all(res2.join(sub)).unwrap();
+            let e = stage(&res2, &["summary.json"]).unwrap_err().to_string();
+            assert!(e.contains(&format!("{sub}/")), "{sub}: {e}");
+            assert!(res2.join(sub).is_dir() && res2.join("plots/a.png").is_file(), "{sub}");
+            std::fs::remove_dir(res2.join(sub)).unwrap();
+        }
+        std::fs::remove_file(res2.join(MARKER)).unwrap();
+        std::fs::create_dir_all(res2.join("plots/mine")).unwrap();
+        let e = stage(&res2, &["summary.json"]).unwrap_err().to_string();
+        assert!(e.contains("plots/mine/"), "{e}");
+        assert!(res2.join("plots/mine").is_dir());
+        // a folder terraplan staged empty is listed and replaced like its files
+        let res3 = dir.path().join("res3");
+        let s3 = Staging::new(&res3).unwrap();
+        write_atomic(&s3.path().join("summary.json"), b"x").unwrap();
+        std::fs::create_dir_all(s3.path().join("export")).unwrap();
+        s3.commit().unwrap();
+        assert!(res3.join("export").is_dir());
+        stage(&res3, &["summary.json"]).unwrap();
+        assert!(!res3.join("export").exists());
         // an empty folder is filled
         let empty = dir.path().join("empty");
         std::fs::create_dir(&empty).unwrap();

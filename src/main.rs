@@ -292,6 +292,9 @@ fn fit(
         (experiment::run::load_terrain(&cfg)?.grid, cfg.fit.clone())
     } else {
         let d = terraplan::terrain::readers::read_terrain(&input, &Default::default())?;
+        for n in &d.report.notes {
+            eprintln!("{}: {n}", input.display());
+        }
         (d.grid, terraplan::nurbs::FitOptions::default())
     };
     if let Some(t) = tolerance {

@@ -123,10 +123,14 @@ fn geographic_int16_geotiff_with_nodata() {
     write_geotiff(&q, w, h, Samples::I16(&z), [d, d], [lon_w, lat_n], &[], None);
     let e = read_terrain(&q, &ReadOptions::default()).unwrap_err().to_string();
     assert!(e.contains("dem_unknown.tif") && e.contains("unknown CRS"), "{e}");
-    // …unless the user names it.
-    let t2 = read_terrain(&q, &ReadOptions { crs: Some("EPSG:4326".into()), window: Some(win), ..Default::default() })
-        .unwrap();
+    // …unless the user names it. This file has no nodata tag, so its −9999 sample is refused as a
+    // height (outside read.z_limits_m) until read.nodata names it.
+    let named = ReadOptions { crs: Some("EPSG:4326".into()), window: Some(win), ..Default::default() };
+    let e = read_terrain(&q, &named).unwrap_err().to_string();
+    assert!(e.contains("-9999") && e.contains("read.nodata"), "{e}");
+    let t2 = read_terrain(&q, &ReadOptions { nodata: Some(-9999.0), ..named }).unwrap();
     assert!(t2.georef.is_some());
+    assert_eq!(t2.report.voids_in_source, 1);
     // Window outside the raster.
     let far = GeoWindow { lat_min: 10.0, lat_max: 10.1, lon_min: 10.0, lon_max: 10.1 };
     let e = read_terrain(&p, &ReadOptions { window: Some(far), ..Default::default() }).unwrap_err().to_string();

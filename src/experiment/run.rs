@@ -81,6 +81,9 @@ pub fn load_terrain(cfg: &Config) -> Result<LoadedTerrain> {
         TerrainConfig::File { path, read } => {
             let p = cfg.resolve_path(path);
             let d = read_terrain(&p, read)?;
+            for n in &d.report.notes {
+                eprintln!("[{}] {}: {n}", cfg.name, p.display());
+            }
             Ok(LoadedTerrain {
                 grid: d.grid,
                 georef: d.georef,
@@ -391,12 +394,18 @@ fn place_depot(
 ) -> Result<([f64; 3], Option<([f64; 3], [f64; 3])>, [f64; 3])> {
     let s = &cfg.safety;
     let takeoff = cfg.fleet.takeoff.unwrap_or([(aoi.x_min + aoi.x_max) / 2.0, (aoi.y_min + aoi.y_max) / 2.0]);
+    // Name where the point came from: a user who never set fleet.takeoff meets the default.
+    let whence = if cfg.fleet.takeoff.is_some() {
+        ""
+    } else {
+        " (not set: the default is the centre of the AOI; set fleet.takeoff = [x, y] in local metres)"
+    };
     let mut depot_node = depot(surface, takeoff, h)?;
     let g = env.raw().ground_at(takeoff[0], takeoff[1]).ok_or_else(|| {
         Error::input(
             "fleet.takeoff",
             format!(
-                "[{}, {}] is over unknown ground (nodata or a filled hole): take off where the data is",
+                "[{:.1}, {:.1}]{whence} is over unknown ground (nodata or a filled hole): take off where the data is",
                 takeoff[0], takeoff[1]
             ),
         )
@@ -404,7 +413,7 @@ fn place_depot(
     let o = env.obstacle(depot_node[0], depot_node[1]).ok_or_else(|| {
         Error::input(
             "fleet.takeoff",
-            format!("[{}, {}]: the depot's safety radius reaches unknown ground", takeoff[0], takeoff[1]),
+            format!("[{:.1}, {:.1}]{whence}: the depot's safety radius reaches unknown ground", takeoff[0], takeoff[1]),
         )
     })?;
     let mut lifted = None;
@@ -802,9 +811,28 @@ fn solve_variants(
             &dir.join(format!("flight_{}.json", v.as_str())),
             &FlightFile { variant: v.as_str().to_string(), view: v.view(), routes: flights.clone() },
         )?;
+        if let Some(w) = agl_warning(cfg, v.as_str(), &flights) {
+            eprintln!("[{}] warning: {w}", cfg.name);
+        }
         variants.push(variant_result(v, inst, &r, &flights, planned));
     }
     Ok(variants)
+}
+
+/// The warning when a variant's routes, as flown, rise higher above the raw ground than
+/// `safety.max_agl_m` (which bounds the planned altitude; raised legs over valleys and the
+/// normal view's offsets can climb above it), naming the route and the height.
+fn agl_warning(cfg: &Config, variant: &str, flights: &[FlownRoute]) -> Option<String> {
+    let limit = cfg.safety.max_agl_m;
+    let (uav, agl) =
+        flights.iter().filter_map(|f| f.max_agl_m.map(|a| (f.uav, a))).max_by(|a, b| a.1.total_cmp(&b.1))?;
+    (agl > limit + 0.5).then(|| {
+        format!(
+            "{variant}: UAV {uav} flies up to {agl:.1} m above the raw ground, above safety.max_agl_m = {limit} m \
+             (the limit bounds the planned altitude; raised legs over low ground and normal-view offsets climb \
+             above it): check it against your airspace limit (each route's max_agl_m is in summary.json)"
+        )
+    })
 }
 
 /// `mission.json`: what exports need of the run.

@@ -36,6 +36,13 @@ use crate::{Error, Result};
 /// of a synthetic mission says so.
 pub const SYNTHETIC_ORIGIN: (f64, f64) = (1.0, 1.0);
 
+/// How [`GeoRef::unreferenced_default`] names its placeholder.
+pub const UNREFERENCED: &str = "NOT GEOREFERENCED terrain: the file has no CRS";
+
+/// Largest departure of a projected CRS's scale factor from 1 that is read as ground metres
+/// (0.5 %: UTM is within 0.1 % in its zone, state plane and national grids within 0.05 %).
+pub const MAX_SCALE_ERROR: f64 = 0.005;
+
 /// How local (x, y) metres map onto a map projection.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case", tag = "kind", deny_unknown_fields)]
@@ -186,7 +193,38 @@ impl GeoRef {
         let (lat, lon) = g.try_to_geographic(0.0, 0.0)?;
         g.origin_lat = lat;
         g.origin_lon = lon;
+        // Everything downstream (cells, footprints, clearance radii, route lengths, endurance)
+        // takes local metres as ground metres; a CRS whose metres are not (Web Mercator is
+        // 1/cos(lat) of them) is refused rather than planned in the wrong scale.
+        let k = g.scale_factors(0.0, 0.0)?;
+        let worst = if (k[0] - 1.0).abs() > (k[1] - 1.0).abs() { k[0] } else { k[1] };
+        if (worst - 1.0).abs() > MAX_SCALE_ERROR {
+            return Err(Error::input(
+                "terrain CRS",
+                format!(
+                    "{}: one of its metres is {worst:.4} ground metres' worth at ({lat:.4}°, {lon:.4}°) (scale factors \
+                     {:.4} east, {:.4} north), so distances, cells and clearance radii would be off by {:.1} %; \
+                     reproject the data to a CRS that keeps scale there (UTM: gdalwarp -t_srs EPSG:326NN, or \
+                     EPSG:4326 and let terraplan resample it)",
+                    g.crs,
+                    k[0],
+                    k[1],
+                    100.0 * (worst - 1.0).abs()
+                ),
+            ));
+        }
         Ok(g)
+    }
+
+    /// Projected units (local metres) per ground metre at local `(x, y)`, east and north: 100 m
+    /// steps each way measured on the ellipsoid (geodesic distance). 1 for the local transverse
+    /// Mercator frame at its origin, 0.9996–1.001 for UTM, 1/cos(lat) for Web Mercator.
+    pub fn scale_factors(&self, x: f64, y: f64) -> Result<[f64; 2]> {
+        let (la0, lo0) = self.try_to_geographic(x - 50.0, y)?;
+        let (la1, lo1) = self.try_to_geographic(x + 50.0, y)?;
+        let (la2, lo2) = self.try_to_geographic(x, y - 50.0)?;
+        let (la3, lo3) = self.try_to_geographic(x, y + 50.0)?;
+        Ok([100.0 / geodesic_distance_m(la0, lo0, la1, lo1), 100.0 / geodesic_distance_m(la2, lo2, la3, lo3)])
     }
 
     /// The georeference of synthetic terrains: a local transverse Mercator frame at the
@@ -197,6 +235,17 @@ impl GeoRef {
         let mut g = GeoRef::local_tm(lat, lon, VerticalDatum::Egm96).expect("the synthetic origin is valid");
         g.synthetic = true;
         g.crs = format!("{} [SYNTHETIC terrain: placeholder location, not a real site]", g.crs);
+        g
+    }
+
+    /// The same placeholder frame for a terrain file that has no CRS (local metres, no
+    /// georeference): its exports are marked as not georeferenced, not as synthetic.
+    pub fn unreferenced_default() -> Self {
+        let mut g = GeoRef::synthetic_default();
+        g.crs = g.crs.replace(
+            "[SYNTHETIC terrain: placeholder location, not a real site]",
+            &format!("[{UNREFERENCED}: placeholder location, not the real site]"),
+        );
         g
     }
 

@@ -208,19 +208,25 @@ impl RawTerrain {
         let fy = |y: f64| (y - self.y0) / self.dy;
         let (i0, i1) = (fx(r.x_min).ceil(), fx(r.x_max).floor());
         let (j0, j1) = (fy(r.y_min).ceil(), fy(r.y_max).floor());
-        let (mut n, mut unknown) = (0usize, 0usize);
         let (i0, i1) = if i1 < i0 { (fx(r.x_min).floor(), fx(r.x_max).ceil()) } else { (i0, i1) };
         let (j0, j1) = if j1 < j0 { (fy(r.y_min).floor(), fy(r.y_max).ceil()) } else { (j0, j1) };
-        for j in j0 as i64..=j1 as i64 {
-            for i in i0 as i64..=i1 as i64 {
-                n += 1;
-                let inside = i >= 0 && j >= 0 && (i as usize) < self.nx && (j as usize) < self.ny;
-                if !inside || !self.top[j as usize * self.nx + i as usize].is_finite() {
-                    unknown += 1;
+        if ![i0, i1, j0, j1].iter().all(|v| v.is_finite()) || i1 < i0 || j1 < j0 {
+            return 1.0;
+        }
+        // Nodes of the rectangle, in all (as a float: a rectangle far larger than the grid must not
+        // be walked), and the known ones, counted over the part inside the grid only.
+        let n = (i1 - i0 + 1.0) * (j1 - j0 + 1.0);
+        let (ci0, ci1) = (i0.max(0.0), i1.min(self.nx as f64 - 1.0));
+        let (cj0, cj1) = (j0.max(0.0), j1.min(self.ny as f64 - 1.0));
+        let mut known = 0usize;
+        if ci0 <= ci1 && cj0 <= cj1 {
+            for j in cj0 as usize..=cj1 as usize {
+                for i in ci0 as usize..=ci1 as usize {
+                    known += self.top[j * self.nx + i].is_finite() as usize;
                 }
             }
         }
-        if n == 0 { 1.0 } else { unknown as f64 / n as f64 }
+        1.0 - known as f64 / n
     }
 
     /// The sample spacing legs are sampled at: the smaller grid spacing.
@@ -535,6 +541,44 @@ mod tests {
             }
         }
         assert!(compared > 250, "{compared}");
+    }
+
+    /// The share of unknown nodes under a rectangle, against a walk over every node of it; a
+    /// rectangle millions of spacings across (a degree grid read as metres: 130 m cells over
+    /// 0.0003-unit spacing) is counted without walking it.
+    #[test]
+    fn unknown_share_counts_outside_nodes_without_walking_them() {
+        let g = grid(30, 20, 1.0, |_, _| 5.0);
+        let mut measured = vec![true; g.len()];
+        for k in [0, 31, 45, 200, 599] {
+            measured[k] = false;
+        }
+        let raw = RawTerrain::new(&g, &measured, None).unwrap();
+        let walk = |r: &crate::terrain::Rect| {
+            let (i0, i1) = (r.x_min.ceil() as i64, r.x_max.floor() as i64);
+            let (j0, j1) = (r.y_min.ceil() as i64, r.y_max.floor() as i64);
+            let (mut n, mut unknown) = (0, 0);
+            for j in j0..=j1 {
+                for i in i0..=i1 {
+                    n += 1;
+                    let inside = i >= 0 && j >= 0 && i < 30 && j < 20;
+                    unknown += (!inside || !measured[j as usize * 30 + i as usize]) as usize;
+                }
+            }
+            unknown as f64 / n as f64
+        };
+        for (x0, x1, y0, y1) in
+            [(0.0, 29.0, 0.0, 19.0), (-5.2, 3.5, -2.0, 4.0), (10.0, 40.0, 15.0, 25.0), (2.0, 8.0, 1.0, 3.0)]
+        {
+            let r = crate::terrain::Rect { x_min: x0, x_max: x1, y_min: y0, y_max: y1 };
+            let (a, b) = (raw.unknown_share(&r), walk(&r));
+            assert!((a - b).abs() < 1e-12, "{r:?}: {a} against {b}");
+        }
+        let tiny = grid(30, 20, 0.000_277_8, |_, _| 5.0);
+        let raw = RawTerrain::new(&tiny, &vec![true; tiny.len()], None).unwrap();
+        let r = crate::terrain::Rect { x_min: -65.0, x_max: 65.0, y_min: -65.0, y_max: 65.0 };
+        let share = raw.unknown_share(&r);
+        assert!(share > 0.999_999 && share < 1.0, "{share}");
     }
 
     #[test]

@@ -380,10 +380,13 @@ fn check_inputs(grid: &GridCloud, opts: &FitOptions) -> Result<()> {
     grid.validate()?;
     let (p, q) = (opts.degree_u, opts.degree_v);
     if grid.nx < p + 1 || grid.ny < q + 1 {
+        let src = if grid.source.is_empty() { String::new() } else { format!("{}: ", grid.source) };
         return Err(Error::input(
             "grid",
             format!(
-                "{} × {} points is fewer than degree + 1 = {} × {} in some direction",
+                "{src}the terrain grid is {} × {} points, fewer than degree + 1 = {} × {} in some direction: a strip \
+                 this narrow needs lower degrees (fit.degree_u / fit.degree_v, e.g. 2 or 1) or a smaller \
+                 read.cell_m",
                 grid.nx,
                 grid.ny,
                 p + 1,

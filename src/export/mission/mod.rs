@@ -545,8 +545,13 @@ impl Prepared {
             origin_lon: g.origin_lon,
             synthetic: g.synthetic,
             note: if g.synthetic {
+                let what = if g.crs.contains(crate::geo::georef::UNREFERENCED) {
+                    crate::geo::georef::UNREFERENCED
+                } else {
+                    "SYNTHETIC terrain"
+                };
                 format!(
-                    "SYNTHETIC terrain: the local origin is placed at the fixed placeholder {:.1}° N {:.1}° E; \
+                    "{what}: the local origin is placed at the fixed placeholder {:.1}° N {:.1}° E; \
                      this is not a real site, do not fly it",
                     g.origin_lat, g.origin_lon
                 )

@@ -349,7 +349,10 @@ pub fn export_saved_run(
     if opts.cruise_speed_mps.is_none() {
         opts.cruise_speed_mps = Some(planned_speed(results)?);
     }
-    let georef = mission.georef.clone().unwrap_or_else(GeoRef::synthetic_default);
+    // No georeference: synthetic terrain, or a terrain file without a CRS (it has a read report).
+    let georef = mission.georef.clone().unwrap_or_else(|| {
+        if mission.read_report.is_some() { GeoRef::unreferenced_default() } else { GeoRef::synthetic_default() }
+    });
     for v in &variants {
         prepare(&georef, mission.depot, mission.takeoff_ground_z, &v.routes, Some(&mission.cells), &opts).map_err(
             |e| match e {

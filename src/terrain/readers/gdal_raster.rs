@@ -114,11 +114,17 @@ fn check_shape(ds: &Dataset, path: &Path, driver: &str, notes: &mut Vec<String>)
             format!("the raster is rotated (geotransform {gt:?}); warp it north-up first (gdalwarp)"),
         ));
     }
-    if !(gt[1] > 0.0 && gt[5] < 0.0 && gt.iter().all(|v| v.is_finite())) {
+    if !(gt[1] > 0.0 && gt[5] != 0.0 && gt.iter().all(|v| v.is_finite())) {
         return Err(Error::parse(
             path,
-            format!("the raster is not north-up with positive pixel sizes (geotransform {gt:?}); warp it (gdalwarp)"),
+            format!(
+                "the raster's geotransform {gt:?} is not axis-aligned with a positive east pixel size; warp it \
+                 (gdalwarp)"
+            ),
         ));
+    }
+    if gt[5] > 0.0 {
+        notes.push("rows stored from the south (positive north pixel size): read flipped to north-up".into());
     }
     Ok((w, h, gt))
 }
@@ -152,6 +158,35 @@ fn check_band(ds: &Dataset, band: &RasterBand, path: &Path, notes: &mut Vec<Stri
     Ok((nodata, int16_void))
 }
 
+/// Whether a stored sample is a void: not finite, the band's nodata value, `read.nodata`, int16
+/// −32768 on an int16 band without a nodata value, or beyond ±10³⁸ (the float32 extremes
+/// −3.4028235·10³⁸ that GIS packages write for voids, which no height is). Float32 values are
+/// compared at float32 precision, so `nodata = -3.4028235e38` as written matches the stored one.
+fn is_void(v: f64, nodata: Option<f64>, user: Option<f64>, int16_void: bool) -> bool {
+    let same = |nd: f64| v == nd || (v as f32) == (nd as f32);
+    !v.is_finite()
+        || v.abs() >= 1e38
+        || nodata.is_some_and(same)
+        || user.is_some_and(same)
+        || (int16_void && v == -32768.0)
+}
+
+/// Scale stage: the band's scale and offset (stored × scale + offset is the value in the band's
+/// unit), with a note when they are not the identity.
+fn scale_offset(band: &RasterBand, path: &Path, notes: &mut Vec<String>) -> Result<(f64, f64)> {
+    let (scale, offset) = (band.scale().unwrap_or(1.0), band.offset().unwrap_or(0.0));
+    if !(scale.is_finite() && scale != 0.0 && offset.is_finite()) {
+        return Err(Error::parse(
+            path,
+            format!("band 1 has scale {scale} and offset {offset}; a finite, non-zero scale is needed"),
+        ));
+    }
+    if scale != 1.0 || offset != 0.0 {
+        notes.push(format!("band scale {scale} and offset {offset} applied (stored × scale + offset)"));
+    }
+    Ok((scale, offset))
+}
+
 /// Unit stage: metres per height unit, `read.z_unit_m` else the band's unit (metres, with a
 /// note, when unknown).
 fn z_unit(opts: &ReadOptions, band: &RasterBand, notes: &mut Vec<String>) -> f64 {
@@ -176,17 +211,24 @@ struct Heights<'a> {
     /// Raster width and height, samples.
     size: (usize, usize),
     nodata: Option<f64>,
+    /// `read.nodata`, a stored value that marks voids besides the band's own.
+    user_nodata: Option<f64>,
     int16_void: bool,
+    /// The band's scale and offset (stored × scale + offset).
+    scale_offset: (f64, f64),
     /// Metres per band unit.
     z_u: f64,
+    /// Rows stored from the south: north-up row `r` is stored row `h − 1 − r`.
+    flipped: bool,
 }
 
 impl Heights<'_> {
     /// Sample stage: the `bw × bh` block from column `c0`, row `r0`, in metres, `NaN` for voids
     /// ([`super::resample::BlockReader`]).
     fn block(&self, c0: usize, r0: usize, bw: usize, bh: usize) -> Result<Vec<f64>> {
-        let Heights { band, path, size: (w, h), nodata, int16_void, z_u } = self;
-        let (w, h, nodata, int16_void, z_u) = (*w, *h, *nodata, *int16_void, *z_u);
+        let Heights { band, path, size: (w, h), nodata, user_nodata, int16_void, scale_offset, z_u, flipped } = self;
+        let (w, h, nodata, user, int16_void, z_u) = (*w, *h, *nodata, *user_nodata, *int16_void, *z_u);
+        let (scale, offset) = *scale_offset;
         if c0 + bw > w || r0 + bh > h {
             return Err(Error::parse(
                 path,
@@ -197,20 +239,27 @@ impl Heights<'_> {
         // a header claiming a huge raster over a few bytes fails at its first strip instead of
         // allocating the whole block first.
         let rows = (STRIP_SAMPLES / bw.max(1)).max(1);
+        // Stored rows of the block: the same rows, or for a south-up raster the mirrored ones,
+        // whose order is reversed after the read.
+        let s0 = if *flipped { h - r0 - bh } else { r0 };
         let mut out = Vec::new();
-        for r in (r0..r0 + bh).step_by(rows) {
-            let n = rows.min(r0 + bh - r);
+        for r in (s0..s0 + bh).step_by(rows) {
+            let n = rows.min(s0 + bh - r);
             let buf = band
                 .read_as::<f64>((c0 as isize, r as isize), (bw, n), (bw, n), None)
                 .map_err(|e| Error::parse(path, format!("corrupt or truncated raster data (GDAL: {e})")))?;
             let (_, data) = buf.into_shape_and_vec();
-            out.extend(data.into_iter().map(|v| {
-                if !v.is_finite() || nodata.is_some_and(|nd| v == nd) || (int16_void && v == -32768.0) {
-                    f64::NAN
-                } else {
-                    v * z_u
-                }
-            }));
+            out.extend(
+                data.into_iter()
+                    .map(|v| if is_void(v, nodata, user, int16_void) { f64::NAN } else { (v * scale + offset) * z_u }),
+            );
+        }
+        if *flipped {
+            let mut rev = Vec::with_capacity(out.len());
+            for row in out.chunks(bw).rev() {
+                rev.extend_from_slice(row);
+            }
+            out = rev;
         }
         Ok(out)
     }
@@ -225,11 +274,17 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
     let (w, h, gt) = check_shape(&ds, path, &driver, &mut notes)?;
     let band = ds.rasterband(1).map_err(|e| Error::parse(path, format!("band 1: {e}")))?;
     let (nodata, int16_void) = check_band(&ds, &band, path, &mut notes)?;
+    let scale_offset = scale_offset(&band, path, &mut notes)?;
     let crs = raster_crs(&ds, path, opts, format, &mut notes)?;
     let z_u = z_unit(opts, &band, &mut notes);
     let default_vd = if srtm_tile.is_some() { VerticalDatum::Egm96 } else { VerticalDatum::Unknown };
     let vd = crs.as_ref().and_then(|c| c.vertical.clone()).unwrap_or(default_vd);
-    let heights = Heights { band, path, size: (w, h), nodata, int16_void, z_u };
+    let flipped = gt[5] > 0.0;
+    // The centre of the northernmost stored row, and the north spacing, whichever way the rows run.
+    let north = if flipped { gt[3] + (h as f64 - 0.5) * gt[5] } else { gt[3] + 0.5 * gt[5] };
+    let dn = gt[5].abs();
+    let heights =
+        Heights { band, path, size: (w, h), nodata, user_nodata: opts.nodata, int16_void, scale_offset, z_u, flipped };
     let read_block = |c0: usize, r0: usize, bw: usize, bh: usize| heights.block(c0, r0, bw, bh);
     let report = ReadReport { z_unit_m: z_u, notes, ..Default::default() };
     match crs {
@@ -243,9 +298,9 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
                 ncols: w,
                 nrows: h,
                 lon_w: gt[0] + 0.5 * gt[1],
-                lat_n: gt[3] + 0.5 * gt[5],
+                lat_n: north,
                 dlon: gt[1],
-                dlat: -gt[5],
+                dlat: dn,
                 crs: name,
                 datum: if wgs84 { None } else { Some(c.definition.clone()) },
                 vertical_datum: opts.vertical_datum.clone().unwrap_or(vd),
@@ -253,14 +308,19 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
             .into_terrain(path, opts, ReadReport { xy_unit_m: 1.0, ..report }, &read_block)
         }
         crs => {
+            if crs.is_none() && opts.crs.is_none() && opts.xy_unit_m.is_none() {
+                let (west, east) = (gt[0], gt[0] + w as f64 * gt[1]);
+                let (y0, y1) = (gt[3], gt[3] + h as f64 * gt[5]);
+                super::refuse_degrees_as_metres(path, gt[1].min(gt[5].abs()), [west, east], [y0.min(y1), y0.max(y1)])?;
+            }
             let u = opts.xy_unit_m.or(crs.as_ref().map(|c| c.unit_m)).unwrap_or(1.0);
             ProjRaster {
                 ncols: w,
                 nrows: h,
                 e_w: gt[0] + 0.5 * gt[1],
-                n_n: gt[3] + 0.5 * gt[5],
+                n_n: north,
                 de: gt[1],
-                dn: -gt[5],
+                dn,
                 unit_m: u,
                 crs,
                 vertical_datum: opts.vertical_datum.clone().unwrap_or(vd),

@@ -173,7 +173,18 @@ pub struct ReadOptions {
     pub z_unit_m: Option<f64>,
     /// Vertical datum of the heights, overriding what the format implies.
     pub vertical_datum: Option<VerticalDatum>,
+    /// A stored height value that marks missing data (rasters and XYZ/CSV), besides the
+    /// raster's own nodata value: e.g. `-32768` or `-9999` in an XYZ export of a DEM with voids.
+    pub nodata: Option<f64>,
+    /// The heights a terrain can have, metres `[lowest, highest]` (default `[-1000, 9000]`: the
+    /// Dead Sea shore is at −430 m, Everest at 8,849 m). A height outside it is refused, naming
+    /// it: it is a nodata marker the file does not declare (set `nodata`), a wrong unit
+    /// (`z_unit_m`), or data that is not terrain. Widen it for bathymetry.
+    pub z_limits_m: [f64; 2],
 }
+
+/// The default of [`ReadOptions::z_limits_m`].
+pub const Z_LIMITS_M: [f64; 2] = [-1000.0, 9000.0];
 
 impl Default for ReadOptions {
     fn default() -> Self {
@@ -192,6 +203,8 @@ impl Default for ReadOptions {
             xy_unit_m: None,
             z_unit_m: None,
             vertical_datum: None,
+            nodata: None,
+            z_limits_m: Z_LIMITS_M,
         }
     }
 }
@@ -227,6 +240,15 @@ impl ReadOptions {
         }
         if let Some(w) = &self.window {
             w.validate()?;
+        }
+        if let Some(nd) = self.nodata
+            && !nd.is_finite()
+        {
+            return Err(Error::input("read.nodata", format!("{nd} must be a finite number (NaN is always a void)")));
+        }
+        let [lo, hi] = self.z_limits_m;
+        if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+            return Err(Error::input("read.z_limits_m", format!("[{lo}, {hi}] must be finite with lowest < highest")));
         }
         Ok(())
     }
@@ -318,7 +340,73 @@ pub fn read_terrain(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     data.report.format = format;
     data.grid.source = path.display().to_string();
     data.grid.validate().map_err(|e| Error::parse(path, e.to_string()))?;
+    check_z_limits(path, &data, opts.z_limits_m)?;
     Ok(data)
+}
+
+/// Refuses heights outside `limits` (see [`ReadOptions::z_limits_m`]): the grid's, the surface
+/// model's and the source's range, naming the worst value, where it is and what to set.
+fn check_z_limits(path: &Path, data: &TerrainData, limits: [f64; 2]) -> Result<()> {
+    let [lo, hi] = limits;
+    let g = &data.grid;
+    let mut worst: Option<(f64, Option<usize>)> = None;
+    let mut count = 0usize;
+    let mut consider = |v: f64, at: Option<usize>| {
+        if v.is_finite() && (v < lo || v > hi) {
+            count += at.is_some() as usize;
+            let dist = |v: f64| if v < lo { lo - v } else { v - hi };
+            if worst.is_none_or(|(w, _)| dist(v) > dist(w)) {
+                worst = Some((v, at));
+            }
+        }
+    };
+    for (k, &z) in g.z.iter().enumerate() {
+        consider(z, Some(k));
+    }
+    if let Some(d) = &data.dsm {
+        for (k, &z) in d.iter().enumerate() {
+            consider(z, Some(k));
+        }
+    }
+    for v in data.report.source_z_range {
+        consider(v, None);
+    }
+    let Some((v, at)) = worst else { return Ok(()) };
+    let place = match at {
+        Some(k) => {
+            format!(" at local ({:.1}, {:.1}) m, {count} grid values out of range in all", g.x(k % g.nx), g.y(k / g.nx))
+        }
+        None => " in the source".into(),
+    };
+    Err(Error::parse(
+        path,
+        format!(
+            "a height of {v} m{place} is outside read.z_limits_m = [{lo}, {hi}]: if the file marks missing data \
+             with a value it does not declare, set read.nodata to that stored value (e.g. -32768 or -9999); if \
+             the heights are in another unit, set read.z_unit_m; if they are real (bathymetry), widen \
+             read.z_limits_m"
+        ),
+    ))
+}
+
+/// Refuses a source read as local metres (no CRS given, none in the file) whose spacing and
+/// coordinates look like degrees: a 1″ grid read as metres is a few centimetres across, and a
+/// mission over it is nonsense. `spacing` is the smaller sample spacing (or, for points, the
+/// extent), `xr` and `yr` the coordinate ranges.
+pub(crate) fn refuse_degrees_as_metres(path: &Path, spacing: f64, xr: [f64; 2], yr: [f64; 2]) -> Result<()> {
+    let lonlat = xr[0] >= -180.0 && xr[1] <= 360.0 && yr[0] >= -90.0 && yr[1] <= 90.0;
+    if lonlat && spacing < 0.01 {
+        return Err(Error::parse(
+            path,
+            format!(
+                "no CRS (read.crs or a .prj sidecar), and the coordinates (x {:.6}…{:.6}, y {:.6}…{:.6}, spacing \
+                 {spacing:.3e}) look like longitude/latitude degrees, not metres; set read.crs (\"EPSG:4326\" for \
+                 WGS 84 degrees), or read.crs = \"local\" with read.xy_unit_m if they really are local units",
+                xr[0], xr[1], yr[0], yr[1]
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// Fills `NaN` entries of a `nx × ny` row-major array from their valid 8-neighbours, pass after

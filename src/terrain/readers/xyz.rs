@@ -175,6 +175,14 @@ fn to_local(
             if opts.window.is_some() {
                 return Err(Error::parse(path, "a lat/lon window needs a georeferenced source; set read.crs"));
             }
+            if opts.crs.is_none() && opts.xy_unit_m.is_none() {
+                let range = |k: usize| {
+                    raw.iter().fold([f64::INFINITY, f64::NEG_INFINITY], |[a, b], p| [a.min(p[k]), b.max(p[k])])
+                };
+                let (xr, yr) = (range(0), range(1));
+                let spacing = (xr[1] - xr[0]).max(yr[1] - yr[0]) / (raw.len() as f64).sqrt();
+                super::refuse_degrees_as_metres(path, spacing, xr, yr)?;
+            }
             let u = opts.xy_unit_m.unwrap_or(1.0);
             (raw.into_iter().map(|p| [p[0] * u, p[1] * u, p[2]]).collect(), None, u)
         }
@@ -210,6 +218,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             && x.is_finite()
             && y.is_finite()
             && z.is_finite()
+            && opts.nodata.is_none_or(|nd| *z != nd)
         {
             raw.push([*x, *y, *z * z_u]);
         }

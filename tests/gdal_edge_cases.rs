@@ -1,0 +1,201 @@
+//! DEMs as real tools write them that once read wrong without a word (a run over unseen terrain
+//! found each): a band scale and offset, rows stored from the south, float32 voids without a
+//! nodata tag, an XYZ export whose voids are −32768, a degree grid without a `.prj`, and a Web
+//! Mercator raster whose metres are not ground metres. Each is read right or refused by name.
+
+use std::path::Path;
+
+use gdal::DriverManager;
+use gdal::raster::Buffer;
+use gdal::spatial_ref::SpatialRef;
+
+use terraplan::terrain::readers::{ReadOptions, read_terrain};
+
+/// A smooth height field, metres, exact in float32.
+fn field(c: usize, r: usize) -> f64 {
+    (40.0 + 0.5 * c as f64 - 0.25 * r as f64 + 6.0 * ((c as f64) / 9.0).sin()).round()
+}
+
+/// A float32 GeoTIFF in `epsg` with pixel `d` and north-west corner (e0, n0); `z(c, r)` with
+/// row 0 the northernmost; `south_up` stores the rows from the south with a positive north pixel
+/// size instead.
+fn write_f32(
+    path: &Path,
+    epsg: u32,
+    (e0, n0, d): (f64, f64, f64),
+    (w, h): (usize, usize),
+    south_up: bool,
+    z: impl Fn(usize, usize) -> f32,
+) {
+    let drv = DriverManager::get_driver_by_name("GTiff").unwrap();
+    let mut ds = drv.create_with_band_type::<f32, _>(path, w, h, 1).unwrap();
+    let gt = if south_up { [e0, d, 0.0, n0 - h as f64 * d, 0.0, d] } else { [e0, d, 0.0, n0, 0.0, -d] };
+    ds.set_geo_transform(&gt).unwrap();
+    ds.set_spatial_ref(&SpatialRef::from_epsg(epsg).unwrap()).unwrap();
+    let rows: Vec<usize> = if south_up { (0..h).rev().collect() } else { (0..h).collect() };
+    let data: Vec<f32> = rows.iter().flat_map(|&r| (0..w).map(move |c| (c, r))).map(|(c, r)| z(c, r)).collect();
+    ds.rasterband(1).unwrap().write((0, 0), (w, h), &mut Buffer::new((w, h), data)).unwrap();
+}
+
+const UTM: (f64, f64, f64) = (480_000.0, 3_620_000.0, 5.0);
+
+#[test]
+fn a_band_scale_and_offset_are_applied() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("scaled.tif");
+    let (w, h) = (60, 40);
+    // Stored as UInt16 decimetres above −100 m, as `gdal_translate -ot UInt16 -a_scale 0.1
+    // -a_offset -100` writes them; 0 is the nodata value.
+    let drv = DriverManager::get_driver_by_name("GTiff").unwrap();
+    let mut ds = drv.create_with_band_type::<u16, _>(&p, w, h, 1).unwrap();
+    ds.set_geo_transform(&[UTM.0, UTM.2, 0.0, UTM.1, 0.0, -UTM.2]).unwrap();
+    ds.set_spatial_ref(&SpatialRef::from_epsg(32611).unwrap()).unwrap();
+    let mut stored: Vec<u16> =
+        (0..h).flat_map(|r| (0..w).map(move |c| ((field(c, r) + 100.0) * 10.0).round() as u16)).collect();
+    stored[5 * w + 7] = 0;
+    let mut band = ds.rasterband(1).unwrap();
+    band.set_no_data_value(Some(0.0)).unwrap();
+    band.set_scale(0.1).unwrap();
+    band.set_offset(-100.0).unwrap();
+    band.write((0, 0), (w, h), &mut Buffer::new((w, h), stored.clone())).unwrap();
+    drop(band);
+    drop(ds);
+    let t = read_terrain(&p, &ReadOptions::default()).unwrap();
+    assert_eq!(t.report.voids_in_source, 1);
+    let mut checked = 0;
+    for j in 0..h {
+        for i in 0..w {
+            let (k, r) = (j * w + i, h - 1 - j);
+            if stored[r * w + i] == 0 {
+                assert!(!t.measured[k]);
+                continue;
+            }
+            let want = stored[r * w + i] as f64 * 0.1 - 100.0;
+            assert!((t.grid.z[k] - want).abs() < 1e-9, "node ({i}, {j}): {} against {want}", t.grid.z[k]);
+            checked += 1;
+        }
+    }
+    assert_eq!(checked, w * h - 1);
+    assert!(
+        t.report.notes.iter().any(|n| n.contains("scale 0.1") && n.contains("offset -100")),
+        "{:?}",
+        t.report.notes
+    );
+}
+
+#[test]
+fn rows_stored_from_the_south_read_as_the_same_terrain() {
+    let dir = tempfile::tempdir().unwrap();
+    let (w, h) = (50, 37);
+    let z = |c: usize, r: usize| field(c, r) as f32;
+    let (a, b) = (dir.path().join("north_up.tif"), dir.path().join("south_up.tif"));
+    write_f32(&a, 32611, UTM, (w, h), false, z);
+    write_f32(&b, 32611, UTM, (w, h), true, z);
+    let (ta, tb) =
+        (read_terrain(&a, &ReadOptions::default()).unwrap(), read_terrain(&b, &ReadOptions::default()).unwrap());
+    assert_eq!((tb.grid.nx, tb.grid.ny, tb.grid.dx, tb.grid.dy), (ta.grid.nx, ta.grid.ny, ta.grid.dx, ta.grid.dy));
+    assert_eq!(tb.grid.z, ta.grid.z);
+    let (ga, gb) = (ta.georef.unwrap(), tb.georef.unwrap());
+    let (pa, pb) = (ga.to_geographic(10.0, 20.0), gb.to_geographic(10.0, 20.0));
+    assert!((pa.0 - pb.0).abs() < 1e-12 && (pa.1 - pb.1).abs() < 1e-12, "{pa:?} against {pb:?}");
+    // North is up: the northern row (r = 0) is the grid's last.
+    assert_eq!(tb.grid.z[(h - 1) * w + 3], field(3, 0));
+    assert!(tb.report.notes.iter().any(|n| n.contains("from the south")), "{:?}", tb.report.notes);
+    // The same for a geographic raster (resampled to metres).
+    let (c, d) = (dir.path().join("geo_n.tif"), dir.path().join("geo_s.tif"));
+    write_f32(&c, 4326, (-117.30, 32.75, 0.0005), (w, h), false, z);
+    write_f32(&d, 4326, (-117.30, 32.75, 0.0005), (w, h), true, z);
+    let (tc, td) =
+        (read_terrain(&c, &ReadOptions::default()).unwrap(), read_terrain(&d, &ReadOptions::default()).unwrap());
+    assert_eq!(td.grid.z, tc.grid.z);
+}
+
+#[test]
+fn float32_extremes_without_a_nodata_tag_are_voids() {
+    let dir = tempfile::tempdir().unwrap();
+    let (w, h) = (40, 30);
+    let hole = |c: usize, r: usize| (10..14).contains(&c) && (8..11).contains(&r);
+    let p = dir.path().join("fmin.tif");
+    write_f32(&p, 32611, UTM, (w, h), false, |c, r| if hole(c, r) { f32::MIN } else { field(c, r) as f32 });
+    let t = read_terrain(&p, &ReadOptions::default()).unwrap();
+    assert_eq!(t.report.voids_in_source, 12);
+    assert_eq!(t.measured.iter().filter(|m| !**m).count(), 12);
+    let (lo, hi) = t.grid.z.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), z| (a.min(*z), b.max(*z)));
+    assert!(lo > 0.0 && hi < 100.0, "{lo} … {hi}");
+    // read.nodata names another value as stored: −9999 becomes a void too.
+    let q = dir.path().join("nd.tif");
+    write_f32(&q, 32611, UTM, (w, h), false, |c, r| if hole(c, r) { -9999.0 } else { field(c, r) as f32 });
+    let e = read_terrain(&q, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("nd.tif") && e.contains("-9999") && e.contains("read.nodata"), "{e}");
+    let t = read_terrain(&q, &ReadOptions { nodata: Some(-9999.0), ..Default::default() }).unwrap();
+    assert_eq!(t.report.voids_in_source, 12);
+}
+
+#[test]
+fn an_xyz_export_with_sentinel_voids_is_refused_until_its_nodata_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("dem.xyz");
+    let mut text = String::new();
+    for r in 0..30 {
+        for c in 0..30 {
+            let z = if (12..15).contains(&c) && (12..15).contains(&r) { -32768.0 } else { field(c, r) };
+            text.push_str(&format!("{} {} {z}\n", 500_000.0 + 10.0 * c as f64, 3_600_000.0 + 10.0 * r as f64));
+        }
+    }
+    std::fs::write(&p, text).unwrap();
+    let opts = ReadOptions { crs: Some("EPSG:32611".into()), cell_m: Some(10.0), ..Default::default() };
+    let e = read_terrain(&p, &opts).unwrap_err().to_string();
+    assert!(
+        e.contains("dem.xyz") && e.contains("-32768") && e.contains("read.nodata") && e.contains("z_limits_m"),
+        "{e}"
+    );
+    let t = read_terrain(&p, &ReadOptions { nodata: Some(-32768.0), ..opts.clone() }).unwrap();
+    assert_eq!(t.report.points_kept, 900 - 9);
+    assert_eq!(t.measured.iter().filter(|m| !**m).count(), 9);
+    assert!(t.grid.z.iter().all(|z| (0.0..100.0).contains(z)));
+    // Real heights beyond the default limits (bathymetry) read once the limits are widened.
+    let deep = dir.path().join("deep.xyz");
+    std::fs::write(&deep, "0 0 -2500\n10 0 -2490\n0 10 -2480\n10 10 -2470\n20 0 -2460\n20 10 -2450\n0 20 -2440\n10 20 -2430\n20 20 -2420\n")
+        .unwrap();
+    let local = ReadOptions { crs: Some("local".into()), cell_m: Some(10.0), ..Default::default() };
+    assert!(read_terrain(&deep, &local).unwrap_err().to_string().contains("-2500"));
+    assert!(read_terrain(&deep, &ReadOptions { z_limits_m: [-11_000.0, 9000.0], ..local }).is_ok());
+}
+
+#[test]
+fn a_degree_grid_without_a_crs_is_refused_not_read_as_metres() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("noprj.asc");
+    let mut text = String::from("ncols 20\nnrows 15\nxllcorner -117.27\nyllcorner 32.66\ncellsize 0.000277777778\n");
+    for r in 0..15 {
+        let row: Vec<String> = (0..20).map(|c| format!("{}", field(c, r))).collect();
+        text.push_str(&row.join(" "));
+        text.push('\n');
+    }
+    std::fs::write(&p, text).unwrap();
+    let e = read_terrain(&p, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("noprj.asc") && e.contains("degrees") && e.contains("EPSG:4326"), "{e}");
+    let t = read_terrain(&p, &ReadOptions { crs: Some("EPSG:4326".into()), ..Default::default() }).unwrap();
+    assert!(t.georef.is_some() && t.grid.dx > 20.0 && t.grid.dx < 35.0, "{}", t.grid.dx);
+    // The same points as XYZ without a CRS.
+    let q = dir.path().join("lonlat.xyz");
+    let pts: String = (0..100)
+        .map(|k| format!("{} {} 5\n", -117.27 + 0.0003 * (k % 10) as f64, 32.66 + 0.0003 * (k / 10) as f64))
+        .collect();
+    std::fs::write(&q, pts).unwrap();
+    let e = read_terrain(&q, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("lonlat.xyz") && e.contains("degrees"), "{e}");
+}
+
+#[test]
+fn a_web_mercator_raster_is_refused_for_its_scale_and_utm_is_not() {
+    let dir = tempfile::tempdir().unwrap();
+    // Point Loma in EPSG:3857 (x −13,053,000, y 3,852,000: lat 32.7°) and in UTM 11N.
+    let merc = dir.path().join("merc.tif");
+    write_f32(&merc, 3857, (-13_053_000.0, 3_852_000.0, 12.0), (40, 30), false, |c, r| field(c, r) as f32);
+    let e = read_terrain(&merc, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("merc.tif") && e.contains("3857") && e.contains("1.18") && e.contains("UTM"), "{e}");
+    let utm = dir.path().join("utm.tif");
+    write_f32(&utm, 32611, UTM, (40, 30), false, |c, r| field(c, r) as f32);
+    assert!(read_terrain(&utm, &ReadOptions::default()).is_ok());
+}
