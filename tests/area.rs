@@ -255,3 +255,32 @@ fn the_checker_rejects_a_leg_across_a_no_fly_zone() {
     assert!(f.violations.is_empty(), "{:?}", f.violations);
     assert!(len > 1200.0 + 1.0);
 }
+
+/// Without an `[aoi]`, the area is the data's extent less the clearance check's reach: on flat,
+/// complete data no cell is dropped at the edge (the whole extent lost its outer ring of cells,
+/// over "unknown ground" beyond the data). An AOI reaching beyond the data is refused with the
+/// data's extent.
+#[test]
+fn without_an_aoi_the_edge_cells_are_kept_and_an_aoi_beyond_the_data_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let asc = dir.path().join("flat.asc");
+    let mut text = String::from("ncols 61\nnrows 61\nxllcenter 0\nyllcenter 0\ncellsize 5\n");
+    for _ in 0..61 {
+        text.push_str(&vec!["10"; 61].join(" "));
+        text.push('\n');
+    }
+    std::fs::write(&asc, text).unwrap();
+    let base = format!(
+        "name = \"flat\"\nvariants = [\"minsum-vertical\"]\nsurface = \"bicubic\"\n[terrain]\nsource = \"file\"\npath = \
+         \"{}\"\n[mission]\naltitude_m = 40.0\noverlap = 0.4\n[fleet]\nuavs = 2\nspeed_mps = 8.0\nendurance_s = \
+         1500.0\n[solver]\ntime_limit_s = 5.0\nthreads = 1\n",
+        asc.display()
+    );
+    let s = run(dir.path(), &base).unwrap();
+    let v = &s.safety.unwrap().views[0];
+    assert!(v.dropped.is_empty(), "{:?}", v.dropped);
+    assert!(v.waypoints >= 25, "{} waypoints", v.waypoints);
+    let e = run(dir.path(), &format!("{base}[aoi]\nx_min = 100.0\ny_min = 100.0\nx_max = 400.0\ny_max = 250.0\n"))
+        .unwrap_err();
+    assert!(e.contains("aoi") && e.contains("reaches outside the terrain's extent") && e.contains("300.0"), "{e}");
+}

@@ -103,8 +103,11 @@ pub struct Area {
 }
 
 /// The AOI in local metres: as given, converted from latitude/longitude, a polygon (inline or
-/// from a file) with its bounding rectangle, or the whole extent.
-pub fn resolve_aoi(cfg: &Config, extent: Rect, georef: Option<&GeoRef>) -> Result<Area> {
+/// from a file) with its bounding rectangle, or, when none is given, the whole extent less
+/// `inset_m` at each edge (the clearance check's reach: the safety radius and a grid diagonal; a
+/// waypoint nearer the data's edge than that is over unknown ground and would be dropped, so
+/// cells there only lose the outer ring).
+pub fn resolve_aoi(cfg: &Config, extent: Rect, georef: Option<&GeoRef>, inset_m: f64) -> Result<Area> {
     let to_local = |key: &str, ring: &[[f64; 2]], lat_first: bool| ring_to_local(georef, key, ring, lat_first);
     let geo = |key: &str| {
         georef.ok_or_else(|| Error::input(key, "given in latitude/longitude, but the terrain has no georeference"))
@@ -156,8 +159,30 @@ pub fn resolve_aoi(cfg: &Config, extent: Rect, georef: Option<&GeoRef>) -> Resul
     let rect = match (cfg.aoi_rect(), a.geographic()) {
         (Some(r), _) => r,
         (None, Some(w)) => geo("aoi")?.window_to_local(&w)?,
-        (None, None) => extent,
+        (None, None) => {
+            Rect::new(extent.x_min + inset_m, extent.y_min + inset_m, extent.x_max - inset_m, extent.y_max - inset_m)
+                .unwrap_or(extent)
+        }
     };
+    if !extent.contains_rect(&rect) {
+        // Never planned over ground with no data: refused, with the data's extent to cut it to.
+        let latlon = georef
+            .and_then(|g| {
+                let sw = g.try_to_geographic(extent.x_min, extent.y_min).ok()?;
+                let ne = g.try_to_geographic(extent.x_max, extent.y_max).ok()?;
+                Some(format!(" (about lat {:.5}…{:.5}, lon {:.5}…{:.5})", sw.0, ne.0, sw.1, ne.1))
+            })
+            .unwrap_or_default();
+        return Err(Error::input(
+            "aoi",
+            format!(
+                "[{:.1}, {:.1}, {:.1}, {:.1}] (local metres) reaches outside the terrain's extent [{:.1}, {:.1}, {:.1}, \
+                 {:.1}]{latlon}: nothing is planned over ground with no data; cut the AOI to the data, or read more \
+                 terrain (a larger file or read.window)",
+                rect.x_min, rect.y_min, rect.x_max, rect.y_max, extent.x_min, extent.y_min, extent.x_max, extent.y_max
+            ),
+        ));
+    }
     Ok(Area { rect, polygon: None })
 }
 
@@ -632,7 +657,15 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     let terrain = timer.time("terrain", || load_terrain(cfg))?;
     let grid = &terrain.grid;
     let fitted = fit_stage(cfg, grid, &dir, &mut timer)?;
-    let area = resolve_aoi(cfg, fitted.surface.extent(), terrain.georef.as_ref())?;
+    let inset = cfg.safety.safety_radius_m + grid.dx.hypot(grid.dy);
+    let area = resolve_aoi(cfg, fitted.surface.extent(), terrain.georef.as_ref(), inset)?;
+    if cfg.aoi.is_none() {
+        eprintln!(
+            "[{}] no [aoi]: the terrain's extent less {inset:.1} m at each edge (the safety radius and a grid \
+             diagonal, the clearance check's reach beyond a waypoint)",
+            cfg.name
+        );
+    }
     let mut raw = RawTerrain::new(grid, &terrain.measured, terrain.dsm.as_deref())?;
     raw.fill_gaps(cfg.safety.fill_gaps_m);
     let planned = timer.time("waypoints", || {
