@@ -199,3 +199,25 @@ fn a_web_mercator_raster_is_refused_for_its_scale_and_utm_is_not() {
     write_f32(&utm, 32611, UTM, (40, 30), false, |c, r| field(c, r) as f32);
     assert!(read_terrain(&utm, &ReadOptions::default()).is_ok());
 }
+
+#[test]
+fn a_point_cloud_in_degrees_without_a_crs_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("lonlat.las");
+    let mut b = las::Builder::from((1, 2));
+    b.point_format = las::point::Format::new(0).unwrap();
+    b.transforms = las::Vector {
+        x: las::Transform { scale: 1e-7, offset: -117.0 },
+        y: las::Transform { scale: 1e-7, offset: 32.0 },
+        z: las::Transform { scale: 0.01, offset: 0.0 },
+    };
+    let mut w = las::Writer::from_path(&p, b.into_header().unwrap()).unwrap();
+    for k in 0..400 {
+        let (x, y) = (-117.25 + 0.00005 * (k % 20) as f64, 32.69 + 0.00005 * (k / 20) as f64);
+        let pt = las::Point { x, y, z: 20.0, classification: las::point::Classification::Ground, ..Default::default() };
+        w.write_point(pt).unwrap();
+    }
+    w.close().unwrap();
+    let e = read_terrain(&p, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("lonlat.las") && e.contains("degrees") && e.contains("read.crs"), "{e}");
+}

@@ -484,6 +484,12 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             "point clouds in geographic degrees are not supported; reproject to a projected CRS",
         ));
     }
+    if crs.is_none() && opts.crs.is_none() && opts.xy_unit_m.is_none() {
+        let b = header.bounds();
+        let n = (header.number_of_points() as f64).max(1.0);
+        let spacing = (b.max.x - b.min.x).max(b.max.y - b.min.y) / n.sqrt();
+        super::refuse_degrees_as_metres(path, spacing, [b.min.x, b.max.x], [b.min.y, b.max.y])?;
+    }
     let (xy_u, z_u) = units(opts, crs.as_ref(), &mut notes);
     let vd = opts
         .vertical_datum
