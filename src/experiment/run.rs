@@ -293,6 +293,14 @@ fn fit_stage(cfg: &Config, grid: &GridCloud, dir: &Path, timer: &mut Timer) -> R
         "[{}] fit: {} × {} control points, vertical RMSE {:.3} m, max {:.3} m ({:.1} s)",
         cfg.name, report.control_grid[0], report.control_grid[1], report.rmse_vertical, report.max_error, secs
     );
+    if report.unmet_count > 0 {
+        eprintln!(
+            "[{}] warning: the fit misses fit.tolerance_m = {} m at {} points (max {:.2} m): waypoints sit on the model, \
+             so their height above the ground there differs from the planned altitude by up to that much (clearance \
+             is checked against the raw data regardless); fit_report.txt lists the worst of them",
+            cfg.name, cfg.fit.tolerance_m, report.unmet_count, report.max_error
+        );
+    }
     write_json(&dir.join("fit_report.json"), &report)?;
     write_atomic(&dir.join("fit_report.txt"), report.to_text().as_bytes())?;
     surf.save_json(&dir.join("surface.json"))?;
