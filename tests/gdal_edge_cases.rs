@@ -221,3 +221,124 @@ fn a_point_cloud_in_degrees_without_a_crs_is_refused() {
     let e = read_terrain(&p, &ReadOptions::default()).unwrap_err().to_string();
     assert!(e.contains("lonlat.las") && e.contains("degrees") && e.contains("read.crs"), "{e}");
 }
+
+/// An XYZ cloud of ground and canopy points: the grid is the mean per bin, and the surface model
+/// clearance is checked against is the highest point of each bin (not the mean, which is neither).
+#[test]
+fn an_xyz_cloud_keeps_the_highest_point_of_each_bin_for_clearance() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("canopy.xyz");
+    let mut text = String::new();
+    for r in 0..40 {
+        for c in 0..40 {
+            let (x, y) = (500_000.0 + 2.0 * c as f64 + 0.5, 3_600_000.0 + 2.0 * r as f64 + 0.5);
+            text.push_str(&format!("{x} {y} 10\n"));
+            if c < 20 {
+                text.push_str(&format!("{} {} {}\n", x + 0.5, y + 0.5, 35.0 + (r % 3) as f64));
+            }
+        }
+    }
+    std::fs::write(&p, text).unwrap();
+    let opts = ReadOptions { crs: Some("EPSG:32611".into()), cell_m: Some(4.0), ..Default::default() };
+    let t = read_terrain(&p, &opts).unwrap();
+    let dsm = t.dsm.as_ref().expect("a surface model");
+    let (nx, ny) = (t.grid.nx, t.grid.ny);
+    assert_eq!((nx, ny), (20, 20));
+    for j in 0..ny {
+        for i in 0..nx {
+            let k = j * nx + i;
+            if i < 10 {
+                // 4 ground points at 10 m and 4 canopy points at 35–37 m in each bin
+                assert!(t.grid.z[k] > 20.0 && t.grid.z[k] < 25.0, "mean {}", t.grid.z[k]);
+                assert!(dsm[k] >= 36.0, "top {} at ({i}, {j})", dsm[k]);
+            } else {
+                assert_eq!((t.grid.z[k], dsm[k]), (10.0, 10.0));
+            }
+        }
+    }
+}
+
+#[test]
+fn xyz_heights_in_a_feet_crs_are_feet_and_column_mixups_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    // Oregon State Plane North, international feet (EPSG:2994, as autzen): heights in feet too.
+    let p = dir.path().join("ft.xyz");
+    let pts: String = (0..400)
+        .map(|k| format!("{} {} 328.084\n", 637_000.0 + 10.0 * (k % 20) as f64, 851_000.0 + 10.0 * (k / 20) as f64))
+        .collect();
+    std::fs::write(&p, pts).unwrap();
+    let t = read_terrain(&p, &ReadOptions { crs: Some("EPSG:2994".into()), ..Default::default() }).unwrap();
+    assert!((t.report.z_unit_m - 0.3048).abs() < 1e-9, "{}", t.report.z_unit_m);
+    assert!((t.grid.z[0] - 100.0).abs() < 1e-3, "{}", t.grid.z[0]);
+    assert!(t.report.notes.iter().any(|n| n.contains("horizontal unit")), "{:?}", t.report.notes);
+    let t = read_terrain(&p, &ReadOptions { crs: Some("EPSG:2994".into()), z_unit_m: Some(1.0), ..Default::default() })
+        .unwrap();
+    assert!((t.grid.z[0] - 328.084).abs() < 1e-9);
+    // Latitude, longitude in that order, without a header.
+    let q = dir.path().join("latlon.csv");
+    let pts: String = (0..100)
+        .map(|k| format!("{},{},5\n", 44.05 + 0.0003 * (k / 10) as f64, -123.07 + 0.0003 * (k % 10) as f64))
+        .collect();
+    std::fs::write(&q, pts).unwrap();
+    let e = read_terrain(&q, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("latlon.csv") && e.contains("latitude, longitude") && e.contains("swap"), "{e}");
+    let e =
+        read_terrain(&q, &ReadOptions { crs: Some("EPSG:4326".into()), ..Default::default() }).unwrap_err().to_string();
+    assert!(e.contains("latitude, longitude") && e.contains("swap"), "{e}");
+    // Columns named lon/lat with a projected read.crs.
+    let r = dir.path().join("named.csv");
+    let mut text = String::from("lon,lat,z\n");
+    for k in 0..100 {
+        text.push_str(&format!("{},{},5\n", -123.07 + 0.0003 * (k % 10) as f64, 44.05 + 0.0003 * (k / 10) as f64));
+    }
+    std::fs::write(&r, text).unwrap();
+    let e =
+        read_terrain(&r, &ReadOptions { crs: Some("EPSG:2994".into()), ..Default::default() }).unwrap_err().to_string();
+    assert!(e.contains("read.crs") && e.contains("longitude and latitude"), "{e}");
+    assert!(read_terrain(&r, &ReadOptions::default()).is_ok());
+}
+
+/// A lone return far above its neighbours (an unclassified bird) is named in the read notes.
+#[test]
+fn a_lone_return_far_above_the_ground_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, bird: bool| {
+        let p = dir.path().join(name);
+        let mut b = las::Builder::from((1, 2));
+        b.point_format = las::point::Format::new(0).unwrap();
+        let mut w = las::Writer::from_path(&p, b.into_header().unwrap()).unwrap();
+        for k in 0..3600 {
+            let (x, y) = ((k % 60) as f64 + 0.3, (k / 60) as f64 + 0.6);
+            let pt =
+                las::Point { x, y, z: 20.0, classification: las::point::Classification::Ground, ..Default::default() };
+            w.write_point(pt).unwrap();
+            if k % 7 == 0 {
+                let tree = las::Point {
+                    x,
+                    y,
+                    z: 35.0,
+                    classification: las::point::Classification::HighVegetation,
+                    ..Default::default()
+                };
+                w.write_point(tree).unwrap();
+            }
+        }
+        if bird {
+            let pt = las::Point { x: 30.2, y: 30.4, z: 520.0, ..Default::default() };
+            w.write_point(pt).unwrap();
+        }
+        w.close().unwrap();
+        p
+    };
+    let opts = ReadOptions { cell_m: Some(2.0), ..Default::default() };
+    let t = read_terrain(&write("bird.las", true), &opts).unwrap();
+    let note = t
+        .report
+        .notes
+        .iter()
+        .find(|n| n.contains("surface-model cell"))
+        .unwrap_or_else(|| panic!("{:?}", t.report.notes));
+    assert!(note.contains("500.0 m up") && note.contains("7 or 18"), "{note}");
+    let t = read_terrain(&write("trees.las", false), &opts).unwrap();
+    assert!(!t.report.notes.iter().any(|n| n.contains("surface-model cell")), "{:?}", t.report.notes);
+}

@@ -19,7 +19,7 @@ use crate::mission::flight::{DroppedCell, FlownRoute, LegPlan, SafeWaypoints, ch
 use crate::mission::{CellGrid, View, Waypoint, depot, scanning_waypoints_with};
 use crate::routing::result::route_length;
 use crate::routing::{self, DistanceMatrix, Fleet, Instance, Route, SolveResult, SolverSettings};
-use crate::terrain::readers::{ReadReport, read_terrain};
+use crate::terrain::readers::{ReadReport, TerrainFormat, read_terrain};
 use crate::terrain::{GridCloud, GridSampler, Rect, Surface};
 use crate::{Error, Result};
 
@@ -675,6 +675,12 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
         );
     }
     let mut raw = RawTerrain::new(grid, &terrain.measured, terrain.dsm.as_deref())?;
+    // A raster's surface model is terrain (its highest samples); a point cloud's is returns.
+    let returns =
+        terrain.read_report.as_ref().is_some_and(|r| matches!(r.format, TerrainFormat::Las | TerrainFormat::Xyz));
+    if !returns {
+        raw = raw.surface_is_terrain();
+    }
     raw.fill_gaps(cfg.safety.fill_gaps_m);
     let planned = timer.time("waypoints", || {
         let env = Envelope::new(&raw, cfg.safety.safety_radius_m);

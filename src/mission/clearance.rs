@@ -123,6 +123,10 @@ pub struct RawTerrain {
     pub top: Vec<f64>,
     /// The DTM heights where measured (`NaN` elsewhere), for heights above ground.
     pub ground: Vec<f64>,
+    /// The terrain a height limit is measured from ([`Self::highest_ground_within`]): the DTM, or
+    /// for rasters, whose surface model is the highest *terrain* sample behind each node, that
+    /// ([`Self::surface_is_terrain`]).
+    pub limit_ground: Vec<f64>,
     /// Gap nodes given the highest known sample around them ([`RawTerrain::fill_gaps`]).
     pub gaps_filled: usize,
 }
@@ -159,9 +163,19 @@ impl RawTerrain {
             dx: grid.dx,
             dy: grid.dy,
             top,
+            limit_ground: ground.clone(),
             ground,
             gaps_filled: 0,
         })
+    }
+
+    /// Marks the surface model as terrain, not returns above it: a resampled raster's highest
+    /// source sample behind each node is ground (a coarse DEM's node can sit tens of metres
+    /// below a sample beside it), where a point cloud's highest return is a tree, a roof or a
+    /// bird. Height limits are then measured from it.
+    pub fn surface_is_terrain(mut self) -> Self {
+        self.limit_ground = self.top.clone();
+        self
     }
 
     /// Gives every unknown node that has a known node within `r` metres the highest known sample
@@ -259,6 +273,33 @@ impl RawTerrain {
             + (1.0 - tx) * ty * g(i, j + 1)
             + tx * ty * g(i + 1, j + 1);
         v.is_finite().then_some(v)
+    }
+
+    /// The highest ground ([`Self::limit_ground`]: the DTM, not a point cloud's returns) at the
+    /// nodes within horizontal distance `r` of `(x, y)` and the corners of its grid cell,
+    /// ignoring unknown nodes; `None` when none is known. The ground a height limit is measured
+    /// from near steep terrain.
+    pub fn highest_ground_within(&self, x: f64, y: f64, r: f64) -> Option<f64> {
+        if !(x.is_finite() && y.is_finite() && r.is_finite()) {
+            return None;
+        }
+        let fi = |v: f64| ((v - self.x0) / self.dx).clamp(0.0, (self.nx - 1) as f64);
+        let fj = |v: f64| ((v - self.y0) / self.dy).clamp(0.0, (self.ny - 1) as f64);
+        let (i0, i1) = (fi(x - r).floor() as usize, fi(x + r).ceil() as usize);
+        let (j0, j1) = (fj(y - r).floor() as usize, fj(y + r).ceil() as usize);
+        let (ci, cj) = (fi(x).floor() as usize, fj(y).floor() as usize);
+        let mut hi = f64::NEG_INFINITY;
+        for j in j0..=j1 {
+            for i in i0..=i1 {
+                let (px, py) = (self.x0 + i as f64 * self.dx, self.y0 + j as f64 * self.dy);
+                let corner = (i == ci || i == ci + 1) && (j == cj || j == cj + 1);
+                let v = self.limit_ground[j * self.nx + i];
+                if v.is_finite() && (corner || (px - x).hypot(py - y) <= r) {
+                    hi = hi.max(v);
+                }
+            }
+        }
+        hi.is_finite().then_some(hi)
     }
 
     /// The highest sample within horizontal distance `r` of `(x, y)` or at a corner of its grid

@@ -171,6 +171,29 @@ pub fn check_waypoints(env: &Envelope, wps: &[Waypoint], h_m: f64, s: &SafetySet
                 nw.heading_deg = hd;
             }
         }
+        // A lift is bounded by the height limit, measured from the highest ground near the
+        // waypoint (the clearance check's reach): a cliff top beside it is ground, but a return
+        // standing far above the ground (an unclassified bird, a mast) is not, and a waypoint
+        // lifted hundreds of metres over one is not flown: its cell is dropped, naming it.
+        // Over the envelope's own window (a square of whole nodes around the reach), so the ground
+        // counted is all that the obstacle it clears can come from.
+        let reach = s.safety_radius_m + raw.dx.hypot(raw.dy);
+        let window = ((reach / raw.dx).ceil() * raw.dx).hypot((reach / raw.dy).ceil() * raw.dy);
+        if let Some(g) = raw.highest_ground_within(to[0], to[1], window)
+            && to[2] - g > s.max_agl_m + 1e-6
+        {
+            drop(
+                format!(
+                    "would have to be lifted to {:.1} m above the highest ground within {window:.1} m (to clear \
+                     terrain or returns up to {o:.1} m near it), above safety.max_agl_m = {} m; an unclassified \
+                     return standing this far above the ground may be noise (classify it 7 or 18)",
+                    to[2] - g,
+                    s.max_agl_m
+                ),
+                &mut out,
+            )?;
+            continue;
+        }
         let after = to[2] - o;
         out.min_clearance_m = Some(out.min_clearance_m.map_or(after, |m: f64| m.min(after)));
         out.repairs.push(WaypointRepair {
@@ -573,6 +596,45 @@ mod tests {
         let path = plan.route_path(&[1]);
         assert!(verify_flight(&raw, &path, 5.0).is_ok(), "the detour avoids the void");
         assert!(plan.length_m[1] < 1e6 && plan.length_m[1] > 120.0);
+    }
+
+    /// A lone return 500 m above flat ground (a point cloud's unclassified bird) would lift the
+    /// waypoint past the height limit: the cell is dropped, naming the limit. The same spike as
+    /// terrain (a raster's highest sample) lifts it, as a cliff top would; and a wall of ground
+    /// 120 m high under the waypoint is ground, so the lift over it is kept either way.
+    #[test]
+    fn a_lift_past_the_height_limit_over_a_lone_return_drops_the_cell() {
+        let (nx, ny) = (61, 61);
+        let g = GridCloud::new(nx, ny, 0.0, 0.0, 1.0, 1.0, vec![0.0; nx * ny]).unwrap();
+        let mut dsm = vec![f64::NAN; nx * ny];
+        dsm[30 * nx + 32] = 500.0;
+        let w = Waypoint {
+            id: 3,
+            col: 0,
+            row: 0,
+            ground: [30.0, 30.0, 0.0],
+            position: [30.0, 30.0, 100.0],
+            view: View::Vertical,
+            pitch_deg: -90.0,
+            heading_deg: 0.0,
+        };
+        let s = SafetySettings { safety_radius_m: 5.0, ..SafetySettings::default() };
+        let cloud = RawTerrain::new(&g, &vec![true; g.len()], Some(&dsm)).unwrap();
+        let r = check_waypoints(&Envelope::new(&cloud, 5.0), &[w], 100.0, &s).unwrap();
+        assert!(r.waypoints.is_empty() && r.repairs.is_empty(), "{r:?}");
+        assert_eq!(r.dropped.len(), 1);
+        assert!(
+            r.dropped[0].reason.contains("safety.max_agl_m = 120") && r.dropped[0].reason.contains("530.0"),
+            "{r:?}"
+        );
+        let raster = RawTerrain::new(&g, &vec![true; g.len()], Some(&dsm)).unwrap().surface_is_terrain();
+        let r = check_waypoints(&Envelope::new(&raster, 5.0), &[w], 100.0, &s).unwrap();
+        assert_eq!((r.waypoints.len(), r.repairs.len()), (1, 1), "{r:?}");
+        assert!((r.waypoints[0].position[2] - 530.0).abs() < 1e-9);
+        let wall = wall_terrain();
+        let w = Waypoint { ground: [150.0, 30.0, 0.0], position: [150.0, 30.0, 100.0], ..w };
+        let r = check_waypoints(&Envelope::new(&wall, 5.0), &[w], 100.0, &s).unwrap();
+        assert_eq!((r.waypoints.len(), r.repairs.len()), (1, 1), "{r:?}");
     }
 
     #[test]

@@ -322,6 +322,53 @@ fn window_box(
     Ok(window_box)
 }
 
+/// How far a lone surface-model cell stands above every neighbour, and above the ground, before
+/// it is named as probable noise (a bird, multipath): no tree or roof does that, a mast might.
+pub const LONE_RETURN_M: f64 = 50.0;
+
+/// A note naming the surface-model cells that stand more than [`LONE_RETURN_M`] above the ground
+/// and above all their eight neighbours (the highest, where it is): they stay obstacles (a mast is
+/// one), but an unclassified bird lifts waypoints and legs hundreds of metres.
+fn lone_returns(dsm: &[f64], z: &[f64], nx: usize, ny: usize, x0: f64, y0: f64, c: f64) -> Option<String> {
+    let mut worst: Option<(f64, usize)> = None;
+    let mut count = 0usize;
+    for j in 0..ny {
+        for i in 0..nx {
+            let k = j * nx + i;
+            let v = dsm[k];
+            if !(v.is_finite() && v - z[k] > LONE_RETURN_M) {
+                continue;
+            }
+            let mut hi = f64::NEG_INFINITY;
+            for b in j.saturating_sub(1)..(j + 2).min(ny) {
+                for a in i.saturating_sub(1)..(i + 2).min(nx) {
+                    let w = dsm[b * nx + a];
+                    if (a, b) != (i, j) && w.is_finite() {
+                        hi = hi.max(w);
+                    }
+                }
+            }
+            // Each neighbour no higher than the ground plus the margin (an empty cell counts as its
+            // ground, which the DSM never goes below).
+            let hi = hi.max(z[k]);
+            if v - hi > LONE_RETURN_M {
+                count += 1;
+                if worst.is_none_or(|(w, _)| v - z[k] > w) {
+                    worst = Some((v - z[k], k));
+                }
+            }
+        }
+    }
+    let (h, k) = worst?;
+    Some(format!(
+        "{count} surface-model cell(s) stand more than {LONE_RETURN_M} m above the ground and all their neighbours, the \
+         highest {h:.1} m up at local ({:.1}, {:.1}) m: likely unclassified noise (birds, multipath); they are kept as \
+         obstacles, which lifts waypoints and legs near them (classify them 7 or 18 to drop them)",
+        x0 + (k % nx) as f64 * c,
+        y0 + (k / nx) as f64 * c
+    ))
+}
+
 /// The DSM on the DTM's grid: the highest non-noise return per cell (cells `[i·c, (i + 1)·c)`),
 /// never below the DTM, `NaN` where no return fell; and how many returns were binned.
 fn dsm_over(surface: &[[f64; 3]], z: &[f64], grid: &NodeGrid, hi: [f64; 2]) -> (Vec<f64>, u64) {
@@ -537,6 +584,9 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         ground.len(),
         opts.interpolation
     ));
+    if let Some(n) = lone_returns(&dsm, &z, nx, ny, grid.x0, grid.y0, c) {
+        report.notes.push(n);
+    }
     let mut g = GridCloud::new(nx, ny, grid.x0, grid.y0, c, c, z).map_err(|e| Error::parse(path, e.to_string()))?;
     g.filled = holes as usize;
     let georef = match &crs {

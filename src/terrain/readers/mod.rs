@@ -303,9 +303,9 @@ pub struct TerrainData {
     /// A surface model on the same grid (same order as `grid.z`), `NaN` where the source has
     /// none. Point clouds: the highest non-noise return in the cell centred on the node, never
     /// below the DTM there (trees, buildings). Resampled rasters: the highest source sample
-    /// behind each node (a bilinear node can sit below a source peak beside it). Rasters read on
-    /// their own grid and XYZ points give `None`. Clearance is checked against the higher of it
-    /// and the ground.
+    /// behind each node (a bilinear node can sit below a source peak beside it). XYZ points: the
+    /// highest point of each bin (the grid is their mean). Rasters read on their own grid give
+    /// `None`. Clearance is checked against the higher of it and the ground.
     pub dsm: Option<Vec<f64>>,
 }
 
@@ -394,14 +394,22 @@ fn check_z_limits(path: &Path, data: &TerrainData, limits: [f64; 2]) -> Result<(
 /// mission over it is nonsense. `spacing` is the smaller sample spacing (or, for points, the
 /// extent), `xr` and `yr` the coordinate ranges.
 pub(crate) fn refuse_degrees_as_metres(path: &Path, spacing: f64, xr: [f64; 2], yr: [f64; 2]) -> Result<()> {
-    let lonlat = xr[0] >= -180.0 && xr[1] <= 360.0 && yr[0] >= -90.0 && yr[1] <= 90.0;
-    if lonlat && spacing < 0.01 {
+    let lon = |r: [f64; 2]| r[0] >= -180.0 && r[1] <= 360.0;
+    let lat = |r: [f64; 2]| r[0] >= -90.0 && r[1] <= 90.0;
+    let (lonlat, latlon) = (lon(xr) && lat(yr), lat(xr) && lon(yr));
+    if (lonlat || latlon) && spacing < 0.01 {
+        let swapped = if lonlat {
+            ""
+        } else {
+            " (in the order latitude, longitude: x, y are longitude, latitude, so swap the columns or name them \
+             lat and lon in a header)"
+        };
         return Err(Error::parse(
             path,
             format!(
                 "no CRS (read.crs or a .prj sidecar), and the coordinates (x {:.6}…{:.6}, y {:.6}…{:.6}, spacing \
-                 {spacing:.3e}) look like longitude/latitude degrees, not metres; set read.crs (\"EPSG:4326\" for \
-                 WGS 84 degrees), or read.crs = \"local\" with read.xy_unit_m if they really are local units",
+                 {spacing:.3e}) look like degrees{swapped}, not metres; set read.crs (\"EPSG:4326\" for WGS 84 \
+                 longitude/latitude), or read.crs = \"local\" with read.xy_unit_m if they really are local units",
                 xr[0], xr[1], yr[0], yr[1]
             ),
         ));

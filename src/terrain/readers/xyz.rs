@@ -88,6 +88,19 @@ enum XyzCrs {
 
 /// CRS stage: how the coordinates are read (`read.crs`, else lon/lat header columns, else local).
 fn xyz_crs(opts: &ReadOptions, header_geographic: bool, notes: &mut Vec<String>) -> Result<XyzCrs> {
+    if header_geographic
+        && let Some(s) = &opts.crs
+        && let Some(c) = parse_user_crs(s)?
+        && c.kind == CrsKind::Projected
+    {
+        return Err(Error::input(
+            "read.crs",
+            format!(
+                "`{s}` is a projected CRS, but the columns are named longitude and latitude: drop read.crs (they are \
+                 read as WGS 84 degrees) or rename the columns if they are eastings and northings"
+            ),
+        ));
+    }
     let crs = match &opts.crs {
         Some(s) => match parse_user_crs(s)? {
             Some(c) => match c.kind {
@@ -139,8 +152,21 @@ fn to_local(
                     format!("window {:?} is outside the data: no points in it", opts.window),
                 ));
             }
-            if pts.iter().any(|p| p[1].abs() > 90.0 || p[0].abs() > 360.0) {
-                return Err(Error::parse(path, "geographic coordinates out of range (is the CRS right?)"));
+            if let Some(p) = pts.iter().find(|p| p[1].abs() > 90.0 || p[0].abs() > 360.0) {
+                let hint = if p[0].abs() <= 90.0 && p[1].abs() <= 360.0 {
+                    "the columns look like latitude, longitude: x, y are read as longitude, latitude, so swap them \
+                     or name them lat and lon in a header"
+                } else {
+                    "is the CRS right?"
+                };
+                return Err(Error::parse(
+                    path,
+                    format!(
+                        "geographic coordinates out of range: longitude {} and latitude {} (must be within ±360 and \
+                         ±90); {hint}",
+                        p[0], p[1]
+                    ),
+                ));
             }
             let (la0, la1, lo0, lo1) = pts
                 .iter()
@@ -209,7 +235,25 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     let (xs, ys, zs) = (column(&df, &xn, path)?, column(&df, &yn, path)?, column(&df, &zn, path)?);
     let mut notes = Vec::new();
     let crs = xyz_crs(opts, header_geographic, &mut notes)?;
-    let z_u = opts.z_unit_m.unwrap_or(1.0);
+    // Heights: read.z_unit_m, else a compound CRS's vertical unit, else the horizontal unit of a
+    // projected CRS (feet with feet, as LAS/LiDAR convention has it), with a note when not metres.
+    let z_u = match (&crs, opts.z_unit_m) {
+        (_, Some(u)) => u,
+        (XyzCrs::Projected(c), None) => match c.vertical_unit_m {
+            Some(u) => u,
+            None => {
+                let u = opts.xy_unit_m.unwrap_or(c.unit_m);
+                if (u - 1.0).abs() > 1e-12 {
+                    notes.push(format!(
+                        "no vertical unit given: heights taken in the horizontal unit ({u} m), as for LiDAR in feet; \
+                         set read.z_unit_m = 1 if they are metres"
+                    ));
+                }
+                u
+            }
+        },
+        _ => 1.0,
+    };
     let mut read_n = 0u64;
     let mut raw = Vec::with_capacity(xs.len());
     for ((x, y), z) in xs.iter().zip(&ys).zip(&zs) {
@@ -238,15 +282,18 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         notes,
         ..Default::default()
     };
-    let (grid, measured) = bin_points(path, &local, opts.cell_m, opts, &mut report)?;
+    // The mean height per bin is the terrain; the highest point of each bin is the surface model
+    // that clearance is checked against (a bin of ground and canopy points averages to neither).
+    let (grid, measured, top) = bin_points(path, &local, opts.cell_m, opts, &mut report)?;
     report.crs =
         georef.as_ref().map(|g| g.crs.clone()).unwrap_or_else(|| "none: local metres (no georeference)".into());
     report.vertical_datum = vd.describe();
-    Ok(TerrainData { grid, georef, report, measured, dsm: None })
+    Ok(TerrainData { grid, georef, report, measured, dsm: Some(top) })
 }
 
 /// Bins local-metre points `[x, y, z]` into a grid of `cell`-metre cells (mean height per
-/// cell, node at the cell centre), filling empty cells from their neighbours.
+/// cell, node at the cell centre), filling empty cells from their neighbours; also returns the
+/// highest point of each bin (`NaN` where empty).
 ///
 /// Hand-written: GDAL's `gdal_grid` algorithms (`GDALGridCreate`) are not wrapped by the
 /// `gdal` crate, and the per-cell `measured` flags and counts the hole policy needs are ours.
@@ -256,7 +303,7 @@ pub(crate) fn bin_points(
     cell: Option<f64>,
     opts: &ReadOptions,
     report: &mut ReadReport,
-) -> Result<(GridCloud, Vec<bool>)> {
+) -> Result<(GridCloud, Vec<bool>, Vec<f64>)> {
     if pts.len() < 4 {
         return Err(Error::parse(path, format!("{} points kept; at least 4 are needed for a grid", pts.len())));
     }
@@ -293,11 +340,14 @@ pub(crate) fn bin_points(
     }
     let mut sum = vec![0.0; nx * ny];
     let mut cnt = vec![0u32; nx * ny];
+    let mut top = vec![f64::NAN; nx * ny];
     for p in pts {
         let i = (((p[0] - x_lo) / c).floor() as usize).min(nx - 1);
         let j = (((p[1] - y_lo) / c).floor() as usize).min(ny - 1);
         sum[j * nx + i] += p[2];
         cnt[j * nx + i] += 1;
+        let t = &mut top[j * nx + i];
+        *t = if t.is_nan() { p[2] } else { t.max(p[2]) };
     }
     let mut z: Vec<f64> = sum.iter().zip(&cnt).map(|(s, &n)| if n > 0 { s / n as f64 } else { f64::NAN }).collect();
     let measured: Vec<bool> = cnt.iter().map(|&n| n > 0).collect();
@@ -308,5 +358,5 @@ pub(crate) fn bin_points(
     let mut grid = GridCloud::new(nx, ny, x_lo + 0.5 * c, y_lo + 0.5 * c, c, c, z)
         .map_err(|e| Error::parse(path, e.to_string()))?;
     grid.filled = holes as usize;
-    Ok((grid, measured))
+    Ok((grid, measured, top))
 }
