@@ -342,3 +342,47 @@ fn a_lone_return_far_above_the_ground_is_named() {
     let t = read_terrain(&write("trees.las", false), &opts).unwrap();
     assert!(!t.report.notes.iter().any(|n| n.contains("surface-model cell")), "{:?}", t.report.notes);
 }
+
+#[test]
+fn csv_rows_are_kept_counted_or_explained() {
+    let dir = tempfile::tempdir().unwrap();
+    let local = ReadOptions { crs: Some("local".into()), cell_m: Some(10.0), ..Default::default() };
+    // Headerless, the first row's z blank: the row is data (skipped, and counted), not a header.
+    let p = dir.path().join("blank.csv");
+    let mut text = String::from("0,0,\n");
+    for k in 1..100 {
+        text.push_str(&format!("{},{},{}\n", 10 * (k % 10), 10 * (k / 10), 5 + k % 3));
+    }
+    std::fs::write(&p, text).unwrap();
+    let t = read_terrain(&p, &local).unwrap();
+    assert_eq!((t.report.points_read, t.report.points_kept), (100, 99));
+    assert!(t.report.notes.iter().any(|n| n.contains("1 of 100 rows skipped")), "{:?}", t.report.notes);
+    // Decimal commas: named.
+    let q = dir.path().join("decomma.csv");
+    let text: String = (0..50).map(|k| format!("{},5;{},25;7,5\n", 10 * (k % 10), 10 * (k / 10))).collect();
+    std::fs::write(&q, text).unwrap();
+    let e = read_terrain(&q, &local).unwrap_err().to_string();
+    assert!(e.contains("decimal comma"), "{e}");
+}
+
+#[test]
+fn a_cloud_of_noise_only_is_refused_as_such() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("noise.las");
+    let mut b = las::Builder::from((1, 2));
+    b.point_format = las::point::Format::new(0).unwrap();
+    let mut w = las::Writer::from_path(&p, b.into_header().unwrap()).unwrap();
+    for k in 0..200 {
+        let pt = las::Point {
+            x: (k % 20) as f64,
+            y: (k / 20) as f64,
+            z: 3.0,
+            classification: las::point::Classification::LowPoint,
+            ..Default::default()
+        };
+        w.write_point(pt).unwrap();
+    }
+    w.close().unwrap();
+    let e = read_terrain(&p, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("noise.las") && e.contains("every one is noise") && !e.contains("None"), "{e}");
+}

@@ -443,14 +443,32 @@ fn collect_points(
         }
     })?;
     if ground.is_empty() {
-        if opts.ground_only || surface.is_empty() {
+        let within = match &opts.window {
+            Some(w) => {
+                format!(" inside read.window (lat {}…{}, lon {}…{})", w.lat_min, w.lat_max, w.lon_min, w.lon_max)
+            }
+            None => String::new(),
+        };
+        if surface.is_empty() {
             return Err(Error::parse(
                 path,
                 format!(
-                    "no points of the ground classes {:?} kept of {read_n} (window = {:?}); set read.ground_classes{}",
+                    "no point to make a terrain of among {read_n}{within}: every one is noise (ASPRS classes 7 and \
+                     18{}), so there is no ground and no surface; reclassify the cloud{}",
+                    if opts.window.is_some() { ") or outside the window" } else { ")" },
+                    if opts.window.is_some() { " or widen read.window" } else { "" }
+                ),
+            ));
+        }
+        if opts.ground_only {
+            return Err(Error::parse(
+                path,
+                format!(
+                    "no point of the ground classes {:?} among the {} non-noise returns{within}; set \
+                     read.ground_classes to the classes that are ground here, or turn read.ground_only off to \
+                     triangulate every return",
                     opts.ground_classes,
-                    opts.window,
-                    if opts.ground_only { " or turn read.ground_only off to triangulate every return" } else { "" }
+                    surface.len()
                 ),
             ));
         }

@@ -27,10 +27,12 @@ fn frame(path: &Path) -> Result<(DataFrame, bool)> {
         .map(str::trim)
         .find(|l| !l.is_empty() && !l.starts_with('#'))
         .ok_or_else(|| Error::parse(path, "no data lines"))?;
-    let sep = if first.contains(',') {
-        b','
-    } else if first.contains(';') {
+    // ';' when it splits the line into x, y, z (it is the separator of files with decimal
+    // commas), else ',', else whitespace.
+    let sep = if first.split(';').count() >= 3 {
         b';'
+    } else if first.contains(',') {
+        b','
     } else {
         b' '
     };
@@ -41,7 +43,12 @@ fn frame(path: &Path) -> Result<(DataFrame, bool)> {
             l.split(sep as char).map(|s| s.trim().to_string()).collect()
         }
     };
-    let has_header = split(first).iter().any(|t| t.parse::<f64>().is_err());
+    // A header has a token that is text; an empty field or NaN in a data row is not one (a
+    // headerless file whose first row has a blank z keeps that row as data).
+    let has_header = split(first).iter().any(|t| {
+        let t = t.trim_matches('"').trim();
+        !t.is_empty() && t.parse::<f64>().is_err() && !t.eq_ignore_ascii_case("nan")
+    });
     // Whitespace (runs of it) becomes commas; other separators are kept.
     let (bytes, sep) = if sep == b' ' {
         let mut out = String::with_capacity(text.len());
@@ -70,6 +77,20 @@ fn frame(path: &Path) -> Result<(DataFrame, bool)> {
         .finish()
         .map_err(|e| Error::parse(path, format!("not a readable XYZ/CSV file: {e}")))?;
     Ok((df, has_header))
+}
+
+/// A hint when the file's values look like decimal commas (`637176,34` with `;` separators).
+fn sep_is(df: &DataFrame, _path: &Path) -> &'static str {
+    let looks = df.columns().iter().take(3).any(|c| {
+        c.as_materialized_series()
+            .str()
+            .ok()
+            .and_then(|s| {
+                s.iter().flatten().next().map(|v| v.contains(',') && v.replace(',', ".").parse::<f64>().is_ok())
+            })
+            .unwrap_or(false)
+    });
+    if looks { ": the values use a decimal comma (e.g. 637176,34)" } else { "" }
 }
 
 fn column(df: &DataFrame, name: &str, path: &Path) -> Result<Vec<Option<f64>>> {
@@ -267,8 +288,22 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             raw.push([*x, *y, *z * z_u]);
         }
     }
+    let dropped = read_n - raw.len() as u64;
     if raw.is_empty() {
-        return Err(Error::parse(path, format!("no complete numeric x, y, z rows among {read_n}")));
+        let decimal_comma = sep_is(&df, path);
+        return Err(Error::parse(
+            path,
+            format!(
+                "no complete numeric x, y, z rows among {read_n} (columns {xn}, {yn}, {zn}){decimal_comma}; a row \
+                 needs three numbers with '.' as the decimal mark, separated by ',', ';', tabs or spaces"
+            ),
+        ));
+    }
+    if dropped > 0 {
+        notes.push(format!(
+            "{dropped} of {read_n} rows skipped: a blank, non-numeric or non-finite x, y or z{}",
+            if opts.nodata.is_some() { ", or z equal to read.nodata" } else { "" }
+        ));
     }
     let vd = opts.vertical_datum.clone().unwrap_or(VerticalDatum::Unknown);
     let (local, georef, xy_u) = to_local(path, opts, crs, raw, &vd)?;
