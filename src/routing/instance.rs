@@ -64,6 +64,11 @@ pub struct Instance {
     pub dist: DistanceMatrix,
 }
 
+/// Shortest leg between two waypoints, metres: closer waypoints are one point given twice.
+pub const MIN_LEG_M: f64 = 1e-3;
+/// Longest distance an instance may hold, metres (a hundred times round the Earth).
+pub const MAX_DISTANCE_M: f64 = 4e9;
+
 impl Instance {
     /// An instance with 3D Euclidean distances.
     pub fn new(
@@ -76,7 +81,7 @@ impl Instance {
         let mut pts = Vec::with_capacity(waypoints.len() + 1);
         pts.push(depot);
         pts.extend_from_slice(&waypoints);
-        let inst = Instance {
+        let mut inst = Instance {
             name: name.into(),
             depot,
             dist: DistanceMatrix::euclidean(&pts),
@@ -85,7 +90,19 @@ impl Instance {
             fleet,
         };
         inst.validate()?;
+        inst.tighten_route_bound();
         Ok(inst)
+    }
+
+    /// Lowers the route bound D to Σᵢ (d₀ᵢ + dᵢ₀) when it is larger: by the triangle inequality
+    /// no route can be longer (each leg a → b is at most a → depot → b), so the instance is the
+    /// same, but a D of 10⁹ m used as the models' big-M breaks HiGHS's tolerances (routes that
+    /// skip waypoints were reported optimal).
+    fn tighten_route_bound(&mut self) {
+        let all: f64 = (1..=self.n()).map(|i| self.d(0, i) + self.d(i, 0)).sum();
+        if all > 0.0 && all < self.fleet.route_bound_m {
+            self.fleet.route_bound_m = all;
+        }
     }
 
     /// An instance with given distances (node 0 the depot, then the waypoints): the legs'
@@ -98,8 +115,9 @@ impl Instance {
         fleet: Fleet,
         dist: DistanceMatrix,
     ) -> Result<Self> {
-        let inst = Instance { name: name.into(), depot, dist, waypoints, waypoint_ids, fleet };
+        let mut inst = Instance { name: name.into(), depot, dist, waypoints, waypoint_ids, fleet };
         inst.validate()?;
+        inst.tighten_route_bound();
         Ok(inst)
     }
 
@@ -151,6 +169,31 @@ impl Instance {
         if let Some(v) = self.dist.data.iter().find(|v| !(v.is_finite() && **v >= 0.0)) {
             return Err(Error::input(what, format!("distance {v} must be finite and ≥ 0")));
         }
+        if let Some(v) = self.dist.data.iter().find(|v| **v > MAX_DISTANCE_M) {
+            return Err(Error::input(
+                what,
+                format!("distance {v} m is beyond any flight (at most {MAX_DISTANCE_M:e} m): are the units metres?"),
+            ));
+        }
+        // Two waypoints at one point: the models' distance-flow subtour elimination needs every
+        // leg between waypoints to have a length (a cycle of zero-length legs carries its flow
+        // unchanged and was accepted as a route set that skips waypoints).
+        for i in 1..=n {
+            for j in i + 1..=n {
+                let d = self.d(i, j).min(self.d(j, i));
+                if d < MIN_LEG_M {
+                    return Err(Error::input(
+                        what,
+                        format!(
+                            "waypoints {i} and {j} (ids {} and {}) are {d:e} m apart, less than {MIN_LEG_M} m: one \
+                             capture point given twice; merge them",
+                            self.waypoint_ids[i - 1],
+                            self.waypoint_ids[j - 1]
+                        ),
+                    ));
+                }
+            }
+        }
         if self.fleet.uavs == 0 {
             return Err(Error::input(what, "fleet.uavs must be ≥ 1"));
         }
@@ -175,9 +218,10 @@ impl Instance {
     /// [`Instance::check_metric`]: a hand-edited matrix that breaks what the models and their
     /// reductions assume is refused, never solved into a wrong "optimal".
     pub fn load_json(path: &Path) -> Result<Self> {
-        let inst: Instance = crate::io::read_json(path)?;
+        let mut inst: Instance = crate::io::read_json(path)?;
         inst.validate().map_err(|e| Error::parse(path, e.to_string()))?;
         inst.check_metric().map_err(|e| Error::parse(path, e.to_string()))?;
+        inst.tighten_route_bound();
         Ok(inst)
     }
 

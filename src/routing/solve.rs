@@ -120,6 +120,16 @@ fn min_routes(total_lb: f64, route_bound: f64, n: usize) -> usize {
 /// solve can end (infeasible, time limit with or without a solution, …) is a [`SolveStatus`].
 pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -> Result<SolveResult> {
     check_inputs(inst, settings)?;
+    // More UAVs than waypoints, with empty routes allowed: the others stay home in every solution,
+    // so the instance with one UAV per waypoint is the same problem (and 10⁶ UAVs no longer cost
+    // the heuristic O(m²) per start outside its clock). The result keeps the fleet as given.
+    if settings.allow_empty_routes && inst.n() > 0 && inst.fleet.uavs > inst.n() {
+        let mut fewer = inst.clone();
+        fewer.fleet.uavs = inst.n();
+        let mut r = solve(&fewer, objective, settings)?;
+        r.uavs = inst.fleet.uavs;
+        return Ok(r);
+    }
     let t0 = Instant::now();
     let clock = Clock::since(t0, settings.time_limit_s);
     let mut lb = initial_bounds(inst, objective);
