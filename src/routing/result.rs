@@ -84,6 +84,10 @@ pub enum SolveStatus {
     HeuristicOnly,
     /// No MILP and the heuristic found no feasible solution (the instance may still be feasible).
     HeuristicNoSolution,
+    /// The routes returned failed the independent checker (`check` says why): no claim is made of
+    /// them, whatever the solver reported (`highs_status` keeps that), and `bound` is not clamped
+    /// to their objective.
+    CheckFailed,
 }
 
 impl SolveStatus {
@@ -104,6 +108,7 @@ impl SolveStatus {
             SolveStatus::SolverError => "solver_error",
             SolveStatus::HeuristicOnly => "heuristic_only",
             SolveStatus::HeuristicNoSolution => "heuristic_no_solution",
+            SolveStatus::CheckFailed => "check_failed",
         }
     }
     /// Whether the status comes with routes.

@@ -1031,6 +1031,9 @@ fn finish(inst: &Instance, mut res: SolveResult, mut lb: LowerBounds, t0: Instan
     };
     res.check = checker::check(inst, &res.routes, res.objective, claimed.unwrap_or(f64::NAN));
     res.checked = res.check.passed;
+    if !res.checked && res.status.has_solution() {
+        res.status = SolveStatus::CheckFailed;
+    }
     best_bound(&mut res, &mut lb);
     res.lower_bounds = lb;
     res.seconds = t0.elapsed().as_secs_f64();
@@ -1122,6 +1125,30 @@ fn best_bound(res: &mut SolveResult, lb: &mut LowerBounds) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Routes that fail the independent checker are never reported with the solver's status: a
+    /// route set that skips a waypoint, claimed optimal, ends `check_failed`, and its bound is the
+    /// valid one (the farthest round trip here), not clamped down to the wrong objective.
+    #[test]
+    fn routes_that_fail_the_checker_lose_their_claim() {
+        let fleet = crate::routing::Fleet { uavs: 2, route_bound_m: 1000.0, speed_mps: 8.0 };
+        let wps = vec![[100.0, 0.0, 0.0], [0.0, 100.0, 0.0]];
+        let inst = Instance::new("skip", [0.0, 0.0, 0.0], wps, vec![1, 2], fleet).unwrap();
+        let settings = SolverSettings::default();
+        let lb = initial_bounds(&inst, Objective::MinMax);
+        let mut res = empty_result(&inst, Objective::MinMax, &settings, lb.clone());
+        res.status = SolveStatus::Optimal;
+        res.routes = vec![crate::routing::Route { uav: 1, nodes: vec![1], length_m: 200.0 }];
+        res.objective_value = Some(200.0);
+        let r = finish(&inst, res.clone(), lb.clone(), Instant::now());
+        assert!(!r.checked);
+        assert_eq!(r.status, SolveStatus::CheckFailed);
+        assert!(r.gap.is_none() && r.bound.unwrap() >= 200.0 - 1e-9, "{:?} {:?}", r.gap, r.bound);
+        // Both waypoints: checked, and the claim stands.
+        res.routes.push(crate::routing::Route { uav: 2, nodes: vec![2], length_m: 200.0 });
+        let r = finish(&inst, res, lb, Instant::now());
+        assert!(r.checked && r.status == SolveStatus::Optimal, "{:?}", r.check.violations);
+    }
 
     /// The work budget is the rate times the nominal share of `time_limit_s` (capped by
     /// `heuristic_time_limit_s`), the same number for every run; rate 0 means no budget.
