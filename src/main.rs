@@ -263,7 +263,7 @@ fn solve(inst: &Instance, objective: Objective, settings: SolverSettings, set: &
     let settings = settings.with_overrides(set)?;
     let r = routing::solve(inst, objective, &settings)?;
     println!("{}", serde_json::to_string_pretty(&r)?);
-    if !r.checked && r.status.has_solution() {
+    if !r.checked && (r.status.has_solution() || r.status == routing::SolveStatus::CheckFailed) {
         bail!("the routes failed the independent checker: {:?}", r.check);
     }
     Ok(())

@@ -648,6 +648,9 @@ fn verify_flights(
             r.checked = false;
             r.check.passed = false;
             r.check.violations.extend(f.violations.iter().cloned());
+            if r.status.has_solution() {
+                r.status = crate::routing::SolveStatus::CheckFailed;
+            }
         }
     }
     flights
