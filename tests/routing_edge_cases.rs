@@ -51,3 +51,16 @@ fn a_fleet_far_larger_than_the_waypoints_solves_as_one_uav_per_waypoint() {
         assert!((r.objective_value.unwrap() - s.objective_value.unwrap()).abs() < 1e-9);
     }
 }
+
+/// A paper model whose HiGHS setup the time left cannot cover is not started (its presolve does
+/// not look at the clock): the heuristic's routes come back at the time limit, checked, saying so.
+#[test]
+fn a_paper_model_too_large_for_the_time_left_is_not_started() {
+    let inst = random_instance(60, 2000.0, 4, 1e5, 11).unwrap();
+    let s = SolverSettings { time_limit_s: 0.3, formulation: Formulation::Paper, ..SolverSettings::default() };
+    let r = solve(&inst, Objective::MinSum, &s).unwrap();
+    assert!(r.model.nonzeros as f64 > terraplan::routing::PAPER_SETUP_NNZ_PER_S * 0.3, "{:?}", r.model);
+    assert_eq!(r.status, SolveStatus::TimeLimitWithIncumbent);
+    assert!(r.highs_status.as_deref().is_some_and(|h| h.starts_with("not started")), "{:?}", r.highs_status);
+    assert!(r.checked && r.objective_value.is_some());
+}

@@ -28,4 +28,4 @@ pub use instance::{DistanceMatrix, Fleet, Instance};
 pub use milp::{parse_log, parse_log_row};
 pub use result::{BisectionProbe, LowerBounds, ModelSize, Route, SolveResult, SolveStatus, TrajectoryPoint};
 pub use settings::{Formulation, Objective, ProbeModel, SolverSettings, WarmStart};
-pub use solve::solve;
+pub use solve::{PAPER_SETUP_NNZ_PER_S, solve};

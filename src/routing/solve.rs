@@ -114,6 +114,11 @@ fn min_routes(total_lb: f64, route_bound: f64, n: usize) -> usize {
     ((total_lb / route_bound) * (1.0 - tol::CEIL_REL)).ceil().max(if n == 0 { 0.0 } else { 1.0 }) as usize
 }
 
+/// Nonzeros of the paper's model HiGHS sets up (presolve to the first node) per second on the
+/// reference 2-core machine: 3.6 M took 14.9 s (n = 300, m = 4). A paper model whose setup the
+/// time left cannot cover is not started (see [`solve`]).
+pub const PAPER_SETUP_NNZ_PER_S: f64 = 2.5e5;
+
 /// Solves `inst` for `objective` as `settings` say, and checks the routes independently.
 ///
 /// Errors only for invalid settings or instance, or when HiGHS cannot be run at all; every way a
@@ -181,6 +186,25 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
     }
     let (pb, built) = main_model(inst, objective, settings, &mut res, &lb, heur.as_ref(), edges, &clock)?;
     res.model = built.size;
+    // The paper's three-index model ignores the sparse edge sets: at n = 300 it has 722,000
+    // columns, whose HiGHS presolve (15 s here) does not look at its clock, so a 15 s solve took
+    // 24–43 s. Such a model is not started when the time left cannot cover its setup at
+    // PAPER_SETUP_NNZ_PER_S; the heuristic's routes are returned, at the time limit.
+    let left = clock.left();
+    if matches!(settings.formulation, Formulation::Paper | Formulation::PaperSym)
+        && heur.is_some()
+        && built.size.nonzeros as f64 > PAPER_SETUP_NNZ_PER_S * left
+    {
+        heuristic_only(inst, &mut res, heur);
+        res.status = SolveStatus::TimeLimitWithIncumbent;
+        res.highs_status = Some(format!(
+            "not started: the paper model's {} nonzeros need about {:.0} s of HiGHS setup (at {PAPER_SETUP_NNZ_PER_S:e} \
+             a second), {left:.1} s were left; the two-index and two-commodity models use sparse edges",
+            built.size.nonzeros,
+            built.size.nonzeros as f64 / PAPER_SETUP_NNZ_PER_S
+        ));
+        return Ok(finish(inst, res, lb, t0));
+    }
     run_main(inst, objective, settings, &mut res, (pb, built), heur.as_ref(), &clock)?;
     if res.restricted_edges.is_some() {
         // the restricted model's proofs are not proofs for the instance, unless the edge pricing's
