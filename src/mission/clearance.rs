@@ -350,9 +350,17 @@ impl RawTerrain {
 pub struct Envelope<'a> {
     raw: &'a RawTerrain,
     hi: Vec<f64>,
+    /// Half-widths of the window of nodes each envelope value is the highest of.
+    window: [usize; 2],
 }
 
 impl<'a> Envelope<'a> {
+    /// The distance from a point to the farthest corner of the window of nodes its obstacle
+    /// height is taken over: everything an obstacle it reports can come from lies within it.
+    pub fn window_radius_m(&self) -> f64 {
+        (self.window[0] as f64 * self.raw.dx).hypot(self.window[1] as f64 * self.raw.dy)
+    }
+
     /// Builds the envelope of `raw` (borrowed, not copied) for safety radius `r`.
     pub fn new(raw: &'a RawTerrain, r: f64) -> Self {
         let reach = r + raw.dx.hypot(raw.dy);
@@ -377,7 +385,7 @@ impl<'a> Envelope<'a> {
                 hi[j * nx + i] = out[j];
             }
         }
-        Envelope { raw, hi }
+        Envelope { raw, hi, window: [wx, wy] }
     }
 
     /// The raw terrain behind the envelope.

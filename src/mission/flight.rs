@@ -175,10 +175,9 @@ pub fn check_waypoints(env: &Envelope, wps: &[Waypoint], h_m: f64, s: &SafetySet
         // waypoint (the clearance check's reach): a cliff top beside it is ground, but a return
         // standing far above the ground (an unclassified bird, a mast) is not, and a waypoint
         // lifted hundreds of metres over one is not flown: its cell is dropped, naming it.
-        // Over the envelope's own window (a square of whole nodes around the reach), so the ground
-        // counted is all that the obstacle it clears can come from.
-        let reach = s.safety_radius_m + raw.dx.hypot(raw.dy);
-        let window = ((reach / raw.dx).ceil() * raw.dx).hypot((reach / raw.dy).ceil() * raw.dy);
+        // Over the envelope's own window, so the ground counted is all that the obstacle it
+        // clears can come from.
+        let window = env.window_radius_m();
         if let Some(g) = raw.highest_ground_within(to[0], to[1], window)
             && to[2] - g > s.max_agl_m + 1e-6
         {
