@@ -260,6 +260,27 @@ fn run() -> anyhow::Result<ExitCode> {
 /// `solve`: one instance solved with the given settings (and `--set` overrides), the result
 /// printed as JSON; an error when the routes fail the independent checker.
 fn solve(inst: &Instance, objective: Objective, settings: SolverSettings, set: &[String]) -> anyhow::Result<()> {
+    // Keys that `solve` has a flag for: the flag always has a value (its default if not given),
+    // so a --set of the same key would silently win over it, or lose; the flag is the one way.
+    const FLAGS: [(&str, &str); 7] = [
+        ("formulation", "--formulation"),
+        ("time_limit_s", "--time-limit"),
+        ("warm_start", "--warm-start"),
+        ("mip_rel_gap", "--gap"),
+        ("allow_empty_routes", "--no-empty-routes"),
+        ("presolve", "--no-presolve"),
+        ("log_file", "--log"),
+    ];
+    for pair in set {
+        let key = pair.split_once('=').map_or(pair.as_str(), |(k, _)| k).trim();
+        if let Some((_, flag)) = FLAGS.iter().find(|(k, _)| *k == key) {
+            return Err(terraplan::Error::input(
+                format!("--set {pair}"),
+                format!("`{key}` is set by `solve`'s own flag {flag}; give it there instead"),
+            )
+            .into());
+        }
+    }
     let settings = settings.with_overrides(set)?;
     let r = routing::solve(inst, objective, &settings)?;
     println!("{}", serde_json::to_string_pretty(&r)?);

@@ -585,6 +585,13 @@ fn misleading_messages() -> Vec<Case> {
         case("fit --degree 0,3", &["fit", "a.xyz", "--degree", "0,3"], 2, &["0,3", "1..=9"]),
         case("solve --set of an unknown key", &["solve", "i.json", "--set", "colour=3"], 2, &["colour"])
             .file("i.json", std::fs::read(results_fixture().join("instance_vertical.json")).unwrap()),
+        case(
+            "solve --set of a key its own flag sets",
+            &["solve", "i.json", "--formulation", "paper", "--set", "formulation=heuristic"],
+            2,
+            &["formulation", "--formulation"],
+        )
+        .file("i.json", std::fs::read(results_fixture().join("instance_vertical.json")).unwrap()),
     ]
 }
 
