@@ -1038,8 +1038,9 @@ fn finish(inst: &Instance, mut res: SolveResult, mut lb: LowerBounds, t0: Instan
     let has_routes = res.status.has_solution() && (!res.routes.is_empty() || inst.n() == 0);
     if has_routes {
         let lens = res.routes.iter().map(|r| r.length_m);
+        // from +0.0: an empty sum of f64 is −0.0, which printed as the objective of no routes
         let v = match res.objective {
-            Objective::MinSum => lens.sum(),
+            Objective::MinSum => lens.fold(0.0, |a, b| a + b),
             Objective::MinMax => lens.fold(0.0, f64::max),
         };
         if res.solver_objective.is_none() {
@@ -1168,6 +1169,10 @@ mod tests {
         assert!(!r.checked);
         assert_eq!(r.status, SolveStatus::CheckFailed);
         assert!(r.gap.is_none() && r.bound.unwrap() >= 200.0 - 1e-9, "{:?} {:?}", r.gap, r.bound);
+        // No waypoints: the objective is +0.0, not the −0.0 of an empty f64 sum.
+        let none = Instance::new("none", [0.0; 3], vec![], vec![], fleet).unwrap();
+        let r = solve(&none, Objective::MinSum, &settings).unwrap();
+        assert_eq!(r.objective_value.map(f64::to_bits), Some(0.0f64.to_bits()));
         // Both waypoints: checked, and the claim stands.
         res.routes.push(crate::routing::Route { uav: 2, nodes: vec![2], length_m: 200.0 });
         let r = finish(&inst, res, lb, Instant::now());
