@@ -348,8 +348,8 @@ fn lone_returns(dsm: &[f64], z: &[f64], nx: usize, ny: usize, x0: f64, y0: f64, 
                     }
                 }
             }
-            // Each neighbour no higher than the ground plus the margin (an empty cell counts as its
-            // ground, which the DSM never goes below).
+            // Compared with the highest neighbour, or with the cell's own ground when its
+            // neighbours are empty or lower (the DSM never goes below the DTM).
             let hi = hi.max(z[k]);
             if v - hi > LONE_RETURN_M {
                 count += 1;

@@ -391,8 +391,8 @@ fn check_z_limits(path: &Path, data: &TerrainData, limits: [f64; 2]) -> Result<(
 
 /// Refuses a source read as local metres (no CRS given, none in the file) whose spacing and
 /// coordinates look like degrees: a 1″ grid read as metres is a few centimetres across, and a
-/// mission over it is nonsense. `spacing` is the smaller sample spacing (or, for points, the
-/// extent), `xr` and `yr` the coordinate ranges.
+/// mission over it is nonsense. `spacing` is the smaller sample spacing (for points, the larger
+/// extent over √(number of points)), `xr` and `yr` the coordinate ranges.
 pub(crate) fn refuse_degrees_as_metres(path: &Path, spacing: f64, xr: [f64; 2], yr: [f64; 2]) -> Result<()> {
     let lon = |r: [f64; 2]| r[0] >= -180.0 && r[1] <= 360.0;
     let lat = |r: [f64; 2]| r[0] >= -90.0 && r[1] <= 90.0;

@@ -80,7 +80,7 @@ fn frame(path: &Path) -> Result<(DataFrame, bool)> {
 }
 
 /// A hint when the file's values look like decimal commas (`637176,34` with `;` separators).
-fn sep_is(df: &DataFrame, _path: &Path) -> &'static str {
+fn decimal_comma_hint(df: &DataFrame) -> &'static str {
     let looks = df.columns().iter().take(3).any(|c| {
         c.as_materialized_series()
             .str()
@@ -290,7 +290,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     }
     let dropped = read_n - raw.len() as u64;
     if raw.is_empty() {
-        let decimal_comma = sep_is(&df, path);
+        let decimal_comma = decimal_comma_hint(&df);
         return Err(Error::parse(
             path,
             format!(
