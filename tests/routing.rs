@@ -733,6 +733,7 @@ fn colgen_bound_never_exceeds_the_optimum() {
     let mut tight = 0;
     let mut tried = 0;
     let mut from_pool = 0;
+    let mut with_caps = 0;
     for seed in 0..50u64 {
         let n = 5 + (seed % 5) as usize;
         let m = 2 + (seed % 2) as usize;
@@ -745,6 +746,7 @@ fn colgen_bound_never_exceeds_the_optimum() {
             lower_bound(&inst, lo, 2.0 * opt, &[], &ColgenOpts::default(), Instant::now() + Duration::from_secs(20));
         assert!(out.bound <= opt * (1.0 + 1e-9), "seed {seed}: colgen bound {} above the optimum {opt}", out.bound);
         assert!(out.bound >= lo, "seed {seed}: the bound fell below its start");
+        with_caps += usize::from(out.steps.iter().any(|s| s.cap_cuts > 0));
         if out.bound >= opt * (1.0 - 1e-4) {
             tight += 1;
         }
@@ -762,6 +764,9 @@ fn colgen_bound_never_exceeds_the_optimum() {
     }
     assert!(tried >= 40, "only {tried} feasible instances");
     assert!(from_pool * 2 >= tried, "the pool gave an incumbent on only {from_pool} of {tried}");
+    // the distance-capacity cuts (on by default) were in the LP on some: the bound above holds with them
+    eprintln!("capacity cuts in {with_caps} of {tried}");
+    assert!(with_caps >= 3, "capacity cuts in only {with_caps} of {tried}: the test shows nothing of them");
     // the LP bound meets L* (to the bisection's 1e-5) on nearly all at this size; a regression to a
     // weak bound shows here
     assert!(tight * 10 >= tried * 9, "colgen within 0.01 % of L* on only {tight} of {tried}");

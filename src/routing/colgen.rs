@@ -24,6 +24,13 @@
 //! completion bound over the labels left open), so a stopped run is a weaker bound, never a wrong one.
 //! Routes ≤ v are fewer as v falls, so the bound on L* is found by bisection on v.
 //!
+//! Two families of cuts tighten the LP where it converges below m, both valid for every set of
+//! elementary routes ≤ v and kept for the whole search: limited-memory subset-row cuts over three
+//! waypoints ([`Cut`]: at most one route visits two of them; penalties in the labelling), and
+//! distance-capacity cuts ([`CapCut`]: the routes that visit a set S enter it at least
+//! ⌈MST(S ∪ {0}) / (v − d_S)⌉ times; their duals are arc prizes in the labelling, so Farley's bound
+//! adds Σ σ_S·k(S, v) to the dual objective).
+//!
 //! Where the LP alone cannot show L* > v (its optimum z(v) ≤ m while no m routes ≤ v exist), a
 //! branch-and-price search decides it at the proof point v = L̄·(1 − ε) below the incumbent L̄
 //! ([`Colgen::branch_and_price`]): each node forbids a set of arcs, its LP is the same column
@@ -64,6 +71,8 @@ pub struct ColgenOpts {
     /// The most subset-row cuts (over three waypoints) added to the master, at most [`MAX_CUTS`]; 0:
     /// none (the plain set-covering LP, as before).
     pub sr_cuts: usize,
+    /// The most distance-capacity cuts ([`CapCut`]) added to the master; 0: none.
+    pub cap_cuts: usize,
     /// Bidirectional labelling where the distances are exactly symmetric: labels are extended only
     /// up to v/2 and routes are joined from two of them (false: every label is extended up to v,
     /// as before).
@@ -82,6 +91,7 @@ impl Default for ColgenOpts {
             branch: true,
             smoothing: SMOOTHING,
             sr_cuts: MAX_CUTS,
+            cap_cuts: MAX_CAP_CUTS,
             bidirectional: true,
             threads: 1,
         }
@@ -119,6 +129,9 @@ pub struct ColgenStep {
     /// Subset-row cuts in the master by the end of the step.
     #[serde(default)]
     pub cuts: usize,
+    /// Distance-capacity cuts in the master by the end of the step.
+    #[serde(default)]
+    pub cap_cuts: usize,
     /// The exact labelling's label cap by the end of the step, and how many exact pricings of the
     /// search had stopped at it so far (each one with nothing priced out doubles the cap).
     #[serde(default)]
@@ -279,6 +292,7 @@ impl Search {
             columns,
             nodes,
             cuts,
+            cap_cuts: cg.caps.len(),
             label_cap,
             cap_stops,
             seconds,
@@ -452,6 +466,11 @@ struct Colgen<'a> {
     /// Limited-memory subset-row cuts, each over three waypoints: valid for every partition into
     /// elementary routes, at every v and every node, so they are kept for the whole search.
     cuts: Vec<Cut>,
+    /// Distance-capacity cuts: valid at every v (their right-hand sides depend on it) and every
+    /// node, kept for the whole search.
+    caps: Vec<CapCut>,
+    /// All-pairs shortest paths, row-major over 0..=n (the capacity cuts' spanning trees).
+    sp: Vec<f64>,
     /// Whether a converged LP is cut (up to `o.sr_cuts` cuts in all).
     cuts_on: bool,
     /// Set when a round of cuts raised the LP by less than [`CUT_MIN_GAIN`] of its distance to m:
@@ -628,6 +647,8 @@ impl<'a> Colgen<'a> {
             last_pi: None,
             root_pi: None,
             cuts: Vec::new(),
+            caps: Vec::new(),
+            sp,
             cuts_on: o.sr_cuts > 0,
             cuts_tailed: false,
             ret,
@@ -660,11 +681,11 @@ impl<'a> Colgen<'a> {
     /// by Farley's bound with exact pricing; `lo` if none.
     fn dual_bisection(&self, lo: f64, hi: f64, m: f64, step: f64, deadline: Instant) -> f64 {
         let Some(pi) = self.last_pi.clone() else { return lo };
-        let n = self.inst.n();
-        let sum_pi: f64 = pi[..n].iter().sum::<f64>() - pi[n..].iter().sum::<f64>();
         let (mut lo, mut hi) = (lo, hi);
         while hi - lo > step && Instant::now() < deadline {
             let v = 0.5 * (lo + hi);
+            // the capacity cuts' right-hand sides are those at v
+            let sum_pi = self.dual_objective(&pi, v);
             let price = self.price(&pi, v, deadline, false, &Forbidden::none(self.inst.n() + 1));
             let lb = if price.upper.is_finite() && price.upper > 0.0 { sum_pi / price.upper.max(1e-12) } else { 0.0 };
             if above(lb, m) {
@@ -674,6 +695,17 @@ impl<'a> Colgen<'a> {
             }
         }
         lo
+    }
+
+    /// The dual objective of `duals` (the master's layout: π, the subset-row cuts' penalties, the
+    /// capacity cuts' duals) in the LP at route bound v: Σ π − Σ penalties + Σ σ_S·k(S, v).
+    fn dual_objective(&self, duals: &[f64], v: f64) -> f64 {
+        let n = self.inst.n();
+        let nc = self.cuts.len().min(duals.len().saturating_sub(n));
+        let pi: f64 = duals[..n].iter().sum();
+        let pen: f64 = duals[n..n + nc].iter().sum();
+        let cap: f64 = duals.iter().skip(n + nc).zip(&self.caps).map(|(&y, c)| y * c.rhs(v)).sum();
+        pi - pen + cap
     }
 
     /// Column generation at route bound v: is z(v) > m?
@@ -796,11 +828,13 @@ impl<'a> Colgen<'a> {
             return end(Verdict::Exceeds { routes_lb: f64::INFINITY }, 0);
         }
         let mut pb = ColProblem::default();
-        let mut rows: Vec<Row> = (0..n).map(|_| pb.add_row(1.0..)).collect();
-        // the cuts so far, one row each (row n + c for cut c)
-        for _ in 0..self.cuts.len() {
-            rows.push(pb.add_row(..=1.0));
-        }
+        let rows: Vec<Row> = (0..n).map(|_| pb.add_row(1.0..)).collect();
+        // the cuts so far, one row each: the subset-row cuts', then the capacity cuts' (at this v);
+        // `extra` says which cut each row after the first n is, in the model's order
+        let mut sr_rows: Vec<Row> = (0..self.cuts.len()).map(|_| pb.add_row(..=1.0)).collect();
+        let mut cap_rows: Vec<Row> = self.caps.iter().map(|c| pb.add_row(c.rhs(v)..)).collect();
+        let mut extra: Vec<Extra> =
+            (0..self.cuts.len()).map(Extra::Sr).chain((0..self.caps.len()).map(Extra::Cap)).collect();
         let mut model = pb.optimise(Sense::Minimise);
         model.make_quiet();
         model.set_option("threads", self.o.threads as i32);
@@ -811,8 +845,11 @@ impl<'a> Colgen<'a> {
         // route of the pool (the bound is Farley's over real routes, so they cannot weaken it)
         let mut map: Vec<usize> = Vec::new();
         let mut cols: Vec<highs::Col> = Vec::new();
-        for r in rows.iter().take(n) {
-            cols.push(model.add_col(ARTIFICIAL_COST * (n as f64 + 1.0), 0.0..f64::INFINITY, [(*r, 1.0)]));
+        for (i, r) in rows.iter().enumerate() {
+            // in the capacity cuts as the route to waypoint i + 1 alone
+            let mut f = vec![(*r, 1.0)];
+            f.extend(self.caps.iter().zip(&cap_rows).filter(|(c, _)| c.member[i + 1]).map(|(_, &row)| (row, 1.0)));
+            cols.push(model.add_col(ARTIFICIAL_COST * (n as f64 + 1.0), 0.0..f64::INFINITY, f));
             map.push(usize::MAX);
         }
         let mut model = Some(model);
@@ -820,8 +857,14 @@ impl<'a> Colgen<'a> {
         let mut best_lb: f64 = 0.0;
         let mut iterations = 0;
         // a root LP starts its smoothing from the last root LP's duals (a nearby v: near its optimum)
-        let mut sep: Option<Vec<f64>> =
-            if fb.any { None } else { self.root_pi.clone().filter(|p| p.len() == n + self.cuts.len()) };
+        let mut sep: Option<Vec<f64>> = if fb.any {
+            None
+        } else {
+            self.root_pi.clone().filter(|p| p.len() == n + self.cuts.len() + self.caps.len())
+        };
+        // the LP's value where the last capacity cuts were added, and whether they tailed off
+        let mut cap_at: Option<f64> = None;
+        let mut caps_tailed = false;
         // the LP's value where the last cuts were added
         let mut cut_at: Option<f64> = None;
         loop {
@@ -840,7 +883,13 @@ impl<'a> Colgen<'a> {
                 for (ci, cut) in self.cuts.iter().enumerate() {
                     let coef = cut_coefficient(cut, &c.nodes);
                     if coef > 0.0 {
-                        counts.push((rows[n + ci], coef));
+                        counts.push((sr_rows[ci], coef));
+                    }
+                }
+                for (ci, cap) in self.caps.iter().enumerate() {
+                    let coef = cap.coefficient(&c.nodes);
+                    if coef > 0.0 {
+                        counts.push((cap_rows[ci], coef));
                     }
                 }
                 if let Some(md) = model.as_mut() {
@@ -849,7 +898,8 @@ impl<'a> Colgen<'a> {
                 }
             }
             scanned = self.columns.len();
-            let Some((z, duals, x)) = model.take().and_then(|md| solve_master(md, n, &mut model)) else {
+            let layout = (n, self.cuts.len(), self.caps.len());
+            let Some((z, duals, x)) = model.take().and_then(|md| solve_master(md, layout, &extra, &mut model)) else {
                 return end(Verdict::Undecided { routes_lb: best_lb }, iterations);
             };
             iterations += 1;
@@ -890,8 +940,9 @@ impl<'a> Colgen<'a> {
                     self.repeats += price.repeats;
                 }
             }
-            // the dual objective: Σ π less the cuts' penalties (their rows' right-hand sides are 1)
-            let dual_obj: f64 = duals[..n].iter().sum::<f64>() - duals[n..].iter().sum::<f64>();
+            // the dual objective: Σ π less the subset-row cuts' penalties (their rows' right-hand
+            // sides are 1), plus the capacity cuts' duals times their right-hand sides
+            let dual_obj = self.dual_objective(&duals, v);
             if price.upper.is_finite() && price.upper > 0.0 {
                 best_lb = best_lb.max(dual_obj / price.upper.max(1.0));
             }
@@ -917,6 +968,45 @@ impl<'a> Colgen<'a> {
                         self.cuts_tailed = true;
                     }
                 }
+                if let Some(z0) = cap_at.take() {
+                    if z - z0 < CUT_MIN_GAIN * (m - z0) {
+                        caps_tailed = true;
+                    }
+                }
+                // capacity cuts first: they leave the pricing's labels as they are (arc prizes)
+                let caps: Vec<CapCut> =
+                    if !caps_tailed && !above(z, m) && self.caps.len() < self.o.cap_cuts && Instant::now() < deadline {
+                        self.separate_caps(&real, v)
+                    } else {
+                        Vec::new()
+                    };
+                if !caps.is_empty() {
+                    if let Some(md) = model.as_mut() {
+                        for cap in caps {
+                            let factors: Vec<(highs::Col, f64)> = cols
+                                .iter()
+                                .zip(&map)
+                                .enumerate()
+                                .map(|(pos, (&c, &k))| {
+                                    // an artificial column is the route to its waypoint alone
+                                    let coef = if k == usize::MAX {
+                                        f64::from(u8::from(cap.member[pos + 1]))
+                                    } else {
+                                        cap.coefficient(&self.columns[k].nodes)
+                                    };
+                                    (c, coef)
+                                })
+                                .filter(|&(_, coef)| coef > 0.0)
+                                .collect();
+                            cap_rows.push(md.add_row(cap.rhs(v).., factors));
+                            extra.push(Extra::Cap(self.caps.len()));
+                            self.caps.push(cap);
+                        }
+                    }
+                    sep = None;
+                    cap_at = Some(z);
+                    continue;
+                }
                 let found: Vec<Cut> = if self.cuts_on
                     && !self.cuts_tailed
                     // not shown above m (a converged z of m + 4e-16 is m: cuts may raise it)
@@ -938,7 +1028,8 @@ impl<'a> Colgen<'a> {
                                 .map(|(&c, &k)| (c, cut_coefficient(&cut, &self.columns[k].nodes)))
                                 .filter(|&(_, coef)| coef > 0.0)
                                 .collect();
-                            rows.push(md.add_row(..=1.0, factors));
+                            sr_rows.push(md.add_row(..=1.0, factors));
+                            extra.push(Extra::Sr(self.cuts.len()));
                             self.cuts.push(cut);
                         }
                     }
@@ -1020,6 +1111,109 @@ impl<'a> Colgen<'a> {
         picked
     }
 
+    /// Capacity cuts ([`CapCut`]) at route bound v that the master's solution `x` (pool index,
+    /// value) violates by more than [`CAP_VIOLATION`], most violated first, at most
+    /// [`CAPS_PER_ROUND`] (nor more than `o.cap_cuts` leaves), none already held. The sets are
+    /// grown from each waypoint, adding the waypoint with the most flow to the set (the nearest
+    /// of those with none), and every set on the way is tried: its spanning tree is kept up to date
+    /// (the tree of S ∪ {j} is within the tree of S and j's edges).
+    fn separate_caps(&self, x: &[(usize, f64)], v: f64) -> Vec<CapCut> {
+        let n = self.inst.n();
+        let size = n + 1;
+        let room = self.o.cap_cuts.saturating_sub(self.caps.len()).min(CAPS_PER_ROUND);
+        if room == 0 || n < 2 {
+            return Vec::new();
+        }
+        let d = |a: usize, b: usize| self.sp[a * size + b].min(self.sp[b * size + a]);
+        let m = self.inst.fleet.uavs as f64;
+        // the flow on each edge (either way), and each node's total
+        let mut flow = vec![0.0; size * size];
+        for &(k, val) in x {
+            let mut prev = 0;
+            for &i in self.columns[k].nodes.iter().chain(std::iter::once(&0)) {
+                flow[prev * size + i] += val;
+                flow[i * size + prev] += val;
+                prev = i;
+            }
+        }
+        let deg: Vec<f64> = (0..size).map(|j| flow[j * size..(j + 1) * size].iter().sum()).collect();
+        let key = |member: &[bool]| -> Vec<u64> {
+            let mut bits = vec![0u64; size.div_ceil(64)];
+            for i in (0..member.len()).filter(|&i| member[i]) {
+                bits[i >> 6] |= 1 << (i & 63);
+            }
+            bits
+        };
+        let mut seen: HashSet<Vec<u64>> = self.caps.iter().map(|c| key(&c.member)).collect();
+        let mut found: Vec<(f64, CapCut)> = Vec::new();
+        let mut parent = vec![0usize; size];
+        for seed in 1..=n {
+            let mut member = vec![false; size];
+            member[seed] = true;
+            let mut inside = vec![seed];
+            let mut conn: Vec<f64> = flow[seed * size..(seed + 1) * size].to_vec();
+            let mut near: Vec<f64> = (0..size).map(|k| d(seed, k)).collect();
+            // 2 × the entries into S, and the spanning tree of S ∪ {0} as (length, a, b)
+            let mut cross = deg[seed];
+            let mut tree: Vec<(f64, usize, usize)> = vec![(d(0, seed), 0, seed)];
+            let mut d_min = d(0, seed);
+            for _ in 1..n {
+                let Some(j) = (1..=n)
+                    .filter(|&j| !member[j])
+                    .max_by(|&a, &b| conn[a].total_cmp(&conn[b]).then(near[b].total_cmp(&near[a])).then(b.cmp(&a)))
+                else {
+                    break;
+                };
+                cross += deg[j] - 2.0 * conn[j];
+                for k in 0..size {
+                    conn[k] += flow[j * size + k];
+                    near[k] = near[k].min(d(j, k));
+                }
+                d_min = d_min.min(d(0, j));
+                // Kruskal over the old tree and j's edges to it
+                let mut edges = std::mem::take(&mut tree);
+                edges.push((d(0, j), 0, j));
+                edges.extend(inside.iter().map(|&i| (d(i, j), i, j)));
+                edges.sort_by(|p, q| p.0.total_cmp(&q.0));
+                member[j] = true;
+                inside.push(j);
+                for &i in inside.iter().chain(std::iter::once(&0)) {
+                    parent[i] = i;
+                }
+                fn root(parent: &mut [usize], mut i: usize) -> usize {
+                    while parent[i] != i {
+                        parent[i] = parent[parent[i]];
+                        i = parent[i];
+                    }
+                    i
+                }
+                let mut mst = 0.0;
+                for (len, a, b) in edges {
+                    let (ra, rb) = (root(&mut parent, a), root(&mut parent, b));
+                    if ra != rb {
+                        parent[ra] = rb;
+                        mst += len;
+                        tree.push((len, a, b));
+                    }
+                }
+                let cut = CapCut { member: member.clone(), mst, d_min };
+                let violation = cut.rhs(v) - 0.5 * cross;
+                // a set that needs m routes or more says little more than Σ λ ≥ m: it pins the LP
+                // at exactly m (rugged58 of the bench: 3.73 → 4.0 routes), where the subset-row
+                // cuts that can lift it above m then tail off (rugged55's proof point, proven in
+                // 37 s without it, stayed at 3.0 after 34 nodes with it)
+                if cut.rhs(v) >= m {
+                    continue;
+                }
+                if violation > CAP_VIOLATION && seen.insert(key(&member)) {
+                    found.push((violation, cut));
+                }
+            }
+        }
+        found.sort_by(|p, q| q.0.total_cmp(&p.0));
+        found.into_iter().take(room).map(|(_, c)| c).collect()
+    }
+
     /// The cut over `set` with the least memory that keeps its left-hand side at `x`: the waypoints
     /// each route of `x` visits between its first and last visit to the set, where it visits two or
     /// more of them (a route's count of the set is then never reset between those visits).
@@ -1067,7 +1261,31 @@ impl<'a> Colgen<'a> {
     /// to its set): the route's value against the duals, 1 − its reduced cost.
     fn route_value(&self, nodes: &[usize], duals: &[f64]) -> f64 {
         let cuts = self.active_cuts(duals);
-        route_value(nodes, &duals[..self.inst.n()], &cuts)
+        route_value(nodes, &duals[..self.inst.n()], &cuts, &self.arc_prizes(duals))
+    }
+
+    /// The capacity cuts' duals as arc prizes: σ/2 on each arc across a cut's boundary, both ways
+    /// (row-major over 0..=n); empty when no capacity cut has a positive dual in `duals`.
+    fn arc_prizes(&self, duals: &[f64]) -> Vec<f64> {
+        let n = self.inst.n();
+        let size = n + 1;
+        let first = n + self.cuts.len();
+        let active: Vec<(&CapCut, f64)> =
+            duals.iter().skip(first).zip(&self.caps).filter(|p| *p.0 > 1e-12).map(|(&y, c)| (c, y)).collect();
+        if active.is_empty() {
+            return Vec::new();
+        }
+        let mut beta = vec![0.0; size * size];
+        for (c, y) in active {
+            let (ins, outs): (Vec<usize>, Vec<usize>) = (0..size).partition(|&i| c.member[i]);
+            for &a in &ins {
+                for &b in &outs {
+                    beta[a * size + b] += 0.5 * y;
+                    beta[b * size + a] += 0.5 * y;
+                }
+            }
+        }
+        beta
     }
 
     /// Exact ng-route labelling for max Σ π − cut penalties over routes ≤ v (with a completion
@@ -1089,20 +1307,22 @@ impl<'a> Colgen<'a> {
             pi[i] = duals[i - 1];
         }
         let cuts = self.active_cuts(duals);
+        // the capacity cuts' arc prizes (empty: none)
+        let beta = self.arc_prizes(duals);
         // the heuristic's table is coarser (it bounds nothing; it only prunes); the penalties only
-        // lower a route's value, so a bound on Σ π bounds it
-        let comp =
-            Completion::new(inst, &pi, v, if heuristic { COMPLETION_OPS / 8 } else { COMPLETION_OPS }, &self.ng_pos);
+        // lower a route's value, so a bound on Σ π and the arc prizes bounds it
+        let ops = if heuristic { COMPLETION_OPS / 8 } else { COMPLETION_OPS };
+        let comp = Completion::new(inst, &pi, &beta, v, ops, &self.ng_pos);
         // the pool's best route within v is a lower bound on the maximum: prune against it from
         // the start (labels grow by length, so completed routes come late)
         let mut best = self
             .columns
             .iter()
             .filter(|c| c.length <= v && fb.allows(&c.nodes))
-            .map(|c| route_value(&c.nodes, &duals[..n], &cuts))
+            .map(|c| route_value(&c.nodes, &duals[..n], &cuts, &beta))
             .fold(0.0f64, f64::max);
         let run = |backward: bool, best: &mut f64| {
-            self.label(&pi, &cuts, &comp, v, half, heuristic, fb, backward, best, deadline)
+            self.label(&pi, &beta, &cuts, &comp, v, half, heuristic, fb, backward, best, deadline)
         };
         let fwd = run(false, &mut best);
         let bwd = (bidir && fb.any && !fwd.stopped).then(|| run(true, &mut best));
@@ -1111,7 +1331,7 @@ impl<'a> Colgen<'a> {
         let mut joined: Vec<(f64, u32, u32)> = Vec::new();
         if bidir && !stopped {
             let second = bwd.as_ref().unwrap_or(&fwd);
-            stopped = self.join(v, heuristic, &cuts, &comp, &fwd, second, fb, &mut best, &mut joined, deadline);
+            stopped = self.join(v, heuristic, &beta, &cuts, &comp, &fwd, second, fb, &mut best, &mut joined, deadline);
         }
         let mut upper = best;
         if stopped && bidir {
@@ -1206,6 +1426,7 @@ impl<'a> Colgen<'a> {
     fn label(
         &self,
         pi: &[f64],
+        beta: &[f64],
         cuts: &Cuts,
         comp: &Completion,
         v: f64,
@@ -1222,6 +1443,8 @@ impl<'a> Colgen<'a> {
         // the arc a → b as the route uses it, and the shortest way on from k to the route's end
         let forbidden = |a: usize, b: usize| if backward { fb.has(b, a) } else { fb.has(a, b) };
         let ret = if backward { &self.lead } else { &self.ret };
+        // the arc prize of a → b (symmetric: either way round)
+        let bonus = |a: usize, b: usize| if beta.is_empty() { 0.0 } else { beta[a * size + b] };
         let mut arena: Vec<Label> = vec![Label { node: 0, parent: u32::MAX, len: 0.0, prize: 0.0, mem: 0, cs: 0 }];
         let mut at: Vec<Vec<Group>> = (0..size).map(|_| Vec::new()).collect();
         let mut dead: Vec<bool> = vec![false];
@@ -1232,7 +1455,7 @@ impl<'a> Colgen<'a> {
             let len = inst.d(0, k);
             if !forbidden(0, k) && len + ret[k] <= v {
                 let mem = 1u32 << self.ng_pos[k * size + k];
-                let lab = Label { node: k as u16, parent: 0, len, prize: pi[k], mem, cs: cuts.member[k] };
+                let lab = Label { node: k as u16, parent: 0, len, prize: pi[k] + bonus(0, k), mem, cs: cuts.member[k] };
                 self.insert(lab, heuristic, cuts, &mut arena, &mut at, &mut dead, &mut heap);
             }
         }
@@ -1258,11 +1481,12 @@ impl<'a> Colgen<'a> {
             }
             // close the route here
             if !forbidden(j, 0) && lab.len + inst.d(j, 0) <= v {
-                if lab.prize > *best {
-                    *best = lab.prize;
+                let value = lab.prize + bonus(j, 0);
+                if value > *best {
+                    *best = value;
                 }
-                if lab.prize > WORTH {
-                    found.push((lab.prize, id));
+                if value > WORTH {
+                    found.push((value, id));
                 }
             }
             if lab.len >= half {
@@ -1282,7 +1506,7 @@ impl<'a> Colgen<'a> {
                 // a cut whose memory k is not in forgets the route's count; a second visit to a
                 // cut's set pays its penalty (and starts its count again)
                 let cs = lab.cs & cuts.keep[k];
-                let prize = lab.prize + pi[k] - cuts.sum(cs & cuts.member[k]);
+                let prize = lab.prize + pi[k] + bonus(j, k) - cuts.sum(cs & cuts.member[k]);
                 if prize + comp.bound(k, v - len) <= *best + 1e-12 {
                     continue;
                 }
@@ -1323,6 +1547,7 @@ impl<'a> Colgen<'a> {
         &self,
         v: f64,
         heuristic: bool,
+        beta: &[f64],
         cuts: &Cuts,
         comp: &Completion,
         first: &Side,
@@ -1401,6 +1626,8 @@ impl<'a> Colgen<'a> {
                 if fb.has(i, j) {
                     continue;
                 }
+                // the arc prize of the joining arc (i, j)
+                let bij = if beta.is_empty() { 0.0 } else { beta[i * (inst.n() + 1) + j] };
                 let room = (v - a.len - inst.d(i, j)).min(if same { a.len } else { half });
                 if room < 0.0 {
                     continue;
@@ -1411,14 +1638,14 @@ impl<'a> Colgen<'a> {
                     continue;
                 }
                 let mut cutoff = join_cutoff(&top, keep, *best);
-                if a.prize + rb[r - 1].1 <= cutoff + 1e-12 {
+                if a.prize + bij + rb[r - 1].1 <= cutoff + 1e-12 {
                     continue;
                 }
                 // a's memory as positions in ng[j]: a label b at j shares no waypoint with it iff
                 // b.mem & mask = 0
                 let mask = self.memory_at(i, a.mem, j);
                 for &(gp, gi, p) in &by_prize[j] {
-                    if a.prize + gp <= cutoff + 1e-12 {
+                    if a.prize + bij + gp <= cutoff + 1e-12 {
                         break;
                     }
                     let g = &at[j][gi];
@@ -1437,7 +1664,7 @@ impl<'a> Colgen<'a> {
                         if b.mem & mask != 0 {
                             continue;
                         }
-                        let value = a.prize + e.prize - cuts.sum(a.cs & b.cs);
+                        let value = a.prize + bij + e.prize - cuts.sum(a.cs & b.cs);
                         if value > *best {
                             *best = value;
                         }
@@ -1576,14 +1803,66 @@ impl Cuts {
     }
 }
 
-/// Σ π over a route's visits less the penalty of each cut once per second visit to its set.
-fn route_value(nodes: &[usize], pi_rows: &[f64], cuts: &Cuts) -> f64 {
+/// A distance-capacity cut over a set S of waypoints (the rounded capacity cut of the CVRP, with
+/// route length for load): the routes that visit S enter it at least
+/// k(S, v) = ⌈MST(S ∪ {0}) / (v − d_S)⌉ times in all, where MST is the minimum spanning tree over
+/// the shortest paths and d_S the shortest leg between the depot and S. Why: shortcut to S ∪ {0}
+/// (the shortest paths obey the triangle inequality), the k routes that visit S are tours through
+/// the depot, each at most v; dropping one depot leg of each (each ≥ d_S) leaves k paths from the
+/// depot that together span S ∪ {0}, so k·v − k·d_S ≥ MST. A route's coefficient is its crossings
+/// of S's boundary halved (its entries, read either way); in the pricing that is a prize of σ/2 on
+/// every arc across the boundary.
+#[derive(Debug, Clone)]
+struct CapCut {
+    /// `member[i]`: node i (0..=n) is in S (never the depot).
+    member: Vec<bool>,
+    mst: f64,
+    d_min: f64,
+}
+
+impl CapCut {
+    /// k(S, v), rounded down by 10⁻⁹ relative first (never above the exact ceiling), at least 1
+    /// (every waypoint of S is covered).
+    fn rhs(&self, v: f64) -> f64 {
+        let room = v - self.d_min;
+        if room <= 0.0 {
+            return 1.0;
+        }
+        let q = self.mst / room;
+        (q * (1.0 - 1e-9) - 1e-9).ceil().max(1.0)
+    }
+
+    /// The route 0 → nodes → 0's crossings of the boundary of S, halved.
+    fn coefficient(&self, nodes: &[usize]) -> f64 {
+        let mut inside = false;
+        let mut cross = 0u32;
+        for &i in nodes.iter().chain(std::iter::once(&0)) {
+            if self.member[i] != inside {
+                cross += 1;
+                inside = self.member[i];
+            }
+        }
+        0.5 * f64::from(cross)
+    }
+}
+
+/// Σ π over a route's visits less the penalty of each cut once per second visit to its set, plus
+/// the arc prizes `beta` (row-major over 0..=n; empty: none) of its arcs.
+fn route_value(nodes: &[usize], pi_rows: &[f64], cuts: &Cuts, beta: &[f64]) -> f64 {
     let mut cs = 0u64;
     let mut val = 0.0;
     for &i in nodes {
         cs &= cuts.keep[i];
         val += pi_rows[i - 1] - cuts.sum(cs & cuts.member[i]);
         cs ^= cuts.member[i];
+    }
+    if !beta.is_empty() {
+        let size = pi_rows.len() + 1;
+        let mut prev = 0;
+        for &i in nodes.iter().chain(std::iter::once(&0)) {
+            val += beta[prev * size + i];
+            prev = i;
+        }
     }
     val
 }
@@ -1605,10 +1884,25 @@ struct Entry {
     id: u32,
 }
 
-/// Solves the restricted master; puts the model back for more columns; returns z, the duals (the
-/// first n rows' clipped at 0, then each cut row's penalty: minus its dual, clipped at 0) and the
-/// columns' values, or `None` when HiGHS does not reach an optimum.
-fn solve_master(model: Model, n: usize, slot: &mut Option<Model>) -> Option<(f64, Vec<f64>, Vec<f64>)> {
+/// A row of the master after its n covering rows: subset-row cut c, or capacity cut c.
+#[derive(Debug, Clone, Copy)]
+enum Extra {
+    Sr(usize),
+    Cap(usize),
+}
+
+/// Solves the restricted master; puts the model back for more columns; returns z, the duals and
+/// the columns' values, or `None` when HiGHS does not reach an optimum. The duals are laid out as
+/// `layout` = (n, subset-row cuts, capacity cuts) says, whatever the rows' order (`extra`, the
+/// rows after the first n): the covering rows' π clipped at 0, each subset-row cut's penalty (minus
+/// its dual, clipped at 0), then each capacity cut's dual clipped at 0.
+fn solve_master(
+    model: Model,
+    layout: (usize, usize, usize),
+    extra: &[Extra],
+    slot: &mut Option<Model>,
+) -> Option<(f64, Vec<f64>, Vec<f64>)> {
+    let (n, n_sr, n_cap) = layout;
     let solved = {
         let _guard = super::milp::SOLVE_LOCK.lock().unwrap_or_else(|e| e.into_inner());
         model.try_solve().ok()?
@@ -1616,8 +1910,17 @@ fn solve_master(model: Model, n: usize, slot: &mut Option<Model>) -> Option<(f64
     let ok = solved.status() == HighsModelStatus::Optimal;
     let z = solved.objective_value();
     let sol = solved.get_solution();
-    let duals: Vec<f64> =
-        sol.dual_rows().iter().enumerate().map(|(r, &y)| if r < n { y.max(0.0) } else { (-y).max(0.0) }).collect();
+    let y = sol.dual_rows();
+    let mut duals = vec![0.0; n + n_sr + n_cap];
+    for r in 0..n {
+        duals[r] = y[r].max(0.0);
+    }
+    for (e, kind) in extra.iter().enumerate() {
+        match *kind {
+            Extra::Sr(c) => duals[n + c] = (-y[n + e]).max(0.0),
+            Extra::Cap(c) => duals[n + n_sr + c] = y[n + e].max(0.0),
+        }
+    }
     let x = sol.columns().to_vec();
     *slot = Some(Model::from(solved));
     ok.then_some((z, duals, x))
@@ -1780,6 +2083,12 @@ const CUT_VIOLATION: f64 = 0.05;
 /// (san_diego vertical: 8 cuts, none active, 2.98265 before and after, while 16 made the exact
 /// pricing 8 × slower; rugged45: 8–48 cuts raised it 4–19 % of the distance a round).
 const CUT_MIN_GAIN: f64 = 0.02;
+/// The most capacity cuts ([`CapCut`]) in the master.
+pub const MAX_CAP_CUTS: usize = 256;
+/// Capacity cuts added per separation round.
+const CAPS_PER_ROUND: usize = 8;
+/// A capacity cut is added when the master's solution is short of its right-hand side by this much.
+const CAP_VIOLATION: f64 = 0.02;
 /// Cuts added per separation round, and the most of them that hold one waypoint.
 const CUTS_PER_ROUND: usize = 8;
 const CUTS_PER_WAYPOINT: usize = 2;
@@ -1805,7 +2114,7 @@ struct Completion {
 }
 
 impl Completion {
-    fn new(inst: &Instance, pi: &[f64], v: f64, ops: usize, ng_pos: &[i8]) -> Self {
+    fn new(inst: &Instance, pi: &[f64], beta: &[f64], v: f64, ops: usize, ng_pos: &[i8]) -> Self {
         let n = inst.n();
         let size = n + 1;
         let mut min_arc = f64::INFINITY;
@@ -1830,6 +2139,7 @@ impl Completion {
             }
         }
         let neg = f64::NEG_INFINITY;
+        let bonus = |a: usize, b: usize| if beta.is_empty() { 0.0 } else { beta[a * size + b] };
         // best value, its next node (0: the depot), and the best value with another next node
         let mut h = vec![neg; size * nb];
         let mut next = vec![u32::MAX; size * nb];
@@ -1837,7 +2147,7 @@ impl Completion {
         for b in 0..nb {
             for j in 1..=n {
                 let (mut best, mut best_next, mut second) =
-                    if c[j * size] <= b { (0.0, 0u32, neg) } else { (neg, u32::MAX, neg) };
+                    if c[j * size] <= b { (bonus(j, 0), 0u32, neg) } else { (neg, u32::MAX, neg) };
                 for k in 1..=n {
                     let ck = c[j * size + k];
                     if k == j || ck > b {
@@ -1846,7 +2156,7 @@ impl Completion {
                     let at = k * nb + b - ck;
                     // from k, not straight back to j when j is in k's ng-neighbourhood
                     let cont = if next[at] == j as u32 && ng_pos[k * size + j] >= 0 { h2[at] } else { h[at] };
-                    let val = pi[k] + cont;
+                    let val = pi[k] + bonus(j, k) + cont;
                     if val > best {
                         second = best;
                         best = val;
@@ -2136,6 +2446,249 @@ pub(crate) mod tests {
         assert!(joined[0] >= 100 && joined[1] >= 100, "{joined:?}");
     }
 
+    /// The capacity cut over S from scratch (Prim over the shortest paths), as the separation
+    /// should have it.
+    fn cap_cut(cg: &Colgen<'_>, member: Vec<bool>) -> CapCut {
+        let size = member.len();
+        let d = |a: usize, b: usize| cg.sp[a * size + b].min(cg.sp[b * size + a]);
+        let nodes: Vec<usize> = std::iter::once(0).chain((1..size).filter(|&i| member[i])).collect();
+        let mut dist: Vec<f64> = nodes.iter().map(|&k| d(0, k)).collect();
+        let mut done = vec![false; nodes.len()];
+        done[0] = true;
+        let mut mst = 0.0;
+        for _ in 1..nodes.len() {
+            let p = (0..nodes.len()).filter(|&p| !done[p]).min_by(|&a, &b| dist[a].total_cmp(&dist[b])).unwrap();
+            done[p] = true;
+            mst += dist[p];
+            for q in 0..nodes.len() {
+                dist[q] = dist[q].min(d(nodes[p], nodes[q]));
+            }
+        }
+        let d_min = nodes[1..].iter().map(|&k| d(0, k)).fold(f64::INFINITY, f64::min);
+        CapCut { member, mst, d_min }
+    }
+
+    /// k(S, v) of a capacity cut is never above the fewest routes ≤ v that cover S (exact, by a
+    /// Held–Karp table of every subset's shortest tour through the depot and a partition DP), on
+    /// 30 random instances, every subset S and four route bounds; and it is 2 or more on enough of
+    /// them for the test to mean something.
+    #[test]
+    fn capacity_cut_rhs_never_exceeds_the_routes_needed() {
+        let mut next = uniform(2718);
+        let (mut checked, mut strong) = (0, 0);
+        for case in 0..30 {
+            let n = 5 + case % 4;
+            let inst = scattered(&mut next, n, 900.0, 60.0, 3);
+            let cg = Colgen::new(&inst, &ColgenOpts::default());
+            let full = 1usize << n;
+            // tour[mask]: the shortest tour 0 → the waypoints of mask → 0 (bit b: waypoint b + 1)
+            let mut path = vec![f64::INFINITY; full * n];
+            for b in 0..n {
+                path[(1 << b) * n + b] = inst.d(0, b + 1);
+            }
+            for mask in 1..full {
+                for b in 0..n {
+                    let here = path[mask * n + b];
+                    if mask & (1 << b) == 0 || !here.is_finite() {
+                        continue;
+                    }
+                    for c in 0..n {
+                        if mask & (1 << c) == 0 {
+                            let at = (mask | 1 << c) * n + c;
+                            path[at] = path[at].min(here + inst.d(b + 1, c + 1));
+                        }
+                    }
+                }
+            }
+            let tour: Vec<f64> = (0..full)
+                .map(|mask| {
+                    (0..n)
+                        .filter(|&b| mask & (1 << b) != 0)
+                        .map(|b| path[mask * n + b] + inst.d(b + 1, 0))
+                        .fold(f64::INFINITY, f64::min)
+                })
+                .collect();
+            let reach = (1..=n).map(|i| inst.d(0, i) + inst.d(i, 0)).fold(0.0, f64::max);
+            for frac in [1.0, 1.3, 1.8, 2.6] {
+                let v = frac * reach;
+                // fewest[mask]: the fewest routes ≤ v covering mask (a partition of it)
+                let mut fewest = vec![usize::MAX; full];
+                fewest[0] = 0;
+                for mask in 1..full {
+                    let low = mask & mask.wrapping_neg();
+                    let mut sub = mask;
+                    while sub > 0 {
+                        if sub & low != 0 && tour[sub] <= v && fewest[mask ^ sub] != usize::MAX {
+                            fewest[mask] = fewest[mask].min(1 + fewest[mask ^ sub]);
+                        }
+                        sub = (sub - 1) & mask;
+                    }
+                }
+                for mask in 1..full {
+                    let member: Vec<bool> = (0..=n).map(|i| i > 0 && mask & (1 << (i - 1)) != 0).collect();
+                    let k = cap_cut(&cg, member).rhs(v);
+                    assert!(
+                        k <= fewest[mask] as f64,
+                        "case {case} v {v:.1} S {mask:b}: k = {k}, {} routes do",
+                        fewest[mask]
+                    );
+                    checked += 1;
+                    strong += usize::from(k >= 2.0);
+                }
+            }
+        }
+        assert!(checked > 5000 && strong * 20 >= checked, "{strong} of {checked} with k ≥ 2");
+    }
+
+    /// The separation on converged LPs of random instances (solved without capacity cuts): every
+    /// cut it returns is violated by the LP's solution by more than [`CAP_VIOLATION`], its
+    /// spanning tree is the one from scratch, none is already held, and adding it does not make
+    /// the LP exceed m where a brute-force route set fits; an integral cover violates none.
+    #[test]
+    fn capacity_cut_separation_is_sound() {
+        let mut next = uniform(31415);
+        let (mut found, mut raised) = (0, 0);
+        for case in 0..24 {
+            let n = 9 + case % 5;
+            let inst = scattered(&mut next, n, 1000.0, 40.0, 2 + case % 3);
+            let far = Instant::now() + std::time::Duration::from_secs(60);
+            let reach = (1..=n).map(|i| inst.d(0, i) + inst.d(i, 0)).fold(0.0, f64::max);
+            for frac in [1.05, 1.2, 1.4, 1.7, 2.1, 2.6] {
+                let v = frac * reach;
+                let fb = Forbidden::none(n + 1);
+                let mut cg = Colgen::new(&inst, &ColgenOpts { sr_cuts: 0, cap_cuts: 0, ..Default::default() });
+                let lp = cg.node_lp(v, &fb, far);
+                let Verdict::Fits { lp: z0 } = lp.verdict else { continue };
+                cg.o.cap_cuts = MAX_CAP_CUTS;
+                let cuts = cg.separate_caps(&lp.x, v);
+                for cut in &cuts {
+                    let lhs: f64 = lp.x.iter().map(|&(k, val)| val * cut.coefficient(&cg.columns[k].nodes)).sum();
+                    assert!(cut.rhs(v) - lhs > CAP_VIOLATION, "case {case}: not violated ({lhs} vs {})", cut.rhs(v));
+                    let scratch = cap_cut(&cg, cut.member.clone());
+                    assert!(
+                        (scratch.mst - cut.mst).abs() <= 1e-9 * cut.mst,
+                        "case {case}: tree {} vs {}",
+                        scratch.mst,
+                        cut.mst
+                    );
+                    assert_eq!(scratch.d_min, cut.d_min, "case {case}");
+                }
+                found += cuts.len();
+                cg.caps.extend(cuts);
+                let again = cg.separate_caps(&lp.x, v);
+                assert!(again.iter().all(|c| cg.caps.iter().all(|h| h.member != c.member)), "case {case}: a repeat");
+                // the LP with the cuts (and those it separates) stays a relaxation: never above m
+                // where the heuristic's routes fit within v
+                let with = cg.node_lp(v, &fb, far);
+                let params = crate::routing::heuristic::HeuristicParams {
+                    objective: crate::routing::Objective::MinMax,
+                    allow_empty_routes: true,
+                    iterations: 2000,
+                    time_limit_s: 10.0,
+                    work_limit: None,
+                    seed: 0,
+                    stop_when_feasible: false,
+                };
+                let fits = crate::routing::heuristic::run(&inst, &params)
+                    .is_some_and(|h| h.lengths.iter().all(|&l| l <= v) && h.routes.len() <= inst.fleet.uavs);
+                match with.verdict {
+                    Verdict::Fits { lp: z } => raised += usize::from(z > z0 + 1e-6),
+                    Verdict::Exceeds { .. } => {
+                        assert!(!fits, "case {case} v {v:.1}: the cuts exceed m where routes fit");
+                        raised += 1;
+                    }
+                    _ => {}
+                }
+            }
+            // an integral cover (each waypoint alone, at the longest round trip) violates none
+            let cg = Colgen::new(&inst, &ColgenOpts::default());
+            let singles: Vec<(usize, f64)> = (0..n).map(|k| (k, 1.0)).collect();
+            assert!(cg.separate_caps(&singles, reach).is_empty(), "case {case}: an integral cover violated");
+        }
+        eprintln!("{found} cuts found, {raised} LPs raised");
+        assert!(found >= 6 && raised >= 3, "{found} cuts found, {raised} LPs raised: the test shows nothing");
+    }
+
+    /// The pricing with capacity cuts (arc prizes σ/2 across each set's boundary) and subset-row
+    /// cuts: the bidirectional and the one-way labellings both find the elementary maximum (the
+    /// neighbourhoods hold every waypoint) of Σ π − penalties + Σ σ·coefficient, with and without
+    /// forbidden arcs; the routes they return price out at that value; and the capacity cuts change
+    /// the maximum often enough for the test to mean something.
+    #[test]
+    fn pricing_with_capacity_cuts_matches_enumeration() {
+        let mut next = uniform(1618);
+        let mut bites = 0;
+        for case in 0..40 {
+            let n = 5 + case % 4;
+            let inst = scattered(&mut next, n, 800.0, 50.0, 2);
+            let mut caps = Vec::new();
+            let mut sigma = Vec::new();
+            let probe = Colgen::new(&inst, &ColgenOpts::default());
+            for _ in 0..1 + case % 4 {
+                let member: Vec<bool> = (0..=n).map(|i| i > 0 && next() < 0.5).collect();
+                if member.iter().any(|&b| b) {
+                    caps.push(cap_cut(&probe, member));
+                    sigma.push(if next() < 0.2 { 0.0 } else { 0.8 * next() });
+                }
+            }
+            let mut cuts = Vec::new();
+            let mut pens = Vec::new();
+            if case % 3 == 0 && n >= 3 {
+                cuts.push(Cut { set: [1, 2, 3], memory: vec![true; n + 1] });
+                pens.push(0.7 * next());
+            }
+            let pi: Vec<f64> = (0..n).map(|_| 0.2 + next()).collect();
+            let mut duals = pi.clone();
+            duals.extend(&pens);
+            duals.extend(&sigma);
+            let value = |r: &[usize]| {
+                let mut val: f64 = r.iter().map(|&i| pi[i - 1]).sum();
+                for (cut, &p) in cuts.iter().zip(&pens) {
+                    val -= p * cut_coefficient(cut, r);
+                }
+                for (cap, &y) in caps.iter().zip(&sigma) {
+                    val += y * cap.coefficient(r);
+                }
+                val
+            };
+            let plain = |r: &[usize]| {
+                let mut val: f64 = r.iter().map(|&i| pi[i - 1]).sum();
+                for (cut, &p) in cuts.iter().zip(&pens) {
+                    val -= p * cut_coefficient(cut, r);
+                }
+                val
+            };
+            let far = Instant::now() + std::time::Duration::from_secs(60);
+            let mut fb = Forbidden::none(n + 1);
+            if case % 2 == 1 {
+                for _ in 0..n {
+                    fb.set((next() * (n + 1) as f64) as usize % (n + 1), 1 + (next() * n as f64) as usize % n);
+                }
+            }
+            for bidirectional in [true, false] {
+                let mut cg = Colgen::new(&inst, &ColgenOpts { bidirectional, ..Default::default() });
+                cg.cuts = cuts.clone();
+                cg.caps = caps.clone();
+                for frac in [0.5, 1.0, 1.6] {
+                    let v = frac * 2.0 * (1..=n).map(|i| inst.d(0, i)).fold(0.0, f64::max);
+                    let best = best_elementary(&inst, v, &fb, value);
+                    if (best - best_elementary(&inst, v, &fb, plain)).abs() > 1e-9 {
+                        bites += 1;
+                    }
+                    let got = cg.price(&duals, v, far, false, &fb);
+                    let what = format!("case {case} bidirectional {bidirectional} v {v:.1}: {} vs {best}", got.upper);
+                    assert!(got.exact && (got.upper - best).abs() <= 1e-9, "{what}");
+                    for r in &got.routes {
+                        assert!((cg.route_value(r, &duals) - value(r)).abs() <= 1e-9, "{what}: route value of {r:?}");
+                        assert!(value(r) > 1.0 + 1e-9 - 1e-12 && fb.allows(r), "{what}: {r:?}");
+                        assert!(crate::routing::result::route_length(&inst, r) <= v, "{what}: {r:?} too long");
+                    }
+                }
+            }
+        }
+        assert!(bites >= 40, "the capacity cuts changed the maximum only {bites} times");
+    }
+
     /// Three routes over pairs of three waypoints at ½ each cover every one of them once, and
     /// violate the subset-row cut over the three (lhs 1.5); integral routes violate none.
     /// A limited memory only lowers a route's coefficient: α ≤ ⌊|r ∩ S| / 2⌋, with equality under
@@ -2193,7 +2746,9 @@ pub(crate) mod tests {
     /// COLGEN_V=4066.19 cargo test --lib measure_cuts -- --ignored --nocapture`; `COLGEN_CUTS=64`
     /// (or 0) runs only that cut cap, `COLGEN_NG` sets the ng-neighbourhood (12), `COLGEN_SECS` the
     /// time limit (120), `COLGEN_BIDIR=0` turns the bidirectional pricing off, `COLGEN_BP=1` runs
-    /// branch-and-price at v instead of the root LP alone.
+    /// branch-and-price at v instead of the root LP alone, `COLGEN_CAPS` caps the capacity cuts
+    /// (256; 0: none), and `COLGEN_DUMP=FILE` writes the root LP's columns (waypoints, length,
+    /// value) as JSON.
     #[test]
     #[ignore]
     fn measure_cuts() {
@@ -2209,7 +2764,8 @@ pub(crate) mod tests {
         let bidirectional = std::env::var("COLGEN_BIDIR").map_or(true, |s| s != "0");
         let bp = std::env::var("COLGEN_BP").is_ok_and(|s| s == "1");
         for cuts in which {
-            let o = ColgenOpts { sr_cuts: cuts, ng_size: ng, bidirectional, ..Default::default() };
+            let caps = std::env::var("COLGEN_CAPS").ok().and_then(|s| s.parse().ok()).unwrap_or(MAX_CAP_CUTS);
+            let o = ColgenOpts { sr_cuts: cuts, cap_cuts: caps, ng_size: ng, bidirectional, ..Default::default() };
             let mut cg = Colgen::new(&inst, &o);
             let t = Instant::now();
             let deadline = t + std::time::Duration::from_secs(secs);
@@ -2219,13 +2775,19 @@ pub(crate) mod tests {
                 ("branch-and-price, ", r.verdict, r.nodes, r.iterations)
             } else {
                 let lp = cg.node_lp(v, &Forbidden::none(inst.n() + 1), deadline);
+                if let Ok(dump) = std::env::var("COLGEN_DUMP") {
+                    let cols: Vec<_> = lp.x.iter().filter(|(k, _)| *k != usize::MAX).map(|(k, x)| serde_json::json!({"nodes": cg.columns[*k].nodes, "length": cg.columns[*k].length, "x": x})).collect();
+                    std::fs::write(&dump, serde_json::to_string(&serde_json::json!({"v": v, "cols": cols})).unwrap())
+                        .unwrap();
+                }
                 ("", lp.verdict, 1, lp.iterations)
             };
             eprintln!(
-                "{what}sr_cuts {cuts}: {verdict:?} after {nodes} nodes, {iterations} iterations, {:.1} s, {} columns, {} cuts, {} cap stops (cap {})",
+                "{what}sr_cuts {cuts}: {verdict:?} after {nodes} nodes, {iterations} iterations, {:.1} s, {} columns, {} cuts, {} capacity cuts, {} cap stops (cap {})",
                 t.elapsed().as_secs_f64(),
                 cg.columns.len(),
                 cg.cuts.len(),
+                cg.caps.len(),
                 cg.cap_stops,
                 cg.label_cap
             );

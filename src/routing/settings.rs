@@ -176,6 +176,10 @@ pub struct SolverSettings {
     /// Min-max: the most subset-row cuts (over three waypoints) the column-generation LP adds where
     /// it converges at a fractional solution, at most 64 (0 = none: the plain set-covering LP).
     pub colgen_sr_cuts: usize,
+    /// Min-max: the most distance-capacity cuts (the routes that visit a set of waypoints enter
+    /// it at least ⌈its spanning tree with the depot / (v − its nearest leg)⌉ times) the
+    /// column-generation LP adds, at most 256 (0 = none).
+    pub colgen_cap_cuts: usize,
     /// Min-max: the column generation's pricing joins two labels of length ≤ v/2 where the
     /// distances are exactly symmetric (false: labels run to v, as before).
     pub colgen_bidirectional: bool,
@@ -212,6 +216,7 @@ impl Default for SolverSettings {
             colgen_max_waypoints: 150,
             colgen_branch: true,
             colgen_sr_cuts: 64,
+            colgen_cap_cuts: super::colgen::MAX_CAP_CUTS,
             colgen_bidirectional: true,
             radial_above: 250,
             radial_share: 0.3,
@@ -294,6 +299,12 @@ impl SolverSettings {
             return bad(
                 "colgen_sr_cuts",
                 format!("{} must be at most {}", self.colgen_sr_cuts, super::colgen::MAX_CUTS),
+            );
+        }
+        if self.colgen_cap_cuts > super::colgen::MAX_CAP_CUTS {
+            return bad(
+                "colgen_cap_cuts",
+                format!("{} must be at most {}", self.colgen_cap_cuts, super::colgen::MAX_CAP_CUTS),
             );
         }
         if self.colgen_max_waypoints > 2000 {

@@ -475,6 +475,7 @@ fn colgen_stage(
         prove_rel: (0.9 * settings.mip_rel_gap).max(1e-9),
         branch: settings.colgen_branch,
         sr_cuts: settings.colgen_sr_cuts,
+        cap_cuts: settings.colgen_cap_cuts,
         bidirectional: settings.colgen_bidirectional,
         ..Default::default()
     };
