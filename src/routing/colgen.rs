@@ -2250,12 +2250,7 @@ pub(crate) mod tests {
             let pi: Vec<f64> = (0..n).map(|_| 0.1 + next()).collect();
             let mut pis = vec![0.0];
             pis.extend(&pi);
-            let mut fb = Forbidden::none(n + 1);
-            if case % 2 == 1 {
-                for _ in 0..n {
-                    fb.set((next() * (n + 1) as f64) as usize % (n + 1), 1 + (next() * n as f64) as usize % n);
-                }
-            }
+            let fb = if case % 2 == 1 { random_arcs(&mut next, n) } else { Forbidden::none(n + 1) };
             let far = Instant::now() + std::time::Duration::from_secs(60);
             for frac in [0.4, 0.7, 1.0, 1.6] {
                 let v = frac * 2.0 * (1..=n).map(|i| inst.d(0, i)).fold(0.0, f64::max);
@@ -2313,13 +2308,7 @@ pub(crate) mod tests {
             let pi: Vec<f64> = (0..n).map(|_| 0.2 + next()).collect();
             let mut duals = pi.clone();
             duals.extend(&pens);
-            let value = |r: &[usize]| {
-                let mut val: f64 = r.iter().map(|&i| pi[i - 1]).sum();
-                for (cut, &p) in cg.cuts.iter().zip(&pens) {
-                    val -= p * cut_coefficient(cut, r);
-                }
-                val
-            };
+            let value = |r: &[usize]| penalised(&pi, &cg.cuts, &pens, r);
             let far = Instant::now() + std::time::Duration::from_secs(60);
             for frac in [0.5, 1.0, 1.6] {
                 let v = frac * 2.0 * (1..=n).map(|i| inst.d(0, i)).fold(0.0, f64::max);
@@ -2339,6 +2328,21 @@ pub(crate) mod tests {
         }
         // the cuts changed the maximum often enough for the test to mean something
         assert!(cut_bites >= 20, "{cut_bites}");
+    }
+
+    /// Σ π over the route's visits less each subset-row cut's penalty times its coefficient.
+    fn penalised(pi: &[f64], cuts: &[Cut], pens: &[f64], r: &[usize]) -> f64 {
+        let visits: f64 = r.iter().map(|&i| pi[i - 1]).sum();
+        visits - cuts.iter().zip(pens).map(|(cut, &p)| p * cut_coefficient(cut, r)).sum::<f64>()
+    }
+
+    /// n random arcs (from any node, into a waypoint) forbidden.
+    fn random_arcs(next: &mut impl FnMut() -> f64, n: usize) -> Forbidden {
+        let mut fb = Forbidden::none(n + 1);
+        for _ in 0..n {
+            fb.set((next() * (n + 1) as f64) as usize % (n + 1), 1 + (next() * n as f64) as usize % n);
+        }
+        fb
     }
 
     /// The most `value` over the elementary routes ≤ v that use no arc of `fb` (0 for none), by
@@ -2399,20 +2403,9 @@ pub(crate) mod tests {
             let pi: Vec<f64> = (0..n).map(|_| 0.2 + next()).collect();
             let mut duals = pi.clone();
             duals.extend(&pens);
-            let value = |r: &[usize]| {
-                let mut val: f64 = r.iter().map(|&i| pi[i - 1]).sum();
-                for (cut, &p) in cuts.iter().zip(&pens) {
-                    val -= p * cut_coefficient(cut, r);
-                }
-                val
-            };
+            let value = |r: &[usize]| penalised(&pi, &cuts, &pens, r);
             let far = Instant::now() + std::time::Duration::from_secs(60);
-            let mut fb = Forbidden::none(n + 1);
-            if case % 2 == 1 {
-                for _ in 0..n {
-                    fb.set((next() * (n + 1) as f64) as usize % (n + 1), 1 + (next() * n as f64) as usize % n);
-                }
-            }
+            let fb = if case % 2 == 1 { random_arcs(&mut next, n) } else { Forbidden::none(n + 1) };
             for ng_size in [3, 12] {
                 let make = |bidirectional| {
                     let mut cg = Colgen::new(&inst, &ColgenOpts { ng_size, bidirectional, ..Default::default() });
@@ -2641,30 +2634,11 @@ pub(crate) mod tests {
             let mut duals = pi.clone();
             duals.extend(&pens);
             duals.extend(&sigma);
-            let value = |r: &[usize]| {
-                let mut val: f64 = r.iter().map(|&i| pi[i - 1]).sum();
-                for (cut, &p) in cuts.iter().zip(&pens) {
-                    val -= p * cut_coefficient(cut, r);
-                }
-                for (cap, &y) in caps.iter().zip(&sigma) {
-                    val += y * cap.coefficient(r);
-                }
-                val
-            };
-            let plain = |r: &[usize]| {
-                let mut val: f64 = r.iter().map(|&i| pi[i - 1]).sum();
-                for (cut, &p) in cuts.iter().zip(&pens) {
-                    val -= p * cut_coefficient(cut, r);
-                }
-                val
-            };
+            let plain = |r: &[usize]| penalised(&pi, &cuts, &pens, r);
+            let value =
+                |r: &[usize]| plain(r) + caps.iter().zip(&sigma).map(|(c, &y)| y * c.coefficient(r)).sum::<f64>();
             let far = Instant::now() + std::time::Duration::from_secs(60);
-            let mut fb = Forbidden::none(n + 1);
-            if case % 2 == 1 {
-                for _ in 0..n {
-                    fb.set((next() * (n + 1) as f64) as usize % (n + 1), 1 + (next() * n as f64) as usize % n);
-                }
-            }
+            let fb = if case % 2 == 1 { random_arcs(&mut next, n) } else { Forbidden::none(n + 1) };
             for bidirectional in [true, false] {
                 let mut cg = Colgen::new(&inst, &ColgenOpts { bidirectional, ..Default::default() });
                 cg.cuts = cuts.clone();
