@@ -335,6 +335,14 @@ fn settings_are_validated_and_threads_fixed_per_process() {
     let inst = tiny(5, 2, 51, 0.8);
     let s = SolverSettings { time_limit_s: -1.0, ..SolverSettings::default() };
     assert!(solve(&inst, Objective::MinSum, &s).unwrap_err().to_string().contains("time_limit_s"));
+    // the cut caps: the pricing's cut state holds 64 subset-row cuts; the capacity cuts stop at 256
+    for (s, key) in [
+        (SolverSettings { colgen_sr_cuts: 65, ..SolverSettings::default() }, "colgen_sr_cuts"),
+        (SolverSettings { colgen_cap_cuts: 257, ..SolverSettings::default() }, "colgen_cap_cuts"),
+    ] {
+        let e = solve(&inst, Objective::MinMax, &s).unwrap_err().to_string();
+        assert!(e.contains(key) && e.contains("at most"), "{e}");
+    }
     // the first solve fixed threads = 1 (every test uses the default); another count is refused
     let _ = solve(&inst, Objective::MinSum, &exact(Formulation::TwoIndex, WarmStart::None)).unwrap();
     let s = SolverSettings { threads: 2, ..exact(Formulation::TwoIndex, WarmStart::None) };
