@@ -918,7 +918,9 @@ impl<'a> Colgen<'a> {
             // (each pricing returns only routes not in the pool: see `Colgen::price`)
             let mut price = self.price(&center, v, deadline, true, fb);
             self.repeats += price.repeats;
-            price.routes.retain(|r| self.route_value(r, &duals) > 1.0 + 1e-9);
+            // (the active cuts and arc prizes of the master's duals once, not per route)
+            let (cuts_now, beta_now) = (self.active_cuts(&duals), self.arc_prizes(&duals));
+            price.routes.retain(|r| route_value(r, &duals[..n], &cuts_now, &beta_now) > 1.0 + 1e-9);
             sep = Some(center);
             if price.routes.is_empty() {
                 sep = None;
