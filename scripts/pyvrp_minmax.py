@@ -16,6 +16,7 @@ within D), probes, feasible_probes, pyvrp (version). The probes are in the JSON 
 """
 
 import argparse
+import csv
 import json
 import os
 import sys
@@ -53,8 +54,6 @@ def main():
     os.makedirs(stem, exist_ok=True)
     rows = []
     if a.append and os.path.exists(a.out):
-        import csv
-
         rows = list(csv.DictReader(open(a.out)))
     for path in a.instances:
         inst = json.load(open(path))

@@ -985,21 +985,7 @@ impl<'a> Colgen<'a> {
                 if !caps.is_empty() {
                     if let Some(md) = model.as_mut() {
                         for cap in caps {
-                            let factors: Vec<(highs::Col, f64)> = cols
-                                .iter()
-                                .zip(&map)
-                                .enumerate()
-                                .map(|(pos, (&c, &k))| {
-                                    // an artificial column is the route to its waypoint alone
-                                    let coef = if k == usize::MAX {
-                                        f64::from(u8::from(cap.member[pos + 1]))
-                                    } else {
-                                        cap.coefficient(&self.columns[k].nodes)
-                                    };
-                                    (c, coef)
-                                })
-                                .filter(|&(_, coef)| coef > 0.0)
-                                .collect();
+                            let factors = self.row_factors(&cols, &map, |r| cap.coefficient(r));
                             cap_rows.push(md.add_row(cap.rhs(v).., factors));
                             extra.push(Extra::Cap(self.caps.len()));
                             self.caps.push(cap);
@@ -1023,13 +1009,7 @@ impl<'a> Colgen<'a> {
                 if !found.is_empty() {
                     if let Some(md) = model.as_mut() {
                         for cut in found {
-                            let factors: Vec<(highs::Col, f64)> = cols
-                                .iter()
-                                .zip(&map)
-                                .filter(|&(_, &k)| k != usize::MAX)
-                                .map(|(&c, &k)| (c, cut_coefficient(&cut, &self.columns[k].nodes)))
-                                .filter(|&(_, coef)| coef > 0.0)
-                                .collect();
+                            let factors = self.row_factors(&cols, &map, |r| cut_coefficient(&cut, r));
                             sr_rows.push(md.add_row(..=1.0, factors));
                             extra.push(Extra::Sr(self.cuts.len()));
                             self.cuts.push(cut);
@@ -1111,6 +1091,23 @@ impl<'a> Colgen<'a> {
             }
         }
         picked
+    }
+
+    /// The master's columns' nonzero coefficients in a new row, `coef` of each column's route: the
+    /// pool's (`map[pos]`), or for an artificial column (the first n) the route to its waypoint
+    /// alone (in no subset-row cut, in the capacity cuts whose set holds it).
+    fn row_factors(
+        &self,
+        cols: &[highs::Col],
+        map: &[usize],
+        coef: impl Fn(&[usize]) -> f64,
+    ) -> Vec<(highs::Col, f64)> {
+        cols.iter()
+            .zip(map)
+            .enumerate()
+            .map(|(pos, (&c, &k))| (c, if k == usize::MAX { coef(&[pos + 1]) } else { coef(&self.columns[k].nodes) }))
+            .filter(|&(_, x)| x > 0.0)
+            .collect()
     }
 
     /// Capacity cuts ([`CapCut`]) at route bound v that the master's solution `x` (pool index,
