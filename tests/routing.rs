@@ -339,6 +339,8 @@ fn settings_are_validated_and_threads_fixed_per_process() {
     for (s, key) in [
         (SolverSettings { colgen_sr_cuts: 65, ..SolverSettings::default() }, "colgen_sr_cuts"),
         (SolverSettings { colgen_cap_cuts: 257, ..SolverSettings::default() }, "colgen_cap_cuts"),
+        // an ng-memory is 32 bits
+        (SolverSettings { colgen_ng_max: 33, ..SolverSettings::default() }, "colgen_ng_max"),
     ] {
         let e = solve(&inst, Objective::MinMax, &s).unwrap_err().to_string();
         assert!(e.contains(key) && e.contains("at most"), "{e}");
@@ -742,6 +744,7 @@ fn colgen_bound_never_exceeds_the_optimum() {
     let mut tried = 0;
     let mut from_pool = 0;
     let mut with_caps = 0;
+    let (mut with_growth, mut tight_grown) = (0, 0);
     for seed in 0..50u64 {
         let n = 5 + (seed % 5) as usize;
         let m = 2 + (seed % 2) as usize;
@@ -758,6 +761,17 @@ fn colgen_bound_never_exceeds_the_optimum() {
         if out.bound >= opt * (1.0 - 1e-4) {
             tight += 1;
         }
+        // neighbourhoods of 2 that grow over the LP's cycles: routes revisit waypoints, the bound
+        // holds as they grow, and the grown LP is as tight
+        let o = ColgenOpts { ng_size: 2, ng_grow: terraplan::routing::colgen::NG_MAX, ..Default::default() };
+        let grown = lower_bound(&inst, lo, 2.0 * opt, &[], &o, Instant::now() + Duration::from_secs(20));
+        assert!(
+            grown.bound <= opt * (1.0 + 1e-9),
+            "seed {seed}: grown ng, bound {} above the optimum {opt}",
+            grown.bound
+        );
+        with_growth += usize::from(grown.steps.iter().any(|s| s.ng_added > 0));
+        tight_grown += usize::from(grown.bound >= opt * (1.0 - 1e-4));
         // the pool's incumbent: a partition into ≤ m routes, none under the optimum's longest
         let deadline = Instant::now() + Duration::from_secs(10);
         if let Some(routes) = terraplan::routing::colgen::pool_incumbent(&inst, &out.pool, 2.0 * opt, 1, 0, deadline) {
@@ -778,6 +792,9 @@ fn colgen_bound_never_exceeds_the_optimum() {
     // the LP bound meets L* (to the bisection's 1e-5) on nearly all at this size; a regression to a
     // weak bound shows here
     assert!(tight * 10 >= tried * 9, "colgen within 0.01 % of L* on only {tight} of {tried}");
+    eprintln!("ng-neighbourhoods grew on {with_growth} of {tried}, tight on {tight_grown}");
+    assert!(with_growth * 2 >= tried, "the neighbourhoods grew on only {with_growth} of {tried}");
+    assert!(tight_grown * 10 >= tried * 9, "grown ng: within 0.01 % of L* on only {tight_grown} of {tried}");
 }
 
 /// Branch-and-price below an incumbent 2 % above L*: the bound never exceeds L*, every route set

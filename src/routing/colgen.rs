@@ -55,6 +55,12 @@ use super::Instance;
 pub struct ColgenOpts {
     /// Size of each waypoint's ng-neighbourhood (itself included), at most 32.
     pub ng_size: usize,
+    /// Dynamic ng-neighbourhoods: where a converged LP's routes revisit a waypoint i, i joins the
+    /// neighbourhood of every waypoint the cycle passes, up to this size (at most [`NG_MAX`]; at
+    /// most `ng_size`, the default: the neighbourhoods stay as they are). The grown LP is higher
+    /// at each v, but its pricing is slower, and within the benches' time limits that cost more
+    /// than it gained (benches/README.md, "Dynamic ng-neighbourhoods").
+    pub ng_grow: usize,
     /// Labels kept per pricing call before it stops with the completion bound as its answer.
     pub max_labels: usize,
     /// Columns added per pricing call (the best ones with negative reduced cost).
@@ -84,6 +90,7 @@ impl Default for ColgenOpts {
     fn default() -> Self {
         ColgenOpts {
             ng_size: 12,
+            ng_grow: 12,
             max_labels: 2_000_000,
             columns_per_pricing: 200,
             resolution_rel: 1e-5,
@@ -132,6 +139,9 @@ pub struct ColgenStep {
     /// Distance-capacity cuts in the master by the end of the step.
     #[serde(default)]
     pub cap_cuts: usize,
+    /// Waypoints that had joined an ng-neighbourhood by the end of the step ([`ColgenOpts::ng_grow`]).
+    #[serde(default)]
+    pub ng_added: usize,
     /// The exact labelling's label cap by the end of the step, and how many exact pricings of the
     /// search had stopped at it so far (each one with nothing priced out doubles the cap).
     #[serde(default)]
@@ -163,6 +173,9 @@ pub struct ColgenBound {
 struct Column {
     nodes: Vec<usize>,
     length: f64,
+    /// An ng-route of the neighbourhoods as they are ([`Colgen::ng_allows`]): only those are in
+    /// the masters, and bound the pricing from below (the others are out of its route set).
+    ng_ok: bool,
 }
 
 /// Raises the lower bound `lo` on the longest route L* of `inst` toward `hi` (an incumbent's
@@ -293,6 +306,7 @@ impl Search {
             nodes,
             cuts,
             cap_cuts: cg.caps.len(),
+            ng_added: cg.ng_added,
             label_cap,
             cap_stops,
             seconds,
@@ -458,6 +472,13 @@ struct Colgen<'a> {
     ng: Vec<Vec<usize>>,
     /// `ng_pos[j * size + k]`: position of k in ng[j], or −1.
     ng_pos: Vec<i8>,
+    /// Set when a growth of the ng-neighbourhoods raised the LP by less than [`CUT_MIN_GAIN`] of
+    /// its distance to m: they grow no more.
+    ng_tailed: bool,
+    /// The LP's value where the neighbourhoods last grew (within one [`Colgen::node_lp`]).
+    ng_at: Option<f64>,
+    /// How many waypoints joined a neighbourhood, in all (for the record).
+    pub(crate) ng_added: usize,
     /// The duals of the last master solved: the rows' π (n of them), then the cuts' penalties.
     last_pi: Option<Vec<f64>>,
     /// The last master duals of a root LP (no forbidden arc): the first stability centre of the
@@ -597,6 +618,9 @@ struct NodeLp {
     x: Vec<(usize, f64)>,
     /// The total value of the artificial columns.
     artificial: f64,
+    /// The ng-neighbourhoods grew at convergence: the LP is to be solved again over the routes
+    /// they allow (`verdict` is then `Undecided` with the bound so far).
+    regrow: bool,
 }
 
 /// What [`Colgen::branch_and_price`] decided.
@@ -644,6 +668,9 @@ impl<'a> Colgen<'a> {
             seen: HashSet::new(),
             ng,
             ng_pos,
+            ng_tailed: false,
+            ng_at: None,
+            ng_added: 0,
             last_pi: None,
             root_pi: None,
             cuts: Vec::new(),
@@ -673,7 +700,8 @@ impl<'a> Colgen<'a> {
             return false;
         }
         let length = super::result::route_length(self.inst, &nodes);
-        self.columns.push(Column { nodes, length });
+        let ng_ok = self.ng_allows(&nodes);
+        self.columns.push(Column { nodes, length, ng_ok });
         true
     }
 
@@ -817,12 +845,29 @@ impl<'a> Colgen<'a> {
     }
 
     /// Column generation at route bound v over the routes that use no arc of `fb`: is z(v) > m?
-    /// Where the LP converges at z ≤ m, violated subset-row cuts are added (up to `o.sr_cuts` in
-    /// all) and the column generation goes on.
+    /// Where the LP converges at z ≤ m, the ng-neighbourhoods grow over the cycles of its routes
+    /// ([`Colgen::grow_ng`]), then violated cuts are added (up to `o.cap_cuts` and `o.sr_cuts` in
+    /// all), and the column generation goes on.
     fn node_lp(&mut self, v: f64, fb: &Forbidden, deadline: Instant) -> NodeLp {
+        self.ng_at = None;
+        let (mut iterations, mut floor) = (0, 0.0);
+        loop {
+            let lp = self.node_lp_pass(v, fb, deadline, floor);
+            iterations += lp.iterations;
+            match (lp.regrow, lp.verdict) {
+                // Farley's bounds over the larger route set bound this one's LP from below too
+                (true, Verdict::Undecided { routes_lb }) => floor = routes_lb,
+                _ => return NodeLp { iterations, ..lp },
+            }
+        }
+    }
+
+    /// One column generation of [`Colgen::node_lp`] with the ng-neighbourhoods as they are (a
+    /// master of the pool's routes they allow), from Farley's bound `floor`.
+    fn node_lp_pass(&mut self, v: f64, fb: &Forbidden, deadline: Instant, floor: f64) -> NodeLp {
         let n = self.inst.n();
         let m = self.inst.fleet.uavs as f64;
-        let end = |verdict, iterations| NodeLp { verdict, iterations, x: Vec::new(), artificial: 0.0 };
+        let end = |verdict, iterations| NodeLp { verdict, iterations, x: Vec::new(), artificial: 0.0, regrow: false };
         if (1..=n).any(|i| self.reach[i] > v) {
             // a waypoint out of reach: no route set ≤ v covers it
             return end(Verdict::Exceeds { routes_lb: f64::INFINITY }, 0);
@@ -854,7 +899,7 @@ impl<'a> Colgen<'a> {
         }
         let mut model = Some(model);
         let mut scanned = 0usize;
-        let mut best_lb: f64 = 0.0;
+        let mut best_lb: f64 = floor;
         let mut iterations = 0;
         // a root LP starts its smoothing from the last root LP's duals (a nearby v: near its optimum)
         let mut sep: Option<Vec<f64>> = if fb.any {
@@ -870,7 +915,7 @@ impl<'a> Colgen<'a> {
         loop {
             // columns of the pool within v, allowed at this node, not yet in the model
             for (k, c) in self.columns.iter().enumerate().skip(scanned) {
-                if c.length > v || !fb.allows(&c.nodes) {
+                if c.length > v || !c.ng_ok || !fb.allows(&c.nodes) {
                     continue;
                 }
                 let mut counts: Vec<(Row, f64)> = Vec::new();
@@ -975,6 +1020,16 @@ impl<'a> Colgen<'a> {
                         caps_tailed = true;
                     }
                 }
+                if let Some(z0) = self.ng_at.take() {
+                    if z - z0 < CUT_MIN_GAIN * (m - z0) {
+                        self.ng_tailed = true;
+                    }
+                }
+                // the routes' cycles first: the cuts are separated on routes the LP will keep
+                if !self.ng_tailed && !above(z, m) && Instant::now() < deadline && self.grow_ng(&real) {
+                    self.ng_at = Some(z);
+                    return NodeLp { regrow: true, ..end(Verdict::Undecided { routes_lb: best_lb }, iterations) };
+                }
                 // capacity cuts first: they leave the pricing's labels as they are (arc prizes)
                 let caps: Vec<CapCut> =
                     if !caps_tailed && !above(z, m) && self.caps.len() < self.o.cap_cuts && Instant::now() < deadline {
@@ -1020,7 +1075,7 @@ impl<'a> Colgen<'a> {
                     continue;
                 }
                 let artificial = x.iter().zip(&map).filter(|&(_, &k)| k == usize::MAX).map(|(v, _)| *v).sum();
-                return NodeLp { verdict: Verdict::Fits { lp: z }, iterations, x: real, artificial };
+                return NodeLp { verdict: Verdict::Fits { lp: z }, iterations, x: real, artificial, regrow: false };
             }
             if Instant::now() >= deadline || added == 0 {
                 // out of time, or stopped pricing found nothing new (no progress at this label cap)
@@ -1258,6 +1313,7 @@ impl<'a> Colgen<'a> {
 
     /// Σ π over the route's visits less its cuts' penalties (a cut's penalty once per second visit
     /// to its set): the route's value against the duals, 1 − its reduced cost.
+    #[cfg(test)]
     fn route_value(&self, nodes: &[usize], duals: &[f64]) -> f64 {
         let cuts = self.active_cuts(duals);
         route_value(nodes, &duals[..self.inst.n()], &cuts, &self.arc_prizes(duals))
@@ -1317,7 +1373,7 @@ impl<'a> Colgen<'a> {
         let mut best = self
             .columns
             .iter()
-            .filter(|c| c.length <= v && fb.allows(&c.nodes))
+            .filter(|c| c.length <= v && c.ng_ok && fb.allows(&c.nodes))
             .map(|c| route_value(&c.nodes, &duals[..n], &cuts, &beta))
             .fold(0.0f64, f64::max);
         let run = |backward: bool, best: &mut f64| {
@@ -1681,6 +1737,64 @@ impl<'a> Colgen<'a> {
             }
         }
         false
+    }
+
+    /// Whether the route 0 → nodes → 0 is an ng-route of the neighbourhoods as they are: it
+    /// returns to no waypoint its ng-memory holds.
+    fn ng_allows(&self, nodes: &[usize]) -> bool {
+        let size = self.inst.n() + 1;
+        let mut mem = 1u32;
+        for w in nodes.windows(2) {
+            let (j, k) = (w[0], w[1]);
+            let p = self.ng_pos[j * size + k];
+            if p >= 0 && mem & (1u32 << p) != 0 {
+                return false;
+            }
+            mem = 1 | self.memory_at(j, mem, k);
+        }
+        true
+    }
+
+    /// Dynamic ng-neighbourhoods (Roberti & Mingozzi): for each cycle i → … → i of the routes in
+    /// `x` (pool index, value), i joins the neighbourhood of every waypoint on the cycle, so no
+    /// ng-route makes that cycle again; a cycle is left as it is where a neighbourhood on it is
+    /// full (`o.ng_grow`, at most [`NG_MAX`]). Whether any neighbourhood grew. Every set of
+    /// neighbourhoods relaxes the elementary routes, so the bounds stay valid as they grow, and
+    /// they are kept for the whole search.
+    fn grow_ng(&mut self, x: &[(usize, f64)]) -> bool {
+        let size = self.inst.n() + 1;
+        let cap = self.o.ng_grow.min(NG_MAX);
+        let mut grown = false;
+        let mut last = vec![usize::MAX; size];
+        for &(k, _) in x {
+            let nodes = self.columns[k].nodes.clone();
+            last.iter_mut().for_each(|l| *l = usize::MAX);
+            for (q, &i) in nodes.iter().enumerate() {
+                let p = std::mem::replace(&mut last[i], q);
+                if p == usize::MAX {
+                    continue;
+                }
+                let mut missing: Vec<usize> =
+                    nodes[p + 1..q].iter().copied().filter(|&j| self.ng_pos[j * size + i] < 0).collect();
+                missing.sort_unstable();
+                missing.dedup();
+                if missing.is_empty() || missing.iter().any(|&j| self.ng[j].len() >= cap) {
+                    continue;
+                }
+                for j in missing {
+                    self.ng_pos[j * size + i] = self.ng[j].len() as i8;
+                    self.ng[j].push(i);
+                    self.ng_added += 1;
+                }
+                grown = true;
+            }
+        }
+        if grown {
+            for k in 0..self.columns.len() {
+                self.columns[k].ng_ok = self.columns[k].ng_ok && self.ng_allows(&self.columns[k].nodes);
+            }
+        }
+        grown
     }
 
     /// The ng-memory `mem_i` (positions in ng[i]) as positions in ng[j]: its waypoints that ng[j]
@@ -2084,6 +2198,8 @@ const CUT_VIOLATION: f64 = 0.05;
 const CUT_MIN_GAIN: f64 = 0.02;
 /// The most capacity cuts ([`CapCut`]) in the master.
 pub const MAX_CAP_CUTS: usize = 256;
+/// The largest ng-neighbourhood (an ng-memory is a `u32` over its positions).
+pub const NG_MAX: usize = 32;
 /// Capacity cuts added per separation round.
 const CAPS_PER_ROUND: usize = 8;
 /// A capacity cut is added when the master's solution is short of its right-hand side by this much.
@@ -2438,6 +2554,141 @@ pub(crate) mod tests {
         assert!(joined[0] >= 100 && joined[1] >= 100, "{joined:?}");
     }
 
+    /// Whether the walk 0 → nodes → 0 is an ng-route by the definition, not the labelling's
+    /// memory: no waypoint i is visited twice with i in the neighbourhood of every waypoint
+    /// visited between.
+    fn ng_route_by_definition(cg: &Colgen<'_>, nodes: &[usize]) -> bool {
+        let size = cg.inst.n() + 1;
+        (0..nodes.len()).all(|q| {
+            let i = nodes[q];
+            match nodes[..q].iter().rposition(|&k| k == i) {
+                Some(p) => nodes[p + 1..q].iter().any(|&j| cg.ng_pos[j * size + i] < 0),
+                None => true,
+            }
+        })
+    }
+
+    /// The most Σ π (a waypoint's π at each visit) over the ng-routes ≤ v of `cg`'s neighbourhoods,
+    /// by enumerating every walk within v; each walk is also checked against
+    /// [`Colgen::ng_allows`].
+    fn brute_ng_price(cg: &Colgen<'_>, pi: &[f64], v: f64) -> f64 {
+        let inst = cg.inst;
+        let mut best = 0.0f64;
+        let mut stack: Vec<(Vec<usize>, f64)> = vec![(Vec::new(), 0.0)];
+        while let Some((path, len)) = stack.pop() {
+            let last = *path.last().unwrap_or(&0);
+            if !path.is_empty() && len + inst.d(last, 0) <= v {
+                best = best.max(path.iter().map(|&i| pi[i]).sum());
+            }
+            for k in 1..=inst.n() {
+                let l = len + inst.d(last, k);
+                if k == last || l > v {
+                    continue;
+                }
+                let mut p = path.clone();
+                p.push(k);
+                let by_definition = ng_route_by_definition(cg, &p);
+                assert_eq!(cg.ng_allows(&p), by_definition, "{p:?}");
+                if by_definition {
+                    stack.push((p, l));
+                }
+            }
+        }
+        best
+    }
+
+    /// Dynamic ng-neighbourhoods: after [`Colgen::grow_ng`] over random walks with cycles, each
+    /// walk's cycles are forbidden where the neighbourhoods had room (and the walk is then no
+    /// ng-route, so out of the masters), `ng_allows` agrees with the definition on every walk
+    /// within v, and the exact pricing, one-way and bidirectional, finds the enumerated maximum
+    /// over the ng-routes of the grown neighbourhoods (one-way: equal; bidirectional: never below,
+    /// since Farley's bound needs an upper bound, and never above, since its joins are ng-routes).
+    /// A growth that skips a cycle's first waypoint fails it. (A pricing bounded from below by pool
+    /// walks the growth forbade fails `tests/routing.rs::colgen_bound_never_exceeds_the_optimum`:
+    /// the bound with grown neighbourhoods is then within 0.01 % of L* on 36 of 48.)
+    #[test]
+    fn grown_neighbourhoods_keep_the_pricing_exact() {
+        let mut next = uniform(777);
+        let mut grew = 0;
+        for case in 0..24 {
+            let n = 5 + case % 3;
+            let inst = scattered(&mut next, n, 800.0, 50.0, 2);
+            let o =
+                |bidirectional| ColgenOpts { ng_size: 2, ng_grow: 2 + case % 4, bidirectional, ..Default::default() };
+            let (mut bi, mut one) = (Colgen::new(&inst, &o(true)), Colgen::new(&inst, &o(false)));
+            // walks with a waypoint revisited after one to three others
+            let mut walks = Vec::new();
+            for _ in 0..3 {
+                let len = 3 + (next() * 3.0) as usize;
+                let mut w: Vec<usize> = Vec::new();
+                while w.len() < len {
+                    let k = 1 + (next() * n as f64) as usize % n;
+                    if w.last() != Some(&k) {
+                        w.push(k);
+                    }
+                }
+                let back = w[(next() * (len - 2) as f64) as usize];
+                if w.last() != Some(&back) {
+                    w.push(back);
+                }
+                walks.push(w);
+            }
+            for cg in [&mut bi, &mut one] {
+                let x: Vec<(usize, f64)> = walks
+                    .iter()
+                    .filter_map(|w| {
+                        cg.add_column(w.clone());
+                        cg.columns.iter().position(|c| &c.nodes == w).map(|k| (k, 0.5))
+                    })
+                    .collect();
+                let before = cg.ng_added;
+                cg.grow_ng(&x);
+                grew += usize::from(cg.ng_added > before);
+                let size = n + 1;
+                for &(k, _) in &x {
+                    let c = &cg.columns[k];
+                    assert_eq!(c.ng_ok, ng_route_by_definition(cg, &c.nodes), "case {case}: {:?}", c.nodes);
+                    // a walk still allowed has a cycle the growth had no room for
+                    let full = |j: usize| cg.ng[j].len() >= cg.o.ng_grow;
+                    let stuck = (0..c.nodes.len()).any(|q| {
+                        let i = c.nodes[q];
+                        c.nodes[..q].iter().rposition(|&k| k == i).is_some_and(|p| {
+                            let missing: Vec<usize> =
+                                c.nodes[p + 1..q].iter().copied().filter(|&j| cg.ng_pos[j * size + i] < 0).collect();
+                            !missing.is_empty() && missing.iter().any(|&j| full(j))
+                        })
+                    });
+                    assert!(!c.ng_ok || stuck, "case {case}: {:?} is still an ng-route", c.nodes);
+                    assert!(
+                        cg.ng.iter().all(|l| l.len() <= cg.o.ng_grow.max(2)),
+                        "case {case}: a neighbourhood overgrew"
+                    );
+                }
+            }
+            assert_eq!(bi.ng, one.ng);
+            let pi: Vec<f64> = (0..n).map(|_| 0.2 + next()).collect();
+            let mut pis = vec![0.0];
+            pis.extend(&pi);
+            let far = Instant::now() + std::time::Duration::from_secs(60);
+            for frac in [0.6, 1.0] {
+                let v = frac * 2.0 * (1..=n).map(|i| inst.d(0, i)).fold(0.0, f64::max);
+                let best = brute_ng_price(&one, &pis, v);
+                let (b, u) = (
+                    bi.price(&pi, v, far, false, &Forbidden::none(n + 1)),
+                    one.price(&pi, v, far, false, &Forbidden::none(n + 1)),
+                );
+                let what = format!("case {case} v {v:.1}: {} / {} / {best}", b.upper, u.upper);
+                assert!(b.exact && u.exact, "{what}");
+                assert!((u.upper - best).abs() <= 1e-9, "{what}");
+                assert!(b.upper >= best - 1e-9 && b.upper <= u.upper + 1e-9, "{what}");
+                for r in b.routes.iter().chain(&u.routes) {
+                    assert!(ng_route_by_definition(&one, r), "{what}: {r:?} is no ng-route");
+                }
+            }
+        }
+        assert!(grew >= 20, "the neighbourhoods grew in only {grew} of 48 cases");
+    }
+
     /// The capacity cut over S from scratch (Prim over the shortest paths), as the separation
     /// should have it.
     fn cap_cut(cg: &Colgen<'_>, member: Vec<bool>) -> CapCut {
@@ -2734,11 +2985,13 @@ pub(crate) mod tests {
             Err(_) => vec![0, MAX_CUTS],
         };
         let ng: usize = std::env::var("COLGEN_NG").ok().and_then(|s| s.parse().ok()).unwrap_or(12);
+        let ng_grow: usize = std::env::var("COLGEN_NG_GROW").ok().and_then(|s| s.parse().ok()).unwrap_or(NG_MAX);
         let bidirectional = std::env::var("COLGEN_BIDIR").map_or(true, |s| s != "0");
         let bp = std::env::var("COLGEN_BP").is_ok_and(|s| s == "1");
         for cuts in which {
             let caps = std::env::var("COLGEN_CAPS").ok().and_then(|s| s.parse().ok()).unwrap_or(MAX_CAP_CUTS);
-            let o = ColgenOpts { sr_cuts: cuts, cap_cuts: caps, ng_size: ng, bidirectional, ..Default::default() };
+            let o =
+                ColgenOpts { sr_cuts: cuts, cap_cuts: caps, ng_size: ng, ng_grow, bidirectional, ..Default::default() };
             let mut cg = Colgen::new(&inst, &o);
             let t = Instant::now();
             let deadline = t + std::time::Duration::from_secs(secs);
@@ -2756,11 +3009,13 @@ pub(crate) mod tests {
                 ("", lp.verdict, 1, lp.iterations)
             };
             eprintln!(
-                "{what}sr_cuts {cuts}: {verdict:?} after {nodes} nodes, {iterations} iterations, {:.1} s, {} columns, {} cuts, {} capacity cuts, {} cap stops (cap {})",
+                "{what}sr_cuts {cuts}: {verdict:?} after {nodes} nodes, {iterations} iterations, {:.1} s, {} columns, {} cuts, {} capacity cuts, {} ng added, {} repeats, {} cap stops (cap {})",
                 t.elapsed().as_secs_f64(),
                 cg.columns.len(),
                 cg.cuts.len(),
                 cg.caps.len(),
+                cg.ng_added,
+                cg.repeats,
                 cg.cap_stops,
                 cg.label_cap
             );

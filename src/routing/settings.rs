@@ -180,6 +180,10 @@ pub struct SolverSettings {
     /// it at least ⌈its spanning tree with the depot / (v − its nearest leg)⌉ times) the
     /// column-generation LP adds, at most 256 (0 = none).
     pub colgen_cap_cuts: usize,
+    /// Min-max: the column-generation LP's ng-neighbourhoods (12 nearest waypoints each) grow
+    /// over the cycles of its converged routes up to this many waypoints each, at most 32 (12, the
+    /// default, or less: they stay as they are).
+    pub colgen_ng_max: usize,
     /// Min-max: the column generation's pricing joins two labels of length ≤ v/2 where the
     /// distances are exactly symmetric (false: labels run to v, as before).
     pub colgen_bidirectional: bool,
@@ -217,6 +221,7 @@ impl Default for SolverSettings {
             colgen_branch: true,
             colgen_sr_cuts: 64,
             colgen_cap_cuts: super::colgen::MAX_CAP_CUTS,
+            colgen_ng_max: 12,
             colgen_bidirectional: true,
             radial_above: 250,
             radial_share: 0.3,
@@ -305,6 +310,12 @@ impl SolverSettings {
             return bad(
                 "colgen_cap_cuts",
                 format!("{} must be at most {}", self.colgen_cap_cuts, super::colgen::MAX_CAP_CUTS),
+            );
+        }
+        if self.colgen_ng_max > super::colgen::NG_MAX {
+            return bad(
+                "colgen_ng_max",
+                format!("{} must be at most {} (an ng-memory is 32 bits)", self.colgen_ng_max, super::colgen::NG_MAX),
             );
         }
         if self.colgen_max_waypoints > 2000 {

@@ -476,6 +476,7 @@ fn colgen_stage(
         branch: settings.colgen_branch,
         sr_cuts: settings.colgen_sr_cuts,
         cap_cuts: settings.colgen_cap_cuts,
+        ng_grow: settings.colgen_ng_max,
         bidirectional: settings.colgen_bidirectional,
         ..Default::default()
     };
