@@ -478,7 +478,7 @@ struct Colgen<'a> {
     /// The LP's value where the neighbourhoods last grew (within one [`Colgen::node_lp`]).
     ng_at: Option<f64>,
     /// How many waypoints joined a neighbourhood, in all (for the record).
-    pub(crate) ng_added: usize,
+    ng_added: usize,
     /// The duals of the last master solved: the rows' π (n of them), then the cuts' penalties.
     last_pi: Option<Vec<f64>>,
     /// The last master duals of a root LP (no forbidden arc): the first stability centre of the
@@ -1764,6 +1764,10 @@ impl<'a> Colgen<'a> {
     fn grow_ng(&mut self, x: &[(usize, f64)]) -> bool {
         let size = self.inst.n() + 1;
         let cap = self.o.ng_grow.min(NG_MAX);
+        if self.ng[1..].iter().all(|l| l.len() >= cap) {
+            // no room anywhere (growth off: `ng_grow` ≤ `ng_size`, the default)
+            return false;
+        }
         let mut grown = false;
         let mut last = vec![usize::MAX; size];
         for &(k, _) in x {
