@@ -386,3 +386,170 @@ fn a_cloud_of_noise_only_is_refused_as_such() {
     let e = read_terrain(&p, &ReadOptions::default()).unwrap_err().to_string();
     assert!(e.contains("noise.las") && e.contains("every one is noise") && !e.contains("None"), "{e}");
 }
+
+/// A UTM 11N LAS (metres) of 400 ground points whose projection is only in GeoKeys: `keys` as
+/// (id, value) short keys, the directory's count from `count` (None: the keys given), and
+/// `null_pad` appending the null key (0, 0, 0, 0) that libLAS and laspy add.
+fn las_with_geokeys(path: &Path, keys: &[(u16, u16)], null_pad: bool, count: Option<u16>) {
+    let mut words: Vec<u16> = vec![1, 1, 0, 0];
+    for &(id, v) in keys {
+        words.extend_from_slice(&[id, 0, 1, v]);
+    }
+    if null_pad {
+        words.extend_from_slice(&[0, 0, 0, 0]);
+    }
+    words[3] = count.unwrap_or(keys.len() as u16 + u16::from(null_pad));
+    let mut b = las::Builder::from((1, 2));
+    b.point_format = las::point::Format::new(0).unwrap();
+    b.transforms = las::Vector {
+        x: las::Transform { scale: 0.01, offset: 480_000.0 },
+        y: las::Transform { scale: 0.01, offset: 3_620_000.0 },
+        z: las::Transform { scale: 0.01, offset: 0.0 },
+    };
+    b.vlrs.push(las::Vlr {
+        user_id: "LASF_Projection".into(),
+        record_id: 34735,
+        description: String::new(),
+        data: words.iter().flat_map(|w| w.to_le_bytes()).collect(),
+    });
+    let mut w = las::Writer::from_path(path, b.into_header().unwrap()).unwrap();
+    for k in 0..400 {
+        let (x, y) = (480_000.0 + 2.0 * (k % 20) as f64, 3_620_000.0 + 2.0 * (k / 20) as f64);
+        let pt = las::Point { x, y, z: 20.0, classification: las::point::Classification::Ground, ..Default::default() };
+        w.write_point(pt).unwrap();
+    }
+    w.close().unwrap();
+}
+
+/// laspy writes the GeoKey directory with libLAS's null padding key counted in it, which makes
+/// GDAL refuse the whole directory: such a cloud in feet was read as local metres (a mission at a
+/// third of its height). The null key is now left out; keys GDAL makes no CRS of are refused by
+/// name instead of read as metres.
+#[test]
+fn las_geokeys_padded_with_a_null_key_are_read_and_unreadable_ones_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    // Projected, EPSG:32611 (UTM 11N), metres.
+    let utm = [(1024, 1), (1025, 1), (3072, 32611), (3076, 9001)];
+    let opts = ReadOptions { cell_m: Some(4.0), ..Default::default() };
+    for (name, pad, count) in
+        [("plain.las", false, None), ("padded.las", true, None), ("overcounted.las", false, Some(6))]
+    {
+        let p = dir.path().join(name);
+        las_with_geokeys(&p, &utm, pad, count);
+        let t = read_terrain(&p, &opts).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let g = t.georef.as_ref().unwrap_or_else(|| panic!("{name}: read without a georeference"));
+        let (lat, lon) = g.to_geographic(20.0, 20.0);
+        assert!((lat - 32.72).abs() < 0.01 && (lon + 117.21).abs() < 0.01, "{name}: ({lat}, {lon})");
+        assert!(!t.report.notes.iter().any(|n| n.contains("no CRS")), "{name}: {:?}", t.report.notes);
+    }
+    // Keys GDAL makes no CRS of (a projected model with a user-defined projection and nothing
+    // to define it): refused, naming the file and read.crs, not read as local metres.
+    let p = dir.path().join("undefined.las");
+    las_with_geokeys(&p, &[(1024, 1), (3072, 32767), (3074, 32767)], true, None);
+    match read_terrain(&p, &opts) {
+        Err(e) => {
+            let e = e.to_string();
+            assert!(e.contains("undefined.las") && e.contains("read.crs"), "{e}");
+        }
+        Ok(t) => panic!("read with {:?}, notes {:?}", t.georef.is_some(), t.report.notes),
+    }
+    // Only null keys: no CRS in the file (local metres, with the note), as before.
+    let p = dir.path().join("nullonly.las");
+    las_with_geokeys(&p, &[], true, None);
+    let t = read_terrain(&p, &opts).unwrap();
+    assert!(t.georef.is_none() && t.report.notes.iter().any(|n| n.contains("no CRS")), "{:?}", t.report.notes);
+}
+
+/// A DEM in a state plane in US survey feet whose band states no unit: its heights may be metres
+/// (a DEM warped into the plane) or feet (one delivered in it), and either guess puts the terrain
+/// 3.3 times too high or too low, so the user has to say; a band unit terraplan does not know is
+/// refused too, not read as metres.
+#[test]
+fn heights_under_a_feet_crs_need_their_unit_and_unknown_band_units_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    // EPSG:2230, NAD83 / California zone 6 (ftUS), near San Diego; 30 ft pixels.
+    let sp = (6_250_000.0, 1_850_000.0, 30.0);
+    let p = dir.path().join("sp_ft.tif");
+    write_f32(&p, 2230, sp, (40, 30), false, |c, r| field(c, r) as f32);
+    let e = read_terrain(&p, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("sp_ft.tif") && e.contains("read.z_unit_m") && e.contains("feet"), "{e}");
+    let ft = 1200.0 / 3937.0;
+    let t = read_terrain(&p, &ReadOptions { z_unit_m: Some(ft), ..Default::default() }).unwrap();
+    assert!((t.report.z_unit_m - ft).abs() < 1e-12);
+    let (lo, hi) = t.grid.z_range();
+    let (flo, fhi) = (0..40 * 30)
+        .map(|k| field(k % 40, k / 40))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), z| (a.min(z), b.max(z)));
+    assert!((lo - flo * ft).abs() < 0.05 && (hi - fhi * ft).abs() < 0.05, "{lo}..{hi} against {flo}..{fhi} ft");
+    // The band's unit decides when it is stated: one we know, and one we do not.
+    let set_unit = |path: &Path, unit: &str| {
+        let ds = gdal::Dataset::open_ex(
+            path,
+            gdal::DatasetOptions { open_flags: gdal::GdalOpenFlags::GDAL_OF_UPDATE, ..Default::default() },
+        )
+        .unwrap();
+        let band = ds.rasterband(1).unwrap();
+        let u = std::ffi::CString::new(unit).unwrap();
+        // SAFETY: a valid band of a dataset opened for update, and a NUL-terminated string.
+        let err = unsafe { gdal_sys::GDALSetRasterUnitType(band.c_rasterband(), u.as_ptr()) };
+        assert_eq!(err, gdal_sys::CPLErr::CE_None);
+    };
+    let q = dir.path().join("sp_usft.tif");
+    write_f32(&q, 2230, sp, (40, 30), false, |c, r| field(c, r) as f32);
+    set_unit(&q, "US survey foot");
+    let t = read_terrain(&q, &ReadOptions::default()).unwrap();
+    assert!((t.report.z_unit_m - ft).abs() < 1e-12, "{}", t.report.z_unit_m);
+    let w = dir.path().join("utm_furlong.tif");
+    write_f32(&w, 32611, UTM, (40, 30), false, |c, r| field(c, r) as f32);
+    set_unit(&w, "furlong");
+    let e = read_terrain(&w, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("utm_furlong.tif") && e.contains("furlong") && e.contains("read.z_unit_m"), "{e}");
+    // A metre CRS without a band unit stays metres.
+    let m = dir.path().join("utm_m.tif");
+    write_f32(&m, 32611, UTM, (40, 30), false, |c, r| field(c, r) as f32);
+    assert_eq!(read_terrain(&m, &ReadOptions::default()).unwrap().report.z_unit_m, 1.0);
+}
+
+/// A projected CRS promoted to 3D (a LAS 1.4 WKT from PROJ's `to_3d()`) gives ellipsoidal heights
+/// in its third axis's unit, which need not be the horizontal one; they were taken as EGM96 heights
+/// (a mission 22 m too low at Autzen).
+#[test]
+fn a_projected_3d_crs_gives_ellipsoidal_heights_in_its_third_axis_unit() {
+    use terraplan::geo::{Crs, VerticalDatum};
+    let promoted = |epsg: u32| {
+        let srs = SpatialRef::from_epsg(epsg).unwrap();
+        // SAFETY: a valid SRS handle; a null name keeps the CRS's own.
+        let err = unsafe { gdal_sys::OSRPromoteTo3D(srs.to_c_hsrs(), std::ptr::null()) };
+        assert_eq!(err, gdal_sys::OGRErr::OGRERR_NONE);
+        srs
+    };
+    let utm = Crs::from_srs(&promoted(32610)).unwrap().unwrap();
+    assert_eq!(utm.vertical, Some(VerticalDatum::Ellipsoid));
+    assert_eq!(utm.vertical_unit_m, Some(1.0));
+    // A state plane in US feet, its ellipsoidal heights in metres (as PROJ promotes it).
+    let sp = Crs::from_srs(&promoted(2230)).unwrap().unwrap();
+    assert_eq!(sp.vertical, Some(VerticalDatum::Ellipsoid));
+    assert_eq!(sp.vertical_unit_m, Some(1.0));
+    assert!((sp.unit_m - 1200.0 / 3937.0).abs() < 1e-12);
+    // The same with the heights in US feet.
+    let opt = std::ffi::CString::new("FORMAT=WKT2_2018").unwrap();
+    let wkt2 = {
+        let srs = promoted(2230);
+        let mut opts = [opt.as_ptr(), std::ptr::null()];
+        let mut out: *mut std::ffi::c_char = std::ptr::null_mut();
+        // SAFETY: a valid SRS, a NULL-terminated option list, an out-pointer freed below.
+        unsafe { gdal_sys::OSRExportToWktEx(srs.to_c_hsrs(), &mut out, opts.as_mut_ptr()) };
+        let s = unsafe { std::ffi::CStr::from_ptr(out) }.to_string_lossy().into_owned();
+        unsafe { gdal_sys::VSIFree(out.cast()) };
+        s
+    };
+    let metre_h = wkt2.find("ellipsoidal height").expect("a height axis");
+    let (head, tail) = wkt2.split_at(metre_h);
+    let tail = tail.replacen("LENGTHUNIT[\"metre\",1", "LENGTHUNIT[\"US survey foot\",0.304800609601219", 1);
+    let srs = SpatialRef::from_wkt(&format!("{head}{tail}")).unwrap();
+    let ft = Crs::from_srs(&srs).unwrap().unwrap();
+    assert_eq!(ft.vertical, Some(VerticalDatum::Ellipsoid));
+    assert!((ft.vertical_unit_m.unwrap() - 0.304800609601219).abs() < 1e-12, "{:?}", ft.vertical_unit_m);
+    // 2D CRSs keep no vertical datum.
+    assert_eq!(Crs::from_srs(&SpatialRef::from_epsg(32610).unwrap()).unwrap().unwrap().vertical, None);
+}

@@ -112,12 +112,15 @@ impl Crs {
                 return Err("cannot separate the horizontal CRS from the compound CRS".into());
             }
         }
+        // A 3D CRS (geographic, or projected on a 3D base: e.g. PROJ's promotion to 3D) gives
+        // ellipsoidal heights, in its third axis's unit
+        if horiz.axes_count() == 3 && vertical.is_none() && (horiz.is_projected() || horiz.is_geographic()) {
+            vertical = Some(VerticalDatum::Ellipsoid);
+            vertical_unit_m = wkt2(&horiz).ok().as_deref().and_then(third_axis_unit_m);
+        }
         let kind = if horiz.is_projected() {
             CrsKind::Projected
         } else if horiz.is_geographic() {
-            if horiz.axes_count() == 3 && vertical.is_none() {
-                vertical = Some(VerticalDatum::Ellipsoid);
-            }
             let a = horiz.angular_units();
             if (a - 1f64.to_radians()).abs() > 1e-12 {
                 return Err(format!(
@@ -193,6 +196,21 @@ fn identify_epsg(srs: &SpatialRef) -> Option<u32> {
 }
 
 /// The WKT 2 (2018) text of a spatial reference, as GDAL exports it.
+/// Metres per unit of the third axis of a WKT 2 CRS (its `LENGTHUNIT`, or the one given for the
+/// whole coordinate system after the axes), if one is given and positive.
+fn third_axis_unit_m(wkt: &str) -> Option<f64> {
+    let cs = &wkt[wkt.rfind("CS[")?..];
+    let mut axes = cs.match_indices("AXIS[").map(|(i, _)| i);
+    let third = &cs[axes.nth(2)?..];
+    let unit = &third[third.find("LENGTHUNIT[")? + "LENGTHUNIT[".len()..];
+    // LENGTHUNIT["name",factor,…]
+    let after_name = &unit[unit.find('"')? + 1..];
+    let after_name = &after_name[after_name.find('"')? + 1..];
+    let factor = after_name.trim_start_matches([',', ' ']);
+    let end = factor.find([',', ']']).unwrap_or(factor.len());
+    factor[..end].trim().parse::<f64>().ok().filter(|u| *u > 0.0 && u.is_finite())
+}
+
 fn wkt2(srs: &SpatialRef) -> std::result::Result<String, String> {
     let opt = CString::new("FORMAT=WKT2_2018").map_err(|e| e.to_string())?;
     let mut opts = [opt.as_ptr(), std::ptr::null()];

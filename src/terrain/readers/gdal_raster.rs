@@ -38,7 +38,10 @@ pub fn unit_from_name(unit: &str) -> Option<f64> {
     match u.as_str() {
         "m" | "metre" | "meter" | "metres" | "meters" => Some(1.0),
         "ft" | "foot" | "feet" | "international foot" => Some(0.3048),
-        "us-ft" | "us survey foot" | "ftus" | "us_survey_foot" | "foot_us" => Some(1200.0 / 3937.0),
+        "us-ft" | "us survey foot" | "us survey feet" | "ftus" | "us_survey_foot" | "foot_us" | "us_ft" | "usft"
+        | "us feet" | "us foot" | "survey foot" | "survey feet" | "foot (us survey)" | "feet (us survey)" => {
+            Some(1200.0 / 3937.0)
+        }
         "km" | "kilometre" | "kilometer" => Some(1000.0),
         "cm" | "centimetre" | "centimeter" => Some(0.01),
         _ => None,
@@ -187,20 +190,54 @@ fn scale_offset(band: &RasterBand, path: &Path, notes: &mut Vec<String>) -> Resu
     Ok((scale, offset))
 }
 
-/// Unit stage: metres per height unit, `read.z_unit_m` else the band's unit (metres, with a
-/// note, when unknown).
-fn z_unit(opts: &ReadOptions, band: &RasterBand, notes: &mut Vec<String>) -> f64 {
-    match opts.z_unit_m {
-        Some(u) => u,
-        None => match unit_from_name(&band.unit()) {
-            Some(u) => u,
-            None => {
-                if !band.unit().trim().is_empty() {
-                    notes.push(format!("band unit `{}` not known: heights taken in metres", band.unit()));
-                }
-                1.0
+/// Unit stage: metres per height unit: `read.z_unit_m`, else the band's unit (an error when it is
+/// one we do not know), else a vertical CRS's unit, else metres, except under a projected CRS in
+/// feet, where the heights could be either and the user has to say (an error naming the key).
+fn z_unit(
+    opts: &ReadOptions,
+    band: &RasterBand,
+    crs: Option<&Crs>,
+    path: &Path,
+    notes: &mut Vec<String>,
+) -> Result<f64> {
+    if let Some(u) = opts.z_unit_m {
+        return Ok(u);
+    }
+    let unit = band.unit();
+    if !unit.trim().is_empty() {
+        // a unit we do not know could be feet, or anything: never read it as metres
+        return unit_from_name(&unit).ok_or_else(|| {
+            Error::parse(
+                path,
+                format!(
+                    "band 1's unit `{unit}` is not one terraplan knows (m, ft, US survey foot, cm, km); give \
+                     read.z_unit_m, the metres per height unit (1 for metres, 0.3048 for feet, 0.3048006096 for US \
+                     survey feet)"
+                ),
+            )
+        });
+    }
+    match crs {
+        Some(Crs { vertical_unit_m: Some(u), .. }) => {
+            if (u - 1.0).abs() > 1e-12 {
+                notes.push(format!("no band unit: heights taken in the vertical CRS's unit ({u} m)"));
             }
-        },
+            Ok(*u)
+        }
+        // heights in metres or in the CRS's feet: both are common (a DEM warped into a state plane
+        // keeps metres; one delivered in it often has feet), and a wrong guess either way puts the
+        // terrain 3.3 times too high or too low
+        Some(c) if c.kind == CrsKind::Projected && (c.unit_m - 1.0).abs() > 1e-9 => Err(Error::parse(
+            path,
+            format!(
+                "the heights' unit is not stated (no band unit, no vertical CRS) and the CRS {} is in units of {} \
+                 m, so the heights may be metres or feet; give read.z_unit_m (1 for metres, {} for the CRS's unit)",
+                c.describe(),
+                c.unit_m,
+                c.unit_m
+            ),
+        )),
+        _ => Ok(1.0),
     }
 }
 
@@ -276,7 +313,7 @@ pub fn read(path: &Path, opts: &ReadOptions, format: TerrainFormat) -> Result<Te
     let (nodata, int16_void) = check_band(&ds, &band, path, &mut notes)?;
     let scale_offset = scale_offset(&band, path, &mut notes)?;
     let crs = raster_crs(&ds, path, opts, format, &mut notes)?;
-    let z_u = z_unit(opts, &band, &mut notes);
+    let z_u = z_unit(opts, &band, crs.as_ref(), path, &mut notes)?;
     let default_vd = if srtm_tile.is_some() { VerticalDatum::Egm96 } else { VerticalDatum::Unknown };
     let vd = crs.as_ref().and_then(|c| c.vertical.clone()).unwrap_or(default_vd);
     let flipped = gt[5] > 0.0;

@@ -106,8 +106,27 @@ fn geokey_tiff(dir: &[u8], doubles: Option<&[u8]>, ascii: Option<&[u8]>) -> Vec<
     out
 }
 
-/// The CRS GDAL makes of a LAS file's GeoTIFF key VLRs; `Ok(None)` when there are none or they
-/// name no CRS.
+/// A GeoKeyDirectory (`u16` little-endian: version, revision, minor revision, key count, then four
+/// `u16` per key) with its null keys (KeyID 0: libLAS and laspy pad the directory with one and count
+/// it, which makes GDAL refuse the whole directory) and any keys beyond the VLR's end left out, and
+/// the key count set to the keys kept; with that count. `None` when no key is left.
+fn real_geokeys(dir: &[u8]) -> Option<(Vec<u8>, usize)> {
+    let words: Vec<u16> = dir.chunks_exact(2).map(|w| u16::from_le_bytes([w[0], w[1]])).collect();
+    let declared = usize::from(words[3]);
+    let keys: Vec<&[u16]> = words[4..].chunks_exact(4).take(declared).filter(|k| k[0] != 0).collect();
+    if keys.is_empty() {
+        return None;
+    }
+    let mut out: Vec<u8> = words[..3].iter().flat_map(|w| w.to_le_bytes()).collect();
+    out.extend_from_slice(&(keys.len() as u16).to_le_bytes());
+    for k in &keys {
+        out.extend(k.iter().flat_map(|w| w.to_le_bytes()));
+    }
+    Some((out, keys.len()))
+}
+
+/// The CRS GDAL makes of a LAS file's GeoTIFF key VLRs; `Ok(None)` when there are none (null keys
+/// aside); an error, asking for `read.crs`, when GDAL makes no map CRS of them.
 fn crs_from_geokeys(header: &las::Header, path: &Path) -> Result<Option<Crs>> {
     let find = |id: u16| {
         header
@@ -119,19 +138,34 @@ fn crs_from_geokeys(header: &las::Header, path: &Path) -> Result<Option<Crs>> {
     if dir.len() < 8 {
         return Err(Error::parse(path, "the GeoKeyDirectory VLR is shorter than its header"));
     }
+    let Some((dir, keys)) = real_geokeys(dir) else { return Ok(None) };
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let name =
         format!("/vsimem/terraplan_geokeys_{}_{}.tif", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
-    let tif = geokey_tiff(dir, find(34736), find(34737));
+    let tif = geokey_tiff(&dir, find(34736), find(34737));
     gdal::vsi::create_mem_file(&name, tif)
         .map_err(|e| Error::parse(path, format!("cannot stage the GeoTIFF keys for GDAL: {e}")))?;
     let result = (|| {
         let ds = gdal::Dataset::open(&name)
             .map_err(|e| Error::parse(path, format!("GDAL cannot read the GeoTIFF key VLRs: {e}")))?;
+        // keys that GDAL makes no map CRS of: reading the coordinates as local metres could take
+        // feet for metres, so the user says what they are
+        let refuse = |why: String| {
+            Error::parse(
+                path,
+                format!(
+                    "the GeoTIFF key VLR holds {keys} GeoKeys, but GDAL makes no map CRS of them ({why}); give \
+                     read.crs (EPSG:<code>, a PROJ string, WKT, or `local` with read.xy_unit_m and read.z_unit_m)"
+                ),
+            )
+        };
         match ds.spatial_ref() {
-            Ok(srs) => Crs::from_srs(&srs)
-                .map_err(|e| Error::parse(path, format!("unusable CRS in the GeoTIFF key VLRs: {e}"))),
-            Err(_) => Ok(None),
+            Ok(srs) => match Crs::from_srs(&srs) {
+                Ok(Some(c)) => Ok(Some(c)),
+                Ok(None) => Err(refuse(format!("a local or undefined CRS `{}`", srs.name().unwrap_or_default()))),
+                Err(e) => Err(Error::parse(path, format!("unusable CRS in the GeoTIFF key VLRs: {e}"))),
+            },
+            Err(e) => Err(refuse(e.to_string())),
         }
     })();
     let _ = gdal::vsi::unlink_mem_file(&name);
