@@ -308,6 +308,23 @@ fn fit(
         return Ok(ExitCode::SUCCESS);
     }
     let Some(input) = input else { bail!("give a terrain file or config to fit, or --example") };
+    if let Some(out) = &out {
+        // checked before the fit: a file there is replaced only if it is a surface terraplan wrote
+        if out.is_dir() {
+            bail!(
+                "--out {}: is a folder; give the surface's file path, e.g. {}",
+                out.display(),
+                out.join("surface.json").display()
+            );
+        }
+        if out.exists() && terraplan::nurbs::NurbsSurface::load_json(out).is_err() {
+            bail!(
+                "--out {}: the file exists and is not a surface terraplan wrote; nothing was fitted: move it away or \
+                 give another path",
+                out.display()
+            );
+        }
+    }
     let (grid, mut opts) = if input.extension().is_some_and(|e| e == "toml") {
         let cfg = Config::load(&input)?;
         (experiment::run::load_terrain(&cfg)?.grid, cfg.fit.clone())

@@ -156,3 +156,78 @@ fn out_never_replaces_what_terraplan_did_not_write() {
     names.sort();
     assert_eq!(names, ["notes.txt", "victim"], "nothing was added beside them");
 }
+
+/// `fit --out` writes the surface to a file: a file there that is not a surface terraplan wrote,
+/// or a folder, is refused before the fit (it was overwritten); its own surface is replaced.
+/// `fit --example --out` likewise keeps a user's report.md.
+#[test]
+fn fit_out_never_replaces_what_terraplan_did_not_write() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = root().join("experiments/quick.toml");
+    let mine = dir.path().join("surface.json");
+    std::fs::write(&mine, b"my surface notes").unwrap();
+    for out in [&mine, &dir.path().to_path_buf()] {
+        let o = exe().arg("fit").arg(&cfg).arg("--out").arg(out).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success() && err.contains("--out"), "{err}");
+        assert!(err.contains("not a surface terraplan wrote") || err.contains("is a folder"), "{err}");
+    }
+    assert_eq!(std::fs::read(&mine).unwrap(), b"my surface notes");
+    let ours = dir.path().join("ours.json");
+    for _ in 0..2 {
+        let o = exe().arg("fit").arg(&cfg).arg("--out").arg(&ours).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        assert!(terraplan::nurbs::NurbsSurface::load_json(&ours).is_ok());
+    }
+    let ex = dir.path().join("example");
+    std::fs::create_dir(&ex).unwrap();
+    std::fs::write(ex.join("report.md"), b"my report").unwrap();
+    let o = exe().arg("fit").arg("--example").arg("--out").arg(&ex).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("report.md"), "{err}");
+    assert_eq!(std::fs::read(ex.join("report.md")).unwrap(), b"my report");
+    assert!(!ex.join("report.json").exists());
+}
+
+/// A whole large file (no `read.window`) for a small AOI is refused before the fit, with the
+/// window to give (a 1° SRTM tile read at 30 m was 11 million points, fitted for minutes with no
+/// bound); with that window the run goes on.
+#[test]
+fn a_large_file_without_a_window_is_refused_with_the_window_to_give() {
+    use gdal::DriverManager;
+    use gdal::raster::Buffer;
+    let dir = tempfile::tempdir().unwrap();
+    let tif = dir.path().join("big.tif");
+    // 1,500 × 1,500 pixels of 10 m in UTM 11N (2.25 million points, lat 32.67–32.80), a gentle tilt
+    let (w, h) = (1500usize, 1500usize);
+    let drv = DriverManager::get_driver_by_name("GTiff").unwrap();
+    let mut ds = drv.create_with_band_type::<f32, _>(&tif, w, h, 1).unwrap();
+    ds.set_geo_transform(&[470_000.0, 10.0, 0.0, 3_630_000.0, 0.0, -10.0]).unwrap();
+    ds.set_spatial_ref(&gdal::spatial_ref::SpatialRef::from_epsg(32611).unwrap()).unwrap();
+    let data: Vec<f32> = (0..w * h).map(|k| (50.0 + 0.01 * (k % w) as f64 + 0.02 * (k / w) as f64) as f32).collect();
+    ds.rasterband(1).unwrap().write((0, 0), (w, h), &mut Buffer::new((w, h), data)).unwrap();
+    drop(ds);
+    let config = |read: &str| {
+        format!(
+            "name = \"big\"\nvariants = [\"minsum-vertical\"]\n[terrain]\nsource = \"file\"\npath = \"{}\"\n{read}\
+             [aoi]\nlat_min = 32.735\nlat_max = 32.74\nlon_min = -117.245\nlon_max = -117.24\n\
+             [camera]\npreset = \"zenmuse_x5s\"\n[mission]\naltitude_m = 120.0\noverlap = 0.4\n\
+             [fleet]\nuavs = 1\nspeed_mps = 8.0\nendurance_s = 900.0\n[solver]\ntime_limit_s = 5.0\n",
+            tif.display()
+        )
+    };
+    let cfg = write_config(dir.path(), "big.toml", &config(""));
+    let out = dir.path().join("out");
+    let o = exe().arg("run").arg(&cfg).arg("--out").arg(&out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("terrain.read.window") && err.contains("2250000 points") && !err.contains("fitting"), "{err}");
+    assert!(!out.exists());
+    // the window it suggests, as given
+    let at = err.find("terrain.read.window = {").unwrap() + "terrain.read.window = ".len();
+    let window = &err[at..=at + err[at..].find('}').unwrap()];
+    let cfg = write_config(dir.path(), "windowed.toml", &config(&format!("[terrain.read]\nwindow = {window}\n")));
+    let o = exe().arg("run").arg(&cfg).arg("--out").arg(&out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("terrain.read.window") && err.contains("fitting a NURBS surface"), "{err}");
+}

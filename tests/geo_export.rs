@@ -724,7 +724,8 @@ fn saved_runs_export_from_the_routes_file() {
         .map(|e| e.unwrap().file_name().into_string().unwrap())
         .collect();
     names.sort();
-    assert_eq!(names, ["minsum-normal"]);
+    // (and the record of the files the exports wrote, which a later export may replace)
+    assert_eq!(names, [".terraplan-export.json", "minsum-normal"]);
     assert!(out.join("uav1.plan").is_file() && out.join("mission.kml").is_file());
     // An explicit cruise speed wins over the run's, and then no summary is needed.
     std::fs::remove_file(dir.path().join("summary.json")).unwrap();
@@ -739,6 +740,62 @@ fn saved_runs_export_from_the_routes_file() {
     let e = export_results_with(dir.path(), ExportFormat::Wpl, None, Some(&dir.path().join("x")), &o).unwrap_err();
     assert!(e.to_string().contains("summary.json"), "{e}");
     assert!(!dir.path().join("x").exists());
+}
+
+/// An export replaces a file only if an earlier export wrote it and it is unchanged since: a user's
+/// file, an edited one, or a folder where a file goes stops the export before anything moves (they
+/// were overwritten, or the export stopped half way with some files moved).
+#[test]
+fn an_export_replaces_only_the_files_it_wrote_unchanged() {
+    use terraplan::experiment::run::export_results_with;
+    let dir = tempfile::tempdir().unwrap();
+    saved_run(dir.path());
+    let o = ExportOptions::default();
+    let out = dir.path().join("mine");
+    let plans = out.join("minsum-normal");
+    let listing = |d: &Path| {
+        let mut v: Vec<String> =
+            std::fs::read_dir(d).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+        v.sort();
+        v
+    };
+    // A user's file where uav1.plan goes: refused by name, the file as it was, nothing else written.
+    std::fs::create_dir_all(&plans).unwrap();
+    std::fs::write(plans.join("uav1.plan"), "USER PLAN").unwrap();
+    let e = export_results_with(dir.path(), ExportFormat::Qgc, None, Some(&out), &o).unwrap_err().to_string();
+    assert!(e.contains("uav1.plan") && e.contains("did not write"), "{e}");
+    assert_eq!(std::fs::read_to_string(plans.join("uav1.plan")).unwrap(), "USER PLAN");
+    assert_eq!(listing(&plans), ["uav1.plan"]);
+    assert_eq!(listing(&out), ["minsum-normal"]);
+    // Gone: the export writes, and writes again over its own files.
+    std::fs::remove_file(plans.join("uav1.plan")).unwrap();
+    let first = export_results_with(dir.path(), ExportFormat::Qgc, None, Some(&out), &o).unwrap();
+    let again = export_results_with(dir.path(), ExportFormat::Qgc, None, Some(&out), &o).unwrap();
+    assert_eq!(first, again);
+    assert_eq!(listing(&plans), ["uav1.plan", "uav2.plan"]);
+    assert_eq!(listing(&out), [".terraplan-export.json", "minsum-normal"]);
+    // Edited since: refused, the edit kept.
+    let edited = format!("{}\n// my edit", std::fs::read_to_string(plans.join("uav2.plan")).unwrap());
+    std::fs::write(plans.join("uav2.plan"), &edited).unwrap();
+    let e = export_results_with(dir.path(), ExportFormat::Qgc, None, Some(&out), &o).unwrap_err().to_string();
+    assert!(e.contains("uav2.plan") && e.contains("changed since"), "{e}");
+    assert_eq!(std::fs::read_to_string(plans.join("uav2.plan")).unwrap(), edited);
+    // A folder where uav2.plan goes: refused before uav1.plan moves.
+    let out2 = dir.path().join("other");
+    std::fs::create_dir_all(out2.join("minsum-normal/uav2.plan")).unwrap();
+    std::fs::write(out2.join("minsum-normal/uav2.plan/inner"), "x").unwrap();
+    let e = export_results_with(dir.path(), ExportFormat::Qgc, None, Some(&out2), &o).unwrap_err().to_string();
+    assert!(e.contains("uav2.plan") && e.contains("not a file"), "{e}");
+    assert_eq!(listing(&out2.join("minsum-normal")), ["uav2.plan"]);
+    assert_eq!(listing(&out2), ["minsum-normal"]);
+    // A record that is not terraplan's is not overwritten either.
+    let out3 = dir.path().join("third");
+    std::fs::create_dir_all(&out3).unwrap();
+    std::fs::write(out3.join(".terraplan-export.json"), "my notes").unwrap();
+    let e = export_results_with(dir.path(), ExportFormat::Qgc, None, Some(&out3), &o).unwrap_err().to_string();
+    assert!(e.contains(".terraplan-export.json"), "{e}");
+    assert_eq!(std::fs::read_to_string(out3.join(".terraplan-export.json")).unwrap(), "my notes");
+    assert_eq!(listing(&out3), [".terraplan-export.json"]);
 }
 
 /// Every bad saved run is refused with an error naming the file and the fault, and no export

@@ -30,6 +30,21 @@ pub fn example_grid() -> Result<GridCloud> {
 
 /// Runs the example into `out` (a folder) and returns the files written.
 pub fn run(out: &Path) -> Result<Vec<PathBuf>> {
+    // a report.md or report.json already there is replaced only if it is this example's
+    for (name, ours) in [
+        ("report.md", (|t: &str| t.starts_with("| set-up | control grid")) as fn(&str) -> bool),
+        ("report.json", |t: &str| {
+            serde_json::from_str::<Vec<(String, serde_json::Value)>>(t).is_ok_and(|r| !r.is_empty())
+        }),
+    ] {
+        let p = out.join(name);
+        if std::fs::symlink_metadata(&p).is_ok() && !std::fs::read_to_string(&p).is_ok_and(|t| ours(&t)) {
+            return Err(Error::input(
+                "fit --example --out",
+                format!("{} exists and is not this example's report; move it away or give another folder", p.display()),
+            ));
+        }
+    }
     let g = example_grid()?;
     let base = FitOptions { tolerance_m: 0.1, ..FitOptions::default() };
     let setups: Vec<(&str, FitOptions)> = vec![

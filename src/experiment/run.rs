@@ -267,6 +267,56 @@ fn area_cells(cfg: &Config, cells: &CellGrid, area: &Area, raw: &RawTerrain) -> 
     out
 }
 
+/// Grid points above which a terrain file read without `read.window` is fitted only if the AOI
+/// covers at least [`FIT_AOI_SHARE`] of it: a 1° SRTM tile at 30 m is 11 million points, minutes of
+/// fitting for an AOI of a few square kilometres.
+pub const FIT_POINTS_WITHOUT_WINDOW: usize = 2_000_000;
+/// See [`FIT_POINTS_WITHOUT_WINDOW`].
+pub const FIT_AOI_SHARE: f64 = 0.25;
+
+/// Refuses to fit a whole large file (no `read.window`, more than [`FIT_POINTS_WITHOUT_WINDOW`]
+/// points) for an AOI that covers less than [`FIT_AOI_SHARE`] of it, suggesting the window: the
+/// AOI's box with 1 km around it, in latitude/longitude.
+fn check_fit_size(cfg: &Config, grid: &GridCloud, aoi: &Rect, georef: Option<&GeoRef>) -> Result<()> {
+    let TerrainConfig::File { read, .. } = &cfg.terrain else { return Ok(()) };
+    let e = grid.extent();
+    let share = (aoi.width() * aoi.height()) / (e.width() * e.height()).max(f64::MIN_POSITIVE);
+    if read.window.is_some() || grid.len() <= FIT_POINTS_WITHOUT_WINDOW || share >= FIT_AOI_SHARE {
+        return Ok(());
+    }
+    let margin = 1000.0;
+    let (x0, x1) = ((aoi.x_min - margin).max(e.x_min), (aoi.x_max + margin).min(e.x_max));
+    let (y0, y1) = ((aoi.y_min - margin).max(e.y_min), (aoi.y_max + margin).min(e.y_max));
+    let window = georef.and_then(|g| {
+        let corners = [(x0, y0), (x0, y1), (x1, y0), (x1, y1)].map(|(x, y)| g.try_to_geographic(x, y).ok());
+        let c: Vec<(f64, f64)> = corners.into_iter().collect::<Option<_>>()?;
+        let lat = c.iter().map(|p| p.0);
+        let lon = c.iter().map(|p| p.1);
+        Some(format!(
+            "terrain.read.window = {{ lat_min = {:.5}, lat_max = {:.5}, lon_min = {:.5}, lon_max = {:.5} }} (the AOI's \
+             box with 1 km around it; local metres, as in fleet.takeoff or aoi.x_min, then start from the window)",
+            lat.clone().fold(f64::INFINITY, f64::min),
+            lat.fold(f64::NEG_INFINITY, f64::max),
+            lon.clone().fold(f64::INFINITY, f64::min),
+            lon.fold(f64::NEG_INFINITY, f64::max)
+        ))
+    });
+    Err(Error::input(
+        "terrain.read.window",
+        format!(
+            "not given, so the whole file would be fitted: {} × {} = {} points at {:.1} × {:.1} m, while the AOI covers \
+             {:.2} % of it; give {}, or a larger terrain.read.cell_m",
+            grid.nx,
+            grid.ny,
+            grid.len(),
+            grid.dx,
+            grid.dy,
+            100.0 * share,
+            window.unwrap_or_else(|| "a window (latitude/longitude)".into())
+        ),
+    ))
+}
+
 /// The fitted model and what the run keeps of the fit.
 struct Fitted {
     surface: Box<dyn Surface>,
@@ -349,6 +399,12 @@ struct Planned {
 /// The cell grid over the AOI, refused before anything is allocated when it is over
 /// `mission.max_cells`.
 fn cell_grid(cfg: &Config, res: &Resolved, aoi: Rect) -> Result<CellGrid> {
+    check_cell_count(cfg, res, aoi)?;
+    CellGrid::cover(aoi, res.cell_m)
+}
+
+/// Refuses a cell grid over `mission.max_cells` (before the fit, too: the count needs only the AOI).
+fn check_cell_count(cfg: &Config, res: &Resolved, aoi: Rect) -> Result<()> {
     let (cols, rows) = CellGrid::count(aoi, res.cell_m)?;
     let n = cols.saturating_mul(rows);
     if n > cfg.mission.max_cells {
@@ -366,7 +422,7 @@ fn cell_grid(cfg: &Config, res: &Resolved, aoi: Rect) -> Result<CellGrid> {
             ),
         ));
     }
-    CellGrid::cover(aoi, res.cell_m)
+    Ok(())
 }
 
 /// One view's waypoints: placed on the model for the cells not left out, checked (and repaired)
@@ -667,9 +723,13 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
 
     let terrain = timer.time("terrain", || load_terrain(cfg))?;
     let grid = &terrain.grid;
-    let fitted = fit_stage(cfg, grid, &dir, &mut timer)?;
     let inset = cfg.safety.safety_radius_m + grid.dx.hypot(grid.dy);
-    let area = resolve_aoi(cfg, fitted.surface.extent(), terrain.georef.as_ref(), inset)?;
+    // the AOI before the fit (the model spans the grid's extent): a mistake in it, or a fit far
+    // larger than the AOI needs, is named before minutes of fitting
+    let area = resolve_aoi(cfg, grid.extent(), terrain.georef.as_ref(), inset)?;
+    check_fit_size(cfg, grid, &area.rect, terrain.georef.as_ref())?;
+    check_cell_count(cfg, &res, area.rect)?;
+    let fitted = fit_stage(cfg, grid, &dir, &mut timer)?;
     if cfg.aoi.is_none() {
         eprintln!(
             "[{}] no [aoi]: the terrain's extent less {inset:.1} m at each edge (the safety radius and a grid \
@@ -769,7 +829,7 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     };
     write_mission(&dir, &terrain, &planned)?;
     write_preview(&dir, &terrain, &planned, &area, fitted.errors.as_deref(), fitted.knots)?;
-    let summary = tables_plots_exports(cfg, &dir, summary, &mut timer)?;
+    let summary = tables_plots_exports(cfg, &dir, summary, &mut timer).map_err(|e| e.relocated(&dir, &out))?;
     staging.commit()?;
     Ok(summary)
 }

@@ -72,13 +72,30 @@ fn variant_names() -> String {
 /// Errors name the file and what is wrong; see the module documentation for the checks.
 pub fn load_saved_variants(results: &Path, variant: Option<&str>) -> Result<(MissionFile, Vec<SavedVariant>)> {
     let routes_path = |v: &Variant| results.join(format!("routes_{}.json", v.as_str()));
+    let saved_names = || {
+        let names: Vec<&str> =
+            Variant::all().into_iter().filter(|v| routes_path(v).exists()).map(|v| v.as_str()).collect();
+        if names.is_empty() { "none".to_string() } else { names.join(", ") }
+    };
     let wanted: Vec<Variant> = match variant {
-        Some(name) => vec![
-            Variant::all()
+        Some(name) => {
+            let v = Variant::all()
                 .into_iter()
                 .find(|v| v.as_str() == name)
-                .ok_or_else(|| Error::input("--variant", format!("`{name}`; expected one of {}", variant_names())))?,
-        ],
+                .ok_or_else(|| Error::input("--variant", format!("`{name}`; expected one of {}", variant_names())))?;
+            if !routes_path(&v).exists() && results.join("mission.json").exists() {
+                return Err(Error::input(
+                    "--variant",
+                    format!(
+                        "`{name}`: the run in {} did not solve it (no {}); its variants: {}",
+                        results.display(),
+                        routes_path(&v).display(),
+                        saved_names()
+                    ),
+                ));
+            }
+            vec![v]
+        }
         None => {
             let found: Vec<Variant> = Variant::all().into_iter().filter(|v| routes_path(v).exists()).collect();
             if found.is_empty() {
@@ -335,7 +352,10 @@ pub fn saved_options(results: &Path) -> Result<ExportOptions> {
 /// cruise speed is `opts.cruise_speed_mps`, else the run's planned `speed_mps`. Everything is
 /// read and validated first ([`load_saved_variants`], then every variant's geographic
 /// mission); files are written into a staging folder and moved into place at the end, so on
-/// any error no export file is left. Returns the paths written.
+/// any error no export file is left. A file already at a target is replaced only when an earlier
+/// export wrote it and it is unchanged since (the folder's `.terraplan-export.json` records the
+/// files it wrote, with their sizes and hashes); any other file there stops the export, naming it,
+/// before anything moves. Returns the paths written.
 pub fn export_saved_run(
     results: &Path,
     fmt: ExportFormat,
@@ -394,17 +414,151 @@ fn stage_and_move(
             fmt,
             opts,
         )? {
-            staged.push((v.variant.clone(), f));
+            let name = f.file_name().ok_or_else(|| Error::input("export", format!("{}: no file name", f.display())))?;
+            let rel = PathBuf::from(&v.variant).join(name);
+            staged.push((f, rel));
         }
     }
-    let mut written = Vec::with_capacity(staged.len());
-    for (variant, f) in staged {
-        let dir = base.join(&variant);
-        std::fs::create_dir_all(&dir).map_err(|e| Error::io(&dir, e))?;
-        let name = f.file_name().ok_or_else(|| Error::input("export", format!("{}: no file name", f.display())))?;
-        let target = dir.join(name);
-        std::fs::rename(&f, &target).map_err(|e| Error::io(&target, e))?;
-        written.push(target);
+    let mut manifest = Manifest::load(base)?;
+    // Every target first: a file there is replaced only if terraplan wrote it and it is unchanged
+    // since (the manifest's size and hash); anything else stops the export before a file moves.
+    for (_, rel) in &staged {
+        let target = base.join(rel);
+        if let Some(dir) = target.parent()
+            && std::fs::symlink_metadata(dir).is_ok_and(|m| !m.is_dir())
+        {
+            return Err(not_ours(dir, "is not a folder"));
+        }
+        match std::fs::symlink_metadata(&target) {
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(Error::io(&target, e)),
+            Ok(m) if !m.is_file() => return Err(not_ours(&target, "exists and is not a file")),
+            Ok(_) if !manifest.holds(base, rel)? => {
+                return Err(not_ours(&target, "exists, and terraplan did not write it (or it was changed since)"));
+            }
+            Ok(_) => {}
+        }
     }
-    Ok(written)
+    // Then the moves: an earlier export's file goes into the staging folder, the new one takes its
+    // place; on an error every move is undone, so the folder is as it was.
+    let replaced = staging.path().join(".replaced");
+    let mut done: Vec<(PathBuf, Option<PathBuf>)> = Vec::with_capacity(staged.len());
+    let mut made_dirs: Vec<PathBuf> = Vec::new();
+    let moved = (|| -> Result<()> {
+        for (k, (f, rel)) in staged.iter().enumerate() {
+            let target = base.join(rel);
+            let dir = target.parent().unwrap_or(base);
+            if !dir.exists() {
+                std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+                made_dirs.push(dir.to_path_buf());
+            }
+            let old = if target.exists() {
+                std::fs::create_dir_all(&replaced).map_err(|e| Error::io(&replaced, e))?;
+                let keep = replaced.join(k.to_string());
+                std::fs::rename(&target, &keep).map_err(|e| Error::io(&target, e))?;
+                Some(keep)
+            } else {
+                None
+            };
+            if let Err(e) = std::fs::rename(f, &target) {
+                if let Some(keep) = &old {
+                    let _ = std::fs::rename(keep, &target);
+                }
+                return Err(Error::io(&target, e));
+            }
+            done.push((target, old));
+        }
+        Ok(())
+    })();
+    if let Err(e) = moved {
+        for (target, old) in done.iter().rev() {
+            let _ = std::fs::remove_file(target);
+            if let Some(keep) = old {
+                let _ = std::fs::rename(keep, target);
+            }
+        }
+        for dir in made_dirs.iter().rev() {
+            let _ = std::fs::remove_dir(dir);
+        }
+        return Err(e);
+    }
+    for (_, rel) in &staged {
+        manifest.record(base, rel)?;
+    }
+    manifest.save(base)?;
+    Ok(staged.iter().map(|(_, rel)| base.join(rel)).collect())
+}
+
+fn not_ours(path: &Path, what: &str) -> Error {
+    Error::input(
+        "export",
+        format!("{} {what}; nothing was exported: move it away, or export into another folder", path.display()),
+    )
+}
+
+/// The export files terraplan wrote into an export folder (`.terraplan-export.json` in it): each
+/// file's path under the folder, its size and FNV-1a hash, so that a later export replaces only
+/// those files, and only while they are as terraplan wrote them.
+#[derive(Debug, Default, serde::Serialize, Deserialize)]
+struct Manifest {
+    files: std::collections::BTreeMap<String, FileMark>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, Deserialize)]
+struct FileMark {
+    bytes: u64,
+    fnv1a64: u64,
+}
+
+const MANIFEST: &str = ".terraplan-export.json";
+
+impl Manifest {
+    fn load(base: &Path) -> Result<Manifest> {
+        let path = base.join(MANIFEST);
+        match std::fs::read_to_string(&path) {
+            Ok(text) => serde_json::from_str(&text).map_err(|e| {
+                Error::parse(&path, format!("not the export record terraplan writes ({e}); move it away"))
+            }),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Manifest::default()),
+            Err(e) => Err(Error::io(&path, e)),
+        }
+    }
+
+    fn key(rel: &Path) -> String {
+        rel.components().map(|c| c.as_os_str().to_string_lossy()).collect::<Vec<_>>().join("/")
+    }
+
+    /// Whether the file at `base/rel` is one this record holds, unchanged.
+    fn holds(&self, base: &Path, rel: &Path) -> Result<bool> {
+        let Some(mark) = self.files.get(&Self::key(rel)) else { return Ok(false) };
+        Ok(file_mark(&base.join(rel))? == *mark)
+    }
+
+    fn record(&mut self, base: &Path, rel: &Path) -> Result<()> {
+        let mark = file_mark(&base.join(rel))?;
+        self.files.insert(Self::key(rel), mark);
+        Ok(())
+    }
+
+    /// Written to a temporary file beside it, then renamed over it.
+    fn save(&self, base: &Path) -> Result<()> {
+        let path = base.join(MANIFEST);
+        let text = serde_json::to_string_pretty(self).map_err(|e| Error::parse(&path, e.to_string()))?;
+        let mut tmp =
+            tempfile::Builder::new().prefix(".terraplan-export-").tempfile_in(base).map_err(|e| Error::io(base, e))?;
+        std::io::Write::write_all(&mut tmp, text.as_bytes()).map_err(|e| Error::io(tmp.path(), e))?;
+        tmp.persist(&path).map_err(|e| Error::io(&path, e.error))?;
+        Ok(())
+    }
+}
+
+/// A file's size and 64-bit FNV-1a hash.
+fn file_mark(path: &Path) -> Result<FileMark> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in &bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    Ok(FileMark { bytes: bytes.len() as u64, fnv1a64: h })
 }
