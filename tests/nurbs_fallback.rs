@@ -246,3 +246,30 @@ fn a_huge_refit_budget_is_bounded() {
     assert_eq!(o.verified_removal_max_refits, 0);
     assert!(toml::from_str::<FitOptions>("verified_removal_max_refits = -1").is_err());
 }
+
+/// Death Valley's 3″ SRTM window read at 30 m (bilinear between samples 90 m apart, so creased
+/// every third node): Algorithm 3's net leaves 1,361 points above E = 2 m with room to grow. The
+/// guarantee's QP over them took its whole 10 s time limit to leave 184, and the net was then
+/// grown anyway; the grown net is now tried first, and it meets E with one QP round.
+#[test]
+fn a_guarantee_hopeless_on_algorithm_3s_net_is_left_for_the_grown_one() {
+    use terraplan::terrain::readers::{GeoWindow, ReadOptions, read_terrain};
+    let p = std::path::Path::new("../shared/data/srtm/N36W117_sub6.hgt");
+    if !p.exists() {
+        eprintln!("skipped: {} is absent (the shared real-data folder)", p.display());
+        return;
+    }
+    let window = GeoWindow { lat_min: 36.21593, lat_max: 36.24453, lon_min: -116.78569, lon_max: -116.74895 };
+    let g =
+        read_terrain(p, &ReadOptions { cell_m: Some(30.0), window: Some(window), ..Default::default() }).unwrap().grid;
+    let tol = 2.0;
+    let (s, r) = fit_grid(&g, &FitOptions { tolerance_m: tol, ..FitOptions::default() }).unwrap();
+    assert!(r.notes.iter().any(|n| n.contains("guarantee deferred")), "the case is not reproduced:\n{}", r.to_text());
+    assert!(r.notes.iter().any(|n| n.contains("the grown one is kept")), "{:?}", r.notes);
+    let q = r.guarantee.as_ref().expect("the guarantee ran on the grown net");
+    assert!(q.qp_solves <= 2, "{q:?}");
+    assert_eq!(r.unmet_count, 0, "{}", r.to_text());
+    let (worst, above) = raw_check(&s, &g, tol);
+    assert!(worst <= tol && above == 0, "max error {worst}, {above} above E");
+    assert!(4 * r.control_points <= g.len());
+}

@@ -276,6 +276,9 @@ struct Fit<'a> {
     exchanged: bool,
     /// The net (and its errors) before a knot placement handed to the guarantee with points above E.
     pre_placement: Option<(Net, Vec<f64>)>,
+    /// Points above E on Algorithm 3's net when the guarantee was left for the grown net (more
+    /// than [`GUARANTEE_MAX_POINTS_AT_CAP`] of them, with room to grow).
+    deferred: Option<usize>,
     notes: Vec<String>,
 }
 
@@ -333,6 +336,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
     };
     let mut guarantee = fit.guarantee(&mut net)?;
     let unmet = |g: &Option<GuaranteeReport>| g.as_ref().map_or(0, |g| g.unmet_count);
+    let deferred = fit.deferred.take();
     if let Some((pre, err)) = fit.pre_placement.take()
         && unmet(&guarantee) > 0
     {
@@ -345,7 +349,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         (net, fit.err) = (pre, err);
         guarantee = fit.guarantee(&mut net)?;
     }
-    if opts.method == FitMethod::Adaptive && fit.insertion.is_none() && unmet(&guarantee) > 0 {
+    if opts.method == FitMethod::Adaptive && fit.insertion.is_none() && deferred.unwrap_or(unmet(&guarantee)) > 0 {
         // Algorithm 3's net misses E somewhere (the cap kept the guarantee from inserting knots):
         // try the grown net too and keep the one that misses E at fewer points.
         let err = fit.err.clone();
@@ -354,7 +358,7 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         let verified = fit.verified.take();
         fit.spend(&mut net2)?;
         let guarantee2 = fit.guarantee(&mut net2)?;
-        let (a, b) = (unmet(&guarantee), unmet(&guarantee2));
+        let (a, b) = (deferred.unwrap_or(unmet(&guarantee)), unmet(&guarantee2));
         if b < a || (b == a && net2.n_u() * net2.n_v() < net.n_u() * net.n_v()) {
             fit.notes
                 .push(format!("Algorithm 3's net left {a} points above E, the grown one {b}: the grown one is kept"));
@@ -365,6 +369,11 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             fit.insertion = None;
             fit.verified = verified;
             fit.err = err;
+            if deferred.is_some() {
+                // the guarantee left for the grown net: on Algorithm 3's after all
+                fit.deferred = Some(0);
+                guarantee = fit.guarantee(&mut net)?;
+            }
         }
     }
     let surface =
@@ -411,6 +420,7 @@ impl<'a> Fit<'a> {
             verified: None,
             exchanged: false,
             pre_placement: None,
+            deferred: None,
             notes: Vec::new(),
         }
     }
@@ -869,6 +879,22 @@ impl<'a> Fit<'a> {
                 "guarantee skipped: {above} points above E with the net at the cap, more than \
                  {GUARANTEE_MAX_POINTS_AT_CAP}"
             ));
+            return Ok(None);
+        }
+        if self.opts.method == FitMethod::Adaptive
+            && self.insertion.is_none()
+            && self.deferred.is_none()
+            && above > GUARANTEE_MAX_POINTS_AT_CAP
+        {
+            // Algorithm 3's net this far from E, with room to grow: the grown net is tried first
+            // (an SRTM tile at 3″ resampled to 30 m, E = 2 m: 1,361 points above E, which the
+            // guarantee's QP took its whole 10 s to leave at 184, against 0.03 s for the grown
+            // net, within E after one round), and Algorithm 3's gets the guarantee only if kept.
+            self.notes.push(format!(
+                "guarantee deferred: {above} points above E on Algorithm 3's net, more than \
+                 {GUARANTEE_MAX_POINTS_AT_CAP}: the grown net is tried first"
+            ));
+            self.deferred = Some(above);
             return Ok(None);
         }
         let t = Instant::now();
