@@ -1844,8 +1844,7 @@ impl<'a> Colgen<'a> {
                 }
                 // the front's prizes rise with its lengths: its best label no longer than `lab`
                 // is the last of those; the ends of the front decide most groups at once
-                let (Some(first), Some(last)) = (g.front.first(), g.front.last()) else { continue };
-                if first.len > lab.len || last.prize < lab.prize {
+                if g.first_len > lab.len || g.last_prize < lab.prize {
                     continue;
                 }
                 let p = g.front.partition_point(|e| e.len <= lab.len);
@@ -1857,8 +1856,7 @@ impl<'a> Colgen<'a> {
         for g in groups.iter_mut() {
             if key & !g.mem == 0 {
                 // the new label dominates the longer, poorer labels of every group it is a subset of
-                let (Some(first), Some(last)) = (g.front.first(), g.front.last()) else { continue };
-                if last.len < lab.len || first.prize > lab.prize {
+                if g.last_len < lab.len || g.first_prize > lab.prize {
                     continue;
                 }
                 let bar = lab.prize - cuts.sum(cs & !g.cs);
@@ -1868,7 +1866,10 @@ impl<'a> Colgen<'a> {
                     dead[g.front[q].id as usize] = true;
                     q += 1;
                 }
-                g.front.drain(p..q);
+                if q > p {
+                    g.front.drain(p..q);
+                    g.ends();
+                }
             }
         }
         let id = arena.len() as u32;
@@ -1880,8 +1881,9 @@ impl<'a> Colgen<'a> {
                 let g = &mut groups[gi];
                 let p = g.front.partition_point(|e| e.len <= lab.len);
                 g.front.insert(p, entry);
+                g.ends();
             }
-            None => groups.push(Group { mem: key, cs, front: vec![entry] }),
+            None => groups.push(Group::new(key, cs, entry)),
         }
         heap.push(HeapItem(OrdF(lab.len), id));
     }
@@ -1989,7 +1991,30 @@ fn route_value(nodes: &[usize], pi_rows: &[f64], cuts: &Cuts, beta: &[f64]) -> f
 struct Group {
     mem: u32,
     cs: u64,
+    /// The front's ends, kept beside it (the dominance tests read them for every group at the
+    /// node, and most stop there): its first label's length and prize and its last label's, or
+    /// (∞, ∞, −∞, −∞) when the front is empty, which fails both tests as no front at all does.
+    first_len: f64,
+    first_prize: f64,
+    last_len: f64,
+    last_prize: f64,
     front: Vec<Entry>,
+}
+
+impl Group {
+    fn new(mem: u32, cs: u64, entry: Entry) -> Self {
+        let mut g =
+            Group { mem, cs, first_len: 0.0, first_prize: 0.0, last_len: 0.0, last_prize: 0.0, front: vec![entry] };
+        g.ends();
+        g
+    }
+
+    /// Sets the front's ends after a change of the front.
+    fn ends(&mut self) {
+        let inf = f64::INFINITY;
+        (self.first_len, self.first_prize) = self.front.first().map_or((inf, inf), |e| (e.len, e.prize));
+        (self.last_len, self.last_prize) = self.front.last().map_or((-inf, -inf), |e| (e.len, e.prize));
+    }
 }
 
 /// A label of a [`Group`]'s front, with its length and prize beside its arena index (the
@@ -2259,10 +2284,15 @@ impl Completion {
         }
         let neg = f64::NEG_INFINITY;
         let bonus = |a: usize, b: usize| if beta.is_empty() { 0.0 } else { beta[a * size + b] };
-        // best value, its next node (0: the depot), and the best value with another next node
-        let mut h = vec![neg; size * nb];
-        let mut next = vec![u32::MAX; size * nb];
-        let mut h2 = vec![neg; size * nb];
+        // best value, the best value with another next node, and the best's next node (0: the
+        // depot), side by side: the recursion reads all three of one cell at a time
+        #[derive(Clone, Copy)]
+        struct Cell {
+            h: f64,
+            h2: f64,
+            next: u32,
+        }
+        let mut cell = vec![Cell { h: neg, h2: neg, next: u32::MAX }; size * nb];
         for b in 0..nb {
             for j in 1..=n {
                 let (mut best, mut best_next, mut second) =
@@ -2272,9 +2302,9 @@ impl Completion {
                     if k == j || ck > b {
                         continue;
                     }
-                    let at = k * nb + b - ck;
+                    let at = cell[k * nb + b - ck];
                     // from k, not straight back to j when j is in k's ng-neighbourhood
-                    let cont = if next[at] == j as u32 && ng_pos[k * size + j] >= 0 { h2[at] } else { h[at] };
+                    let cont = if at.next == j as u32 && ng_pos[k * size + j] >= 0 { at.h2 } else { at.h };
                     let val = pi[k] + bonus(j, k) + cont;
                     if val > best {
                         second = best;
@@ -2284,12 +2314,10 @@ impl Completion {
                         second = val;
                     }
                 }
-                h[j * nb + b] = best;
-                next[j * nb + b] = best_next;
-                h2[j * nb + b] = second;
+                cell[j * nb + b] = Cell { h: best, h2: second, next: best_next };
             }
         }
-        Completion { valid: true, delta, buckets: nb, h }
+        Completion { valid: true, delta, buckets: nb, h: cell.iter().map(|x| x.h).collect() }
     }
 
     /// The bound at node j with `left` metres of route left (+∞ without a table).
