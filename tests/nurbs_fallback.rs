@@ -254,7 +254,7 @@ fn a_huge_refit_budget_is_bounded() {
 #[test]
 fn a_guarantee_hopeless_on_algorithm_3s_net_is_left_for_the_grown_one() {
     use terraplan::terrain::readers::{GeoWindow, ReadOptions, read_terrain};
-    let p = std::path::Path::new("../shared/data/srtm/N36W117_sub6.hgt");
+    let p = std::path::Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/srtm/N36W117_sub6.hgt"));
     if !p.exists() {
         eprintln!("skipped: {} is absent (the shared real-data folder)", p.display());
         return;

@@ -15,7 +15,8 @@ use crate::{Error, Result};
 pub const PLACEMENT_MAX_DENSITY: usize = 8;
 
 /// `adaptive`: the guarantee is skipped when the net is at its control cap (no knot can be inserted)
-/// and more than this many data points are above E.
+/// and more than this many data points are above E; on Algorithm 3's net with room to grow, it is
+/// deferred to the grown net, tried first (and runs on Algorithm 3's only if that is kept).
 pub const GUARANTEE_MAX_POINTS_AT_CAP: usize = 500;
 
 /// `adaptive`: removal that spends the bound refits at most this many data points in all per call
@@ -279,6 +280,8 @@ struct Fit<'a> {
     /// Points above E on Algorithm 3's net when the guarantee was left for the grown net (more
     /// than [`GUARANTEE_MAX_POINTS_AT_CAP`] of them, with room to grow).
     deferred: Option<usize>,
+    /// Set when Algorithm 3's net is kept after a deferral: its guarantee then runs.
+    defer_done: bool,
     notes: Vec<String>,
 }
 
@@ -336,7 +339,6 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
     };
     let mut guarantee = fit.guarantee(&mut net)?;
     let unmet = |g: &Option<GuaranteeReport>| g.as_ref().map_or(0, |g| g.unmet_count);
-    let deferred = fit.deferred.take();
     if let Some((pre, err)) = fit.pre_placement.take()
         && unmet(&guarantee) > 0
     {
@@ -349,16 +351,22 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         (net, fit.err) = (pre, err);
         guarantee = fit.guarantee(&mut net)?;
     }
+    let deferred = fit.deferred.take();
     if opts.method == FitMethod::Adaptive && fit.insertion.is_none() && deferred.unwrap_or(unmet(&guarantee)) > 0 {
         // Algorithm 3's net misses E somewhere (the cap kept the guarantee from inserting knots):
         // try the grown net too and keep the one that misses E at fewer points.
-        let err = fit.err.clone();
+        let (err, exchanged) = (fit.err.clone(), fit.exchanged);
         let grown = fit.grow()?;
         let (mut net2, placement2) = fit.final_passes(grown, 1)?;
         let verified = fit.verified.take();
         fit.spend(&mut net2)?;
         let guarantee2 = fit.guarantee(&mut net2)?;
-        let (a, b) = (deferred.unwrap_or(unmet(&guarantee)), unmet(&guarantee2));
+        // a guarantee skipped on the grown net (at its cap) met nothing: its points above E count
+        let b = match &guarantee2 {
+            Some(g) => g.unmet_count,
+            None => fit.err.iter().filter(|&&e| e > opts.tolerance_m).count(),
+        };
+        let a = deferred.unwrap_or(unmet(&guarantee));
         if b < a || (b == a && net2.n_u() * net2.n_v() < net.n_u() * net.n_v()) {
             fit.notes
                 .push(format!("Algorithm 3's net left {a} points above E, the grown one {b}: the grown one is kept"));
@@ -368,10 +376,10 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
                 .push(format!("Algorithm 3's net left {a} points above E, the grown one {b}: Algorithm 3's is kept"));
             fit.insertion = None;
             fit.verified = verified;
-            fit.err = err;
+            (fit.err, fit.exchanged) = (err, exchanged);
             if deferred.is_some() {
                 // the guarantee left for the grown net: on Algorithm 3's after all
-                fit.deferred = Some(0);
+                fit.defer_done = true;
                 guarantee = fit.guarantee(&mut net)?;
             }
         }
@@ -421,6 +429,7 @@ impl<'a> Fit<'a> {
             exchanged: false,
             pre_placement: None,
             deferred: None,
+            defer_done: false,
             notes: Vec::new(),
         }
     }
@@ -884,6 +893,7 @@ impl<'a> Fit<'a> {
         if self.opts.method == FitMethod::Adaptive
             && self.insertion.is_none()
             && self.deferred.is_none()
+            && !self.defer_done
             && above > GUARANTEE_MAX_POINTS_AT_CAP
         {
             // Algorithm 3's net this far from E, with room to grow: the grown net is tried first
