@@ -391,6 +391,12 @@ fn a_cloud_of_noise_only_is_refused_as_such() {
 /// (id, value) short keys, the directory's count from `count` (None: the keys given), and
 /// `null_pad` appending the null key (0, 0, 0, 0) that libLAS and laspy add.
 fn las_with_geokeys(path: &Path, keys: &[(u16, u16)], null_pad: bool, count: Option<u16>) {
+    las_with_geokeys_and_wkt(path, keys, null_pad, count, None)
+}
+
+/// [`las_with_geokeys`], with an OGC WKT VLR (record 2112) beside the keys, not flagged in the
+/// header (as LAS 1.2 writers leave it).
+fn las_with_geokeys_and_wkt(path: &Path, keys: &[(u16, u16)], null_pad: bool, count: Option<u16>, wkt: Option<&str>) {
     let mut words: Vec<u16> = vec![1, 1, 0, 0];
     for &(id, v) in keys {
         words.extend_from_slice(&[id, 0, 1, v]);
@@ -412,6 +418,14 @@ fn las_with_geokeys(path: &Path, keys: &[(u16, u16)], null_pad: bool, count: Opt
         description: String::new(),
         data: words.iter().flat_map(|w| w.to_le_bytes()).collect(),
     });
+    if let Some(wkt) = wkt {
+        b.vlrs.push(las::Vlr {
+            user_id: "LASF_Projection".into(),
+            record_id: 2112,
+            description: String::new(),
+            data: [wkt.as_bytes(), &[0]].concat(),
+        });
+    }
     let mut w = las::Writer::from_path(path, b.into_header().unwrap()).unwrap();
     for k in 0..400 {
         let (x, y) = (480_000.0 + 2.0 * (k % 20) as f64, 3_620_000.0 + 2.0 * (k / 20) as f64);
@@ -453,6 +467,17 @@ fn las_geokeys_padded_with_a_null_key_are_read_and_unreadable_ones_refused() {
         }
         Ok(t) => panic!("read with {:?}, notes {:?}", t.georef.is_some(), t.report.notes),
     }
+    // The same keys beside an unflagged WKT VLR: the WKT is read.
+    let p = dir.path().join("undefined_wkt.las");
+    let wkt = SpatialRef::from_epsg(32611).unwrap().to_wkt().unwrap();
+    las_with_geokeys_and_wkt(&p, &[(1024, 1), (3072, 32767), (3074, 32767)], true, None, Some(&wkt));
+    let t = read_terrain(&p, &opts).unwrap();
+    assert!(t.georef.is_some(), "{:?}", t.report.notes);
+    // Keys past a count of 0: refused, not read as local metres.
+    let p = dir.path().join("count0.las");
+    las_with_geokeys(&p, &utm, false, Some(0));
+    let e = read_terrain(&p, &opts).unwrap_err().to_string();
+    assert!(e.contains("count0.las") && e.contains("counts 0 keys") && e.contains("read.crs"), "{e}");
     // Only null keys: no CRS in the file (local metres, with the note), as before.
     let p = dir.path().join("nullonly.las");
     las_with_geokeys(&p, &[], true, None);

@@ -195,10 +195,14 @@ fn identify_epsg(srs: &SpatialRef) -> Option<u32> {
     }
 }
 
-/// The WKT 2 (2018) text of a spatial reference, as GDAL exports it.
 /// Metres per unit of the third axis of a WKT 2 CRS (its `LENGTHUNIT`, or the one given for the
-/// whole coordinate system after the axes), if one is given and positive.
+/// whole coordinate system after the axes), if one is given and positive. Of a `BOUNDCRS` (a CRS
+/// with a datum shift to WGS 84), the source CRS's axis.
 fn third_axis_unit_m(wkt: &str) -> Option<f64> {
+    let wkt = match (wkt.find("SOURCECRS["), wkt.find("TARGETCRS[")) {
+        (Some(a), Some(b)) if a < b => &wkt[a..b],
+        _ => wkt,
+    };
     let cs = &wkt[wkt.rfind("CS[")?..];
     let mut axes = cs.match_indices("AXIS[").map(|(i, _)| i);
     let third = &cs[axes.nth(2)?..];
@@ -211,6 +215,7 @@ fn third_axis_unit_m(wkt: &str) -> Option<f64> {
     factor[..end].trim().parse::<f64>().ok().filter(|u| *u > 0.0 && u.is_finite())
 }
 
+/// The WKT 2 (2018) text of a spatial reference, as GDAL exports it.
 fn wkt2(srs: &SpatialRef) -> std::result::Result<String, String> {
     let opt = CString::new("FORMAT=WKT2_2018").map_err(|e| e.to_string())?;
     let mut opts = [opt.as_ptr(), std::ptr::null()];

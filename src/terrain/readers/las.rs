@@ -109,20 +109,32 @@ fn geokey_tiff(dir: &[u8], doubles: Option<&[u8]>, ascii: Option<&[u8]>) -> Vec<
 /// A GeoKeyDirectory (`u16` little-endian: version, revision, minor revision, key count, then four
 /// `u16` per key) with its null keys (KeyID 0: libLAS and laspy pad the directory with one and count
 /// it, which makes GDAL refuse the whole directory) and any keys beyond the VLR's end left out, and
-/// the key count set to the keys kept; with that count. `None` when no key is left.
-fn real_geokeys(dir: &[u8]) -> Option<(Vec<u8>, usize)> {
+/// the key count set to the keys kept; with that count (the bytes as they are when nothing is to be
+/// left out, so SHORT values stored after the keys stay). `None` when no key is left; an error
+/// message when real keys lie beyond the count (a count of 0, say), which GDAL would not read.
+fn real_geokeys(dir: &[u8]) -> std::result::Result<Option<(Vec<u8>, usize)>, String> {
     let words: Vec<u16> = dir.chunks_exact(2).map(|w| u16::from_le_bytes([w[0], w[1]])).collect();
     let declared = usize::from(words[3]);
-    let keys: Vec<&[u16]> = words[4..].chunks_exact(4).take(declared).filter(|k| k[0] != 0).collect();
+    let present: Vec<&[u16]> = words[4..].chunks_exact(4).collect();
+    let keys: Vec<&[u16]> = present.iter().take(declared).copied().filter(|k| k[0] != 0).collect();
     if keys.is_empty() {
-        return None;
+        // keys past a count of 0 are read by no one: refuse rather than read local metres
+        let beyond = present.iter().skip(declared).filter(|k| k[0] != 0).count();
+        return if beyond > 0 && declared == 0 {
+            Err(format!("the GeoKeyDirectory counts 0 keys but holds {beyond}"))
+        } else {
+            Ok(None)
+        };
+    }
+    if keys.len() == declared && declared <= present.len() {
+        return Ok(Some((dir.to_vec(), declared)));
     }
     let mut out: Vec<u8> = words[..3].iter().flat_map(|w| w.to_le_bytes()).collect();
     out.extend_from_slice(&(keys.len() as u16).to_le_bytes());
     for k in &keys {
         out.extend(k.iter().flat_map(|w| w.to_le_bytes()));
     }
-    Some((out, keys.len()))
+    Ok(Some((out, keys.len())))
 }
 
 /// The CRS GDAL makes of a LAS file's GeoTIFF key VLRs; `Ok(None)` when there are none (null keys
@@ -138,7 +150,11 @@ fn crs_from_geokeys(header: &las::Header, path: &Path) -> Result<Option<Crs>> {
     if dir.len() < 8 {
         return Err(Error::parse(path, "the GeoKeyDirectory VLR is shorter than its header"));
     }
-    let Some((dir, keys)) = real_geokeys(dir) else { return Ok(None) };
+    let Some((dir, keys)) = real_geokeys(dir)
+        .map_err(|m| Error::parse(path, format!("{m}; give read.crs (EPSG:<code>, a PROJ string, WKT, or `local`)")))?
+    else {
+        return Ok(None);
+    };
     static COUNTER: AtomicU64 = AtomicU64::new(0);
     let name =
         format!("/vsimem/terraplan_geokeys_{}_{}.tif", std::process::id(), COUNTER.fetch_add(1, Ordering::Relaxed));
@@ -292,12 +308,12 @@ fn cloud_crs(header: &las::Header, path: &Path, opts: &ReadOptions, notes: &mut 
             let from_wkt = |w: &str| crs_from_wkt(w, path);
             let c = match (&wkt, header.has_wkt_crs()) {
                 (Some(w), true) => from_wkt(w)?,
-                _ => match crs_from_geokeys(&header, path)? {
-                    Some(c) => Some(c),
-                    None => match &wkt {
-                        Some(w) if !w.is_empty() => from_wkt(w)?,
-                        _ => None,
-                    },
+                // GeoKeys first; an unflagged WKT where they are absent or unreadable
+                _ => match (crs_from_geokeys(&header, path), &wkt) {
+                    (Ok(Some(c)), _) => Some(c),
+                    (Ok(None) | Err(_), Some(w)) if !w.is_empty() => from_wkt(w)?,
+                    (Ok(None), _) => None,
+                    (Err(e), _) => return Err(e),
                 },
             };
             if c.is_none() {
