@@ -187,6 +187,14 @@ fn fit_out_never_replaces_what_terraplan_did_not_write() {
     assert!(!o.status.success() && err.contains("report.md"), "{err}");
     assert_eq!(std::fs::read(ex.join("report.md")).unwrap(), b"my report");
     assert!(!ex.join("report.json").exists());
+    // a report.json that is not the example's, beside no report.md
+    let ex2 = dir.path().join("example2");
+    std::fs::create_dir(&ex2).unwrap();
+    std::fs::write(ex2.join("report.json"), b"{\"mine\": 1}").unwrap();
+    let o = exe().arg("fit").arg("--example").arg("--out").arg(&ex2).output().unwrap();
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("report.json"));
+    assert_eq!(std::fs::read(ex2.join("report.json")).unwrap(), b"{\"mine\": 1}");
+    assert!(!ex2.join("report.md").exists());
 }
 
 /// A whole large file (no `read.window`) for a small AOI is refused before the fit, with the

@@ -922,6 +922,8 @@ fn bad_saved_runs_are_refused_before_anything_is_written() {
         export_results_with(dir.path(), ExportFormat::Qgc, Some("minmax-vertical"), None, &ExportOptions::default())
             .unwrap_err();
     assert!(e.to_string().contains("routes_minmax-vertical.json"), "{e}");
+    // (the variants it did solve are listed)
+    assert!(e.to_string().contains("did not solve") && e.to_string().contains("minsum-normal"), "{e}");
     assert!(!dir.path().join("export").exists());
 }
 

@@ -279,6 +279,10 @@ pub const FIT_AOI_SHARE: f64 = 0.25;
 /// AOI's box with 1 km around it, in latitude/longitude.
 fn check_fit_size(cfg: &Config, grid: &GridCloud, aoi: &Rect, georef: Option<&GeoRef>) -> Result<()> {
     let TerrainConfig::File { read, .. } = &cfg.terrain else { return Ok(()) };
+    // nothing is fitted with the bicubic sampler, and a window needs a georeference
+    if cfg.surface == SurfaceKind::Bicubic || georef.is_none() {
+        return Ok(());
+    }
     let e = grid.extent();
     let share = (aoi.width() * aoi.height()) / (e.width() * e.height()).max(f64::MIN_POSITIVE);
     if read.window.is_some() || grid.len() <= FIT_POINTS_WITHOUT_WINDOW || share >= FIT_AOI_SHARE {
@@ -718,6 +722,13 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     let started = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0);
     let staging = Staging::new(&out)?;
     let dir = staging.path().to_path_buf();
+    // every error names the folder the user gave, not the staging one
+    run_staged(cfg, config_file, staging, started).map_err(|e| e.relocated(&dir, &out))
+}
+
+/// [`run`] into its staging folder, committed at the end.
+fn run_staged(cfg: &Config, config_file: &Path, staging: Staging, started: u64) -> Result<Summary> {
+    let dir = staging.path().to_path_buf();
     let mut timer = Timer(BTreeMap::new());
     let res = cfg.resolve()?;
 
@@ -829,7 +840,7 @@ pub fn run(cfg: &Config, config_file: &Path, out: Option<&Path>) -> Result<Summa
     };
     write_mission(&dir, &terrain, &planned)?;
     write_preview(&dir, &terrain, &planned, &area, fitted.errors.as_deref(), fitted.knots)?;
-    let summary = tables_plots_exports(cfg, &dir, summary, &mut timer).map_err(|e| e.relocated(&dir, &out))?;
+    let summary = tables_plots_exports(cfg, &dir, summary, &mut timer)?;
     staging.commit()?;
     Ok(summary)
 }

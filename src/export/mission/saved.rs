@@ -427,20 +427,26 @@ fn stage_and_move(
         if let Some(dir) = target.parent()
             && std::fs::symlink_metadata(dir).is_ok_and(|m| !m.is_dir())
         {
-            return Err(not_ours(dir, "is not a folder"));
+            return Err(not_ours(dir, "is not a folder (or is a symbolic link)"));
         }
         match std::fs::symlink_metadata(&target) {
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
             Err(e) => return Err(Error::io(&target, e)),
             Ok(m) if !m.is_file() => return Err(not_ours(&target, "exists and is not a file")),
             Ok(_) if !manifest.holds(base, rel)? => {
-                return Err(not_ours(&target, "exists, and terraplan did not write it (or it was changed since)"));
+                return Err(not_ours(
+                    &target,
+                    "exists, and terraplan did not write it, or it was changed since (or an export before \
+                     terraplan kept a record of its files wrote it)",
+                ));
             }
             Ok(_) => {}
         }
     }
     // Then the moves: an earlier export's file goes into the staging folder, the new one takes its
     // place; on an error every move is undone, so the folder is as it was.
+    // the record's marks from the staged files, so that nothing is read again after the moves
+    let marks: Vec<FileMark> = staged.iter().map(|(f, _)| file_mark(f)).collect::<Result<_>>()?;
     let replaced = staging.path().join(".replaced");
     let mut done: Vec<(PathBuf, Option<PathBuf>)> = Vec::with_capacity(staged.len());
     let mut made_dirs: Vec<PathBuf> = Vec::new();
@@ -468,7 +474,11 @@ fn stage_and_move(
             }
             done.push((target, old));
         }
-        Ok(())
+        // the record last: if it cannot be written, the moves are undone too
+        for ((_, rel), mark) in staged.iter().zip(&marks) {
+            manifest.files.insert(Manifest::key(rel), *mark);
+        }
+        manifest.save(base)
     })();
     if let Err(e) = moved {
         for (target, old) in done.iter().rev() {
@@ -482,10 +492,6 @@ fn stage_and_move(
         }
         return Err(e);
     }
-    for (_, rel) in &staged {
-        manifest.record(base, rel)?;
-    }
-    manifest.save(base)?;
     Ok(staged.iter().map(|(_, rel)| base.join(rel)).collect())
 }
 
@@ -531,13 +537,10 @@ impl Manifest {
     /// Whether the file at `base/rel` is one this record holds, unchanged.
     fn holds(&self, base: &Path, rel: &Path) -> Result<bool> {
         let Some(mark) = self.files.get(&Self::key(rel)) else { return Ok(false) };
-        Ok(file_mark(&base.join(rel))? == *mark)
-    }
-
-    fn record(&mut self, base: &Path, rel: &Path) -> Result<()> {
-        let mark = file_mark(&base.join(rel))?;
-        self.files.insert(Self::key(rel), mark);
-        Ok(())
+        let path = base.join(rel);
+        // the size first: a user's large file is not read through
+        let len = std::fs::metadata(&path).map_err(|e| Error::io(&path, e))?.len();
+        Ok(len == mark.bytes && file_mark(&path)? == *mark)
     }
 
     /// Written to a temporary file beside it, then renamed over it.
