@@ -338,6 +338,11 @@ impl Search {
                 }
                 Verdict::Fits { .. } | Verdict::Undecided { .. } => {
                     self.ceiling = self.ceiling.min(v);
+                    // the last master's duals bound z below v too (Farley), as in the bisection
+                    let now = Instant::now();
+                    let dual_deadline = now + deadline.saturating_duration_since(now) / 8;
+                    let (m, step) = (cg.inst.fleet.uavs as f64, o.resolution_rel * self.hi.abs().max(1.0));
+                    self.lo = self.lo.max(cg.dual_bisection(self.lo, v, m, step, dual_deadline));
                     return;
                 }
             }
