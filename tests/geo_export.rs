@@ -774,6 +774,23 @@ fn an_export_replaces_only_the_files_it_wrote_unchanged() {
     assert_eq!(first, again);
     assert_eq!(listing(&plans), ["uav1.plan", "uav2.plan"]);
     assert_eq!(listing(&out), [".terraplan-export.json", "minsum-normal"]);
+    // A plan with three UAVs, then with two again: the third UAV's file of the earlier plan goes
+    // (it was terraplan's and unchanged); the other formats' files stay.
+    write_routes(dir.path(), &[vec![1, 2, 6, 5], vec![9, 10, 3, 4], vec![8, 7, 11, 12]], "optimal", true);
+    export_results_with(dir.path(), ExportFormat::Qgc, None, Some(&out), &o).unwrap();
+    export_results_with(dir.path(), ExportFormat::Kml, None, Some(&out), &o).unwrap();
+    assert_eq!(
+        listing(&plans),
+        ["mission.kml", "uav1.kml", "uav1.plan", "uav2.kml", "uav2.plan", "uav3.kml", "uav3.plan"]
+    );
+    write_routes(dir.path(), &[vec![1, 2, 6, 5, 9, 10], vec![3, 4, 8, 7, 11, 12], vec![]], "optimal", true);
+    export_results_with(dir.path(), ExportFormat::Qgc, None, Some(&out), &o).unwrap();
+    assert_eq!(listing(&plans), ["mission.kml", "uav1.kml", "uav1.plan", "uav2.kml", "uav2.plan", "uav3.kml"]);
+    // ... but an edited one stays
+    std::fs::write(plans.join("uav3.kml"), "my edit").unwrap();
+    export_results_with(dir.path(), ExportFormat::Kml, None, Some(&out), &o).unwrap();
+    assert_eq!(std::fs::read_to_string(plans.join("uav3.kml")).unwrap(), "my edit");
+    std::fs::remove_file(plans.join("uav3.kml")).unwrap();
     // Edited since: refused, the edit kept.
     let edited = format!("{}\n// my edit", std::fs::read_to_string(plans.join("uav2.plan")).unwrap());
     std::fs::write(plans.join("uav2.plan"), &edited).unwrap();

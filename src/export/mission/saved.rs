@@ -443,6 +443,22 @@ fn stage_and_move(
             Ok(_) => {}
         }
     }
+    // An earlier export's files of the same format in the same variant folders that this one does
+    // not write (uav3.plan of a plan with three UAVs, beside a new one with two) would be missions of
+    // another plan: they go too, if terraplan wrote them and they are unchanged (else they stay).
+    let new_keys: BTreeSet<String> = staged.iter().map(|(_, rel)| Manifest::key(rel)).collect();
+    let kinds: BTreeSet<(String, String)> = staged.iter().map(|(_, rel)| kind_of(rel)).collect();
+    let mut stale: Vec<PathBuf> = Vec::new();
+    for key in manifest.files.keys() {
+        let rel = PathBuf::from(key);
+        if !new_keys.contains(key)
+            && kinds.contains(&kind_of(&rel))
+            && std::fs::symlink_metadata(base.join(&rel)).is_ok_and(|m| m.is_file())
+            && manifest.holds(base, &rel)?
+        {
+            stale.push(rel);
+        }
+    }
     // Then the moves: an earlier export's file goes into the staging folder, the new one takes its
     // place; on an error every move is undone, so the folder is as it was.
     // the record's marks from the staged files, so that nothing is read again after the moves
@@ -451,6 +467,15 @@ fn stage_and_move(
     let mut done: Vec<(PathBuf, Option<PathBuf>)> = Vec::with_capacity(staged.len());
     let mut made_dirs: Vec<PathBuf> = Vec::new();
     let moved = (|| -> Result<()> {
+        for (k, rel) in stale.iter().enumerate() {
+            let target = base.join(rel);
+            std::fs::create_dir_all(&replaced).map_err(|e| Error::io(&replaced, e))?;
+            let keep = replaced.join(format!("stale-{k}"));
+            std::fs::rename(&target, &keep).map_err(|e| Error::io(&target, e))?;
+            // undone as a replaced file: the (absent) target removed, the old one moved back
+            done.push((target, Some(keep)));
+            manifest.files.remove(&Manifest::key(rel));
+        }
         for (k, (f, rel)) in staged.iter().enumerate() {
             let target = base.join(rel);
             let dir = target.parent().unwrap_or(base);
@@ -493,6 +518,13 @@ fn stage_and_move(
         return Err(e);
     }
     Ok(staged.iter().map(|(_, rel)| base.join(rel)).collect())
+}
+
+/// A file's variant folder and extension: files of one export format in one variant.
+fn kind_of(rel: &Path) -> (String, String) {
+    let dir = rel.parent().map(|d| d.to_string_lossy().into_owned()).unwrap_or_default();
+    let ext = rel.extension().map(|e| e.to_string_lossy().into_owned()).unwrap_or_default();
+    (dir, ext)
 }
 
 fn not_ours(path: &Path, what: &str) -> Error {
