@@ -239,3 +239,58 @@ fn a_large_file_without_a_window_is_refused_with_the_window_to_give() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!err.contains("terrain.read.window") && err.contains("fitting a NURBS surface"), "{err}");
 }
+
+/// `report --out` and `bench routing --out` replace only their own files (they overwrote any);
+/// a take-off inside a no-fly zone is named as such (it was "no cell can be reached").
+#[test]
+fn report_and_bench_outputs_and_a_takeoff_in_a_zone_are_refused_by_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let mine = dir.path().join("mine.md");
+    std::fs::write(&mine, b"my notes").unwrap();
+    let o = exe().arg("report").arg("--results").arg(root().join("results")).arg("--out").arg(&mine).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("mine.md") && err.contains("not a report"), "{err}");
+    assert_eq!(std::fs::read(&mine).unwrap(), b"my notes");
+    let ours = dir.path().join("ours.md");
+    for _ in 0..2 {
+        let o =
+            exe().arg("report").arg("--results").arg(root().join("results")).arg("--out").arg(&ours).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    // bench routing: a user's CSV, and a user's file in the folder of per-solve files
+    let inst = root().join("results/bench/routing/grid10x10-s130-seed1-sd-like.instance.json");
+    let csv = dir.path().join("my.csv");
+    std::fs::write(&csv, b"precious,data").unwrap();
+    let bench = |out: &Path| {
+        exe()
+            .args(["bench", "routing"])
+            .arg(&inst)
+            .args(["--quick", "--only", "heuristic", "--out"])
+            .arg(out)
+            .output()
+            .unwrap()
+    };
+    let o = bench(&csv);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("my.csv") && err.contains("not a routing bench CSV"), "{err}");
+    assert_eq!(std::fs::read(&csv).unwrap(), b"precious,data");
+    let folder = dir.path().join("b");
+    std::fs::create_dir(&folder).unwrap();
+    std::fs::write(folder.join("notes.txt"), b"mine").unwrap();
+    let o = bench(&dir.path().join("b.csv"));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("notes.txt"), "{err}");
+    assert!(!dir.path().join("b.csv").exists());
+    let names: Vec<_> = std::fs::read_dir(&folder).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names, ["notes.txt"]);
+    // the take-off (quick's, at [320, 340]) inside a no-fly zone
+    let text = format!(
+        "{}\n[[no_fly]]\nname = \"tower\"\npolygon_local = [[300.0, 300.0], [360.0, 300.0], [360.0, 380.0], [300.0, 380.0]]\n",
+        quick_text()
+    );
+    let cfg = write_config(dir.path(), "zone.toml", &text);
+    let o = exe().arg("run").arg(&cfg).arg("--out").arg(dir.path().join("zone_out")).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("fleet.takeoff") && err.contains("tower"), "{err}");
+}

@@ -209,6 +209,15 @@ fn other_rows(csv: &Path) -> Vec<String> {
 
 /// Runs the benchmark and writes `out_csv` (see the module docs); `quick` uses small grids.
 pub fn run(out_csv: &Path, quick: bool) -> Result<()> {
+    // a file there is replaced only if it is this bench's CSV (its header)
+    if std::fs::symlink_metadata(out_csv).is_ok()
+        && !std::fs::read_to_string(out_csv).is_ok_and(|t| t.starts_with("scene,points,method,"))
+    {
+        return Err(Error::input(
+            "bench fit --out",
+            format!("{} exists and is not a fit bench CSV; move it away or give another path", out_csv.display()),
+        ));
+    }
     let dir = match out_csv.parent() {
         Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
         _ => Path::new(".").to_path_buf(),

@@ -160,6 +160,37 @@ pub fn load_or_generate(instances: &[PathBuf]) -> Result<Vec<Instance>> {
     }
 }
 
+/// Before any solve: `out_csv` is replaced (or appended to) only if it is a routing bench CSV (its
+/// header), and its folder of per-solve files (`out_csv` without the extension) may hold only such
+/// files (`.json`, `.log`); anything else of the user's there is named and left alone.
+fn check_outputs(out_csv: &Path, json_dir: &Path) -> Result<()> {
+    let refuse = |what: String| {
+        Err(Error::input("bench routing --out", format!("{what}; nothing was run: move it away or give another path")))
+    };
+    if let Ok(m) = std::fs::symlink_metadata(out_csv) {
+        if !m.is_file() {
+            return refuse(format!("{} is not a file", out_csv.display()));
+        }
+        if !std::fs::read_to_string(out_csv).is_ok_and(|t| t.starts_with("instance,")) {
+            return refuse(format!("{} exists and is not a routing bench CSV", out_csv.display()));
+        }
+    }
+    if let Ok(m) = std::fs::symlink_metadata(json_dir) {
+        if !m.is_dir() {
+            return refuse(format!("{} (the folder of per-solve files) is not a folder", json_dir.display()));
+        }
+        let entries = std::fs::read_dir(json_dir).map_err(|e| Error::io(json_dir, e))?;
+        for e in entries {
+            let e = e.map_err(|e| Error::io(json_dir, e))?;
+            let name = e.file_name().to_string_lossy().into_owned();
+            if !(e.path().is_file() && (name.ends_with(".json") || name.ends_with(".log"))) {
+                return refuse(format!("{} holds {name}, which this bench does not write", json_dir.display()));
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Runs `plan` on `insts`; with `append`, adds rows to an existing `out_csv` instead of starting
 /// a new one. Every solve starts from `base` (e.g. with `--set` overrides), then takes the run's
 /// time limit, formulation, start and min-sum bound share from `plan`.
@@ -171,6 +202,7 @@ pub fn run_plan(
     base: &SolverSettings,
 ) -> Result<()> {
     let json_dir = out_csv.with_extension("");
+    check_outputs(out_csv, &json_dir)?;
     let mut csv = match std::fs::read_to_string(out_csv) {
         Ok(old) if append && old.starts_with("instance,") => old,
         _ => format!("{}\n", COLUMNS.join(",")),

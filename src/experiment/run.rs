@@ -610,6 +610,23 @@ fn plan_stage(
     env: &Envelope,
 ) -> Result<Planned> {
     let (s, h, aoi) = (&cfg.safety, res.altitude_m, area.rect);
+    // the take-off in (or within the safety radius of) a no-fly zone: named here, not later as
+    // cells that cannot be reached
+    let takeoff = cfg.fleet.takeoff.unwrap_or([(aoi.x_min + aoi.x_max) / 2.0, (aoi.y_min + aoi.y_max) / 2.0]);
+    if let Some((name, _)) = zones.iter().find(|(_, z)| !z.segment_clear(takeoff, takeoff, s.safety_radius_m)) {
+        let whence = if cfg.fleet.takeoff.is_some() {
+            ""
+        } else {
+            " (not set: the default is the centre of the AOI; set fleet.takeoff = [x, y] in local metres)"
+        };
+        return Err(Error::input(
+            "fleet.takeoff",
+            format!(
+                "[{:.1}, {:.1}]{whence} is inside no-fly zone `{name}` or within safety.safety_radius_m = {} m of it",
+                takeoff[0], takeoff[1], s.safety_radius_m
+            ),
+        ));
+    }
     let cells = cell_grid(cfg, res, aoi)?;
     let left_out = area_cells(cfg, &cells, area, env.raw());
     let mut safe = BTreeMap::new();

@@ -208,17 +208,32 @@ fn geojson_rings(v: &Value) -> std::result::Result<(Vec<[f64; 2]>, Vec<Vec<[f64;
     let geom = match v["type"].as_str() {
         Some("FeatureCollection") => {
             let fs = v["features"].as_array().ok_or("FeatureCollection without features")?;
-            return fs
-                .iter()
-                .find_map(|f| geojson_rings(f).ok())
-                .ok_or_else(|| "no feature holds a Polygon or MultiPolygon".to_string());
+            let mut polys = Vec::new();
+            for f in fs {
+                match geojson_rings(f) {
+                    Ok(p) => polys.push(p),
+                    // a feature of several polygons is refused as a file of them is
+                    Err(e) if e.contains(ONE_A_FILE) => return Err(e),
+                    Err(_) => {}
+                }
+            }
+            if polys.len() > 1 {
+                return Err(more_than_one(polys.len()));
+            }
+            return polys.into_iter().next().ok_or_else(|| "no feature holds a Polygon or MultiPolygon".to_string());
         }
         Some("Feature") => &v["geometry"],
         _ => v,
     };
     let rings = match geom["type"].as_str() {
         Some("Polygon") => &geom["coordinates"],
-        Some("MultiPolygon") => &geom["coordinates"][0],
+        Some("MultiPolygon") => {
+            let parts = geom["coordinates"].as_array().map_or(0, Vec::len);
+            if parts > 1 {
+                return Err(more_than_one(parts));
+            }
+            &geom["coordinates"][0]
+        }
         Some(t) => return Err(format!("geometry type {t}: expected Polygon or MultiPolygon")),
         None => return Err("no geometry type".into()),
     };
@@ -239,7 +254,22 @@ fn geojson_rings(v: &Value) -> std::result::Result<(Vec<[f64; 2]>, Vec<Vec<[f64;
     Ok((outer, holes))
 }
 
+/// A file of several polygons: only one was read, and the others were dropped without a word (an
+/// AOI part not surveyed, or a no-fly zone flown through).
+fn more_than_one(n: usize) -> String {
+    format!(
+        "it holds {n} polygons, and {ONE_A_FILE}: split it (for no-fly zones, one [[no_fly]] entry per polygon; for \
+         the AOI, one run per area, or one polygon around them)"
+    )
+}
+
+const ONE_A_FILE: &str = "terraplan reads one polygon a file";
+
 fn kml_rings(text: &str) -> std::result::Result<(Vec<[f64; 2]>, Vec<Vec<[f64; 2]>>), String> {
+    let count = text.matches("<Polygon").count();
+    if count > 1 {
+        return Err(more_than_one(count));
+    }
     let start = text.find("<Polygon").ok_or("no <Polygon> element")?;
     let end = text[start..].find("</Polygon>").map(|e| start + e).ok_or("<Polygon> is not closed")?;
     let poly = &text[start..end];
@@ -325,6 +355,31 @@ mod tests {
         assert!(e.contains("no area"), "{e}");
         // a closed ring (first vertex repeated) is fine
         assert!(Polygon::new(vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 0.0]], vec![], "k").is_ok());
+    }
+
+    /// A file of several polygons was read as its first alone (an AOI part not surveyed, a no-fly
+    /// zone flown through): it is refused, with what to do.
+    #[test]
+    fn files_of_several_polygons_are_refused() {
+        let sq = |x: f64| serde_json::json!([[[x, 32.69], [x + 0.01, 32.69], [x + 0.01, 32.70], [x, 32.69]]]);
+        let multi = serde_json::json!({"type": "MultiPolygon", "coordinates": [sq(-117.25), sq(-117.27)]});
+        let two = serde_json::json!({"type": "FeatureCollection", "features": [
+            {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": sq(-117.25)}},
+            {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": sq(-117.27)}}]});
+        let feature = serde_json::json!({"type": "FeatureCollection", "features": [
+            {"type": "Feature", "geometry": multi.clone()}]});
+        for v in [multi, two, feature] {
+            let e = geojson_rings(&v).unwrap_err();
+            assert!(e.contains("2 polygons") && e.contains("[[no_fly]]"), "{e}");
+        }
+        let one = serde_json::json!({"type": "MultiPolygon", "coordinates": [sq(-117.25)]});
+        assert!(geojson_rings(&one).is_ok());
+        let ring = "<outerBoundaryIs><LinearRing><coordinates>-117.25,32.69 -117.24,32.69 -117.24,32.70 \
+                    -117.25,32.69</coordinates></LinearRing></outerBoundaryIs>";
+        let kml =
+            format!("<kml><MultiGeometry><Polygon>{ring}</Polygon><Polygon>{ring}</Polygon></MultiGeometry></kml>");
+        assert!(kml_rings(&kml).unwrap_err().contains("2 polygons"));
+        assert!(kml_rings(&format!("<kml><Polygon>{ring}</Polygon></kml>")).is_ok());
     }
 
     #[test]
