@@ -215,10 +215,25 @@ fn run() -> anyhow::Result<ExitCode> {
             no_presolve,
             set,
         } => {
+            let started = std::time::Instant::now();
             let mut inst = Instance::load_json(&instance)?;
             if let Some(m) = uavs {
                 inst.fleet.uavs = m;
             }
+            // the time limit is the command's wall clock: reading and checking the instance (its
+            // triangle inequality is O(n³): 6 s at 1,500 waypoints) comes out of it
+            let used = started.elapsed().as_secs_f64();
+            let time_limit = if used > 0.5 && time_limit.is_finite() {
+                let left = (time_limit - used).max(0.05 * time_limit).max(0.1);
+                eprintln!(
+                    "{}: reading and checking it took {used:.1} s of the {time_limit} s time limit; the solve gets \
+                     {left:.1} s",
+                    instance.display()
+                );
+                left
+            } else {
+                time_limit
+            };
             let settings = SolverSettings {
                 time_limit_s: time_limit,
                 mip_rel_gap: gap,

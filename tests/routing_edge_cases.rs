@@ -59,8 +59,19 @@ fn a_paper_model_too_large_for_the_time_left_is_not_started() {
     let inst = random_instance(60, 2000.0, 4, 1e5, 11).unwrap();
     let s = SolverSettings { time_limit_s: 0.3, formulation: Formulation::Paper, ..SolverSettings::default() };
     let r = solve(&inst, Objective::MinSum, &s).unwrap();
-    assert!(r.model.nonzeros as f64 > terraplan::routing::PAPER_SETUP_NNZ_PER_S * 0.3, "{:?}", r.model);
     assert_eq!(r.status, SolveStatus::TimeLimitWithIncumbent);
-    assert!(r.highs_status.as_deref().is_some_and(|h| h.starts_with("not started")), "{:?}", r.highs_status);
+    // built and not started, or (its size known from n and m beforehand) not even built
+    let h = r.highs_status.as_deref().unwrap_or_default();
+    assert!(h.starts_with("not started") || h.starts_with("not built"), "{h}");
+    if h.starts_with("not started") {
+        assert!(r.model.nonzeros as f64 > terraplan::routing::PAPER_SETUP_NNZ_PER_S * 0.3, "{:?}", r.model);
+    }
+    assert!(r.checked && r.objective_value.is_some());
+    // n = 300, m = 4: about 3.6 M nonzeros, far past what 0.3 s covers: never built (at n = 1,500 and
+    // m = 10 the build alone took 35 s and 9.7 GB)
+    let big = random_instance(300, 4000.0, 4, 1e6, 12).unwrap();
+    let r = solve(&big, Objective::MinSum, &s).unwrap();
+    let h = r.highs_status.as_deref().unwrap_or_default();
+    assert!(h.starts_with("not built") && r.model.nonzeros == 0, "{h} {:?}", r.model);
     assert!(r.checked && r.objective_value.is_some());
 }

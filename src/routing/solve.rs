@@ -184,6 +184,26 @@ pub fn solve(inst: &Instance, objective: Objective, settings: &SolverSettings) -
         bisection(inst, settings, &mut res, &lb, heur.as_ref(), edges, &clock)?;
         return Ok(finish(inst, res, lb, t0));
     }
+    // The paper model's size is known before it is built (about 10·m·n·(n + 1) nonzeros: 3.6 M at
+    // n = 300, m = 4; 225 M at n = 1,500, m = 10, whose build alone took 35 s and 9.7 GB): half of
+    // that already past the setup the time left covers, it is not built at all
+    let (n, m) = (inst.n() as f64, inst.fleet.uavs as f64);
+    let paper_nnz_low = 5.0 * m * n * (n + 1.0);
+    if matches!(settings.formulation, Formulation::Paper | Formulation::PaperSym)
+        && heur.is_some()
+        && paper_nnz_low > PAPER_SETUP_NNZ_PER_S * clock.left()
+    {
+        let left = clock.left();
+        heuristic_only(inst, &mut res, heur);
+        res.status = SolveStatus::TimeLimitWithIncumbent;
+        res.highs_status = Some(format!(
+            "not built: the paper model would have at least {paper_nnz_low:.0} nonzeros, about {:.0} s of HiGHS setup \
+             (at {PAPER_SETUP_NNZ_PER_S:e} a second), {left:.1} s were left; the two-index and two-commodity models use \
+             sparse edges",
+            paper_nnz_low / PAPER_SETUP_NNZ_PER_S
+        ));
+        return Ok(finish(inst, res, lb, t0));
+    }
     let (pb, built) = main_model(inst, objective, settings, &mut res, &lb, heur.as_ref(), edges, &clock)?;
     res.model = built.size;
     // The paper's three-index model ignores the sparse edge sets: at n = 300 it has 722,000
