@@ -37,7 +37,15 @@ pub fn write_json_compact<T: serde::Serialize + ?Sized>(path: &Path, value: &T) 
 /// Reads JSON from `path`; errors name the file.
 pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    serde_json::from_str(&text).map_err(|e| Error::parse(path, e.to_string()))
+    serde_json::from_str(&text).map_err(|e| {
+        // Python's json writes NaN and Infinity, which JSON has not
+        let hint = if ["NaN", "Infinity"].iter().any(|w| text.contains(w)) {
+            " (JSON has no NaN or Infinity, which Python's json module writes: give a number, or null where allowed)"
+        } else {
+            ""
+        };
+        Error::parse(path, format!("{e}{hint}"))
+    })
 }
 
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so a

@@ -215,6 +215,12 @@ fn run() -> anyhow::Result<ExitCode> {
             no_presolve,
             set,
         } => {
+            if let Some(l) = &log
+                && let Some(dir) = l.parent().filter(|d| !d.as_os_str().is_empty())
+                && !dir.is_dir()
+            {
+                bail!("--log {}: the folder {} does not exist; no log would be written", l.display(), dir.display());
+            }
             let started = std::time::Instant::now();
             let mut inst = Instance::load_json(&instance)?;
             if let Some(m) = uavs {

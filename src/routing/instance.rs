@@ -145,6 +145,15 @@ impl Instance {
         if self.waypoint_ids.len() != n {
             return Err(Error::input(what, format!("{} waypoint ids for {n} waypoints", self.waypoint_ids.len())));
         }
+        // the exports map route nodes to waypoints by id: a repeated one would put two nodes on
+        // one waypoint and leave another unflown
+        let mut seen = std::collections::HashSet::with_capacity(n);
+        if let Some(id) = self.waypoint_ids.iter().find(|id| !seen.insert(**id)) {
+            return Err(Error::input(
+                what,
+                format!("waypoint_ids: id {id} is given twice; every waypoint needs its own"),
+            ));
+        }
         if self.dist.size != n + 1 {
             return Err(Error::input(
                 what,
@@ -331,5 +340,20 @@ mod tests {
         bad.save_json(&p).unwrap();
         let e = Instance::load_json(&p).unwrap_err().to_string();
         assert!(e.contains("bad.json") && e.contains("triangle"), "{e}");
+    }
+
+    /// A waypoint id given twice (the exports map nodes to waypoints by id: two nodes would land on
+    /// one waypoint and another go unflown) is refused; NaN, which Python's json writes, is named.
+    #[test]
+    fn repeated_ids_and_nan_are_refused_by_name() {
+        let fleet = Fleet { uavs: 2, route_bound_m: 5000.0, speed_mps: 8.0 };
+        let pts = vec![[300.0, 0.0, 50.0], [300.0, 400.0, 50.0], [0.0, 400.0, 50.0]];
+        let e = Instance::new("t", [0.0, 0.0, 50.0], pts, vec![4, 7, 4], fleet).unwrap_err().to_string();
+        assert!(e.contains("waypoint_ids") && e.contains("id 4 is given twice"), "{e}");
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("nan.json");
+        std::fs::write(&p, r#"{"name": "x", "route_bound_m": NaN}"#).unwrap();
+        let e = Instance::load_json(&p).unwrap_err().to_string();
+        assert!(e.contains("nan.json") && e.contains("no NaN"), "{e}");
     }
 }
