@@ -101,6 +101,16 @@ impl Polygon {
                 ));
             }
         }
+        // a hole outside the outer ring takes nothing out of the area: most likely a ring in the
+        // wrong place (another polygon's, or lat/lon swapped)
+        for (k, h) in holes.iter().enumerate() {
+            if let Some(p) = h.iter().find(|p| !in_ring(&outer, p[0], p[1])) {
+                return Err(Error::input(
+                    key,
+                    format!("hole {}: vertex {p:?} lies outside the outer ring; a hole must lie inside it", k + 1),
+                ));
+            }
+        }
         Ok(Polygon { outer, holes })
     }
 
@@ -355,6 +365,13 @@ mod tests {
         assert!(e.contains("no area"), "{e}");
         // a closed ring (first vertex repeated) is fine
         assert!(Polygon::new(vec![[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 0.0]], vec![], "k").is_ok());
+        // a hole inside is fine; one outside, or across the outer ring, is refused
+        let sq = |x0: f64, y0: f64, s: f64| vec![[x0, y0], [x0 + s, y0], [x0 + s, y0 + s], [x0, y0 + s]];
+        assert!(Polygon::new(sq(0.0, 0.0, 10.0), vec![sq(2.0, 2.0, 3.0)], "aoi.holes").is_ok());
+        for hole in [sq(20.0, 20.0, 3.0), sq(8.0, 8.0, 5.0)] {
+            let e = Polygon::new(sq(0.0, 0.0, 10.0), vec![hole], "aoi.holes").unwrap_err().to_string();
+            assert!(e.contains("aoi.holes") && e.contains("hole 1") && e.contains("outside the outer ring"), "{e}");
+        }
     }
 
     /// A file of several polygons was read as its first alone (an AOI part not surveyed, a no-fly
