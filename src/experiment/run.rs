@@ -478,6 +478,18 @@ fn view_waypoints(
 /// The depot node at mission altitude above the take-off point (lifted to the clearance, or
 /// refused), whether it was lifted, and the raw ground at the take-off point.
 #[allow(clippy::type_complexity)]
+/// The take-off point (`fleet.takeoff`, else the AOI's centre) and, for messages, where it came
+/// from: a user who never set fleet.takeoff meets the default.
+fn takeoff_point(cfg: &Config, aoi: Rect) -> ([f64; 2], &'static str) {
+    match cfg.fleet.takeoff {
+        Some(t) => (t, ""),
+        None => (
+            [(aoi.x_min + aoi.x_max) / 2.0, (aoi.y_min + aoi.y_max) / 2.0],
+            " (not set: the default is the centre of the AOI; set fleet.takeoff = [x, y] in local metres)",
+        ),
+    }
+}
+
 fn place_depot(
     cfg: &Config,
     surface: &dyn Surface,
@@ -486,13 +498,7 @@ fn place_depot(
     env: &Envelope,
 ) -> Result<([f64; 3], Option<([f64; 3], [f64; 3])>, [f64; 3])> {
     let s = &cfg.safety;
-    let takeoff = cfg.fleet.takeoff.unwrap_or([(aoi.x_min + aoi.x_max) / 2.0, (aoi.y_min + aoi.y_max) / 2.0]);
-    // Name where the point came from: a user who never set fleet.takeoff meets the default.
-    let whence = if cfg.fleet.takeoff.is_some() {
-        ""
-    } else {
-        " (not set: the default is the centre of the AOI; set fleet.takeoff = [x, y] in local metres)"
-    };
+    let (takeoff, whence) = takeoff_point(cfg, aoi);
     let mut depot_node = depot(surface, takeoff, h)?;
     let g = env.raw().ground_at(takeoff[0], takeoff[1]).ok_or_else(|| {
         Error::input(
@@ -612,13 +618,8 @@ fn plan_stage(
     let (s, h, aoi) = (&cfg.safety, res.altitude_m, area.rect);
     // the take-off in (or within the safety radius of) a no-fly zone: named here, not later as
     // cells that cannot be reached
-    let takeoff = cfg.fleet.takeoff.unwrap_or([(aoi.x_min + aoi.x_max) / 2.0, (aoi.y_min + aoi.y_max) / 2.0]);
+    let (takeoff, whence) = takeoff_point(cfg, aoi);
     if let Some((name, _)) = zones.iter().find(|(_, z)| !z.segment_clear(takeoff, takeoff, s.safety_radius_m)) {
-        let whence = if cfg.fleet.takeoff.is_some() {
-            ""
-        } else {
-            " (not set: the default is the centre of the AOI; set fleet.takeoff = [x, y] in local metres)"
-        };
         return Err(Error::input(
             "fleet.takeoff",
             format!(

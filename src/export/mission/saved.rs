@@ -459,9 +459,9 @@ fn stage_and_move(
             stale.push(rel);
         }
     }
+    // The record's marks from the staged files, so that nothing is read again after the moves.
     // Then the moves: an earlier export's file goes into the staging folder, the new one takes its
     // place; on an error every move is undone, so the folder is as it was.
-    // the record's marks from the staged files, so that nothing is read again after the moves
     let marks: Vec<FileMark> = staged.iter().map(|(f, _)| file_mark(f)).collect::<Result<_>>()?;
     let replaced = staging.path().join(".replaced");
     let mut done: Vec<(PathBuf, Option<PathBuf>)> = Vec::with_capacity(staged.len());
