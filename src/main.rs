@@ -407,13 +407,13 @@ fn check(configs: Vec<PathBuf>, baselines: &Path, update: bool) -> anyhow::Resul
         let summary = experiment::run(&cfg, config, Some(&out))?;
         let path = baselines.join(format!("{}.json", cfg.name));
         if update {
-            Baseline::from_summary(&summary).save(&path)?;
+            Baseline::from_summary(&cfg, &summary).save(&path)?;
             println!("{}: baseline written to {}", cfg.name, path.display());
             continue;
         }
         let base = Baseline::load(&path)
             .with_context(|| format!("no baseline for {} (create it with `terraplan check --update`)", cfg.name))?;
-        let regressions = compare(&base, &summary);
+        let regressions = compare(&base, &cfg, &summary);
         if regressions.is_empty() {
             println!(
                 "{}: ok — {} variants within tolerance (gap +{:.2} points, objective +{:.2} %)",
