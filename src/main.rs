@@ -157,8 +157,8 @@ enum BenchCmd {
         /// Short time limits, for a smoke test.
         #[arg(long)]
         quick: bool,
-        /// Solver settings for every solve, as KEY=VALUE (see `solve --set`); the plan's time
-        /// limits, formulations and starts still apply.
+        /// Solver settings for every solve, as KEY=VALUE (see `solve --set`); the keys the plan
+        /// sets per run (time limits, formulation, start, min-sum bound share, log) are refused.
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
         /// Add rows to an existing CSV instead of starting a new one.
@@ -380,6 +380,29 @@ fn bench(which: BenchCmd) -> anyhow::Result<()> {
             println!("wrote {}", out.display());
         }
         BenchCmd::Routing { instances, out, quick, set, append, only } => {
+            // the plan sets these for each of its runs: a --set of one would be silently replaced
+            const PLAN_KEYS: [&str; 6] = [
+                "time_limit_s",
+                "minsum_bound_share",
+                "heuristic_time_limit_s",
+                "formulation",
+                "warm_start",
+                "log_file",
+            ];
+            for pair in &set {
+                let key = pair.split_once('=').map_or(pair.as_str(), |(k, _)| k).trim();
+                if PLAN_KEYS.contains(&key) {
+                    return Err(terraplan::Error::input(
+                        format!("--set {pair}"),
+                        format!(
+                            "`{key}` is set by the bench plan for each of its runs ({}); use --quick for short \
+                             limits, --only for formulations, or `terraplan solve` for one solve of your own settings",
+                            PLAN_KEYS.join(", ")
+                        ),
+                    )
+                    .into());
+                }
+            }
             let base = SolverSettings::default().with_overrides(&set)?;
             let insts = terraplan::bench::routing::load_or_generate(&instances)?;
             terraplan::bench::routing::run_plan(

@@ -283,6 +283,18 @@ fn report_and_bench_outputs_and_a_takeoff_in_a_zone_are_refused_by_name() {
     assert!(!dir.path().join("b.csv").exists());
     let names: Vec<_> = std::fs::read_dir(&folder).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert_eq!(names, ["notes.txt"]);
+    // a --set of a key the plan sets per run is refused (it was accepted and then replaced)
+    let o = exe()
+        .args(["bench", "routing"])
+        .arg(&inst)
+        .args(["--quick", "--set", "time_limit_s=5", "--out"])
+        .arg(dir.path().join("c.csv"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("time_limit_s=5") && err.contains("--quick"), "{err}");
+    assert!(!dir.path().join("c.csv").exists());
     // the take-off (quick's, at [320, 340]) inside a no-fly zone
     let text = format!(
         "{}\n[[no_fly]]\nname = \"tower\"\npolygon_local = [[300.0, 300.0], [360.0, 300.0], [360.0, 380.0], [300.0, 380.0]]\n",
