@@ -306,3 +306,25 @@ fn report_and_bench_outputs_and_a_takeoff_in_a_zone_are_refused_by_name() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("fleet.takeoff") && err.contains("tower"), "{err}");
 }
+
+/// A run whose every variant is infeasible, with exports configured, writes its results (the
+/// statuses and why are its answer) and says no mission files were written; it used to fail on
+/// the export, leaving nothing, which stopped a sweep at that point.
+#[test]
+fn a_run_with_nothing_to_fly_keeps_its_results_and_writes_no_mission_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = quick_text().replace("endurance_s = 600.0", "endurance_s = 250.0");
+    assert!(text.contains("formats = [\"qgc\", \"kml\"]"), "quick exports: the test needs them");
+    let cfg = write_config(dir.path(), "short.toml", &text);
+    let out = dir.path().join("short_out");
+    let o = exe().arg("run").arg(&cfg).arg("--out").arg(&out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("no variant has routes") && err.contains("infeasible"), "{err}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let variants = summary["variants"].as_array().unwrap();
+    assert_eq!(variants.len(), 4);
+    assert!(variants.iter().all(|v| v["status"].as_str().unwrap().starts_with("infeasible")), "{summary}");
+    assert!(!out.join("export").exists());
+}

@@ -884,8 +884,23 @@ fn tables_plots_exports(cfg: &Config, dir: &Path, summary: Summary, timer: &mut 
     super::plots::render_all(dir)?;
     let mut summary = summary;
     summary.timings_s.insert("plots".into(), t.elapsed().as_secs_f64());
-    for f in &cfg.export.formats {
-        export_results_with(dir, *f, None, None, &cfg.export.options)?;
+    if !cfg.export.formats.is_empty() && summary.variants.iter().all(|v| v.routes.is_empty()) {
+        // Nothing to fly: the results (statuses and why) are the run's answer, not an error.
+        eprintln!(
+            "[{}] warning: no variant has routes ({}): no {} files written",
+            cfg.name,
+            summary
+                .variants
+                .iter()
+                .map(|v| format!("{} {}", v.row.variant, v.row.status))
+                .collect::<Vec<_>>()
+                .join(", "),
+            cfg.export.formats.iter().map(|f| f.to_string()).collect::<Vec<_>>().join("/")
+        );
+    } else {
+        for f in &cfg.export.formats {
+            export_results_with(dir, *f, None, None, &cfg.export.options)?;
+        }
     }
     write_json(&dir.join("summary.json"), &summary)?;
     Ok(summary)

@@ -356,7 +356,7 @@ fn write_table(spec: &SweepSpec, points: &[Point], points_dir: &Path, out: &Path
                 point: p.id.clone(),
                 values: p.values.iter().map(|(_, v)| value_label(v)).collect(),
                 row: v.row.clone(),
-                total_time_s: times.iter().sum(),
+                total_time_s: times.iter().fold(0.0, |a, t| a + t), // (a sum of none is -0.0)
                 max_time_s: times.iter().cloned().fold(0.0, f64::max),
                 uavs_used: v.routes.iter().filter(|r| !r.waypoint_ids.is_empty()).count(),
                 waypoints: s.waypoints,
@@ -369,10 +369,11 @@ fn write_table(spec: &SweepSpec, points: &[Point], points_dir: &Path, out: &Path
         keys.join(",")
     );
     let opt = |v: Option<f64>| v.map(|x| format!("{x:.4}")).unwrap_or_default();
+    let opt3 = |used: usize, t: f64| if used == 0 { String::new() } else { format!("{t:.3}") };
     for r in &rows {
         let v = &r.row;
         csv.push_str(&format!(
-            "\"{}\",{},{},{},{},{},{},{},{:.3},{:.3},{},{},{}\n",
+            "\"{}\",{},{},{},{},{},{},{},{},{},{},{},{}\n",
             r.point,
             r.values.join(","),
             v.variant,
@@ -381,8 +382,9 @@ fn write_table(spec: &SweepSpec, points: &[Point], points_dir: &Path, out: &Path
             opt(v.bound),
             opt(v.gap),
             v.checked,
-            r.total_time_s,
-            r.max_time_s,
+            // no routes: no flight times (not zero)
+            opt3(r.uavs_used, r.total_time_s),
+            opt3(r.uavs_used, r.max_time_s),
             r.uavs_used,
             r.waypoints,
             v.seconds.map(|t| format!("{t:.2}")).unwrap_or_default()
