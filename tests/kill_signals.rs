@@ -136,3 +136,63 @@ fn sigterm_mid_run_keeps_the_previous_result() {
 fn sigint_mid_run_keeps_the_previous_result() {
     kill_mid_run("INT");
 }
+
+/// A signal to a sweep's process alone (not its group, as `kill PID` or a job scheduler sends)
+/// ends the point's child run too; it went on to its end, unowned.
+#[test]
+fn a_sweep_killed_alone_ends_its_child_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // a point slow enough to be running when the sweep is killed: 100 cells, 4 UAVs, a 0 gap (~40 s)
+    let mut t: toml::Table = config_text().parse().unwrap();
+    t["mission"].as_table_mut().unwrap().insert("altitude_m".into(), 60.0.into());
+    t["fleet"].as_table_mut().unwrap().insert("uavs".into(), 4.into());
+    t["fleet"].as_table_mut().unwrap().insert("endurance_s".into(), 1500.0.into());
+    t["solver"].as_table_mut().unwrap().insert("time_limit_s".into(), 30.0.into());
+    t["solver"].as_table_mut().unwrap().insert("mip_rel_gap".into(), 0.0.into());
+    std::fs::write(d.join("c.toml"), toml::to_string(&t).unwrap()).unwrap();
+    std::fs::write(
+        d.join("s.toml"),
+        "name = \"killed\"\nbase = \"c.toml\"\nparallel = 1\n[[parameter]]\nkey = \"fleet.speed_mps\"\nvalues = [8.0]\n",
+    )
+    .unwrap();
+    let mut sweep =
+        exe().args(["sweep", "s.toml"]).current_dir(d).stdout(Stdio::null()).stderr(Stdio::null()).spawn().unwrap();
+    let children = |pid: u32| -> Vec<u32> {
+        let mut out = Vec::new();
+        for task in std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten().flatten() {
+            if let Ok(s) = std::fs::read_to_string(task.path().join("children")) {
+                out.extend(s.split_whitespace().filter_map(|c| c.parse::<u32>().ok()));
+            }
+        }
+        out
+    };
+    let t0 = Instant::now();
+    let child = loop {
+        if let Some(&c) = children(sweep.id()).first() {
+            break c;
+        }
+        assert!(sweep.try_wait().unwrap().is_none(), "the sweep ended before its point started");
+        assert!(t0.elapsed() < Duration::from_secs(60), "no child run after 60 s");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    std::thread::sleep(Duration::from_millis(1500));
+    let alive = |pid: u32| {
+        std::fs::read_to_string(format!("/proc/{pid}/stat"))
+            .map(|s| s.rsplit_once(')').map(|(_, rest)| !rest.trim_start().starts_with('Z')).unwrap_or(false))
+            .unwrap_or(false)
+    };
+    assert!(alive(child), "the point's run ended by itself before the kill: make the point slower");
+    let k = Command::new("kill").arg("-TERM").arg(sweep.id().to_string()).status().unwrap();
+    assert!(k.success());
+    sweep.wait().unwrap();
+    let t1 = Instant::now();
+    while alive(child) && t1.elapsed() < Duration::from_secs(10) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let still = alive(child);
+    if still {
+        let _ = Command::new("kill").arg("-KILL").arg(child.to_string()).status();
+    }
+    assert!(!still, "the point's run {child} outlived its sweep by 10 s");
+}

@@ -311,6 +311,32 @@ fn run_points(spec: &SweepSpec, todo: Vec<(Point, PathBuf)>, exe: &Path, out: &P
     errors.into_inner().unwrap()
 }
 
+/// The child gets SIGTERM when the sweep ends, however it ends (a signal to the sweep alone, not
+/// its process group, left the point's `run` going): the killed run leaves its `--out` as it
+/// was, and the point runs again on the next call.
+fn end_with_parent(cmd: &mut Command) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::process::CommandExt;
+        // SAFETY: prctl and getppid are async-signal-safe; nothing else runs between fork and exec.
+        unsafe {
+            let parent = libc::getpid();
+            cmd.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // the sweep may have died before the prctl
+                if libc::getppid() != parent {
+                    return Err(std::io::Error::other("the sweep ended"));
+                }
+                Ok(())
+            });
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = cmd;
+}
+
 impl PointRunner<'_> {
     /// Runs one point into `points_dir/<id>`, its output in `out/logs/<id>.txt`; on success
     /// appends its line to `runs.jsonl` and advances the bar.
@@ -322,7 +348,10 @@ impl PointRunner<'_> {
         let status =
             std::fs::create_dir_all(out.join("logs")).and_then(|_| std::fs::File::create(&log_path)).and_then(|log| {
                 let err = log.try_clone()?;
-                Command::new(exe).arg("run").arg(cfg).arg("--out").arg(&dir).stdout(log).stderr(err).status()
+                let mut cmd = Command::new(exe);
+                cmd.arg("run").arg(cfg).arg("--out").arg(&dir).stdout(log).stderr(err);
+                end_with_parent(&mut cmd);
+                cmd.status()
             });
         match status {
             Ok(s) if s.success() => {
