@@ -549,16 +549,9 @@ fn export_cases() -> Vec<Case> {
 }
 
 fn misleading_messages() -> Vec<Case> {
-    let mut infeasible = tiny();
-    set(&mut infeasible, "fleet.endurance_s", Some("200.0"));
-    infeasible.insert("export".into(), toml::Value::Table("formats = [\"qgc\", \"kml\"]".parse().unwrap()));
+    // (an infeasible fleet with exports is a run's result, not a refusal: tests/cli.rs
+    // a_run_with_nothing_to_fly_keeps_its_results_and_writes_no_mission_files)
     vec![
-        run_config(
-            "an infeasible fleet with exports",
-            &toml::to_string(&infeasible).unwrap(),
-            2,
-            &["waypoint 0 (node 1)", "round trip", "out of reach"],
-        ),
         run_config(
             "an endurance spent on the climb",
             &with("fleet.endurance_s", Some("120.0")),

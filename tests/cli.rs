@@ -320,11 +320,60 @@ fn a_run_with_nothing_to_fly_keeps_its_results_and_writes_no_mission_files() {
     let o = exe().arg("run").arg(&cfg).arg("--out").arg(&out).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
-    assert!(err.contains("no variant has routes") && err.contains("infeasible"), "{err}");
+    assert!(err.contains("no mission files written") && err.contains("no variant has routes"), "{err}");
+    for why in ["infeasible", "waypoint 0 (node 1)", "round trip", "out of reach"] {
+        assert!(err.contains(why), "the warning says why: {why}: {err}");
+    }
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
     let variants = summary["variants"].as_array().unwrap();
     assert_eq!(variants.len(), 4);
     assert!(variants.iter().all(|v| v["status"].as_str().unwrap().starts_with("infeasible")), "{summary}");
     assert!(!out.join("export").exists());
+}
+
+/// A terrain file without a CRS: the KML is written (marked not georeferenced, for viewing), but
+/// a `.plan` or WPL mission, which has no room for that warning and would put the routes at the
+/// placeholder 1° N 1° E for a ground station, is refused, by `run` before any work and by
+/// `export`, naming terrain.read.crs.
+#[test]
+fn a_terrain_without_a_crs_gets_no_ground_station_mission() {
+    let dir = tempfile::tempdir().unwrap();
+    let asc = dir.path().join("flat.asc");
+    let mut text = String::from("ncols 61\nnrows 61\nxllcenter 0\nyllcenter 0\ncellsize 5\n");
+    for _ in 0..61 {
+        text.push_str(&vec!["10"; 61].join(" "));
+        text.push('\n');
+    }
+    std::fs::write(&asc, text).unwrap();
+    let config = |formats: &str| {
+        format!(
+            "name = \"flat\"\nvariants = [\"minsum-vertical\"]\nsurface = \"bicubic\"\n[terrain]\nsource = \
+             \"file\"\npath = \"{}\"\n[mission]\naltitude_m = 40.0\noverlap = 0.4\n[fleet]\nuavs = 2\nspeed_mps = \
+             8.0\nendurance_s = 1500.0\n[solver]\ntime_limit_s = 5.0\nthreads = 1\n[export]\nformats = [{formats}]\n",
+            asc.display()
+        )
+    };
+    let out = dir.path().join("out");
+    let cfg = write_config(dir.path(), "kml.toml", &config("\"kml\""));
+    let o = exe().arg("run").arg(&cfg).arg("--out").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let kml = std::fs::read_to_string(out.join("export/minsum-vertical/uav1.kml")).unwrap();
+    assert!(kml.contains("NOT GEOREFERENCED"), "the KML says so");
+    for format in ["qgc", "wpl"] {
+        let o = exe().arg("export").arg(&out).args(["--format", format]).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(err.contains("--format") && err.contains("flat.asc") && err.contains("terrain.read.crs"), "{err}");
+    }
+    let files: Vec<_> =
+        std::fs::read_dir(out.join("export/minsum-vertical")).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert!(files.iter().all(|f| !f.to_string_lossy().ends_with(".plan")), "{files:?}");
+    let cfg = write_config(dir.path(), "plan.toml", &config("\"kml\", \"qgc\""));
+    let o = exe().arg("run").arg(&cfg).arg("--out").arg(dir.path().join("plan_out")).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("export.formats") && err.contains("terrain.read.crs"), "{err}");
+    assert!(!err.contains("solving") && !err.contains("time limit"), "refused before the solve: {err}");
+    assert!(!dir.path().join("plan_out").exists());
 }

@@ -751,6 +751,11 @@ fn run_staged(cfg: &Config, config_file: &Path, staging: Staging, started: u64) 
     let res = cfg.resolve()?;
 
     let terrain = timer.time("terrain", || load_terrain(cfg))?;
+    if let (None, Some(r)) = (&terrain.georef, &terrain.read_report) {
+        for f in &cfg.export.formats {
+            crate::export::mission::refuse_unreferenced_mission(*f, "export.formats", &r.path)?;
+        }
+    }
     let grid = &terrain.grid;
     let inset = cfg.safety.safety_radius_m + grid.dx.hypot(grid.dy);
     // the AOI before the fit (the model spans the grid's extent): a mistake in it, or a fit far
@@ -884,22 +889,18 @@ fn tables_plots_exports(cfg: &Config, dir: &Path, summary: Summary, timer: &mut 
     super::plots::render_all(dir)?;
     let mut summary = summary;
     summary.timings_s.insert("plots".into(), t.elapsed().as_secs_f64());
-    if !cfg.export.formats.is_empty() && summary.variants.iter().all(|v| v.routes.is_empty()) {
-        // Nothing to fly: the results (statuses and why) are the run's answer, not an error.
-        eprintln!(
-            "[{}] warning: no variant has routes ({}): no {} files written",
-            cfg.name,
-            summary
-                .variants
-                .iter()
-                .map(|v| format!("{} {}", v.row.variant, v.row.status))
-                .collect::<Vec<_>>()
-                .join(", "),
-            cfg.export.formats.iter().map(|f| f.to_string()).collect::<Vec<_>>().join("/")
-        );
-    } else {
-        for f in &cfg.export.formats {
-            export_results_with(dir, *f, None, None, &cfg.export.options)?;
+    let nothing_to_fly = summary.variants.iter().all(|v| v.routes.is_empty());
+    for f in &cfg.export.formats {
+        match export_results_with(dir, *f, None, None, &cfg.export.options) {
+            // Nothing to fly: the results (the statuses and why) are the run's answer, as they
+            // are without exports (a sweep point past the fleet's reach is a result, not a failure).
+            Err(e) if nothing_to_fly => {
+                eprintln!("[{}] warning: no mission files written: {e}", cfg.name);
+                break;
+            }
+            r => {
+                r?;
+            }
         }
     }
     write_json(&dir.join("summary.json"), &summary)?;

@@ -121,6 +121,26 @@ impl ExportFormat {
     }
 }
 
+/// A ground-station mission (`.plan`, WPL) of a terrain file without a CRS is refused: its routes
+/// have no place on the globe, and these formats have no room for the warning the KML and
+/// GeoJSON carry, so a ground station would show and fly them at the placeholder 1° N 1° E.
+/// `key` names the setting (`export.formats`, `--format`); `file` the terrain file.
+pub fn refuse_unreferenced_mission(fmt: ExportFormat, key: &str, file: &std::path::Path) -> Result<()> {
+    if matches!(fmt, ExportFormat::Qgc | ExportFormat::Wpl) {
+        return Err(Error::input(
+            key,
+            format!(
+                "{fmt}: {} has no CRS, so its routes have no place on the globe, and a .{} file would put them at the \
+                 placeholder 1° N 1° E for a ground station to fly; give the file's CRS as terrain.read.crs (e.g. \
+                 \"EPSG:32611\") and run again. kml and geojson are written for viewing, marked not georeferenced",
+                file.display(),
+                fmt.extension()
+            ),
+        ));
+    }
+    Ok(())
+}
+
 impl std::fmt::Display for ExportFormat {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.as_str())

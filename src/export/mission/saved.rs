@@ -370,6 +370,9 @@ pub fn export_saved_run(
         opts.cruise_speed_mps = Some(planned_speed(results)?);
     }
     // No georeference: synthetic terrain, or a terrain file without a CRS (it has a read report).
+    if let (None, Some(r)) = (&mission.georef, &mission.read_report) {
+        super::refuse_unreferenced_mission(fmt, "--format", &r.path)?;
+    }
     let georef = mission.georef.clone().unwrap_or_else(|| {
         if mission.read_report.is_some() { GeoRef::unreferenced_default() } else { GeoRef::synthetic_default() }
     });
