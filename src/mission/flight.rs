@@ -210,6 +210,84 @@ pub fn check_waypoints(env: &Envelope, wps: &[Waypoint], h_m: f64, s: &SafetySet
     Ok(out)
 }
 
+/// Closes the row-major `n1`² lengths `len` under shortest paths (Floyd–Warshall) and returns the
+/// next hop of each pair's path (`j` itself for a direct leg). A path via k replaces a length
+/// only when shorter by more than a relative 1e-12, so that direct legs stay direct on ties.
+///
+/// Blocked by rounds of [`FW_BLOCK`] values of k, so that the matrix (136 MB at 2,900 nodes) is
+/// streamed once per block rather than once per k: first the block's own rows are relaxed over
+/// each of its k in turn, then every other row (in parallel) over the block's k, its columns of
+/// the block first. A row may be relaxed with values already shorter than the plain loop's at
+/// that step; each is the length of a real path, so the closure is the same shortest paths (up
+/// to rounding). Next hops are `u32` (half the traffic of `usize`).
+fn closure_with_next_hops(len: &mut [f64], n1: usize) -> Vec<u32> {
+    use rayon::prelude::*;
+    assert!(n1 < u32::MAX as usize && len.len() == n1 * n1);
+    let mut next: Vec<u32> = (0..n1 * n1).map(|k| (k % n1) as u32).collect();
+    // one row relaxed via k (with the row of k given): the plain loop's step, branch-free
+    #[inline(always)]
+    fn relax(li: &mut [f64], ni: &mut [u32], k: usize, row_k: &[f64]) {
+        let (dik, nik) = (li[k], ni[k]);
+        if !dik.is_finite() {
+            return;
+        }
+        for ((l, nx), &dkj) in li.iter_mut().zip(ni.iter_mut()).zip(row_k) {
+            let via = dik + dkj;
+            let better = via < *l * (1.0 - 1e-12);
+            *l = if better { via } else { *l };
+            *nx = if better { nik } else { *nx };
+        }
+    }
+    let mut block_rows = vec![0.0; FW_BLOCK * n1];
+    for k0 in (0..n1).step_by(FW_BLOCK) {
+        let k1 = (k0 + FW_BLOCK).min(n1);
+        // the block's rows over each of its k in turn (row k is then relaxed over k' < k)
+        for k in k0..k1 {
+            let row_k = len[k * n1..(k + 1) * n1].to_vec();
+            for i in k0..k1 {
+                let (li, ni) = (&mut len[i * n1..(i + 1) * n1], &mut next[i * n1..(i + 1) * n1]);
+                relax(li, ni, k, &row_k);
+            }
+        }
+        block_rows[..(k1 - k0) * n1].copy_from_slice(&len[k0 * n1..k1 * n1]);
+        let rows = &block_rows;
+        // every other row over the block's k: first its columns k0..k1 (each d[i][k] then
+        // relaxed over the block's other k before it is used), then all of it
+        len.par_chunks_mut(n1).zip(next.par_chunks_mut(n1)).enumerate().with_min_len(16).for_each(|(i, (li, ni))| {
+            if (k0..k1).contains(&i) {
+                return;
+            }
+            for k in k0..k1 {
+                let row_k = &rows[(k - k0) * n1..(k - k0 + 1) * n1];
+                relax_part(li, ni, k, row_k, k0, k1);
+            }
+            for k in k0..k1 {
+                relax(li, ni, k, &rows[(k - k0) * n1..(k - k0 + 1) * n1]);
+            }
+        });
+    }
+    next
+}
+
+/// [`closure_with_next_hops`]'s step on the columns `c0..c1` of a row only.
+#[inline(always)]
+fn relax_part(li: &mut [f64], ni: &mut [u32], k: usize, row_k: &[f64], c0: usize, c1: usize) {
+    let (dik, nik) = (li[k], ni[k]);
+    if !dik.is_finite() {
+        return;
+    }
+    for j in c0..c1 {
+        let via = dik + row_k[j];
+        if via < li[j] * (1.0 - 1e-12) {
+            li[j] = via;
+            ni[j] = nik;
+        }
+    }
+}
+
+/// Values of k per round of [`closure_with_next_hops`].
+const FW_BLOCK: usize = 64;
+
 /// Every leg between nodes 0..=n (0 = depot) as it will be flown, and the metric closure of
 /// their lengths.
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -284,31 +362,16 @@ impl LegPlan {
             }
         }
         // Floyd–Warshall with next hops: flying i → j over k (without a capture) is a real path.
-        let mut next: Vec<usize> = (0..n1 * n1).map(|k| k % n1).collect();
-        for k in 0..n1 {
-            for i in 0..n1 {
-                let dik = len[i * n1 + k];
-                if !dik.is_finite() {
-                    continue;
-                }
-                for j in 0..n1 {
-                    let via = dik + len[k * n1 + j];
-                    if via < len[i * n1 + j] * (1.0 - 1e-12) {
-                        len[i * n1 + j] = via;
-                        next[i * n1 + j] = next[i * n1 + k];
-                    }
-                }
-            }
-        }
+        let next = closure_with_next_hops(&mut len, n1);
         let mut detours = Vec::new();
         for i in 0..n1 {
             for j in i + 1..n1 {
-                if len[i * n1 + j].is_finite() && next[i * n1 + j] != j {
+                if len[i * n1 + j].is_finite() && next[i * n1 + j] as usize != j {
                     let mut chain = Vec::new();
-                    let mut u = next[i * n1 + j];
+                    let mut u = next[i * n1 + j] as usize;
                     while u != j && chain.len() <= n1 {
                         chain.push(u);
-                        u = next[u * n1 + j];
+                        u = next[u * n1 + j] as usize;
                     }
                     detours.push((i, j, chain));
                 }
@@ -551,6 +614,70 @@ mod tests {
             (0..ny).flat_map(|_| (0..nx).map(move |i| if (148..=152).contains(&i) { 120.0 } else { 0.0 })).collect();
         let g = GridCloud::new(nx, ny, 0.0, 0.0, d, d, z).unwrap();
         RawTerrain::new(&g, &vec![true; g.len()], None).unwrap()
+    }
+
+    /// The blocked closure against the plain Floyd–Warshall loop on random non-metric matrices
+    /// (points in the plane, legs raised up to 3× their straight line, some forbidden), across
+    /// several blocks: the same lengths to 1e-12, and every next-hop path is a real path of
+    /// direct legs, without a loop, whose length is the closed length.
+    #[test]
+    fn the_blocked_closure_is_the_plain_one() {
+        use rand::{RngExt, SeedableRng};
+        for (seed, n1) in [(1u64, 7usize), (2, 64), (3, 65), (4, 150), (5, 200)] {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+            let pts: Vec<[f64; 2]> =
+                (0..n1).map(|_| [rng.random::<f64>() * 1000.0, rng.random::<f64>() * 1000.0]).collect();
+            let mut direct = vec![0.0; n1 * n1];
+            for i in 0..n1 {
+                for j in i + 1..n1 {
+                    let e = (pts[i][0] - pts[j][0]).hypot(pts[i][1] - pts[j][1]);
+                    let r: f64 = rng.random();
+                    let v = if r < 0.05 {
+                        f64::INFINITY
+                    } else if r < 0.5 {
+                        e * (1.0 + 2.0 * rng.random::<f64>())
+                    } else {
+                        e
+                    };
+                    direct[i * n1 + j] = v;
+                    direct[j * n1 + i] = v;
+                }
+            }
+            let mut plain = direct.clone();
+            for k in 0..n1 {
+                for i in 0..n1 {
+                    for j in 0..n1 {
+                        let via = plain[i * n1 + k] + plain[k * n1 + j];
+                        if via < plain[i * n1 + j] * (1.0 - 1e-12) {
+                            plain[i * n1 + j] = via;
+                        }
+                    }
+                }
+            }
+            let mut len = direct.clone();
+            let next = closure_with_next_hops(&mut len, n1);
+            let mut detours = 0;
+            for i in 0..n1 {
+                for j in 0..n1 {
+                    let (a, b) = (len[i * n1 + j], plain[i * n1 + j]);
+                    assert!(a == b || (a - b).abs() <= 1e-12 * b, "n1 {n1}: d[{i}][{j}] {a} vs plain {b}");
+                    if i == j || !a.is_finite() {
+                        continue;
+                    }
+                    let (mut u, mut walked, mut hops) = (i, 0.0, 0);
+                    while u != j {
+                        let v = next[u * n1 + j] as usize;
+                        walked += direct[u * n1 + v];
+                        u = v;
+                        hops += 1;
+                        assert!(hops <= n1, "n1 {n1}: the path {i} → {j} loops");
+                    }
+                    detours += usize::from(hops > 1);
+                    assert!((walked - a).abs() <= 1e-9 * a, "n1 {n1}: path {i} → {j} walks {walked}, closed {a}");
+                }
+            }
+            assert!(n1 < 64 || detours > n1, "n1 {n1}: only {detours} detours: the test has no teeth");
+        }
     }
 
     #[test]
