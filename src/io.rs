@@ -6,9 +6,9 @@
 //! is ever deleted or renamed**:
 //! - a file in the way of the output folder is refused;
 //! - an existing folder is replaced only when it is a terraplan result: it holds the marker
-//!   [`MARKER`] that lists every file terraplan wrote into it (or, for results written before the
-//!   marker existed, a `summary.json` and only names terraplan writes), and nothing else; any
-//!   other file in it, and any empty folder the marker does not list, is named in the refusal;
+//!   [`MARKER`] that lists every file terraplan wrote into it, and nothing else; any other file
+//!   in it, and any empty folder the marker does not list, is named in the refusal (a folder
+//!   without the marker is never replaced, whatever its files are called);
 //! - an existing empty folder is filled in place;
 //! - two runs into one folder exclude each other with a lock file (`.NAME.lock`, flock,
 //!   removed when the run ends);
@@ -74,28 +74,6 @@ pub const MARKER: &str = ".terraplan-result";
 /// The marker of a staging or swap folder, holding the PID of the process that made it.
 const STAGING_MARKER: &str = ".terraplan-staging";
 
-/// Top-level names a result folder written before [`MARKER`] existed may hold.
-fn legacy_name(name: &str) -> bool {
-    const EXACT: &[&str] = &[
-        "summary.json",
-        "config.toml",
-        "fit_report.json",
-        "fit_report.txt",
-        "surface.json",
-        "mission.json",
-        "terrain_preview.json",
-        "logs",
-        "plots",
-        "export",
-        "table_times.csv",
-        "table_times.md",
-        "table_times.tex",
-        "README.md",
-    ];
-    const PREFIX: &[&str] = &["waypoints_", "instance_", "routes_", "flight_", "table_"];
-    EXACT.contains(&name) || PREFIX.iter().any(|p| name.starts_with(p))
-}
-
 /// Every file under `dir`, relative, sorted.
 fn list_files(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
@@ -153,21 +131,20 @@ fn foreign_files(dir: &Path) -> Result<Vec<PathBuf>> {
             .filter(|f| !ours.contains(f))
             .collect());
     }
-    if !dir.join("summary.json").is_file() {
-        return Ok(files.into_iter().chain(empty).collect());
-    }
-    Ok(files
-        .into_iter()
-        .filter(|f| {
-            let top = f.components().next().map(|c| c.as_os_str().to_string_lossy().into_owned()).unwrap_or_default();
-            !legacy_name(&top)
-        })
-        .chain(empty)
-        .collect())
+    // No marker: nothing in it is known to be terraplan's. (A `summary.json` and names like
+    // terraplan's were once taken as a result from before the marker: a user's folder of that
+    // shape was deleted.)
+    Ok(files.into_iter().chain(empty).collect())
 }
 
+/// Whether process `pid` is running: a zombie (killed, not yet reaped: in a container whose
+/// init does not reap, for ever) is not.
 fn pid_alive(pid: u32) -> bool {
-    Path::new(&format!("/proc/{pid}")).exists()
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // the state follows the command name's closing parenthesis
+        Ok(stat) => stat.rsplit_once(')').is_none_or(|(_, rest)| !rest.trim_start().starts_with(['Z', 'X'])),
+        Err(_) => Path::new(&format!("/proc/{pid}")).exists(),
+    }
 }
 
 /// The PID in a staging/swap folder's marker, if it is one of ours.
@@ -293,7 +270,34 @@ impl Staging {
         for e in rd.flatten() {
             let f = e.file_name().to_string_lossy().into_owned();
             let p = e.path();
-            let Some(pid) = staging_pid(&p) else { continue };
+            let pid = match staging_pid(&p) {
+                Some(pid) => pid,
+                None => {
+                    // One of our names without its staging marker: a run killed between making
+                    // the folder and marking it (empty), or in its commit (a whole result, every
+                    // file in its list). Anything else under such a name is left alone.
+                    let Some(pid) = [&partial, &old]
+                        .iter()
+                        .find_map(|pre| f.strip_prefix(pre.as_str()).and_then(|n| n.parse::<u32>().ok()))
+                    else {
+                        continue;
+                    };
+                    if !e.file_type().is_ok_and(|t| t.is_dir()) {
+                        continue;
+                    }
+                    let empty = std::fs::read_dir(&p).is_ok_and(|mut d| d.next().is_none());
+                    let whole = p.join(MARKER).is_file() && foreign_files(&p).is_ok_and(|v| v.is_empty());
+                    if !(empty || whole) || pid == std::process::id() || pid_alive(pid) {
+                        continue;
+                    }
+                    if f.starts_with(&old) && whole && !target.exists() {
+                        std::fs::rename(&p, target).map_err(|e| Error::io(target, e))?;
+                    } else {
+                        std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+                    }
+                    continue;
+                }
+            };
             if pid == std::process::id() || pid_alive(pid) {
                 continue;
             }
@@ -319,11 +323,14 @@ impl Staging {
     /// Writes the marker listing every staged file, then moves the staged folder into place,
     /// replacing an older terraplan result (checked again: it may have changed since).
     pub fn commit(mut self) -> Result<()> {
-        std::fs::remove_file(self.tmp.join(STAGING_MARKER)).map_err(|e| Error::io(&self.tmp, e))?;
-        let files = list_files(&self.tmp)?;
+        // the list first, then the staging marker out: at every instant the folder holds one of
+        // the two, so a run killed here leaves a folder the next one knows as its own
+        let files: Vec<PathBuf> =
+            list_files(&self.tmp)?.into_iter().filter(|f| f.as_os_str() != STAGING_MARKER).collect();
         let list: String =
             files.iter().chain(&list_empty_dirs(&self.tmp)?).map(|f| format!("{}\n", f.display())).collect();
-        std::fs::write(self.tmp.join(MARKER), list).map_err(|e| Error::io(self.tmp.join(MARKER), e))?;
+        write_atomic(&self.tmp.join(MARKER), list.as_bytes())?;
+        std::fs::remove_file(self.tmp.join(STAGING_MARKER)).map_err(|e| Error::io(&self.tmp, e))?;
         Self::refuse_unless_replaceable(&self.target)?;
         if self.target.is_dir()
             && std::fs::read_dir(&self.target).map_err(|e| Error::io(&self.target, e))?.next().is_none()
@@ -408,7 +415,7 @@ mod tests {
         assert!(e.contains("notes.txt"), "{e}");
         assert!(out.join("notes.txt").is_file() && out.join("routes_x.json").is_file());
         // an empty folder a user made in a result (top level, or inside one of terraplan's
-        // folders, in a result with the marker or one from before it) is theirs: refused, kept
+        // folders) is theirs: refused, kept
         let res2 = dir.path().join("res2");
         stage(&res2, &["summary.json", "plots/a.png"]).unwrap();
         for sub in ["photos/raw", "plots/mine", ".git/objects"] {
@@ -418,11 +425,14 @@ mod tests {
             assert!(res2.join(sub).is_dir() && res2.join("plots/a.png").is_file(), "{sub}");
             std::fs::remove_dir(res2.join(sub)).unwrap();
         }
+        // without the marker, a folder of terraplan's names is not replaced (a user's project
+        // with a summary.json, a README.md and plots/ was)
         std::fs::remove_file(res2.join(MARKER)).unwrap();
-        std::fs::create_dir_all(res2.join("plots/mine")).unwrap();
+        std::fs::write(res2.join("README.md"), b"# my project").unwrap();
         let e = stage(&res2, &["summary.json"]).unwrap_err().to_string();
-        assert!(e.contains("plots/mine/"), "{e}");
-        assert!(res2.join("plots/mine").is_dir());
+        assert!(e.contains("summary.json") && e.contains("README.md") && e.contains("plots/a.png"), "{e}");
+        assert_eq!(std::fs::read(res2.join("README.md")).unwrap(), b"# my project");
+        assert!(res2.join("summary.json").is_file() && res2.join("plots/a.png").is_file());
         // a folder terraplan staged empty is listed and replaced like its files
         let res3 = dir.path().join("res3");
         let s3 = Staging::new(&res3).unwrap();
@@ -458,6 +468,31 @@ mod tests {
         assert!(!dead.exists());
         assert!(out.join("summary.json").is_file(), "the swapped-out result is back");
         assert!(lookalike.join("keep.txt").is_file());
+        drop(s);
+    }
+
+    /// A run killed between making its staging folder and marking it leaves it empty; one killed
+    /// in its commit leaves a whole result without the staging marker, as staging or swap folder.
+    /// The next run tidies the first two and restores the third; a lookalike with a user's file
+    /// in it, or one whose files the list does not name, stays.
+    #[test]
+    fn leftovers_of_a_run_killed_between_its_steps_are_tidied() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("res");
+        stage(&out, &["summary.json", "plots/a.png"]).unwrap();
+        let empty = dir.path().join(".res.partial-999999997");
+        std::fs::create_dir(&empty).unwrap();
+        let whole = dir.path().join(".res.partial-999999996");
+        stage(&whole, &["summary.json"]).unwrap();
+        std::fs::rename(&out, dir.path().join(".res.old-999999995")).unwrap();
+        let added = dir.path().join(".res.partial-999999994");
+        stage(&added, &["summary.json"]).unwrap();
+        std::fs::write(added.join("notes.txt"), b"mine").unwrap();
+        let s = Staging::new(&out).unwrap();
+        assert!(!empty.exists() && !whole.exists());
+        assert!(out.join("plots/a.png").is_file(), "the swapped-out result is back");
+        assert!(!dir.path().join(".res.old-999999995").exists());
+        assert!(added.join("notes.txt").is_file(), "a folder holding a file not in its list stays");
         drop(s);
     }
 

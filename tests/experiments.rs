@@ -117,6 +117,7 @@ fn a_killed_sweep_resumes_and_runs_every_point_exactly_once() {
         .unwrap()
         .flatten()
         .any(|e| e.file_name().to_string_lossy().contains("partial"));
+    // (the point's own run tidies a killed run's staging folder: a zombie PID counts as dead)
     assert!(!partial);
 }
 
@@ -159,4 +160,34 @@ fn bad_sweep_files_are_refused_by_name() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success());
     assert!(err.contains("fleet.colour") && err.contains("fleet.endurance_s"), "{err}");
+}
+
+/// A sweep writes only into a new or empty folder, or its own: a user's folder (here with a
+/// `points/*.partial-*` folder, which a sweep used to delete, and a `sweep.csv` of theirs, which
+/// it replaced) and another sweep's folder are refused before anything runs, and left as they were.
+#[test]
+fn a_sweep_never_writes_into_a_folder_it_did_not_start() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = write_sweep(dir.path());
+    let out = dir.path().join("out");
+    std::fs::create_dir_all(out.join("points/site.partial-2024")).unwrap();
+    std::fs::write(out.join("points/site.partial-2024/data.csv"), b"field data").unwrap();
+    std::fs::write(out.join("sweep.csv"), b"my,own,table").unwrap();
+    let res = exe().arg("sweep").arg(&sweep).output().unwrap();
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert_eq!(res.status.code(), Some(2), "{err}");
+    assert!(err.contains("points, sweep.csv") && err.contains("did not start"), "{err}");
+    assert_eq!(std::fs::read(out.join("points/site.partial-2024/data.csv")).unwrap(), b"field data");
+    assert_eq!(std::fs::read(out.join("sweep.csv")).unwrap(), b"my,own,table");
+    let names: Vec<_> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name()).collect();
+    assert_eq!(names.len(), 2, "{names:?}");
+    // another sweep's folder
+    std::fs::remove_dir_all(&out).unwrap();
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join(".terraplan-sweep"), "terraplan sweep other\n").unwrap();
+    let res = exe().arg("sweep").arg(&sweep).output().unwrap();
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert_eq!(res.status.code(), Some(2), "{err}");
+    assert!(err.contains("another sweep (other)"), "{err}");
+    assert!(!out.join("points").exists());
 }

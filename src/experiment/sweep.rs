@@ -208,8 +208,8 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
     let out = spec.output_dir();
     let points_dir = out.join("points");
     let cfg_dir = out.join("configs");
+    claim_sweep_folder(&out, &spec.name)?;
     std::fs::create_dir_all(&points_dir).map_err(|e| Error::io(&points_dir, e))?;
-    remove_staging_leftovers(&points_dir);
     let points = spec.points();
     let mut todo = Vec::new();
     for p in &points {
@@ -231,15 +231,60 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
     Ok(out)
 }
 
-/// Removes the leftovers of a killed run: staging folders are never results.
-fn remove_staging_leftovers(points_dir: &Path) {
-    if let Ok(rd) = std::fs::read_dir(points_dir) {
-        for e in rd.flatten() {
-            if e.file_name().to_string_lossy().contains(".partial-") {
-                let _ = std::fs::remove_dir_all(e.path());
-            }
+/// The marker of a sweep's output folder: the folder is resumed (its tables replaced, its points
+/// kept) only when it holds it. A killed point's staging folder is tidied by the point's own
+/// `run` when the point runs again (it knows its own by their marker and dead PID).
+pub const SWEEP_MARKER: &str = ".terraplan-sweep";
+
+/// Makes `out` a sweep's folder, or checks that it is this sweep's: a folder that exists, is not
+/// empty and has no [`SWEEP_MARKER`] is someone else's and is refused, naming what is in it
+/// (a sweep used to delete any `points/*.partial-*` folder and replace a user's `sweep.csv`).
+fn claim_sweep_folder(out: &Path, name: &str) -> Result<()> {
+    let marker = out.join(SWEEP_MARKER);
+    let mark = format!("terraplan sweep {name}\n");
+    if out.exists() && !out.is_dir() {
+        return Err(Error::input(
+            "sweep output",
+            format!("{}: is a file, not a folder; choose another `output`", out.display()),
+        ));
+    }
+    if marker.is_file() {
+        let text = std::fs::read_to_string(&marker).map_err(|e| Error::io(&marker, e))?;
+        if text != mark {
+            return Err(Error::input(
+                "sweep output",
+                format!(
+                    "{} is the folder of another sweep ({}); give this sweep its own `output` folder",
+                    out.display(),
+                    text.trim().trim_start_matches("terraplan sweep ")
+                ),
+            ));
+        }
+        return Ok(());
+    }
+    if out.is_dir() {
+        let mut names: Vec<String> = std::fs::read_dir(out)
+            .map_err(|e| Error::io(out, e))?
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        if !names.is_empty() {
+            names.sort();
+            let shown = names.iter().take(5).cloned().collect::<Vec<_>>().join(", ");
+            return Err(Error::input(
+                "sweep output",
+                format!(
+                    "{} holds {} entr{} a terraplan sweep did not start ({shown}{}): a sweep writes only into a new or \
+                     empty folder, or its own (marked {SWEEP_MARKER}); choose another `output`",
+                    out.display(),
+                    names.len(),
+                    if names.len() == 1 { "y" } else { "ies" },
+                    if names.len() > 5 { ", …" } else { "" }
+                ),
+            ));
         }
     }
+    write_atomic(&marker, mark.as_bytes())
 }
 
 /// A point can finish (its summary renamed into place) in a sweep killed before it logged the
