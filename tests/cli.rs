@@ -377,3 +377,33 @@ fn a_terrain_without_a_crs_gets_no_ground_station_mission() {
     assert!(!err.contains("solving") && !err.contains("time limit"), "refused before the solve: {err}");
     assert!(!dir.path().join("plan_out").exists());
 }
+
+/// `export` flies each route with the legs the run checked for it: a routes file whose order is
+/// not the one flown (here reversed: the same length, so the checker passes it) is refused. It
+/// got the other route's raised legs by leg number, and flew 25 m inside a cliff.
+#[test]
+fn an_export_refuses_routes_other_than_those_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("q");
+    let cfg = write_config(dir.path(), "q.toml", &format!("variants = [\"minsum-vertical\"]\n{}", quick_text()));
+    let o = exe().arg("run").arg(&cfg).arg("--out").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let p = out.join("routes_minsum-vertical.json");
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    let mut reversed = 0;
+    for r in v["routes"].as_array_mut().unwrap() {
+        let nodes = r["nodes"].as_array_mut().unwrap();
+        if nodes.len() > 1 {
+            nodes.reverse();
+            reversed += 1;
+        }
+    }
+    assert!(reversed > 0, "no route to reverse");
+    std::fs::write(&p, serde_json::to_string(&v).unwrap()).unwrap();
+    let x = dir.path().join("x");
+    let o = exe().arg("export").arg(&out).args(["--format", "qgc", "--out"]).arg(&x).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("flight_minsum-vertical.json") && err.contains("another route"), "{err}");
+    assert!(!x.exists());
+}

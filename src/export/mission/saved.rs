@@ -133,7 +133,7 @@ pub fn load_saved_variants(results: &Path, variant: Option<&str>) -> Result<(Mis
         }
         let ids = read_instance_ids(results, v.view())?;
         let mut routes = validate(&path, &saved, &mission_path, &mission, v.view(), ids.as_ref())?;
-        attach_vias(results, v, &mut routes)?;
+        attach_vias(results, v, &mut routes, mission.depot)?;
         out.push(SavedVariant { variant: v.as_str().to_string(), view: v.view(), path, status: saved.status, routes });
     }
     if out.is_empty() {
@@ -149,7 +149,7 @@ pub fn load_saved_variants(results: &Path, variant: Option<&str>) -> Result<(Mis
 /// raised over the terrain or detoured). A run that checked clearance (its summary has a
 /// `safety` section) must have that file: exporting its routes as straight legs would fly legs
 /// nobody checked.
-fn attach_vias(results: &Path, v: &Variant, routes: &mut [MissionRoute]) -> Result<()> {
+fn attach_vias(results: &Path, v: &Variant, routes: &mut [MissionRoute], depot: [f64; 3]) -> Result<()> {
     let p = results.join(format!("flight_{}.json", v.as_str()));
     if !p.is_file() {
         let checked = crate::experiment::Summary::load(results).map(|s| s.safety.is_some()).unwrap_or(false);
@@ -177,6 +177,29 @@ fn attach_vias(results: &Path, v: &Variant, routes: &mut [MissionRoute]) -> Resu
                     r.uav,
                     f.legs.len(),
                     r.waypoints.len()
+                ),
+            ));
+        }
+        // The legs belong to the route the check flew: its path is the depot, each leg's points,
+        // the waypoint it ends at, …, the depot. Routes in another order (reversed, or another
+        // solve's) would get another route's legs: raised over other ground, or none.
+        let mut want = vec![depot];
+        for (k, leg) in f.legs.iter().enumerate() {
+            want.extend_from_slice(leg);
+            want.push(r.waypoints.get(k).map_or(depot, |w| w.position));
+        }
+        let body = if f.takeoff_column && f.path.len() >= 2 { &f.path[1..f.path.len() - 1] } else { &f.path[..] };
+        let same = body.len() == want.len()
+            && body.iter().zip(&want).all(|(a, b)| (0..3).all(|c| (a[c] - b[c]).abs() <= 1e-6 * b[c].abs().max(1.0)));
+        if !same {
+            return Err(Error::parse(
+                &p,
+                format!(
+                    "UAV {}: the legs checked for clearance are those of another route (the route in {} is not the one \
+                     this run flew and checked: edited, reordered or from another solve); exporting it would fly \
+                     unchecked legs: re-run the experiment",
+                    r.uav,
+                    results.join(format!("routes_{}.json", v.as_str())).display()
                 ),
             ));
         }
