@@ -9,7 +9,7 @@ use gdal::DriverManager;
 use gdal::raster::Buffer;
 use gdal::spatial_ref::SpatialRef;
 
-use terraplan::terrain::readers::{ReadOptions, read_terrain};
+use terraplan::terrain::readers::{GeoWindow, ReadOptions, read_terrain};
 
 /// A smooth height field, metres, exact in float32.
 fn field(c: usize, r: usize) -> f64 {
@@ -577,4 +577,93 @@ fn a_projected_3d_crs_gives_ellipsoidal_heights_in_its_third_axis_unit() {
     assert!((ft.vertical_unit_m.unwrap() - 0.304800609601219).abs() < 1e-12, "{:?}", ft.vertical_unit_m);
     // 2D CRSs keep no vertical datum.
     assert_eq!(Crs::from_srs(&SpatialRef::from_epsg(32610).unwrap()).unwrap().unwrap().vertical, None);
+}
+
+/// A grid coarser than its source (`read.cell_m` above the source spacing) still shows every
+/// source sample to the clearance check, and every void: masts one sample wide between the
+/// nodes of a 15 m grid on a 5 m UTM DEM, and spikes between the nodes of a 60 m grid on a 1″
+/// geographic one, are the obstacle of every point within the safety radius of them; a void
+/// sample makes the ground around it unknown. (A node's surface model was its bilinear corners
+/// only: a mission flew 26 m into a mast at cell_m = 10.)
+#[test]
+fn a_grid_coarser_than_its_source_sees_every_mast_and_void_of_it() {
+    use terraplan::mission::clearance::RawTerrain;
+    let dir = tempfile::tempdir().unwrap();
+    let (w, h) = (160usize, 140usize);
+    // masts at samples (c, r) = (7 + 11 a, 5 + 13 b): most fall between the 15 m nodes
+    let mast = |c: usize, r: usize| c >= 7 && (c - 7) % 11 == 0 && r >= 5 && (r - 5) % 13 == 0;
+    let void = (71usize, 64usize);
+    let p = dir.path().join("masts.tif");
+    write_f32(&p, 32611, UTM, (w, h), false, |c, r| {
+        if (c, r) == void {
+            f32::NAN
+        } else if mast(c, r) {
+            150.0
+        } else {
+            10.0
+        }
+    });
+    let r_safety = 10.0;
+    let cases = [("utm", p.clone(), ReadOptions { cell_m: Some(15.0), ..Default::default() })];
+    for (what, path, opts) in cases {
+        let t = read_terrain(&path, &opts).unwrap();
+        let raw = RawTerrain::new(&t.grid, &t.measured, t.dsm.as_deref()).unwrap();
+        let (mut seen, mut masts) = (0, 0);
+        for r in 0..h {
+            for c in 0..w {
+                if !mast(c, r) {
+                    continue;
+                }
+                // the mast in local metres (origin at the south-west sample), and a point 9 m off it
+                let (x, y) = (c as f64 * 5.0, (h - 1 - r) as f64 * 5.0);
+                for (px, py) in [(x, y), (x + 9.0, y), (x - 6.0, y + 6.0)] {
+                    let inside = px - r_safety > t.grid.x0
+                        && py - r_safety > t.grid.y0
+                        && px + r_safety < t.grid.x0 + (t.grid.nx - 1) as f64 * t.grid.dx
+                        && py + r_safety < t.grid.y0 + (t.grid.ny - 1) as f64 * t.grid.dy;
+                    if !inside {
+                        continue;
+                    }
+                    masts += 1;
+                    if let Some(o) = raw.highest_within(px, py, r_safety) {
+                        assert!(o >= 150.0, "{what}: the mast at ({x}, {y}) is not the obstacle at ({px}, {py}): {o}");
+                        seen += 1;
+                    }
+                }
+            }
+        }
+        assert!(masts > 100 && seen + 20 > masts, "{what}: {seen} of {masts} points checked");
+        let (vx, vy) = (void.0 as f64 * 5.0, (h - 1 - void.1) as f64 * 5.0);
+        assert_eq!(raw.highest_within(vx, vy, r_safety), None, "{what}: the void is unknown ground");
+        assert_eq!(raw.highest_within(vx + 8.0, vy - 3.0, r_safety), None, "{what}: within the radius of the void");
+    }
+    // a 1″ geographic raster (about 31 × 26 m) resampled to 60 m: spikes between the nodes
+    let d = 1.0 / 3600.0;
+    let (lon0, lat0) = (-117.25, 32.72);
+    let spike = |c: usize, r: usize| c >= 4 && (c - 4) % 7 == 0 && r >= 3 && (r - 3) % 5 == 0;
+    let g = dir.path().join("spikes.tif");
+    write_f32(&g, 4326, (lon0, lat0, d), (120, 120), false, |c, r| if spike(c, r) { 160.0 } else { 10.0 });
+    let win = GeoWindow {
+        lat_min: lat0 - 110.0 * d,
+        lat_max: lat0 - 10.0 * d,
+        lon_min: lon0 + 10.0 * d,
+        lon_max: lon0 + 110.0 * d,
+    };
+    let t = read_terrain(&g, &ReadOptions { cell_m: Some(60.0), window: Some(win), ..Default::default() }).unwrap();
+    let geo = t.georef.clone().unwrap();
+    let raw = RawTerrain::new(&t.grid, &t.measured, t.dsm.as_deref()).unwrap();
+    let (mut seen, mut spikes) = (0, 0);
+    for r in 15..105 {
+        for c in 15..105 {
+            if spike(c, r) {
+                let (x, y) = geo.to_local(lat0 - r as f64 * d, lon0 + c as f64 * d);
+                spikes += 1;
+                if let Some(o) = raw.highest_within(x + 7.0, y - 4.0, r_safety) {
+                    assert!(o >= 160.0, "the spike at sample ({c}, {r}) is not the obstacle beside it: {o}");
+                    seen += 1;
+                }
+            }
+        }
+    }
+    assert!(spikes > 150 && seen + 10 > spikes, "geographic: {seen} of {spikes} spikes checked");
 }

@@ -121,10 +121,56 @@ struct Samples {
 }
 
 impl Samples {
-    /// The node at fractional block position `(fx, fy)` ([`sample_node`]).
-    fn at(&self, fx: f64, fy: f64) -> (f64, bool, f64) {
-        sample_node(&self.z, &self.valid, self.block.nx, self.block.ny, fx, fy)
+    /// The node at fractional block position `(fx, fy)` ([`sample_node`]); with `foot`, for a
+    /// grid coarser than the source, its surface model and measured flag take in every source
+    /// sample within `foot` samples of it too ([`Self::footprint`]).
+    fn at(&self, fx: f64, fy: f64, foot: Option<(f64, f64)>) -> (f64, bool, f64) {
+        let (v, ok, top) = sample_node(&self.z, &self.valid, self.block.nx, self.block.ny, fx, fy);
+        match foot {
+            None => (v, ok, top),
+            Some((hx, hy)) => {
+                let (hi, all) = self.footprint(fx, fy, hx, hy);
+                let ok = ok && all;
+                (v, ok, if ok { top.max(hi) } else { f64::NAN })
+            }
+        }
     }
+
+    /// The highest source sample within `hx` × `hy` samples of `(fx, fy)` (clamped to the
+    /// block), and whether every one of them is data.
+    fn footprint(&self, fx: f64, fy: f64, hx: f64, hy: f64) -> (f64, bool) {
+        let (w, h) = (self.block.nx, self.block.ny);
+        let lo = |f: f64, r: f64| (f - r).ceil().max(0.0) as usize;
+        let hi = |f: f64, r: f64, n: usize| ((f + r).floor().max(0.0) as usize).min(n - 1);
+        let (i0, i1, j0, j1) = (lo(fx, hx), hi(fx, hx, w), lo(fy, hy), hi(fy, hy, h));
+        let (mut top, mut all) = (f64::NEG_INFINITY, true);
+        for j in j0..=j1 {
+            for i in i0..=i1.max(i0) {
+                let q = j * w + i.min(w - 1);
+                all &= self.valid[q];
+                top = top.max(self.z[q]);
+            }
+        }
+        (top, all)
+    }
+}
+
+/// For a grid coarser than its source (`read.cell_m` above the source spacing), how far around
+/// each node, in source samples east and north, the node's surface model and measured flag
+/// reach: the output cell's diagonal (2 % over, for a geographic source's metres per sample,
+/// which vary across the window). Every source sample then lies within that reach
+/// of a node no farther from any point than the sample is, so the clearance check (the highest
+/// node within the safety radius, and the corners of the point's cell) sees every source sample
+/// within the safety radius, and every void: between the nodes of a coarse grid, a mast or a
+/// hole of the source was seen by no node (a mission flew 26 m into a mast at cell_m = 10 on a
+/// 5 m DEM). `None` when the grid is as fine as the source or finer: each node's bilinear corners
+/// hold every source sample near it.
+fn footprint_reach(dx: f64, dy: f64, sdx: f64, sdy: f64) -> Option<(f64, f64)> {
+    if dx <= sdx * (1.0 + 1e-6) && dy <= sdy * (1.0 + 1e-6) {
+        return None;
+    }
+    let diag = 1.02 * dx.hypot(dy);
+    Some((diag / sdx, diag / sdy))
 }
 
 /// Lowest and highest finite value of `v`.
@@ -378,12 +424,15 @@ impl GeoRaster {
             t.transform(&mut lons, &mut lats).map_err(|e| Error::parse(path, e))?;
             geo = lats.into_iter().zip(lons).collect();
         }
+        let (m_lat, m_lon) = metres_per_degree(georef.origin_lat);
+        let foot = footprint_reach(dx, dy, self.dlon * m_lon, self.dlat * m_lat);
         for j in 0..ny {
             for i in 0..nx {
                 let (lat, lon) = geo[j * nx + i];
                 let fc = ((lon - self.lon_w) / self.dlon - b.c0 as f64).clamp(0.0, (b.nx - 1) as f64);
                 let fr = ((self.lat_n - lat) / self.dlat - b.r0 as f64).clamp(0.0, (b.ny - 1) as f64);
-                let (v, ok, t) = s.at(fc, fr);
+                // (block rows run from the north: the reach is the same either way)
+                let (v, ok, t) = s.at(fc, fr, foot);
                 z.push(v);
                 measured.push(ok);
                 top.push(t);
@@ -426,11 +475,12 @@ impl ProjRaster {
         let (sdx, sdy) = self.spacing_m();
         let (b, n) = (&s.block, g.nx * g.ny);
         let (mut z, mut measured, mut top) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        let foot = footprint_reach(g.dx, g.dy, sdx, sdy);
         for j in 0..g.ny {
             for i in 0..g.nx {
                 let fx = ((g.x0 + i as f64 * g.dx) / sdx - b.c0 as f64).clamp(0.0, (b.nx - 1) as f64);
                 let fy = ((g.y0 + j as f64 * g.dy) / sdy - b.r0 as f64).clamp(0.0, (b.ny - 1) as f64);
-                let (v, ok, t) = s.at(fx, fy);
+                let (v, ok, t) = s.at(fx, fy, foot);
                 z.push(v);
                 measured.push(ok);
                 top.push(t);
