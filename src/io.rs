@@ -48,6 +48,20 @@ pub fn read_json<T: serde::de::DeserializeOwned>(path: &Path) -> Result<T> {
     })
 }
 
+/// `create_dir_all` of an output folder, with the file in the way named as such under `key`
+/// (the OS says only "File exists" or "Not a directory" of the whole path).
+pub fn create_folders(dir: &Path, key: &str) -> Result<()> {
+    if let Some(file) = dir.ancestors().find(|a| !a.as_os_str().is_empty() && a.exists()).filter(|a| !a.is_dir()) {
+        let msg = if file == dir {
+            format!("{} is a file, not a folder; choose another path", dir.display())
+        } else {
+            format!("{}: {} is a file, not a folder; choose a path under a folder", dir.display(), file.display())
+        };
+        return Err(Error::input(key, msg));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))
+}
+
 /// Writes `bytes` to `path` through a temporary file in the same folder and a rename, so a
 /// reader never sees a half-written file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -177,7 +191,7 @@ impl Staging {
                 ));
             }
         };
-        std::fs::create_dir_all(parent).map_err(|e| Error::io(parent, e))?;
+        create_folders(parent, "--out")?;
         Self::refuse_unless_replaceable(target)?;
         let lock_path = parent.join(format!(".{name}.lock"));
         let lock = std::fs::OpenOptions::new()

@@ -407,3 +407,27 @@ fn an_export_refuses_routes_other_than_those_checked() {
     assert!(err.contains("flight_minsum-vertical.json") && err.contains("another route"), "{err}");
     assert!(!x.exists());
 }
+
+/// An output path under a file is named as such (the OS said only "File exists").
+#[test]
+fn an_output_under_a_file_is_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let f = dir.path().join("afile");
+    std::fs::write(&f, b"mine").unwrap();
+    let o =
+        exe().arg("run").arg(root().join("experiments/quick.toml")).arg("--out").arg(f.join("sub")).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--out") && err.contains("afile is a file, not a folder"), "{err}");
+    let o = exe()
+        .arg("export")
+        .arg(root().join("results/quick"))
+        .args(["--format", "kml", "--out"])
+        .arg(&f)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("afile is a file, not a folder"), "{err}");
+    assert_eq!(std::fs::read(&f).unwrap(), b"mine");
+}

@@ -385,6 +385,14 @@ fn a_cloud_of_noise_only_is_refused_as_such() {
     w.close().unwrap();
     let e = read_terrain(&p, &ReadOptions::default()).unwrap_err().to_string();
     assert!(e.contains("noise.las") && e.contains("every one is noise") && !e.contains("None"), "{e}");
+    assert!(!e.contains("))"), "{e}");
+    // a file of no points at all is no "noise"
+    let empty = dir.path().join("empty.las");
+    let mut b = las::Builder::from((1, 2));
+    b.point_format = las::point::Format::new(0).unwrap();
+    las::Writer::from_path(&empty, b.into_header().unwrap()).unwrap().close().unwrap();
+    let e = read_terrain(&empty, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("empty.las") && e.contains("no points") && !e.contains("noise"), "{e}");
 }
 
 /// A UTM 11N LAS (metres) of 400 ground points whose projection is only in GeoKeys: `keys` as

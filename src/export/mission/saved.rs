@@ -425,7 +425,7 @@ fn stage_and_move(
     fmt: ExportFormat,
     opts: &ExportOptions,
 ) -> Result<Vec<PathBuf>> {
-    std::fs::create_dir_all(base).map_err(|e| Error::io(base, e))?;
+    crate::io::create_folders(base, "--out")?;
     let staging = tempfile::Builder::new().prefix(".staging-").tempdir_in(base).map_err(|e| Error::io(base, e))?;
     let mut staged = Vec::new();
     for v in variants {

@@ -499,13 +499,16 @@ fn collect_points(
             }
             None => String::new(),
         };
+        if read_n == 0 {
+            return Err(Error::parse(path, "the file holds no points: nothing to make a terrain of"));
+        }
         if surface.is_empty() {
             return Err(Error::parse(
                 path,
                 format!(
                     "no point to make a terrain of among {read_n}{within}: every one is noise (ASPRS classes 7 and \
-                     18{}), so there is no ground and no surface; reclassify the cloud{}",
-                    if opts.window.is_some() { ") or outside the window" } else { ")" },
+                     18){}, so there is no ground and no surface; reclassify the cloud{}",
+                    if opts.window.is_some() { " or outside the window" } else { "" },
                     if opts.window.is_some() { " or widen read.window" } else { "" }
                 ),
             ));
@@ -598,6 +601,9 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
             path,
             "point clouds in geographic degrees are not supported; reproject to a projected CRS",
         ));
+    }
+    if header.number_of_points() == 0 {
+        return Err(Error::parse(path, "the file holds no points: nothing to make a terrain of"));
     }
     if crs.is_none() && opts.crs.is_none() && opts.xy_unit_m.is_none() {
         let b = header.bounds();
