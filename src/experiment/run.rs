@@ -966,7 +966,7 @@ fn solve_variants(
             &dir.join(format!("flight_{}.json", v.as_str())),
             &FlightFile { variant: v.as_str().to_string(), view: v.view(), routes: flights.clone() },
         )?;
-        if let Some(w) = agl_warning(cfg, v.as_str(), &flights) {
+        if let Some(w) = agl_warning(cfg, v.as_str(), &flights, [raw.dx, raw.dy]) {
             eprintln!("[{}] warning: {w}", cfg.name);
         }
         variants.push(variant_result(v, inst, &r, &flights, planned));
@@ -977,15 +977,33 @@ fn solve_variants(
 /// The warning when a variant's routes, as flown, rise higher above the raw ground than
 /// `safety.max_agl_m` (which bounds the planned altitude; raised legs over valleys and the
 /// normal view's offsets can climb above it), naming the route and the height.
-fn agl_warning(cfg: &Config, variant: &str, flights: &[FlownRoute]) -> Option<String> {
+/// On a grid much coarser than the safety radius the clearance envelope (the highest sample
+/// within the radius and a cell diagonal) is what lifts the flight: the warning says so, with
+/// the `read.cell_m` that resamples it.
+fn agl_warning(cfg: &Config, variant: &str, flights: &[FlownRoute], spacing: [f64; 2]) -> Option<String> {
     let limit = cfg.safety.max_agl_m;
     let (uav, agl) =
         flights.iter().filter_map(|f| f.max_agl_m.map(|a| (f.uav, a))).max_by(|a, b| a.1.total_cmp(&b.1))?;
+    let r = cfg.safety.safety_radius_m;
+    let diag = spacing[0].hypot(spacing[1]);
+    let coarse = if diag > 2.0 * r.max(5.0) {
+        format!(
+            "; the terrain grid ({:.0} × {:.0} m) is coarse for the clearance envelope, which plans over the highest sample \
+             within {:.0} m of each point flown: terrain.read.cell_m = {:.0} resamples it and flies closer to the \
+             planned altitude",
+            spacing[0],
+            spacing[1],
+            r + diag,
+            r.max(5.0).round()
+        )
+    } else {
+        String::new()
+    };
     (agl > limit + 0.5).then(|| {
         format!(
             "{variant}: UAV {uav} flies up to {agl:.1} m above the raw ground, above safety.max_agl_m = {limit} m \
              (the limit bounds the planned altitude; raised legs over low ground and normal-view offsets climb \
-             above it): check it against your airspace limit (each route's max_agl_m is in summary.json)"
+             above it): check it against your airspace limit (each route's max_agl_m is in summary.json){coarse}"
         )
     })
 }
