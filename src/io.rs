@@ -161,6 +161,31 @@ fn pid_alive(pid: u32) -> bool {
     }
 }
 
+/// A folder of one of our staging or swap names without its staging marker that is ours all
+/// the same: empty (made, not yet marked) or a whole result (every file in its list).
+fn unmarked_leftover(p: &Path) -> bool {
+    let empty = std::fs::read_dir(p).is_ok_and(|mut d| d.next().is_none());
+    empty || (p.join(MARKER).is_file() && foreign_files(p).is_ok_and(|v| v.is_empty()))
+}
+
+/// Removes a folder of ours with its staging marker (if any) last, so that a kill half way
+/// leaves a folder still marked, which the next run tidies.
+fn remove_ours(p: &Path) -> Result<()> {
+    for e in std::fs::read_dir(p).map_err(|e| Error::io(p, e))?.flatten() {
+        if e.file_name() == STAGING_MARKER {
+            continue;
+        }
+        let path = e.path();
+        let r = if e.file_type().is_ok_and(|t| t.is_dir()) {
+            std::fs::remove_dir_all(&path)
+        } else {
+            std::fs::remove_file(&path)
+        };
+        r.map_err(|err| Error::io(&path, err))?;
+    }
+    std::fs::remove_dir_all(p).map_err(|e| Error::io(p, e))
+}
+
 /// The PID in a staging/swap folder's marker, if it is one of ours.
 fn staging_pid(dir: &Path) -> Option<u32> {
     std::fs::read_to_string(dir.join(STAGING_MARKER)).ok()?.trim().parse().ok()
@@ -221,19 +246,32 @@ impl Staging {
                 _ => return Err(busy()),
             }
         }
-        Self::tidy(parent, &name, target)?;
-        let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
-        if tmp.exists() && staging_pid(&tmp) == Some(std::process::id()) {
-            std::fs::remove_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
-        } else if tmp.exists() {
-            return Err(Error::input(
-                "--out",
-                format!("{} exists and is not terraplan's staging folder", tmp.display()),
-            ));
+        // From here the lock is ours: an error removes the lock file with it.
+        let made = (|| {
+            Self::tidy(parent, &name, target)?;
+            let tmp = parent.join(format!(".{name}.partial-{}", std::process::id()));
+            // Ours by marker, or (we hold the lock: no run of ours is writing it) a leftover of a
+            // process that had our PID (a container's PID 1), empty or a whole result.
+            if tmp.exists() && (staging_pid(&tmp) == Some(std::process::id()) || unmarked_leftover(&tmp)) {
+                remove_ours(&tmp)?;
+            } else if tmp.exists() {
+                return Err(Error::input(
+                    "--out",
+                    format!("{} exists and is not terraplan's staging folder", tmp.display()),
+                ));
+            }
+            std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
+            std::fs::write(tmp.join(STAGING_MARKER), std::process::id().to_string()).map_err(|e| Error::io(&tmp, e))?;
+            Ok(tmp)
+        })();
+        match made {
+            Ok(tmp) => Ok(Staging { tmp, target: target.to_path_buf(), done: false, lock, lock_path }),
+            Err(e) => {
+                let _ = std::fs::remove_file(&lock_path);
+                let _ = lock.unlock();
+                Err(e)
+            }
         }
-        std::fs::create_dir_all(&tmp).map_err(|e| Error::io(&tmp, e))?;
-        std::fs::write(tmp.join(STAGING_MARKER), std::process::id().to_string()).map_err(|e| Error::io(&tmp, e))?;
-        Ok(Staging { tmp, target: target.to_path_buf(), done: false, lock, lock_path })
     }
 
     /// Errors unless `target` is absent, an empty folder, or a terraplan result with nothing else in it.
@@ -284,30 +322,29 @@ impl Staging {
         for e in rd.flatten() {
             let f = e.file_name().to_string_lossy().into_owned();
             let p = e.path();
+            // the name's suffix is exactly the PID (`.a.old-x.partial-7` is `a.old-x`'s, not `a`'s)
+            let named = [&partial, &old]
+                .iter()
+                .find_map(|pre| f.strip_prefix(pre.as_str()).and_then(|n| n.parse::<u32>().ok()));
             let pid = match staging_pid(&p) {
-                Some(pid) => pid,
+                Some(pid) if named == Some(pid) => pid,
+                Some(_) => continue,
                 None => {
                     // One of our names without its staging marker: a run killed between making
                     // the folder and marking it (empty), or in its commit (a whole result, every
                     // file in its list). Anything else under such a name is left alone.
-                    let Some(pid) = [&partial, &old]
-                        .iter()
-                        .find_map(|pre| f.strip_prefix(pre.as_str()).and_then(|n| n.parse::<u32>().ok()))
-                    else {
-                        continue;
-                    };
+                    let Some(pid) = named else { continue };
                     if !e.file_type().is_ok_and(|t| t.is_dir()) {
                         continue;
                     }
-                    let empty = std::fs::read_dir(&p).is_ok_and(|mut d| d.next().is_none());
-                    let whole = p.join(MARKER).is_file() && foreign_files(&p).is_ok_and(|v| v.is_empty());
-                    if !(empty || whole) || pid == std::process::id() || pid_alive(pid) {
+                    if !unmarked_leftover(&p) || pid == std::process::id() || pid_alive(pid) {
                         continue;
                     }
+                    let whole = p.join(MARKER).is_file();
                     if f.starts_with(&old) && whole && !target.exists() {
                         std::fs::rename(&p, target).map_err(|e| Error::io(target, e))?;
                     } else {
-                        std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+                        remove_ours(&p)?;
                     }
                     continue;
                 }
@@ -316,10 +353,10 @@ impl Staging {
                 continue;
             }
             if f.starts_with(&partial) {
-                std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+                remove_ours(&p)?;
             } else if f.starts_with(&old) {
                 if target.exists() {
-                    std::fs::remove_dir_all(&p).map_err(|e| Error::io(&p, e))?;
+                    remove_ours(&p)?;
                 } else {
                     std::fs::remove_file(p.join(STAGING_MARKER)).map_err(|e| Error::io(&p, e))?;
                     std::fs::rename(&p, target).map_err(|e| Error::io(target, e))?;
@@ -339,13 +376,15 @@ impl Staging {
     pub fn commit(mut self) -> Result<()> {
         // the list first, then the staging marker out: at every instant the folder holds one of
         // the two, so a run killed here leaves a folder the next one knows as its own
+        // checked first (the target may have changed since `new`): refused, the staging folder
+        // is still marked, and dropped whole
+        Self::refuse_unless_replaceable(&self.target)?;
         let files: Vec<PathBuf> =
             list_files(&self.tmp)?.into_iter().filter(|f| f.as_os_str() != STAGING_MARKER).collect();
         let list: String =
             files.iter().chain(&list_empty_dirs(&self.tmp)?).map(|f| format!("{}\n", f.display())).collect();
         write_atomic(&self.tmp.join(MARKER), list.as_bytes())?;
         std::fs::remove_file(self.tmp.join(STAGING_MARKER)).map_err(|e| Error::io(&self.tmp, e))?;
-        Self::refuse_unless_replaceable(&self.target)?;
         if self.target.is_dir()
             && std::fs::read_dir(&self.target).map_err(|e| Error::io(&self.target, e))?.next().is_none()
         {
@@ -357,7 +396,7 @@ impl Staging {
             std::fs::rename(&self.target, &old).map_err(|e| Error::io(&self.target, e))?;
             std::fs::write(old.join(STAGING_MARKER), std::process::id().to_string()).map_err(|e| Error::io(&old, e))?;
             std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, e))?;
-            std::fs::remove_dir_all(&old).map_err(|e| Error::io(&old, e))?;
+            remove_ours(&old)?;
         } else {
             std::fs::rename(&self.tmp, &self.target).map_err(|e| Error::io(&self.target, e))?;
         }
@@ -368,8 +407,10 @@ impl Staging {
 
 impl Drop for Staging {
     fn drop(&mut self) {
-        if !self.done && staging_pid(&self.tmp) == Some(std::process::id()) {
-            let _ = std::fs::remove_dir_all(&self.tmp);
+        // the staging folder is ours whatever its markers say (made by `new`, never renamed
+        // unless done)
+        if !self.done && self.tmp.is_dir() {
+            let _ = remove_ours(&self.tmp);
         }
         // Removed while still held (see `new`), then released.
         let _ = std::fs::remove_file(&self.lock_path);
@@ -508,6 +549,49 @@ mod tests {
         assert!(!dir.path().join(".res.old-999999995").exists());
         assert!(added.join("notes.txt").is_file(), "a folder holding a file not in its list stays");
         drop(s);
+    }
+
+    /// A run whose target changed before its commit is refused there and leaves nothing: its
+    /// staging folder and lock go (the folder was kept when the refusal came after the staging
+    /// marker was removed). A leftover under the run's own PID (a container's PID 1 before it)
+    /// that is empty or a whole result does not block the run.
+    #[test]
+    fn a_refused_commit_and_an_own_pid_leftover_leave_nothing() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("res");
+        stage(&out, &["summary.json"]).unwrap();
+        let s = Staging::new(&out).unwrap();
+        write_atomic(&s.path().join("summary.json"), b"x").unwrap();
+        std::fs::write(out.join("notes.txt"), b"mine").unwrap();
+        let e = s.commit().unwrap_err().to_string();
+        assert!(e.contains("notes.txt"), "{e}");
+        let mut left: Vec<String> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(left, ["res"], "the staging folder and the lock went");
+        assert_eq!(std::fs::read(out.join("notes.txt")).unwrap(), b"mine");
+        std::fs::remove_file(out.join("notes.txt")).unwrap();
+        for whole in [false, true] {
+            let own = dir.path().join(format!(".res.partial-{}", std::process::id()));
+            if whole {
+                stage(&own, &["summary.json"]).unwrap();
+            } else {
+                std::fs::create_dir(&own).unwrap();
+            }
+            stage(&out, &["summary.json"]).unwrap();
+            assert!(!own.exists(), "whole {whole}");
+        }
+        // a refusal after the lock is taken leaves no lock file: a lookalike of our own staging
+        // name holding a user's file is refused and kept
+        let f = dir.path().join(format!(".res2.partial-{}", std::process::id()));
+        std::fs::create_dir(&f).unwrap();
+        std::fs::write(f.join("keep.txt"), b"mine").unwrap();
+        let e = Staging::new(&dir.path().join("res2")).err().expect("refused").to_string();
+        assert!(e.contains("not terraplan's staging folder"), "{e}");
+        assert!(!dir.path().join(".res2.lock").exists());
+        assert!(f.join("keep.txt").is_file());
     }
 
     #[test]

@@ -176,7 +176,7 @@ fn a_sweep_never_writes_into_a_folder_it_did_not_start() {
     let res = exe().arg("sweep").arg(&sweep).output().unwrap();
     let err = String::from_utf8_lossy(&res.stderr);
     assert_eq!(res.status.code(), Some(2), "{err}");
-    assert!(err.contains("points, sweep.csv") && err.contains("did not start"), "{err}");
+    assert!(err.contains("points, sweep.csv") && err.contains("no .terraplan-sweep"), "{err}");
     assert_eq!(std::fs::read(out.join("points/site.partial-2024/data.csv")).unwrap(), b"field data");
     assert_eq!(std::fs::read(out.join("sweep.csv")).unwrap(), b"my,own,table");
     let names: Vec<_> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name()).collect();
@@ -190,4 +190,27 @@ fn a_sweep_never_writes_into_a_folder_it_did_not_start() {
     assert_eq!(res.status.code(), Some(2), "{err}");
     assert!(err.contains("another sweep (other)"), "{err}");
     assert!(!out.join("points").exists());
+}
+
+/// A resumed sweep reruns a point whose config changed since it ran (an edited base here), and
+/// only that: a finished point counts as done only for the config it was run from.
+#[test]
+fn a_resumed_sweep_reruns_points_whose_config_changed() {
+    let dir = tempfile::tempdir().unwrap();
+    let sweep = write_sweep(dir.path());
+    let text = std::fs::read_to_string(&sweep).unwrap();
+    std::fs::write(&sweep, text.replace("values = [500.0, 600.0, 700.0, 800.0, 900.0, 1000.0]", "values = [600.0]"))
+        .unwrap();
+    assert!(exe().arg("sweep").arg(&sweep).stderr(Stdio::null()).status().unwrap().success());
+    let again = exe().arg("sweep").arg(&sweep).output().unwrap();
+    assert!(String::from_utf8_lossy(&again.stderr).contains("0 to run"), "{}", String::from_utf8_lossy(&again.stderr));
+    let base = dir.path().join("base.toml");
+    let b = std::fs::read_to_string(&base).unwrap();
+    std::fs::write(&base, b.replace("speed_mps = 8.0", "speed_mps = 9.0")).unwrap();
+    let res = exe().arg("sweep").arg(&sweep).output().unwrap();
+    let err = String::from_utf8_lossy(&res.stderr);
+    assert!(res.status.success() && err.contains("1 to run"), "{err}");
+    let out = dir.path().join("out");
+    let cfg = std::fs::read_to_string(out.join("points/fleet.endurance_s=600.0/config.toml")).unwrap();
+    assert!(cfg.contains("speed_mps = 9.0"), "the point was run again with the edited base");
 }

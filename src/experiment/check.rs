@@ -6,8 +6,8 @@
 //! objective is worse than the baseline by more than `objective_rel_tol` (relative).
 //!
 //! A baseline is only comparable with a run of the same problem: it records a digest of the
-//! config's settings that shape the results (everything but the description, exports and output
-//! folder) and the instance's size (waypoints, UAVs, route bound). A run whose config or instance
+//! config's settings that shape the results (everything but the description, export formats
+//! and output folder) and the instance's size (waypoints, UAVs, route bound). A run whose config or instance
 //! differs is reported as such, never as "ok" on objectives of another problem.
 
 use std::path::Path;
@@ -56,12 +56,17 @@ impl BaselineInstance {
 }
 
 /// A digest (64-bit FNV-1a, hex) of the config's settings that shape a run's results: the whole
-/// config as JSON with sorted keys, less its description, exports and output folder.
+/// config as JSON with sorted keys, less its description, export formats and output folder.
 pub fn config_digest(cfg: &Config) -> String {
     let mut v = serde_json::to_value(cfg).unwrap_or(serde_json::Value::Null);
     if let Some(m) = v.as_object_mut() {
-        for k in ["description", "export", "output"] {
+        for k in ["description", "output"] {
             m.remove(k);
+        }
+        // the export formats shape no result; its options do (the hold at each waypoint is
+        // flown time, in the endurance model)
+        if let Some(e) = m.get_mut("export").and_then(|e| e.as_object_mut()) {
+            e.remove("formats");
         }
     }
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -241,7 +246,8 @@ mod tests {
     }
 
     /// A baseline of another config, of another instance under the same config, or with no
-    /// config recorded is never "ok"; a changed description or export is not a change.
+    /// config recorded is never "ok"; a changed description or export format is not a change,
+    /// a changed hold at the waypoints is.
     #[test]
     fn a_baseline_of_another_problem_is_not_compared() {
         let tmp = tempfile::tempdir().unwrap();
@@ -255,7 +261,11 @@ mod tests {
         let mut cosmetic = cfg.clone();
         cosmetic.description = "another description".into();
         cosmetic.output = Some("elsewhere".into());
-        assert!(what(&base, &cosmetic, &s).is_empty(), "description and output do not shape results");
+        cosmetic.export.formats.clear();
+        assert!(what(&base, &cosmetic, &s).is_empty(), "description, output and formats do not shape results");
+        let mut hold = cfg.clone();
+        hold.export.options.hold_s += 5.0;
+        assert_eq!(what(&base, &hold, &s), ["config"], "the hold at each waypoint is flown time");
         let mut other = cfg.clone();
         other.fleet.speed_mps += 1.0;
         assert_eq!(what(&base, &other, &s), ["config"]);

@@ -986,7 +986,7 @@ fn agl_warning(cfg: &Config, variant: &str, flights: &[FlownRoute], spacing: [f6
         flights.iter().filter_map(|f| f.max_agl_m.map(|a| (f.uav, a))).max_by(|a, b| a.1.total_cmp(&b.1))?;
     let r = cfg.safety.safety_radius_m;
     let diag = spacing[0].hypot(spacing[1]);
-    let coarse = if diag > 2.0 * r.max(5.0) {
+    let coarse = if diag > 5.0 * r.max(5.0) {
         format!(
             "; the terrain grid ({:.0} × {:.0} m) is coarse for the clearance envelope, which plans over the highest sample \
              within {:.0} m of each point flown: terrain.read.cell_m = {:.0} resamples it and flies closer to the \

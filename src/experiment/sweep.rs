@@ -187,6 +187,18 @@ fn point_config(base: &Path, point: &Point, dir: &Path) -> Result<PathBuf> {
     Ok(out)
 }
 
+/// Whether the point folder holds a finished result of the point config `cfg`: its summary,
+/// and the resolved config it was run from equal to `cfg` resolved now.
+fn point_is_current(cfg: &Path, dir: &Path) -> bool {
+    if !dir.join("summary.json").is_file() {
+        return false;
+    }
+    let (Ok(now), Ok(then)) = (Config::load(cfg), std::fs::read_to_string(dir.join("config.toml"))) else {
+        return false;
+    };
+    toml::to_string_pretty(&now).is_ok_and(|t| t == then)
+}
+
 /// What one row of the sweep table holds.
 #[derive(Debug, Clone, Serialize)]
 pub struct SweepRow {
@@ -212,13 +224,17 @@ pub fn run_sweep(sweep_file: &Path, exe: &Path, max_new: Option<usize>) -> Resul
     std::fs::create_dir_all(&points_dir).map_err(|e| Error::io(&points_dir, e))?;
     let points = spec.points();
     let mut todo = Vec::new();
+    let mut finished = std::collections::HashSet::new();
     for p in &points {
         let cfg = point_config(&base, p, &cfg_dir)?;
-        if !points_dir.join(&p.id).join("summary.json").is_file() {
+        // finished: a result of this very config (an edited base or sweep file reruns the point)
+        if point_is_current(&cfg, &points_dir.join(&p.id)) {
+            finished.insert(p.id.clone());
+        } else {
             todo.push((p.clone(), cfg));
         }
     }
-    log_unlogged_points(&out, &points, &points_dir)?;
+    log_unlogged_points(&out, &points, &finished)?;
     if let Some(m) = max_new {
         todo.truncate(m);
     }
@@ -250,7 +266,7 @@ fn claim_sweep_folder(out: &Path, name: &str) -> Result<()> {
     }
     if marker.is_file() {
         let text = std::fs::read_to_string(&marker).map_err(|e| Error::io(&marker, e))?;
-        if text != mark {
+        if text.trim() != mark.trim() {
             return Err(Error::input(
                 "sweep output",
                 format!(
@@ -274,12 +290,14 @@ fn claim_sweep_folder(out: &Path, name: &str) -> Result<()> {
             return Err(Error::input(
                 "sweep output",
                 format!(
-                    "{} holds {} entr{} a terraplan sweep did not start ({shown}{}): a sweep writes only into a new or \
-                     empty folder, or its own (marked {SWEEP_MARKER}); choose another `output`",
+                    "{} holds {} entr{} and no {SWEEP_MARKER} ({shown}{}): a sweep writes only into a new or empty \
+                     folder, or its own; choose another `output` (if it is this sweep's folder from an earlier \
+                     terraplan, write \"terraplan sweep {name}\" into {} to resume it)",
                     out.display(),
                     names.len(),
                     if names.len() == 1 { "y" } else { "ies" },
-                    if names.len() > 5 { ", …" } else { "" }
+                    if names.len() > 5 { ", …" } else { "" },
+                    marker.display()
                 ),
             ));
         }
@@ -289,7 +307,7 @@ fn claim_sweep_folder(out: &Path, name: &str) -> Result<()> {
 
 /// A point can finish (its summary renamed into place) in a sweep killed before it logged the
 /// run: logs it now, once, so the log still has one line per point run.
-fn log_unlogged_points(out: &Path, points: &[Point], points_dir: &Path) -> Result<()> {
+fn log_unlogged_points(out: &Path, points: &[Point], finished: &std::collections::HashSet<String>) -> Result<()> {
     let logged: std::collections::HashSet<String> = std::fs::read_to_string(out.join("runs.jsonl"))
         .unwrap_or_default()
         .lines()
@@ -298,7 +316,7 @@ fn log_unlogged_points(out: &Path, points: &[Point], points_dir: &Path) -> Resul
         .collect();
     let unlogged: Vec<String> = points
         .iter()
-        .filter(|p| !logged.contains(&p.id) && points_dir.join(&p.id).join("summary.json").is_file())
+        .filter(|p| !logged.contains(&p.id) && finished.contains(&p.id))
         .map(|p| serde_json::json!({"point": p.id, "seconds": null, "logged_on_resume": true}).to_string())
         .collect();
     if !unlogged.is_empty() {
@@ -372,7 +390,8 @@ fn end_with_parent(cmd: &mut Command) {
                 }
                 // the sweep may have died before the prctl
                 if libc::getppid() != parent {
-                    return Err(std::io::Error::other("the sweep ended"));
+                    // (no allocation between fork and exec)
+                    return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
                 }
                 Ok(())
             });

@@ -660,7 +660,10 @@ mod tests {
             for i in 0..n1 {
                 for j in 0..n1 {
                     let (a, b) = (len[i * n1 + j], plain[i * n1 + j]);
-                    assert!(a == b || (a - b).abs() <= 1e-12 * b, "n1 {n1}: d[{i}][{j}] {a} vs plain {b}");
+                    assert!(
+                        a == b || (b.is_finite() && (a - b).abs() <= 1e-12 * b),
+                        "n1 {n1}: d[{i}][{j}] {a} vs plain {b}"
+                    );
                     if i == j || !a.is_finite() {
                         continue;
                     }

@@ -424,8 +424,15 @@ impl GeoRaster {
             t.transform(&mut lons, &mut lats).map_err(|e| Error::parse(path, e))?;
             geo = lats.into_iter().zip(lons).collect();
         }
+        // metres per sample where they are fewest (the block's poleward edge: the most samples
+        // per metre), so the reach holds across the whole window; the same test as the native
+        // spacing at the centre for whether the grid is coarser than the source
         let (m_lat, m_lon) = metres_per_degree(georef.origin_lat);
-        let foot = footprint_reach(dx, dy, self.dlon * m_lon, self.dlat * m_lat);
+        let lat_edges = [self.lat_n - b.r0 as f64 * self.dlat, self.lat_n - (b.r0 + b.ny - 1) as f64 * self.dlat];
+        let poleward = lat_edges[0].abs().max(lat_edges[1].abs()).min(89.0);
+        let m_lon_min = metres_per_degree(poleward).1;
+        let foot =
+            footprint_reach(dx, dy, self.dlon * m_lon, self.dlat * m_lat).map(|(hx, hy)| (hx * m_lon / m_lon_min, hy));
         for j in 0..ny {
             for i in 0..nx {
                 let (lat, lon) = geo[j * nx + i];
