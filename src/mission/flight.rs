@@ -220,9 +220,15 @@ pub fn check_waypoints(env: &Envelope, wps: &[Waypoint], h_m: f64, s: &SafetySet
 /// the block first. A row may be relaxed with values already shorter than the plain loop's at
 /// that step; each is the length of a real path, so the closure is the same shortest paths (up
 /// to rounding). Next hops are `u32` (half the traffic of `usize`).
-fn closure_with_next_hops(len: &mut [f64], n1: usize) -> Vec<u32> {
+///
+/// `cand`: per row, the sorted columns whose length can shorten at all. A straight leg is as
+/// short as the straight line between its ends, and any path is at least that long, so only
+/// raised and forbidden legs can; rows of few such legs are relaxed on those alone (gathered
+/// from row k), with the same result.
+fn closure_with_next_hops(len: &mut [f64], n1: usize, cand: Option<&[Vec<u32>]>) -> Vec<u32> {
     use rayon::prelude::*;
     assert!(n1 < u32::MAX as usize && len.len() == n1 * n1);
+    assert!(cand.is_none_or(|c| c.len() == n1));
     let mut next: Vec<u32> = (0..n1 * n1).map(|k| (k % n1) as u32).collect();
     // one row relaxed via k (with the row of k given): the plain loop's step, branch-free
     #[inline(always)]
@@ -257,12 +263,25 @@ fn closure_with_next_hops(len: &mut [f64], n1: usize) -> Vec<u32> {
             if (k0..k1).contains(&i) {
                 return;
             }
+            // a row with few entries that can shorten: only those (gathered), else all of it
+            let sparse = cand.map(|c| &c[i][..]).filter(|c| c.len() * 4 < n1);
             for k in k0..k1 {
                 let row_k = &rows[(k - k0) * n1..(k - k0 + 1) * n1];
-                relax_part(li, ni, k, row_k, k0, k1);
+                match sparse {
+                    Some(c) => {
+                        let (a, b) =
+                            (c.partition_point(|&j| (j as usize) < k0), c.partition_point(|&j| (j as usize) < k1));
+                        relax_at(li, ni, k, row_k, &c[a..b]);
+                    }
+                    None => relax_part(li, ni, k, row_k, k0, k1),
+                }
             }
             for k in k0..k1 {
-                relax(li, ni, k, &rows[(k - k0) * n1..(k - k0 + 1) * n1]);
+                let row_k = &rows[(k - k0) * n1..(k - k0 + 1) * n1];
+                match sparse {
+                    Some(c) => relax_at(li, ni, k, row_k, c),
+                    None => relax(li, ni, k, row_k),
+                }
             }
         });
     }
@@ -277,6 +296,23 @@ fn relax_part(li: &mut [f64], ni: &mut [u32], k: usize, row_k: &[f64], c0: usize
         return;
     }
     for j in c0..c1 {
+        let via = dik + row_k[j];
+        if via < li[j] * (1.0 - 1e-12) {
+            li[j] = via;
+            ni[j] = nik;
+        }
+    }
+}
+
+/// [`closure_with_next_hops`]'s step on the columns `js` of a row only.
+#[inline(always)]
+fn relax_at(li: &mut [f64], ni: &mut [u32], k: usize, row_k: &[f64], js: &[u32]) {
+    let (dik, nik) = (li[k], ni[k]);
+    if !dik.is_finite() {
+        return;
+    }
+    for &j in js {
+        let j = j as usize;
         let via = dik + row_k[j];
         if via < li[j] * (1.0 - 1e-12) {
             li[j] = via;
@@ -362,7 +398,16 @@ impl LegPlan {
             }
         }
         // Floyd–Warshall with next hops: flying i → j over k (without a capture) is a real path.
-        let next = closure_with_next_hops(&mut len, n1);
+        // only raised and forbidden legs can shorten (a straight leg is the straight line)
+        let mut cand: Vec<Vec<u32>> = vec![Vec::new(); n1];
+        for (i, j) in raised.iter().map(|r| (r.0, r.1)).chain(forbidden.iter().copied()) {
+            cand[i].push(j as u32);
+            cand[j].push(i as u32);
+        }
+        for c in &mut cand {
+            c.sort_unstable();
+        }
+        let next = closure_with_next_hops(&mut len, n1, Some(&cand));
         let mut detours = Vec::new();
         for i in 0..n1 {
             for j in i + 1..n1 {
@@ -623,7 +668,17 @@ mod tests {
     #[test]
     fn the_blocked_closure_is_the_plain_one() {
         use rand::{RngExt, SeedableRng};
-        for (seed, n1) in [(1u64, 7usize), (2, 64), (3, 65), (4, 150), (5, 200)] {
+        // (raised share 0.45: rows relaxed whole; 0.05: on their few raised or forbidden legs)
+        let cases = [
+            (1u64, 7usize, 0.45),
+            (2, 64, 0.45),
+            (3, 65, 0.45),
+            (4, 150, 0.45),
+            (5, 200, 0.45),
+            (6, 130, 0.05),
+            (7, 200, 0.05),
+        ];
+        for (seed, n1, raised) in cases {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
             let pts: Vec<[f64; 2]> =
                 (0..n1).map(|_| [rng.random::<f64>() * 1000.0, rng.random::<f64>() * 1000.0]).collect();
@@ -634,7 +689,7 @@ mod tests {
                     let r: f64 = rng.random();
                     let v = if r < 0.05 {
                         f64::INFINITY
-                    } else if r < 0.5 {
+                    } else if r < 0.05 + raised {
                         e * (1.0 + 2.0 * rng.random::<f64>())
                     } else {
                         e
@@ -655,7 +710,19 @@ mod tests {
                 }
             }
             let mut len = direct.clone();
-            let next = closure_with_next_hops(&mut len, n1);
+            // the legs that can shorten: those longer than the straight line, or forbidden
+            let cand: Vec<Vec<u32>> = (0..n1)
+                .map(|i| {
+                    (0..n1)
+                        .filter(|&j| direct[i * n1 + j] > (pts[i][0] - pts[j][0]).hypot(pts[i][1] - pts[j][1]))
+                        .map(|j| j as u32)
+                        .collect()
+                })
+                .collect();
+            let mut dense = direct.clone();
+            let dense_next = closure_with_next_hops(&mut dense, n1, None);
+            let next = closure_with_next_hops(&mut len, n1, Some(&cand));
+            assert!(len == dense && next == dense_next, "n1 {n1}: the sparse rows differ from the dense ones");
             let mut detours = 0;
             for i in 0..n1 {
                 for j in 0..n1 {
