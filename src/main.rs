@@ -332,18 +332,26 @@ fn fit(
     if let Some(out) = &out {
         // checked before the fit: a file there is replaced only if it is a surface terraplan wrote
         if out.is_dir() {
-            bail!(
-                "--out {}: is a folder; give the surface's file path, e.g. {}",
-                out.display(),
-                out.join("surface.json").display()
-            );
+            return Err(terraplan::Error::input(
+                "--out",
+                format!(
+                    "{}: is a folder; give the surface's file path, e.g. {}",
+                    out.display(),
+                    out.join("surface.json").display()
+                ),
+            )
+            .into());
         }
         if out.exists() && terraplan::nurbs::NurbsSurface::load_json(out).is_err() {
-            bail!(
-                "--out {}: the file exists and is not a surface terraplan wrote; nothing was fitted: move it away or \
-                 give another path",
-                out.display()
-            );
+            return Err(terraplan::Error::input(
+                "--out",
+                format!(
+                    "{}: the file exists and is not a surface terraplan wrote; nothing was fitted: move it away or \
+                     give another path",
+                    out.display()
+                ),
+            )
+            .into());
         }
     }
     let (grid, mut opts) = if input.extension().is_some_and(|e| e == "toml") {
@@ -425,17 +433,24 @@ fn check(configs: Vec<PathBuf>, baselines: &Path, update: bool) -> anyhow::Resul
     let mut failed = false;
     for config in &configs {
         let cfg = Config::load(config)?;
+        let path = baselines.join(format!("{}.json", cfg.name));
+        // the baseline is read before the run: a missing or broken one is named at once
+        let base =
+            if update {
+                None
+            } else {
+                Some(Baseline::load(&path).with_context(|| {
+                    format!("no baseline for {} (create it with `terraplan check --update`)", cfg.name)
+                })?)
+            };
         let tmp = tempfile::tempdir()?;
         let out = tmp.path().join(&cfg.name);
         let summary = experiment::run(&cfg, config, Some(&out))?;
-        let path = baselines.join(format!("{}.json", cfg.name));
-        if update {
+        let Some(base) = base else {
             Baseline::from_summary(&cfg, &summary).save(&path)?;
             println!("{}: baseline written to {}", cfg.name, path.display());
             continue;
-        }
-        let base = Baseline::load(&path)
-            .with_context(|| format!("no baseline for {} (create it with `terraplan check --update`)", cfg.name))?;
+        };
         let regressions = compare(&base, &cfg, &summary);
         if regressions.is_empty() {
             println!(

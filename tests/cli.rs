@@ -169,7 +169,7 @@ fn fit_out_never_replaces_what_terraplan_did_not_write() {
     for out in [&mine, &dir.path().to_path_buf()] {
         let o = exe().arg("fit").arg(&cfg).arg("--out").arg(out).output().unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
-        assert!(!o.status.success() && err.contains("--out"), "{err}");
+        assert!(o.status.code() == Some(2) && err.contains("--out"), "bad input, exit 2: {err}");
         assert!(err.contains("not a surface terraplan wrote") || err.contains("is a folder"), "{err}");
     }
     assert_eq!(std::fs::read(&mine).unwrap(), b"my surface notes");

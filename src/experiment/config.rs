@@ -12,6 +12,28 @@ use crate::mission::Camera;
 use crate::terrain::{Rect, SyntheticKind, SyntheticSpec};
 use crate::{Error, Result};
 
+/// A `[[lat, lon], …]` ring in approximate metres (an equirectangular scale at its first
+/// vertex), for the shape checks before the terrain places it: the checks' "no area" threshold
+/// is in square metres, which in degrees refused every zone under about a hectare.
+fn metres_for_checks(ring: &[[f64; 2]], lat0: f64) -> Vec<[f64; 2]> {
+    let (my, mx) = (110_574.0, 111_320.0 * lat0.clamp(-89.0, 89.0).to_radians().cos());
+    ring.iter().map(|p| [p[1] * mx, p[0] * my]).collect()
+}
+
+/// The shape checks of a polygon and its holes ([`crate::mission::area::Polygon::new`]); one
+/// in latitude/longitude that fails only for its area is checked again in metres (messages
+/// about its vertices keep their degrees).
+fn check_polygon(ring: &[[f64; 2]], holes: &[Vec<[f64; 2]>], key: &str, latlon: bool) -> Result<()> {
+    match crate::mission::area::Polygon::new(ring.to_vec(), holes.to_vec(), key) {
+        Err(e) if latlon && e.to_string().contains("encloses no area") => {
+            let lat0 = ring.first().map_or(0.0, |p| p[0]);
+            let m: Vec<Vec<[f64; 2]>> = holes.iter().map(|h| metres_for_checks(h, lat0)).collect();
+            crate::mission::area::Polygon::new(metres_for_checks(ring, lat0), m, key).map(|_| ())
+        }
+        r => r.map(|_| ()),
+    }
+}
+
 /// A whole experiment.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -715,7 +737,8 @@ impl Config {
         }
         if let Some(v) = a.polygon_local.as_ref().or(a.polygon.as_ref()) {
             let key = if a.polygon_local.is_some() { "aoi.polygon_local" } else { "aoi.polygon" };
-            crate::mission::area::Polygon::new(v.clone(), a.holes.clone().unwrap_or_default(), key)
+            let holes = a.holes.clone().unwrap_or_default();
+            check_polygon(v, &holes, key, a.polygon.is_some())
                 .map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
         }
         if a.has_polygon() {
@@ -771,7 +794,7 @@ impl Config {
             }
             if let Some(v) = z.polygon_local.as_ref().or(z.polygon.as_ref()) {
                 let which = if z.polygon_local.is_some() { "polygon_local" } else { "polygon" };
-                crate::mission::area::Polygon::new(v.clone(), vec![], &format!("{key}.{which}"))
+                check_polygon(v, &[], &format!("{key}.{which}"), z.polygon.is_some())
                     .map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
             }
             if let Some(f) = &z.file {
@@ -930,6 +953,35 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A no-fly zone or AOI polygon in latitude/longitude of a few hundred square metres is
+    /// accepted (the "no area" test, in square metres, was applied to degrees: every zone under
+    /// about a hectare was refused); a collinear one is still refused.
+    #[test]
+    fn small_latlon_polygons_are_accepted_and_flat_ones_refused() {
+        let file = concat!(env!("CARGO_MANIFEST_DIR"), "/experiments/point_loma_srtm.toml");
+        let text = std::fs::read_to_string(file).unwrap();
+        // 22 × 20 m at 32.7° N
+        let (d_lat, d_lon) = (20.0 / 110_574.0, 22.0 / (111_320.0 * 32.7f64.to_radians().cos()));
+        let zone = |ring: String| format!("{text}\n[[no_fly]]\nname = \"pad\"\npolygon = {ring}\n");
+        let small = format!(
+            "[[32.7, -117.24], [32.7, {}], [{}, {}], [{}, -117.24]]",
+            -117.24 + d_lon,
+            32.7 + d_lat,
+            -117.24 + d_lon,
+            32.7 + d_lat
+        );
+        let dir = Path::new(file).parent().unwrap().to_path_buf();
+        if !dir.join("../../shared/data/srtm/N32W118.hgt.zip").exists() {
+            println!("SKIPPED: the SRTM tile is not there");
+            return;
+        }
+        let parsed = |t: String| Config { base_dir: dir.clone(), ..Config::parse(&t, file).unwrap() };
+        parsed(zone(small)).validate(file).unwrap();
+        let flat = "[[32.7, -117.24], [32.7001, -117.2399], [32.7002, -117.2398]]".to_string();
+        let e = parsed(zone(flat)).validate(file).unwrap_err().to_string();
+        assert!(e.contains("no_fly[0].polygon") && e.contains("no area"), "{e}");
+    }
 
     const GOOD: &str = r#"
 name = "t"
