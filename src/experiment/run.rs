@@ -500,6 +500,20 @@ fn place_depot(
     let s = &cfg.safety;
     let (takeoff, whence) = takeoff_point(cfg, aoi);
     let mut depot_node = depot(surface, takeoff, h)?;
+    // gaps are filled from known nodes within safety.fill_gaps_m: on a grid coarser than that,
+    // none is, which the messages say
+    let (dx, dy) = (env.raw().dx, env.raw().dy);
+    let gaps = if dx.min(dy) > s.fill_gaps_m {
+        format!(
+            "; the grid's {:.1} m cells are wider than safety.fill_gaps_m = {} m, so no gap between its nodes is \
+             filled: a fill_gaps_m of at least {:.1} m would",
+            dx.min(dy),
+            s.fill_gaps_m,
+            dx.max(dy)
+        )
+    } else {
+        String::new()
+    };
     let g = env.raw().ground_at(takeoff[0], takeoff[1]).ok_or_else(|| {
         Error::input(
             "fleet.takeoff",
@@ -512,7 +526,10 @@ fn place_depot(
     let o = env.obstacle(depot_node[0], depot_node[1]).ok_or_else(|| {
         Error::input(
             "fleet.takeoff",
-            format!("[{:.1}, {:.1}]{whence}: the depot's safety radius reaches unknown ground", takeoff[0], takeoff[1]),
+            format!(
+                "[{:.1}, {:.1}]{whence}: the depot's safety radius reaches unknown ground{gaps}",
+                takeoff[0], takeoff[1]
+            ),
         )
     })?;
     let mut lifted = None;
