@@ -675,3 +675,38 @@ fn a_grid_coarser_than_its_source_sees_every_mast_and_void_of_it() {
     }
     assert!(spikes > 150 && seen + 10 > spikes, "geographic: {seen} of {spikes} spikes checked");
 }
+
+/// A cloud whose points are all repeated (overlapping strips) gets the grid of the same cloud
+/// without repeats, with a note: the repeats shrank the spacing estimate, the grid and the
+/// longest TIN edge kept, and a run over a real LAZ tripled this way was refused for unknown
+/// ground at its take-off.
+#[test]
+fn repeated_points_do_not_shrink_a_clouds_grid() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, copies: usize| {
+        let p = dir.path().join(name);
+        let mut b = las::Builder::from((1, 2));
+        b.point_format = las::point::Format::new(0).unwrap();
+        let mut w = las::Writer::from_path(&p, b.into_header().unwrap()).unwrap();
+        for k in 0..1600 {
+            for _ in 0..copies {
+                let (x, y) = ((k % 40) as f64 * 1.5, (k / 40) as f64 * 1.5);
+                let pt = las::Point {
+                    x,
+                    y,
+                    z: 10.0 + 0.1 * x,
+                    classification: las::point::Classification::Ground,
+                    ..Default::default()
+                };
+                w.write_point(pt).unwrap();
+            }
+        }
+        w.close().unwrap();
+        p
+    };
+    let (once, thrice) = (write("once.las", 1), write("thrice.las", 3));
+    let a = read_terrain(&once, &ReadOptions::default()).unwrap();
+    let b = read_terrain(&thrice, &ReadOptions::default()).unwrap();
+    assert_eq!((a.grid.nx, a.grid.ny, a.grid.dx), (b.grid.nx, b.grid.ny, b.grid.dx));
+    assert!(b.report.notes.iter().any(|n| n.contains("3200 ground points repeat")), "{:?}", b.report.notes);
+}

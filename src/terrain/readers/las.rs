@@ -561,7 +561,23 @@ fn layout(
     if !(area > 0.0 && area.is_finite()) {
         return Err(Error::parse(path, "the ground points are collinear or not finite: no area to grid"));
     }
-    let spacing = (area / ground.len() as f64).sqrt();
+    // each ground position once: overlapping strips repeat points, which would shrink the
+    // spacing, the grid and the longest TIN edge kept (and leave holes in the TIN)
+    let distinct = {
+        let mut keys: Vec<(i64, i64)> =
+            ground.iter().map(|p| ((p[0] * 1000.0).round() as i64, (p[1] * 1000.0).round() as i64)).collect();
+        keys.sort_unstable();
+        keys.dedup();
+        keys.len()
+    };
+    if distinct < ground.len() {
+        notes.push(format!(
+            "{} ground points repeat another's position (overlapping strips?): the ground spacing counts each \
+             position once",
+            ground.len() - distinct
+        ));
+    }
+    let spacing = (area / distinct.max(1) as f64).sqrt();
     let c = match opts.cell_m {
         Some(c) => c,
         None => {
