@@ -607,7 +607,13 @@ fn view_legs(
     }
     for &k in cut.iter().rev() {
         let w = sw.waypoints.remove(k - 1);
-        let reason = "no leg over known ground reaches it from the depot (unknown ground all around)";
+        // with zones, the way around them may be what leaves the known ground
+        let reason = if polys.is_empty() {
+            "no leg over known ground reaches it from the depot (unknown ground all around)"
+        } else {
+            "no leg over known ground and clear of the no-fly zones reaches it from the depot (the way around \
+             the zones leaves the data, or unknown ground all around)"
+        };
         if s.on_unknown == crate::mission::clearance::OnUnknown::Refuse {
             return Err(Error::input(
                 "safety.on_unknown",
