@@ -259,7 +259,7 @@ fn area_cells(cfg: &Config, cells: &CellGrid, area: &Area, raw: &RawTerrain) -> 
                     id,
                     col,
                     row,
-                    reason: format!("over unknown ground: {:.0} % of its terrain nodes are nodata or outside the data, more than max_cell_void = {:.0} %", 100.0 * v, 100.0 * max_void),
+                    reason: format!("over unknown ground: {:.0} % of its terrain nodes are unknown (nodata, a void of the source beside them, or outside the data), more than max_cell_void = {:.0} %", 100.0 * v, 100.0 * max_void),
                 });
             }
         }
