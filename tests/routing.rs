@@ -305,6 +305,36 @@ fn fleet_sizing_finds_the_fewest_uavs() {
 }
 
 #[test]
+fn fleet_sizing_under_a_short_time_limit_keeps_the_heuristics_fleet() {
+    // 306 waypoints 104 m apart with the take-off 2 km away: every route commutes 4 km, which the
+    // MST bound counts once, so it says 4 UAVs where about 10 are needed. The sizing used to try
+    // each size upwards with the heuristic and HiGHS, and a 2 s sizing gave up at the MST bound's
+    // size ("not tried within the time limit") with no fleet at all
+    let (cols, rows, sp) = (17, 18, 104.0);
+    let wps: Vec<[f64; 3]> =
+        (0..rows).flat_map(|r| (0..cols).map(move |c| [c as f64 * sp, r as f64 * sp, 150.0])).collect();
+    let ids = (1..=wps.len()).collect();
+    let fleet = Fleet { uavs: 1, route_bound_m: 9000.0, speed_mps: 8.0 };
+    let inst = Instance::new("far take-off", [-2000.0, 0.0, 150.0], wps, ids, fleet).unwrap();
+    let s = SolverSettings { time_limit_s: 2.0, ..SolverSettings::default() };
+    let t = std::time::Instant::now();
+    let fs = routing::fleet_size(&inst, &s).unwrap();
+    let secs = t.elapsed().as_secs_f64();
+    let k = fs.uavs.unwrap_or_else(|| panic!("no fleet: {fs:?}"));
+    assert!(k > fs.mst_bound_uavs && !fs.timed_out, "{:?}", fs.attempts);
+    assert!(secs < 2.0 + 1.0, "{secs} s for a 2 s sizing");
+    // the fleet flies: every waypoint once, every route within D
+    let mut ik = inst.clone();
+    ik.fleet.uavs = k;
+    let total: f64 = fs.routes.iter().map(|r| r.length_m).sum();
+    let c = checker::check(&ik, &fs.routes, Objective::MinSum, total);
+    assert!(c.passed && fs.routes.len() == k, "{c:?}");
+    // the sizes below it are accounted for, and not called proven infeasible
+    assert!(!fs.proven && fs.attempts.iter().any(|a| a.uavs < k), "{:?}", fs.attempts);
+    eprintln!("{k} UAVs (MST bound {}) in {secs:.2} s: {:?}", fs.mst_bound_uavs, fs.attempts);
+}
+
+#[test]
 fn instances_replay_from_json() {
     let inst = tiny(6, 2, 41, 0.8);
     let dir = tempfile::tempdir().unwrap();
