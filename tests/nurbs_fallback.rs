@@ -273,3 +273,43 @@ fn a_guarantee_hopeless_on_algorithm_3s_net_is_left_for_the_grown_one() {
     assert!(worst <= tol && above == 0, "max error {worst}, {above} above E");
     assert!(4 * r.control_points <= g.len());
 }
+
+/// A grid of `nx × ny` nodes 10 m apart with heights `z(i, j)`.
+fn grid_of(nx: usize, ny: usize, z: impl Fn(usize, usize) -> f64) -> GridCloud {
+    let zs = (0..ny).flat_map(|j| (0..nx).map(move |i| (i, j))).map(|(i, j)| z(i, j)).collect();
+    GridCloud::new(nx, ny, 0.0, 0.0, 10.0, 10.0, zs).unwrap()
+}
+
+/// Found by an independent check of the fit (session 21): data a net within the cap can meet E on,
+/// where the default fit ended with points above E and called it the best bounded fit. Each is
+/// now within E at every node, by evaluating the surface.
+/// - One 50 m spike on a flat 100 × 100 grid: E = 2 m was met with 81 control points, but E = 5 m
+///   ended at 48.7 m (the growth left the spike to the guarantee, whose QP could not meet it).
+/// - Noise of ±5 m at E = 5 m: 5400 control points and 503 points above E, where a constant meets E.
+/// - A strip 3 nodes wide at degrees 2 × 2: a knot across the strip made the least squares
+///   underdetermined and stopped the growth at the single patch (13.9 m at E = 2 m).
+#[test]
+fn a_fit_that_can_meet_e_within_the_cap_meets_it() {
+    let spike = grid_of(100, 100, |i, j| if (i, j) == (61, 37) { 50.0 } else { 0.0 });
+    let mut state = 0x2545_f491_4f6c_dd1du64;
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let noise_z: Vec<f64> = (0..150 * 150).map(|_| 10.0 * uniform() - 5.0).collect();
+    let noise = grid_of(150, 150, |i, j| noise_z[j * 150 + i]);
+    let strip = grid_of(3, 500, |i, j| 10.0 * (j as f64 / 25.0).sin() + 0.1 * i as f64);
+    for (name, g, tol, deg) in [("spike", &spike, 5.0, 3), ("noise", &noise, 5.0, 3), ("strip", &strip, 2.0, 2)] {
+        let opts = FitOptions { tolerance_m: tol, degree_u: deg, degree_v: deg, ..FitOptions::default() };
+        let (s, r) = fit_grid(g, &opts).unwrap();
+        let (worst, above) = raw_check(&s, g, tol);
+        assert!(
+            worst <= tol && above == 0 && r.unmet_count == 0 && 4 * r.control_points <= g.len(),
+            "{name}: max error {worst} against E = {tol}, {} control points\n{}",
+            r.control_points,
+            r.to_text()
+        );
+    }
+}

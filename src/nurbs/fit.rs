@@ -384,6 +384,9 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             }
         }
     }
+    if opts.method == FitMethod::Adaptive && opts.max_error_guarantee {
+        fit.last_resorts(&mut net, &mut guarantee)?;
+    }
     let surface =
         NurbsSurface::from_heights(net.du, net.dv, net.ku.clone(), net.kv.clone(), net.cz.clone(), grid.extent())?;
     fit.timings.fit = t_all.elapsed().as_secs_f64();
@@ -480,8 +483,77 @@ impl<'a> Fit<'a> {
         Ok(Some(net))
     }
 
+    /// `adaptive`, when the net kept misses E somewhere: two more candidates, and the net kept is
+    /// the one with the fewest points above E, then the smallest max error, then the fewest control
+    /// points.
+    /// - The net grown until every point is within E (or the cap), and then the guarantee, when
+    ///   growth so far stopped with points above E left to the guarantee, or never ran. A guarantee
+    ///   that cannot meet a few points on a small net (its QP only inserts knots near them for a few
+    ///   rounds) otherwise left one 50 m spike at 48.7 m with E = 5 m, where E = 2 m met it.
+    /// - The single patch of degree p × q by least squares, the smallest net there is, and then the
+    ///   guarantee: on noise of ±5 m at E = 5 m, the net at the cap left 503 points above E where a
+    ///   constant meets E.
+    fn last_resorts(&mut self, net: &mut Net, guarantee: &mut Option<GuaranteeReport>) -> Result<()> {
+        let tol = self.opts.tolerance_m;
+        let (grid, ubar, vbar) = (self.grid, self.ubar.clone(), self.vbar.clone());
+        let score = |n: &Net| -> Result<(usize, f64, usize)> {
+            let e = n.vertical_abs(grid, &ubar, &vbar)?;
+            Ok((e.iter().filter(|&&x| x > tol).count(), max_of(&e), n.n_u() * n.n_v()))
+        };
+        // a candidate replaces the net kept only if it is no worse in points above E and in max
+        // error, and better in one of them (or as good in both, with fewer control points)
+        let better = |a: (usize, f64, usize), b: (usize, f64, usize)| {
+            a.0 <= b.0 && a.1 <= b.1 && (a.0 < b.0 || a.1 < b.1 || a.2 < b.2)
+        };
+        let mut best = score(net)?;
+        if best.0 == 0 {
+            return Ok(());
+        }
+        if self.insertion.as_ref().is_none_or(|s| s.stopped_at_share) {
+            let mut grown = self.grow_until(0.0, "grow until within E")?;
+            let g = self.guarantee(&mut grown)?;
+            let s = score(&grown)?;
+            if better(s, best) {
+                self.notes.push(format!(
+                    "the net kept left {} points above E (max {:.3} m); the net grown until within E, {} ({:.3} m, {} \
+                     control points): the grown one is kept",
+                    best.0, best.1, s.0, s.1, s.2
+                ));
+                (*net, *guarantee, best) = (grown, g, s);
+            }
+        }
+        if best.0 > 0 {
+            let (du, dv) = (self.opts.degree_u, self.opts.degree_v);
+            let ku = [vec![0.0; du + 1], vec![1.0; du + 1]].concat();
+            let kv = [vec![0.0; dv + 1], vec![1.0; dv + 1]].concat();
+            if let Ok(cz) = lsq::fit_surface(&grid.z, &ubar, &vbar, du, &ku, dv, &kv) {
+                let mut patch = Net { du, ku, dv, kv, cz };
+                // with the guarantee, whose QP may meet E on it (a constant meets ±5 m noise at E = 5)
+                self.err = patch.vertical_abs(grid, &ubar, &vbar)?;
+                let above = self.err.iter().filter(|&&x| x > tol).count();
+                // (its QP over more points than this takes its whole time limit for little)
+                let g = if above <= GUARANTEE_MAX_POINTS_AT_CAP { self.guarantee(&mut patch)? } else { None };
+                let s = score(&patch)?;
+                if better(s, best) {
+                    self.notes.push(format!(
+                        "the net kept left {} points above E (max {:.3} m); the single patch of degree {du} × {dv} \
+                         with the guarantee, {} ({:.3} m, {} control points): the latter is kept",
+                        best.0, best.1, s.0, s.1, s.2
+                    ));
+                    (*net, *guarantee) = (patch, g);
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// `adaptive`, steps 1–2: the net grown by knot insertion at the target degree ([`insertion`]).
     fn grow(&mut self) -> Result<Net> {
+        self.grow_until(insertion::STOP_SHARE, "grow by insertion")
+    }
+
+    /// [`Self::grow`], stopping when at most `stop_share` of the points are above E.
+    fn grow_until(&mut self, stop_share: f64, name: &str) -> Result<Net> {
         let grid = self.grid;
         let (du, dv) = (self.opts.degree_u, self.opts.degree_v);
         let t = Instant::now();
@@ -489,17 +561,27 @@ impl<'a> Fit<'a> {
         let eval = |ku: &[f64], kv: &[f64], cz: &[f64]| {
             Net { du, ku: ku.to_vec(), dv, kv: kv.to_vec(), cz: cz.to_vec() }.vertical_abs(grid, &self.ubar, &self.vbar)
         };
-        let g = insertion::grow(&grid.z, &self.ubar, &self.vbar, du, dv, self.opts.tolerance_m, max_ctrl, eval)?;
+        let g = insertion::grow(
+            &grid.z,
+            &self.ubar,
+            &self.vbar,
+            du,
+            dv,
+            self.opts.tolerance_m,
+            max_ctrl,
+            stop_share,
+            eval,
+        )?;
         let net = Net { du, ku: g.ku, dv, kv: g.kv, cz: g.cz };
         self.err = g.err;
         let secs = t.elapsed().as_secs_f64();
-        self.timings.knot_insertion = secs;
+        self.timings.knot_insertion += secs;
         let st = &g.stats;
         let note = format!(
             "{} rounds, {}/{} knots inserted, max error {:.3} m; stopped: {}",
             st.rounds, st.inserted[0], st.inserted[1], st.max_error_m, st.stop
         );
-        self.stages.push(net.stage("grow by insertion".into(), max_of(&self.err), secs, Some(note)));
+        self.stages.push(net.stage(name.into(), max_of(&self.err), secs, Some(note)));
         self.insertion = Some(g.stats);
         Ok(net)
     }
@@ -970,7 +1052,8 @@ impl<'a> Fit<'a> {
             // (also when the guarantee was skipped at the cap)
             notes.push(format!(
                 "E = {tol} m is not met at {unmet_count} points within the cap of {c} control points \
-                 ({} of {} data points): this is the best bounded fit",
+                 ({} of {} data points): this is the best bounded fit found (of the nets tried, none with \
+                 fewer points above E and a smaller max error), not a proven best",
                 self.opts.max_control_share,
                 grid.len()
             ));

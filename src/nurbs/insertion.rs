@@ -47,6 +47,10 @@ pub struct InsertionStats {
     pub max_error_m: f64,
     /// Why growth stopped.
     pub stop: String,
+    /// Growth stopped with points above E left to the guarantee (at most the stop share of the
+    /// data), not at the cap or for want of an interval to split.
+    #[serde(skip)]
+    pub stopped_at_share: bool,
 }
 
 /// The grown net: simple knots `ku`, `kv` (degrees `pu`, `pv`), control heights `cz[j·n_u + i]` and the
@@ -107,8 +111,9 @@ fn splits(dir: usize, knots: &[usize], w: &[f64], min_gap: usize, out: &mut Vec<
 }
 
 /// Grows the net for the grid `z[l·nx + k]` at parameters `ubar × vbar` (see the module docs);
-/// `eval` gives the absolute vertical errors of a net `(ku, kv, cz)`. The net never has more than
-/// `max_ctrl` control points.
+/// `eval` gives the absolute vertical errors of a net `(ku, kv, cz)`. Growth stops when at most
+/// `stop_share` of the points are above E ([`STOP_SHARE`], or 0: until every point is within E).
+/// The net never has more than `max_ctrl` control points.
 pub(crate) fn grow(
     z: &[f64],
     ubar: &[f64],
@@ -117,10 +122,11 @@ pub(crate) fn grow(
     pv: usize,
     tol: f64,
     max_ctrl: usize,
+    stop_share: f64,
     eval: impl Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>,
 ) -> Result<Grown> {
     let (nx, ny) = (ubar.len(), vbar.len());
-    let (stop_share, split_share, min_gap) = (STOP_SHARE, SPLIT_SHARE, MIN_GAP);
+    let (split_share, min_gap) = (SPLIT_SHARE, MIN_GAP);
     let mut at: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
     let mut stats = InsertionStats::default();
     let mut last: Vec<(usize, usize)> = Vec::new();
@@ -150,8 +156,11 @@ pub(crate) fn grow(
         let violators = err.iter().filter(|&&e| e > tol).count();
         stats.violators = violators;
         stats.max_error_m = err.iter().cloned().fold(0.0, f64::max);
-        let stop = if violators as f64 <= stop_share * err.len() as f64 {
-            Some(format!("{violators} points above E (at most {STOP_SHARE} of the data)"))
+        let stop = if violators == 0 {
+            Some("every point within E".to_string())
+        } else if violators as f64 <= stop_share * err.len() as f64 {
+            stats.stopped_at_share = true;
+            Some(format!("{violators} points above E (at most {stop_share} of the data)"))
         } else if stats.rounds >= MAX_ROUNDS {
             Some(format!("{MAX_ROUNDS} rounds"))
         } else {
@@ -184,6 +193,10 @@ pub(crate) fn grow(
                 break;
             }
             let (nu2, nv2) = if c.dir == 0 { (nu + 1, nv) } else { (nu, nv + 1) };
+            if nu2 > nx || nv2 > ny {
+                // more control points than data across a strip: never determinable
+                continue;
+            }
             if nu2 * nv2 > max_ctrl {
                 capped = true;
                 continue;
@@ -265,7 +278,7 @@ pub(crate) fn split_round(
         let (nu2, nv2) = if c.dir == 0 { (nu + 1, nv) } else { (nu, nv + 1) };
         let (k, params) = if c.dir == 0 { (&mut ku2, ubar) } else { (&mut kv2, vbar) };
         let x = params[c.at];
-        if nu2 * nv2 > max_ctrl || k.contains(&x) {
+        if nu2 * nv2 > max_ctrl || nu2 > nx || nv2 > vbar.len() || k.contains(&x) {
             continue;
         }
         (nu, nv) = (nu2, nv2);
