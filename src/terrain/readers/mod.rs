@@ -267,7 +267,10 @@ pub struct ReadReport {
     pub points_kept: u64,
     /// Void / nodata samples in the cut window (rasters), before resampling.
     pub voids_in_source: u64,
-    /// Grid nodes that are holes (no data behind them) filled from neighbours.
+    /// Grid nodes not measured, their heights filled from neighbours for the fit (the clearance
+    /// check takes them as unknown ground): no data behind them, or, on a grid coarser than its
+    /// source, a source void within the node's reach (a cell's diagonal), so one void sample makes
+    /// several such nodes. `voids_in_source` is the source's own count.
     pub holes_filled: u64,
     /// Horizontal CRS of the source.
     pub crs: String,
