@@ -215,3 +215,28 @@ fn routing_bench() {
     }
     eprintln!("wrote {}", out.display());
 }
+
+/// Fleet sizing on a saved instance, timed: `SIZING_INSTANCE=path/instance_vertical.json
+/// SIZING_LIMIT=2 cargo test --test bench -- --ignored probe_fleet_sizing --nocapture`.
+#[test]
+#[ignore]
+fn probe_fleet_sizing() {
+    let Ok(path) = std::env::var("SIZING_INSTANCE") else {
+        eprintln!("SIZING_INSTANCE not set");
+        return;
+    };
+    let limit: f64 = std::env::var("SIZING_LIMIT").ok().and_then(|s| s.parse().ok()).unwrap_or(2.0);
+    let inst = terraplan::routing::Instance::load_json(Path::new(&path)).unwrap();
+    let s = terraplan::routing::SolverSettings { time_limit_s: limit, ..Default::default() };
+    let t = std::time::Instant::now();
+    let fs = terraplan::routing::fleet_size(&inst, &s).unwrap();
+    println!(
+        "{} waypoints, limit {limit} s: {:?} UAVs (MST bound {}, proven {}) in {:.2} s; {:?}",
+        inst.n(),
+        fs.uavs,
+        fs.mst_bound_uavs,
+        fs.proven,
+        t.elapsed().as_secs_f64(),
+        fs.attempts
+    );
+}

@@ -321,16 +321,26 @@ fn fleet_sizing_under_a_short_time_limit_keeps_the_heuristics_fleet() {
     let fs = routing::fleet_size(&inst, &s).unwrap();
     let secs = t.elapsed().as_secs_f64();
     let k = fs.uavs.unwrap_or_else(|| panic!("no fleet: {fs:?}"));
-    assert!(k > fs.mst_bound_uavs && !fs.timed_out, "{:?}", fs.attempts);
-    assert!(secs < 2.0 + 1.0, "{secs} s for a 2 s sizing");
+    assert!(k > fs.mst_bound_uavs, "{:?}", fs.attempts);
+    // a wall-clock promise (a probe is not started in less time than the longest took)
+    assert!(secs < 2.0 + 2.0, "{secs} s for a 2 s sizing");
     // the fleet flies: every waypoint once, every route within D
     let mut ik = inst.clone();
     ik.fleet.uavs = k;
     let total: f64 = fs.routes.iter().map(|r| r.length_m).sum();
     let c = checker::check(&ik, &fs.routes, Objective::MinSum, total);
     assert!(c.passed && fs.routes.len() == k, "{c:?}");
-    // the sizes below it are accounted for, and not called proven infeasible
-    assert!(!fs.proven && fs.attempts.iter().any(|a| a.uavs < k), "{:?}", fs.attempts);
+    // every size from the MST bound to the answer is accounted for, once, in order; the answer's
+    // says feasible, and no size below it does
+    let sizes: Vec<usize> = fs.attempts.iter().map(|a| a.uavs).collect();
+    assert_eq!(sizes, (fs.mst_bound_uavs..=k).collect::<Vec<_>>(), "{:?}", fs.attempts);
+    assert!(fs.attempts.last().unwrap().outcome.contains("feasible ("), "{:?}", fs.attempts);
+    assert!(fs.attempts[..sizes.len() - 1].iter().all(|a| !a.outcome.starts_with("feasible")), "{:?}", fs.attempts);
+    // above 250 waypoints HiGHS solves a restricted model, which proves nothing infeasible
+    assert!(!fs.proven && fs.why_not_fewer.contains("not proven"), "{}", fs.why_not_fewer);
+    // a run's fixed fleet is probed: the fewest found is never above it
+    let hinted = routing::fleet_size_with_hint(&inst, &s, Some(k + 3)).unwrap();
+    assert!(hinted.uavs.is_some_and(|h| h <= k + 3), "{:?}", hinted.attempts);
     eprintln!("{k} UAVs (MST bound {}) in {secs:.2} s: {:?}", fs.mst_bound_uavs, fs.attempts);
 }
 

@@ -124,10 +124,20 @@ pub struct FitSummary {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FleetSizingSummary {
     pub view: String,
-    /// The fewest UAVs for which a feasible route set was found (and checked).
+    /// The fewest UAVs for which a feasible route set was found (by the heuristic or HiGHS, every
+    /// route within D; a fixed fleet is probed too, so this is never above one the run flies).
     pub min_uavs: Option<usize>,
     /// Why one fewer cannot do it (a lower bound against the fleet's total range), if proven.
     pub fewer_infeasible_because: Option<String>,
+    /// Why one fewer is not proven infeasible (what HiGHS found, or that it was not tried).
+    #[serde(default)]
+    pub why_not_proven: Option<String>,
+    /// The sizing's time limit ended it before every size below `min_uavs` was decided.
+    #[serde(default)]
+    pub timed_out: bool,
+    /// Each size from the MST bound up and what the sizing knows of it.
+    #[serde(default)]
+    pub attempts: Vec<(usize, String)>,
 }
 
 /// What `summary.json` holds.

@@ -821,7 +821,13 @@ fn run_staged(cfg: &Config, config_file: &Path, staging: Staging, started: u64) 
         ..cfg.solver.clone()
     };
     eprintln!("[{}] fleet sizing on {} waypoints (vertical view)…", cfg.name, instances[&View::Vertical].n());
-    let sizing = timer.time("fleet_sizing", || routing::fleet_size(&instances[&View::Vertical], &sizing_settings))?;
+    // a fixed fleet is probed too, so that the fewest found is never above the fleet the run flies
+    let hint = match cfg.fleet.uavs {
+        UavCount::Fixed(n) => Some(n),
+        UavCount::Auto => None,
+    };
+    let sizing = timer
+        .time("fleet_sizing", || routing::fleet_size_with_hint(&instances[&View::Vertical], &sizing_settings, hint))?;
     let uavs = match cfg.fleet.uavs {
         UavCount::Fixed(n) => n,
         UavCount::Auto => sizing.uavs.ok_or_else(|| {
@@ -849,6 +855,9 @@ fn run_staged(cfg: &Config, config_file: &Path, staging: Staging, started: u64) 
         view: View::Vertical.to_string(),
         min_uavs: sizing.uavs,
         fewer_infeasible_because: sizing.proven.then(|| sizing.why_not_fewer.clone()),
+        why_not_proven: (!sizing.proven && sizing.uavs.is_some()).then(|| sizing.why_not_fewer.clone()),
+        timed_out: sizing.timed_out,
+        attempts: sizing.attempts.iter().map(|a| (a.uavs, a.outcome.clone())).collect(),
     };
 
     let variants = solve_variants(cfg, &dir, &instances, &raw, &planned, &mut timer)?;

@@ -384,8 +384,9 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
             }
         }
     }
-    if opts.method == FitMethod::Adaptive && opts.max_error_guarantee {
-        fit.last_resorts(&mut net, &mut guarantee)?;
+    if opts.method == FitMethod::Adaptive && opts.max_error_guarantee && fit.last_resorts(&mut net, &mut guarantee)? {
+        // the knot placement reported was of a net no longer kept
+        placement = None;
     }
     let surface =
         NurbsSurface::from_heights(net.du, net.dv, net.ku.clone(), net.kv.clone(), net.cz.clone(), grid.extent())?;
@@ -483,9 +484,10 @@ impl<'a> Fit<'a> {
         Ok(Some(net))
     }
 
-    /// `adaptive`, when the net kept misses E somewhere: two more candidates, and the net kept is
-    /// the one with the fewest points above E, then the smallest max error, then the fewest control
-    /// points.
+    /// `adaptive`, when the net kept misses E somewhere: two more candidates, each replacing the
+    /// net kept only when no worse in points above E and in max error and better in one (or as good,
+    /// with fewer control points). Returns whether one did; the report's stages and notes then
+    /// describe it, and a rejected one leaves only a note.
     /// - The net grown until every point is within E (or the cap), and then the guarantee, when
     ///   growth so far stopped with points above E left to the guarantee, or never ran. A guarantee
     ///   that cannot meet a few points on a small net (its QP only inserts knots near them for a few
@@ -493,7 +495,7 @@ impl<'a> Fit<'a> {
     /// - The single patch of degree p × q by least squares, the smallest net there is, and then the
     ///   guarantee: on noise of ±5 m at E = 5 m, the net at the cap left 503 points above E where a
     ///   constant meets E.
-    fn last_resorts(&mut self, net: &mut Net, guarantee: &mut Option<GuaranteeReport>) -> Result<()> {
+    fn last_resorts(&mut self, net: &mut Net, guarantee: &mut Option<GuaranteeReport>) -> Result<bool> {
         let tol = self.opts.tolerance_m;
         let (grid, ubar, vbar) = (self.grid, self.ubar.clone(), self.vbar.clone());
         let score = |n: &Net| -> Result<(usize, f64, usize)> {
@@ -507,19 +509,41 @@ impl<'a> Fit<'a> {
         };
         let mut best = score(net)?;
         if best.0 == 0 {
-            return Ok(());
+            return Ok(false);
         }
+        let mut replaced = false;
+        // what a rejected candidate must not leave behind for the report (the time it took stays
+        // in the timings: it was spent)
+        let saved = |f: &Self| (f.insertion.clone(), f.err.clone(), f.stages.len(), f.notes.len());
         if self.insertion.as_ref().is_none_or(|s| s.stopped_at_share) {
-            let mut grown = self.grow_until(0.0, "grow until within E")?;
+            let before = saved(self);
+            let mut grown = self.grow_until(0.0, "grow until within E (last resort)")?;
             let g = self.guarantee(&mut grown)?;
             let s = score(&grown)?;
+            self.stages.truncate(before.2);
+            self.notes.truncate(before.3);
             if better(s, best) {
+                self.stages.push(grown.stage(
+                    "grow until within E (last resort)".into(),
+                    s.1,
+                    0.0,
+                    Some(format!("{} points above E, max error {:.3} m, after the guarantee", s.0, s.1)),
+                ));
                 self.notes.push(format!(
                     "the net kept left {} points above E (max {:.3} m); the net grown until within E, {} ({:.3} m, {} \
-                     control points): the grown one is kept",
+                     control points): the latter is kept",
                     best.0, best.1, s.0, s.1, s.2
                 ));
                 (*net, *guarantee, best) = (grown, g, s);
+                self.verified = None;
+                replaced = true;
+            } else {
+                (self.insertion, self.err) = (before.0, before.1);
+                self.notes.push(format!(
+                    "the net grown until within E, tried as a last resort, left {} points above E (max {:.3} m): \
+                     not kept",
+                    s.0, s.1
+                ));
             }
         }
         if best.0 > 0 {
@@ -527,6 +551,7 @@ impl<'a> Fit<'a> {
             let ku = [vec![0.0; du + 1], vec![1.0; du + 1]].concat();
             let kv = [vec![0.0; dv + 1], vec![1.0; dv + 1]].concat();
             if let Ok(cz) = lsq::fit_surface(&grid.z, &ubar, &vbar, du, &ku, dv, &kv) {
+                let before = saved(self);
                 let mut patch = Net { du, ku, dv, kv, cz };
                 // with the guarantee, whose QP may meet E on it (a constant meets ±5 m noise at E = 5)
                 self.err = patch.vertical_abs(grid, &ubar, &vbar)?;
@@ -534,17 +559,29 @@ impl<'a> Fit<'a> {
                 // (its QP over more points than this takes its whole time limit for little)
                 let g = if above <= GUARANTEE_MAX_POINTS_AT_CAP { self.guarantee(&mut patch)? } else { None };
                 let s = score(&patch)?;
+                self.stages.truncate(before.2);
+                self.notes.truncate(before.3);
                 if better(s, best) {
+                    self.stages.push(patch.stage(
+                        "single patch (last resort)".into(),
+                        s.1,
+                        0.0,
+                        Some(format!("{} points above E, max error {:.3} m, after the guarantee", s.0, s.1)),
+                    ));
                     self.notes.push(format!(
                         "the net kept left {} points above E (max {:.3} m); the single patch of degree {du} × {dv} \
                          with the guarantee, {} ({:.3} m, {} control points): the latter is kept",
                         best.0, best.1, s.0, s.1, s.2
                     ));
                     (*net, *guarantee) = (patch, g);
+                    (self.verified, self.insertion) = (None, None);
+                    replaced = true;
+                } else {
+                    (self.insertion, self.err) = (before.0, before.1);
                 }
             }
         }
-        Ok(())
+        Ok(replaced)
     }
 
     /// `adaptive`, steps 1–2: the net grown by knot insertion at the target degree ([`insertion`]).
@@ -1019,6 +1056,13 @@ impl<'a> Fit<'a> {
                 g.unmet_count, g.max_error_after_m, g.violators_before, g.max_error_before_m
             ));
             *net = b;
+            // the report describes the net kept: the one before the guarantee
+            let mut g = g;
+            g.reverted = true;
+            g.unmet_count = g.violators_before;
+            g.max_error_after_m = g.max_error_before_m;
+            g.unmet.clear();
+            return Ok(Some(g));
         }
         Ok(Some(g))
     }

@@ -63,6 +63,10 @@ pub struct GuaranteeReport {
     /// Those points, worst first (at most [`super::MAX_LISTED_UNMET`]).
     pub unmet: Vec<UnmetPoint>,
     pub max_error_after_m: f64,
+    /// Its net was not kept: it left more points above E or a larger max error than the net it
+    /// started from, which the fit kept instead (`unmet_count` and `max_error_after_m` are then
+    /// that net's, the QP's own result is in `status`).
+    pub reverted: bool,
 }
 
 struct Basis {
@@ -497,6 +501,7 @@ fn enforce_fixed(
         unmet_count: 0,
         unmet: Vec::new(),
         max_error_after_m: max_before,
+        reverted: false,
     };
     if v0.is_empty() {
         return Ok(rep);

@@ -194,8 +194,14 @@ impl FitReport {
         if let Some(g) = &self.guarantee {
             let _ = writeln!(
                 s,
-                "  guarantee: {} violators before, {} rounds, {} constrained points, knots inserted {:?}, {} unmet, status {}",
-                g.violators_before, g.rounds, g.constrained_points, g.knots_inserted, g.unmet_count, g.status
+                "  guarantee: {} violators before, {} rounds, {} constrained points, knots inserted {:?}, {} unmet, status {}{}",
+                g.violators_before,
+                g.rounds,
+                g.constrained_points,
+                g.knots_inserted,
+                g.unmet_count,
+                g.status,
+                if g.reverted { " (its net not kept: the net before it is)" } else { "" }
             );
         }
         for u in self.unmet_points.iter().take(10) {

@@ -1,4 +1,8 @@
-//! [`fleet_size`]: the fewest UAVs that can fly an instance, from the MST bound upwards.
+//! [`fleet_size`]: the fewest UAVs that can fly an instance: the heuristic finds a fleet, HiGHS
+//! works below it.
+
+use std::collections::BTreeMap;
+use std::time::Instant;
 
 use serde::Serialize;
 
@@ -9,11 +13,12 @@ use super::{
 };
 use crate::Result;
 
-/// One fleet size tried by [`fleet_size`].
+/// One fleet size and what the sizing knows of it.
 #[derive(Debug, Clone, Serialize)]
 pub struct FleetAttempt {
     pub uavs: usize,
-    /// "feasible (heuristic)", "feasible (HiGHS …)", "infeasible (HiGHS)", "undecided (…)".
+    /// What was tried and found: "no solution (heuristic)", "feasible (heuristic)", "feasible
+    /// (HiGHS, …)", "infeasible (HiGHS)", "undecided (…)", or "not tried: …" with the reason.
     pub outcome: String,
 }
 
@@ -24,32 +29,51 @@ pub struct FleetSizing {
     pub uavs: Option<usize>,
     /// Whether one fewer is proven infeasible.
     pub proven: bool,
-    /// Why one fewer UAV cannot do (the MST bound ⌈MST / D⌉, or HiGHS's infeasibility proof).
+    /// Why one fewer UAV cannot do (the MST bound ⌈MST / D⌉, or HiGHS's infeasibility proof), or
+    /// why that is not known.
     pub why_not_fewer: String,
     /// The MST bound on the fleet: ⌈MST / D⌉.
     pub mst_bound_uavs: usize,
     pub mst_m: f64,
-    /// A feasible solution (min-sum) with `uavs` UAVs.
+    /// A feasible solution (min-sum) with `uavs` UAVs: every route within D, every waypoint once
+    /// (not yet through the independent checker; the run's solves are).
     pub routes: Vec<Route>,
+    /// Every size from the MST bound to the answer (or to the last size tried), in order.
     pub attempts: Vec<FleetAttempt>,
-    /// The sizing's time limit ran out before a feasible size was found or all sizes were tried.
+    /// The sizing's time limit ended it before every size below the answer was decided.
     pub timed_out: bool,
 }
 
-/// Share of the sizing's time left that the heuristic may take on the MST bound's fleet size, and
-/// on one UAV per waypoint (a safety net: its budget is its iterations, and it stops at its first
-/// solution within D).
+/// Share of the sizing's time left that the heuristic may take on the MST bound's fleet size (a
+/// safety net: its budget is its iterations, and it stops at its first solution within D).
 const HEURISTIC_SHARE_PER_SIZE: f64 = 0.3;
 
-/// Finds the fewest UAVs for which `inst` is feasible: starts from the MST bound ⌈MST / D⌉ (which
-/// shows that one fewer cannot do), tries the heuristic upwards (stopping at its first solution
-/// within D, each size with a share of the time left) and then the two-index model in HiGHS on
-/// each size below the heuristic's, upwards. A HiGHS infeasibility proof for k UAVs is the bound
-/// for k + 1. `settings.time_limit_s` is the wall clock of the whole sizing: when it runs out, or
-/// HiGHS cannot decide a size, the heuristic's fleet is the answer, unproven (`proven` false);
-/// without one, `uavs` is `None` and `timed_out` says whether time ran out. The instance's own
-/// `fleet.uavs` is ignored.
+/// Seconds of HiGHS setup per waypoint, which runs past its time limit: the sizing does not start a
+/// solve with less time left, and gives a solve the time left less that. At 2,916 waypoints the
+/// two-index solve given 0.6 s took 1.9–2.1 s, and given 17 s, 20.4 s (measured with
+/// `cargo test --test bench -- --ignored probe_fleet_sizing` on the 2-core machine).
+const HIGHS_SETUP_S_PER_WAYPOINT: f64 = 1.2e-3;
+
+/// [`fleet_size_with_hint`] without a hint.
 pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSizing> {
+    fleet_size_with_hint(inst, settings, None)
+}
+
+/// Finds the fewest UAVs for which `inst` is feasible (empty routes allowed, so a size that can
+/// fly it makes every larger one able to). The MST bound ⌈MST / D⌉ shows that one fewer cannot do.
+/// 1. The heuristic (stopping at its first solution within D) at the MST bound's size, at `hint`
+///    (a run's fixed fleet, so the answer is never above a fleet the run flies), and at one UAV per
+///    waypoint (always within D here: every round trip is), then a bisection between the sizes it
+///    failed at and the fewest routes it flew.
+/// 2. HiGHS's two-index model on the sizes below the heuristic's, downwards: a feasible size is
+///    the new answer, an infeasible one proves the answer (and every size below it infeasible),
+///    and one it cannot decide ends the sizing with the answer unproven. Without a heuristic
+///    fleet, HiGHS tries each size upwards from the MST bound.
+///
+/// `settings.time_limit_s` is the wall clock of the whole sizing: a heuristic probe is not
+/// started when the time left is less than the longest probe so far took, and a HiGHS solve gets
+/// the time left. The instance's own `fleet.uavs` is ignored.
+pub fn fleet_size_with_hint(inst: &Instance, settings: &SolverSettings, hint: Option<usize>) -> Result<FleetSizing> {
     settings.validate()?;
     inst.validate()?;
     let clock = Clock::new(settings.time_limit_s);
@@ -81,7 +105,7 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
         fs.why_not_fewer = "no waypoints".into();
         return Ok(fs);
     }
-    fs.why_not_fewer = if k0 > 1 {
+    let mst_why = if k0 > 1 {
         format!(
             "{} UAV(s) fly at most {} × {d_max:.1} m = {:.1} m, less than the minimum spanning tree over depot and \
              waypoints, {mst:.1} m, which any covering routes exceed",
@@ -92,79 +116,93 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
     } else {
         "one UAV is the fewest possible".into()
     };
-    // Two passes, so that a sizing whose time runs out still has a fleet when the heuristic found
-    // one: first the heuristic (it stops at its first solution within D, so a size that is easy
-    // takes little), which finds the fewest UAVs it can fly; then HiGHS on each size below that,
-    // upwards, to prove it infeasible or find it feasible. The first size HiGHS cannot decide ends
-    // the sizing with the heuristic's fleet, unproven. (Trying each size upwards with both, as
-    // before, spent a short sizing on the MST bound's size and ended with no fleet at all.)
     let bar = progress::Progress::spinner(true, "fleet sizing");
     let left =
         |c: &Clock| if c.left().is_finite() { format!("; at most {:.0} s left", c.left()) } else { String::new() };
+    let mut outcome: BTreeMap<usize, String> = BTreeMap::new();
+
+    // 1. The heuristic.
     let hs = SolverSettings { allow_empty_routes: true, ..settings.clone() };
-    let mut heuristic_fleet: Option<(usize, Vec<Route>)> = None;
-    let mut heuristic_tried = Vec::new();
-    // the heuristic at k UAVs (empty routes allowed): the routes it flies, if within D
-    let probe = |k: usize, share: f64| -> Option<Vec<Route>> {
+    let mut longest_probe = 0.0f64;
+    let mut failed: Vec<usize> = Vec::new();
+    let probe = |k: usize, share: f64, longest: &mut f64| -> Option<Option<Vec<Route>>> {
+        if clock.left() < longest.max(0.1) {
+            return None;
+        }
         bar.message(|| format!("{k} UAVs: heuristic{}", left(&clock)));
         let mut ik = inst.clone();
         ik.fleet.uavs = k;
         let mut p = heuristic_params(Objective::MinSum, &hs);
         p.stop_when_feasible = true;
         p.time_limit_s = clock.heuristic_cap(&hs, share);
-        heuristic::run(&ik, &p).map(|h| to_routes(&ik, &h.routes, false))
+        let t = Instant::now();
+        let r = heuristic::run(&ik, &p).map(|h| to_routes(&ik, &h.routes, false));
+        *longest = longest.max(t.elapsed().as_secs_f64());
+        Some(r)
     };
-    // the MST bound first (often enough, and then proven), then one UAV per waypoint at most
-    // (always within D here: every round trip is), which gives the routes a search narrows down:
-    // a bisection between the sizes the heuristic failed and the fewest routes it flew
+    let mut best: Option<(usize, Vec<Route>, String)> = None;
     let mut lo = k0;
-    let mut hi = None;
-    for k in [k0, n] {
-        if clock.left() < 0.1 || hi.is_some() || k < lo {
-            break;
+    let mut out_of_time = false;
+    let mut firsts = vec![k0];
+    firsts.extend(hint.filter(|&m| m > k0 && m < n));
+    if n > k0 {
+        firsts.push(n);
+    }
+    for k in firsts {
+        if k < lo {
+            continue;
         }
-        match probe(k, HEURISTIC_SHARE_PER_SIZE) {
-            Some(r) => hi = Some((r.len().max(k0), r)),
-            None if k == k0 => {
-                heuristic_tried.push(k);
-                lo = k0 + 1;
+        let share = if k == k0 { HEURISTIC_SHARE_PER_SIZE } else { 0.5 };
+        match probe(k, share, &mut longest_probe) {
+            None => {
+                out_of_time = true;
+                break;
             }
-            None => {}
+            Some(Some(r)) => {
+                best = Some((r.len().max(k0), r, "heuristic".into()));
+                break;
+            }
+            Some(None) => {
+                failed.push(k);
+                lo = lo.max(k + 1);
+            }
         }
     }
-    if let Some((mut h, mut routes)) = hi {
-        while lo < h && clock.left() >= 0.1 {
+    if let Some((mut h, mut routes, _)) = best.take() {
+        while lo < h {
             let mid = (lo + h) / 2;
             // each probe gets its share of the probes left, and HiGHS one more
             let probes_left = ((h - lo) as f64).log2().ceil().max(1.0);
-            match probe(mid, 1.0 / (probes_left + 1.0)) {
-                Some(r) => {
+            match probe(mid, 1.0 / (probes_left + 1.0), &mut longest_probe) {
+                None => {
+                    out_of_time = true;
+                    break;
+                }
+                Some(Some(r)) => {
                     // fewer routes than a size the heuristic failed at is still a fleet
                     h = r.len().clamp(k0, mid);
                     routes = r;
                 }
-                None => {
-                    heuristic_tried.push(mid);
+                Some(None) => {
+                    failed.push(mid);
                     lo = mid + 1;
                 }
             }
         }
-        heuristic_fleet = Some((h, routes));
+        best = Some((h, routes, "heuristic".into()));
     }
-    let top = heuristic_fleet.as_ref().map_or(n, |(k, _)| *k - 1);
-    let mut proven = true;
-    for k in k0..=top {
-        let tried = if heuristic_tried.contains(&k) { "no solution (heuristic); " } else { "" };
-        if clock.left() < 0.1 {
-            fs.attempts.push(FleetAttempt {
-                uavs: k,
-                outcome: format!("{tried}not tried by HiGHS (the sizing's time limit ran out)"),
-            });
-            fs.why_not_fewer = format!("{k} UAV(s) not decided within the time limit");
-            fs.timed_out = heuristic_fleet.is_none();
-            proven = false;
-            break;
-        }
+    if let Some((h, _, _)) = &best {
+        // a size the heuristic failed at but a fleet of fewer flies is feasible after all
+        failed.retain(|&k| k < *h);
+    }
+    for &k in &failed {
+        note(&mut outcome, k, "no solution (heuristic)");
+    }
+
+    // 2. HiGHS below the heuristic's fleet, downwards (or upwards from the MST bound without one).
+    let highs_setup_s = HIGHS_SETUP_S_PER_WAYPOINT * n as f64;
+    let setup_s = highs_setup_s;
+    let highs = |k: usize, bar: &progress::Progress| -> Result<super::SolveResult> {
         bar.message(|| format!("{k} UAVs: HiGHS two-index model{}", left(&clock)));
         let mut ik = inst.clone();
         ik.fleet.uavs = k;
@@ -173,53 +211,122 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
             warm_start: WarmStart::None,
             allow_empty_routes: true,
             precheck: false,
-            time_limit_s: clock.left().max(0.1),
+            // its setup (which runs past a time limit) within the sizing's
+            time_limit_s: (clock.left() - setup_s).max(0.1),
             ..settings.clone()
         };
-        let r = solve(&ik, Objective::MinSum, &s)?;
-        if r.status.has_solution() {
-            fs.attempts.push(FleetAttempt { uavs: k, outcome: format!("{tried}feasible (HiGHS, {})", r.status) });
-            fs.uavs = Some(k);
-            fs.proven = proven;
-            fs.routes = r.routes;
-            return Ok(fs);
+        solve(&ik, Objective::MinSum, &s)
+    };
+    // the size below which every size is infeasible, with the reason
+    let mut proof: Option<(usize, String)> = Some((k0, mst_why));
+    let mut stopped_at: Option<(usize, String)> = None;
+    let sizes: Vec<usize> = match &best {
+        Some((h, _, _)) => (k0..*h).rev().collect(),
+        None => (k0..=n).collect(),
+    };
+    let downwards = best.is_some();
+    for k in sizes {
+        if clock.left() < 0.1 {
+            out_of_time = true;
+            stopped_at = Some((k, "the sizing's time limit ran out".into()));
+            break;
         }
-        if r.status == SolveStatus::Infeasible {
-            fs.attempts.push(FleetAttempt { uavs: k, outcome: format!("{tried}infeasible (HiGHS)") });
-            fs.why_not_fewer = format!("HiGHS proved {k} UAV(s) infeasible (two-index model, {d_max:.1} m per route)");
+        if clock.left() < highs_setup_s {
+            out_of_time = true;
+            stopped_at = Some((
+                k,
+                format!("less time left than HiGHS's setup takes at {n} waypoints (about {highs_setup_s:.1} s)"),
+            ));
+            break;
+        }
+        let r = match highs(k, &bar) {
+            Ok(r) => r,
+            Err(e) if best.is_some() => {
+                note(&mut outcome, k, &format!("HiGHS failed: {e}"));
+                stopped_at = Some((k, String::new()));
+                break;
+            }
+            Err(e) => return Err(e),
+        };
+        if r.status.has_solution() {
+            note(&mut outcome, k, &format!("feasible (HiGHS, {})", r.status));
+            best = Some((k, r.routes, format!("HiGHS, {}", r.status)));
+            if !downwards {
+                break;
+            }
+        } else if r.status == SolveStatus::Infeasible {
+            note(&mut outcome, k, "infeasible (HiGHS)");
+            proof =
+                Some((k + 1, format!("HiGHS proved {k} UAV(s) infeasible (two-index model, {d_max:.1} m per route)")));
+            if downwards {
+                break;
+            }
         } else {
-            fs.attempts.push(FleetAttempt { uavs: k, outcome: format!("{tried}undecided ({})", r.status) });
-            fs.why_not_fewer = format!("{k} UAV(s) undecided within the time limit ({})", r.status);
-            proven = false;
-            if heuristic_fleet.is_some() {
-                // a larger size below the heuristic's is no more decidable in less time: the
-                // heuristic's fleet stands
+            note(&mut outcome, k, &format!("undecided (HiGHS, {})", r.status));
+            if matches!(r.status, SolveStatus::TimeLimitNoIncumbent) {
+                out_of_time = true;
+            }
+            if downwards {
+                stopped_at = Some((k, String::new()));
                 break;
             }
         }
     }
-    for &k in &heuristic_tried {
-        if !fs.attempts.iter().any(|a| a.uavs == k) {
-            fs.attempts.push(FleetAttempt { uavs: k, outcome: "no solution (heuristic); not tried by HiGHS".into() });
+    let answer = best.as_ref().map(|b| b.0);
+    // every size from the MST bound to the answer (or the last tried) accounted for
+    let top = answer.or_else(|| outcome.keys().next_back().copied()).unwrap_or(k0);
+    let floor = proof.as_ref().map_or(k0, |p| p.0);
+    for k in k0..=top {
+        let by_highs = outcome.get(&k).is_some_and(|o| o.contains("HiGHS"));
+        if Some(k) == answer || by_highs {
+            continue;
+        }
+        let tried = outcome.contains_key(&k);
+        if k < floor {
+            note(&mut outcome, k, "infeasible (fewer than a size HiGHS proved infeasible)");
+        } else if let Some((s, why)) = &stopped_at
+            && k <= *s
+        {
+            let why = if why.is_empty() { "HiGHS could not decide a larger size" } else { why };
+            let why = why.strip_prefix("not tried: ").unwrap_or(why);
+            note(&mut outcome, k, &format!("{}: {why}", if tried { "not tried by HiGHS" } else { "not tried" }));
+        } else if !tried {
+            note(&mut outcome, k, "not tried: the heuristic found no fleet at a larger size");
         }
     }
-    if let Some((h, _)) = &heuristic_fleet {
-        for k in k0..*h {
-            if !fs.attempts.iter().any(|a| a.uavs == k) {
-                fs.attempts.push(FleetAttempt {
-                    uavs: k,
-                    outcome: "not tried (the heuristic found none at a larger size)".into(),
-                });
+    if let Some((k, routes, how)) = best {
+        note(&mut outcome, k, &format!("feasible ({how})"));
+        fs.uavs = Some(k);
+        fs.routes = routes;
+        match &proof {
+            Some((f, why)) if *f == k => {
+                fs.proven = true;
+                fs.why_not_fewer = why.clone();
+            }
+            _ => {
+                fs.why_not_fewer = format!(
+                    "{} UAV(s) not proven infeasible ({})",
+                    k - 1,
+                    outcome.get(&(k - 1)).map_or("not tried", |s| s.as_str())
+                );
             }
         }
+    } else {
+        fs.why_not_fewer = match outcome.keys().next_back() {
+            Some(&k) => format!("no fleet found; {k} UAV(s): {}", outcome[&k]),
+            None => "no fleet found: the sizing's time limit ran out before a size was tried".into(),
+        };
     }
-    fs.attempts.sort_by_key(|a| a.uavs);
-    if let Some((k, routes)) = heuristic_fleet {
-        fs.attempts.push(FleetAttempt { uavs: k, outcome: "feasible (heuristic)".into() });
-        fs.uavs = Some(k);
-        fs.proven = proven;
-        fs.routes = routes;
-        return Ok(fs);
-    }
+    fs.timed_out = out_of_time;
+    fs.attempts = outcome.into_iter().map(|(uavs, outcome)| FleetAttempt { uavs, outcome }).collect();
     Ok(fs)
+}
+
+/// Adds `what` to what is known of size `k`.
+fn note(outcome: &mut BTreeMap<usize, String>, k: usize, what: &str) {
+    let e = outcome.entry(k).or_default();
+    if !e.is_empty() {
+        e.push_str("; ");
+    }
+    e.push_str(what);
 }

@@ -1044,12 +1044,8 @@ impl Search<'_> {
     /// Starts: savings and 8 sweep rotations, each improved by local search; the best of them.
     fn best_start(&mut self, stop_when_feasible: bool, work_limit: Option<u64>, best: &mut Option<Scored>) -> Scored {
         let (inst, m) = (self.inst, self.inst.fleet.uavs);
-        let mut starts = vec![savings_start(inst, m)];
-        for r in 0..8 {
-            starts.push(sweep_start(inst, m, r as f64 * std::f64::consts::TAU / 8.0 / m as f64));
-        }
         let mut cur: Option<Scored> = None;
-        for (k, st) in starts.into_iter().enumerate() {
+        for k in 0..9 {
             if k > 0 && work_limit.is_some_and(|w| self.work >= w) {
                 break;
             }
@@ -1057,6 +1053,13 @@ impl Search<'_> {
                 self.clock_stopped = true;
                 break;
             }
+            // each start built when its turn comes (the savings are O(n² log n): at n = 2,916 the
+            // nine built up front took most of a short run's time)
+            let st = if k == 0 {
+                savings_start(inst, m)
+            } else {
+                sweep_start(inst, m, (k - 1) as f64 * std::f64::consts::TAU / 8.0 / m as f64)
+            };
             self.set_routes(st);
             if self.feasible() {
                 let c = self.true_objective();
@@ -1271,7 +1274,9 @@ pub fn run_with(inst: &Instance, p: &HeuristicParams, knobs: &HeuristicKnobs) ->
     let (mut f_cur, routes) = s.best_start(p.stop_when_feasible, p.work_limit, &mut best);
     s.set_routes(routes);
     // the ruin's neighbour lists: as long as the largest ruin, or the granular lists if longer
-    let neigh = neighbour_lists(inst, RUIN_MAX.max(knobs.neighbours));
+    // (not needed when the loop below will not run)
+    let done = n < 2 || (p.stop_when_feasible && best.is_some()) || Instant::now() >= s.deadline;
+    let neigh = if done { Vec::new() } else { neighbour_lists(inst, RUIN_MAX.max(knobs.neighbours)) };
     let qmax = (n / 5).clamp(1, RUIN_MAX);
     let qmin = 2.min(qmax);
     let mut iters = 0;

@@ -23,7 +23,7 @@ pub mod tol;
 
 pub use bounds::{explain_infeasibility, explain_infeasibility_with};
 pub use checker::CheckReport;
-pub use fleet::{FleetAttempt, FleetSizing, fleet_size};
+pub use fleet::{FleetAttempt, FleetSizing, fleet_size, fleet_size_with_hint};
 pub use instance::{DistanceMatrix, Fleet, Instance};
 pub use milp::{parse_log, parse_log_row};
 pub use result::{BisectionProbe, LowerBounds, ModelSize, Route, SolveResult, SolveStatus, TrajectoryPoint};
