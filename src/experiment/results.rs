@@ -130,13 +130,14 @@ pub struct FleetSizingSummary {
     /// Why one fewer cannot do it (a lower bound against the fleet's total range), if proven.
     pub fewer_infeasible_because: Option<String>,
     /// Why one fewer is not proven infeasible (what HiGHS found, or that it was not tried).
-    #[serde(default)]
+    /// (These three are absent from summaries written before them.)
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub why_not_proven: Option<String>,
     /// The sizing's time limit ended it before every size below `min_uavs` was decided.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub timed_out: bool,
     /// Each size from the MST bound up and what the sizing knows of it.
-    #[serde(default)]
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub attempts: Vec<(usize, String)>,
 }
 
