@@ -490,14 +490,32 @@ fn stage_and_move(
     // place; on an error every move is undone, so the folder is as it was.
     let marks: Vec<FileMark> = staged.iter().map(|(f, _)| file_mark(f)).collect::<Result<_>>()?;
     let replaced = staging.path().join(".replaced");
+    move_into_place(base, &staged, &stale, &marks, &mut manifest, &replaced, &mut |a, b| std::fs::rename(a, b))?;
+    Ok(staged.iter().map(|(_, rel)| base.join(rel)).collect())
+}
+
+/// The moves of an export: each stale file (`stale`, relative to `base`) and each earlier file at
+/// a target goes into `replaced`, each staged file `(file, rel)` takes its place, and the record
+/// gets the new files' `marks`; on any error every move is undone, so `base` is as it was. Every
+/// move goes through `rename` (`std::fs::rename`; a test makes one fail).
+fn move_into_place(
+    base: &Path,
+    staged: &[(PathBuf, PathBuf)],
+    stale: &[PathBuf],
+    marks: &[FileMark],
+    manifest: &mut Manifest,
+    replaced: &Path,
+    rename: &mut dyn FnMut(&Path, &Path) -> std::io::Result<()>,
+) -> Result<()> {
     let mut done: Vec<(PathBuf, Option<PathBuf>)> = Vec::with_capacity(staged.len());
     let mut made_dirs: Vec<PathBuf> = Vec::new();
-    let moved = (|| -> Result<()> {
+    let before = manifest.files.clone();
+    let mut moved = || -> Result<()> {
         for (k, rel) in stale.iter().enumerate() {
             let target = base.join(rel);
-            std::fs::create_dir_all(&replaced).map_err(|e| Error::io(&replaced, e))?;
+            std::fs::create_dir_all(replaced).map_err(|e| Error::io(replaced, e))?;
             let keep = replaced.join(format!("stale-{k}"));
-            std::fs::rename(&target, &keep).map_err(|e| Error::io(&target, e))?;
+            rename(&target, &keep).map_err(|e| Error::io(&target, e))?;
             // undone as a replaced file: the (absent) target removed, the old one moved back
             done.push((target, Some(keep)));
             manifest.files.remove(&Manifest::key(rel));
@@ -510,14 +528,14 @@ fn stage_and_move(
                 made_dirs.push(dir.to_path_buf());
             }
             let old = if target.exists() {
-                std::fs::create_dir_all(&replaced).map_err(|e| Error::io(&replaced, e))?;
+                std::fs::create_dir_all(replaced).map_err(|e| Error::io(replaced, e))?;
                 let keep = replaced.join(k.to_string());
-                std::fs::rename(&target, &keep).map_err(|e| Error::io(&target, e))?;
+                rename(&target, &keep).map_err(|e| Error::io(&target, e))?;
                 Some(keep)
             } else {
                 None
             };
-            if let Err(e) = std::fs::rename(f, &target) {
+            if let Err(e) = rename(f, &target) {
                 if let Some(keep) = &old {
                     let _ = std::fs::rename(keep, &target);
                 }
@@ -526,24 +544,28 @@ fn stage_and_move(
             done.push((target, old));
         }
         // the record last: if it cannot be written, the moves are undone too
-        for ((_, rel), mark) in staged.iter().zip(&marks) {
+        for ((_, rel), mark) in staged.iter().zip(marks) {
             manifest.files.insert(Manifest::key(rel), *mark);
         }
         manifest.save(base)
-    })();
-    if let Err(e) = moved {
+    };
+    let result = moved();
+    if result.is_err() {
         for (target, old) in done.iter().rev() {
-            let _ = std::fs::remove_file(target);
             if let Some(keep) = old {
+                // the old file back over the new one (a stale one's target is absent); should that
+                // fail, the new file stays rather than neither
                 let _ = std::fs::rename(keep, target);
+            } else {
+                let _ = std::fs::remove_file(target);
             }
         }
         for dir in made_dirs.iter().rev() {
             let _ = std::fs::remove_dir(dir);
         }
-        return Err(e);
+        manifest.files = before;
     }
-    Ok(staged.iter().map(|(_, rel)| base.join(rel)).collect())
+    result
 }
 
 /// A file's variant folder and extension: files of one export format in one variant.
@@ -622,4 +644,100 @@ fn file_mark(path: &Path) -> Result<FileMark> {
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
     }
     Ok(FileMark { bytes: bytes.len() as u64, fnv1a64: h })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::collections::BTreeMap;
+
+    /// Every file under `dir` with its bytes.
+    fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+        let mut out = BTreeMap::new();
+        let mut stack = vec![dir.to_path_buf()];
+        while let Some(d) = stack.pop() {
+            for e in std::fs::read_dir(&d).unwrap().flatten() {
+                let p = e.path();
+                if p.is_dir() {
+                    stack.push(p);
+                } else {
+                    out.insert(p.strip_prefix(dir).unwrap().to_path_buf(), std::fs::read(&p).unwrap());
+                }
+            }
+        }
+        out
+    }
+
+    /// An earlier export (three missions and its record) with a user's file beside them, and a new
+    /// export staged: two missions replacing earlier ones, one in a new folder, one earlier mission
+    /// stale. Returns (base, staging, staged, stale, marks, manifest).
+    #[allow(clippy::type_complexity)]
+    fn setup() -> (tempfile::TempDir, tempfile::TempDir, Vec<(PathBuf, PathBuf)>, Vec<PathBuf>, Vec<FileMark>, Manifest)
+    {
+        let base = tempfile::tempdir().unwrap();
+        let staging = tempfile::tempdir().unwrap();
+        let v = base.path().join("minsum-vertical");
+        std::fs::create_dir_all(&v).unwrap();
+        let mut manifest = Manifest::default();
+        for (name, text) in [("uav1.plan", "old 1"), ("uav2.plan", "old 2"), ("uav3.plan", "old 3")] {
+            std::fs::write(v.join(name), text).unwrap();
+            let rel = PathBuf::from("minsum-vertical").join(name);
+            manifest.files.insert(Manifest::key(&rel), file_mark(&base.path().join(&rel)).unwrap());
+        }
+        manifest.save(base.path()).unwrap();
+        std::fs::write(v.join("notes.txt"), "a user's notes").unwrap();
+        let mut staged = Vec::new();
+        for (rel, text) in [
+            ("minsum-vertical/uav1.plan", "new 1"),
+            ("minsum-vertical/uav2.plan", "new 2"),
+            ("minmax-vertical/uav1.plan", "new 3"),
+        ] {
+            let f = staging.path().join(rel.replace('/', "_"));
+            std::fs::write(&f, text).unwrap();
+            staged.push((f, PathBuf::from(rel)));
+        }
+        let marks = staged.iter().map(|(f, _)| file_mark(f).unwrap()).collect();
+        let stale = vec![PathBuf::from("minsum-vertical/uav3.plan")];
+        let manifest = Manifest::load(base.path()).unwrap();
+        (base, staging, staged, stale, marks, manifest)
+    }
+
+    /// A move that fails half way (any one of the six: the stale file aside, an earlier file aside,
+    /// a new file into place) leaves the export folder exactly as it was, the user's file and the
+    /// earlier export and its record included; without a failure the new export is in place, the
+    /// stale mission gone and the user's file untouched.
+    #[test]
+    fn an_export_that_fails_half_way_leaves_the_folder_as_it_was() {
+        for fail_at in 0..7 {
+            let (base, staging, staged, stale, marks, mut manifest) = setup();
+            let before = snapshot(base.path());
+            let replaced = staging.path().join(".replaced");
+            let mut calls = 0;
+            let mut rename = |a: &Path, b: &Path| {
+                calls += 1;
+                if calls == fail_at + 1 {
+                    return Err(std::io::Error::other("injected failure"));
+                }
+                std::fs::rename(a, b)
+            };
+            let r = move_into_place(base.path(), &staged, &stale, &marks, &mut manifest, &replaced, &mut rename);
+            let after = snapshot(base.path());
+            if fail_at < 6 {
+                let e = r.unwrap_err().to_string();
+                assert!(e.contains("injected failure"), "{e}");
+                assert_eq!(before, after, "a failure at move {fail_at} changed the folder");
+            } else {
+                r.unwrap();
+                let text = |rel: &str| String::from_utf8(after[&PathBuf::from(rel)].clone()).unwrap();
+                assert_eq!(text("minsum-vertical/uav1.plan"), "new 1");
+                assert_eq!(text("minsum-vertical/uav2.plan"), "new 2");
+                assert_eq!(text("minmax-vertical/uav1.plan"), "new 3");
+                assert_eq!(text("minsum-vertical/notes.txt"), "a user's notes");
+                assert!(!after.contains_key(&PathBuf::from("minsum-vertical/uav3.plan")));
+                let record = Manifest::load(base.path()).unwrap();
+                assert_eq!(record.files.len(), 3, "{record:?}");
+                assert!(record.holds(base.path(), Path::new("minmax-vertical/uav1.plan")).unwrap());
+            }
+        }
+    }
 }
