@@ -355,8 +355,9 @@ fn fit(
         }
     }
     let (grid, mut opts) = if input.extension().is_some_and(|e| e == "toml") {
-        let cfg = Config::load(&input)?;
-        (experiment::run::load_terrain(&cfg)?.grid, cfg.fit.clone())
+        // only its [terrain] and [fit]: a config for a fit alone needs no mission or fleet
+        let cfg = experiment::config::FitConfig::load(&input)?;
+        (experiment::run::load_terrain_of(&cfg.terrain, &cfg.base_dir, &cfg.name)?.grid, cfg.fit.clone())
     } else {
         let d = terraplan::terrain::readers::read_terrain(&input, &Default::default())?;
         for n in &d.report.notes {

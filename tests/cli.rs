@@ -431,3 +431,41 @@ fn an_output_under_a_file_is_named() {
     assert!(err.contains("afile is a file, not a folder"), "{err}");
     assert_eq!(std::fs::read(&f).unwrap(), b"mine");
 }
+
+/// `fit CONFIG` reads only the config's `[terrain]` and `[fit]`: a config for a fit alone needs
+/// no mission, camera or fleet, and a mission value the fit does not use is not held against it
+/// (an independent check found both refused). A mistake in what it does read is still refused
+/// by name.
+#[test]
+fn fit_of_a_config_reads_only_its_terrain_and_fit() {
+    let dir = tempfile::tempdir().unwrap();
+    let terrain = "[terrain]\nsource = \"synthetic\"\nkind = \"coastal\"\nwidth_m = 1000.0\nheight_m = 1000.0\n\
+                   points_per_side = 40\nnoise_sigma_m = 0.1\nseed = 3\n";
+    let fit_only = dir.path().join("fit_only.toml");
+    std::fs::write(&fit_only, format!("name = \"f\"\n{terrain}[fit]\ntolerance_m = 2.0\n")).unwrap();
+    let o = exe().arg("fit").arg(&fit_only).output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(text.contains("tolerance E = 2 m") && text.contains("40 × 40"), "{text}");
+    // a whole experiment whose mission a run would refuse still fits
+    let q = std::fs::read_to_string(root().join("experiments/quick.toml")).unwrap();
+    let bad_mission = dir.path().join("bad_mission.toml");
+    std::fs::write(&bad_mission, q.replace("[mission]", "[mission]\nmax_agl_m_not_a_key = 1")).unwrap();
+    let o = exe().arg("run").arg(&bad_mission).arg("--out").arg(dir.path().join("r")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "the run refuses it");
+    let o = exe().arg("fit").arg(&bad_mission).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // what the fit reads is checked
+    for (toml, key) in [
+        (format!("{terrain}[fit]\ntolerance_m = -1.0\n"), "tolerance_m"),
+        (format!("{terrain}[fit]\ntolerence_m = 1.0\n"), "tolerence_m"),
+        (terrain.replace("points_per_side = 40", "points_per_side = 2"), "points_per_side"),
+    ] {
+        let p = dir.path().join("bad.toml");
+        std::fs::write(&p, toml).unwrap();
+        let o = exe().arg("fit").arg(&p).output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{key}: {err}");
+        assert!(err.contains(key) && err.contains("bad.toml"), "{key}: {err}");
+    }
+}

@@ -597,7 +597,14 @@ impl Config {
 
     /// The synthetic spec, when the terrain is synthetic.
     pub fn synthetic_spec(&self) -> Option<SyntheticSpec> {
-        match &self.terrain {
+        self.terrain.synthetic_spec()
+    }
+}
+
+impl TerrainConfig {
+    /// The synthetic spec, when the terrain is synthetic.
+    pub fn synthetic_spec(&self) -> Option<SyntheticSpec> {
+        match self {
             TerrainConfig::Synthetic { kind, width_m, height_m, points_per_side, noise_sigma_m, seed } => {
                 Some(SyntheticSpec {
                     kind: *kind,
@@ -612,7 +619,9 @@ impl Config {
             TerrainConfig::File { .. } => None,
         }
     }
+}
 
+impl Config {
     /// The AOI rectangle in local metres, if given so.
     pub fn aoi_rect(&self) -> Option<Rect> {
         self.aoi.as_ref().and_then(|a| a.local()).map(|[x_min, y_min, x_max, y_max]| Rect {
@@ -636,50 +645,9 @@ impl Config {
         self.validate_mission_and_fleet(file)
     }
 
-    /// The `[terrain]` table: the synthetic spec in range, or a terrain file that is a file.
+    /// The `[terrain]` table: see [`validate_terrain`].
     fn validate_terrain(&self, file: &str) -> Result<()> {
-        match &self.terrain {
-            TerrainConfig::Synthetic { width_m, height_m, points_per_side, noise_sigma_m, .. } => {
-                for (k, v) in [("terrain.width_m", *width_m), ("terrain.height_m", *height_m)] {
-                    if !(v > 0.0 && v <= MAX_SYNTHETIC_M) {
-                        return Err(bad(file, k, num(v), &format!("must be in (0, {MAX_SYNTHETIC_M:e}] metres")));
-                    }
-                }
-                if *points_per_side < 4 || *points_per_side > 20_000 {
-                    return Err(bad(file, "terrain.points_per_side", points_per_side, "must be in 4..=20000"));
-                }
-                if !(*noise_sigma_m >= 0.0 && *noise_sigma_m <= MAX_NOISE_M) {
-                    return Err(bad(
-                        file,
-                        "terrain.noise_sigma_m",
-                        num(*noise_sigma_m),
-                        &format!("must be in [0, {MAX_NOISE_M}] metres"),
-                    ));
-                }
-            }
-            TerrainConfig::File { path, read } => {
-                read.validate()
-                    .map_err(|e| Error::Config { file: file.to_string(), message: format!("terrain.{e}") })?;
-                let p = self.resolve_path(path);
-                if p.is_dir() {
-                    return Err(bad(
-                        file,
-                        "terrain.path",
-                        format!("{:?}", path.display().to_string()),
-                        &format!("{} is a folder; give a terrain file in it", p.display()),
-                    ));
-                }
-                if !p.is_file() {
-                    return Err(bad(
-                        file,
-                        "terrain.path",
-                        format!("{:?}", path.display().to_string()),
-                        &format!("file not found (looked for {}; paths are relative to the config file)", p.display()),
-                    ));
-                }
-            }
-        }
-        Ok(())
+        validate_terrain(&self.terrain, &self.base_dir, file)
     }
 
     /// The `[aoi]` table: one kind of area, whole, in range, and a polygon that is one.
@@ -947,6 +915,84 @@ impl Config {
             }
         };
         Ok(Resolved { camera, altitude_m, cell_m, route_bound_m: self.fleet.endurance_s * self.fleet.speed_mps })
+    }
+}
+
+/// The `[terrain]` table: the synthetic spec in range, or a terrain file that is a file (paths
+/// relative to `base_dir`, the config's folder).
+fn validate_terrain(terrain: &TerrainConfig, base_dir: &Path, file: &str) -> Result<()> {
+    match terrain {
+        TerrainConfig::Synthetic { width_m, height_m, points_per_side, noise_sigma_m, .. } => {
+            for (k, v) in [("terrain.width_m", *width_m), ("terrain.height_m", *height_m)] {
+                if !(v > 0.0 && v <= MAX_SYNTHETIC_M) {
+                    return Err(bad(file, k, num(v), &format!("must be in (0, {MAX_SYNTHETIC_M:e}] metres")));
+                }
+            }
+            if *points_per_side < 4 || *points_per_side > 20_000 {
+                return Err(bad(file, "terrain.points_per_side", points_per_side, "must be in 4..=20000"));
+            }
+            if !(*noise_sigma_m >= 0.0 && *noise_sigma_m <= MAX_NOISE_M) {
+                return Err(bad(
+                    file,
+                    "terrain.noise_sigma_m",
+                    num(*noise_sigma_m),
+                    &format!("must be in [0, {MAX_NOISE_M}] metres"),
+                ));
+            }
+        }
+        TerrainConfig::File { path, read } => {
+            read.validate().map_err(|e| Error::Config { file: file.to_string(), message: format!("terrain.{e}") })?;
+            let p = if path.is_absolute() { path.clone() } else { base_dir.join(path) };
+            if p.is_dir() {
+                return Err(bad(
+                    file,
+                    "terrain.path",
+                    format!("{:?}", path.display().to_string()),
+                    &format!("{} is a folder; give a terrain file in it", p.display()),
+                ));
+            }
+            if !p.is_file() {
+                return Err(bad(
+                    file,
+                    "terrain.path",
+                    format!("{:?}", path.display().to_string()),
+                    &format!("file not found (looked for {}; paths are relative to the config file)", p.display()),
+                ));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// What `terraplan fit CONFIG` reads of an experiment config: its name, `[terrain]` and `[fit]`.
+/// Every other table is ignored, so a config written for a fit alone needs no mission or fleet,
+/// and a mission's values that a fit does not use are not held against it.
+#[derive(Debug, Clone, Deserialize)]
+pub struct FitConfig {
+    #[serde(default = "FitConfig::default_name")]
+    pub name: String,
+    pub terrain: TerrainConfig,
+    #[serde(default)]
+    pub fit: crate::nurbs::FitOptions,
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+impl FitConfig {
+    fn default_name() -> String {
+        "fit".into()
+    }
+
+    /// Reads and checks the terrain and fit tables of the config at `path`.
+    pub fn load(path: &Path) -> Result<FitConfig> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let mut cfg: FitConfig =
+            toml::from_str(&text).map_err(|e| Error::Config { file: file.clone(), message: e.to_string() })?;
+        cfg.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        validate_terrain(&cfg.terrain, &cfg.base_dir, &file)?;
+        cfg.fit.validate().map_err(|e| Error::Config { file, message: format!("fit.{e}") })?;
+        Ok(cfg)
     }
 }
 

@@ -72,17 +72,23 @@ pub use crate::export::mission::export_saved_run as export_results_with;
 
 /// Loads or generates the terrain grid of a config.
 pub fn load_terrain(cfg: &Config) -> Result<LoadedTerrain> {
-    match &cfg.terrain {
+    load_terrain_of(&cfg.terrain, &cfg.base_dir, &cfg.name)
+}
+
+/// Loads or generates a `[terrain]` table's grid (a file's path relative to `base_dir`; `name`
+/// prefixes the read's notes).
+pub fn load_terrain_of(terrain: &TerrainConfig, base_dir: &Path, name: &str) -> Result<LoadedTerrain> {
+    match terrain {
         TerrainConfig::Synthetic { .. } => {
-            let grid = cfg.synthetic_spec().expect("synthetic").generate()?;
+            let grid = terrain.synthetic_spec().expect("synthetic").generate()?;
             let measured = vec![true; grid.len()];
             Ok(LoadedTerrain { grid, georef: None, read_report: None, measured, dsm: None })
         }
         TerrainConfig::File { path, read } => {
-            let p = cfg.resolve_path(path);
+            let p = if path.is_absolute() { path.clone() } else { base_dir.join(path) };
             let d = read_terrain(&p, read)?;
             for n in &d.report.notes {
-                eprintln!("[{}] {}: {n}", cfg.name, p.display());
+                eprintln!("[{name}] {}: {n}", p.display());
             }
             Ok(LoadedTerrain {
                 grid: d.grid,
