@@ -34,7 +34,8 @@ enum Command {
     /// Fit a NURBS surface (§2.1) to a terrain and print the fit report.
     Fit {
         /// A terrain file the readers accept (.hgt, .hgt.zip, .tif, .las, .laz, .xyz, .csv, .asc) or
-        /// an experiment config (.toml) whose terrain is used. Not needed with --example.
+        /// an experiment config (.toml), of which only name, [terrain] and [fit] are read. Not needed
+        /// with --example.
         input: Option<PathBuf>,
         /// Error bound E (Γ), metres.
         #[arg(long)]
