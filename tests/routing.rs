@@ -341,6 +341,10 @@ fn fleet_sizing_under_a_short_time_limit_keeps_the_heuristics_fleet() {
     // a run's fixed fleet is probed: the fewest found is never above it
     let hinted = routing::fleet_size_with_hint(&inst, &s, Some(k + 3)).unwrap();
     assert!(hinted.uavs.is_some_and(|h| h <= k + 3), "{:?}", hinted.attempts);
+    // and a fixed fleet too small to fly it does not keep the sizing from a fleet (probed before
+    // the one-per-waypoint size, it took the time that one needed, and the sizing found none)
+    let small = routing::fleet_size_with_hint(&inst, &s, Some(fs.mst_bound_uavs + 1)).unwrap();
+    assert!(small.uavs.is_some(), "{:?}", small.attempts);
     eprintln!("{k} UAVs (MST bound {}) in {secs:.2} s: {:?}", fs.mst_bound_uavs, fs.attempts);
 }
 

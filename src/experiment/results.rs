@@ -139,6 +139,10 @@ pub struct FleetSizingSummary {
     /// Each size from the MST bound up and what the sizing knows of it.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub attempts: Vec<(usize, String)>,
+    /// With `uavs = "auto"` and a normal-view variant: the fewest UAVs found for the normal view
+    /// (sized below the vertical's answer); the fleet is the larger of the two.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normal_view_min_uavs: Option<usize>,
 }
 
 /// What `summary.json` holds.

@@ -832,10 +832,36 @@ fn run_staged(cfg: &Config, config_file: &Path, staging: Staging, started: u64) 
         UavCount::Fixed(n) => Some(n),
         UavCount::Auto => None,
     };
-    let sizing = timer
-        .time("fleet_sizing", || routing::fleet_size_with_hint(&instances[&View::Vertical], &sizing_settings, hint))?;
+    // With "auto" and a normal-view variant, the normal view is sized too, below the vertical's
+    // answer as a hint, in what is left of the budget (the vertical gets 70 % of it): its legs
+    // differ, and 14 UAVs that fly the vertical view of a 36-waypoint mission left its normal view
+    // infeasible.
+    let size_normal = matches!(cfg.fleet.uavs, UavCount::Auto) && cfg.variants.iter().any(|v| v.view() == View::Normal);
+    let budget = sizing_settings.time_limit_s;
+    let t_sizing = std::time::Instant::now();
+    let vertical_settings =
+        SolverSettings { time_limit_s: if size_normal { 0.7 * budget } else { budget }, ..sizing_settings.clone() };
+    let (sizing, normal_uavs) = timer.time("fleet_sizing", || -> Result<_> {
+        let v = routing::fleet_size_with_hint(&instances[&View::Vertical], &vertical_settings, hint)?;
+        let mut normal = None;
+        if size_normal && let Some(kv) = v.uavs {
+            let left = (budget - t_sizing.elapsed().as_secs_f64()).max(0.5);
+            let s = SolverSettings { time_limit_s: left, ..sizing_settings.clone() };
+            normal = routing::fleet_size_with_hint(&instances[&View::Normal], &s, Some(kv))?.uavs;
+        }
+        Ok((v, normal))
+    })?;
     let uavs = match cfg.fleet.uavs {
         UavCount::Fixed(n) => n,
+        UavCount::Auto if normal_uavs.zip(sizing.uavs).is_some_and(|(n, v)| n > v) => {
+            let n = normal_uavs.unwrap_or_default();
+            eprintln!(
+                "[{}] fleet sizing: the vertical view needs {} UAV(s), the normal view {n}: {n} fly both",
+                cfg.name,
+                sizing.uavs.unwrap_or_default()
+            );
+            n
+        }
         UavCount::Auto => sizing.uavs.ok_or_else(|| {
             if sizing.timed_out {
                 Error::input(
@@ -864,6 +890,7 @@ fn run_staged(cfg: &Config, config_file: &Path, staging: Staging, started: u64) 
         why_not_proven: (!sizing.proven && sizing.uavs.is_some()).then(|| sizing.why_not_fewer.clone()),
         timed_out: sizing.timed_out,
         attempts: sizing.attempts.iter().map(|a| (a.uavs, a.outcome.clone())).collect(),
+        normal_view_min_uavs: normal_uavs,
     };
 
     let variants = solve_variants(cfg, &dir, &instances, &raw, &planned, &mut timer)?;

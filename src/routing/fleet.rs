@@ -61,10 +61,10 @@ pub fn fleet_size(inst: &Instance, settings: &SolverSettings) -> Result<FleetSiz
 
 /// Finds the fewest UAVs for which `inst` is feasible (empty routes allowed, so a size that can
 /// fly it makes every larger one able to). The MST bound ⌈MST / D⌉ shows that one fewer cannot do.
-/// 1. The heuristic (stopping at its first solution within D) at the MST bound's size, at `hint`
-///    (a run's fixed fleet, so the answer is never above a fleet the run flies), and at one UAV per
-///    waypoint (always within D here: every round trip is), then a bisection between the sizes it
-///    failed at and the fewest routes it flew.
+/// 1. The heuristic (stopping at its first solution within D) at the MST bound's size, at one UAV
+///    per waypoint (always within D here: every round trip is), at `hint` (a run's fixed fleet, so
+///    the answer is never above a fleet the heuristic flies), then a bisection between the sizes
+///    it failed at and the fewest routes it flew.
 /// 2. HiGHS's two-index model on the sizes below the heuristic's, downwards: a feasible size is
 ///    the new answer, an infeasible one proves the answer (and every size below it infeasible),
 ///    and one it cannot decide ends the sizing with the answer unproven. Without a heuristic
@@ -143,8 +143,9 @@ pub fn fleet_size_with_hint(inst: &Instance, settings: &SolverSettings, hint: Op
     let mut best: Option<(usize, Vec<Route>, String)> = None;
     let mut lo = k0;
     let mut out_of_time = false;
+    // (the fixed fleet after the one that always flies: probed first, a fleet too small took the
+    // time that one needed, and the sizing found nothing)
     let mut firsts = vec![k0];
-    firsts.extend(hint.filter(|&m| m > k0 && m < n));
     if n > k0 {
         firsts.push(n);
     }
@@ -169,7 +170,20 @@ pub fn fleet_size_with_hint(inst: &Instance, settings: &SolverSettings, hint: Op
         }
     }
     if let Some((mut h, mut routes, _)) = best.take() {
-        while lo < h {
+        if let Some(m) = hint.filter(|&m| m >= lo && m < h) {
+            match probe(m, 0.5, &mut longest_probe) {
+                None => out_of_time = true,
+                Some(Some(r)) => {
+                    h = r.len().clamp(k0, m);
+                    routes = r;
+                }
+                Some(None) => {
+                    failed.push(m);
+                    lo = m + 1;
+                }
+            }
+        }
+        while lo < h && !out_of_time {
             let mid = (lo + h) / 2;
             // each probe gets its share of the probes left, and HiGHS one more
             let probes_left = ((h - lo) as f64).log2().ceil().max(1.0);
@@ -211,6 +225,10 @@ pub fn fleet_size_with_hint(inst: &Instance, settings: &SolverSettings, hint: Op
             warm_start: WarmStart::None,
             allow_empty_routes: true,
             precheck: false,
+            // HiGHS's presolve runs past its time limit here: at 225 waypoints a solve given 1 s
+            // took 2.0 s, given 2.5 s 6.0 s ("time limit reached in probing" after 4.8 s of
+            // presolve); without it, 2.1 s and 2.7 s
+            presolve: false,
             // its setup (which runs past a time limit) within the sizing's
             time_limit_s: (clock.left() - setup_s).max(0.1),
             ..settings.clone()
