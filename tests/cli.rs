@@ -469,3 +469,54 @@ fn fit_of_a_config_reads_only_its_terrain_and_fit() {
         assert!(err.contains(key) && err.contains("bad.toml"), "{key}: {err}");
     }
 }
+
+/// With `uavs = "auto"` and a normal-view variant, the normal view is sized too: on this mission
+/// (36 waypoints, an endurance that barely covers the farthest round trip) 14 UAVs fly the
+/// vertical view and the normal view needs 15, so 14 left the normal-view variant infeasible
+/// (found by a sweep of fleet sizing). The fleet is the larger, and every variant flies.
+#[test]
+fn auto_fleet_sizes_the_normal_view_too() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("tight.toml");
+    std::fs::write(
+        &cfg,
+        r#"name = "tight"
+variants = ["minsum-vertical", "minsum-normal"]
+[terrain]
+source = "synthetic"
+kind = "coastal"
+width_m = 700.0
+height_m = 700.0
+points_per_side = 96
+noise_sigma_m = 0.1
+seed = 7
+[camera]
+preset = "zenmuse_x5s"
+[mission]
+altitude_m = 150.0
+overlap = 0.4
+[fleet]
+uavs = "auto"
+speed_mps = 8.0
+endurance_s = 311
+[safety]
+min_clearance_m = 30.0
+max_agl_m = 150.0
+[solver]
+time_limit_s = 5
+threads = 1
+"#,
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    let o = exe().arg("run").arg(&cfg).arg("--out").arg(&out).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    let fs = &s["fleet_sizing"];
+    let (v, n) = (fs["min_uavs"].as_u64().unwrap(), fs["normal_view_min_uavs"].as_u64().unwrap());
+    assert_eq!(s["uavs"].as_u64(), Some(v.max(n)), "{fs}");
+    for variant in s["variants"].as_array().unwrap() {
+        assert_eq!(variant["checked"], true, "{} with {} UAVs: {}", variant["variant"], s["uavs"], variant["status"]);
+    }
+}
