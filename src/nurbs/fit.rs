@@ -395,6 +395,11 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
     Ok((surface, report))
 }
 
+/// The knot vector of a single patch of degree `p`: no interior knot.
+fn patch_knots(p: usize) -> Vec<f64> {
+    [vec![0.0; p + 1], vec![1.0; p + 1]].concat()
+}
+
 /// Valid options, a valid grid, and at least degree + 1 points in each direction.
 fn check_inputs(grid: &GridCloud, opts: &FitOptions) -> Result<()> {
     opts.validate()?;
@@ -457,8 +462,7 @@ impl<'a> Fit<'a> {
         let grid = self.grid;
         let (du, dv) = (self.opts.degree_u, self.opts.degree_v);
         let t = Instant::now();
-        let ku = [vec![0.0; du + 1], vec![1.0; du + 1]].concat();
-        let kv = [vec![0.0; dv + 1], vec![1.0; dv + 1]].concat();
+        let (ku, kv) = (patch_knots(du), patch_knots(dv));
         let Ok(cz) = lsq::fit_surface(&grid.z, &self.ubar, &self.vbar, du, &ku, dv, &kv) else {
             return Ok(None);
         };
@@ -548,8 +552,7 @@ impl<'a> Fit<'a> {
         }
         if best.0 > 0 {
             let (du, dv) = (self.opts.degree_u, self.opts.degree_v);
-            let ku = [vec![0.0; du + 1], vec![1.0; du + 1]].concat();
-            let kv = [vec![0.0; dv + 1], vec![1.0; dv + 1]].concat();
+            let (ku, kv) = (patch_knots(du), patch_knots(dv));
             if let Ok(cz) = lsq::fit_surface(&grid.z, &ubar, &vbar, du, &ku, dv, &kv) {
                 let before = saved(self);
                 let mut patch = Net { du, ku, dv, kv, cz };

@@ -170,24 +170,18 @@ pub fn fleet_size_with_hint(inst: &Instance, settings: &SolverSettings, hint: Op
         }
     }
     if let Some((mut h, mut routes, _)) = best.take() {
-        if let Some(m) = hint.filter(|&m| m >= lo && m < h) {
-            match probe(m, 0.5, &mut longest_probe) {
-                None => out_of_time = true,
-                Some(Some(r)) => {
-                    h = r.len().clamp(k0, m);
-                    routes = r;
+        // the fixed fleet first (half the time left), then the bisection's midpoints
+        let mut next = hint.filter(|&m| m >= lo && m < h);
+        while lo < h {
+            let (mid, share) = match next.take() {
+                Some(m) => (m, 0.5),
+                None => {
+                    // each probe gets its share of the probes left, and HiGHS one more
+                    let probes_left = ((h - lo) as f64).log2().ceil().max(1.0);
+                    ((lo + h) / 2, 1.0 / (probes_left + 1.0))
                 }
-                Some(None) => {
-                    failed.push(m);
-                    lo = m + 1;
-                }
-            }
-        }
-        while lo < h && !out_of_time {
-            let mid = (lo + h) / 2;
-            // each probe gets its share of the probes left, and HiGHS one more
-            let probes_left = ((h - lo) as f64).log2().ceil().max(1.0);
-            match probe(mid, 1.0 / (probes_left + 1.0), &mut longest_probe) {
+            };
+            match probe(mid, share, &mut longest_probe) {
                 None => {
                     out_of_time = true;
                     break;
