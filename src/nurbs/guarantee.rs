@@ -13,9 +13,12 @@
 //! objective is the least-squares fit of that region with the rest of the net fixed), `E′ = E(1 − 10⁻⁶)`
 //! a margin for the solver's tolerance, λ a tiny ridge that keeps the Hessian definite, and a trust
 //! region `|δ| ≤ 10 (max error + E)`. The active set starts with the violators; after each solve the
-//! errors are recomputed and new violators added, round after round, until none remain. If a QP is
-//! infeasible, the free neighbourhood is widened (up to three rings); if it still is, a penalised
-//! version (`+ M Σ t`, `|·| ≤ E′ + t`) names the points that cannot be met with these knots; their
+//! errors are recomputed and new violators added, round after round, until none remain. The QP splits
+//! into independent parts (free control points whose supports share no node share no term), each
+//! solved on its own and only when it has a new point or a wider ring: the same solution as the
+//! QP over all of them, at the cost of the parts that change. If a part is infeasible, its free
+//! neighbourhood is widened (up to three rings); if it still is, a penalised version
+//! (`+ M Σ t`, `|·| ≤ E′ + t`) names the points that cannot be met with these knots; their
 //! constraints are dropped and they are reported. A solve that ends otherwise (iteration limit,
 //! numerical error) stops the loop with its status recorded; a round that makes the worst error ten
 //! times larger is undone. Points still unmet then get knots: the u and v parameters of each unmet
@@ -199,6 +202,12 @@ struct Fixed<'a> {
 
 /// One round's QP over the free control values δ (`nvar` of them) with `na` constrained points:
 /// the Hessian's upper triangle `p`, the linear term, the constraints `a δ ≤ b` (`nrows` rows).
+/// One independent part of a round's QP ([`Fixed::components`]).
+struct Component {
+    ctrl: Vec<usize>,
+    points: Vec<usize>,
+}
+
 struct Qp {
     p: Triplets,
     lin: Vec<f64>,
@@ -220,15 +229,12 @@ impl Fixed<'_> {
         Ok(g.z.iter().zip(&e).map(|(z, s)| z - s).collect())
     }
 
-    /// The nodes whose surface value depends on a free control value (`var[c] != usize::MAX`),
-    /// ascending: the only ones a round's δ changes, and the only ones with a term in its objective.
-    fn touched(&self, var: &[usize]) -> Vec<usize> {
-        let (nx, ny, nu, pu, pv) = (self.grid.nx, self.grid.ny, self.nu, self.pu, self.pv);
-        let mut mask = vec![false; nx * ny];
-        for (c, &a) in var.iter().enumerate() {
-            if a == usize::MAX {
-                continue;
-            }
+    /// The nodes whose surface value depends on one of the free control points `ctrl`, ascending:
+    /// the only ones a solve's δ changes, and the only ones with a term in its objective.
+    fn touched(&self, ctrl: &[usize], mask: &mut [bool]) -> Vec<usize> {
+        let (nx, nu, pu, pv) = (self.grid.nx, self.nu, self.pu, self.pv);
+        let mut out = Vec::new();
+        for &c in ctrl {
             let (ci, cj) = (c % nu, c / nu);
             // Node k depends on control point (ci, cj) iff span − p ≤ ci ≤ span in both directions;
             // the spans do not decrease along the nodes, so those nodes form a rectangle.
@@ -237,10 +243,19 @@ impl Fixed<'_> {
             let j0 = self.bv.spans.partition_point(|&s| s < cj);
             let j1 = self.bv.spans.partition_point(|&s| s <= cj + pv);
             for j in j0..j1 {
-                mask[j * nx + i0..j * nx + i1].fill(true);
+                for k in j * nx + i0..j * nx + i1 {
+                    if !mask[k] {
+                        mask[k] = true;
+                        out.push(k);
+                    }
+                }
             }
         }
-        (0..nx * ny).filter(|&k| mask[k]).collect()
+        for &k in &out {
+            mask[k] = false;
+        }
+        out.sort_unstable();
+        out
     }
 
     /// [`Self::residuals`] after a change of the control values that influence only the nodes `pts`
@@ -282,40 +297,78 @@ impl Fixed<'_> {
         (self.bu.spans[k % nx] - self.pu, self.bv.spans[k / nx] - self.pv)
     }
 
-    /// Free control points: those influencing an active point (not unmet), plus `ring` rings. Returns
-    /// each control point's variable index (`usize::MAX` when fixed) and the number of variables.
-    fn free_vars(&self, active: &[bool], unmet: &[bool], ring: usize) -> (Vec<usize>, usize) {
+    /// The free control points of a round, split into independent parts. An active point `k`
+    /// (`ring[k] > 0`, not unmet) frees the control points that influence it plus `ring[k]` rings.
+    /// Two free control points whose supports share no node (index distance above the degree in u or
+    /// in v) share no term of the objective and no constraint, so the QP over all of them is the sum
+    /// of independent QPs over the connected parts: each is solved on its own, and only when one of
+    /// its points is new or its ring grew. The parts come in ascending order of their first control
+    /// point, each with its control points and its active points ascending.
+    fn components(&self, act: &[usize], ring: &[u8]) -> Vec<Component> {
         let (nu, nv, pu, pv) = (self.nu, self.nv, self.pu, self.pv);
         let mut free = vec![false; nu * nv];
-        for k in 0..active.len() {
-            if !active[k] || unmet[k] {
+        for &k in act {
+            let (i0, j0) = self.ctrl_of(k);
+            let g = ring[k] as usize;
+            for j in j0.saturating_sub(g)..(j0 + pv + 1 + g).min(nv) {
+                free[j * nu + i0.saturating_sub(g)..j * nu + (i0 + pu + 1 + g).min(nu)].fill(true);
+            }
+        }
+        let mut label = vec![usize::MAX; nu * nv];
+        let mut comps: Vec<Component> = Vec::new();
+        let mut stack = Vec::new();
+        for c0 in 0..nu * nv {
+            if !free[c0] || label[c0] != usize::MAX {
                 continue;
             }
-            let (i0, j0) = self.ctrl_of(k);
-            for j in j0.saturating_sub(ring)..(j0 + pv + 1 + ring).min(nv) {
-                for i in i0.saturating_sub(ring)..(i0 + pu + 1 + ring).min(nu) {
-                    free[j * nu + i] = true;
+            let id = comps.len();
+            label[c0] = id;
+            stack.push(c0);
+            while let Some(c) = stack.pop() {
+                let (ci, cj) = (c % nu, c / nu);
+                for j in cj.saturating_sub(pv)..(cj + pv + 1).min(nv) {
+                    for i in ci.saturating_sub(pu)..(ci + pu + 1).min(nu) {
+                        let d = j * nu + i;
+                        if free[d] && label[d] == usize::MAX {
+                            label[d] = id;
+                            stack.push(d);
+                        }
+                    }
                 }
             }
+            comps.push(Component { ctrl: Vec::new(), points: Vec::new() });
         }
-        let mut var = vec![usize::MAX; nu * nv];
-        let mut nvar = 0;
-        for (c, f) in free.iter().enumerate() {
-            if *f {
-                var[c] = nvar;
-                nvar += 1;
+        for c in 0..nu * nv {
+            if label[c] != usize::MAX {
+                comps[label[c]].ctrl.push(c);
             }
         }
-        (var, nvar)
+        for &k in act {
+            let (i0, j0) = self.ctrl_of(k);
+            comps[label[j0 * nu + i0]].points.push(k);
+        }
+        comps
     }
 
-    /// The QP of one round: objective over every node the free values touch, constraints for the
-    /// active points `act` (within `emargin`) and the trust region `|δ| ≤ d_box`.
-    fn qp(&self, var: &[usize], nvar: usize, pts: &[usize], act: &[usize], r: &[f64], emargin: f64, d_box: f64) -> Qp {
+    /// The QP of one part of a round: the free control points `ctrl` (variable `var[c]` for each),
+    /// objective over every node they touch (`pts`), constraints for the part's active points `act`
+    /// (within `emargin`) and the trust region `|δ| ≤ d_box`.
+    #[allow(clippy::too_many_arguments)]
+    fn qp(
+        &self,
+        var: &[usize],
+        ctrl: &[usize],
+        pts: &[usize],
+        act: &[usize],
+        r: &[f64],
+        emargin: f64,
+        d_box: f64,
+    ) -> Qp {
+        let nvar = ctrl.len();
         let (hess, lin) = self.objective(var, nvar, pts, r);
         let (wu, wv) = (2 * self.pu + 1, 2 * self.pv + 1);
         let diag_max = (0..nvar).map(|a| hess[a * wu * wv + self.pv * wu + self.pu]).fold(0.0, f64::max);
-        let p = self.hessian_triplets(var, &hess, 1e-7 * diag_max.max(1e-12));
+        let p = self.hessian_triplets(var, ctrl, &hess, 1e-7 * diag_max.max(1e-12));
         let (a, b) = self.constraints(var, nvar, act, r, emargin, d_box);
         Qp { p, lin, a, b, nvar, na: act.len(), nrows: 2 * act.len() + 2 * nvar, diag_max }
     }
@@ -364,14 +417,12 @@ impl Fixed<'_> {
 
     /// Upper-triangular P in triplets (row = var a ≤ col = var b), with the ridge `lambda` on the
     /// diagonal.
-    fn hessian_triplets(&self, var: &[usize], hess: &[f64], lambda: f64) -> Triplets {
+    fn hessian_triplets(&self, var: &[usize], ctrl: &[usize], hess: &[f64], lambda: f64) -> Triplets {
         let (nu, nv, pu, pv) = (self.nu, self.nv, self.pu, self.pv);
         let (wu, wv) = (2 * pu + 1, 2 * pv + 1);
         let mut p = Triplets::default();
-        for (c, &a) in var.iter().enumerate() {
-            if a == usize::MAX {
-                continue;
-            }
+        for &c in ctrl {
+            let a = var[c];
             let (ci, cj) = (c % nu, c / nu);
             for dj in 0..wv {
                 for di in 0..wu {
@@ -507,84 +558,119 @@ fn enforce_fixed(
         return Ok(rep);
     }
     let emargin = tol * (1.0 - 1e-6);
-    let mut active: Vec<bool> = vec![false; nx * ny];
+    let d_box = 10.0 * (max_before + tol);
+    // Each point's ring (0: not active), whether the part holding it must be solved (again), and
+    // whether it is named unmet.
+    let mut ring: Vec<u8> = vec![0; nx * ny];
+    let mut dirty: Vec<bool> = vec![false; nx * ny];
     let mut unmet: Vec<bool> = vec![false; nx * ny];
     for &k in &v0 {
-        active[k] = true;
+        ring[k] = 1;
+        dirty[k] = true;
     }
-    // Rings of neighbours freed around the violators' control points; widened when a QP is infeasible.
-    let mut ring = 1usize;
+    let mut var = vec![usize::MAX; nu * nv];
+    let mut mask = vec![false; nx * ny];
+    let worst = |r: &[f64]| r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
     for round in 1..=max_rounds {
         if deadline.is_some_and(|d| std::time::Instant::now() >= d) {
             rep.status.push_str("; time limit");
             break;
         }
         rep.rounds = round;
-        let (var, nvar) = fx.free_vars(&active, &unmet, ring);
-        if nvar == 0 {
-            break;
-        }
-        let act: Vec<usize> = (0..nx * ny).filter(|&k| active[k] && !unmet[k]).collect();
-        let pts = fx.touched(&var);
-        let qp = fx.qp(&var, nvar, &pts, &act, &r, emargin, 10.0 * (max_before + tol));
-        rep.constrained_points = qp.na;
-        rep.free_control_points = nvar;
-        let (status, x, iters, secs) = qp.solve()?;
-        rep.qp_solves += 1;
-        rep.qp_seconds += secs;
-        rep.qp_iterations += iters;
-        rep.status = format!("{status:?}");
-        let delta = match status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => x,
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible if ring < 3 => {
-                // More freedom first: widen the ring and solve again.
-                ring += 1;
-                continue;
+        let act: Vec<usize> = (0..nx * ny).filter(|&k| ring[k] > 0 && !unmet[k]).collect();
+        let comps = fx.components(&act, &ring);
+        let before = cz.to_vec();
+        let mut r_new = r.clone();
+        let (mut na, mut nfree, mut widened, mut stop) = (0usize, 0usize, false, false);
+        let mut statuses: Vec<String> = Vec::new();
+        let todo: Vec<&Component> = comps.iter().filter(|c| c.points.iter().any(|&k| dirty[k])).collect();
+        for comp in todo {
+            for (a, &c) in comp.ctrl.iter().enumerate() {
+                var[c] = a;
             }
-            SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible => {
-                let (st2, x2, it2, s2) = qp.solve_penalised(tol, max_before)?;
-                rep.qp_solves += 1;
-                rep.qp_seconds += s2;
-                rep.qp_iterations += it2;
-                rep.status = format!("{status:?}; penalised: {st2:?}");
-                if !matches!(st2, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-                    // Keep the surface as it is; the report carries the status and the unmet points.
+            let nvar = comp.ctrl.len();
+            let pts = fx.touched(&comp.ctrl, &mut mask);
+            let qp = fx.qp(&var, &comp.ctrl, &pts, &comp.points, &r, emargin, d_box);
+            for &c in &comp.ctrl {
+                var[c] = usize::MAX;
+            }
+            na += qp.na;
+            nfree += nvar;
+            let (status, x, iters, secs) = qp.solve()?;
+            rep.qp_solves += 1;
+            rep.qp_seconds += secs;
+            rep.qp_iterations += iters;
+            let infeasible = matches!(status, SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible);
+            let delta = match status {
+                SolverStatus::Solved | SolverStatus::AlmostSolved => {
+                    statuses.push(format!("{status:?}"));
+                    x
+                }
+                _ if infeasible && comp.points.iter().any(|&k| ring[k] < 3) => {
+                    // More freedom first: widen this part's rings and solve it again next round.
+                    statuses.push(format!("{status:?}"));
+                    for &k in &comp.points {
+                        ring[k] = (ring[k] + 1).min(3);
+                    }
+                    widened = true;
+                    continue;
+                }
+                _ if infeasible => {
+                    let (st2, x2, it2, s2) = qp.solve_penalised(tol, max_before)?;
+                    rep.qp_solves += 1;
+                    rep.qp_seconds += s2;
+                    rep.qp_iterations += it2;
+                    statuses.push(format!("{status:?}; penalised: {st2:?}"));
+                    if !matches!(st2, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+                        // Keep this part as it is; the report carries the status and the unmet points.
+                        stop = true;
+                        break;
+                    }
+                    for (row, &k) in comp.points.iter().enumerate() {
+                        if x2[nvar + row] > 1e-6 * tol {
+                            unmet[k] = true;
+                        }
+                    }
+                    x2[..nvar].to_vec()
+                }
+                // MaxIterations, NumericalError, …: stop here with this part unchanged; the status and
+                // the points still above E go into the report.
+                _ => {
+                    statuses.push(format!("{status:?}"));
+                    stop = true;
                     break;
                 }
-                for (row, &k) in act.iter().enumerate() {
-                    if x2[nvar + row] > 1e-6 * tol {
-                        unmet[k] = true;
-                    }
-                }
-                x2[..nvar].to_vec()
-            }
-            // MaxIterations, NumericalError, …: stop here with the surface unchanged by this round;
-            // the status and the points still above E go into the report.
-            _ => break,
-        };
-        let before = cz.to_vec();
-        for (c, &a) in var.iter().enumerate() {
-            if a != usize::MAX {
+            };
+            for (a, &c) in comp.ctrl.iter().enumerate() {
                 cz[c] += delta[a];
             }
+            fx.update_residuals(cz, &mut r_new, &pts)?;
+            for &k in &comp.points {
+                dirty[k] = false;
+            }
         }
-        let mut r_new = r.clone();
-        fx.update_residuals(cz, &mut r_new, &pts)?;
+        statuses.dedup();
+        rep.status = statuses.join(", ");
+        rep.constrained_points = na;
+        rep.free_control_points = nfree;
         // Safeguard against an inaccurate solve: points outside the active set may get worse (the next
         // round constrains them), but not by an order of magnitude; such a round is undone.
-        let worst = |r: &[f64]| r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
         if worst(&r_new) > 10.0 * worst(&r).max(tol) {
             cz.copy_from_slice(&before);
             rep.status.push_str("; round undone (max error grew)");
             break;
         }
         r = r_new;
+        if stop {
+            break;
+        }
         let new: Vec<usize> = fx.violators(&r).into_iter().filter(|&k| !unmet[k]).collect();
-        if new.is_empty() {
+        if new.is_empty() && !widened {
             break;
         }
         for k in new {
-            active[k] = true;
+            ring[k] = ring[k].max(1);
+            dirty[k] = true;
         }
     }
     finish_report(&mut rep, grid, &r, tol);
@@ -657,6 +743,39 @@ mod tests {
         assert!(r.unmet.iter().all(|u| u.error_m > 0.1));
     }
 
+    /// Two violations far apart are independent parts: the guarantee over both changes the net by
+    /// exactly what it changes for each alone (bit for bit), and solves each part only as often as
+    /// that part needs. (Both bumps are 1 high: the trust region scales with the largest error.)
+    #[test]
+    fn far_apart_violations_are_solved_as_independent_parts() {
+        let n = 81;
+        let params: Vec<f64> = (0..n).map(|k| k as f64 / (n - 1) as f64).collect();
+        let p = 2;
+        let knots: Vec<f64> = [vec![0.0; p + 1], (1..24).map(|k| k as f64 / 24.0).collect(), vec![1.0; p + 1]].concat();
+        let nc = knots.len() - p - 1;
+        let bump = |ci: usize, cj: usize, i: usize, j: usize| {
+            let d2 = (i as f64 - ci as f64).powi(2) + (j as f64 - cj as f64).powi(2);
+            (1.0 - d2 / 60.0).max(0.0).powi(2)
+        };
+        let fit = |f: &dyn Fn(usize, usize) -> f64| {
+            let z = (0..n * n).map(|k| f(k % n, k / n)).collect();
+            let g = GridCloud::new(n, n, 0.0, 0.0, 1.0, 1.0, z).unwrap();
+            let mut cz = vec![0.0; nc * nc];
+            let r = enforce_fixed(&g, p, &knots, p, &knots, &mut cz, &params, &params, 0.1, 20, None).unwrap();
+            assert!(r.unmet.is_empty() && r.max_error_after_m <= 0.1, "{r:?}");
+            (cz, r)
+        };
+        let (a, ra) = fit(&|i, j| bump(9, 10, i, j));
+        let (b, rb) = fit(&|i, j| -bump(70, 68, i, j));
+        let (both, r2) = fit(&|i, j| bump(9, 10, i, j) - bump(70, 68, i, j));
+        for c in 0..nc * nc {
+            assert!(a[c] == 0.0 || b[c] == 0.0, "the parts overlap at control point {c}");
+            assert_eq!(both[c].to_bits(), (a[c] + b[c]).to_bits(), "control point {c}");
+        }
+        assert!(ra.qp_solves > 0 && rb.qp_solves > 0);
+        assert_eq!(r2.qp_solves, ra.qp_solves + rb.qp_solves, "{ra:?}\n{rb:?}\n{r2:?}");
+    }
+
     /// The residuals of a round, updated at the nodes its free values touch, are those of a full
     /// evaluation bit for bit; the objective over those nodes is the one over every node.
     #[test]
@@ -677,12 +796,14 @@ mod tests {
             let mut r = fx.residuals(&cz).unwrap();
             // Free values around two control points, one at a corner.
             let mut var = vec![usize::MAX; nu * nv];
-            let mut nvar = 0;
-            for c in [0, 1, nu, 3 * nu + 4, 3 * nu + 5, 4 * nu + 4] {
-                var[c] = nvar;
-                nvar += 1;
+            let ctrl = [0, 1, nu, 3 * nu + 4, 3 * nu + 5, 4 * nu + 4];
+            let nvar = ctrl.len();
+            for (a, &c) in ctrl.iter().enumerate() {
+                var[c] = a;
             }
-            let pts = fx.touched(&var);
+            let mut mask = vec![false; nx * ny];
+            let pts = fx.touched(&ctrl, &mut mask);
+            assert!(mask.iter().all(|m| !m));
             assert!(!pts.is_empty() && pts.len() < nx * ny);
             let all: Vec<usize> = (0..nx * ny).collect();
             assert_eq!(fx.objective(&var, nvar, &pts, &r), fx.objective(&var, nvar, &all, &r));
