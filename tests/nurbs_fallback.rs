@@ -267,7 +267,7 @@ fn a_guarantee_hopeless_on_algorithm_3s_net_is_left_for_the_grown_one() {
     assert!(r.notes.iter().any(|n| n.contains("guarantee deferred")), "the case is not reproduced:\n{}", r.to_text());
     assert!(r.notes.iter().any(|n| n.contains("the grown one is kept")), "{:?}", r.notes);
     let q = r.guarantee.as_ref().expect("the guarantee ran on the grown net");
-    assert!(q.qp_solves <= 2, "{q:?}");
+    assert!(q.rounds <= 2, "{q:?}");
     assert_eq!(r.unmet_count, 0, "{}", r.to_text());
     let (worst, above) = raw_check(&s, &g, tol);
     assert!(worst <= tol && above == 0, "max error {worst}, {above} above E");

@@ -15,9 +15,10 @@
 //! region `|δ| ≤ 10 (max error + E)`. The active set starts with the violators; after each solve the
 //! errors are recomputed and new violators added, round after round, until none remain. The QP splits
 //! into independent parts (free control points whose supports share no node share no term), each
-//! solved on its own and only when it has a new point or a wider ring: the same solution as the
-//! QP over all of them, at the cost of the parts that change. If a part is infeasible, its free
-//! neighbourhood is widened (up to three rings); if it still is, a penalised version
+//! solved on its own and only when it has a new point or a wider ring: the QP over all of them,
+//! part by part (the ridge and the penalty scale with each part's own Hessian), at the cost of the
+//! parts that change. If a part is infeasible, its free neighbourhood is widened (up to three
+//! rings, one for all its points); if it still is, a penalised version
 //! (`+ M Σ t`, `|·| ≤ E′ + t`) names the points that cannot be met with these knots; their
 //! constraints are dropped and they are reported. A solve that ends otherwise (iteration limit,
 //! numerical error) stops the loop with its status recorded; a round that makes the worst error ten
@@ -51,11 +52,13 @@ pub struct GuaranteeReport {
     pub max_error_before_m: f64,
     pub rounds: usize,
     pub qp_solves: usize,
-    /// Points constrained in the last round.
+    /// Points constrained in the parts solved in the last round (a part with nothing new is not
+    /// solved again).
     pub constrained_points: usize,
-    /// Free control points in the last round.
+    /// Free control points of the parts solved in the last round.
     pub free_control_points: usize,
-    /// The last clarabel status (`"none needed"` when there was nothing to do).
+    /// The clarabel statuses of the last round's parts, each once (`"none needed"` when there was
+    /// nothing to do).
     pub status: String,
     pub qp_seconds: f64,
     pub qp_iterations: u32,
@@ -200,14 +203,15 @@ struct Fixed<'a> {
     tol: f64,
 }
 
-/// One round's QP over the free control values δ (`nvar` of them) with `na` constrained points:
-/// the Hessian's upper triangle `p`, the linear term, the constraints `a δ ≤ b` (`nrows` rows).
-/// One independent part of a round's QP ([`Fixed::components`]).
+/// One independent part of a round's QP ([`Fixed::components`]): its free control points and its
+/// active points, ascending.
 struct Component {
     ctrl: Vec<usize>,
     points: Vec<usize>,
 }
 
+/// One part's QP over the free control values δ (`nvar` of them) with `na` constrained points:
+/// the Hessian's upper triangle `p`, the linear term, the constraints `a δ ≤ b` (`nrows` rows).
 struct Qp {
     p: Triplets,
     lin: Vec<f64>,
@@ -578,7 +582,19 @@ fn enforce_fixed(
         }
         rep.rounds = round;
         let act: Vec<usize> = (0..nx * ny).filter(|&k| ring[k] > 0 && !unmet[k]).collect();
-        let comps = fx.components(&act, &ring);
+        let mut comps = fx.components(&act, &ring);
+        // a point that joins a part takes the part's widest ring (as one ring for all did before)
+        let mut raised = false;
+        for c in &comps {
+            let top = c.points.iter().map(|&k| ring[k]).max().unwrap_or(1);
+            for &k in &c.points {
+                raised |= ring[k] < top;
+                ring[k] = top;
+            }
+        }
+        if raised {
+            comps = fx.components(&act, &ring);
+        }
         let before = cz.to_vec();
         let mut r_new = r.clone();
         let (mut na, mut nfree, mut widened, mut stop) = (0usize, 0usize, false, false);
@@ -601,16 +617,17 @@ fn enforce_fixed(
             rep.qp_seconds += secs;
             rep.qp_iterations += iters;
             let infeasible = matches!(status, SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible);
+            let top = comp.points.iter().map(|&k| ring[k]).max().unwrap_or(1);
             let delta = match status {
                 SolverStatus::Solved | SolverStatus::AlmostSolved => {
                     statuses.push(format!("{status:?}"));
                     x
                 }
-                _ if infeasible && comp.points.iter().any(|&k| ring[k] < 3) => {
-                    // More freedom first: widen this part's rings and solve it again next round.
+                _ if infeasible && top < 3 => {
+                    // More freedom first: widen this part's ring and solve it again next round.
                     statuses.push(format!("{status:?}"));
                     for &k in &comp.points {
-                        ring[k] = (ring[k] + 1).min(3);
+                        ring[k] = top + 1;
                     }
                     widened = true;
                     continue;
@@ -622,9 +639,10 @@ fn enforce_fixed(
                     rep.qp_iterations += it2;
                     statuses.push(format!("{status:?}; penalised: {st2:?}"));
                     if !matches!(st2, SolverStatus::Solved | SolverStatus::AlmostSolved) {
-                        // Keep this part as it is; the report carries the status and the unmet points.
+                        // Keep this part as it is (the other parts are still solved, then the
+                        // rounds end); the report carries the status and the unmet points.
                         stop = true;
-                        break;
+                        continue;
                     }
                     for (row, &k) in comp.points.iter().enumerate() {
                         if x2[nvar + row] > 1e-6 * tol {
@@ -633,12 +651,13 @@ fn enforce_fixed(
                     }
                     x2[..nvar].to_vec()
                 }
-                // MaxIterations, NumericalError, …: stop here with this part unchanged; the status and
-                // the points still above E go into the report.
+                // MaxIterations, NumericalError, …: this part stays as it is, the others are still
+                // solved, then the rounds end; the status and the points still above E go into the
+                // report.
                 _ => {
                     statuses.push(format!("{status:?}"));
                     stop = true;
-                    break;
+                    continue;
                 }
             };
             for (a, &c) in comp.ctrl.iter().enumerate() {
@@ -649,8 +668,13 @@ fn enforce_fixed(
                 dirty[k] = false;
             }
         }
-        statuses.dedup();
-        rep.status = statuses.join(", ");
+        let mut distinct: Vec<String> = Vec::new();
+        for st in statuses {
+            if !distinct.contains(&st) {
+                distinct.push(st);
+            }
+        }
+        rep.status = distinct.join(", ");
         rep.constrained_points = na;
         rep.free_control_points = nfree;
         // Safeguard against an inaccurate solve: points outside the active set may get worse (the next
@@ -744,8 +768,10 @@ mod tests {
     }
 
     /// Two violations far apart are independent parts: the guarantee over both changes the net by
-    /// exactly what it changes for each alone (bit for bit), and solves each part only as often as
-    /// that part needs. (Both bumps are 1 high: the trust region scales with the largest error.)
+    /// exactly what it changes for each alone (bit for bit), in as many rounds as the slower one,
+    /// solving each part only as often as that part needs: the narrow spike takes two rounds, the
+    /// wide bump one, so the wide bump's part is not solved again in the second round. (Both are
+    /// 0.3 high: the trust region scales with the largest error.)
     #[test]
     fn far_apart_violations_are_solved_as_independent_parts() {
         let n = 81;
@@ -753,9 +779,10 @@ mod tests {
         let p = 2;
         let knots: Vec<f64> = [vec![0.0; p + 1], (1..24).map(|k| k as f64 / 24.0).collect(), vec![1.0; p + 1]].concat();
         let nc = knots.len() - p - 1;
-        let bump = |ci: usize, cj: usize, i: usize, j: usize| {
+        // 0.3 (1 − d²/r²)² within r of node (ci, cj), 0 beyond: exactly 0 at the other one
+        let bump = |ci: usize, cj: usize, r2: f64, i: usize, j: usize| {
             let d2 = (i as f64 - ci as f64).powi(2) + (j as f64 - cj as f64).powi(2);
-            (1.0 - d2 / 60.0).max(0.0).powi(2)
+            0.3 * (1.0 - d2 / r2).max(0.0).powi(2)
         };
         let fit = |f: &dyn Fn(usize, usize) -> f64| {
             let z = (0..n * n).map(|k| f(k % n, k / n)).collect();
@@ -765,14 +792,15 @@ mod tests {
             assert!(r.unmet.is_empty() && r.max_error_after_m <= 0.1, "{r:?}");
             (cz, r)
         };
-        let (a, ra) = fit(&|i, j| bump(9, 10, i, j));
-        let (b, rb) = fit(&|i, j| -bump(70, 68, i, j));
-        let (both, r2) = fit(&|i, j| bump(9, 10, i, j) - bump(70, 68, i, j));
+        let (a, ra) = fit(&|i, j| bump(9, 10, 8.0, i, j));
+        let (b, rb) = fit(&|i, j| -bump(70, 68, 60.0, i, j));
+        let (both, r2) = fit(&|i, j| bump(9, 10, 8.0, i, j) - bump(70, 68, 60.0, i, j));
         for c in 0..nc * nc {
             assert!(a[c] == 0.0 || b[c] == 0.0, "the parts overlap at control point {c}");
             assert_eq!(both[c].to_bits(), (a[c] + b[c]).to_bits(), "control point {c}");
         }
-        assert!(ra.qp_solves > 0 && rb.qp_solves > 0);
+        assert!(ra.rounds >= 2 && rb.rounds == 1, "{ra:?}\n{rb:?}");
+        assert_eq!(r2.rounds, ra.rounds);
         assert_eq!(r2.qp_solves, ra.qp_solves + rb.qp_solves, "{ra:?}\n{rb:?}\n{r2:?}");
     }
 
