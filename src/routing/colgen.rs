@@ -500,7 +500,11 @@ struct Colgen<'a> {
     /// Whether a converged LP is cut (up to `o.sr_cuts` cuts in all).
     cuts_on: bool,
     /// Set when a round of cuts raised the LP by less than [`CUT_MIN_GAIN`] of its distance to m:
-    /// no more cuts are separated (those held stay).
+    /// no more cuts are separated at this v (those held stay). Cleared at each test and each
+    /// branch-and-price at a new v: cuts that gain little at one v may lift the LP above m at
+    /// another (on point_loma_cliffs' vertical view, a tree at the proof point 0.3 % above the bound
+    /// tailed its cuts at 8, and the climb below it then separated none where 16 had raised the
+    /// bound from 2,938.37 to 2,938.69 and proved the optimum).
     cuts_tailed: bool,
     /// `ret[k]`: the shortest path from k back to the depot (the direct leg under the triangle
     /// inequality); `reach[k]`: the shortest round trip through k.
@@ -743,6 +747,8 @@ impl<'a> Colgen<'a> {
 
     /// Column generation at route bound v: is z(v) > m?
     fn test(&mut self, v: f64, deadline: Instant) -> (Verdict, usize) {
+        // whether cuts tail off is judged at each v anew ([`Colgen::cuts_tailed`])
+        self.cuts_tailed = false;
         let lp = self.node_lp(v, &Forbidden::none(self.inst.n() + 1), deadline);
         (lp.verdict, lp.iterations)
     }
@@ -752,6 +758,7 @@ impl<'a> Colgen<'a> {
     /// is pruned (L* > v), `Improved` with the routes when a node's LP is integral, else the root's
     /// verdict (`Fits` with the root LP when the tree was cut short by `deadline`).
     fn branch_and_price(&mut self, v: f64, deadline: Instant) -> Bp {
+        self.cuts_tailed = false;
         let size = self.inst.n() + 1;
         let m = self.inst.fleet.uavs;
         let mut stack = vec![Forbidden::none(size)];
@@ -3000,6 +3007,36 @@ pub(crate) mod tests {
         cg.cuts.clear();
         let integral = vec![(k(&[1, 2]), 1.0), (k(&[4, 5]), 1.0)];
         assert!(cg.separate(&integral).is_empty());
+    }
+
+    /// Whether cuts tail off is judged at each v anew: a test (and a branch-and-price) that starts
+    /// after cuts tailed off at another v separates cuts again where its LP has violated ones.
+    #[test]
+    fn cuts_that_tailed_off_at_one_route_bound_are_tried_again_at_the_next() {
+        let o = ColgenOpts { cap_cuts: 0, ..Default::default() };
+        let soon = || Instant::now() + std::time::Duration::from_secs(5);
+        // the first small instance and route bound whose converged LP has violated cuts
+        let found = (0..40u64).find_map(|seed| {
+            let inst = scattered(&mut uniform(seed), 12, 1000.0, 50.0, 3);
+            let frt = crate::routing::bounds::farthest_round_trip(&inst).1;
+            [1.1, 1.3, 1.6, 2.0].into_iter().map(|f| f * frt).find_map(|v| {
+                let mut cg = Colgen::new(&inst, &o);
+                cg.cuts_on = true;
+                cg.test(v, soon());
+                (!cg.cuts.is_empty()).then(|| (inst.clone(), v))
+            })
+        });
+        let (inst, v) = found.expect("no instance among 40 with violated cuts at its LP");
+        let mut cg = Colgen::new(&inst, &o);
+        cg.cuts_on = true;
+        cg.cuts_tailed = true;
+        cg.test(v, soon());
+        assert!(!cg.cuts.is_empty(), "the test at v separated no cut: the tailing off of another v held");
+        let mut cg = Colgen::new(&inst, &o);
+        cg.cuts_on = true;
+        cg.cuts_tailed = true;
+        cg.branch_and_price(v, soon());
+        assert!(!cg.cuts.is_empty(), "branch-and-price at v separated no cut");
     }
 
     /// The root LP at one route bound of a saved instance, with and without subset-row cuts (a
