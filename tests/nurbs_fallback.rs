@@ -313,3 +313,42 @@ fn a_fit_that_can_meet_e_within_the_cap_meets_it() {
         );
     }
 }
+
+/// A 1 km front with 100 m of noise on every node of a 40 × 120 strip (like an SRTM range front
+/// resampled to 100 m, where E = 1 m cannot be met within a quarter of the data). Growth used to stop
+/// where its knots made the least squares not determinable, short of the cap, and the guarantee's QP
+/// then spent its whole 10 s time limit on thousands of points and was not kept. Now growth takes
+/// those knots back and goes on to the cap, the guarantee is skipped there, and the report names
+/// every point above E, as an evaluation of the surface counts them.
+#[test]
+fn a_front_that_cannot_meet_e_grows_to_the_cap_and_skips_the_guarantee() {
+    let mut state = 4u64.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut zs = Vec::new();
+    for j in 0..120 {
+        for i in 0..40 {
+            let front = if i as f64 > 16.0 + 0.2 * j as f64 { 1000.0 } else { 0.0 };
+            zs.push(front + 100.0 * uniform());
+        }
+    }
+    let g = GridCloud::new(40, 120, 0.0, 0.0, 100.0, 100.0, zs).unwrap();
+    let tol = 1.0;
+    let (s, r) = fit_grid(&g, &FitOptions { tolerance_m: tol, ..FitOptions::default() }).unwrap();
+    let grow = r.stages.iter().find(|s| s.name == "grow by insertion").expect("grown");
+    let note = grow.note.as_deref().unwrap_or("");
+    assert!(note.contains("taken back") && note.contains("pass the cap"), "{}", r.to_text());
+    let [nu, nv] = r.control_grid;
+    let cap = g.len() / 4;
+    assert!(nu * nv <= cap && ((nu + 1) * nv > cap || nu * (nv + 1) > cap), "{}", r.to_text());
+    assert!(r.guarantee.is_none(), "{}", r.to_text());
+    assert!(r.notes.iter().any(|n| n.starts_with("guarantee skipped")), "{:?}", r.notes);
+    let (worst, above) = raw_check(&s, &g, tol);
+    assert_eq!(r.unmet_count, above);
+    assert!(above > terraplan::nurbs::GUARANTEE_MAX_POINTS_AT_CAP, "{above}");
+    assert!((r.max_error - worst).abs() < 1e-6 * worst.max(1.0), "{} vs {worst}", r.max_error);
+}

@@ -15,7 +15,7 @@ use crate::{Error, Result};
 pub const PLACEMENT_MAX_DENSITY: usize = 8;
 
 /// `adaptive`: the guarantee is skipped when the net is at its control cap (no knot can be inserted)
-/// and more than this many data points are above E; on Algorithm 3's net with room to grow, it is
+/// or growth could not refine it further, and more than this many data points are above E; on Algorithm 3's net with room to grow, it is
 /// deferred to the grown net, tried first (and runs on Algorithm 3's only if that is kept).
 pub const GUARANTEE_MAX_POINTS_AT_CAP: usize = 500;
 
@@ -617,8 +617,13 @@ impl<'a> Fit<'a> {
         let secs = t.elapsed().as_secs_f64();
         self.timings.knot_insertion += secs;
         let st = &g.stats;
+        let backed = if st.backed_off > 0 {
+            format!(", {} rounds partly taken back (knots not determinable)", st.backed_off)
+        } else {
+            String::new()
+        };
         let note = format!(
-            "{} rounds, {}/{} knots inserted, max error {:.3} m; stopped: {}",
+            "{} rounds, {}/{} knots inserted{backed}, max error {:.3} m; stopped: {}",
             st.rounds, st.inserted[0], st.inserted[1], st.max_error_m, st.stop
         );
         self.stages.push(net.stage(name.into(), max_of(&self.err), secs, Some(note)));
@@ -1002,13 +1007,25 @@ impl<'a> Fit<'a> {
         }
         let above = self.err.iter().filter(|&&e| e > self.opts.tolerance_m).count();
         let full = (net.n_u() + 1) * net.n_v() > self.max_ctrl() && net.n_u() * (net.n_v() + 1) > self.max_ctrl();
-        if self.opts.method == FitMethod::Adaptive && (full || self.exchanged) && above > GUARANTEE_MAX_POINTS_AT_CAP {
-            // The net is at the cap, so the guarantee could not insert knots, and its QP over this
-            // many points takes its whole time limit to change next to nothing (Point Loma at
-            // E = 0.5 m: 1077 points above E before and after, 13 s).
+        // Growth that ended with points above E, not at its stop share: one direction at the cap, no
+        // interval left to split, knots not determinable.
+        let stuck = self.insertion.as_ref().filter(|s| !s.stopped_at_share && s.violators > 0);
+        if self.opts.method == FitMethod::Adaptive
+            && (full || self.exchanged || stuck.is_some())
+            && above > GUARANTEE_MAX_POINTS_AT_CAP
+        {
+            // No knot can be inserted, or growth could not refine the net further: the guarantee's
+            // local QP over this many points takes its whole time limit to change next to nothing
+            // (Point Loma at E = 0.5 m: 1077 points above E before and after, 13 s; the Death Valley
+            // range front at 100 m, E = 1 m: 8,266 points above E, 10 s, a net not kept).
+            let why = match stuck {
+                Some(st) if !full && !self.exchanged => {
+                    format!("on a net that growth could not refine further (stopped: {})", st.stop)
+                }
+                _ => "with the net at the cap".to_string(),
+            };
             self.notes.push(format!(
-                "guarantee skipped: {above} points above E with the net at the cap, more than \
-                 {GUARANTEE_MAX_POINTS_AT_CAP}"
+                "guarantee skipped: {above} points above E {why}, more than {GUARANTEE_MAX_POINTS_AT_CAP}"
             ));
             return Ok(None);
         }

@@ -17,8 +17,11 @@
 //!    the violators are — and go to 2.
 //!
 //! Every knot sits on a data parameter at least [`MIN_GAP`] data spacings from its neighbours, so
-//! each knot interval holds data and the least squares is always determinable (Schoenberg–Whitney):
-//! a net this stage builds is never larger than the data need.
+//! each knot interval holds data (Schoenberg–Whitney): a net this stage builds is never larger than
+//! the data need. Knots packed one spacing apart can still leave the normal equations numerically
+//! singular (a range front at 100 m, a coast beside a void); then the round's lower-scoring half of
+//! knots is taken back and the fit tried again, a lone knot that fails is never tried again, and
+//! growth goes on (at most [`MAX_BACKOFFS`] times) instead of stopping at the net before them.
 
 use serde::Serialize;
 
@@ -35,6 +38,9 @@ pub const SPLIT_SHARE: f64 = 0.25;
 pub const MIN_GAP: usize = 1;
 /// Rounds of growth at most (each at most doubles the knots of a direction).
 pub const MAX_ROUNDS: usize = 40;
+/// Times growth may take back part of a round whose knots made the least squares not determinable
+/// (half of them each time, a lone failing knot for good) before it stops at the net before them.
+pub const MAX_BACKOFFS: usize = 24;
 
 /// What growth did.
 #[derive(Debug, Clone, Default, Serialize)]
@@ -47,6 +53,8 @@ pub struct InsertionStats {
     pub max_error_m: f64,
     /// Why growth stopped.
     pub stop: String,
+    /// Rounds partly taken back because their knots made the least squares not determinable.
+    pub backed_off: usize,
     /// Growth stopped with points above E left to the guarantee (at most the stop share of the
     /// data), not at the cap or for want of an interval to split.
     #[serde(skip)]
@@ -130,6 +138,7 @@ pub(crate) fn grow(
     let mut at: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
     let mut stats = InsertionStats::default();
     let mut last: Vec<(usize, usize)> = Vec::new();
+    let (mut backoffs, mut banned): (usize, [Vec<usize>; 2]) = (0, [Vec::new(), Vec::new()]);
     // The same least squares as `lsq::fit_surface`, the grid transposed once and the row fits of a
     // round that inserted no u knot kept.
     let fitter = lsq::GridLsq::new(z, ubar, vbar);
@@ -137,6 +146,22 @@ pub(crate) fn grow(
         let (ku, kv) = (knot_vector(pu, &at[0], ubar), knot_vector(pv, &at[1], vbar));
         let cz = match fitter.fit(pu, &ku, pv, &kv) {
             Ok(cz) => cz,
+            Err(_) if !last.is_empty() && backoffs < MAX_BACKOFFS => {
+                // The last knots made the least squares not determinable (knots one data spacing
+                // apart where the data are dense, e.g. a range front at 100 m): keep the better-scoring
+                // half of them and fit again; a single knot that fails alone is never tried again.
+                backoffs += 1;
+                let keep = last.len() / 2;
+                for (d, k) in last.drain(keep..) {
+                    at[d].retain(|&x| x != k);
+                    stats.inserted[d] -= 1;
+                    if keep == 0 {
+                        banned[d].push(k);
+                    }
+                }
+                stats.backed_off += 1;
+                continue;
+            }
             Err(e) if !last.is_empty() => {
                 // The last knots made the least squares not determinable: back to the net before them.
                 for (d, k) in last.iter() {
@@ -191,6 +216,9 @@ pub(crate) fn grow(
         for c in &cands {
             if acc >= split_share * total {
                 break;
+            }
+            if banned[c.dir].contains(&c.at) {
+                continue;
             }
             let (nu2, nv2) = if c.dir == 0 { (nu + 1, nv) } else { (nu, nv + 1) };
             if nu2 > nx || nv2 > ny {
@@ -312,6 +340,44 @@ fn grow_fixed(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A strip with a 1 km front and 100 m of noise on every node (like an SRTM range front at
+    /// 100 m): growth packs knots one data spacing apart, some rounds' knots make the least squares
+    /// not determinable, and growth takes back part of those rounds and goes on to the cap instead
+    /// of stopping at the net before them.
+    #[test]
+    fn knots_that_are_not_determinable_are_taken_back_and_growth_goes_on() {
+        let (nx, ny) = (40usize, 120usize);
+        let mut st = 4u64.wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        let mut z = Vec::new();
+        for j in 0..ny {
+            for i in 0..nx {
+                st ^= st << 13;
+                st ^= st >> 7;
+                st ^= st << 17;
+                let r = (st >> 11) as f64 / (1u64 << 53) as f64;
+                let front = if (i as f64) > 0.4 * nx as f64 + 0.2 * j as f64 { 1000.0 } else { 0.0 };
+                z.push(front + 100.0 * r);
+            }
+        }
+        let ubar: Vec<f64> = (0..nx).map(|i| i as f64 / (nx - 1) as f64).collect();
+        let vbar: Vec<f64> = (0..ny).map(|j| j as f64 / (ny - 1) as f64).collect();
+        let eval = |ku: &[f64], kv: &[f64], cz: &[f64]| -> Result<Vec<f64>> {
+            let s = crate::nurbs::surface::grid_heights(3, ku, 3, kv, cz, &ubar, &vbar, None).unwrap();
+            Ok(s.iter().zip(&z).map(|(s, z)| (s - z).abs()).collect())
+        };
+        let cap = nx * ny / 4;
+        let g = grow(&z, &ubar, &vbar, 3, 3, 1.0, cap, STOP_SHARE, eval).unwrap();
+        assert!(g.stats.backed_off > 0, "{:?}", g.stats);
+        assert!(g.stats.stop.contains("would pass the cap"), "{}", g.stats.stop);
+        let (nu, nv) = (g.ku.len() - 4, g.kv.len() - 4);
+        assert!(nu * nv <= cap && ((nu + 1) * nv > cap || nu * (nv + 1) > cap), "{nu} × {nv}");
+        // the net kept is the least-squares fit on its knots, which is determinable
+        let cz = lsq::fit_surface(&z, &ubar, &vbar, 3, &g.ku, 3, &g.kv).unwrap();
+        let d = cz.iter().zip(&g.cz).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        assert!(d < 1e-6, "{d}");
+        assert_eq!(g.stats.inserted, [nu - 4, nv - 4]);
+    }
 
     #[test]
     fn splits_go_to_the_weighted_median_and_keep_their_gap() {

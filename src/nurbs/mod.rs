@@ -88,8 +88,8 @@ pub mod surface;
 pub mod tol;
 
 pub use fit::{
-    FitMethod, FitOptions, MAX_LISTED_UNMET, PLACEMENT_MAX_DENSITY, VERIFIED_REMOVAL_MIN_REFITS,
-    VERIFIED_REMOVAL_WORK_POINTS, error_grid, fit_grid,
+    FitMethod, FitOptions, GUARANTEE_MAX_POINTS_AT_CAP, MAX_LISTED_UNMET, PLACEMENT_MAX_DENSITY,
+    VERIFIED_REMOVAL_MIN_REFITS, VERIFIED_REMOVAL_WORK_POINTS, error_grid, fit_grid,
 };
 pub use guarantee::{GuaranteeReport, UnmetPoint};
 pub use inversion::{Derivatives, InversionSettings, Projection, invert_grid, project};
