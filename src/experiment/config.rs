@@ -989,6 +989,27 @@ impl FitConfig {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
         let mut cfg: FitConfig =
             toml::from_str(&text).map_err(|e| Error::Config { file: file.clone(), message: e.to_string() })?;
+        // A top-level table or key no experiment config has (a `[window]` meant as
+        // `[terrain.read.window]`) is a mistake, not something to ignore: each is tried alone on the
+        // full config, whose parse names an unknown one and the valid ones. (What the fit does not
+        // read inside a known table, such as a [mission] key, is not held against it.)
+        let top: toml::Table =
+            toml::from_str(&text).map_err(|e| Error::Config { file: file.clone(), message: e.to_string() })?;
+        for key in top.keys() {
+            let mut alone = toml::Table::new();
+            alone.insert(key.clone(), toml::Value::Table(toml::Table::new()));
+            let probe = toml::to_string(&alone).unwrap_or_default();
+            if let Err(e) = toml::from_str::<Config>(&probe)
+                && e.to_string().contains("unknown field")
+            {
+                let expected = e.to_string();
+                let expected = expected.split("expected").nth(1).map(|x| x.trim().to_string()).unwrap_or_default();
+                return Err(Error::Config {
+                    file,
+                    message: format!("unknown top-level table or key `{key}`: an experiment config has {expected}"),
+                });
+            }
+        }
         cfg.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         validate_terrain(&cfg.terrain, &cfg.base_dir, &file)?;
         cfg.fit.validate().map_err(|e| Error::Config { file, message: format!("fit.{e}") })?;
@@ -999,6 +1020,23 @@ impl FitConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `terraplan fit CONFIG` reads only name, [terrain] and [fit], but a table no config has (a
+    /// window written as `[window]` instead of `[terrain.read.window]`, which read the whole tile) is
+    /// refused with its name, while a config without mission or fleet is still fine.
+    #[test]
+    fn a_fit_config_refuses_tables_no_config_has() {
+        let dir = tempfile::tempdir().unwrap();
+        let base = "name = \"f\"\n[terrain]\nsource = \"synthetic\"\nkind = \"desert\"\nwidth_m = 700.0\n\
+                    height_m = 700.0\npoints_per_side = 32\n";
+        let ok = dir.path().join("ok.toml");
+        std::fs::write(&ok, base).unwrap();
+        FitConfig::load(&ok).unwrap();
+        let typo = dir.path().join("typo.toml");
+        std::fs::write(&typo, format!("{base}[window]\nlat_min = 32.67\n")).unwrap();
+        let e = FitConfig::load(&typo).unwrap_err().to_string();
+        assert!(e.contains("typo.toml") && e.contains("`window`") && e.contains("`terrain`"), "{e}");
+    }
 
     /// A no-fly zone or AOI polygon in latitude/longitude of a few hundred square metres is
     /// accepted (the "no area" test, in square metres, was applied to degrees: every zone under
