@@ -61,6 +61,18 @@ def write_asc(h, z, path):
     tmp.replace(path)
 
 
+def fit_input(scene, h, z):
+    """What `terraplan fit` reads for a scene: the real-data bench's config (`grids/SCENE.toml`, the
+    source file with the bench's read options, so filled nodes stay marked as filled), else the
+    grid as an ESRI ASCII file (every node data)."""
+    cfg = GRIDS / f"{scene}.toml"
+    if cfg.exists():
+        return cfg
+    asc = GRIDS / f"{scene}.asc"
+    write_asc(h, z, asc)
+    return asc
+
+
 def terraplan_fit(binary, asc, tol):
     out = subprocess.run([binary, "fit", str(asc), "--tolerance", str(tol)], capture_output=True, text=True, check=True)
     text = out.stdout + out.stderr
@@ -118,8 +130,7 @@ def main():
     rows = []
     for scene, tol, factors in cases:
         h, z = load(scene)
-        asc = GRIDS / f"{scene}.asc"
-        write_asc(h, z, asc)
+        asc = fit_input(scene, h, z)
         ours, theirs = [], {k: [] for k in factors}
         ctrl = {}
         for r in range(rounds):
@@ -152,8 +163,7 @@ def main_ab(binary, old, cases, rounds, real):
     rows = []
     for scene, tol, factors in cases:
         h, z = load(scene)
-        asc = GRIDS / f"{scene}.asc"
-        write_asc(h, z, asc)
+        asc = fit_input(scene, h, z)
         methods = ["new", "old"] + factors
         times = {m: [] for m in methods}
         ctrl = {}

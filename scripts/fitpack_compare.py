@@ -52,6 +52,12 @@ def load(grid_dir: Path, scene: str):
     truth = None
     if h.get("truth"):
         truth = np.fromfile(grid_dir / f"{scene}_truth.bin", dtype="<f8").reshape(ny, nx)
+    # Filled nodes (voids the reader filled) are fitted, as terraplan fits them, but are not data:
+    # errors and RMSE are taken over the data points only, as in terraplan's report.
+    known = np.ones((ny, nx), dtype=bool)
+    if h.get("known"):
+        known = np.fromfile(grid_dir / f"{scene}_known.bin", dtype=np.uint8).reshape(ny, nx) == 1
+    h["known_mask"] = known
     x = h["x0"] + h["dx"] * np.arange(nx)
     y = h["y0"] + h["dy"] * np.arange(ny)
     return h, x, y, z, truth
@@ -88,12 +94,12 @@ def fit_rows(h, x, y, z, truth, ours):
         secs = sorted(times)[len(times) // 2]
         fastest = min(times)
         fit = spl(x, y).T  # back to [j, i]
-        err = fit - z
+        err = (fit - z)[h["known_mask"]]
         tx, ty = spl.get_knots()
         ncoef = len(spl.get_coeffs())
         row = {
             "scene": h["scene"],
-            "points": m,
+            "points": int(h["known_mask"].sum()),
             "method": f"fitpack {label}",
             "seconds": f"{secs:.4f}",
             "control_points": ncoef,

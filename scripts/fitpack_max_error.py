@@ -34,7 +34,7 @@ import scipy
 from scipy.interpolate import RectBivariateSpline
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from fit_timing_interleaved import terraplan_fit, write_asc  # noqa: E402
+from fit_timing_interleaved import fit_input, terraplan_fit  # noqa: E402
 
 GRIDS = Path("results/bench/grids")
 FIT_REAL = Path("results/bench/fit_real.csv")
@@ -57,7 +57,15 @@ def load(scene):
     z = np.fromfile(GRIDS / f"{scene}.bin", dtype="<f8").reshape(h["ny"], h["nx"])
     x = h["x0"] + h["dx"] * np.arange(h["nx"])
     y = h["y0"] + h["dy"] * np.arange(h["ny"])
+    # filled nodes are fitted but are not data: the max error and RMSE are over the data points
+    global KNOWN
+    KNOWN = np.ones(z.shape, dtype=bool)
+    if h.get("known"):
+        KNOWN = np.fromfile(GRIDS / f"{scene}_known.bin", dtype=np.uint8).reshape(h["ny"], h["nx"]) == 1
     return h, x, y, z
+
+
+KNOWN = None
 
 
 def fit(x, y, z, s):
@@ -72,7 +80,7 @@ def fit(x, y, z, s):
         # treats it as not within E and looks at larger s.
         return time.perf_counter() - t, 0, float("inf"), float("inf")
     secs = time.perf_counter() - t
-    r = f(y, x) - z
+    r = (f(y, x) - z)[KNOWN]
     tx, ty = f.get_knots()
     return secs, (len(tx) - 4) * (len(ty) - 4), float(np.abs(r).max()), float(np.sqrt(np.mean(r * r)))
 
@@ -131,8 +139,7 @@ def main():
         if not (GRIDS / f"{scene}.json").exists():
             sys.exit(f"{GRIDS / scene}.json is missing: run `cargo test --test bench -- --ignored bench_fit_real` first")
         h, x, y, z = load(scene)
-        asc = GRIDS / f"{scene}.asc"
-        write_asc(h, z, asc)
+        asc = fit_input(scene, h, z)
         for tol in TOLERANCES:
             s, nfits, search_s = search(x, y, z, tol, opts["--steps"])
             theirs, mine = [], []
@@ -148,7 +155,7 @@ def main():
             ncp = int(o["control_points"]) if o else None
             t, secs = med(mine), med(theirs)
             row = {
-                "scene": scene, "points": z.size, "tolerance_m": tol,
+                "scene": scene, "points": int(KNOWN.sum()), "tolerance_m": tol,
                 "terraplan_control_points": ncp if ncp is not None else "",
                 "terraplan_max_error": o["max_error"] if o else "",
                 "terraplan_fit_s": f"{t:.4f}",

@@ -469,6 +469,11 @@ fn check_terrain(t: &terraplan::terrain::readers::TerrainData) -> Option<String>
     if t.dsm.as_ref().is_some_and(|d| d.len() != g.z.len()) {
         return Some("DSM length differs from the grid's".into());
     }
+    // the fit's mask of data nodes is the reader's: none when every node is measured
+    let expected = t.measured.contains(&false).then(|| t.measured.clone());
+    if g.known != expected {
+        return Some("the grid's known-node mask differs from the measured flags".into());
+    }
     None
 }
 

@@ -67,6 +67,9 @@ fn assert_reads_back_exactly(path: &Path, w: usize, h: usize, z: &[f32]) {
         }
     }
     assert_eq!(checked, w * h - 1);
+    // the fit counts only the measured nodes as data
+    assert_eq!(t.grid.known.as_deref(), Some(&t.measured[..]));
+    assert_eq!(t.grid.known_count(), w * h - 1);
     assert!(t.report.crs.contains("EPSG:32611"), "{}", t.report.crs);
 }
 

@@ -97,14 +97,18 @@ fn method_and_cap_are_options() {
     assert!(bad.validate().unwrap_err().to_string().contains("max_control_share"));
 }
 
-/// Every node's vertical error recomputed from the raw heights through the `Surface` trait (the
-/// height at the node's x, y), not from the fit's own error estimate: `(max error, points above E)`.
+/// Every data point's vertical error recomputed from the raw heights through the `Surface` trait
+/// (the height at the node's x, y), not from the fit's own error estimate: `(max error, points above
+/// E)`. Filled nodes (voids the reader filled) are not data and are left out.
 fn raw_check(s: &terraplan::nurbs::NurbsSurface, g: &GridCloud, tol: f64) -> (f64, usize) {
     use terraplan::terrain::Surface;
     let mut worst = 0.0f64;
     let mut above = 0;
     for j in 0..g.ny {
         for i in 0..g.nx {
+            if !g.is_known(j * g.nx + i) {
+                continue;
+            }
             let e = (s.height(g.x(i), g.y(j)) - g.z[j * g.nx + i]).abs();
             worst = worst.max(e);
             above += usize::from(e > tol);
@@ -129,7 +133,7 @@ fn check_spend(name: &str, g: &GridCloud, tol: f64) {
         r0.control_points, r1.control_points, r0.rmse_vertical, r1.rmse_vertical, r0.timings.fit, r1.timings.fit
     );
     assert_eq!(a1, r1.unmet_count, "{name} E={tol}\n{}", r1.to_text());
-    assert!(4 * r1.control_points <= g.len().max(64), "{name} E={tol}\n{}", r1.to_text());
+    assert!(4 * r1.control_points <= g.known_count().max(64), "{name} E={tol}\n{}", r1.to_text());
     if a1 > 0 {
         assert!(r1.notes.iter().any(|n| n.contains("not met")), "{name} E={tol}: {:?}", r1.notes);
         assert!(a1 <= a0, "{name} E={tol}: {a1} points above E against {a0} without it\n{}", r1.to_text());
@@ -351,4 +355,50 @@ fn a_front_that_cannot_meet_e_grows_to_the_cap_and_skips_the_guarantee() {
     assert_eq!(r.unmet_count, above);
     assert!(above > terraplan::nurbs::GUARANTEE_MAX_POINTS_AT_CAP, "{above}");
     assert!((r.max_error - worst).abs() < 1e-6 * worst.max(1.0), "{} vs {worst}", r.max_error);
+}
+
+/// Filled nodes are not data. A 60 × 60 hill whose 20 × 20 centre is a void the reader filled, here
+/// with ±30 m of noise (a bad fill): the fit still spans the void (the filled heights are in its
+/// least squares), but its bound, its report and its control cap count only the 3,200 data points,
+/// so it neither chases the fill nor counts it as data. Every data point is within E by evaluating
+/// the surface; the fill is not (it is not met, nor need it be).
+#[test]
+fn filled_nodes_are_fitted_but_owe_no_bound_and_do_not_raise_the_cap() {
+    let mut state = 0x0dd_ba11_5eed_u64;
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (nx, ny) = (60usize, 60usize);
+    let void = |k: usize| (20..40).contains(&(k % nx)) && (20..40).contains(&(k / nx));
+    let hill = |i: usize, j: usize| {
+        let (x, y) = (i as f64 / 59.0 - 0.5, j as f64 / 59.0 - 0.5);
+        80.0 * (-(x * x + y * y) * 6.0).exp() + 10.0 * (3.0 * x).sin()
+    };
+    let mut z = Vec::new();
+    for j in 0..ny {
+        for i in 0..nx {
+            let k = j * nx + i;
+            z.push(hill(i, j) + if void(k) { 60.0 * (uniform() - 0.5) } else { 0.0 });
+        }
+    }
+    let mut g = GridCloud::new(nx, ny, 0.0, 0.0, 10.0, 10.0, z).unwrap();
+    g.known = Some((0..nx * ny).map(|k| !void(k)).collect());
+    g.filled = 400;
+    let tol = 0.5;
+    let (s, r) = fit_grid(&g, &FitOptions { tolerance_m: tol, ..FitOptions::default() }).unwrap();
+    assert_eq!((r.points, r.filled_nodes), (3200, 400));
+    assert_eq!(r.control_cap, Some(800), "{}", r.to_text());
+    assert!(4 * r.control_points <= 3200, "{}", r.to_text());
+    let err = error_grid(&s, &g);
+    let worst = |data: bool| (0..nx * ny).filter(|&k| void(k) != data).fold(0.0f64, |m, k| m.max(err[k].abs()));
+    assert!(worst(true) <= tol, "data max {} > E\n{}", worst(true), r.to_text());
+    assert_eq!(r.unmet_count, 0, "{}", r.to_text());
+    assert!((r.max_error - worst(true)).abs() < 1e-9, "{} vs {}", r.max_error, worst(true));
+    assert!(worst(false) > 10.0 * tol, "the fill is met: {}", worst(false));
+    let n_data = 3200.0;
+    let rmse = ((0..nx * ny).filter(|&k| !void(k)).map(|k| err[k] * err[k]).sum::<f64>() / n_data).sqrt();
+    assert!((r.rmse_vertical - rmse).abs() < 1e-9, "{} vs {rmse}", r.rmse_vertical);
 }

@@ -65,10 +65,14 @@ fn dump_grid(dir: &Path, name: &str, g: &GridCloud, sigma_m: Option<f64>) -> Res
     if let Some(t) = &g.truth {
         write_atomic(&dir.join(format!("{name}_truth.bin")), &bytes(t))?;
     }
+    if let Some(m) = &g.known {
+        // one byte per node, 1 where the height is data, 0 where it was filled
+        write_atomic(&dir.join(format!("{name}_known.bin")), &m.iter().map(|&k| u8::from(k)).collect::<Vec<u8>>())?;
+    }
     let header = serde_json::json!({
         "scene": name, "nx": g.nx, "ny": g.ny, "x0": g.x0, "y0": g.y0, "dx": g.dx, "dy": g.dy,
         "sigma_m": sigma_m, "source": g.source, "dtype": "float64 little-endian, row-major, x fastest",
-        "truth": g.truth.is_some(),
+        "truth": g.truth.is_some(), "known": g.known.is_some(), "filled": g.len() - g.known_count(),
     });
     let s = serde_json::to_vec_pretty(&header).map_err(|e| Error::parse(dir, e.to_string()))?;
     write_atomic(&dir.join(format!("{name}.json")), &s)
@@ -123,7 +127,7 @@ fn bench_row(
     let _ = writeln!(
         csv,
         "{name},{},{method},{:.4},{},{:.6},{},{:.6},{tol},{},{},{:.4},{},{notes},{fastest:.4}",
-        g.len(),
+        rep.points,
         rep.timings.fit,
         rep.control_points,
         rep.rmse_vertical,
@@ -177,8 +181,27 @@ pub fn run_real(out_csv: &Path, data_dir: &Path) -> Result<()> {
     csv.push_str(COLUMNS);
     csv.push('\n');
     for (name, file, ro) in real_scenes() {
-        let g = read_terrain(&data_dir.join(file), &ro)?.grid;
+        let path = data_dir.join(file);
+        let g = read_terrain(&path, &ro)?.grid;
         dump_grid(&dir.join("grids"), name, &g, None)?;
+        // A config that reads the same grid (filled nodes and all), for `terraplan fit` in the
+        // timing scripts.
+        #[derive(serde::Serialize)]
+        struct Cfg<'a> {
+            name: &'a str,
+            terrain: Terrain<'a>,
+        }
+        #[derive(serde::Serialize)]
+        struct Terrain<'a> {
+            source: &'a str,
+            path: String,
+            read: &'a ReadOptions,
+        }
+        let abs = std::fs::canonicalize(&path).map_err(|e| Error::io(&path, e))?;
+        let cfg = Cfg { name, terrain: Terrain { source: "file", path: abs.display().to_string(), read: &ro } };
+        let text = toml::to_string(&cfg).map_err(|e| Error::parse(&path, e.to_string()))?;
+        let cfg = format!("# written by the real-data bench: the grid of {name}, as `terraplan fit` reads it\n{text}");
+        write_atomic(&dir.join("grids").join(format!("{name}.toml")), cfg.as_bytes())?;
         for tol in REAL_TOLERANCES {
             for (label, method) in [("", FitMethod::Adaptive), (" paper", FitMethod::Paper)] {
                 let opts = FitOptions { tolerance_m: tol, method, ..FitOptions::default() };

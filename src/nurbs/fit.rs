@@ -215,6 +215,27 @@ fn node_params(n: usize) -> Vec<f64> {
     p
 }
 
+/// `|s − z|` at every node of `grid` from the surface heights `s` (same order), 0 at filled nodes
+/// ([`GridCloud::known`]): a filled height is not data, so no bound is owed to it.
+fn abs_errors(s: &[f64], grid: &GridCloud) -> Vec<f64> {
+    let mut e: Vec<f64> = s.iter().zip(&grid.z).map(|(s, z)| (s - z).abs()).collect();
+    if let Some(m) = &grid.known {
+        for (e, &k) in e.iter_mut().zip(m) {
+            if !k {
+                *e = 0.0;
+            }
+        }
+    }
+    e
+}
+
+/// The heights against which early-stopping checks compare (`surface::grid_heights`' `stop`, the
+/// hot points): `grid.z` with NaN at filled nodes, so that no comparison there is ever above a limit;
+/// `None` when every node is data.
+fn check_heights(grid: &GridCloud) -> Option<Vec<f64>> {
+    grid.known.as_ref().map(|m| grid.z.iter().zip(m).map(|(&z, &k)| if k { z } else { f64::NAN }).collect())
+}
+
 /// The largest value of `e` (0 for none).
 fn max_of(e: &[f64]) -> f64 {
     e.iter().cloned().fold(0.0, f64::max)
@@ -251,7 +272,7 @@ impl Net {
             grid.extent(),
         )?;
         let e = s.eval_grid_z(ubar, vbar);
-        Ok(e.iter().zip(&grid.z).map(|(s, z)| (s - z).abs()).collect())
+        Ok(abs_errors(&e, grid))
     }
 
     /// The report of a stage that fits or moves knots but removes none.
@@ -265,6 +286,8 @@ impl Net {
 /// far.
 struct Fit<'a> {
     grid: &'a GridCloud,
+    /// [`check_heights`] of the grid (`None`: every node is data, check against `grid.z`).
+    zc: Option<Vec<f64>>,
     opts: &'a FitOptions,
     ubar: Vec<f64>,
     vbar: Vec<f64>,
@@ -427,6 +450,7 @@ impl<'a> Fit<'a> {
     fn new(grid: &'a GridCloud, opts: &'a FitOptions) -> Self {
         Fit {
             grid,
+            zc: check_heights(grid),
             opts,
             ubar: node_params(grid.nx),
             vbar: node_params(grid.ny),
@@ -449,7 +473,7 @@ impl<'a> Fit<'a> {
         match self.opts.method {
             FitMethod::Paper => usize::MAX,
             // Never below the single patch of degree p × q, the smallest net there is.
-            FitMethod::Adaptive => ((self.opts.max_control_share * self.grid.len() as f64).floor() as usize)
+            FitMethod::Adaptive => ((self.opts.max_control_share * self.grid.known_count() as f64).floor() as usize)
                 .max((self.opts.degree_u + 1) * (self.opts.degree_v + 1)),
         }
     }
@@ -474,14 +498,14 @@ impl<'a> Fit<'a> {
             &cz,
             &self.ubar,
             &self.vbar,
-            Some((&grid.z, self.opts.tolerance_m)),
+            Some((self.zc.as_deref().unwrap_or(&grid.z), self.opts.tolerance_m)),
         );
         let secs = t.elapsed().as_secs_f64();
         self.timings.least_squares += secs;
         let Some(s) = within else {
             return Ok(None);
         };
-        self.err = s.iter().zip(&grid.z).map(|(s, z)| (s - z).abs()).collect();
+        self.err = abs_errors(&s, grid);
         let net = Net { du, ku, dv, kv, cz };
         let note = "within E at every data point: the smallest net there is".to_string();
         self.stages.push(net.stage("single patch".into(), max_of(&self.err), secs, Some(note)));
@@ -928,6 +952,8 @@ impl<'a> Fit<'a> {
             };
             let d = spend::Data {
                 z: &grid.z,
+                zc: self.zc.as_deref().unwrap_or(&grid.z),
+                known: grid.known.as_deref(),
                 ubar,
                 vbar,
                 pu: du,
@@ -1100,11 +1126,16 @@ impl<'a> Fit<'a> {
         let (grid, tol) = (self.grid, self.opts.tolerance_m);
         let (du, ku, dv, kv) = (net.du, &net.ku, net.dv, &net.kv);
         let signed = error_grid(surface, grid);
-        let n = grid.len() as f64;
-        let rmse_vertical = (signed.iter().map(|e| e * e).sum::<f64>() / n).sqrt();
-        let abs: Vec<f64> = signed.iter().map(|e| e.abs()).collect();
+        // Errors at the data points only: a filled node is not data (its error counts as 0 in
+        // `abs`, and neither in the RMSE nor in the histogram).
+        let known = grid.known_count();
+        let n = known as f64;
+        let rmse_vertical =
+            ((0..grid.len()).filter(|&k| grid.is_known(k)).map(|k| signed[k] * signed[k]).sum::<f64>() / n).sqrt();
+        let abs: Vec<f64> = (0..grid.len()).map(|k| if grid.is_known(k) { signed[k].abs() } else { 0.0 }).collect();
         let max_error = max_of(&abs);
         let (unmet_count, unmet_points) = unmet_points(grid, &abs, tol);
+        let abs_known: Vec<f64> = (0..grid.len()).filter(|&k| grid.is_known(k)).map(|k| abs[k]).collect();
         let (rmse_truth, max_error_truth) = truth_errors(grid, &signed);
         let cap = self.max_ctrl();
         let control_cap = (cap != usize::MAX).then_some(cap);
@@ -1118,8 +1149,7 @@ impl<'a> Fit<'a> {
                 "E = {tol} m is not met at {unmet_count} points within the cap of {c} control points \
                  ({} of {} data points): this is the best bounded fit found (of the nets tried, none with \
                  fewer points above E and a smaller max error), not a proven best",
-                self.opts.max_control_share,
-                grid.len()
+                self.opts.max_control_share, known
             ));
         }
         let t = Instant::now();
@@ -1128,7 +1158,8 @@ impl<'a> Fit<'a> {
         self.timings.total = t_all.elapsed().as_secs_f64();
         Ok(FitReport {
             source: grid.source.clone(),
-            points: grid.len(),
+            points: known,
+            filled_nodes: grid.len() - known,
             grid: [grid.nx, grid.ny],
             tolerance_m: tol,
             degree_u: du,
@@ -1151,7 +1182,7 @@ impl<'a> Fit<'a> {
             max_error,
             share_above_tolerance: unmet_count as f64 / n,
             unmet_count,
-            error_histogram: histogram(&abs, tol),
+            error_histogram: histogram(&abs_known, tol),
             inversion_histogram: inv.histogram,
             guarantee,
             placement,
@@ -1177,8 +1208,11 @@ impl<'a> Fit<'a> {
                 histogram: Vec::new(),
             };
         }
-        let n = self.grid.len() as f64;
-        let pr = invert_grid(surface, self.grid, &self.opts.inversion());
+        let grid = self.grid;
+        let n = grid.known_count() as f64;
+        let pr = invert_grid(surface, grid, &self.opts.inversion());
+        // the data points only (filled nodes are not data)
+        let pr: Vec<_> = pr.iter().enumerate().filter(|(k, _)| grid.is_known(*k)).map(|(_, p)| p).collect();
         let d: Vec<f64> = pr.iter().map(|p| p.distance).collect();
         let mse = d.iter().map(|x| x * x).sum::<f64>() / n;
         let nc = pr.iter().filter(|p| !p.converged).count();

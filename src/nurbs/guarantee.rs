@@ -290,9 +290,9 @@ impl Fixed<'_> {
         Ok(())
     }
 
-    /// The nodes whose |residual| exceeds E.
+    /// The data points (filled nodes are not data) whose |residual| exceeds E.
     fn violators(&self, r: &[f64]) -> Vec<usize> {
-        (0..r.len()).filter(|&k| r[k].abs() > self.tol).collect()
+        (0..r.len()).filter(|&k| r[k].abs() > self.tol && self.grid.is_known(k)).collect()
     }
 
     /// The first control point (i, j) that influences node `k`.
@@ -541,7 +541,7 @@ fn enforce_fixed(
     let fx = Fixed { grid, pu, ku, pv, kv, ubar, vbar, nu, nv, bu, bv, tol };
     let mut r = fx.residuals(cz)?;
     let v0 = fx.violators(&r);
-    let max_before = r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+    let max_before = worst_known(grid, &r);
     let mut rep = GuaranteeReport {
         violators_before: v0.len(),
         max_error_before_m: max_before,
@@ -574,7 +574,7 @@ fn enforce_fixed(
     }
     let mut var = vec![usize::MAX; nu * nv];
     let mut mask = vec![false; nx * ny];
-    let worst = |r: &[f64]| r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+    let worst = |r: &[f64]| worst_known(grid, r);
     for round in 1..=max_rounds {
         if deadline.is_some_and(|d| std::time::Instant::now() >= d) {
             rep.status.push_str("; time limit");
@@ -701,12 +701,17 @@ fn enforce_fixed(
     Ok(rep)
 }
 
-/// The largest error after the rounds and the points still above `tol`, worst first.
+/// The largest |residual| at a data point (filled nodes are not data).
+fn worst_known(grid: &GridCloud, r: &[f64]) -> f64 {
+    r.iter().enumerate().filter(|(k, _)| grid.is_known(*k)).fold(0.0f64, |m, (_, e)| m.max(e.abs()))
+}
+
+/// The largest error after the rounds and the data points still above `tol`, worst first.
 fn finish_report(rep: &mut GuaranteeReport, grid: &GridCloud, r: &[f64], tol: f64) {
     let nx = grid.nx;
-    rep.max_error_after_m = r.iter().fold(0.0f64, |m, e| m.max(e.abs()));
+    rep.max_error_after_m = worst_known(grid, r);
     rep.unmet = (0..grid.nx * grid.ny)
-        .filter(|&k| r[k].abs() > tol)
+        .filter(|&k| r[k].abs() > tol && grid.is_known(k))
         .map(|k| {
             let (i, j) = (k % nx, k / nx);
             UnmetPoint { i, j, x: grid.x(i), y: grid.y(j), error_m: r[k].abs() }

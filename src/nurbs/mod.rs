@@ -69,6 +69,13 @@
 //!   with 16,616 control points, where growth alone left 6 points above E at the cap). Its refits are
 //!   limited to [`fit::VERIFIED_REMOVAL_WORK_POINTS`] point evaluations per call, so it is skipped on
 //!   grids of more than about 190,000 points (the exchange at the cap is not).
+//! * **Filled nodes are not data** ([`crate::terrain::GridCloud::known`], set by the readers when they
+//!   fill voids). Their heights stay in every least squares, so the surface spans the voids, but the
+//!   bound is owed to the data points only: the errors that growth, the refit-verified removal and the
+//!   guarantee judge, the report's RMSE, max error, histogram and point inversion, and the control
+//!   cap (¼ of the *data* points) leave them out. Tiller's removal still bounds them (which only
+//!   keeps more knots). The autzen ground TIN at 1 m has 12,288 filled nodes of 61,748; a Mexican
+//!   SRTM tile's coast half of its nodes.
 
 // The numerical kernels follow the book's pseudocode index for index.
 #![allow(clippy::needless_range_loop, clippy::explicit_counter_loop, clippy::too_many_arguments)]

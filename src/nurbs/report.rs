@@ -95,7 +95,12 @@ pub struct Timings {
 #[derive(Debug, Clone, Serialize)]
 pub struct FitReport {
     pub source: String,
+    /// Data points: the grid's nodes less the filled ones.
     pub points: usize,
+    /// Grid nodes whose heights were filled, not measured (in the least squares, so the surface spans
+    /// the voids, but not in any error, bound or count of this report).
+    #[serde(default)]
+    pub filled_nodes: usize,
     /// Data grid `[nx, ny]`.
     pub grid: [usize; 2],
     pub tolerance_m: f64,
@@ -154,8 +159,16 @@ impl FitReport {
     /// A human-readable report (what `terraplan fit` prints).
     pub fn to_text(&self) -> String {
         let mut s = String::new();
-        let _ =
-            writeln!(s, "NURBS fit of {} ({} × {} = {} points)", self.source, self.grid[0], self.grid[1], self.points);
+        let _ = if self.filled_nodes > 0 {
+            writeln!(
+                s,
+                "NURBS fit of {} ({} × {} nodes: {} data points and {} filled, whose heights the errors, \
+                     the bound and the cap leave out)",
+                self.source, self.grid[0], self.grid[1], self.points, self.filled_nodes
+            )
+        } else {
+            writeln!(s, "NURBS fit of {} ({} × {} = {} points)", self.source, self.grid[0], self.grid[1], self.points)
+        };
         let _ = writeln!(s, "  tolerance E = {} m, degrees {} × {}", self.tolerance_m, self.degree_u, self.degree_v);
         let _ = writeln!(
             s,

@@ -100,7 +100,12 @@ pub(crate) struct Lines {
 
 /// The data a refit needs: heights, node parameters, degrees, E, and the errors of a net.
 pub(crate) struct Data<'a, F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> {
+    /// The heights the least squares fits (filled nodes included).
     pub z: &'a [f64],
+    /// The heights bounds are checked against: `z` with NaN at filled nodes (no check there).
+    pub zc: &'a [f64],
+    /// `false` at filled nodes, whose errors count as 0 (`None`: every node is data).
+    pub known: Option<&'a [bool]>,
     pub ubar: &'a [f64],
     pub vbar: &'a [f64],
     pub pu: usize,
@@ -171,15 +176,26 @@ impl<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> Data<'_, F> {
         let cz = self.lsq.fit(self.pu, &ku, self.pv, &kv).ok()?;
         let nx = self.ubar.len();
         if hot.iter().any(|&k| {
-            (point_height(self.pu, &ku, self.pv, &kv, &cz, self.ubar[k % nx], self.vbar[k / nx]) - self.z[k]).abs()
+            (point_height(self.pu, &ku, self.pv, &kv, &cz, self.ubar[k % nx], self.vbar[k / nx]) - self.zc[k]).abs()
                 > limit
         }) {
             self.hot_refusals.set(self.hot_refusals.get() + 1);
             return None;
         }
-        let s =
-            super::surface::grid_heights(self.pu, &ku, self.pv, &kv, &cz, self.ubar, self.vbar, Some((self.z, limit)))?;
-        let err = s.iter().zip(self.z).map(|(s, z)| (s - z).abs()).collect();
+        let s = super::surface::grid_heights(
+            self.pu,
+            &ku,
+            self.pv,
+            &kv,
+            &cz,
+            self.ubar,
+            self.vbar,
+            Some((self.zc, limit)),
+        )?;
+        let mut err: Vec<f64> = s.iter().zip(self.z).map(|(s, z)| (s - z).abs()).collect();
+        if let Some(m) = self.known {
+            err.iter_mut().zip(m).filter(|(_, k)| !**k).for_each(|(e, _)| *e = 0.0);
+        }
         Some(Lines { ku, kv, cz, err })
     }
 
@@ -440,6 +456,8 @@ mod tests {
         };
         let d = Data {
             z: &z,
+            zc: &z,
+            known: None,
             ubar: &ubar,
             vbar: &vbar,
             pu: 3,
@@ -501,6 +519,8 @@ mod tests {
         };
         let d0 = Data {
             z: &z,
+            zc: &z,
+            known: None,
             ubar: &ubar,
             vbar: &vbar,
             pu: 3,

@@ -66,12 +66,18 @@ pub struct GridCloud {
     /// Where the heights came from, for reports (e.g. `synthetic:coastal seed 7`, a file path).
     #[serde(default)]
     pub source: String,
+    /// Per node (same order as `z`): `false` where the height was filled, not measured (set by
+    /// [`crate::terrain::read_terrain`] when it filled any hole; `None`: every node is data). The fit
+    /// takes filled heights into its least squares, so the surface spans the voids, but bounds,
+    /// reports and its control cap count only the data.
+    #[serde(skip)]
+    pub known: Option<Vec<bool>>,
 }
 
 impl GridCloud {
     /// Builds a grid after checking its shape and that every height is finite.
     pub fn new(nx: usize, ny: usize, x0: f64, y0: f64, dx: f64, dy: f64, z: Vec<f64>) -> Result<Self> {
-        let g = GridCloud { nx, ny, x0, y0, dx, dy, z, truth: None, filled: 0, source: String::new() };
+        let g = GridCloud { nx, ny, x0, y0, dx, dy, z, truth: None, filled: 0, source: String::new(), known: None };
         g.validate()?;
         Ok(g)
     }
@@ -104,6 +110,9 @@ impl GridCloud {
                 ),
             ));
         }
+        if self.known.as_ref().is_some_and(|m| m.len() != self.z.len()) {
+            return Err(Error::input("grid", "the measured-node mask does not match the grid size"));
+        }
         if let Some(t) = &self.truth {
             if t.len() != self.z.len() {
                 return Err(Error::input("grid", "noise-free heights do not match the grid size"));
@@ -115,6 +124,14 @@ impl GridCloud {
     /// Number of nodes.
     pub fn len(&self) -> usize {
         self.nx * self.ny
+    }
+    /// Whether node `k` (index into `z`) holds a measured height, not a filled one.
+    pub fn is_known(&self, k: usize) -> bool {
+        self.known.as_ref().is_none_or(|m| m[k])
+    }
+    /// Number of nodes with measured heights (the data points).
+    pub fn known_count(&self) -> usize {
+        self.known.as_ref().map_or(self.len(), |m| m.iter().filter(|&&b| b).count())
     }
     /// Whether the grid has no nodes (never true for a validated grid).
     pub fn is_empty(&self) -> bool {

@@ -342,6 +342,9 @@ pub fn read_terrain(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     data.report.path = path.to_path_buf();
     data.report.format = format;
     data.grid.source = path.display().to_string();
+    if data.measured.len() == data.grid.len() && data.measured.contains(&false) {
+        data.grid.known = Some(data.measured.clone());
+    }
     data.grid.validate().map_err(|e| Error::parse(path, e.to_string()))?;
     check_z_limits(path, &data, opts.z_limits_m)?;
     Ok(data)
