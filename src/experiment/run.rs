@@ -345,7 +345,14 @@ fn fit_stage(cfg: &Config, grid: &GridCloud, dir: &Path, timer: &mut Timer) -> R
             knots: None,
         });
     }
-    eprintln!("[{}] fitting a NURBS surface to {} points (E = {} m)…", cfg.name, grid.len(), cfg.fit.tolerance_m);
+    let filled = grid.len() - grid.known_count();
+    let filled = if filled > 0 { format!(" (and {filled} filled nodes, fitted but not data)") } else { String::new() };
+    eprintln!(
+        "[{}] fitting a NURBS surface to {} points{filled} (E = {} m)…",
+        cfg.name,
+        grid.known_count(),
+        cfg.fit.tolerance_m
+    );
     let t = Instant::now();
     let (surf, report) = timer.time("fit", || crate::nurbs::fit_grid(grid, &cfg.fit))?;
     let secs = t.elapsed().as_secs_f64();
@@ -374,7 +381,12 @@ fn fit_stage(cfg: &Config, grid: &GridCloud, dir: &Path, timer: &mut Timer) -> R
         max_error_m: report.max_error,
         seconds: secs,
     };
-    let errors = crate::nurbs::error_grid(&surf, grid);
+    // the error map shows 0 at filled nodes, which are fitted but are not data
+    let errors: Vec<f64> = crate::nurbs::error_grid(&surf, grid)
+        .into_iter()
+        .enumerate()
+        .map(|(k, e)| if grid.is_known(k) { e } else { 0.0 })
+        .collect();
     let (u0, u1) = (grid.x0, grid.x(grid.nx - 1));
     let (v0, v1) = (grid.y0, grid.y(grid.ny - 1));
     let distinct = |k: &[f64], a: f64, b: f64| -> Vec<f64> {
@@ -1229,11 +1241,13 @@ pub fn terrain_preview(grid: &GridCloud, cells: &CellGrid, fit_error: Option<&[f
     let ys: Vec<usize> = (0..grid.ny).step_by(step).collect();
     let pick = |v: &[f64]| downsample(grid, v);
     let histogram = fit_error.map(|e| {
-        let lim = e.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-9);
+        // the data points only: a filled node is not data (its error is not a fit error)
+        let data = || e.iter().enumerate().filter(|(k, _)| grid.is_known(*k)).map(|(_, v)| *v);
+        let lim = data().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-9);
         let bins = 40;
         let w = 2.0 * lim / bins as f64;
         let mut h = vec![0usize; bins];
-        for v in e {
+        for v in data() {
             h[(((v + lim) / w) as usize).min(bins - 1)] += 1;
         }
         h.into_iter().enumerate().map(|(k, c)| (-lim + k as f64 * w, -lim + (k + 1) as f64 * w, c)).collect()
