@@ -469,10 +469,15 @@ fn check_terrain(t: &terraplan::terrain::readers::TerrainData) -> Option<String>
     if t.dsm.as_ref().is_some_and(|d| d.len() != g.z.len()) {
         return Some("DSM length differs from the grid's".into());
     }
-    // the fit's mask of data nodes is the reader's: none when every node is measured
-    let expected = t.measured.contains(&false).then(|| t.measured.clone());
-    if g.known != expected {
-        return Some("the grid's known-node mask differs from the measured flags".into());
+    // the fit's mask of data nodes: every measured node is data (a resampled node can be data with
+    // a void under its footprint, which makes it unknown ground but not a filled height)
+    if let Some(k) = &g.known {
+        if k.len() != g.z.len() || !k.contains(&false) {
+            return Some("the grid's data-node mask has the wrong length or marks no filled node".into());
+        }
+        if t.measured.iter().zip(k).any(|(&m, &d)| m && !d) {
+            return Some("a measured node is not a data point in the grid's mask".into());
+        }
     }
     None
 }

@@ -710,3 +710,30 @@ fn repeated_points_do_not_shrink_a_clouds_grid() {
     assert_eq!((a.grid.nx, a.grid.ny, a.grid.dx), (b.grid.nx, b.grid.ny, b.grid.dx));
     assert!(b.report.notes.iter().any(|n| n.contains("3200 ground points repeat")), "{:?}", b.report.notes);
 }
+
+/// On a grid resampled coarser than its source, a void anywhere under a node's footprint makes the
+/// node unknown ground for clearance, but its height (bilinear between data samples) is still data
+/// for the fit: with 1 sample in 37 void, nearly every node was a filled height to the fit, which
+/// then set its control cap from the few left (a reviewer's case: 484 data points of 2,304).
+#[test]
+fn a_coarse_grid_counts_nodes_on_data_as_data_though_voids_lie_under_their_footprint() {
+    let dir = tempfile::tempdir().unwrap();
+    let (w, h) = (120, 120);
+    let void = |c: usize, r: usize| (c * 7 + r * 13) % 37 == 0;
+    let p = dir.path().join("sparse_voids.tif");
+    write_f32(&p, 32611, UTM, (w, h), false, |c, r| if void(c, r) { f32::MIN } else { field(c, r) as f32 });
+    let t = read_terrain(&p, &ReadOptions { cell_m: Some(12.5), ..ReadOptions::default() }).unwrap();
+    let (n, measured) = (t.grid.len(), t.measured.iter().filter(|m| **m).count());
+    let data = t.grid.known_count();
+    assert!(measured < n / 2, "{measured} of {n} nodes have no void under their footprint");
+    assert!(data > 3 * n / 4 && data > measured, "{data} data nodes of {n} ({measured} measured)");
+    // a measured node is always data
+    assert!((0..n).all(|k| !t.measured[k] || t.grid.is_known(k)));
+    let (_, r) = terraplan::nurbs::fit_grid(
+        &t.grid,
+        &terraplan::nurbs::FitOptions { tolerance_m: 1.0, ..terraplan::nurbs::FitOptions::default() },
+    )
+    .unwrap();
+    assert_eq!((r.points, r.filled_nodes), (data, n - data));
+    assert_eq!(r.control_cap, Some(data / 4));
+}

@@ -402,3 +402,16 @@ fn filled_nodes_are_fitted_but_owe_no_bound_and_do_not_raise_the_cap() {
     let rmse = ((0..nx * ny).filter(|&k| !void(k)).map(|k| err[k] * err[k]).sum::<f64>() / n_data).sqrt();
     assert!((r.rmse_vertical - rmse).abs() < 1e-9, "{} vs {rmse}", r.rmse_vertical);
 }
+
+/// A grid with (almost) no data point (every node but a few filled, as a checkerboard of voids
+/// read coarse can give) is refused by name: the fit reported "0 data points", an RMSE of NaN and a
+/// single patch "within E at every data point".
+#[test]
+fn a_grid_with_too_few_data_points_is_refused() {
+    let mut g = grid_of(32, 32, |i, j| (i + j) as f64);
+    g.known = Some((0..32 * 32).map(|k| k < 10).collect());
+    let e = fit_grid(&g, &FitOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("10 of the grid's 1024 nodes are data") && e.contains("16"), "{e}");
+    g.known = Some((0..32 * 32).map(|k| k < 16).collect());
+    assert!(fit_grid(&g, &FitOptions::default()).is_ok());
+}

@@ -374,7 +374,13 @@ pub fn fit_grid(grid: &GridCloud, opts: &FitOptions) -> Result<(NurbsSurface, Fi
         (net, fit.err) = (pre, err);
         guarantee = fit.guarantee(&mut net)?;
     }
-    let deferred = fit.deferred.take();
+    let mut deferred = fit.deferred.take();
+    if deferred.is_none() && guarantee.is_none() && opts.max_error_guarantee && opts.method == FitMethod::Adaptive {
+        // The guarantee was skipped (more than GUARANTEE_MAX_POINTS_AT_CAP points above E at the
+        // cap): the net's own points above E count, so that the grown net is still tried.
+        let above = net.vertical_abs(grid, &fit.ubar, &fit.vbar)?.iter().filter(|&&e| e > opts.tolerance_m).count();
+        deferred = (above > 0).then_some(above);
+    }
     if opts.method == FitMethod::Adaptive && fit.insertion.is_none() && deferred.unwrap_or(unmet(&guarantee)) > 0 {
         // Algorithm 3's net misses E somewhere (the cap kept the guarantee from inserting knots):
         // try the grown net too and keep the one that misses E at fewer points.
@@ -428,6 +434,20 @@ fn check_inputs(grid: &GridCloud, opts: &FitOptions) -> Result<()> {
     opts.validate()?;
     grid.validate()?;
     let (p, q) = (opts.degree_u, opts.degree_v);
+    let data = grid.known_count();
+    if data < (p + 1) * (q + 1) {
+        let src = if grid.source.is_empty() { String::new() } else { format!("{}: ", grid.source) };
+        return Err(Error::input(
+            "grid",
+            format!(
+                "{src}{data} of the grid's {} nodes are data (the rest are filled voids), fewer than the {} a \
+                 surface of degrees {p} × {q} needs: choose a window with data, a finer read.cell_m, or a larger \
+                 read.max_edge_m",
+                grid.len(),
+                (p + 1) * (q + 1)
+            ),
+        ));
+    }
     if grid.nx < p + 1 || grid.ny < q + 1 {
         let src = if grid.source.is_empty() { String::new() } else { format!("{}: ", grid.source) };
         return Err(Error::input(
@@ -634,6 +654,7 @@ impl<'a> Fit<'a> {
             self.opts.tolerance_m,
             max_ctrl,
             stop_share,
+            grid.known_count(),
             eval,
         )?;
         let net = Net { du, ku: g.ku, dv, kv: g.kv, cz: g.cz };
@@ -1035,7 +1056,7 @@ impl<'a> Fit<'a> {
         let full = (net.n_u() + 1) * net.n_v() > self.max_ctrl() && net.n_u() * (net.n_v() + 1) > self.max_ctrl();
         // Growth that ended with points above E, not at its stop share: one direction at the cap, no
         // interval left to split, knots not determinable.
-        let stuck = self.insertion.as_ref().filter(|s| !s.stopped_at_share && s.violators > 0);
+        let stuck = self.insertion.as_ref().filter(|s| s.cannot_grow && s.violators > 0);
         if self.opts.method == FitMethod::Adaptive
             && (full || self.exchanged || stuck.is_some())
             && above > GUARANTEE_MAX_POINTS_AT_CAP

@@ -59,6 +59,11 @@ pub struct InsertionStats {
     /// data), not at the cap or for want of an interval to split.
     #[serde(skip)]
     pub stopped_at_share: bool,
+    /// Growth stopped with points above E because it could not refine the net further: the next
+    /// knot would pass the cap, no interval was left to split, or the knots were not determinable
+    /// (not at the stop share, nor at [`MAX_ROUNDS`]).
+    #[serde(skip)]
+    pub cannot_grow: bool,
 }
 
 /// The grown net: simple knots `ku`, `kv` (degrees `pu`, `pv`), control heights `cz[j·n_u + i]` and the
@@ -119,9 +124,9 @@ fn splits(dir: usize, knots: &[usize], w: &[f64], min_gap: usize, out: &mut Vec<
 }
 
 /// Grows the net for the grid `z[l·nx + k]` at parameters `ubar × vbar` (see the module docs);
-/// `eval` gives the absolute vertical errors of a net `(ku, kv, cz)`. Growth stops when at most
-/// `stop_share` of the points are above E ([`STOP_SHARE`], or 0: until every point is within E).
-/// The net never has more than `max_ctrl` control points.
+/// `eval` gives the absolute vertical errors of a net `(ku, kv, cz)` (0 at filled nodes). Growth
+/// stops when at most `stop_share` of the `n_data` data points are above E ([`STOP_SHARE`], or 0:
+/// until every point is within E). The net never has more than `max_ctrl` control points.
 pub(crate) fn grow(
     z: &[f64],
     ubar: &[f64],
@@ -131,6 +136,7 @@ pub(crate) fn grow(
     tol: f64,
     max_ctrl: usize,
     stop_share: f64,
+    n_data: usize,
     eval: impl Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>,
 ) -> Result<Grown> {
     let (nx, ny) = (ubar.len(), vbar.len());
@@ -170,6 +176,7 @@ pub(crate) fn grow(
                 }
                 let g = grow_fixed(z, ubar, vbar, pu, pv, &at, &eval)?;
                 stats.stop = format!("the next knots made the least squares not determinable ({e})");
+                stats.cannot_grow = true;
                 stats.violators = g.5.iter().filter(|&&e| e > tol).count();
                 stats.max_error_m = g.4;
                 return Ok(Grown { ku: g.0, kv: g.1, cz: g.2, err: g.5, stats });
@@ -183,7 +190,7 @@ pub(crate) fn grow(
         stats.max_error_m = err.iter().cloned().fold(0.0, f64::max);
         let stop = if violators == 0 {
             Some("every point within E".to_string())
-        } else if violators as f64 <= stop_share * err.len() as f64 {
+        } else if violators as f64 <= stop_share * n_data as f64 {
             stats.stopped_at_share = true;
             Some(format!("{violators} points above E (at most {stop_share} of the data)"))
         } else if stats.rounds >= MAX_ROUNDS {
@@ -236,6 +243,7 @@ pub(crate) fn grow(
             acc += c.score;
         }
         if added == [0, 0] {
+            stats.cannot_grow = true;
             stats.stop = if capped {
                 format!("{violators} points above E; the next knot would pass the cap of {max_ctrl} control points")
             } else {
@@ -367,7 +375,8 @@ mod tests {
             Ok(s.iter().zip(&z).map(|(s, z)| (s - z).abs()).collect())
         };
         let cap = nx * ny / 4;
-        let g = grow(&z, &ubar, &vbar, 3, 3, 1.0, cap, STOP_SHARE, eval).unwrap();
+        let g = grow(&z, &ubar, &vbar, 3, 3, 1.0, cap, STOP_SHARE, nx * ny, eval).unwrap();
+        assert!(g.stats.cannot_grow);
         assert!(g.stats.backed_off > 0, "{:?}", g.stats);
         assert!(g.stats.stop.contains("would pass the cap"), "{}", g.stats.stop);
         let (nu, nv) = (g.ku.len() - 4, g.kv.len() - 4);

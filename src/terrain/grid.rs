@@ -67,7 +67,9 @@ pub struct GridCloud {
     #[serde(default)]
     pub source: String,
     /// Per node (same order as `z`): `false` where the height was filled, not measured (set by
-    /// [`crate::terrain::read_terrain`] when it filled any hole; `None`: every node is data). The fit
+    /// [`crate::terrain::read_terrain`] when it filled any hole; `None`: every node is data). On a
+    /// grid resampled coarser than its source, a node whose bilinear corners are data is data here
+    /// even where a void under its footprint makes it unknown ground for the clearance check. The fit
     /// takes filled heights into its least squares, so the surface spans the voids, but bounds,
     /// reports and its control cap count only the data.
     #[serde(skip)]

@@ -342,7 +342,10 @@ pub fn read_terrain(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     data.report.path = path.to_path_buf();
     data.report.format = format;
     data.grid.source = path.display().to_string();
-    if data.measured.len() == data.grid.len() && data.measured.contains(&false) {
+    // The fit's data points: the reader's own mask when it has one (a resampled raster: nodes whose
+    // height rests on data, though a void under their footprint makes them unknown ground for
+    // clearance), else the measured flags.
+    if data.grid.known.is_none() && data.measured.len() == data.grid.len() && data.measured.contains(&false) {
         data.grid.known = Some(data.measured.clone());
     }
     data.grid.validate().map_err(|e| Error::parse(path, e.to_string()))?;

@@ -124,14 +124,18 @@ impl Samples {
     /// The node at fractional block position `(fx, fy)` ([`sample_node`]); with `foot`, for a
     /// grid coarser than the source, its surface model and measured flag take in every source
     /// sample within `foot` samples of it too ([`Self::footprint`]).
-    fn at(&self, fx: f64, fy: f64, foot: Option<(f64, f64)>) -> (f64, bool, f64) {
+    ///
+    /// Returns the height, the measured flag (clearance: no void under the node's footprint),
+    /// whether the height itself rests on data (the node's bilinear corners are all data: what
+    /// the fit counts as a data point, [`GridCloud::known`]) and the surface model.
+    fn at(&self, fx: f64, fy: f64, foot: Option<(f64, f64)>) -> (f64, bool, bool, f64) {
         let (v, ok, top) = sample_node(&self.z, &self.valid, self.block.nx, self.block.ny, fx, fy);
         match foot {
-            None => (v, ok, top),
+            None => (v, ok, ok, top),
             Some((hx, hy)) => {
                 let (hi, all) = self.footprint(fx, fy, hx, hy);
-                let ok = ok && all;
-                (v, ok, if ok { top.max(hi) } else { f64::NAN })
+                let measured = ok && all;
+                (v, measured, ok, if measured { top.max(hi) } else { f64::NAN })
             }
         }
     }
@@ -185,17 +189,23 @@ fn finite_range(v: impl Iterator<Item = f64>) -> [f64; 2] {
 
 /// Output stage: the node heights as a grid, the non-measured nodes counted as filled (in the
 /// report too).
+///
+/// `data` marks the nodes whose height rests on data (bilinear corners all data) for the fit
+/// ([`GridCloud::known`]); on a grid coarser than its source it can be true where `measured` (no
+/// void under the node's footprint, for clearance) is not.
 fn finish_grid(
     path: &Path,
     g: &NodeGrid,
     z: Vec<f64>,
     measured: &[bool],
+    data: Vec<bool>,
     report: &mut ReadReport,
 ) -> Result<GridCloud> {
     let filled = measured.iter().filter(|m| !**m).count();
     let mut grid =
         GridCloud::new(g.nx, g.ny, g.x0, g.y0, g.dx, g.dy, z).map_err(|e| Error::parse(path, e.to_string()))?;
     grid.filled = filled;
+    grid.known = data.contains(&false).then_some(data);
     report.holes_filled = filled as u64;
     Ok(grid)
 }
@@ -242,8 +252,8 @@ impl GeoRaster {
         let mut georef = GeoRef::local_tm(lat_c, lon_c, vd.clone()).map_err(|e| Error::parse(path, e.to_string()))?;
         georef.crs = format!("{}; source {}", georef.crs, self.crs);
         let g = self.node_grid(path, opts, &georef, &w, &mut report)?;
-        let (z, measured, top) = self.sample_nodes(path, &georef, &to_source, &g, &samples)?;
-        let grid = finish_grid(path, &g, z, &measured, &mut report)?;
+        let (z, measured, data, top) = self.sample_nodes(path, &georef, &to_source, &g, &samples)?;
+        let grid = finish_grid(path, &g, z, &measured, data, &mut report)?;
         report.crs = georef.crs.clone();
         report.vertical_datum = vd.describe();
         Ok(TerrainData { grid, georef: Some(georef), report, measured, dsm: Some(top) })
@@ -409,11 +419,12 @@ impl GeoRaster {
         to_source: &Option<Transformer>,
         g: &NodeGrid,
         s: &Samples,
-    ) -> Result<(Vec<f64>, Vec<bool>, Vec<f64>)> {
+    ) -> Result<(Vec<f64>, Vec<bool>, Vec<bool>, Vec<f64>)> {
         let (nx, ny, x0, y0, dx, dy) = (g.nx, g.ny, g.x0, g.y0, g.dx, g.dy);
         let b = &s.block;
         let mut z = Vec::with_capacity(nx * ny);
         let mut measured = Vec::with_capacity(nx * ny);
+        let mut data = Vec::with_capacity(nx * ny);
         let mut top = Vec::with_capacity(nx * ny);
         let nodes: Vec<[f64; 2]> =
             (0..ny).flat_map(|j| (0..nx).map(move |i| [x0 + i as f64 * dx, y0 + j as f64 * dy])).collect();
@@ -439,13 +450,14 @@ impl GeoRaster {
                 let fc = ((lon - self.lon_w) / self.dlon - b.c0 as f64).clamp(0.0, (b.nx - 1) as f64);
                 let fr = ((self.lat_n - lat) / self.dlat - b.r0 as f64).clamp(0.0, (b.ny - 1) as f64);
                 // (block rows run from the north: the reach is the same either way)
-                let (v, ok, t) = s.at(fc, fr, foot);
+                let (v, ok, d, t) = s.at(fc, fr, foot);
                 z.push(v);
                 measured.push(ok);
+                data.push(d);
                 top.push(t);
             }
         }
-        Ok((z, measured, top))
+        Ok((z, measured, data, top))
     }
 }
 
@@ -482,18 +494,20 @@ impl ProjRaster {
         let (sdx, sdy) = self.spacing_m();
         let (b, n) = (&s.block, g.nx * g.ny);
         let (mut z, mut measured, mut top) = (Vec::with_capacity(n), Vec::with_capacity(n), Vec::with_capacity(n));
+        let mut data = Vec::with_capacity(n);
         let foot = footprint_reach(g.dx, g.dy, sdx, sdy);
         for j in 0..g.ny {
             for i in 0..g.nx {
                 let fx = ((g.x0 + i as f64 * g.dx) / sdx - b.c0 as f64).clamp(0.0, (b.nx - 1) as f64);
                 let fy = ((g.y0 + j as f64 * g.dy) / sdy - b.r0 as f64).clamp(0.0, (b.ny - 1) as f64);
-                let (v, ok, t) = s.at(fx, fy, foot);
+                let (v, ok, d, t) = s.at(fx, fy, foot);
                 z.push(v);
                 measured.push(ok);
+                data.push(d);
                 top.push(t);
             }
         }
-        let grid = finish_grid(path, &g, z, &measured, &mut report)?;
+        let grid = finish_grid(path, &g, z, &measured, data, &mut report)?;
         report.xy_unit_m = u;
         report.crs = match &georef {
             Some(g) => g.crs.clone(),
