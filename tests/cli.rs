@@ -520,3 +520,29 @@ threads = 1
         assert_eq!(variant["checked"], true, "{} with {} UAVs: {}", variant["variant"], s["uavs"], variant["status"]);
     }
 }
+
+/// Input mistakes are exit code 2 and named where they are: a missing terrain file given on the
+/// command line (was 1, as for an I/O failure; 2 when a config named it), and a bad `[terrain.read]`
+/// value under its table's path (was "terrain.invalid input read.cell_m").
+#[test]
+fn a_missing_terrain_file_and_a_bad_read_value_are_input_errors_named_by_path() {
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("nowhere.tif");
+    let o = exe().arg("fit").arg(&missing).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("nowhere.tif") && err.contains("not found"), "{err}");
+    let cfg = dir.path().join("cell0.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "name = \"c\"\n[terrain]\nsource = \"file\"\npath = {:?}\n[terrain.read]\ncell_m = 0.0\n",
+            missing.display().to_string()
+        ),
+    )
+    .unwrap();
+    let o = exe().arg("fit").arg(&cfg).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("cell0.toml") && err.contains("terrain.read.cell_m: 0"), "{err}");
+}

@@ -737,3 +737,19 @@ fn a_coarse_grid_counts_nodes_on_data_as_data_though_voids_lie_under_their_footp
     assert_eq!((r.points, r.filled_nodes), (data, n - data));
     assert_eq!(r.control_cap, Some(data / 4));
 }
+
+/// A `cell_m` finer than the source interpolates it, and the fit takes every node as a data point:
+/// said in the read notes (a user read a 30 m tile at 1 m: 41 million "points", 93 s, silently).
+#[test]
+fn a_grid_finer_than_its_source_is_named_in_the_notes() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = dir.path().join("five_m.tif");
+    write_f32(&p, 32611, UTM, (40, 30), false, |c, r| field(c, r) as f32);
+    let fine = |t: &terraplan::terrain::readers::TerrainData| {
+        t.report.notes.iter().any(|n| n.contains("finer than the source"))
+    };
+    assert!(!fine(&read_terrain(&p, &ReadOptions::default()).unwrap()));
+    assert!(!fine(&read_terrain(&p, &ReadOptions { cell_m: Some(10.0), ..ReadOptions::default() }).unwrap()));
+    let t = read_terrain(&p, &ReadOptions { cell_m: Some(2.5), ..ReadOptions::default() }).unwrap();
+    assert!(fine(&t), "{:?}", t.report.notes);
+}

@@ -566,6 +566,16 @@ fn alt(h: f64) -> String {
     if h.abs() >= 1.0 { format!("{h:.1}") } else { num(h) }
 }
 
+/// A validation error of the table `table` as a config error: an invalid key named under its
+/// table (`terrain.read.cell_m: 0 must be …`), anything else after the table's name.
+fn scoped(file: &str, table: &str, e: Error) -> Error {
+    let message = match e {
+        Error::Input { what, message } => format!("{table}.{what}: {message}"),
+        e => format!("{table}: {e}"),
+    };
+    Error::Config { file: file.to_string(), message }
+}
+
 fn bad(file: &str, key: &str, value: impl std::fmt::Display, valid: &str) -> Error {
     Error::Config { file: file.to_string(), message: format!("{key} = {value}: {valid}") }
 }
@@ -783,7 +793,7 @@ impl Config {
     /// Exports, fit, camera, mission, fleet, safety, solver and variants.
     fn validate_mission_and_fleet(&self, file: &str) -> Result<()> {
         self.export.options.validate().map_err(|e| Error::Config { file: file.to_string(), message: e.to_string() })?;
-        self.fit.validate().map_err(|e| Error::Config { file: file.to_string(), message: format!("fit: {e}") })?;
+        self.fit.validate().map_err(|e| scoped(file, "fit", e))?;
         self.camera(file)?;
         let m = &self.mission;
         match (m.gsd_m, m.altitude_m) {
@@ -941,7 +951,7 @@ fn validate_terrain(terrain: &TerrainConfig, base_dir: &Path, file: &str) -> Res
             }
         }
         TerrainConfig::File { path, read } => {
-            read.validate().map_err(|e| Error::Config { file: file.to_string(), message: format!("terrain.{e}") })?;
+            read.validate().map_err(|e| scoped(file, "terrain", e))?;
             let p = if path.is_absolute() { path.clone() } else { base_dir.join(path) };
             if p.is_dir() {
                 return Err(bad(
@@ -1012,7 +1022,7 @@ impl FitConfig {
         }
         cfg.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         validate_terrain(&cfg.terrain, &cfg.base_dir, &file)?;
-        cfg.fit.validate().map_err(|e| Error::Config { file, message: format!("fit.{e}") })?;
+        cfg.fit.validate().map_err(|e| scoped(&file, "fit", e))?;
         Ok(cfg)
     }
 }

@@ -326,7 +326,8 @@ pub fn read_terrain(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         f => f,
     };
     if !path.exists() {
-        return Err(Error::io(path, std::io::Error::new(std::io::ErrorKind::NotFound, "terrain file not found")));
+        // the user's to fix (exit code 2), as when a config names it
+        return Err(Error::parse(path, "terrain file not found"));
     }
     if path.is_dir() {
         return Err(Error::parse(path, "is a directory; give a terrain file"));
@@ -350,6 +351,22 @@ pub fn read_terrain(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     }
     data.grid.validate().map_err(|e| Error::parse(path, e.to_string()))?;
     check_z_limits(path, &data, opts.z_limits_m)?;
+    let [sx, sy] = data.report.native_spacing_m;
+    let (gx, gy) = (data.grid.dx, data.grid.dy);
+    if matches!(format, TerrainFormat::Srtm | TerrainFormat::GeoTiff | TerrainFormat::AsciiGrid | TerrainFormat::Gdal)
+        && sx > 0.0
+        && sy > 0.0
+        && gx * gy < 0.98 * sx * sy
+    {
+        // Said, not refused (a finer grid is a choice): its nodes are interpolated, and the fit
+        // counts them as its data points.
+        data.report.notes.push(format!(
+            "read.cell_m gives a {gx:.1} × {gy:.1} m grid, finer than the source's {sx:.1} × {sy:.1} m: each source \
+             sample becomes about {:.1} grid nodes, interpolated bilinearly, and the fit takes every node as a data \
+             point (its ¼ cap too); leave cell_m out for the source's own spacing",
+            sx * sy / (gx * gy)
+        ));
+    }
     Ok(data)
 }
 
