@@ -6,9 +6,10 @@
 //! is ever deleted or renamed**:
 //! - a file in the way of the output folder is refused;
 //! - an existing folder is replaced only when it is a terraplan result: it holds the marker
-//!   [`MARKER`] that lists every file terraplan wrote into it, and nothing else; any other file
-//!   in it, and any empty folder the marker does not list, is named in the refusal (a folder
-//!   without the marker is never replaced, whatever its files are called);
+//!   [`MARKER`] that lists every file terraplan wrote into it (with its size and hash), and
+//!   nothing else; any other file in it, any file changed since terraplan wrote it, and any empty
+//!   folder the marker does not list, is named in the refusal (a folder without the marker is
+//!   never replaced, whatever its files are called);
 //! - an existing empty folder is filled in place;
 //! - two runs into one folder exclude each other with a lock file (`.NAME.lock`, flock,
 //!   removed when the run ends);
@@ -88,6 +89,18 @@ pub const MARKER: &str = ".terraplan-result";
 /// The marker of a staging or swap folder, holding the PID of the process that made it.
 const STAGING_MARKER: &str = ".terraplan-staging";
 
+/// A file's size and 64-bit FNV-1a hash (what the result marker and the export record keep of
+/// each file terraplan wrote, so that one changed since is not replaced).
+pub(crate) fn file_fnv1a64(path: &Path) -> Result<(u64, u64)> {
+    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in &bytes {
+        h ^= u64::from(*b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    Ok((bytes.len() as u64, h))
+}
+
 /// Every file under `dir`, relative, sorted.
 fn list_files(dir: &Path) -> Result<Vec<PathBuf>> {
     let mut out = Vec::new();
@@ -137,13 +150,33 @@ fn foreign_files(dir: &Path) -> Result<Vec<PathBuf>> {
     let marker = dir.join(MARKER);
     if marker.is_file() {
         let text = std::fs::read_to_string(&marker).map_err(|e| Error::io(&marker, e))?;
-        let ours: std::collections::BTreeSet<PathBuf> = text.lines().map(PathBuf::from).collect();
-        return Ok(files
-            .into_iter()
-            .filter(|f| f.as_os_str() != MARKER)
-            .chain(empty)
-            .filter(|f| !ours.contains(f))
-            .collect());
+        // `path<TAB>bytes<TAB>fnv1a64` per file (a marker from before the sizes and hashes: the
+        // path alone), `path/` per empty folder
+        let mut ours: std::collections::BTreeMap<PathBuf, Option<(u64, u64)>> = std::collections::BTreeMap::new();
+        for line in text.lines() {
+            let parts: Vec<&str> = line.split('\t').collect();
+            let mark = match parts.as_slice() {
+                [_, b, h] => b.parse().ok().zip(u64::from_str_radix(h, 16).ok()),
+                _ => None,
+            };
+            ours.insert(PathBuf::from(parts[0]), mark);
+        }
+        let mut out = Vec::new();
+        for f in files.into_iter().filter(|f| f.as_os_str() != MARKER).chain(empty) {
+            match ours.get(&f) {
+                None => out.push(f),
+                Some(Some((bytes, hash))) => {
+                    // a file terraplan wrote that was changed since is the user's now
+                    let path = dir.join(&f);
+                    let len = std::fs::symlink_metadata(&path).map_err(|e| Error::io(&path, e))?.len();
+                    if len != *bytes || file_fnv1a64(&path)?.1 != *hash {
+                        out.push(PathBuf::from(format!("{} (changed since terraplan wrote it)", f.display())));
+                    }
+                }
+                Some(None) => {}
+            }
+        }
+        return Ok(out);
     }
     // No marker: nothing in it is known to be terraplan's. (A `summary.json` and names like
     // terraplan's were once taken as a result from before the marker: a user's folder of that
@@ -381,8 +414,14 @@ impl Staging {
         Self::refuse_unless_replaceable(&self.target)?;
         let files: Vec<PathBuf> =
             list_files(&self.tmp)?.into_iter().filter(|f| f.as_os_str() != STAGING_MARKER).collect();
-        let list: String =
-            files.iter().chain(&list_empty_dirs(&self.tmp)?).map(|f| format!("{}\n", f.display())).collect();
+        let mut list = String::new();
+        for f in &files {
+            let (bytes, hash) = file_fnv1a64(&self.tmp.join(f))?;
+            list.push_str(&format!("{}\t{bytes}\t{hash:016x}\n", f.display()));
+        }
+        for d in list_empty_dirs(&self.tmp)? {
+            list.push_str(&format!("{}\n", d.display()));
+        }
         write_atomic(&self.tmp.join(MARKER), list.as_bytes())?;
         std::fs::remove_file(self.tmp.join(STAGING_MARKER)).map_err(|e| Error::io(&self.tmp, e))?;
         if self.target.is_dir()
@@ -455,6 +494,32 @@ mod tests {
         let e = stage(&f, &["summary.json"]).unwrap_err().to_string();
         assert!(e.contains("is a file"), "{e}");
         assert_eq!(std::fs::read(&f).unwrap(), b"mine");
+    }
+
+    /// A file of a result that a user changed since terraplan wrote it is theirs now: a run into
+    /// the folder is refused, naming it, and the file is kept (a re-run replaced an edited routes
+    /// CSV without a word). A marker from before the sizes and hashes still lets its result go.
+    #[test]
+    fn a_result_whose_file_was_edited_is_not_replaced() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("res");
+        stage(&out, &["summary.json", "routes_a.csv"]).unwrap();
+        let marker = std::fs::read_to_string(out.join(MARKER)).unwrap();
+        assert!(marker.lines().any(|l| l.starts_with("routes_a.csv\t")), "{marker}");
+        stage(&out, &["summary.json", "routes_a.csv"]).unwrap();
+        std::fs::write(out.join("routes_a.csv"), b"my edit").unwrap();
+        let e = stage(&out, &["summary.json"]).unwrap_err().to_string();
+        assert!(e.contains("routes_a.csv (changed since terraplan wrote it)"), "{e}");
+        assert_eq!(std::fs::read(out.join("routes_a.csv")).unwrap(), b"my edit");
+        // the same size, other bytes: the hash tells
+        let len = std::fs::metadata(out.join("summary.json")).unwrap().len() as usize;
+        std::fs::write(out.join("routes_a.csv"), b"x").unwrap();
+        std::fs::write(out.join(MARKER), "summary.json\nroutes_a.csv\n").unwrap();
+        stage(&out, &["summary.json"]).unwrap();
+        assert!(!out.join("routes_a.csv").exists());
+        std::fs::write(out.join("summary.json"), vec![b'z'; len]).unwrap();
+        let e = stage(&out, &["summary.json"]).unwrap_err().to_string();
+        assert!(e.contains("summary.json (changed"), "{e}");
     }
 
     #[test]

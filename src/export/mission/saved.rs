@@ -637,13 +637,8 @@ impl Manifest {
 
 /// A file's size and 64-bit FNV-1a hash.
 fn file_mark(path: &Path) -> Result<FileMark> {
-    let bytes = std::fs::read(path).map_err(|e| Error::io(path, e))?;
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in &bytes {
-        h ^= u64::from(*b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    Ok(FileMark { bytes: bytes.len() as u64, fnv1a64: h })
+    let (bytes, fnv1a64) = crate::io::file_fnv1a64(path)?;
+    Ok(FileMark { bytes, fnv1a64 })
 }
 
 #[cfg(test)]
