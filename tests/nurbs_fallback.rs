@@ -278,6 +278,16 @@ fn a_guarantee_hopeless_on_algorithm_3s_net_is_left_for_the_grown_one() {
     assert!(4 * r.control_points <= g.len());
 }
 
+/// Uniform numbers in [0, 1) from a xorshift64 generator started at `state` (deterministic).
+fn xorshift(mut state: u64) -> impl FnMut() -> f64 {
+    move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
 /// A grid of `nx × ny` nodes 10 m apart with heights `z(i, j)`.
 fn grid_of(nx: usize, ny: usize, z: impl Fn(usize, usize) -> f64) -> GridCloud {
     let zs = (0..ny).flat_map(|j| (0..nx).map(move |i| (i, j))).map(|(i, j)| z(i, j)).collect();
@@ -295,13 +305,7 @@ fn grid_of(nx: usize, ny: usize, z: impl Fn(usize, usize) -> f64) -> GridCloud {
 #[test]
 fn a_fit_that_can_meet_e_within_the_cap_meets_it() {
     let spike = grid_of(100, 100, |i, j| if (i, j) == (61, 37) { 50.0 } else { 0.0 });
-    let mut state = 0x2545_f491_4f6c_dd1du64;
-    let mut uniform = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut uniform = xorshift(0x2545_f491_4f6c_dd1du64);
     let noise_z: Vec<f64> = (0..150 * 150).map(|_| 10.0 * uniform() - 5.0).collect();
     let noise = grid_of(150, 150, |i, j| noise_z[j * 150 + i]);
     let strip = grid_of(3, 500, |i, j| 10.0 * (j as f64 / 25.0).sin() + 0.1 * i as f64);
@@ -326,13 +330,7 @@ fn a_fit_that_can_meet_e_within_the_cap_meets_it() {
 /// every point above E, as an evaluation of the surface counts them.
 #[test]
 fn a_front_that_cannot_meet_e_grows_to_the_cap_and_skips_the_guarantee() {
-    let mut state = 4u64.wrapping_mul(0x9E37_79B9_7F4A_7C15);
-    let mut uniform = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut uniform = xorshift(4u64.wrapping_mul(0x9E37_79B9_7F4A_7C15));
     let mut zs = Vec::new();
     for j in 0..120 {
         for i in 0..40 {
@@ -364,13 +362,7 @@ fn a_front_that_cannot_meet_e_grows_to_the_cap_and_skips_the_guarantee() {
 /// the surface; the fill is not (it is not met, nor need it be).
 #[test]
 fn filled_nodes_are_fitted_but_owe_no_bound_and_do_not_raise_the_cap() {
-    let mut state = 0x0dd_ba11_5eed_u64;
-    let mut uniform = move || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 11) as f64 / (1u64 << 53) as f64
-    };
+    let mut uniform = xorshift(0x0dd_ba11_5eed_u64);
     let (nx, ny) = (60usize, 60usize);
     let void = |k: usize| (20..40).contains(&(k % nx)) && (20..40).contains(&(k / nx));
     let hill = |i: usize, j: usize| {
