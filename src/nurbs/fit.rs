@@ -15,8 +15,9 @@ use crate::{Error, Result};
 pub const PLACEMENT_MAX_DENSITY: usize = 8;
 
 /// `adaptive`: the guarantee is skipped when the net is at its control cap (no knot can be inserted)
-/// or growth could not refine it further, and more than this many data points are above E; on Algorithm 3's net with room to grow, it is
-/// deferred to the grown net, tried first (and runs on Algorithm 3's only if that is kept).
+/// or growth could not refine it further, and more than this many data points are above E; on
+/// Algorithm 3's net with room to grow, it is deferred to the grown net, tried first (and runs on
+/// Algorithm 3's only if that is kept).
 pub const GUARANTEE_MAX_POINTS_AT_CAP: usize = 500;
 
 /// `adaptive`: removal that spends the bound refits at most this many data points in all per call
