@@ -207,8 +207,18 @@ fn bad_srtm_files_are_refused_with_the_file_and_problem() {
     // A missing file and an unknown extension.
     let e = read_terrain(&dir.path().join("N00E000.hgt"), &ReadOptions::default()).unwrap_err().to_string();
     assert!(e.contains("N00E000.hgt") && e.contains("not found"), "{e}");
-    let e = read_terrain(Path::new("terrain.dem"), &ReadOptions::default()).unwrap_err().to_string();
+    // (an existing file: a missing one is "not found" whatever its name, and a directory "is a
+    // directory")
+    let dem = dir.path().join("terrain.dem");
+    std::fs::write(&dem, b"0 0 0\n").unwrap();
+    let e = read_terrain(&dem, &ReadOptions::default()).unwrap_err().to_string();
     assert!(e.contains("terrain.dem") && e.contains("format"), "{e}");
+    let e = read_terrain(Path::new("terrain.dem"), &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("terrain.dem") && e.contains("not found"), "{e}");
+    let folder = dir.path().join("tiles");
+    std::fs::create_dir(&folder).unwrap();
+    let e = read_terrain(&folder, &ReadOptions::default()).unwrap_err().to_string();
+    assert!(e.contains("tiles") && e.contains("is a directory"), "{e}");
     // Void: a 601² tile, all void but one corner, is refused; a few voids are filled and counted.
     let mut raw = vec![0u8; 601 * 601 * 2];
     for k in 0..601 * 601 {

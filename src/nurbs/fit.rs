@@ -455,8 +455,8 @@ fn check_inputs(grid: &GridCloud, opts: &FitOptions) -> Result<()> {
             "grid",
             format!(
                 "{src}the terrain grid is {} × {} points, fewer than degree + 1 = {} × {} in some direction: a strip \
-                 this narrow needs lower degrees (fit.degree_u / fit.degree_v, e.g. 2 or 1) or a smaller \
-                 read.cell_m",
+                 this narrow needs lower degrees (`--degree P,Q` or fit.degree_u / fit.degree_v, e.g. 2 or 1) or \
+                 more source data across it (a wider window; a smaller read.cell_m only interpolates)",
                 grid.nx,
                 grid.ny,
                 p + 1,

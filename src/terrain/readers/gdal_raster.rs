@@ -211,8 +211,8 @@ fn z_unit(
                 path,
                 format!(
                     "band 1's unit `{unit}` is not one terraplan knows (m, ft, US survey foot, cm, km); give \
-                     read.z_unit_m, the metres per height unit (1 for metres, 0.3048 for feet, 0.3048006096 for US \
-                     survey feet)"
+                     read.z_unit_m in a config's [terrain.read], the metres per height unit (1 for metres, 0.3048 \
+                     for feet, 0.3048006096 for US survey feet)"
                 ),
             )
         });
@@ -231,7 +231,8 @@ fn z_unit(
             path,
             format!(
                 "the heights' unit is not stated (no band unit, no vertical CRS) and the CRS {} is in units of {} \
-                 m, so the heights may be metres or feet; give read.z_unit_m (1 for metres, {} for the CRS's unit)",
+                 m, so the heights may be metres or feet; give read.z_unit_m (1 for metres, {} for the CRS's unit) \
+                 in the [terrain.read] table of a config (`terraplan fit CONFIG` reads a config's terrain)",
                 c.describe(),
                 c.unit_m,
                 c.unit_m

@@ -315,6 +315,13 @@ pub struct TerrainData {
 /// Reads a terrain file into a local metre grid.
 pub fn read_terrain(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
     opts.validate()?;
+    if !path.exists() {
+        // the user's to fix (exit code 2), as when a config names it
+        return Err(Error::parse(path, "terrain file not found"));
+    }
+    if path.is_dir() {
+        return Err(Error::parse(path, "is a directory; give a terrain file"));
+    }
     let format = match opts.format {
         TerrainFormat::Auto => TerrainFormat::from_path(path).ok_or_else(|| {
             Error::parse(
@@ -325,13 +332,6 @@ pub fn read_terrain(path: &Path, opts: &ReadOptions) -> Result<TerrainData> {
         })?,
         f => f,
     };
-    if !path.exists() {
-        // the user's to fix (exit code 2), as when a config names it
-        return Err(Error::parse(path, "terrain file not found"));
-    }
-    if path.is_dir() {
-        return Err(Error::parse(path, "is a directory; give a terrain file"));
-    }
     let mut data = match format {
         TerrainFormat::Srtm | TerrainFormat::GeoTiff | TerrainFormat::AsciiGrid | TerrainFormat::Gdal => {
             gdal_raster::read(path, opts, format)?
