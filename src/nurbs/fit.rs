@@ -216,11 +216,11 @@ fn node_params(n: usize) -> Vec<f64> {
     p
 }
 
-/// `|s − z|` at every node of `grid` from the surface heights `s` (same order), 0 at filled nodes
-/// ([`GridCloud::known`]): a filled height is not data, so no bound is owed to it.
-fn abs_errors(s: &[f64], grid: &GridCloud) -> Vec<f64> {
-    let mut e: Vec<f64> = s.iter().zip(&grid.z).map(|(s, z)| (s - z).abs()).collect();
-    if let Some(m) = &grid.known {
+/// `|s − z|` at every node from the surface heights `s` (same order), 0 where `known` is false
+/// (filled nodes, [`GridCloud::known`]): a filled height is not data, so no bound is owed to it.
+pub(super) fn abs_errors(s: &[f64], z: &[f64], known: Option<&[bool]>) -> Vec<f64> {
+    let mut e: Vec<f64> = s.iter().zip(z).map(|(s, z)| (s - z).abs()).collect();
+    if let Some(m) = known {
         for (e, &k) in e.iter_mut().zip(m) {
             if !k {
                 *e = 0.0;
@@ -273,7 +273,7 @@ impl Net {
             grid.extent(),
         )?;
         let e = s.eval_grid_z(ubar, vbar);
-        Ok(abs_errors(&e, grid))
+        Ok(abs_errors(&e, &grid.z, grid.known.as_deref()))
     }
 
     /// The report of a stage that fits or moves knots but removes none.
@@ -526,7 +526,7 @@ impl<'a> Fit<'a> {
         let Some(s) = within else {
             return Ok(None);
         };
-        self.err = abs_errors(&s, grid);
+        self.err = abs_errors(&s, &grid.z, grid.known.as_deref());
         let net = Net { du, ku, dv, kv, cz };
         let note = "within E at every data point: the smallest net there is".to_string();
         self.stages.push(net.stage("single patch".into(), max_of(&self.err), secs, Some(note)));

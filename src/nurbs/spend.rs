@@ -192,10 +192,7 @@ impl<F: Fn(&[f64], &[f64], &[f64]) -> Result<Vec<f64>>> Data<'_, F> {
             self.vbar,
             Some((self.zc, limit)),
         )?;
-        let mut err: Vec<f64> = s.iter().zip(self.z).map(|(s, z)| (s - z).abs()).collect();
-        if let Some(m) = self.known {
-            err.iter_mut().zip(m).filter(|(_, k)| !**k).for_each(|(e, _)| *e = 0.0);
-        }
+        let err = super::fit::abs_errors(&s, self.z, self.known);
         Some(Lines { ku, kv, cz, err })
     }
 
